@@ -1,0 +1,48 @@
+# puma-gym: every target sets itself up on a fresh machine (creates .venv and installs into it).
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: install sysdeps test test-all leaderboard bench lint typecheck clean
+
+$(STAMP): pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	# CPU build of torch first (offline wheel on this machine); never a CUDA build.
+	$(PY) -m pip install --quiet -c constraints.txt "torch==2.13.0"
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[rl,stats,dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# System packages for headless rendering (Mesa EGL) and the browser test (Chromium).
+sysdeps:
+	@if ! command -v chromium >/dev/null 2>&1 || ! ldconfig -p | grep -q libEGL_mesa; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null; \
+	  else echo "sysdeps: run as root (or install chromium and Mesa EGL yourself)"; fi; \
+	fi
+
+test: $(STAMP) sysdeps
+	$(PY) -m pytest -m "not slow" -n 2 -q
+
+test-all: $(STAMP) sysdeps
+	$(PY) -m pytest -q
+
+leaderboard: $(STAMP)
+	$(PY) -m leaderboard
+
+bench: $(STAMP)
+	$(PY) -m benchmarks
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
+
+typecheck: $(STAMP)
+	$(PY) -m mypy puma_gym baselines
+
+clean:
+	rm -rf $(VENV) results .pytest_cache .mypy_cache .ruff_cache
