@@ -49,6 +49,9 @@ __all__ = [
     "TRAJECTORY_DURATION",
     "thesis_parameters",
     "validate_tool_length",
+    "OBSTACLE_RADIUS",
+    "LINK_CAPSULE_RADIUS",
+    "INFLUENCE_DISTANCE",
 ]
 
 
@@ -145,3 +148,21 @@ def validate_tool_length(tool_length: float) -> float:
     if not np.isfinite(value) or value < 0.0 or value > 1.0:
         raise ValueError(f"tool_length must be a finite length in [0, 1] m, got {tool_length!r}")
     return value
+
+
+# --- Collision geometry (not in the thesis; SPEC **decide**, see docs/REPRODUCTION.md) ---
+OBSTACLE_RADIUS: float = 0.10
+"""Radius (m) of the spherical obstacle. The thesis prints the obstacle ellipsoid as
+diag(0.1, 0.1, 0.1); read as semi-axes of 0.1 m (the only reading compatible with the
+reported link-obstacle distances, see docs/REPRODUCTION.md)."""
+
+LINK_CAPSULE_RADIUS: dict[int, float] = {2: 0.075, 3: 0.05}
+"""Collision-capsule radii (m) of link 2 (upper arm, segment O2-O3) and link 3 (forearm,
+segment O3-O4), sized on the PUMA 560's castings (upper arm about 15 cm across, forearm
+about 10 cm). The MJCF's collision capsules use these values (tested)."""
+
+INFLUENCE_DISTANCE: dict[int, float] = {
+    2: float(_P["repulsive_forces"]["D0_m"]["2"]),
+    3: float(_P["repulsive_forces"]["D0_m"]["3"]),
+}
+"""D0_i (m): influence distance of the repulsive methods (THESIS: 0.4 m for links 2 and 3)."""
