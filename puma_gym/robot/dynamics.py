@@ -110,6 +110,11 @@ Vec = NDArray[np.float64]
 
 # =========================================================================================
 # scalar cores (Python floats in, Python floats out; no validation)
+#
+# The Annex 4 coefficients appear in three places for speed (one trig evaluation per
+# call): _mass_entries, _mass_derivative_entries and the fused _mass_and_bias used by the
+# plant. tests/robot/test_dynamics.py cross-checks every copy (finite differences of A,
+# Lagrangian Coriolis from A alone, fused vs separate paths), so edit them together.
 # =========================================================================================
 def _mass_entries(q: FloatSeq) -> tuple[float, ...]:
     """(a11, a12, a13, a22, a23, a33, a34, a35, a44, a55, a66), kg m^2 (Annex 4)."""

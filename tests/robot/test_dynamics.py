@@ -441,7 +441,7 @@ def test_model_matches_module_functions_and_scales() -> None:
         (lambda: dyn.inverse_dynamics(np.zeros(6), np.zeros(6), np.zeros(3)), "qdd"),
         (lambda: dyn.forward_dynamics(np.zeros(6), np.zeros(6), [1e400] * 6), "tau"),
         (
-            lambda: dyn.forward_dynamics(np.zeros(6), np.zeros(6), np.zeros(6), payload="x"),
+            lambda: dyn.forward_dynamics(np.zeros(6), np.zeros(6), np.zeros(6), payload="x"),  # type: ignore[arg-type]
             "payload",
         ),
         (lambda: dyn.ClosedFormModel(inertia_scale=0.0), "inertia_scale"),
