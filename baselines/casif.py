@@ -290,8 +290,8 @@ class CasifBase(Controller):
         return switch(s, self.switching, self.phi)
 
     def _leak(self, p: NDArray[np.float64], p0: NDArray[np.float64] | float, dt: float) -> None:
-        if self.leakage > 0.0:
-            p -= (dt * self.leakage) * (p - p0)
+        """One Euler step of ``p_dot = -leakage (p - p0)`` (rate capped at 1/dt: no overshoot)."""
+        p -= min(dt * self.leakage, 1.0) * (p - p0)
 
     def _project_theta(
         self, theta: NDArray[np.float64], bound: NDArray[np.float64], step: NDArray[np.float64]
@@ -303,7 +303,7 @@ class CasifBase(Controller):
         every W_ik <= 1); the array is clipped only when that bound exceeds theta_max.
         """
         bound += step
-        if np.any(bound > self.theta_max):
+        if (bound > self.theta_max).any():
             np.clip(theta, -self._theta_max_col, self._theta_max_col, out=theta)
             bound[:] = np.abs(theta).max(axis=1)
 
@@ -420,8 +420,9 @@ class CASIF1(CasifBase):
         self.d += (dt * self.delta) * np.abs(s)
         if self.bound == "projection":
             self._project_theta(theta, self._theta_bound, np.abs(step))
-            np.minimum(np.maximum(self.d, 0.0, out=self.d), self.d_max, out=self.d)
-            np.minimum(np.maximum(self.f, 0.0, out=self.f), self.f_max, out=self.f)
+            # d, f >= 0 already (non-negative increments, leakage towards d0, f0 >= 0).
+            np.minimum(self.d, self.d_max, out=self.d)
+            np.minimum(self.f, self.f_max, out=self.f)
         return u
 
     def adaptive_state(self) -> dict[str, NDArray[np.float64]]:
@@ -517,7 +518,7 @@ class CASIF2(CasifBase):
         if self.bound == "projection":
             self._project_theta(theta, self._theta_bound, np.abs(step))
             self._project_theta(theta_phi, self._theta_phi_bound, np.abs(step_phi))
-            np.minimum(np.maximum(self.eps, 0.0, out=self.eps), self.eps_max, out=self.eps)
+            np.minimum(self.eps, self.eps_max, out=self.eps)  # eps >= 0 already
         return u
 
     def adaptive_state(self) -> dict[str, NDArray[np.float64]]:
