@@ -260,12 +260,10 @@ def tool_pose(q: ArrayLike, tool_length: float = DEFAULT_TOOL_LENGTH) -> NDArray
 
 
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Row-wise cross product of (..., 3) arrays (faster than np.cross for small arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+    """Row-wise cross product of two (n, 3) arrays (faster than np.cross for small n)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
 def _jacobian_from_frames(
@@ -329,21 +327,33 @@ def tool_twist_and_bias_from_frames(
     * ``r_j = P_T - O_j``, ``rdot_j = v_T - v_{O_j} = omega_j x r_j + sum_{k > j} qd_k z_k x r_k``;
     * ``Jv_dot qd = sum_j qd_j (zdot_j x r_j + z_j x rdot_j)``, ``Jw_dot qd = sum_j qd_j zdot_j``.
     """
-    qdv = as_joint_vector(qd, "qd")
+    _, twist, bias = _tool_kinematics(fr, as_joint_vector(qd, "qd"))
+    return twist, bias
+
+
+def _tool_kinematics(
+    fr: NDArray[np.float64], qdv: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Geometric Jacobian (6, 6), twist (6,) and bias (6,) of the tool point, batched crosses."""
     z = fr[1:7, :3, 2]
     r = fr[TOOL_FRAME, :3, 3] - fr[1:7, :3, 3]
     w = qdv[:, None] * z  # qd_j z_j
     omega = np.cumsum(w, axis=0)  # omega_j, angular velocity of frame j
-    c = _cross(w, r)  # qd_j z_j x r_j: contribution of joint j to v_T
+    first = _cross(np.vstack([z, omega, omega]), np.vstack([r, r, z]))
+    zxr, wxr, zdot = first[:6], first[6:12], first[12:]
+    c = zxr * qdv[:, None]  # qd_j z_j x r_j: contribution of joint j to v_T
     v_tool = c.sum(axis=0)
     tail = v_tool - np.cumsum(c, axis=0)  # sum_{k > j} c_k
-    rdot = _cross(omega, r) + tail
-    zdot = _cross(omega, z)
-    a_bias = (_cross(zdot, r) * qdv[:, None]).sum(axis=0) + _cross(w, rdot).sum(axis=0)
+    rdot = wxr + tail
+    second = _cross(np.vstack([zdot, w]), np.vstack([r, rdot]))
+    a_bias = (second[:6] * qdv[:, None]).sum(axis=0) + second[6:].sum(axis=0)
     wdot_bias = (zdot * qdv[:, None]).sum(axis=0)
+    jac = np.empty((6, N_JOINTS))
+    jac[:3] = zxr.T
+    jac[3:] = z.T
     twist = np.concatenate([v_tool, omega[-1]])
     bias = np.concatenate([a_bias, wdot_bias])
-    return twist, bias
+    return jac, twist, bias
 
 
 # ----------------------------------------------------------------------------------------
@@ -574,8 +584,7 @@ def task_state_from_frames(fr: NDArray[np.float64], qd: ArrayLike, task: str) ->
     idx = _TASK_EULER[check_task(task)]
     _check_frames(fr)
     qdv = as_joint_vector(qd, "qd")
-    jg = geometric_jacobian_from_frames(fr)
-    twist, bias = tool_twist_and_bias_from_frames(fr, qdv)
+    jg, twist, bias = _tool_kinematics(fr, qdv)
     pos = fr[TOOL_FRAME, :3, 3].copy()
     if not idx:
         return TaskState(task, pos, twist[:3], jg[:3].copy(), bias[:3], fr, jg)
