@@ -1,0 +1,244 @@
+"""Joint reference generator (baselines/reference.py): thesis mode (Remark 4.1) and CLIK.
+
+The tests use a synthetic smooth task trajectory ``X_d(t) = X0 + a (1 - cos w t)`` around a
+non-singular configuration (``Q_TEST``, exported for the controller tests), so they do not
+depend on the reconstructed thesis trajectory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from baselines.base import Reference
+from baselines.reference import JointReferenceGenerator, free_coordinates, ik_continuous
+from puma_gym.robot.ik import branch_of, ik_nearest
+from puma_gym.robot.kinematics import (
+    frames,
+    task_coordinates,
+    task_error,
+    task_jacobian,
+    tool_pose,
+)
+
+DT = 1.0e-3
+
+Q_TEST = np.array([0.3, -1.0, 0.9, 0.2, 0.8, 0.1])
+"""Test configuration (rad): sin q5 = 0.72 (wrist), q3 0.72 rad from the stretched elbow
+(1.62 rad), wrist centre 0.25 m from axis 1; task Jacobian condition number 17. With the
+315 N payload its static torques are (0, -85, 10, 0, -11, 0) N m, like the thesis's
+maximum joint-2 torque (the suggested (0.3, -0.6, 0.4, ...) needs -118 N m, beyond the
+107 N m limit)."""
+
+
+class SyntheticTaskTrajectory:
+    """``X_d(t) = X0 + a (1 - cos(w t))`` per task coordinate, X0 = X(q0) (m, rad).
+
+    Starts at rest at X(q0); amplitudes 3-5 cm and 0.12-0.15 rad, periods 1.8-3.1 s: peak
+    tool speed 0.18 m/s and acceleration 0.6 m/s^2, the order of the thesis trajectory.
+    """
+
+    A = np.array([0.03, -0.04, -0.05, 0.15, -0.12])
+    W = np.array([3.0, 2.5, 3.5, 2.0, 3.0])
+
+    def __init__(self, q0: NDArray[np.float64] = Q_TEST, task: str = "thesis") -> None:
+        self.X0 = task_coordinates(q0, task)
+        m = self.X0.shape[0]
+        self.a = self.A[:m].copy()
+        self.w = self.W[:m].copy()
+
+    def sample(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        a, w = self.a, self.w
+        c, s = np.cos(w * t), np.sin(w * t)
+        return self.X0 + a * (1.0 - c), a * w * s, a * w * w * c
+
+
+class GammaTrajectory(SyntheticTaskTrajectory):
+    """The synthetic trajectory plus a prescribed tool roll ``gamma_d(t)`` (rad)."""
+
+    def gamma_d(self, t: float) -> float:
+        return 0.3 + 0.1 * np.sin(2.0 * t)
+
+
+def rollout(
+    gen: JointReferenceGenerator, n: int, q0: NDArray[np.float64] | None = Q_TEST,
+    qs_dot: NDArray[np.float64] | None = None,
+) -> list[Reference]:
+    """References at t = 0, DT, ..., n DT after ``reset(q0)``."""
+    gen.reset(q0)
+    return [gen.step(k * DT, DT, qs_dot=qs_dot) for k in range(n + 1)]
+
+
+def stacked(refs: list[Reference], attr: str) -> NDArray[np.float64]:
+    return np.array([getattr(r, attr) for r in refs])
+
+
+TASKS_ALL = ("thesis", "vertical_free", "position")
+
+
+@pytest.mark.parametrize("task", TASKS_ALL)
+@pytest.mark.parametrize("mode", ["thesis", "clik"])
+def test_q_d_satisfies_the_task(task: str, mode: str) -> None:
+    """FK round trip: X(q_d(t)) = X_d(t). Thesis mode is an exact IK (1e-10: rounding);
+    CLIK integrates, its error is set by the second-order step and K = 100 1/s: measured
+    3e-8 (m or rad) over 0.6 s, bound 1e-6 (a thousandth of the thesis's 0.1 mm errors)."""
+    gen = JointReferenceGenerator(SyntheticTaskTrajectory(task=task), task, mode=mode)
+    refs = rollout(gen, 600)
+    err = max(
+        float(np.max(np.abs(task_error(r.X_d, task_coordinates(r.q_d, task), task)))) for r in refs
+    )
+    assert err < (1e-10 if mode == "thesis" else 1e-6)
+    # J(q_d) qd_d = Xd_dot (with no self-motion), to rounding (thesis) / K e (clik).
+    for r in refs[::50]:
+        v = task_jacobian(r.q_d, task) @ r.qd_d
+        assert np.allclose(v, r.Xd_dot, atol=1e-9 if mode == "thesis" else 1e-4)
+
+
+@pytest.mark.parametrize("task", TASKS_ALL)
+@pytest.mark.parametrize("mode", ["thesis", "clik"])
+def test_velocity_and_acceleration_match_finite_differences(task: str, mode: str) -> None:
+    """qd_d = d q_d / dt and qdd_d = d qd_d / dt (central differences, qs_dot = 0).
+
+    Central-difference truncation is dt^2/6 times the third derivative: measured 4e-6 rad/s
+    on qd and 4e-4 rad/s^2 on qdd (peak qdd 4.3 rad/s^2); bounds 1e-4 and 2e-3. With the
+    default free coordinate ("min_norm") q_d moves exactly at the J+ velocity.
+    """
+    gen = JointReferenceGenerator(SyntheticTaskTrajectory(task=task), task, mode=mode)
+    refs = rollout(gen, 500)
+    q, qd, qdd = stacked(refs, "q_d"), stacked(refs, "qd_d"), stacked(refs, "qdd_d")
+    fd_qd = (q[2:] - q[:-2]) / (2 * DT)
+    fd_qdd = (qd[2:] - qd[:-2]) / (2 * DT)
+    assert np.max(np.abs(fd_qd - qd[1:-1])) < 1e-4
+    assert np.max(np.abs(fd_qdd - qdd[1:-1])) < 2e-3
+    assert np.max(np.abs(qdd)) > 1.0  # the check is not vacuous
+
+
+def test_thesis_task_keeps_joint_6_on_the_min_norm_path() -> None:
+    """For the thesis task J+ Xd_dot has no joint-6 component, and q_d6 stays at q0_6."""
+    refs = rollout(JointReferenceGenerator(SyntheticTaskTrajectory()), 300)
+    q = stacked(refs, "q_d")
+    assert np.all(q[:, 5] == Q_TEST[5])
+    assert np.max(np.abs(stacked(refs, "qd_d")[:, 5])) < 1e-12
+
+
+def test_hold_gamma_is_inconsistent_with_the_velocity_reference() -> None:
+    """Documented caveat of free_coordinate="hold": holding the world roll angle gamma
+    while alpha, beta move turns q6, whose reference velocity J+ Xd_dot is zero. Measured
+    dq6/dt up to 0.36 rad/s on this trajectory (a joint-6 error of ~0.36/75 rad for MDI)."""
+    gen = JointReferenceGenerator(SyntheticTaskTrajectory(), free_coordinate="hold")
+    refs = rollout(gen, 1000)
+    q = stacked(refs, "q_d")
+    gammas = [free_coordinates(frames(r.q_d), "thesis")[0] for r in refs]
+    assert np.ptp(gammas) < 1e-9  # gamma held
+    fd6 = np.abs(np.diff(q[:, 5])) / DT
+    assert fd6.max() > 0.1
+    assert np.max(np.abs(stacked(refs, "qd_d")[:, 5])) < 1e-12
+
+
+def test_trajectory_free_coordinate_is_used() -> None:
+    traj = GammaTrajectory()
+    refs = rollout(JointReferenceGenerator(traj, free_coordinate="trajectory"), 200)
+    for r in refs[::40]:
+        gamma = free_coordinates(frames(r.q_d), "thesis")[0]
+        assert abs(gamma - traj.gamma_d(r.t)) < 1e-9
+    with pytest.raises(ValueError, match="free"):
+        JointReferenceGenerator(SyntheticTaskTrajectory(), free_coordinate="trajectory")
+
+
+def test_reset_on_the_task_starts_at_q0_and_without_q0_uses_the_branch() -> None:
+    gen = JointReferenceGenerator(SyntheticTaskTrajectory())
+    ref0 = gen.reset(Q_TEST)
+    assert np.allclose(ref0.q_d, Q_TEST, atol=1e-10)
+    assert np.allclose(ref0.qd_d, 0.0, atol=1e-12)
+    code = branch_of(Q_TEST).code
+    gen_b = JointReferenceGenerator(SyntheticTaskTrajectory(), branch=code, free0=0.7)
+    ref_b = gen_b.reset()
+    assert branch_of(ref_b.q_d).code == code
+    assert abs(free_coordinates(frames(ref_b.q_d), "thesis")[0] - 0.7) < 1e-9
+    assert np.allclose(task_coordinates(ref_b.q_d, "thesis"), ref0.X_d, atol=1e-10)
+
+
+def test_thesis_mode_self_motion_enters_velocity_only() -> None:
+    """Remark 4.1: qs_dot is added to qd_d and not integrated into q_d."""
+    qs = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.4])
+    plain = rollout(JointReferenceGenerator(SyntheticTaskTrajectory()), 200)
+    moved = rollout(JointReferenceGenerator(SyntheticTaskTrajectory()), 200, qs_dot=qs)
+    assert np.array_equal(stacked(plain, "q_d"), stacked(moved, "q_d"))
+    assert np.allclose(stacked(moved, "qd_d") - stacked(plain, "qd_d"), qs, atol=1e-15)
+
+
+@pytest.mark.parametrize("task", ["thesis", "vertical_free"])
+def test_clik_accumulates_self_motion_and_keeps_the_task(task: str) -> None:
+    """CLIK: the projected self-motion integrates into q_d while X(q_d) stays on X_d
+    (measured 1e-7 with 0.5 rad/s of joint-6 self-motion request; bound 1e-5)."""
+    qs = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+    gen = JointReferenceGenerator(SyntheticTaskTrajectory(task=task), task, mode="clik")
+    refs = rollout(gen, 600, qs_dot=qs)
+    gen0 = JointReferenceGenerator(SyntheticTaskTrajectory(task=task), task, mode="clik")
+    plain = rollout(gen0, 600)
+    drift = refs[-1].q_d - plain[-1].q_d
+    assert np.linalg.norm(drift) > 0.05  # self-motion accumulated (0.6 s at up to 0.5 rad/s)
+    err = max(
+        float(np.max(np.abs(task_error(r.X_d, task_coordinates(r.q_d, task), task)))) for r in refs
+    )
+    assert err < 1e-5
+
+
+def test_thesis_task_null_space_term_vanishes() -> None:
+    """The skipped term N Jdot^T (J J^T)^-1 Xd_dot is zero for the thesis task (J's 6th
+    column is identically zero): checked with the general finite-difference path."""
+    gen = JointReferenceGenerator(SyntheticTaskTrajectory())
+    q = Q_TEST
+    jac = task_jacobian(q, "thesis")
+    jjt = jac @ jac.T
+    qdot = np.array([0.3, -0.2, 0.4, 0.5, -0.3, 0.0])
+    y = np.linalg.solve(jjt, np.array([0.1, -0.05, 0.08, 0.2, -0.1]))
+    z = gen._jdot_t_y(q, qdot, y)
+    null = z - jac.T @ np.linalg.solve(jjt, jac @ z)
+    assert np.max(np.abs(null)) < 1e-8
+    assert np.max(np.abs(z)) > 1e-3  # Jdot^T y itself is not zero
+
+
+def test_ik_continuous_matches_ik_nearest() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = Q_TEST + rng.uniform(-0.3, 0.3, 6)
+        target = tool_pose(q + rng.uniform(-0.02, 0.02, 6))
+        assert np.allclose(ik_continuous(target, 0.05625, q), ik_nearest(target, 0.05625, q))
+
+
+def test_errors() -> None:
+    traj = SyntheticTaskTrajectory()
+    gen = JointReferenceGenerator(traj)
+    with pytest.raises(RuntimeError, match="reset"):
+        gen.step(0.0, DT)
+    gen.reset(Q_TEST)
+    gen.step(0.01, DT)
+    with pytest.raises(ValueError, match="backwards"):
+        gen.step(0.005, DT)
+    with pytest.raises(ValueError, match="dt"):
+        gen.step(0.02, 0.0)
+    with pytest.raises(ValueError, match="mode"):
+        JointReferenceGenerator(traj, mode="ik")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="clik_gain"):
+        JointReferenceGenerator(traj, clik_gain=-1.0)
+    with pytest.raises(ValueError, match="clik_gain"):
+        JointReferenceGenerator(traj, clik_gain=[1.0, 2.0])
+    with pytest.raises(ValueError, match="free_coordinate"):
+        JointReferenceGenerator(traj, free_coordinate="gamma")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="free0"):
+        JointReferenceGenerator(traj, free0=[0.1, 0.2])
+    with pytest.raises(ValueError, match="task"):
+        JointReferenceGenerator(traj, task="pose")
+    with pytest.raises(TypeError, match="sample"):
+        JointReferenceGenerator(object())  # type: ignore[arg-type]
+    bad = JointReferenceGenerator(SyntheticTaskTrajectory(task="position"), task="thesis")
+    with pytest.raises(ValueError, match="X_d"):
+        bad.reset(Q_TEST)
+    # repeating a time recomputes without advancing
+    ref_a = gen.step(0.02, DT)
+    ref_b = gen.step(0.02, DT, qs_dot=np.full(6, 0.1))
+    assert np.array_equal(ref_a.q_d, ref_b.q_d)
