@@ -41,6 +41,9 @@ Discrete-time implementation (decisions, numbers in docs/notes/controller_decisi
   of the consequents, so this bounds it by the actuator range), f_i in [0, f_max_i].
   ``bound="none"`` is the literal law. ``leakage`` (1/s) adds a sigma-modification
   ``-leakage (p - p0)`` to every adaptive law (default 0).
+* Initial values (not in the thesis): rule consequents ``theta0`` (default 0 N m), CASIF2
+  eps(0) = 0, CASIF1 d(0) = d_max (its a-priori bound; ``d0=0.0`` is the literal cold
+  start, which lets the arm sag by several mm while d builds up).
 """
 
 from __future__ import annotations
@@ -357,8 +360,16 @@ class CASIF1(CasifBase):
     f_max
         Bound on f (N m s/rad) under projection, default ``0.5 I_m / dt_design`` (f/2 then
         adds at most 0.25 to the discrete loop gain).
-    d0, f0
-        Initial d (N m) and f (N m s/rad), default 0.
+    d0
+        Initial switching gain d(0) (N m). The thesis gives none. Default None: ``d_max``,
+        the a-priori bound (actuator data only, model-free). Reason: the only fixed
+        feedback of (5.10) is kd S with kd = 10 N m s/rad, which cannot hold the 250 N
+        payload while d builds up from 0 (measured: 7.8 mm tool sag at t = 50 ms and a
+        147 N m request on joint 2, docs/notes/controller_decisions_casif.md), and under
+        the printed law d only grows and reaches that bound within 1-8 s on joints 1-3
+        and 5 anyway. ``d0=0.0`` is the literal cold start.
+    f0
+        Initial f (N m s/rad), default 0.
     """
 
     name = "casif1"
@@ -372,7 +383,7 @@ class CASIF1(CasifBase):
         lam: float | Sequence[float] | ArrayLike = LAMBDA_CASIF1,
         d_max: float | Sequence[float] | ArrayLike | None = None,
         f_max: float | Sequence[float] | ArrayLike | None = None,
-        d0: float | Sequence[float] | ArrayLike = 0.0,
+        d0: float | Sequence[float] | ArrayLike | None = None,
         f0: float | Sequence[float] | ArrayLike = 0.0,
         **kwargs: Any,
     ) -> None:
@@ -387,7 +398,7 @@ class CASIF1(CasifBase):
             if f_max is None
             else _positive_vector(f_max, "f_max")
         )
-        self.d0 = gain_vector(d0, "d0")
+        self.d0 = self.d_max.copy() if d0 is None else gain_vector(d0, "d0")
         self.f0 = gain_vector(f0, "f0")
         self._set_phi(self.d_max)
         self.theta = np.zeros((N_JOINTS, 0))

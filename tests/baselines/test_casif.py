@@ -94,13 +94,18 @@ def simulate(ctrl: CasifBase, duration: float) -> Run:
 
 
 @pytest.fixture(scope="module")
+def casif1_default() -> Run:
+    return simulate(CASIF1(), 1.0)
+
+
+@pytest.fixture(scope="module")
 def casif1_warm() -> Run:
-    return simulate(CASIF1(theta0=HOLD), 1.0)
+    return simulate(CASIF1(theta0=HOLD, d0=0.0), 1.0)
 
 
 @pytest.fixture(scope="module")
 def casif1_cold() -> Run:
-    return simulate(CASIF1(), 1.0)
+    return simulate(CASIF1(d0=0.0), 1.0)
 
 
 @pytest.fixture(scope="module")
@@ -217,7 +222,7 @@ def _hold_error(ctrl: CasifBase, steps: int) -> CasifBase:
 
 def test_printed_laws_grow_without_bound() -> None:
     """bound="none": d integrates delta |S| exactly (d = delta |S| t), eps = rho |S| t."""
-    c1 = _hold_error(CASIF1(bound="none"), 1000)
+    c1 = _hold_error(CASIF1(bound="none", d0=0.0), 1000)
     s = 0.01 * np.asarray(LAMBDA_CASIF1)
     np.testing.assert_allclose(c1.d, c1.delta * s * 1.0, rtol=1e-9)
     assert np.all(c1.d > TORQUE_LIMITS)  # 7.5 rad/s * 750 * 1 s = 5625 N m on joints 1-3
@@ -240,13 +245,26 @@ def test_projection_keeps_parameters_in_their_boxes(cls: type[CasifBase]) -> Non
 
 def test_leakage_bounds_the_gains() -> None:
     """sigma-modification: d -> delta |S| / leakage (fixed point), below it from d0 = 0."""
-    ctrl = _hold_error(CASIF1(bound="none", leakage=50.0), 2000)
+    ctrl = _hold_error(CASIF1(bound="none", leakage=50.0, d0=0.0), 2000)
     equilibrium = ctrl.delta * 0.01 * np.asarray(LAMBDA_CASIF1) / 50.0
     assert np.all(ctrl.d <= equilibrium * (1 + 1e-9))
     np.testing.assert_allclose(ctrl.d, equilibrium, rtol=1e-3)  # 100 time constants
 
 
 # ----------------------------------------------------------------------------- closed loop
+def test_casif1_default_tracks_from_the_start(casif1_default: Run) -> None:
+    """Default d(0) = d_max (the a-priori bound): no sag at the start."""
+    run = casif1_default
+    # Tool position error over 1 s: measured 0.087 mm; bound 0.15 mm.
+    assert run.pos_err.max() < 0.15e-3
+    # Orientation: measured 0.077 deg; bound 0.15 deg.
+    assert np.degrees(run.ori_err.max()) < 0.15
+    # Torques inside the limits (measured max |tau| = 11.1, 73.4, 27.3, 0.7, 9.4, 0.05 N m).
+    assert np.all(np.abs(run.tau).max(axis=0) <= TORQUE_LIMITS)
+    np.testing.assert_array_equal(run.gains[-1], TORQUE_LIMITS)  # d stays at its bound
+    assert run.theta_max.max() < 1.0  # eta = 1: consequents learn < 1 N m in 1 s
+
+
 def test_casif1_tracks_from_warm_start(casif1_warm: Run) -> None:
     run = casif1_warm
     # Tool position error over 1 s: measured 0.30 mm (start of the reference
