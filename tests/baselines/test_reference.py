@@ -7,11 +7,13 @@ depend on the reconstructed thesis trajectory.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from baselines.base import Reference
+from baselines.base import Controller, Reference
 from baselines.reference import JointReferenceGenerator, free_coordinates, ik_continuous
 from puma_gym.robot.ik import branch_of, ik_nearest
 from puma_gym.robot.kinematics import (
@@ -81,7 +83,7 @@ TASKS_ALL = ("thesis", "vertical_free", "position")
 
 @pytest.mark.parametrize("task", TASKS_ALL)
 @pytest.mark.parametrize("mode", ["thesis", "clik"])
-def test_q_d_satisfies_the_task(task: str, mode: str) -> None:
+def test_q_d_satisfies_the_task(task: str, mode: Literal["thesis", "clik"]) -> None:
     """FK round trip: X(q_d(t)) = X_d(t). Thesis mode is an exact IK (1e-10: rounding);
     CLIK integrates, its error is set by the second-order step and K = 100 1/s: measured
     3e-8 (m or rad) over 0.6 s, bound 1e-6 (a thousandth of the thesis's 0.1 mm errors)."""
@@ -99,7 +101,9 @@ def test_q_d_satisfies_the_task(task: str, mode: str) -> None:
 
 @pytest.mark.parametrize("task", TASKS_ALL)
 @pytest.mark.parametrize("mode", ["thesis", "clik"])
-def test_velocity_and_acceleration_match_finite_differences(task: str, mode: str) -> None:
+def test_velocity_and_acceleration_match_finite_differences(
+    task: str, mode: Literal["thesis", "clik"]
+) -> None:
     """qd_d = d q_d / dt and qdd_d = d qd_d / dt (central differences, qs_dot = 0).
 
     Central-difference truncation is dt^2/6 times the third derivative: measured 4e-6 rad/s
@@ -242,3 +246,57 @@ def test_errors() -> None:
     ref_a = gen.step(0.02, DT)
     ref_b = gen.step(0.02, DT, qs_dot=np.full(6, 0.1))
     assert np.array_equal(ref_a.q_d, ref_b.q_d)
+
+
+# ----------------------------------------------------------------------------------------
+# Closed-loop helper shared by the controller tests (test_computed_torque, test_smc)
+# ----------------------------------------------------------------------------------------
+
+
+class ClosedLoopResult:
+    """Maxima over a closed-loop run: task errors (mm, deg), joint errors (rad), torques."""
+
+    def __init__(
+        self, task_err: NDArray[np.float64], joint_err: NDArray[np.float64],
+        taus: NDArray[np.float64], thetas: list[NDArray[np.float64]],
+    ) -> None:
+        self.pos_mm = task_err[:, :3].max(axis=0) * 1e3
+        self.ang_deg = np.degrees(task_err[:, 3:].max(axis=0))
+        self.joint = joint_err.max(axis=0)
+        self.tau_max = np.abs(taus).max(axis=0)
+        self.chatter = np.abs(np.diff(taus, axis=0)).mean(axis=0)
+        """Mean |tau_k - tau_(k-1)| per control step (N m), per joint."""
+        self.thetas = thetas
+
+
+def closed_loop(
+    controller: Controller, duration: float = 0.5, payload: float = 315.0,
+    plant_payload: float | None = None, qs_dot: NDArray[np.float64] | None = None,
+    task: str = "thesis", mode: Literal["thesis", "clik"] = "thesis",
+) -> ClosedLoopResult:
+    """Run ``controller`` on the AnalyticPlant (dt = 1 ms, RK4, thesis friction) along the
+    synthetic trajectory from rest at q_d(0); the plant carries ``plant_payload`` (N),
+    default ``payload``."""
+    from puma_gym.plant.analytic_plant import AnalyticPlant
+
+    gen = JointReferenceGenerator(SyntheticTaskTrajectory(task=task), task, mode=mode)
+    ref = gen.reset(Q_TEST)
+    plant = AnalyticPlant(dt=DT, payload=payload if plant_payload is None else plant_payload)
+    plant.reset(ref.q_d, ref.qd_d)
+    controller.reset()
+    n = int(round(duration / DT))
+    task_err, joint_err, taus, thetas = [], [], [], []
+    for k in range(n + 1):
+        ref = gen.step(k * DT, DT, qs_dot=qs_dot)
+        q, qd = plant.q, plant.qd
+        task_err.append(np.abs(task_error(ref.X_d, task_coordinates(q, task), task)))
+        joint_err.append(np.abs(ref.q_d - q))
+        if k == n:
+            break
+        tau = controller.compute(q, qd, ref, DT)
+        theta = getattr(controller, "theta", None)
+        if theta is not None:
+            thetas.append(theta.copy())
+        taus.append(tau)
+        plant.step(tau)
+    return ClosedLoopResult(np.array(task_err), np.array(joint_err), np.array(taus), thetas)
