@@ -98,6 +98,13 @@ _FREE_EULER: dict[str, tuple[int, ...]] = {
 }
 """Indices of the ZYZ Euler angles (alpha, beta, gamma) left free by each task."""
 
+_POSE_INDEX: dict[str, list[int]] = {
+    "thesis": [0, 1, 2, 3, 4],
+    "vertical_free": [0, 1, 2, 4, 5],
+    "position": [0, 1, 2],
+}
+"""Task coordinates within a full-pose sample (x, y, z, alpha, beta, gamma)."""
+
 _JDOT_FD_STEP = 1e-6
 """Joint displacement (rad) of the central difference giving Jdot^T y (null-space term)."""
 
@@ -142,17 +149,20 @@ class JointReferenceGenerator:
     """Joint reference ``q_d, qd_d, qdd_d`` from a task trajectory (see module docstring).
 
     Args:
-        trajectory: object with ``sample(t) -> (X_d, Xd_dot, Xdd_d)`` of the task's dimension.
+        trajectory: object with ``sample(t) -> (X_d, Xd_dot, Xdd_d)``, either of the task's
+            dimension m or full poses (x, y, z, alpha, beta, gamma) as
+            :class:`puma_gym.task.trajectory.Trajectory` gives (the task's coordinates are
+            then selected and the others are the trajectory's free coordinates).
         task: task name (``kinematics.TASKS``), default "thesis".
         tool_length: l6 (m).
         mode: ``"thesis"`` (IK each step, Remark 4.1) or ``"clik"`` (integrated CLIK).
         branch: IK branch used at reset when no ``q0`` is given (an ``IKBranch``, a tuple,
-            or a code like "ldn"); default ``IKBranch()`` ("lun").
+            or a code like "ldn"); default the trajectory's ``ik_branch``, else "lun".
         clik_gain: K (1/s) of the CLIK task-error feedback, > 0, scalar or m entries.
         free_coordinate: thesis-mode IK free coordinate: "min_norm" (default), "hold" or
             "trajectory".
         free0: initial free coordinate(s) (rad) when ``reset`` gets no ``q0``; ``None`` = the
-            trajectory's if it has one, else 0.
+            trajectory's (its gamma_d(0) for the thesis task) if it has one, else 0.
     """
 
     def __init__(
@@ -175,7 +185,9 @@ class JointReferenceGenerator:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         self.mode = mode
-        self.branch = IKBranch() if branch is None else IKBranch.coerce(branch)
+        if branch is None:
+            branch = getattr(trajectory, "ik_branch", None) or IKBranch()
+        self.branch = IKBranch.coerce(branch)
         k = np.asarray(clik_gain, dtype=np.float64)
         if k.ndim == 0:
             k = np.full(self.m, float(k))
@@ -191,7 +203,7 @@ class JointReferenceGenerator:
             )
         if free_coordinate == "trajectory" and self._trajectory_free(0.0) is None:
             raise ValueError(
-                "free_coordinate='trajectory' needs a trajectory with free(t) "
+                "free_coordinate='trajectory' needs a trajectory with full poses, or free(t) "
                 "(or gamma_d(t) for the thesis task)"
             )
         self.free_coordinate = free_coordinate
@@ -213,7 +225,27 @@ class JointReferenceGenerator:
         self._ready = False
 
     # --- trajectory helpers ------------------------------------------------------------
-    def _trajectory_free(self, t: float) -> Vec | None:
+    def _sample_full(self, t: float) -> tuple[Vec, Vec, Vec, Vec | None]:
+        """``(X_d, Xd_dot, Xdd_d, free)`` at t: the task's coordinates and, if the
+        trajectory gives them, the free coordinate(s) (rad) of its full pose."""
+        raw = self.trajectory.sample(t)
+        x, xd, xdd = (np.asarray(v, dtype=np.float64).reshape(-1) for v in raw)
+        free: Vec | None = None
+        if x.shape == (6,) and xd.shape == (6,) and xdd.shape == (6,):
+            idx = _POSE_INDEX[self.task]
+            free = x[[3 + k for k in _FREE_EULER[self.task]]]
+            x, xd, xdd = x[idx], xd[idx], xdd[idx]
+        else:
+            free = self._attribute_free(t)
+        for name, v in (("X_d", x), ("Xd_dot", xd), ("Xdd_d", xdd)):
+            if v.shape != (self.m,) or not np.all(np.isfinite(v)):
+                raise ValueError(
+                    f"trajectory.sample({t}) {name} must be {self.m} (task) or 6 (pose) "
+                    f"finite values, got {v}"
+                )
+        return x, xd, xdd, free
+
+    def _attribute_free(self, t: float) -> Vec | None:
         for attr in ("free", "gamma_d") if self.task == "thesis" else ("free",):
             f = getattr(self.trajectory, attr, None)
             if f is None:
@@ -222,15 +254,12 @@ class JointReferenceGenerator:
             return np.atleast_1d(np.asarray(value, dtype=np.float64))
         return None
 
+    def _trajectory_free(self, t: float) -> Vec | None:
+        return self._sample_full(t)[3]
+
     def _sample(self, t: float) -> tuple[Vec, Vec, Vec]:
-        x, xd, xdd = self.trajectory.sample(t)
-        out = tuple(np.asarray(v, dtype=np.float64).reshape(-1) for v in (x, xd, xdd))
-        for name, v in zip(("X_d", "Xd_dot", "Xdd_d"), out, strict=True):
-            if v.shape != (self.m,) or not np.all(np.isfinite(v)):
-                raise ValueError(
-                    f"trajectory.sample({t}) {name} must be {self.m} finite values, got {v}"
-                )
-        return out  # type: ignore[return-value]
+        x, xd, xdd, _ = self._sample_full(t)
+        return x, xd, xdd
 
     # --- kinematic pieces --------------------------------------------------------------
     def _jdot_t_y(self, q: Vec, qdot: Vec, y: Vec) -> Vec:
@@ -305,9 +334,9 @@ class JointReferenceGenerator:
             if h < -1e-12:
                 raise ValueError(f"time went backwards: t = {t} after t = {self._t}")
             h = max(h, 0.0)
-        x_d, xd_dot, xdd_d = self._sample(t)
+        x_d, xd_dot, xdd_d, traj_free = self._sample_full(t)
         if self.mode == "thesis":
-            ref = self._step_thesis(t, h, x_d, xd_dot, xdd_d, qs)
+            ref = self._step_thesis(t, h, x_d, xd_dot, xdd_d, qs, traj_free)
         else:
             ref = self._step_clik(t, h, x_d, xd_dot, xdd_d, qs)
         self._t = t
@@ -323,7 +352,8 @@ class JointReferenceGenerator:
         return z - jac.T @ np.linalg.solve(jjt, jac @ z)
 
     def _step_thesis(
-        self, t: float, h: float, x_d: Vec, xd_dot: Vec, xdd_d: Vec, qs: Vec | None
+        self, t: float, h: float, x_d: Vec, xd_dot: Vec, xdd_d: Vec, qs: Vec | None,
+        traj_free: Vec | None,
     ) -> Reference:
         if h > 0.0:
             q_prev = self._q
@@ -333,7 +363,6 @@ class JointReferenceGenerator:
             elif self.free_coordinate == "hold":
                 q_pred, free = q_prev, self._free_hold
             else:
-                traj_free = self._trajectory_free(t)
                 assert traj_free is not None
                 q_pred, free = q_prev, traj_free
             q_new = ik_continuous(

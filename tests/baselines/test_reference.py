@@ -65,6 +65,23 @@ class GammaTrajectory(SyntheticTaskTrajectory):
         return 0.3 + 0.1 * np.sin(2.0 * t)
 
 
+class PoseTrajectory(SyntheticTaskTrajectory):
+    """Full-pose samples (x, y, z, alpha, beta, gamma) like puma_gym's ``Trajectory``, with
+    ``gamma_d(t) = gamma0 + 0.2 sin(1.5 t)`` and an ``ik_branch``."""
+
+    def __init__(self, q0: NDArray[np.float64] = Q_TEST) -> None:
+        super().__init__(q0, "thesis")
+        self.gamma0 = float(free_coordinates(frames(q0), "thesis")[0])
+        self.ik_branch = branch_of(q0).code
+
+    def sample(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        x, xd, xdd = super().sample(t)
+        g = (self.gamma0 + 0.2 * np.sin(1.5 * t), 0.3 * np.cos(1.5 * t), -0.45 * np.sin(1.5 * t))
+        return np.append(x, g[0]), np.append(xd, g[1]), np.append(xdd, g[2])
+
+
 def rollout(
     gen: JointReferenceGenerator, n: int, q0: NDArray[np.float64] | None = Q_TEST,
     qs_dot: NDArray[np.float64] | None = None,
@@ -150,6 +167,26 @@ def test_trajectory_free_coordinate_is_used() -> None:
         assert abs(gamma - traj.gamma_d(r.t)) < 1e-9
     with pytest.raises(ValueError, match="free"):
         JointReferenceGenerator(SyntheticTaskTrajectory(), free_coordinate="trajectory")
+
+
+def test_full_pose_trajectory() -> None:
+    """A trajectory of full poses (puma_gym's Trajectory format): the thesis task takes its
+    first five coordinates; reset without q0 uses its ik_branch and gamma_d(0);
+    free_coordinate="trajectory" follows gamma_d(t)."""
+    traj = PoseTrajectory()
+    gen = JointReferenceGenerator(traj)
+    ref = gen.reset()
+    assert np.allclose(ref.q_d, Q_TEST, atol=1e-9)
+    assert ref.X_d.shape == (5,)
+    follow = JointReferenceGenerator(traj, free_coordinate="trajectory")
+    refs = rollout(follow, 300, q0=None)
+    for r in refs[::60]:
+        gamma = free_coordinates(frames(r.q_d), "thesis")[0]
+        assert abs(gamma - traj.sample(r.t)[0][5]) < 1e-9
+        assert np.allclose(task_coordinates(r.q_d, "thesis"), r.X_d, atol=1e-10)
+    vf = JointReferenceGenerator(traj, task="vertical_free")
+    ref_vf = vf.reset()
+    assert np.allclose(ref_vf.X_d, traj.sample(0.0)[0][[0, 1, 2, 4, 5]])
 
 
 def test_reset_on_the_task_starts_at_q0_and_without_q0_uses_the_branch() -> None:
