@@ -222,6 +222,7 @@ class JointReferenceGenerator:
         self._qd: Vec = np.zeros(6)
         self._qdd: Vec = np.zeros(6)
         self._free_hold: Vec = np.zeros(n_free)
+        self._free_prev: Vec = np.zeros(n_free)
         self._ready = False
 
     # --- trajectory helpers ------------------------------------------------------------
@@ -359,7 +360,12 @@ class JointReferenceGenerator:
             q_prev = self._q
             if self.free_coordinate == "min_norm":
                 q_pred = q_prev + h * self._qd0 + 0.5 * h * h * self._qdd0
-                free = free_coordinates(frames(q_pred, self.tool_length), self.task)
+                if self.task == "thesis":
+                    # q1..q5 do not depend on gamma and q6 is set below: the previous
+                    # step's gamma (within O(h)) saves the predictor's forward kinematics.
+                    free = self._free_prev
+                else:
+                    free = free_coordinates(frames(q_pred, self.tool_length), self.task)
             elif self.free_coordinate == "hold":
                 q_pred, free = q_prev, self._free_hold
             else:
@@ -374,6 +380,8 @@ class JointReferenceGenerator:
             self._q = q_new
         q = self._q
         fr = frames(q, self.tool_length)
+        if self.task == "thesis":
+            self._free_prev = free_coordinates(fr, self.task)
         jac = task_jacobian_from_frames(fr, self.task)
         jjt = jac @ jac.T
         qd0 = jac.T @ np.linalg.solve(jjt, xd_dot)
