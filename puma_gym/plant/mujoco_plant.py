@@ -142,7 +142,8 @@ class MujocoPlant(Plant):
 
     Attributes ``model`` and ``data`` are the live ``mujoco.MjModel`` / ``mujoco.MjData``
     (read them freely; writing state behind the plant's back voids its guarantees).
-    ``payload``, ``tool_length``, ``friction`` and ``dt`` may be reassigned at any time.
+    ``payload``, ``tool_length`` and ``friction`` may be reassigned at any time, ``dt``
+    between episodes (``t`` is ``n_steps * dt``).
     """
 
     backend = "mujoco"
