@@ -136,6 +136,8 @@ class AnalyticPlant(Plant):
             raise ValueError(f"substeps must be an integer in [1, 1000], got {substeps!r}")
         self.substeps = int(substeps)
         self.model = model
+        self.mass_scale = 1.0
+        self.friction_scale = 1.0
         self._fd = _wrap_model(model)
         self._h = self.dt / self.substeps
         self._q = [0.0] * N_JOINTS
@@ -153,6 +155,47 @@ class AnalyticPlant(Plant):
                 f"set it on the model only"
             )
         return given
+
+    def set_mismatch(self, mass_scale: float = 1.0, friction_scale: float = 1.0) -> None:
+        """Run the plant on a closed-form model whose inertia and gravity are scaled by
+        ``mass_scale`` and friction by ``friction_scale`` (payload and tool unchanged)."""
+        ms = self._check_scale(mass_scale, "mass_scale")
+        fs = self._check_scale(friction_scale, "friction_scale")
+        base = self.model
+        if not isinstance(base, ClosedFormModel):
+            raise NotImplementedError("set_mismatch needs the plant's own ClosedFormModel")
+        self.model = ClosedFormModel(
+            payload=base.payload,
+            tool_length=base.tool_length,
+            friction=base.friction,
+            inertia_scale=ms,
+            gravity_scale=ms,
+            friction_scale=fs,
+            wrist_friction=base.wrist_friction,
+        )
+        self._fd = _wrap_model(self.model)
+        self.mass_scale, self.friction_scale = ms, fs
+
+    @property
+    def payload(self) -> float:
+        """Weight (N) at the tool point; setting it rebuilds the plant's own closed-form model."""
+        return self._payload
+
+    @payload.setter
+    def payload(self, value: float) -> None:
+        self._payload = validate_payload(value)
+        m = self.__dict__.get("model")
+        if isinstance(m, ClosedFormModel) and m.payload != self._payload:
+            self.model = ClosedFormModel(
+                payload=self._payload,
+                tool_length=m.tool_length,
+                friction=m.friction,
+                inertia_scale=m.inertia_scale,
+                gravity_scale=m.gravity_scale,
+                friction_scale=m.friction_scale,
+                wrist_friction=m.wrist_friction,
+            )
+            self._fd = _wrap_model(self.model)
 
     # --- Plant API -----------------------------------------------------------------------
     def reset(self, q: ArrayLike, qd: ArrayLike | None = None) -> None:

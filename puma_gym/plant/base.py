@@ -100,6 +100,22 @@ class Plant(ABC):
     def t(self) -> float:
         """Simulated time since reset (s)."""
 
+    def set_mismatch(self, mass_scale: float = 1.0, friction_scale: float = 1.0) -> None:
+        """Scale the plant's link masses and inertias (motor inertias included) and its
+        friction by these factors relative to the nominal model, to simulate a plant that
+        differs from the controller's model. ``1.0, 1.0`` restores the nominal plant."""
+        raise NotImplementedError(f"{type(self).__name__} does not support parameter mismatch")
+
+    @staticmethod
+    def _check_scale(value: float, name: str) -> float:
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a factor in [0.1, 10], got {value!r}") from None
+        if not np.isfinite(x) or x < 0.1 or x > 10.0:
+            raise ValueError(f"{name} must be a factor in [0.1, 10], got {value!r}")
+        return x
+
     # shared helpers -----------------------------------------------------------------
     @staticmethod
     def _check_torque(tau: ArrayLike) -> NDArray[np.float64]:

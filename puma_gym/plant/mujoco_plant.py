@@ -184,6 +184,11 @@ class MujocoPlant(Plant):
                 )
         self.wrist_friction = bool(wrist_friction)
         self._friction_terms = _friction_terms(self.wrist_friction)
+        self._nominal_mass = m.body_mass.copy()
+        self._nominal_inertia = m.body_inertia.copy()
+        self._nominal_armature = m.dof_armature.copy()
+        self.mass_scale = 1.0
+        self.friction_scale = 1.0
 
         # cached views into the MjData buffers (valid for the life of ``data``)
         self._qpos = d.qpos
@@ -254,6 +259,23 @@ class MujocoPlant(Plant):
         self._friction = bool(value)
         if not self._friction:
             self._qfrc_applied[:] = 0.0
+
+    def set_mismatch(self, mass_scale: float = 1.0, friction_scale: float = 1.0) -> None:
+        """Scale body masses, body inertias and joint armatures by ``mass_scale`` (so M and
+        gravity scale together, the payload is set separately) and the friction law by
+        ``friction_scale``, relative to the nominal MJCF."""
+        ms = self._check_scale(mass_scale, "mass_scale")
+        fs = self._check_scale(friction_scale, "friction_scale")
+        m = self.model
+        m.body_mass[:] = self._nominal_mass * ms
+        m.body_inertia[:] = self._nominal_inertia * ms
+        m.dof_armature[:] = self._nominal_armature * ms
+        mujoco.mj_setConst(m, self.data)
+        self._friction_terms = [
+            (j, cp * fs, kp * fs, cn * fs, kn * fs)
+            for j, cp, kp, cn, kn in _friction_terms(self.wrist_friction)
+        ]
+        self.mass_scale, self.friction_scale = ms, fs
 
     # ---------------------------------------------------------------- Plant API
     def reset(self, q: ArrayLike, qd: ArrayLike | None = None) -> None:
