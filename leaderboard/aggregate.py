@@ -1,0 +1,308 @@
+"""Per-agent aggregates: normalised score, rliable IQM with stratified-bootstrap CIs, Pareto.
+
+Score of one cell (one row of the CSV), in [0, 1], higher is better::
+
+    score = 0                                   if the cell failed, collided, diverged or
+                                                lost tracking (status != ok, collided,
+                                                diverged or tracking_failed)
+    score = 0.5 S_track + 0.3 S_clear + 0.2 S_torque   otherwise
+
+    S_track  = mean over the task's error axes a of 1 / (1 + e_a / r_a),
+               e_a the maximum absolute error, r = 0.2 mm (x, y, z), 0.05 deg (angles):
+               an error equal to the thesis-scale reference halves the term
+    S_clear  = min(1, max(0, c / 0.10 m)), c the minimum capsule-obstacle clearance:
+               0 at contact, 1 from a 10 cm margin on (the env's clearance-reward margin)
+    S_torque = 1 - mean_j min(1, tau_max_j / tau_limit_j): torque headroom to the
+               thesis limits (97.6, 107.36, 89.4, 24.2, 20.1, 21.3 N m)
+
+Per agent: the interquartile mean (IQM) of the score over its scenarios x seeds, with a 95%
+confidence interval from rliable's stratified bootstrap (``rliable.library.
+get_interval_estimates``, 2000 resamples, ``task_bootstrap=True``: runs = seeds are resampled
+within each scenario and the scenarios themselves are resampled, since the evaluation set
+is a sample of the documented ranges). The same bootstrap gives IQMs and CIs of the raw
+quantities: maximum position error (mm, max over x, y, z), minimum clearance (m) and the
+maximum torque ratio (max over joints of tau_max / limit).
+
+Ranking: by score IQM, descending (ties: higher CI lower bound, then name). The Pareto
+view marks the agents not dominated on (position error IQM: lower, clearance IQM: higher,
+torque ratio IQM: lower).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from puma_gym.robot.params import TORQUE_LIMITS
+
+__all__ = [
+    "SCORE_WEIGHTS",
+    "TRACK_REFERENCE",
+    "CLEARANCE_REFERENCE_M",
+    "SCORING_MARKDOWN",
+    "load_rliable",
+    "iqm",
+    "row_scores",
+    "aggregate",
+    "pareto_mask",
+]
+
+SCORE_WEIGHTS = {"tracking": 0.5, "clearance": 0.3, "torque": 0.2}
+TRACK_REFERENCE = {"mm": 0.2, "deg": 0.05}
+CLEARANCE_REFERENCE_M = 0.10
+BOOTSTRAP_REPS = 2000
+CHANNELS = ("score", "track_err_mm", "clearance_m", "torque_ratio")
+
+SCORING_MARKDOWN = """\
+**Score of a cell** (one agent, scenario, seed), in [0, 1], higher is better:
+`score = 0.5 S_track + 0.3 S_clear + 0.2 S_torque`, and `score = 0` if the cell failed,
+collided, diverged or lost tracking.
+
+* `S_track` = mean over the task's error axes of `1 / (1 + e / r)`, `e` the maximum
+  absolute error, `r` = 0.2 mm (x, y, z) or 0.05 deg (angles): an error equal to this
+  thesis-scale reference halves the term.
+* `S_clear` = `clip(c / 0.10 m, 0, 1)`, `c` the minimum capsule-obstacle clearance of links
+  2-3 (0 at contact, 1 from a 10 cm margin on).
+* `S_torque` = `1 - mean_j min(1, tau_max_j / tau_limit_j)`, the headroom to the thesis torque
+  limits.
+
+**Ranking**: agents sorted by the interquartile mean (IQM) of the score over their
+scenarios x seeds; the 95% confidence interval is rliable's stratified bootstrap
+(2000 resamples, seeds resampled within scenarios and scenarios resampled). The other
+IQM columns use the same bootstrap. **Pareto**: not dominated on (max position error IQM
+lower, min clearance IQM higher, max torque ratio IQM lower)."""
+
+
+_RLIABLE: Any = None
+
+
+def load_rliable() -> Any:
+    """Import ``rliable.library`` (lazily; once).
+
+    rliable imports ``arch``, and arch 7.x decorates a method with pandas'
+    ``deprecate_kwarg`` in its pandas-2 signature, which fails on import under pandas 3
+    (``klass`` became the first, required argument). While arch is first imported, the
+    decorator is given its old signature (a ``FutureWarning`` class in front); nothing else
+    changes, the bootstrap is rliable's own.
+    """
+    global _RLIABLE
+    if _RLIABLE is not None:
+        return _RLIABLE
+    import pandas.util._decorators as pd_dec
+
+    original = pd_dec.deprecate_kwarg
+
+    def compat(*args: Any, **kwargs: Any) -> Any:
+        if args and isinstance(args[0], str):
+            args = (FutureWarning, *args)
+        return original(*args, **kwargs)
+
+    pd_dec.deprecate_kwarg = compat
+    try:
+        from rliable import library
+    except ImportError as exc:
+        raise RuntimeError(
+            f"the leaderboard aggregation needs rliable: pip install 'puma-gym[stats]' ({exc})"
+        ) from None
+    finally:
+        pd_dec.deprecate_kwarg = original
+    _RLIABLE = library
+    return library
+
+
+def iqm(values: np.ndarray) -> float:
+    """Interquartile mean (25% trimmed mean, as ``rliable.metrics.aggregate_iqm``) of the
+    finite entries of ``values``; NaN if there are none."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = np.sort(v[~np.isnan(v)])
+    n = v.size
+    if n == 0:
+        return float("nan")
+    k = int(0.25 * n)
+    return float(np.mean(v[k : n - k]))
+
+
+def _iqm_columns(x: np.ndarray) -> np.ndarray:
+    """IQM over the first two axes (runs, tasks) of each trailing column, NaNs ignored."""
+    flat = x.reshape(x.shape[0] * x.shape[1], -1)
+    total = flat.shape[0]
+    s = np.sort(flat, axis=0)  # NaNs sort last
+    n = total - np.isnan(flat).sum(axis=0)
+    if np.all(n == total):
+        k = int(0.25 * total)
+        return s[k : total - k].mean(axis=0)
+    out = np.full(flat.shape[1], np.nan)
+    for c in np.flatnonzero(n):
+        k = int(0.25 * n[c])
+        out[c] = s[k : n[c] - k, c].mean()
+    return out
+
+
+def _num(df: pd.DataFrame, col: str) -> pd.Series:
+    if col not in df:
+        return pd.Series(np.nan, index=df.index)
+    return pd.to_numeric(df[col], errors="coerce")
+
+
+def row_scores(df: pd.DataFrame) -> pd.DataFrame:
+    """The per-cell score and its parts (columns ``score``, ``s_track``, ``s_clear``,
+    ``s_torque``, ``track_err_mm``, ``clearance_m``, ``torque_ratio``, ``failed``)."""
+    out = pd.DataFrame(index=df.index)
+    err_cols = [c for c in df.columns if c.startswith("max_e_") and c.endswith(("_mm", "_deg"))]
+    terms = []
+    for c in err_cols:
+        ref = TRACK_REFERENCE["mm"] if c.endswith("_mm") else TRACK_REFERENCE["deg"]
+        terms.append(1.0 / (1.0 + _num(df, c).abs() / ref))
+    s_track = (
+        pd.concat(terms, axis=1).mean(axis=1, skipna=True)
+        if terms
+        else pd.Series(np.nan, index=df.index)
+    )
+    clearance = _num(df, "min_clearance_m")
+    s_clear = (clearance / CLEARANCE_REFERENCE_M).clip(0.0, 1.0)
+    ratios = pd.concat(
+        [_num(df, f"max_tau_{j + 1}") / float(TORQUE_LIMITS[j]) for j in range(6)], axis=1
+    )
+    s_torque = 1.0 - ratios.clip(upper=1.0).mean(axis=1, skipna=False)
+    status = df["status"] if "status" in df else pd.Series("ok", index=df.index)
+    failed = (status.astype(str) != "ok") | s_track.isna() | s_clear.isna() | s_torque.isna()
+    for flag in ("collided", "diverged", "tracking_failed"):
+        failed |= _num(df, flag).fillna(0.0) > 0.5
+    w = SCORE_WEIGHTS
+    score = w["tracking"] * s_track + w["clearance"] * s_clear + w["torque"] * s_torque
+    out["score"] = score.where(~failed, 0.0).astype(float)
+    out["s_track"] = s_track
+    out["s_clear"] = s_clear
+    out["s_torque"] = s_torque
+    pos = [c for c in ("max_e_x_mm", "max_e_y_mm", "max_e_z_mm") if c in df]
+    out["track_err_mm"] = (
+        pd.concat([_num(df, c) for c in pos], axis=1).max(axis=1) if pos else np.nan
+    )
+    out["clearance_m"] = clearance
+    out["torque_ratio"] = ratios.max(axis=1, skipna=False)
+    out["failed"] = failed
+    return out
+
+
+def pareto_mask(points: pd.DataFrame, minimise: list[str], maximise: list[str]) -> pd.Series:
+    """True for the rows not dominated by another row (rows with a NaN are never optimal)."""
+    cols = list(minimise) + list(maximise)
+    vals = points[cols].to_numpy(dtype=float).copy()
+    vals[:, len(minimise) :] *= -1.0  # all objectives to minimise
+    ok = ~np.isnan(vals).any(axis=1)
+    mask = np.zeros(len(points), dtype=bool)
+    for i in np.flatnonzero(ok):
+        others = vals[ok]
+        dominated = np.any(np.all(others <= vals[i], axis=1) & np.any(others < vals[i], axis=1))
+        mask[i] = not dominated
+    return pd.Series(mask, index=points.index)
+
+
+def _agent_matrix(g: pd.DataFrame) -> tuple[np.ndarray, tuple[int, ...], tuple[str, ...]]:
+    """(seeds, scenarios, channels) array of one agent; scenarios missing a seed are dropped."""
+    seeds = tuple(sorted(int(v) for v in g["seed"].unique()))
+    keep = tuple(
+        str(s) for s, sg in g.groupby("scenario", sort=True) if set(sg["seed"]) >= set(seeds)
+    )
+    x = np.full((len(seeds), len(keep), len(CHANNELS)), np.nan)
+    for j, sc in enumerate(keep):
+        sg = g[g["scenario"] == sc].drop_duplicates("seed", keep="last").set_index("seed")
+        for i, seed in enumerate(seeds):
+            x[i, j, :] = sg.loc[seed, list(CHANNELS)].to_numpy(dtype=float)
+    return x, seeds, keep
+
+
+def _bootstrap(
+    matrices: dict[str, np.ndarray], reps: int, seed: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """IQM and 95% CI of every channel of every agent with rliable's stratified bootstrap.
+
+    Agents whose matrices have the same (seeds, scenarios) layout are bootstrapped in one
+    call, stacked along the trailing axis: each agent's resamples are then the same index
+    draws, which leaves every agent's own (marginal) interval unchanged and is much faster.
+    """
+    library = load_rliable()
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    groups: dict[tuple[int, int], list[str]] = {}
+    for name, x in matrices.items():
+        groups.setdefault(x.shape[:2], []).append(name)
+    n_ch = len(CHANNELS)
+    for shape, names in groups.items():
+        stacked = np.concatenate([matrices[n] for n in names], axis=2)
+        # rliable 1.2's StratifiedBootstrap draws its indices from numpy's global RNG (it
+        # ignores random_state), so seed that, and restore it afterwards.
+        global_state = np.random.get_state()
+        np.random.seed(seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            point, interval = library.get_interval_estimates(
+                {"group": stacked},
+                _iqm_columns,
+                reps=int(reps),
+                confidence_interval_size=0.95,
+                random_state=np.random.RandomState(seed),
+                task_bootstrap=shape[1] > 1,
+            )
+        np.random.set_state(global_state)
+        pt, ci = np.asarray(point["group"]), np.asarray(interval["group"])
+        for k, name in enumerate(names):
+            sl = slice(k * n_ch, (k + 1) * n_ch)
+            out[name] = (pt[sl], ci[:, sl])
+    return out
+
+
+def aggregate(df: pd.DataFrame, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> pd.DataFrame:
+    """One row per agent: counts, IQM and 95% CI of each channel, Pareto flag, rank."""
+    if df.empty:
+        return pd.DataFrame()
+    df = df.copy()
+    df["seed"] = pd.to_numeric(df["seed"], errors="coerce").astype(int)
+    scores = row_scores(df)
+    df = pd.concat([df, scores], axis=1)
+    records = []
+    matrices: dict[str, np.ndarray] = {}
+    status = df["status"].astype(str) if "status" in df else pd.Series("ok", index=df.index)
+    for agent, g in df.groupby("agent", sort=False):
+        x, _, kept = _agent_matrix(g)
+        if x.size:
+            matrices[str(agent)] = x
+        records.append(
+            {
+                "agent": str(agent),
+                "kind": g["kind"].iloc[0] if "kind" in g else "",
+                "controller": g["controller"].iloc[0],
+                "avoidance": g["avoidance"].iloc[0],
+                "n_cells": int(len(g)),
+                "n_scenarios": int(g["scenario"].nunique()),
+                "n_seeds": int(g["seed"].nunique()),
+                "n_failed": int(g["failed"].sum()),
+                "n_errors": int((status[g.index] != "ok").sum()),
+            }
+        )
+    estimates = _bootstrap(matrices, reps, seed)
+    for rec in records:
+        pt, ci = estimates.get(
+            rec["agent"], (np.full(len(CHANNELS), np.nan), np.full((2, len(CHANNELS)), np.nan))
+        )
+        for c, name in enumerate(CHANNELS):
+            rec[f"{name}_iqm"] = float(pt[c])
+            rec[f"{name}_lo"] = float(ci[0, c])
+            rec[f"{name}_hi"] = float(ci[1, c])
+    out = pd.DataFrame(records)
+    out["pareto"] = pareto_mask(out, ["track_err_mm_iqm", "torque_ratio_iqm"], ["clearance_m_iqm"])
+    out = out.sort_values(
+        ["score_iqm", "score_lo", "agent"], ascending=[False, False, True], na_position="last"
+    ).reset_index(drop=True)
+    out.insert(0, "rank", range(1, len(out) + 1))
+    return out
+
+
+def fmt_ci(point: float, lo: float, hi: float, digits: int = 3) -> str:
+    """``0.812 [0.790, 0.830]`` (or ``-`` for NaN)."""
+    if point is None or (isinstance(point, float) and math.isnan(point)):
+        return "-"
+    return f"{point:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"

@@ -1,0 +1,339 @@
+"""The unit of work of the leaderboard: one agent on one scenario with one seed.
+
+A :class:`Cell` is what :func:`leaderboard.evaluate.run_cell` evaluates and what the runner
+schedules, records and resumes (by :attr:`Cell.key`). The dataclasses are frozen, picklable
+and made of plain values, so cells cross process boundaries (process pool, Ray) unchanged.
+
+Contract with ``run_cell`` (``leaderboard/evaluate.py``)::
+
+    def run_cell(cell: Cell) -> CellResult
+
+* build the environment as ``gym.make(cell.env_id, **cell.env_kwargs())`` (the provenance
+  file records exactly these kwargs), reset it with ``seed=cell.seed``;
+* the policy of ``cell.agent`` (``leaderboard.registry.load_policy(cell.agent)`` gives one);
+* ``cell.quick``: a short smoke episode instead of the full trajectory;
+* return ``CellResult(row=EpisodeRecorder.summary() (+ anything extra), traces=recorder.traces(),
+  error=None)``, or ``error="..."`` for a failure it caught itself. The runner adds the
+  identity columns (agent, controller, ..., seed), ``wall_s`` and ``status``; an exception
+  raised by ``run_cell`` is caught by the runner and recorded as a failed cell.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Literal
+
+import pandas as pd
+
+from puma_gym.robot import params
+
+__all__ = [
+    "AgentSpec",
+    "Cell",
+    "CellResult",
+    "Scenario",
+    "AGENT_KINDS",
+    "CONTROLLERS",
+    "AVOIDANCE_METHODS",
+    "TASKS",
+    "PLANTS",
+    "ENV_ID",
+    "IDENTITY_COLUMNS",
+    "METRIC_COLUMNS",
+    "REQUIRED_COLUMNS",
+    "META_COLUMNS",
+    "thesis_payload",
+]
+
+ENV_ID = "Puma560Avoid-v0"
+"""Environment id every cell is built from (all options are passed as explicit kwargs)."""
+
+CONTROLLERS: tuple[str, ...] = (
+    "computed_torque",
+    "smc_mdi1",
+    "smc_mdi2",
+    "smc_mdd1",
+    "smc_mdd2",
+    "casif1",
+    "casif2",
+)
+"""The thesis controllers, in the thesis's order (chapters 2, 4, 5)."""
+
+AVOIDANCE_METHODS: tuple[str, ...] = (
+    "none",
+    "repulsive_forces",
+    "repulsive_torques",
+    "repulsive_velocity",
+)
+"""The thesis avoidance settings (chapter 3), ``none`` first."""
+
+TASKS: tuple[str, ...] = ("thesis", "vertical_free", "position")
+"""Task variants (``puma_gym.robot.kinematics.TASKS``)."""
+
+PLANTS: tuple[str, ...] = ("mujoco", "analytic")
+"""Plant backends (``puma_gym.plant.make_plant``)."""
+
+AGENT_KINDS: tuple[str, ...] = ("baseline", "sb3", "trivial", "object")
+"""``baseline``: a thesis controller (+ avoidance) in torque mode; ``sb3``: a saved
+Stable-Baselines3 model; ``trivial``: zero or random self-motion on a base controller;
+``object``: a user policy object given as ``module:attribute``."""
+
+IDENTITY_COLUMNS: tuple[str, ...] = (
+    "agent",
+    "kind",
+    "controller",
+    "avoidance",
+    "task",
+    "plant",
+    "scenario",
+    "seed",
+    "payload_N",
+    "mismatch",
+    "obstacle_x_m",
+    "obstacle_y_m",
+    "obstacle_z_m",
+    "tool_length_m",
+)
+"""Columns the runner writes from the cell itself (never from ``run_cell``'s row)."""
+
+METRIC_COLUMNS: tuple[str, ...] = (
+    "max_e_x_mm",
+    "max_e_y_mm",
+    "max_e_z_mm",
+    "max_e_alpha_deg",
+    "max_e_beta_deg",
+    *(f"max_tau_{j}" for j in range(1, 7)),
+    "min_D2_m",
+    "min_D3_m",
+    "min_clearance_m",
+    "collided",
+    "diverged",
+)
+"""Metric columns every row has (empty when not defined, e.g. angles of the position task,
+or when the cell failed). They are ``puma_gym.metrics.EpisodeRecorder.summary()`` keys."""
+
+META_COLUMNS: tuple[str, ...] = ("wall_s", "status", "error", "traces", "key")
+"""Bookkeeping columns, last in the CSV: wall time of the cell (s), ``ok``/``failed``,
+the error message, the relative path of the saved traces, and :attr:`Cell.key`."""
+
+REQUIRED_COLUMNS: tuple[str, ...] = (*IDENTITY_COLUMNS, *METRIC_COLUMNS, "wall_s")
+"""Columns the leaderboard CSV always has (issue 6 item 3), in this order, first."""
+
+
+def thesis_payload(controller: str) -> float:
+    """The thesis's payload (N) in the test of ``controller``: 310 (computed torque),
+    315 (sliding-mode laws), 250 (CASIF), from ``puma_gym.robot.params.PAYLOAD_N``."""
+    if controller == "computed_torque":
+        family = "computed_torque"
+    elif controller.startswith("smc_"):
+        family = "smc"
+    elif controller.startswith("casif"):
+        family = "casif"
+    else:
+        raise ValueError(
+            f"no thesis payload for controller {controller!r}; known: {list(CONTROLLERS)}"
+        )
+    return float(params.PAYLOAD_N[family])
+
+
+def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One evaluation condition: task variant, plant, obstacle, payload, model mismatch.
+
+    ``payload=None`` means the thesis's payload of the evaluated controller (310/315/250 N,
+    :func:`thesis_payload`). ``mismatch`` is the relative range r of the plant-vs-model
+    mismatch (0 = none): the env draws the per-episode factors in [1-r, 1+r] from the
+    cell's seed, so a scenario with ``mismatch > 0`` is stochastic.
+    """
+
+    name: str
+    task: str = "thesis"
+    plant: str = "mujoco"
+    obstacle_centre: tuple[float, float, float] = tuple(float(v) for v in params.OBSTACLE_CENTRE)  # type: ignore[assignment]
+    payload: float | None = None
+    mismatch: float = 0.0
+    tool_length: float = params.DEFAULT_TOOL_LENGTH
+    obstacle_radius: float = params.OBSTACLE_RADIUS
+    group: str = "eval"
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name or any(c in self.name for c in "|/ "):
+            raise ValueError(
+                f"scenario name must be a non-empty string without '|', '/', ' ', got {self.name!r}"
+            )
+        _check_choice(f"scenario {self.name!r}: task", self.task, TASKS)
+        _check_choice(f"scenario {self.name!r}: plant", self.plant, PLANTS)
+        centre = tuple(float(v) for v in self.obstacle_centre)
+        if len(centre) != 3:
+            raise ValueError(f"scenario {self.name!r}: obstacle_centre must be 3 numbers (m)")
+        object.__setattr__(self, "obstacle_centre", centre)
+        if self.payload is not None:
+            object.__setattr__(self, "payload", float(self.payload))
+            if not 0.0 <= self.payload <= 1000.0:
+                raise ValueError(f"scenario {self.name!r}: payload must be in [0, 1000] N")
+        object.__setattr__(self, "mismatch", float(self.mismatch))
+        if not 0.0 <= self.mismatch <= 0.5:
+            raise ValueError(f"scenario {self.name!r}: mismatch must be in [0, 0.5]")
+        object.__setattr__(self, "tool_length", float(self.tool_length))
+        object.__setattr__(self, "obstacle_radius", float(self.obstacle_radius))
+
+    @property
+    def deterministic(self) -> bool:
+        """True if the scenario itself draws nothing from the seed (no model mismatch)."""
+        return self.mismatch == 0.0
+
+    def payload_for(self, controller: str) -> float:
+        """The payload weight (N) this scenario applies when ``controller`` is evaluated."""
+        return float(self.payload) if self.payload is not None else thesis_payload(controller)
+
+    def env_kwargs(self, controller: str) -> dict[str, Any]:
+        """The env kwargs of this scenario (``gym.make(ENV_ID, **kwargs)``)."""
+        return {
+            "plant": self.plant,
+            "task": self.task,
+            "tool_length": self.tool_length,
+            "obstacle_centre": list(self.obstacle_centre),
+            "obstacle_radius": self.obstacle_radius,
+            "payload": self.payload_for(controller),
+            "mismatch": self.mismatch,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["obstacle_centre"] = list(self.obstacle_centre)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"scenario {data.get('name')!r} has unknown keys {sorted(unknown)}")
+        return cls(**dict(data))
+
+    def fingerprint(self) -> str:
+        """8 hex digits of the SHA-256 of the scenario's content (part of :attr:`Cell.key`)."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """An agent of the leaderboard (see ``leaderboard.registry``).
+
+    ``controller``/``avoidance``: the thesis controller and avoidance setting the agent runs
+    (for ``sb3``/``trivial`` agents, the base controller of the self-motion env).
+    ``path``: the model file (``sb3``) or ``module:attribute`` (``object``).
+    ``stochastic``: evaluated with every seed (deterministic agents: the first seed only).
+    ``task``: the only task variant the agent can be evaluated on (``None``: any).
+    ``env_kwargs``: extra env kwargs the agent was trained with (from its ``config.json``).
+    """
+
+    name: str
+    kind: Literal["baseline", "sb3", "trivial", "object"]
+    controller: str
+    avoidance: str = "none"
+    path: str | None = None
+    stochastic: bool = False
+    action_mode: str = "torque"
+    task: str | None = None
+    algo: str | None = None
+    env_id: str = ENV_ID
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict, hash=False)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        _check_choice(f"agent {self.name!r}: kind", self.kind, AGENT_KINDS)
+        _check_choice(
+            f"agent {self.name!r}: action_mode", self.action_mode, ("torque", "self_motion")
+        )
+        if self.task is not None:
+            _check_choice(f"agent {self.name!r}: task", self.task, TASKS)
+        if "|" in self.name or not self.name:
+            raise ValueError(f"agent name must be non-empty and without '|', got {self.name!r}")
+        object.__setattr__(self, "env_kwargs", dict(self.env_kwargs))
+
+    def accepts(self, scenario: Scenario) -> bool:
+        """Whether the agent can be evaluated on ``scenario`` (its task variant)."""
+        return self.task is None or self.task == scenario.task
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["env_kwargs"] = dict(self.env_kwargs)
+        return d
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One evaluation: ``agent`` on ``scenario`` with ``seed`` (``quick``: a smoke episode)."""
+
+    agent: AgentSpec
+    scenario: Scenario
+    seed: int
+    quick: bool = False
+
+    @property
+    def key(self) -> str:
+        """Stable identifier, used to resume: ``agent|scenario@fingerprint|plant|s<seed>|full``.
+
+        The scenario fingerprint changes with any scenario value, so results of an edited
+        scenario are never mistaken for the current ones.
+        """
+        s = self.scenario
+        mode = "quick" if self.quick else "full"
+        return f"{self.agent.name}|{s.name}@{s.fingerprint()}|{s.plant}|s{int(self.seed)}|{mode}"
+
+    @property
+    def env_id(self) -> str:
+        return self.agent.env_id
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """Every kwarg of ``gym.make(cell.env_id, ...)``: the agent's training kwargs, then
+        the scenario's, then the action mode (and base controller in self-motion mode)."""
+        kw: dict[str, Any] = dict(self.agent.env_kwargs)
+        kw.update(self.scenario.env_kwargs(self.agent.controller))
+        kw["action_mode"] = self.agent.action_mode
+        if self.agent.action_mode == "self_motion":
+            kw["base_controller"] = self.agent.controller
+            kw["avoidance"] = self.agent.avoidance
+        return kw
+
+    def identity(self) -> dict[str, Any]:
+        """The identity columns of this cell's CSV row."""
+        s, a = self.scenario, self.agent
+        x, y, z = s.obstacle_centre
+        return {
+            "agent": a.name,
+            "kind": a.kind,
+            "controller": a.controller,
+            "avoidance": a.avoidance,
+            "task": s.task,
+            "plant": s.plant,
+            "scenario": s.name,
+            "seed": int(self.seed),
+            "payload_N": s.payload_for(a.controller),
+            "mismatch": s.mismatch,
+            "obstacle_x_m": x,
+            "obstacle_y_m": y,
+            "obstacle_z_m": z,
+            "tool_length_m": s.tool_length,
+        }
+
+
+@dataclass
+class CellResult:
+    """What ``run_cell`` returns: the metrics row, the per-step traces, or an error."""
+
+    row: dict[str, Any]
+    traces: pd.DataFrame | None = None
+    error: str | None = None

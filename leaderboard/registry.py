@@ -1,0 +1,502 @@
+"""The agent registry: every agent the leaderboard can evaluate, by name.
+
+Built-in agents
+---------------
+* ``<controller>/<avoidance>`` (``kind="baseline"``): the 7 thesis controllers x the 4
+  avoidance settings, torque mode (``computed_torque/none``, ..., ``casif2/repulsive_velocity``).
+* ``trivial/zero_self_motion``: the self-motion env with a zero action on
+  :data:`BEST_BASE_CONTROLLER` (no avoidance): what a residual agent must beat.
+* ``trivial/random_self_motion``: uniform random self-motion actions in [-1, 1] (stochastic).
+* ``learned/<folder>`` (``kind="sb3"``): every shipped checkpoint
+  ``agents/checkpoints/<folder>/`` with ``model.zip`` and ``config.json``. The model is
+  loaded only when the agent is validated or evaluated.
+
+``config.json`` of a checkpoint (all keys optional)::
+
+    {"algo": "SAC", "env_id": "Puma560AvoidSelfMotion-v0",
+     "env_kwargs": {"base_controller": "smc_mdi1", "avoidance": "none", "task": "thesis", ...},
+     "stochastic": false, "description": "..."}
+
+A user's own agent on the command line (``--agent``): a path to an SB3 ``.zip`` (with an
+optional ``config.json`` beside it, same format; without one the self-motion env on
+:data:`BEST_BASE_CONTROLLER` is assumed), or ``module:attribute`` naming a policy object
+(or a zero-argument factory of one) with ``predict(obs) -> (action, state)`` and an
+``action_mode`` attribute (``"torque"`` or ``"self_motion"``); optional attributes
+``base_controller``, ``avoidance``, ``task``, ``stochastic``.
+
+New built-in agents are added with :func:`register_agent`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import fnmatch
+import importlib
+import json
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS, TASKS, AgentSpec
+
+__all__ = [
+    "BEST_BASE_CONTROLLER",
+    "CHECKPOINT_DIR",
+    "AgentError",
+    "register_agent",
+    "builtin_agents",
+    "all_agents",
+    "resolve_agents",
+    "validate_agent",
+    "load_policy",
+    "ZeroSelfMotionPolicy",
+    "RandomSelfMotionPolicy",
+    "expected_observation_size",
+]
+
+BEST_BASE_CONTROLLER = "smc_mdi1"
+"""Base controller of the trivial references: inverse-model sliding mode (the thesis finds
+the inverse-model laws track best; the adaptive variant improves only slightly) and the
+self-motion env's default ``base_controller``, so it is the base the residual agents use."""
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "agents" / "checkpoints"
+"""Where shipped learned agents live: one folder per agent with model.zip and config.json."""
+
+SELF_MOTION_ENV_ID = "Puma560AvoidSelfMotion-v0"
+
+
+class AgentError(ValueError):
+    """An agent that cannot be evaluated: unknown name, missing/corrupt/incompatible model."""
+
+
+_REGISTRY: dict[str, AgentSpec] = {}
+
+
+def register_agent(spec: AgentSpec, *, replace: bool = False) -> AgentSpec:
+    """Add ``spec`` to the built-in agents (``replace=True`` to overwrite a name)."""
+    if spec.name in _REGISTRY and not replace:
+        raise AgentError(f"agent {spec.name!r} is already registered")
+    _REGISTRY[spec.name] = spec
+    return spec
+
+
+def _register_builtins() -> None:
+    for controller in CONTROLLERS:
+        for avoidance in AVOIDANCE_METHODS:
+            register_agent(
+                AgentSpec(
+                    name=f"{controller}/{avoidance}",
+                    kind="baseline",
+                    controller=controller,
+                    avoidance=avoidance,
+                    description=f"thesis controller {controller}, avoidance {avoidance}",
+                )
+            )
+    register_agent(
+        AgentSpec(
+            name="trivial/zero_self_motion",
+            kind="trivial",
+            controller=BEST_BASE_CONTROLLER,
+            avoidance="none",
+            action_mode="self_motion",
+            env_id=SELF_MOTION_ENV_ID,
+            description=f"zero self-motion action on {BEST_BASE_CONTROLLER} (no avoidance)",
+        )
+    )
+    register_agent(
+        AgentSpec(
+            name="trivial/random_self_motion",
+            kind="trivial",
+            controller=BEST_BASE_CONTROLLER,
+            avoidance="none",
+            action_mode="self_motion",
+            stochastic=True,
+            env_id=SELF_MOTION_ENV_ID,
+            description=f"uniform random self-motion actions on {BEST_BASE_CONTROLLER}",
+        )
+    )
+
+
+_register_builtins()
+
+
+def builtin_agents() -> list[AgentSpec]:
+    """Baselines, trivial references and anything added with :func:`register_agent`."""
+    return list(_REGISTRY.values())
+
+
+def _read_config(folder: Path) -> dict[str, Any]:
+    cfg_path = folder / "config.json"
+    if not cfg_path.exists():
+        return {}
+    try:
+        cfg = json.loads(cfg_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise AgentError(f"agent config {cfg_path} is not valid JSON: {exc}") from None
+    if not isinstance(cfg, dict):
+        raise AgentError(f"agent config {cfg_path} must be a JSON object")
+    return cfg
+
+
+def _spec_from_config(name: str, model: Path, cfg: dict[str, Any], description: str) -> AgentSpec:
+    env_kwargs = dict(cfg.get("env_kwargs") or {})
+    controller = env_kwargs.pop("base_controller", cfg.get("base_controller", BEST_BASE_CONTROLLER))
+    avoidance = env_kwargs.pop("avoidance", cfg.get("avoidance", "none"))
+    action_mode = env_kwargs.pop("action_mode", cfg.get("action_mode", "self_motion"))
+    task = env_kwargs.pop("task", cfg.get("task"))
+    # scenario quantities are set by the leaderboard, not by the training config
+    for key in (
+        "plant",
+        "payload",
+        "obstacle_centre",
+        "obstacle_radius",
+        "mismatch",
+        "tool_length",
+    ):
+        env_kwargs.pop(key, None)
+    env_id = cfg.get("env_id") or (
+        SELF_MOTION_ENV_ID if action_mode == "self_motion" else "Puma560Avoid-v0"
+    )
+    try:
+        return AgentSpec(
+            name=name,
+            kind="sb3",
+            controller=str(controller),
+            avoidance=str(avoidance),
+            path=str(model),
+            stochastic=bool(cfg.get("stochastic", False)),
+            action_mode=str(action_mode),
+            task=task,
+            algo=cfg.get("algo"),
+            env_id=str(env_id),
+            env_kwargs=env_kwargs,
+            description=str(cfg.get("description", description)),
+        )
+    except ValueError as exc:
+        raise AgentError(f"agent {name!r} ({model}): {exc}") from None
+
+
+def shipped_agents(checkpoint_dir: str | Path | None = None) -> list[AgentSpec]:
+    """Learned agents under ``agents/checkpoints/*/`` (``model.zip`` + ``config.json``)."""
+    root = Path(checkpoint_dir) if checkpoint_dir is not None else CHECKPOINT_DIR
+    if not root.is_dir():
+        return []
+    out = []
+    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
+        model = folder / "model.zip"
+        if not model.exists():
+            continue
+        cfg = _read_config(folder)
+        out.append(
+            _spec_from_config(
+                f"learned/{folder.name}", model, cfg, f"shipped checkpoint {folder.name}"
+            )
+        )
+    return out
+
+
+def all_agents(checkpoint_dir: str | Path | None = None) -> list[AgentSpec]:
+    """The default agent set: built-ins then shipped checkpoints."""
+    return builtin_agents() + shipped_agents(checkpoint_dir)
+
+
+def _user_model_spec(token: str) -> AgentSpec:
+    model = Path(token)
+    if not model.exists():
+        raise AgentError(f"agent model file {token} not found")
+    if model.is_dir():
+        model = model / "model.zip"
+        if not model.exists():
+            raise AgentError(f"agent folder {token} has no model.zip")
+    try:
+        rel = os.path.relpath(model.resolve(), Path.cwd())
+    except ValueError:
+        rel = str(model.resolve())
+    if rel.startswith(".."):
+        rel = str(model.resolve())
+    name = "user:" + (rel[:-4] if rel.endswith(".zip") else rel)
+    cfg = _read_config(model.parent)
+    return _spec_from_config(name, model.resolve(), cfg, f"user model {token}")
+
+
+def _object_spec(token: str) -> AgentSpec:
+    obj = _import_object(token)
+    mode = getattr(obj, "action_mode", None)
+    if mode not in ("torque", "self_motion"):
+        raise AgentError(
+            f"policy object {token} must have an action_mode attribute, 'torque' or "
+            f"'self_motion' (got {mode!r})"
+        )
+    try:
+        return AgentSpec(
+            name=f"object:{token}",
+            kind="object",
+            controller=str(getattr(obj, "base_controller", BEST_BASE_CONTROLLER)),
+            avoidance=str(getattr(obj, "avoidance", "none")),
+            path=token,
+            stochastic=bool(getattr(obj, "stochastic", False)),
+            action_mode=mode,
+            task=getattr(obj, "task", None),
+            env_id=SELF_MOTION_ENV_ID if mode == "self_motion" else "Puma560Avoid-v0",
+            description=f"user policy object {token}",
+        )
+    except ValueError as exc:
+        raise AgentError(f"policy object {token}: {exc}") from None
+
+
+def _import_object(token: str) -> Any:
+    module_name, _, attr = token.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise AgentError(
+            f"policy object {token}: cannot import module {module_name!r}: {exc}"
+        ) from None
+    obj: Any = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise AgentError(f"policy object {token}: {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def _looks_like_path(token: str) -> bool:
+    return (
+        token.endswith(".zip") or os.sep in token and Path(token).exists() or Path(token).is_dir()
+    )
+
+
+def resolve_agents(
+    tokens: list[str] | None, checkpoint_dir: str | Path | None = None
+) -> list[AgentSpec]:
+    """Agents named by ``tokens`` (``None``/empty: every default agent).
+
+    Each token is a registry name, a shell pattern over the names (``smc_mdi1/*``,
+    ``*/repulsive_velocity``), a path to an SB3 ``.zip`` (or a folder holding ``model.zip``),
+    or ``module:attribute``. Raises :class:`AgentError` naming the first bad token.
+    """
+    known = all_agents(checkpoint_dir)
+    if not tokens:
+        return known
+    by_name = {a.name: a for a in known}
+    out: dict[str, AgentSpec] = {}
+    for raw in tokens:
+        for token in (t.strip() for t in raw.split(",")):
+            if not token:
+                continue
+            if token == "all":
+                out.update((a.name, a) for a in known)
+            elif token in by_name:
+                out[token] = by_name[token]
+            elif any(c in token for c in "*?["):
+                hits = fnmatch.filter(by_name, token)
+                if not hits:
+                    raise AgentError(f"agent pattern {token!r} matches no agent (see --list)")
+                out.update((h, by_name[h]) for h in hits)
+            elif _looks_like_path(token):
+                spec = _user_model_spec(token)
+                out[spec.name] = spec
+            elif ":" in token and not token.startswith(("user:", "object:")):
+                spec = _object_spec(token)
+                out[spec.name] = spec
+            else:
+                close = difflib.get_close_matches(token, list(by_name), n=3, cutoff=0.5)
+                hint = f"; did you mean {', '.join(close)}?" if close else ""
+                raise AgentError(
+                    f"unknown agent {token!r}{hint} (names: see --list; or give a path to an "
+                    "SB3 .zip, or module:attribute)"
+                )
+    return list(out.values())
+
+
+# ----------------------------------------------------------------------------- validation
+def expected_observation_size(task: str) -> int:
+    """Observation length of the env for ``task`` (24 + 3 m, m the task dimension)."""
+    try:
+        from puma_gym.envs.puma560_avoid import ObservationLayout
+        from puma_gym.robot.kinematics import task_dim
+
+        return int(ObservationLayout(task_dim(task)).size)
+    except ImportError:  # pragma: no cover - the env module is the source of truth
+        return 24 + 3 * {"thesis": 5, "vertical_free": 5, "position": 3}[task]
+
+
+def _zip_metadata(path: Path) -> dict[str, Any]:
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
+        raise AgentError(
+            f"agent model file {path} is not a readable Stable-Baselines3 model (corrupt?): {exc}"
+        ) from None
+    if not isinstance(data, dict):
+        raise AgentError(f"agent model file {path} is not a readable Stable-Baselines3 model")
+    return data
+
+
+def _space_shape(data: dict[str, Any], key: str) -> tuple[int, ...] | None:
+    space = data.get(key)
+    if not isinstance(space, dict) or "_shape" not in space:
+        return None
+    raw = space["_shape"]
+    try:
+        values = json.loads(raw) if isinstance(raw, str) else raw
+        return tuple(int(v) for v in values)
+    except (TypeError, ValueError, json.JSONDecodeError):
+        text = str(raw).strip("()[] ")
+        return tuple(int(v) for v in text.split(",") if v.strip())
+
+
+def _detect_algo(data: dict[str, Any]) -> str:
+    module = str((data.get("policy_class") or {}).get("__module__", ""))
+    for key, algo in ((".sac.", "SAC"), (".td3.", "TD3"), (".dqn.", "DQN"), ("tqc", "TQC")):
+        if key in module:
+            return algo
+    if "clip_range" in data:
+        return "PPO"
+    if "n_steps" in data:
+        return "A2C"
+    return "SAC"
+
+
+def _algo_class(algo: str) -> Any:
+    name = algo.upper()
+    try:
+        if name in ("TQC", "RECURRENTPPO", "TRPO", "ARS", "CROSSQ"):
+            module = importlib.import_module("sb3_contrib")
+        else:
+            module = importlib.import_module("stable_baselines3")
+    except ImportError as exc:
+        raise AgentError(
+            f"loading a {algo} model needs stable-baselines3: pip install 'puma-gym[rl]' ({exc})"
+        ) from None
+    for attr in dir(module):
+        if attr.upper() == name:
+            return getattr(module, attr)
+    raise AgentError(f"unknown Stable-Baselines3 algorithm {algo!r}")
+
+
+def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
+    """Check that ``spec`` can be evaluated; return it completed (task, algo).
+
+    For an SB3 model: the file exists and is a readable SB3 zip, its observation space is the
+    env's for the agent's task (inferred from the size if not configured), its action space
+    has 6 entries, and (``full_load``) SB3 can load it. Raises :class:`AgentError`.
+    """
+    if spec.kind == "object":
+        obj = _import_object(str(spec.path))
+        policy = (
+            obj()
+            if isinstance(obj, type) or (callable(obj) and not hasattr(obj, "predict"))
+            else obj
+        )
+        if not callable(getattr(policy, "predict", None)):
+            raise AgentError(f"policy object {spec.path} has no predict(obs) method")
+        return spec
+    if spec.kind != "sb3":
+        return spec
+    path = Path(str(spec.path))
+    if not path.is_file():
+        raise AgentError(f"agent {spec.name!r}: model file {path} not found")
+    data = _zip_metadata(path)
+    obs_shape = _space_shape(data, "observation_space")
+    act_shape = _space_shape(data, "action_space")
+    sizes = {t: expected_observation_size(t) for t in TASKS}
+    task = spec.task
+    if obs_shape is None or len(obs_shape) != 1:
+        raise AgentError(
+            f"agent model file {path} was trained for observation shape {obs_shape}; the "
+            f"benchmark's observations are 1-D: {sizes}"
+        )
+    if task is None:
+        matches = [t for t in TASKS if sizes[t] == obs_shape[0]]
+        if not matches:
+            raise AgentError(
+                f"agent model file {path} was trained for observation shape {obs_shape}, which is "
+                f"no Puma560Avoid observation space (sizes by task: {sizes})"
+            )
+        task = matches[0]
+    elif sizes[task] != obs_shape[0]:
+        raise AgentError(
+            f"agent model file {path} was trained for observation shape {obs_shape}, but the "
+            f"{task!r} task's observation has shape ({sizes[task]},)"
+        )
+    if act_shape != (6,):
+        raise AgentError(f"agent model file {path} has action shape {act_shape}; the env's is (6,)")
+    algo = spec.algo or _detect_algo(data)
+    if full_load:
+        cls = _algo_class(algo)
+        try:
+            model = cls.load(str(path), device="cpu")
+        except Exception as exc:  # noqa: BLE001 - any load failure means a bad file
+            raise AgentError(
+                f"agent model file {path} could not be loaded by {algo}: {exc}"
+            ) from None
+        shape = tuple(getattr(model.observation_space, "shape", ()) or ())
+        if shape != obs_shape:
+            raise AgentError(
+                f"agent model file {path}: loaded observation shape {shape} != {obs_shape}"
+            )
+    from dataclasses import replace
+
+    return replace(spec, task=task, algo=algo)
+
+
+# ----------------------------------------------------------------------------- policies
+class ZeroSelfMotionPolicy:
+    """Always the zero self-motion action: the base controller alone."""
+
+    action_mode = "self_motion"
+
+    def reset(self, seed: int | None = None) -> None:
+        return None
+
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ):
+        return np.zeros(6, dtype=np.float32), state
+
+
+class RandomSelfMotionPolicy:
+    """Uniform random self-motion actions in [-1, 1]^6, reproducible from ``seed``."""
+
+    action_mode = "self_motion"
+
+    def __init__(self, seed: int | None = 0) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ):
+        return self._rng.uniform(-1.0, 1.0, 6).astype(np.float32), state
+
+
+def load_policy(spec: AgentSpec, seed: int | None = None, **baseline_params: Any) -> Any:
+    """A policy object for ``spec`` with ``predict(obs) -> (action, state)``.
+
+    baseline: ``baselines.make(controller, avoidance=..., **baseline_params)``; sb3: the
+    loaded model (CPU); trivial: :class:`ZeroSelfMotionPolicy` /
+    :class:`RandomSelfMotionPolicy` (seeded with ``seed``); object: the user's object.
+    """
+    if spec.kind == "baseline":
+        import baselines
+
+        return baselines.make(spec.controller, avoidance=spec.avoidance, **baseline_params)
+    if spec.kind == "trivial":
+        if spec.name.endswith("random_self_motion"):
+            return RandomSelfMotionPolicy(seed)
+        return ZeroSelfMotionPolicy()
+    if spec.kind == "sb3":
+        cls = _algo_class(spec.algo or _detect_algo(_zip_metadata(Path(str(spec.path)))))
+        return cls.load(str(spec.path), device="cpu")
+    obj = _import_object(str(spec.path))
+    if isinstance(obj, type) or (callable(obj) and not hasattr(obj, "predict")):
+        return obj()
+    return obj

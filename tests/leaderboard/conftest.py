@@ -1,0 +1,121 @@
+"""Fixtures of the leaderboard tests.
+
+``fake_evaluator`` replaces the single-episode evaluation (``leaderboard.evaluate.run_cell``,
+the lead's physics) by :func:`fake_run_cell`, a deterministic fake producing plausible rows
+and traces, so the CSV / resume / report / rliable tests do not depend on the simulator.
+The fake is a module-level function, importable by spawned worker processes and Ray tasks.
+Environment variables steer it (inherited by workers): ``PUMA_FAKE_CRASH`` (comma-separated
+agent names whose cells raise), ``PUMA_FAKE_INTERRUPT_AFTER`` (raise KeyboardInterrupt on
+that call number in this process, to simulate an interrupted run).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from leaderboard.cells import Cell, CellResult
+
+FAKE_EVALUATOR = "tests.leaderboard.conftest:fake_run_cell"
+
+_CALLS = {"n": 0}
+
+_CONTROLLER_ERROR_MM = {
+    "computed_torque": 0.30,
+    "smc_mdi1": 0.10,
+    "smc_mdi2": 0.09,
+    "smc_mdd1": 0.20,
+    "smc_mdd2": 0.18,
+    "casif1": 0.15,
+    "casif2": 0.14,
+}
+_AVOIDANCE_CLEARANCE_M = {
+    "none": 0.06,
+    "repulsive_forces": 0.09,
+    "repulsive_torques": 0.12,
+    "repulsive_velocity": 0.08,
+}
+_AXES = {
+    "thesis": ("x", "y", "z", "alpha", "beta"),
+    "vertical_free": ("x", "y", "z", "beta", "gamma"),
+    "position": ("x", "y", "z"),
+}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "ray: needs Ray (skipped when Ray is not installed)")
+
+
+def _rng(cell: Cell) -> np.random.Generator:
+    text = f"{cell.agent.name}|{cell.scenario.name}|{cell.scenario.plant}|{cell.seed}|{cell.quick}"
+    return np.random.default_rng(int(hashlib.sha256(text.encode()).hexdigest()[:12], 16))
+
+
+def fake_run_cell(cell: Cell) -> CellResult:
+    """Deterministic stand-in for ``leaderboard.evaluate.run_cell``."""
+    _CALLS["n"] += 1
+    stop = os.environ.get("PUMA_FAKE_INTERRUPT_AFTER")
+    if stop and _CALLS["n"] >= int(stop):
+        raise KeyboardInterrupt
+    if cell.agent.name in os.environ.get("PUMA_FAKE_CRASH", "").split(","):
+        raise RuntimeError(f"fake crash of {cell.agent.name}")
+    rng = _rng(cell)
+    err = _CONTROLLER_ERROR_MM.get(cell.agent.controller, 0.2) * rng.uniform(0.8, 1.2)
+    if cell.agent.name.endswith("random_self_motion"):
+        err *= 1.5
+    clearance = _AVOIDANCE_CLEARANCE_M.get(cell.agent.avoidance, 0.06) + rng.uniform(-0.01, 0.01)
+    clearance -= 0.1 * (cell.scenario.payload_for(cell.agent.controller) - 300.0) / 1000.0
+    n = 50 if cell.quick else 200
+    duration = 0.5 if cell.quick else 8.0
+    t = np.linspace(0.0, duration, n)
+    bump = np.sin(np.pi * t / duration)
+    d2 = 0.30 + clearance - 0.1 * bump
+    d3 = 0.25 + clearance - 0.08 * bump
+    traces: dict[str, np.ndarray] = {"t": t}
+    row: dict[str, float] = {}
+    for k, axis in enumerate(_AXES[cell.scenario.task]):
+        unit, scale = ("mm", err) if axis in ("x", "y", "z") else ("deg", err / 5.0)
+        e = scale * np.sin(2 * np.pi * (k + 1) * t / duration + k)
+        traces[f"e_{axis}_{unit}"] = e
+        row[f"max_e_{axis}_{unit}"] = float(np.max(np.abs(e)))
+        row[f"rms_e_{axis}_{unit}"] = float(np.sqrt(np.mean(e**2)))
+    limits = np.array([97.6, 107.36, 89.4, 24.2, 20.1, 21.3])
+    for j in range(6):
+        tau = limits[j] * (0.3 + 0.2 * rng.uniform()) * np.cos(2 * np.pi * t / duration + j)
+        traces[f"tau_{j + 1}"] = tau
+        row[f"max_tau_{j + 1}"] = float(np.max(np.abs(tau)))
+        row[f"max_tau_{j + 1}_ratio"] = row[f"max_tau_{j + 1}"] / limits[j]
+    traces["D2"], traces["D3"] = d2, d3
+    traces["clearance"] = np.minimum(d2, d3) - 0.2
+    row.update(
+        {
+            "min_D2_m": float(d2.min()),
+            "min_D3_m": float(d3.min()),
+            "min_clearance_m": float(traces["clearance"].min()),
+            "chattering_Nm_per_step": float(rng.uniform(0.01, 0.1)),
+            "control_energy": float(rng.uniform(1e3, 1e4)),
+            "duration_s": duration,
+            "collided": float(traces["clearance"].min() < 0),
+            "diverged": 0.0,
+            "tracking_failed": 0.0,
+            "agent": "ignored: the runner writes the identity columns",
+        }
+    )
+    return CellResult(row=row, traces=pd.DataFrame(traces), error=None)
+
+
+@pytest.fixture
+def fake_evaluator(monkeypatch: pytest.MonkeyPatch) -> str:
+    """Make the runner evaluate cells with :func:`fake_run_cell` (in this process and in
+    workers); returns its ``module:function`` path."""
+    import leaderboard.runner
+
+    monkeypatch.setattr(leaderboard.runner, "DEFAULT_EVALUATOR", FAKE_EVALUATOR)
+    monkeypatch.delenv("PUMA_FAKE_CRASH", raising=False)
+    monkeypatch.delenv("PUMA_FAKE_INTERRUPT_AFTER", raising=False)
+    _CALLS["n"] = 0
+    return FAKE_EVALUATOR

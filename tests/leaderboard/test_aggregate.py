@@ -1,0 +1,112 @@
+"""Score, rliable IQM and confidence intervals, Pareto front."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from leaderboard import aggregate as ag
+from puma_gym.robot.params import TORQUE_LIMITS
+
+
+def _row(**kw):
+    r = {
+        "agent": "a",
+        "kind": "baseline",
+        "controller": "smc_mdi1",
+        "avoidance": "none",
+        "scenario": "s0",
+        "seed": 0,
+        "status": "ok",
+        "max_e_x_mm": 0.2,
+        "max_e_y_mm": 0.2,
+        "max_e_z_mm": 0.2,
+        "max_e_alpha_deg": 0.05,
+        "max_e_beta_deg": 0.05,
+        "min_clearance_m": 0.05,
+        "collided": 0.0,
+        "diverged": 0.0,
+    }
+    for j in range(6):
+        r[f"max_tau_{j + 1}"] = 0.5 * float(TORQUE_LIMITS[j])
+    r.update(kw)
+    return r
+
+
+def test_score_formula() -> None:
+    s = ag.row_scores(pd.DataFrame([_row()])).iloc[0]
+    # errors at the references -> 0.5; clearance 5 cm -> 0.5; torques at half the limits -> 0.5
+    assert s["s_track"] == pytest.approx(0.5) and s["s_clear"] == pytest.approx(0.5)
+    assert s["s_torque"] == pytest.approx(0.5) and s["score"] == pytest.approx(0.5)
+    assert s["track_err_mm"] == pytest.approx(0.2) and s["torque_ratio"] == pytest.approx(0.5)
+    pos = ag.row_scores(
+        pd.DataFrame([_row(max_e_alpha_deg=np.nan, max_e_beta_deg=np.nan, max_e_x_mm=0.0)])
+    )
+    assert pos["s_track"].iloc[0] == pytest.approx((1.0 + 0.5 + 0.5) / 3)  # NaN axes skipped
+    for bad in (
+        {"collided": 1.0},
+        {"diverged": 1.0},
+        {"status": "failed"},
+        {"min_clearance_m": np.nan},
+    ):
+        assert ag.row_scores(pd.DataFrame([_row(**bad)]))["score"].iloc[0] == 0.0
+    far = ag.row_scores(pd.DataFrame([_row(min_clearance_m=0.5)]))
+    assert far["s_clear"].iloc[0] == 1.0
+
+
+def test_iqm_matches_rliable() -> None:
+    ag.load_rliable()
+    from rliable import metrics
+
+    x = np.random.default_rng(0).uniform(size=(3, 11))
+    assert ag.iqm(x) == pytest.approx(metrics.aggregate_iqm(x))
+    y = np.stack([x, 2 * x], axis=2)
+    y[0, 0, 1] = np.nan
+    cols = ag._iqm_columns(y)
+    assert cols[0] == pytest.approx(metrics.aggregate_iqm(x))
+    assert cols[1] == pytest.approx(ag.iqm(np.where(np.isnan(y[..., 1]), np.nan, 2 * x)))
+
+
+def test_aggregate_ranks_with_confidence_intervals() -> None:
+    rng = np.random.default_rng(1)
+    rows = []
+    for agent, err in (("good", 0.1), ("bad", 0.6)):
+        for k in range(6):
+            for seed in (0, 1, 2) if agent == "good" else (0,):
+                rows.append(
+                    _row(
+                        agent=agent,
+                        scenario=f"s{k}",
+                        seed=seed,
+                        max_e_x_mm=err * rng.uniform(0.8, 1.2),
+                    )
+                )
+    nan = float("nan")
+    rows.append(
+        _row(agent="crash", status="failed", max_e_x_mm=nan, max_e_y_mm=nan, max_e_z_mm=nan)
+    )
+    out = ag.aggregate(pd.DataFrame(rows), reps=300)
+    assert list(out["agent"]) == ["good", "bad", "crash"] and list(out["rank"]) == [1, 2, 3]
+    good = out.iloc[0]
+    assert good["n_cells"] == 18 and good["n_scenarios"] == 6 and good["n_seeds"] == 3
+    assert good["score_lo"] <= good["score_iqm"] <= good["score_hi"]
+    assert good["score_hi"] > good["score_lo"]  # a real interval over scenarios x seeds
+    crash = out.iloc[2]
+    assert (
+        crash["score_iqm"] == 0.0 and crash["n_errors"] == 1 and np.isnan(crash["track_err_mm_iqm"])
+    )
+    again = ag.aggregate(pd.DataFrame(rows), reps=300)  # seeded bootstrap: reproducible
+    pd.testing.assert_frame_equal(out, again)
+
+
+def test_pareto_mask() -> None:
+    pts = pd.DataFrame(
+        {
+            "err": [1.0, 2.0, 0.5, 3.0, np.nan],
+            "clear": [0.1, 0.2, 0.05, 0.1, 1.0],
+            "tau": [0.5, 0.5, 0.5, 0.6, 0.1],
+        }
+    )
+    mask = ag.pareto_mask(pts, ["err", "tau"], ["clear"])
+    assert mask.tolist() == [True, True, True, False, False]
