@@ -99,11 +99,18 @@ DEFAULT_DT: float = 1.0e-3
 DEFAULT_KAPPA: float = 0.5
 """Discrete loop gain the switching term may add at its bound (dimensionless)."""
 
-DEFAULT_Q_HALFWIDTH: float = 0.5
-"""Half-width (rad) of the joint-angle range of the fuzzy sets, around q_d(0)."""
+DEFAULT_Q_HALFWIDTH: float = 1.5
+"""Half-width (rad) of the joint-angle range of the fuzzy sets, around q_d(0).
 
-DEFAULT_QD_HALFWIDTH: float = 0.5
-"""Half-width (rad/s) of the joint-velocity range of the fuzzy sets, around 0."""
+Scaled to the reconstructed thesis trajectory, whose joints move at most
+(0.96, 1.38, 0.95, 0.39, 0.14, 0) rad away from q_d(0) (thesis mode): 1.5 rad covers the
+largest excursion in either direction with a 10% margin; 5 sets are then 0.75 rad apart."""
+
+DEFAULT_QD_HALFWIDTH: float = 0.75
+"""Half-width (rad/s) of the joint-velocity range of the fuzzy sets, around 0.
+
+The reconstructed thesis trajectory's joint speeds stay below
+(0.64, 0.57, 0.35, 0.34, 0.18, 0) rad/s: 0.75 rad/s covers them with a 15% margin."""
 
 
 def boundary_layer(
