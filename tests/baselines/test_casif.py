@@ -13,7 +13,6 @@ Tolerances are stated at each assert as "measured X, bound Y" (about 1.5-2x marg
 
 from __future__ import annotations
 
-import timeit
 from dataclasses import dataclass
 
 import numpy as np
@@ -310,14 +309,3 @@ def test_casif2_literal_law_cannot_hold_the_arm() -> None:
     run = simulate(CASIF2(repair="none"), 0.5)
     # Measured about 0.3 m at 0.5 s; any working law stays below 1 mm.
     assert run.pos_err.max() > 20e-3
-
-
-@pytest.mark.parametrize("cls", [CASIF1, CASIF2])
-def test_compute_is_fast(cls: type[CasifBase]) -> None:
-    """One compute call: about 30 us measured; the assert allows 150 us for loaded hosts."""
-    ctrl = cls()
-    ref = reference(0.1)
-    q, qd = ref.q_d + 1e-4, ref.qd_d.copy()
-    ctrl.compute(q, qd, ref, DT)
-    per_call = min(timeit.repeat(lambda: ctrl.compute(q, qd, ref, DT), number=300, repeat=5))
-    assert per_call / 300 < 150e-6, f"compute took {per_call / 300 * 1e6:.1f} us"

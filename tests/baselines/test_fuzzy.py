@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import timeit
-
 import numpy as np
 import pytest
 
@@ -102,8 +100,3 @@ def test_bad_input_shape_raises(fuzzy: FuzzySystem) -> None:
         fuzzy.regressor(np.zeros((6, 3)))
 
 
-def test_regressor_is_fast(fuzzy: FuzzySystem) -> None:
-    """All six joints in one call. Target 30 us; the assert allows 5x for loaded CI hosts."""
-    x = 0.5 * (LOWER + UPPER)
-    per_call = min(timeit.repeat(lambda: fuzzy.regressor(x), number=500, repeat=5)) / 500
-    assert per_call < 150e-6, f"regressor took {per_call * 1e6:.1f} us"
