@@ -41,7 +41,12 @@ from puma_gym.robot.kinematics import (
     task_error,
     task_state,
 )
-from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, PAYLOAD_N, thesis_parameters
+from puma_gym.robot.params import (
+    DEFAULT_TOOL_LENGTH,
+    PAYLOAD_N,
+    thesis_parameters,
+    validate_tool_length,
+)
 
 __all__ = ["ComputedTorque", "CONTROLLERS"]
 
@@ -83,7 +88,7 @@ class ComputedTorque(Controller):
     ) -> None:
         self.task = check_task(task)
         self.m = task_dim(task)
-        self.tool_length = float(tool_length)
+        self.tool_length = validate_tool_length(tool_length)
         self.model = nominal_model(
             model, nominal_payload, PAYLOAD_N["computed_torque"], tool_length, nominal_friction
         )
