@@ -235,8 +235,8 @@ def _bootstrap(
         stacked = np.concatenate([matrices[n] for n in names], axis=2)
         # rliable 1.2's StratifiedBootstrap draws its indices from numpy's global RNG (it
         # ignores random_state), so seed that, and restore it afterwards.
-        global_state = np.random.get_state()
-        np.random.seed(seed)
+        global_state = np.random.get_state()  # noqa: NPY002
+        np.random.seed(seed)  # noqa: NPY002
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             point, interval = library.get_interval_estimates(
@@ -247,7 +247,7 @@ def _bootstrap(
                 random_state=np.random.RandomState(seed),
                 task_bootstrap=shape[1] > 1,
             )
-        np.random.set_state(global_state)
+        np.random.set_state(global_state)  # noqa: NPY002
         pt, ci = np.asarray(point["group"]), np.asarray(interval["group"])
         for k, name in enumerate(names):
             sl = slice(k * n_ch, (k + 1) * n_ch)

@@ -1,0 +1,378 @@
+"""``python -m leaderboard`` (``make leaderboard``): evaluate every agent, publish the results.
+
+See ``python -m leaderboard --help`` (it lists the agents, scenarios and options).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from leaderboard import runner
+from leaderboard.cells import ENV_ID, PLANTS, Cell
+from leaderboard.registry import AgentError, all_agents, resolve_agents, validate_agent
+from leaderboard.runner import (
+    CSV_NAME,
+    DEFAULT_EVALUATOR,
+    JSON_NAME,
+    ResumeError,
+    RunConfig,
+    plan_cells,
+    provenance_base,
+    run_cells,
+)
+from leaderboard.scenarios import ScenarioFileError, load_scenarios, select_scenarios
+
+PUBLISHED = Path(__file__).with_name("LEADERBOARD.md")
+DEFAULT_SEEDS = "0,1,2"
+QUICK_SEEDS = "0,1"
+DEFAULT_SCENARIOS = "all"
+QUICK_SCENARIOS = "thesis"
+DEFAULT_REPS = 2000
+QUICK_REPS = 200
+
+
+class UsageError(ValueError):
+    """Bad command-line input (reported as ``error: ...``, exit status 2)."""
+
+
+def _epilog() -> str:
+    lines = [
+        "agents (--agent NAME, a shell pattern such as 'smc_mdi1/*', a path to an SB3 .zip,"
+        " or module:attr):"
+    ]
+    try:
+        agents = all_agents()
+        baselines = [a for a in agents if a.kind == "baseline"]
+        controllers = list(dict.fromkeys(a.controller for a in baselines))
+        avoidances = list(dict.fromkeys(a.avoidance for a in baselines))
+        lines.append(f"  <controller>/<avoidance>: {len(baselines)} thesis baselines")
+        lines.append(f"    controllers: {', '.join(controllers)}")
+        lines.append(f"    avoidance:   {', '.join(avoidances)}")
+        for a in agents:
+            if a.kind != "baseline":
+                lines.append(f"  {a.name}: {a.description}")
+    except Exception as exc:  # noqa: BLE001 - help must always print
+        lines.append(f"  (cannot list agents: {exc})")
+    lines.append("")
+    lines.append(
+        "scenarios (--scenarios all | nominal | eval | names or patterns, comma-separated):"
+    )
+    try:
+        ss = load_scenarios()
+        for s in ss.scenarios:
+            lines.append(f"  {s.name:22s} [{s.group}] {s.description}")
+        lines.append(f"  scenario set sha256 {ss.sha256}")
+    except Exception as exc:  # noqa: BLE001
+        lines.append(f"  (cannot load the scenario file: {exc})")
+    lines.append("")
+    lines.append(
+        "outputs in --out: leaderboard.csv (one row per cell), leaderboard.json (provenance), "
+        "summary.csv (per agent), LEADERBOARD.md, index.html, figures/*.png, traces/*.csv.gz"
+    )
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m leaderboard",
+        description="Evaluate every agent of the puma-gym benchmark on the scenario set and "
+        "publish the leaderboard (CSV, provenance JSON, Markdown, figures, HTML page).",
+        epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"smoke run: short episodes, scenarios '{QUICK_SCENARIOS}', seeds {QUICK_SEEDS}",
+    )
+    ap.add_argument(
+        "--agent",
+        action="append",
+        metavar="AGENT",
+        help="agent to evaluate (repeatable; default: every registered and shipped agent)",
+    )
+    ap.add_argument(
+        "--scenarios",
+        metavar="SEL",
+        help=f"scenario selection (default: {DEFAULT_SCENARIOS}; --quick: {QUICK_SCENARIOS})",
+    )
+    ap.add_argument(
+        "--plant", choices=PLANTS, default="mujoco", help="plant backend of every scenario"
+    )
+    ap.add_argument(
+        "--seeds",
+        metavar="LIST",
+        help=f"seeds, e.g. 0,1,2 or 0-4 (default {DEFAULT_SEEDS}; --quick {QUICK_SEEDS}); "
+        "deterministic agents use the first one",
+    )
+    ap.add_argument(
+        "--jobs",
+        "-j",
+        type=int,
+        default=os.cpu_count() or 1,
+        metavar="N",
+        help="parallel worker processes (default: the number of CPUs)",
+    )
+    ap.add_argument(
+        "--executor",
+        choices=("process", "ray"),
+        default="process",
+        help="local process pool (default) or Ray tasks",
+    )
+    ap.add_argument(
+        "--ray-address",
+        metavar="ADDR",
+        default=None,
+        help="Ray cluster to join (default: start a local Ray instance)",
+    )
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        metavar="DIR",
+        help="results folder (default results/)",
+    )
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the cells already in DIR/leaderboard.csv, run the rest",
+    )
+    ap.add_argument(
+        "--retry-failed", action="store_true", help="with --resume, run failed cells again"
+    )
+    ap.add_argument(
+        "--scenario-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="another scenario file (verified against the hash it records)",
+    )
+    ap.add_argument(
+        "--traces",
+        choices=("nominal", "all", "none"),
+        default="nominal",
+        help="which cells save per-step traces (default: the nominal scenarios)",
+    )
+    ap.add_argument(
+        "--reps",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"bootstrap resamples (default {DEFAULT_REPS}; --quick {QUICK_REPS})",
+    )
+    ap.add_argument(
+        "--publish",
+        action="store_true",
+        help=f"also write the published copy {PUBLISHED.relative_to(PUBLISHED.parents[1])}",
+    )
+    ap.add_argument(
+        "--no-figures", action="store_true", help="skip the PNG figures (tables only, faster)"
+    )
+    ap.add_argument(
+        "--list", action="store_true", help="list agents and scenarios in detail, then exit"
+    )
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--strict", action="store_true", help="exit with status 1 if any cell failed")
+    ap.add_argument(
+        "--evaluator",
+        default=None,
+        metavar="MODULE:FUNC",
+        help=f"single-cell evaluation function (advanced; default {DEFAULT_EVALUATOR})",
+    )
+    return ap
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``0,1,2`` or ``0-4`` (or a mix) -> a list of distinct non-negative seeds."""
+    seeds: list[int] = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        m = re.fullmatch(r"(\d+)-(\d+)", part)
+        if m:
+            seeds.extend(range(int(m[1]), int(m[2]) + 1))
+        elif re.fullmatch(r"\d+", part):
+            seeds.append(int(part))
+        else:
+            raise UsageError(
+                f"--seeds must be non-negative integers such as 0,1,2 or 0-4, got {text!r}"
+            )
+    if not seeds:
+        raise UsageError(f"--seeds selects no seed: {text!r}")
+    return list(dict.fromkeys(seeds))
+
+
+def _print_list() -> None:
+    print("agents:")
+    for a in all_agents():
+        extra = f" path={a.path}" if a.path else ""
+        stoch = " stochastic" if a.stochastic else ""
+        print(
+            f"  {a.name:40s} {a.kind:9s} {a.controller}/{a.avoidance} {a.action_mode}{stoch}{extra}"
+        )
+    ss = load_scenarios()
+    print(f"\nscenarios ({ss.path}, sha256 {ss.sha256}):")
+    for s in ss.scenarios:
+        payload = "thesis" if s.payload is None else f"{s.payload:g} N"
+        print(
+            f"  {s.name:22s} {s.group:8s} task={s.task:13s} obstacle={list(s.obstacle_centre)} "
+            f"payload={payload} mismatch={s.mismatch:g}"
+        )
+
+
+def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
+    """Validate every input and plan the cells; raises before anything is written."""
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.retry_failed and not args.resume:
+        raise UsageError("--retry-failed needs --resume")
+    if args.publish and args.quick:
+        raise UsageError("--publish publishes a full run; drop --quick")
+    ss = load_scenarios(args.scenario_file)
+    scen_sel = args.scenarios or (QUICK_SCENARIOS if args.quick else DEFAULT_SCENARIOS)
+    try:
+        scenarios = select_scenarios(ss, scen_sel)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    scenarios = [replace(s, plant=args.plant) for s in scenarios]
+    agents = resolve_agents(args.agent)
+    agents = [validate_agent(a) for a in agents]
+    seeds = parse_seeds(args.seeds or (QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
+    cells = plan_cells(agents, scenarios, seeds, quick=args.quick)
+    covered = {c.agent.name for c in cells}
+    for a in agents:
+        if a.name not in covered:
+            raise UsageError(
+                f"agent {a.name!r} (task {a.task!r}) has no scenario of its task among "
+                f"{[s.name for s in scenarios]}"
+            )
+    prov = provenance_base()
+    prov.update(
+        {
+            "env_id": ENV_ID,
+            "plant": args.plant,
+            "quick": bool(args.quick),
+            "scenario_file": str(ss.path),
+            "scenario_sha256": ss.sha256,
+            "scenario_selection": scen_sel,
+            "seeds": seeds,
+            "evaluator": args.evaluator or runner.DEFAULT_EVALUATOR,
+            "command": [
+                "python",
+                "-m",
+                "leaderboard",
+                *(sys.argv[1:] if args.argv is None else args.argv),
+            ],
+        }
+    )
+    return cells, prov, ss
+
+
+def report(
+    out_dir: Path, reps: int, publish: bool, with_figures: bool = True
+) -> tuple[Any, list[Path]]:
+    """Aggregate the CSV in ``out_dir`` and write the report files."""
+    import pandas as pd
+
+    from leaderboard.aggregate import aggregate
+    from leaderboard.report import build_report, write_report
+    from leaderboard.runner import atomic_write_text
+
+    df = pd.read_csv(out_dir / CSV_NAME, keep_default_na=True)
+    prov = json.loads((out_dir / JSON_NAME).read_text())
+    agg = aggregate(df, reps=reps)
+    atomic_write_text(out_dir / "summary.csv", agg.to_csv(index=False))
+    rep = build_report(df, agg, prov, out_dir, with_figures=with_figures)
+    written = write_report(rep, out_dir, publish_to=PUBLISHED if publish else None)
+    return agg, written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.argv = argv
+    if args.list:
+        try:
+            _print_list()
+        except (ScenarioFileError, AgentError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    t0 = time.perf_counter()
+    try:
+        cells, prov, ss = prepare(args)
+    except (UsageError, ScenarioFileError, AgentError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    reps = args.reps if args.reps is not None else (QUICK_REPS if args.quick else DEFAULT_REPS)
+    n_agents = len({c.agent.name for c in cells})
+    n_scen = len({c.scenario.name for c in cells})
+    print(
+        f"puma-gym leaderboard: {len(cells)} cells ({n_agents} agents x {n_scen} scenarios, seeds "
+        f"{prov['seeds']}), {args.executor} x {args.jobs}; scenario set sha256 {ss.sha256}",
+        file=sys.stderr,
+    )
+    cfg = RunConfig(
+        out_dir=args.out,
+        jobs=args.jobs,
+        executor=args.executor,
+        resume=args.resume,
+        retry_failed=args.retry_failed,
+        traces=args.traces,
+        progress=not args.no_progress,
+        evaluator=args.evaluator,
+        ray_address=args.ray_address,
+        provenance=prov,
+    )
+    try:
+        outcome = run_cells(cells, cfg)
+    except ResumeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted: the cells done so far are in {args.out / CSV_NAME}; "
+            "run again with --resume to finish",
+            file=sys.stderr,
+        )
+        return 130
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    agg, written = report(args.out, reps, args.publish, with_figures=not args.no_figures)
+    from leaderboard.report import format_summary
+
+    print(format_summary(agg))
+    print(
+        f"{outcome.n_run} cells run, {outcome.n_skipped} resumed, {outcome.n_failed} failed; "
+        f"total wall time {time.perf_counter() - t0:.1f} s"
+    )
+    print(f"scenario set sha256 {ss.sha256}")
+    print(
+        "wrote "
+        + ", ".join(
+            str(p)
+            for p in [args.out / CSV_NAME, args.out / JSON_NAME, *written]
+            if p.suffix != ".png"
+        )
+    )
+    if outcome.n_failed:
+        print(
+            f"warning: {outcome.n_failed} cell(s) failed; see the 'Failed cells' section",
+            file=sys.stderr,
+        )
+        if args.strict:
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,677 @@
+"""Leaderboard outputs: ``LEADERBOARD.md``, PNG figures and a self-contained ``index.html``.
+
+Everything is built from the results CSV (and the saved traces), the aggregate table of
+:mod:`leaderboard.aggregate`, the provenance JSON and the thesis tables
+(``puma_gym/data/thesis_tables.csv``). Figures use matplotlib's Agg backend; the HTML page
+embeds them as base64 PNGs and needs no other file. Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from leaderboard.aggregate import SCORING_MARKDOWN, fmt_ci
+from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS
+from leaderboard.runner import atomic_write_bytes, atomic_write_text
+from puma_gym.robot.params import INFLUENCE_DISTANCE, TORQUE_LIMITS
+
+__all__ = ["Report", "build_report", "thesis_tables", "format_summary", "REGENERATE"]
+
+REGENERATE = (
+    "Regenerate with `make leaderboard` (= `python -m leaderboard`), which writes "
+    "`results/LEADERBOARD.md`, `results/index.html` and the figures; "
+    "`python -m leaderboard --publish` also refreshes this published copy "
+    "(`leaderboard/LEADERBOARD.md`)."
+)
+THESIS_SCENARIO = "thesis"
+AXIS_LABELS = {
+    "e_x": ("|e_x|", "mm"),
+    "e_y": ("|e_y|", "mm"),
+    "e_z": ("|e_z|", "mm"),
+    "e_alpha": ("|e_alpha|", "deg"),
+    "e_beta": ("|e_beta|", "deg"),
+}
+AVOIDANCE_SHORT = {
+    "none": "none",
+    "repulsive_forces": "forces",
+    "repulsive_torques": "torques",
+    "repulsive_velocity": "velocity",
+}
+
+
+# ----------------------------------------------------------------------------- data helpers
+def thesis_tables() -> pd.DataFrame:
+    """The thesis's result tables (columns table, controller, avoidance, quantity, unit, value)."""
+    with resources.files("puma_gym.data").joinpath("thesis_tables.csv").open() as fh:
+        df = pd.read_csv(fh, dtype={"table": str})
+    return df
+
+
+def _num(x: Any) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return float("nan")
+    return v
+
+
+def _fmt(x: Any, digits: int = 4) -> str:
+    v = _num(x)
+    if math.isnan(v):
+        return "-"
+    if v != 0 and (abs(v) >= 1e4 or abs(v) < 10 ** -(digits - 1)):
+        return f"{v:.{digits - 1}e}"
+    return (
+        f"{v:.{digits}g}" if abs(v) < 1 else f"{v:.{max(digits - int(math.log10(abs(v))) - 1, 0)}f}"
+    )
+
+
+@dataclass
+class Section:
+    title: str
+    text: str = ""
+    table: pd.DataFrame | None = None
+    figures: list[str] = field(default_factory=list)
+    level: int = 2
+
+
+@dataclass
+class Report:
+    """The built report: sections (shared by Markdown and HTML) and the figure PNGs."""
+
+    sections: list[Section]
+    figures: dict[str, bytes]
+    header: str
+
+
+# ----------------------------------------------------------------------------- tables
+def ranking_table(agg: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for _, r in agg.iterrows():
+        rows.append(
+            {
+                "rank": int(r["rank"]),
+                "agent": r["agent"],
+                "kind": r["kind"],
+                "score IQM [95% CI]": fmt_ci(r["score_iqm"], r["score_lo"], r["score_hi"]),
+                "max pos. error IQM (mm)": fmt_ci(
+                    r["track_err_mm_iqm"], r["track_err_mm_lo"], r["track_err_mm_hi"], 3
+                ),
+                "min clearance IQM (m)": fmt_ci(
+                    r["clearance_m_iqm"], r["clearance_m_lo"], r["clearance_m_hi"], 3
+                ),
+                "max torque/limit IQM": fmt_ci(
+                    r["torque_ratio_iqm"], r["torque_ratio_lo"], r["torque_ratio_hi"], 2
+                ),
+                "cells": int(r["n_cells"]),
+                "failed": int(r["n_failed"]),
+                "Pareto": "yes" if bool(r["pareto"]) else "",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _reference_rows(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows of the thesis scenario, one per agent (its first seed)."""
+    if df.empty or "scenario" not in df:
+        return df.iloc[0:0]
+    sub = df[df["scenario"] == THESIS_SCENARIO].copy()
+    if sub.empty:
+        return sub
+    sub["_seed"] = pd.to_numeric(sub["seed"], errors="coerce")
+    sub = sub.sort_values("_seed").drop_duplicates("agent", keep="first")
+    return sub.set_index("agent")
+
+
+def thesis_layout_tables(df: pd.DataFrame, theses: pd.DataFrame) -> list[Section]:
+    """The thesis's tables (2.1 ... 5.4), ours beside the thesis's values."""
+    ref = _reference_rows(df)
+    sections = []
+    for table_id, t in theses.groupby("table", sort=False):
+        controller = str(t["controller"].iloc[0])
+        quantities = list(dict.fromkeys(t["quantity"]))
+        is_torque = quantities[0].startswith("tau_")
+        rows = []
+        avoidances = [a for a in AVOIDANCE_METHODS if a in set(t["avoidance"])]
+        for avoidance in avoidances:
+            agent = f"{controller}/{avoidance}"
+            rec: dict[str, str] = {"avoidance": avoidance}
+            have = agent in ref.index
+            for q in quantities:
+                thesis_v = t[(t["avoidance"] == avoidance) & (t["quantity"] == q)]["value"]
+                col = f"max_{q}" if is_torque else f"max_{q}_{AXIS_LABELS[q][1]}"
+                label = q if is_torque else AXIS_LABELS[q][0]
+                rec[f"{label} ours"] = (
+                    _fmt(ref.loc[agent, col]) if have and col in ref.columns else "-"
+                )
+                rec[f"{label} thesis"] = _fmt(thesis_v.iloc[0]) if len(thesis_v) else "-"
+            if is_torque and have and "chattering_Nm_per_step" in ref.columns:
+                rec["chattering ours (N m/step)"] = _fmt(ref.loc[agent, "chattering_Nm_per_step"])
+            rows.append(rec)
+        if is_torque:
+            title = f"Table {table_id}: {controller}, maximum |torque| (N m)"
+            limits = ", ".join(f"tau_{j + 1} {TORQUE_LIMITS[j]:g}" for j in range(6))
+            text = f"Torque limits (N m): {limits}."
+        else:
+            title = f"Table {table_id}: {controller}, maximum |tracking error| (mm, deg)"
+            text = ""
+        sections.append(Section(title=title, text=text, table=pd.DataFrame(rows), level=3))
+    return sections
+
+
+def scenario_table(provenance: dict[str, Any]) -> pd.DataFrame:
+    rows = []
+    for name, s in (provenance.get("scenarios") or {}).items():
+        payload = s.get("payload")
+        rows.append(
+            {
+                "scenario": name,
+                "group": s.get("group", ""),
+                "task": s.get("task", ""),
+                "plant": s.get("plant", ""),
+                "obstacle centre (m)": ", ".join(f"{v:.3f}" for v in s.get("obstacle_centre", [])),
+                "payload (N)": "thesis (310/315/250)" if payload is None else f"{payload:.0f}",
+                "mismatch": f"+-{100 * float(s.get('mismatch', 0)):.0f}%",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def failures_table(df: pd.DataFrame) -> pd.DataFrame:
+    if df.empty or "status" not in df:
+        return pd.DataFrame()
+    bad = df[df["status"].astype(str) != "ok"]
+    return pd.DataFrame(
+        {"cell": bad["key"].astype(str), "error": bad["error"].astype(str).str.slice(0, 300)}
+    ).reset_index(drop=True)
+
+
+# ----------------------------------------------------------------------------- figures
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig: Any) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, metadata={"Software": None})
+    _plt().close(fig)
+    return buf.getvalue()
+
+
+def _load_traces(out_dir: Path, rel: Any) -> pd.DataFrame | None:
+    if not isinstance(rel, str) or not rel:
+        return None
+    path = out_dir / rel
+    if not path.exists():
+        return None
+    try:
+        return pd.read_csv(path)
+    except (OSError, ValueError):
+        return None
+
+
+def _trace_sets(df: pd.DataFrame, out_dir: Path) -> dict[str, pd.DataFrame]:
+    """Traces of the thesis scenario by agent (first seed)."""
+    ref = _reference_rows(df)
+    out = {}
+    for agent, r in ref.iterrows():
+        tr = _load_traces(out_dir, r.get("traces"))
+        if tr is not None and "t" in tr:
+            out[str(agent)] = tr
+    return out
+
+
+def _lines(ax: Any, series: list[tuple[str, pd.DataFrame]], col: str) -> bool:
+    drawn = False
+    for label, tr in series:
+        if col in tr:
+            ax.plot(tr["t"], tr[col], lw=1.0, label=label)
+            drawn = True
+    return drawn
+
+
+def _controller_figures(traces: dict[str, pd.DataFrame]) -> dict[str, bytes]:
+    plt = _plt()
+    figs: dict[str, bytes] = {}
+    d0 = float(INFLUENCE_DISTANCE[2])
+    for controller in CONTROLLERS:
+        series = [
+            (AVOIDANCE_SHORT[a], traces[f"{controller}/{a}"])
+            for a in AVOIDANCE_METHODS
+            if f"{controller}/{a}" in traces
+        ]
+        if not series:
+            continue
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharex=True)
+        for ax, col in zip(axes, ("D2", "D3"), strict=True):
+            _lines(ax, series, col)
+            ax.axhline(d0, color="k", ls=":", lw=0.8, label="D0")
+            ax.set_title(f"{col}(t), {controller}")
+            ax.set_xlabel("t (s)")
+            ax.set_ylabel(f"{col} (m)")
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=7)
+        fig.subplots_adjust(left=0.08, right=0.98, top=0.88, bottom=0.16, wspace=0.25)
+        figs[f"distances_{controller}.png"] = _png(fig)
+
+        err_cols = [
+            c
+            for c in ("e_x_mm", "e_y_mm", "e_z_mm", "e_alpha_deg", "e_beta_deg")
+            if any(c in tr for _, tr in series)
+        ]
+        if err_cols:
+            fig, axes = plt.subplots(
+                1, len(err_cols), figsize=(3.0 * len(err_cols), 2.8), sharex=True
+            )
+            for ax, col in zip(np.atleast_1d(axes), err_cols, strict=True):
+                _lines(ax, series, col)
+                ax.set_title(col.replace("_mm", " (mm)").replace("_deg", " (deg)"), fontsize=9)
+                ax.set_xlabel("t (s)")
+                ax.grid(alpha=0.3)
+            np.atleast_1d(axes)[0].legend(fontsize=6)
+            fig.suptitle(f"Tracking errors, {controller}, thesis scenario", fontsize=10)
+            fig.subplots_adjust(left=0.05, right=0.99, top=0.8, bottom=0.17, wspace=0.3)
+            figs[f"errors_{controller}.png"] = _png(fig)
+
+        fig, axes = plt.subplots(2, 3, figsize=(10, 5), sharex=True)
+        for j, ax in enumerate(axes.ravel()):
+            _lines(ax, series, f"tau_{j + 1}")
+            lim = float(TORQUE_LIMITS[j])
+            ax.axhline(lim, color="r", ls=":", lw=0.8)
+            ax.axhline(-lim, color="r", ls=":", lw=0.8)
+            ax.set_title(f"tau_{j + 1} (N m), limit {lim:g}", fontsize=9)
+            ax.grid(alpha=0.3)
+        axes[0, 0].legend(fontsize=6)
+        for ax in axes[1]:
+            ax.set_xlabel("t (s)")
+        fig.suptitle(f"Joint torques, {controller}, thesis scenario", fontsize=10)
+        fig.subplots_adjust(left=0.06, right=0.99, top=0.88, bottom=0.09, wspace=0.22, hspace=0.3)
+        figs[f"torques_{controller}.png"] = _png(fig)
+    return figs
+
+
+def _self_motion_figure(df: pd.DataFrame, traces: dict[str, pd.DataFrame]) -> dict[str, bytes]:
+    if df.empty:
+        return {}
+    kinds = df.drop_duplicates("agent").set_index("agent")["kind"].astype(str)
+    names = [a for a in traces if kinds.get(a, "baseline") != "baseline"]
+    if not names:
+        return {}
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharex=True)
+    series = [(a, traces[a]) for a in names]
+    for ax, col in zip(axes, ("D2", "D3"), strict=True):
+        _lines(ax, series, col)
+        ax.axhline(float(INFLUENCE_DISTANCE[2]), color="k", ls=":", lw=0.8)
+        ax.set_title(f"{col}(t), self-motion agents")
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6)
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.88, bottom=0.16, wspace=0.25)
+    return {"distances_self_motion.png": _png(fig)}
+
+
+def _pareto_figure(agg: pd.DataFrame) -> dict[str, bytes]:
+    pts = agg.dropna(subset=["track_err_mm_iqm", "clearance_m_iqm", "torque_ratio_iqm"])
+    if pts.empty:
+        return {}
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    sc = ax.scatter(
+        pts["track_err_mm_iqm"],
+        pts["clearance_m_iqm"],
+        c=pts["torque_ratio_iqm"],
+        cmap="viridis",
+        s=np.where(pts["pareto"], 70, 25),
+        edgecolors=np.where(pts["pareto"], "red", "none"),
+        linewidths=1.2,
+    )
+    front = pts[pts["pareto"]].sort_values("track_err_mm_iqm")
+    for _, r in front.iterrows():
+        ax.annotate(
+            str(r["agent"]),
+            (r["track_err_mm_iqm"], r["clearance_m_iqm"]),
+            fontsize=7,
+            xytext=(4, 3),
+            textcoords="offset points",
+        )
+    fig.colorbar(sc, ax=ax, label="max torque / limit (IQM)")
+    ax.set_xlabel("max position error (mm, IQM) - lower is better")
+    ax.set_ylabel("min clearance (m, IQM) - higher is better")
+    ax.set_title("Pareto view: tracking vs clearance vs torque (red: non-dominated)")
+    ax.grid(alpha=0.3)
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.92, bottom=0.1)
+    return {"pareto.png": _png(fig)}
+
+
+def _score_figure(agg: pd.DataFrame) -> dict[str, bytes]:
+    pts = agg.dropna(subset=["score_iqm"])
+    if pts.empty:
+        return {}
+    plt = _plt()
+    pts = pts.iloc[::-1]
+    fig, ax = plt.subplots(figsize=(7.5, max(2.5, 0.22 * len(pts) + 1)))
+    y = np.arange(len(pts))
+    lo = (pts["score_iqm"] - pts["score_lo"]).clip(lower=0)
+    hi = (pts["score_hi"] - pts["score_iqm"]).clip(lower=0)
+    ax.errorbar(pts["score_iqm"], y, xerr=[lo, hi], fmt="o", ms=3, capsize=2)
+    ax.set_yticks(y)
+    ax.set_yticklabels(pts["agent"], fontsize=7)
+    ax.set_xlabel("score (IQM, 95% stratified-bootstrap CI)")
+    ax.grid(alpha=0.3, axis="x")
+    fig.subplots_adjust(left=0.33, right=0.97, top=0.98, bottom=0.6 / max(2.5, 0.22 * len(pts) + 1))
+    return {"scores.png": _png(fig)}
+
+
+# ----------------------------------------------------------------------------- build
+def _header_lines(prov: dict[str, Any], n_rows: int) -> list[str]:
+    git = prov.get("git") or {}
+    commit = git.get("commit") or "unknown"
+    dirty = " (with uncommitted changes)" if git.get("dirty") else ""
+    pkg = prov.get("package") or {}
+    quick = " **quick smoke run (short episodes)**" if prov.get("quick") else ""
+    when = prov.get("finished_utc") or prov.get("started_utc") or "?"
+    return [
+        f"puma-gym {pkg.get('version', '?')}, commit `{commit[:12]}`{dirty};"
+        f" env `{prov.get('env_id', '?')}`, plant `{prov.get('plant', '?')}`;{quick}",
+        f"scenario set sha256 `{prov.get('scenario_sha256', '?')}`; {n_rows} cells;"
+        f" seeds {prov.get('seeds', '?')}; generated {when}.",
+    ]
+
+
+def build_report(
+    df: pd.DataFrame,
+    agg: pd.DataFrame,
+    provenance: dict[str, Any],
+    out_dir: Path,
+    with_figures: bool = True,
+) -> Report:
+    """Assemble the report (sections + figures) from the results."""
+    out_dir = Path(out_dir)
+    figures: dict[str, bytes] = {}
+    traces = _trace_sets(df, out_dir) if with_figures else {}
+    if with_figures:
+        figures.update(_score_figure(agg))
+        figures.update(_pareto_figure(agg))
+        figures.update(_controller_figures(traces))
+        figures.update(_self_motion_figure(df, traces))
+    sections: list[Section] = []
+    sections.append(
+        Section(
+            "Ranking",
+            text="One row per agent, best first. " + (" ".join(_header_lines(provenance, len(df)))),
+            table=ranking_table(agg) if not agg.empty else None,
+            figures=[f for f in ("scores.png",) if f in figures],
+        )
+    )
+    sections.append(Section("How the score and ranking are computed", text=SCORING_MARKDOWN))
+    front = agg[agg["pareto"]]["agent"].tolist() if not agg.empty else []
+    sections.append(
+        Section(
+            "Pareto view: tracking error vs clearance vs torque",
+            text="Non-dominated agents: " + (", ".join(f"`{a}`" for a in front) or "none") + ".",
+            figures=[f for f in ("pareto.png",) if f in figures],
+        )
+    )
+    theses = thesis_tables()
+    sections.append(
+        Section(
+            "The thesis's tables, side by side",
+            text="Our values on the `thesis` scenario (first seed) beside the thesis's printed "
+            "values (`puma_gym/data/thesis_tables.csv`). `-`: not evaluated in this run.",
+        )
+    )
+    sections.extend(thesis_layout_tables(df, theses))
+    fig_names = [f for c in CONTROLLERS for f in (f"distances_{c}.png",) if f in figures]
+    fig_names += [f for f in ("distances_self_motion.png",) if f in figures]
+    sections.append(
+        Section(
+            "Distances D2(t), D3(t) (thesis Fig. 4.7 and following)",
+            text="Thesis scenario; one panel pair per controller, one line per avoidance method; "
+            "dotted: the influence distance D0.",
+            figures=fig_names,
+        )
+    )
+    sections.append(
+        Section(
+            "Tracking errors and torques",
+            text="Thesis scenario, per controller; torque limits dotted in red.",
+            figures=[
+                f
+                for c in CONTROLLERS
+                for f in (f"errors_{c}.png", f"torques_{c}.png")
+                if f in figures
+            ],
+        )
+    )
+    sections.append(
+        Section(
+            "Scenarios",
+            text=f"Scenario file `{provenance.get('scenario_file', '?')}`, sha256 "
+            f"`{provenance.get('scenario_sha256', '?')}`.",
+            table=scenario_table(provenance),
+        )
+    )
+    fails = failures_table(df)
+    sections.append(
+        Section(
+            "Failed cells",
+            text="None." if fails.empty else f"{len(fails)} cell(s) raised an error:",
+            table=None if fails.empty else fails,
+        )
+    )
+    machine = provenance.get("machine") or {}
+    libs = ", ".join(f"{k} {v}" for k, v in (provenance.get("libraries") or {}).items() if v)
+    sections.append(
+        Section(
+            "Provenance",
+            text=f"Machine: {machine.get('platform', '?')}, {machine.get('cpu_count', '?')} CPUs, "
+            f"Python {machine.get('python', '?')}. Libraries: {libs}. Run wall time "
+            f"{_num(provenance.get('wall_s')):.1f} s with {provenance.get('executor', '?')} x "
+            f"{provenance.get('jobs', '?')}. Full details: `leaderboard.json`. {REGENERATE}",
+        )
+    )
+    header = " ".join(_header_lines(provenance, len(df)))
+    return Report(sections=sections, figures=figures, header=header)
+
+
+# ----------------------------------------------------------------------------- render
+def _md_escape(text: Any) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def md_table(df: pd.DataFrame) -> str:
+    cols = [str(c) for c in df.columns]
+    lines = ["| " + " | ".join(_md_escape(c) for c in cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in df.iterrows():
+        lines.append("| " + " | ".join(_md_escape(r[c]) for c in df.columns) + " |")
+    return "\n".join(lines)
+
+
+def render_markdown(report: Report, figure_prefix: str | None = "figures/") -> str:
+    """The Markdown text; ``figure_prefix=None`` leaves the figures out (published copy)."""
+    out = [
+        "# puma-gym leaderboard",
+        "",
+        f"*{REGENERATE}*",
+        "",
+        report.header,
+        "",
+    ]
+    if figure_prefix is None:
+        out += ["Figures: see `results/index.html` after a run (not committed).", ""]
+    for s in report.sections:
+        out.append("#" * s.level + " " + s.title)
+        out.append("")
+        if s.text:
+            out += [s.text, ""]
+        if s.table is not None and not s.table.empty:
+            out += [md_table(s.table), ""]
+        if figure_prefix is not None:
+            for f in s.figures:
+                out += [f"![{f}]({figure_prefix}{f})", ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _inline_md(text: str) -> str:
+    """Minimal inline Markdown -> HTML: escape, then `code` and **bold**."""
+    import re
+
+    t = html.escape(text)
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    t = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", t)
+    return t
+
+
+def _html_text(text: str) -> str:
+    blocks = []
+    for para in text.split("\n\n"):
+        lines = para.splitlines()
+        if lines and all(line.startswith(("* ", "  ")) for line in lines):
+            items, cur = [], ""
+            for line in lines:
+                if line.startswith("* "):
+                    if cur:
+                        items.append(cur)
+                    cur = line[2:]
+                else:
+                    cur += " " + line.strip()
+            items.append(cur)
+            blocks.append("<ul>" + "".join(f"<li>{_inline_md(i)}</li>" for i in items) + "</ul>")
+        else:
+            blocks.append(f"<p>{_inline_md(' '.join(lines))}</p>")
+    return "\n".join(blocks)
+
+
+def html_table(df: pd.DataFrame) -> str:
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
+    body = []
+    for _, r in df.iterrows():
+        body.append(
+            "<tr>" + "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in df.columns) + "</tr>"
+        )
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;
+max-width:1200px;padding:0 1em;color:#222}
+h1{font-size:1.6em}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-top:1.6em}
+table{border-collapse:collapse;font-size:.82em;margin:.6em 0 1.2em;display:block;overflow-x:auto}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:right;white-space:nowrap}
+th{background:#f3f3f3}td:nth-child(2),th:nth-child(2){text-align:left}
+code{background:#f5f5f5;padding:0 3px;border-radius:3px}
+img{max-width:100%;border:1px solid #eee;margin:.4em 0}
+.meta{color:#555;font-size:.9em}
+"""
+
+
+# After load, record how many embedded images decoded (read by the headless-browser test).
+_IMAGE_CHECK = (
+    'window.addEventListener("load",function(){var im=document.images,n=0;'
+    "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0)n++;}"
+    'document.body.setAttribute("data-images-loaded",n+"/"+im.length);});'
+)
+
+
+def render_html(report: Report) -> str:
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        "<title>puma-gym leaderboard</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>puma-gym leaderboard</h1>",
+        f'<p class="meta">{_inline_md(report.header)}</p>',
+        f'<p class="meta">{_inline_md(REGENERATE)}</p>',
+    ]
+    for s in report.sections:
+        tag = f"h{s.level}"
+        parts.append(f"<{tag}>{html.escape(s.title)}</{tag}>")
+        if s.text:
+            parts.append(_html_text(s.text))
+        if s.table is not None and not s.table.empty:
+            parts.append(html_table(s.table))
+        for f in s.figures:
+            data = base64.b64encode(report.figures[f]).decode("ascii")
+            parts.append(
+                f'<figure><img alt="{html.escape(f)}" src="data:image/png;base64,{data}"></figure>'
+            )
+    parts.append(f"<script>{_IMAGE_CHECK}</script>")
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+def write_report(report: Report, out_dir: Path, publish_to: Path | None = None) -> list[Path]:
+    """Write LEADERBOARD.md, index.html, figures/*.png (and the published copy)."""
+    out_dir = Path(out_dir)
+    written = []
+    fig_dir = out_dir / "figures"
+    if fig_dir.is_dir():
+        for old in fig_dir.glob("*.png"):
+            if old.name not in report.figures:
+                old.unlink()
+    for name, data in report.figures.items():
+        atomic_write_bytes(fig_dir / name, data)
+        written.append(fig_dir / name)
+    md = out_dir / "LEADERBOARD.md"
+    atomic_write_text(md, render_markdown(report))
+    page = out_dir / "index.html"
+    atomic_write_text(page, render_html(report))
+    written += [md, page]
+    if publish_to is not None:
+        atomic_write_text(publish_to, render_markdown(report, figure_prefix=None))
+        written.append(publish_to)
+    return written
+
+
+# ----------------------------------------------------------------------------- console
+def format_summary(agg: pd.DataFrame, top: int | None = 15) -> str:
+    """Plain-text summary table of the ranking (what the CLI prints at the end)."""
+    if agg.empty:
+        return "no results"
+    t = ranking_table(agg if top is None else agg.head(top))
+    cols: Sequence[str] = [
+        "rank",
+        "agent",
+        "score IQM [95% CI]",
+        "max pos. error IQM (mm)",
+        "min clearance IQM (m)",
+        "max torque/limit IQM",
+        "failed",
+        "Pareto",
+    ]
+    t = t[list(cols)]
+    try:
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(
+            title="puma-gym leaderboard"
+            + ("" if top is None or len(agg) <= top else f" (top {top} of {len(agg)})")
+        )
+        for c in cols:
+            table.add_column(c, justify="left" if c == "agent" else "right")
+        for _, r in t.iterrows():
+            table.add_row(*[str(r[c]) for c in cols])
+        buf = io.StringIO()
+        Console(file=buf, width=160, force_terminal=False).print(table)
+        return buf.getvalue()
+    except ImportError:
+        return t.to_string(index=False)
