@@ -208,3 +208,20 @@ def test_bad_gains_and_misuse_raise() -> None:
         ctrl.compute(Q_TEST, QD, ref, 0.0)
     with pytest.raises(ValueError, match="qd"):
         ctrl.compute(Q_TEST, QD[:5], ref, DT)
+
+
+def test_thesis_mode_self_motion_is_pulled_back_only_if_K_dominates() -> None:
+    """Remark 4.1 (thesis mode): qs_dot enters qd_d only; S_i = (qs_i - qd_i) + lambda_i e_i.
+    If K_i >= m_i lambda_i |qs_i| (m = a0_ii for MDI, 1 for MDD) the sliding mode holds and
+    the joint settles at the offset e = -qs / lambda (SPEC 7). Otherwise the saturated
+    switching term balances the velocity term and the joint drifts at
+    qs - K / (m lambda): MDI1's K6 = 0.2 N m < a66 lambda6 qs = 0.19 * 75 * 0.3 = 4.3 N m,
+    so joint 6 keeps moving at 0.286 rad/s; MDD1's K6 = 20 > 7.5 * 0.3 rad/s^2, so it stops
+    at 0.3 / 7.5 = 0.04 rad (measured 0.0405 rad after 0.8 s)."""
+    qs = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
+    mdd = closed_loop(SMC_MDD1(), duration=0.8, qs_dot=qs)
+    assert mdd.joint[5] == pytest.approx(0.3 / 7.5, rel=0.03)
+    mdi = closed_loop(SMC_MDI1(), duration=0.8, qs_dot=qs)
+    drift_rate = 0.3 - 0.2 / (0.19 * 75.0)
+    assert mdi.joint[5] == pytest.approx(drift_rate * 0.8, rel=0.05)
+    assert mdi.pos_mm.max() < 0.01  # the task is not affected (joint 6 is its null space)
