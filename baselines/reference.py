@@ -16,7 +16,9 @@ chosen over a finite difference of qd_d because a backward difference lags by ha
 and a central one needs the future. Two consequences, both documented choices:
 
 * The self-motion ``qs_dot`` enters only the velocity reference: it is not integrated
-  into q_d, so the controller's ``lambda e`` pulls it back (net offset ~ qs_dot / lambda);
+  into q_d, so the controller's ``lambda e`` pulls it back (net offset ~ qs_dot / lambda)
+  *provided the sliding mode holds*, i.e. ``K_i >= m_i lambda_i |qs_i|``; otherwise the
+  joint drifts at ``qs_i - K_i / (m_i lambda_i)`` (see ``tests/baselines/test_smc.py``);
   its own derivative is not added to qdd_d (a learned residual may change step to step;
   differentiating it would inject its noise into the torques).
 * For the "thesis" task the null-space term ``N Jdot^T (J J^T)^-1 Xd_dot`` is identically
@@ -37,8 +39,11 @@ value. Options:
   is a world angle, so holding it while alpha and beta move turns q6, whose reference
   velocity is zero; a joint-space controller then carries a joint-6 error of about
   ``(dq6/dt) / lambda_6``.
-* ``"trajectory"``: the trajectory's own free coordinate (``trajectory.free(t)``, or
-  ``trajectory.gamma_d(t)`` for the "thesis" task) when it provides one; same caveat.
+* ``"trajectory"``: the trajectory's own free coordinate when it provides one: the extra
+  coordinates of full-pose samples (x, y, z, alpha, beta, gamma), else
+  ``trajectory.free(t)`` (or ``trajectory.gamma_d(t)`` for the "thesis" task); same caveat
+  unless the trajectory's free coordinate was designed along the J+ path (the
+  reconstructed thesis trajectory's gamma_d keeps q6 within 3e-4 rad of constant).
 
 ``mode="clik"`` (closed-loop inverse kinematics; consistent mode, self-motion accumulates)::
 
@@ -51,8 +56,8 @@ value. Options:
 above). ``clik_gain`` K (1/s, default 100: a 10 ms time constant, K h = 0.1 at 1 kHz)
 removes the integration drift and the second-order task drift of the self-motion.
 
-Time: the first :meth:`JointReferenceGenerator.step` after :meth:`reset` must be at the
-trajectory's start time (0 s) and returns the initial reference; each later call advances
+Time: :meth:`JointReferenceGenerator.reset` returns the reference at the trajectory's start
+(t = 0 s); each later :meth:`~JointReferenceGenerator.step` advances
 the internal state over ``h = t - t_prev`` (normally the control period ``dt``). A call at the
 same t again recomputes the reference (e.g. with another qs_dot) without advancing.
 """

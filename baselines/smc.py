@@ -261,7 +261,7 @@ class SlidingModeController(Controller):
         return tau
 
 
-class _AdaptiveMixin(SlidingModeController):
+class _AdaptiveSlidingMode(SlidingModeController):
     """Adaptive term ``Z_i^T theta_i`` with a projected (box) and optionally leaky update.
 
     ``theta_dot_i = sigma_sign * eta_i S_i Z_i - leakage * theta_i`` (explicit Euler over
@@ -372,7 +372,7 @@ _MDI_THETA_BOUND = tuple(_MDI["K"])
 _MDD_THETA_BOUND = tuple(_MDD["K"])
 
 
-class SMC_MDI2(_AdaptiveMixin):
+class SMC_MDI2(_AdaptiveSlidingMode):
     """CMG-MDI2 (thesis 4.27-4.28): MDI1 + ``Z_i^T theta_i``, ``theta_i_dot = eta_i S_i Z_i``.
 
     Defaults: lambda and K of MDI1 (not restated by the thesis for MDI2), eta = 0.13579,
@@ -416,7 +416,7 @@ class SMC_MDI2(_AdaptiveMixin):
         self._init_adaptive(eta, regressor, theta_bound, leakage)
 
 
-class SMC_MDD2(_AdaptiveMixin):
+class SMC_MDD2(_AdaptiveSlidingMode):
     """CMG-MDD2 (thesis 4.55-4.56): MDD1 with ``- Z_i^T theta_i``, ``theta_dot = -eta S Z``.
 
     Defaults: lambda of MDD1 (not restated for MDD2), K = (10, 8, 7, 5, 5, 0.5) rad/s^2,
