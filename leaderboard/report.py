@@ -355,6 +355,7 @@ def _pareto_figure(agg: pd.DataFrame) -> dict[str, bytes]:
     ax.set_xlabel("max position error (mm, IQM) - lower is better")
     ax.set_ylabel("min clearance (m, IQM) - higher is better")
     ax.set_title("Pareto view: tracking vs clearance vs torque (red: non-dominated)")
+    ax.margins(x=0.2, y=0.08)
     ax.grid(alpha=0.3)
     fig.subplots_adjust(left=0.1, right=0.98, top=0.92, bottom=0.1)
     return {"pareto.png": _png(fig)}
@@ -415,7 +416,8 @@ def build_report(
     sections.append(
         Section(
             "Ranking",
-            text="One row per agent, best first. " + (" ".join(_header_lines(provenance, len(df)))),
+            text="One row per agent, best first (score defined below). `failed`: cells that "
+            "raised, collided, diverged or lost tracking.",
             table=ranking_table(agg) if not agg.empty else None,
             figures=[f for f in ("scores.png",) if f in figures],
         )

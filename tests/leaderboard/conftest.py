@@ -6,13 +6,15 @@ and traces, so the CSV / resume / report / rliable tests do not depend on the si
 The fake is a module-level function, importable by spawned worker processes and Ray tasks.
 Environment variables steer it (inherited by workers): ``PUMA_FAKE_CRASH`` (comma-separated
 agent names whose cells raise), ``PUMA_FAKE_INTERRUPT_AFTER`` (raise KeyboardInterrupt on
-that call number in this process, to simulate an interrupted run).
+that call number in this process, to simulate an interrupted run), ``PUMA_FAKE_SLEEP``
+(seconds each cell takes).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import time
 
 import numpy as np
 import pandas as pd
@@ -61,6 +63,8 @@ def fake_run_cell(cell: Cell) -> CellResult:
     stop = os.environ.get("PUMA_FAKE_INTERRUPT_AFTER")
     if stop and _CALLS["n"] >= int(stop):
         raise KeyboardInterrupt
+    if os.environ.get("PUMA_FAKE_SLEEP"):
+        time.sleep(float(os.environ["PUMA_FAKE_SLEEP"]))
     if cell.agent.name in os.environ.get("PUMA_FAKE_CRASH", "").split(","):
         raise RuntimeError(f"fake crash of {cell.agent.name}")
     rng = _rng(cell)
@@ -117,5 +121,6 @@ def fake_evaluator(monkeypatch: pytest.MonkeyPatch) -> str:
     monkeypatch.setattr(leaderboard.runner, "DEFAULT_EVALUATOR", FAKE_EVALUATOR)
     monkeypatch.delenv("PUMA_FAKE_CRASH", raising=False)
     monkeypatch.delenv("PUMA_FAKE_INTERRUPT_AFTER", raising=False)
+    monkeypatch.delenv("PUMA_FAKE_SLEEP", raising=False)
     _CALLS["n"] = 0
     return FAKE_EVALUATOR

@@ -225,3 +225,48 @@ def test_html_page_in_headless_chromium(page_run: Path, tmp_path: Path) -> None:
             cwd=tmp_path,
         )
     assert shot.exists() and shot.stat().st_size > 20_000
+
+
+def test_sigint_during_a_parallel_run_then_resume(tmp_path: Path, fake_evaluator: str) -> None:
+    """Ctrl-C (SIGINT to the process group) during a --jobs 2 run: a complete CSV of the
+    cells done, exit status 130; --resume then gives the uninterrupted run's CSV."""
+    import os
+    import signal
+    import sys
+    import time
+
+    out, ref = tmp_path / "run", tmp_path / "ref"
+    sel = ["--quick", "--agent", "smc_mdi1/*", "--agent", "casif1/*", "--agent", "trivial/*"]
+    sel += ["--no-figures", "--no-progress", "--reps", "50", "--evaluator", FAKE_EVALUATOR]
+    env = {**os.environ, "PUMA_FAKE_SLEEP": "0.15"}
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "leaderboard", *sel, "--out", str(out), "--jobs", "2"],
+        cwd=root,
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    csv_path = out / runner.CSV_NAME
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if csv_path.exists() and len(csv_path.read_text().splitlines()) >= 4:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "--resume" in err
+    partial = pd.read_csv(csv_path)
+    assert 3 <= len(partial) < 11 and (partial["status"] == "ok").all()
+    assert json.loads((out / runner.JSON_NAME).read_text())["status"] == "interrupted"
+    assert not list(out.glob(".*.tmp"))
+    assert main([*sel, "--out", str(out), "--jobs", "1", "--resume"]) == 0
+    assert main([*sel, "--out", str(ref), "--jobs", "1"]) == 0
+
+    def rows(p: Path) -> list[dict]:
+        return pd.read_csv(p / runner.CSV_NAME).drop(columns="wall_s").to_dict("records")
+
+    assert len(rows(out)) == 11 and str(rows(out)) == str(rows(ref))
