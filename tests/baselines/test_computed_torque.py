@@ -9,7 +9,7 @@ from baselines.base import Reference
 from baselines.computed_torque import CONTROLLERS, ComputedTorque
 from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.kinematics import task_state
-from tests.baselines.test_reference import DT, Q_TEST, closed_loop
+from tests.baselines.test_reference import DT, Q_TEST, closed_loop, reconstructed_trajectory
 
 QD = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.05])
 
@@ -46,6 +46,15 @@ def test_tracks_a_short_segment() -> None:
     assert res.tau_max[1] < 107.36
     # J+ only: joint 6 (the null space of the thesis task) is never commanded to move
     assert res.joint[5] < 1e-9
+
+
+def test_tracks_the_reconstructed_trajectory_start() -> None:
+    """First 0.5 s of the reconstructed thesis trajectory, 310 N: measured 0.020 mm /
+    0.001 deg, joint-2 peak 102 N m at the start (static 92 N m; thesis 85 N m max)."""
+    res = closed_loop(ComputedTorque(), payload=310.0, trajectory=reconstructed_trajectory())
+    assert res.pos_mm.max() < 0.1, res.pos_mm
+    assert res.ang_deg.max() < 0.01, res.ang_deg
+    assert res.tau_max[1] < 107.36
 
 
 def test_null_space_damping_follows_self_motion() -> None:

@@ -189,6 +189,39 @@ def test_full_pose_trajectory() -> None:
     assert np.allclose(ref_vf.X_d, traj.sample(0.0)[0][[0, 1, 2, 4, 5]])
 
 
+def reconstructed_trajectory() -> object:
+    """The reconstructed thesis trajectory's knots (puma_gym/data/thesis_trajectory.json at
+    the time of writing; gamma held: the default "min_norm" mode does not read it after
+    reset), as a :class:`puma_gym.task.trajectory.Trajectory`."""
+    from puma_gym.task.trajectory import Trajectory
+
+    return Trajectory(
+        8.0,
+        [0.0, 2.996, 5.636, 8.0],
+        [[-0.0213, -0.2627, 0.5321], [0.0395, -0.2944, 0.1787], [-0.171, -0.1796, 0.1205],
+         [-0.2076, -0.1518, 0.1449]],
+        alpha=([0.0, 8.0], [-1.0799, -1.9686]),
+        beta=([0.0, 8.0], [0.6133, 0.9218]),
+        gamma=([0.0], [-0.677701]),
+        ik_branch="ldn",
+    )
+
+
+def test_puma_gym_trajectory_object() -> None:
+    """The project's Trajectory (full poses, ik_branch): reset lands on its branch and pose;
+    q_d satisfies the task and qd_d its finite difference over its first 0.6 s."""
+    traj = reconstructed_trajectory()
+    gen = JointReferenceGenerator(traj)  # type: ignore[arg-type]
+    refs = rollout(gen, 600, q0=None)
+    assert branch_of(refs[0].q_d).code == "ldn"
+    assert abs(free_coordinates(frames(refs[0].q_d), "thesis")[0] + 0.677701) < 1e-9
+    q, qd = stacked(refs, "q_d"), stacked(refs, "qd_d")
+    for r in refs[::100]:
+        assert np.allclose(task_coordinates(r.q_d, "thesis"), r.X_d, atol=1e-10)
+    assert np.max(np.abs((q[2:] - q[:-2]) / (2 * DT) - qd[1:-1])) < 1e-4
+    assert np.max(np.abs(qd)) > 0.05
+
+
 def test_reset_on_the_task_starts_at_q0_and_without_q0_uses_the_branch() -> None:
     gen = JointReferenceGenerator(SyntheticTaskTrajectory())
     ref0 = gen.reset(Q_TEST)
@@ -310,14 +343,19 @@ def closed_loop(
     controller: Controller, duration: float = 0.5, payload: float = 315.0,
     plant_payload: float | None = None, qs_dot: NDArray[np.float64] | None = None,
     task: str = "thesis", mode: Literal["thesis", "clik"] = "thesis",
+    trajectory: object | None = None,
 ) -> ClosedLoopResult:
     """Run ``controller`` on the AnalyticPlant (dt = 1 ms, RK4, thesis friction) along the
-    synthetic trajectory from rest at q_d(0); the plant carries ``plant_payload`` (N),
-    default ``payload``."""
+    synthetic trajectory (or ``trajectory``, started on its own branch) from rest at
+    q_d(0); the plant carries ``plant_payload`` (N), default ``payload``."""
     from puma_gym.plant.analytic_plant import AnalyticPlant
 
-    gen = JointReferenceGenerator(SyntheticTaskTrajectory(task=task), task, mode=mode)
-    ref = gen.reset(Q_TEST)
+    if trajectory is None:
+        gen = JointReferenceGenerator(SyntheticTaskTrajectory(task=task), task, mode=mode)
+        ref = gen.reset(Q_TEST)
+    else:
+        gen = JointReferenceGenerator(trajectory, task, mode=mode)  # type: ignore[arg-type]
+        ref = gen.reset()
     plant = AnalyticPlant(dt=DT, payload=payload if plant_payload is None else plant_payload)
     plant.reset(ref.q_d, ref.qd_d)
     controller.reset()

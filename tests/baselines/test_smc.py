@@ -20,8 +20,8 @@ from baselines.smc import (
     regressor,
 )
 from puma_gym.robot.dynamics import ClosedFormModel
-from puma_gym.robot.params import thesis_parameters
-from tests.baselines.test_reference import DT, Q_TEST, closed_loop
+from puma_gym.robot.params import TORQUE_LIMITS, thesis_parameters
+from tests.baselines.test_reference import DT, Q_TEST, closed_loop, reconstructed_trajectory
 
 QD = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.05])
 QDD = np.array([0.5, -0.4, 0.8, 1.0, -0.6, 0.2])
@@ -121,6 +121,20 @@ def test_each_law_tracks_a_short_segment(name: str) -> None:
     assert res.tau_max[1] < 107.36
     # smooth: the default "sat" layer removes the switching limit cycle (measured < 0.15)
     assert res.chatter.max() < 0.5, res.chatter
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_each_law_tracks_the_reconstructed_trajectory_start(name: str) -> None:
+    """First 0.5 s of the reconstructed thesis trajectory from rest (static joint-2 torque
+    92 N m with 315 N). Measured: MDI 0.005 mm / 0.001 deg, MDD 0.042 mm / 0.007 deg; the
+    start-up transient (Coulomb friction switching on; MDD's decentralised coupling before
+    S builds up) peaks at 100 N m (MDI) and 115 N m (MDD) on joint 2 in the first 2 ms."""
+    res = closed_loop(CONTROLLERS[name](), trajectory=reconstructed_trajectory())
+    pos_bound, ang_bound = (0.02, 0.005) if "mdi" in name else (0.15, 0.03)
+    assert res.pos_mm.max() < pos_bound, res.pos_mm
+    assert res.ang_deg.max() < ang_bound, res.ang_deg
+    assert np.all(res.tau_max < 1.1 * TORQUE_LIMITS), res.tau_max
+    assert res.chatter.max() < 0.5
 
 
 def test_sign_switching_chatters_and_the_layer_removes_it() -> None:
