@@ -223,10 +223,14 @@ def _resolve_evaluator(path: str) -> Callable[[Cell], CellResult]:
 
 
 def execute_cell(
-    cell: Cell, evaluator: str | None = None, sys_path: Sequence[str] | None = None
+    cell: Cell,
+    evaluator: str | None = None,
+    sys_path: Sequence[str] | None = None,
+    keep_traces: bool = True,
 ) -> tuple[dict[str, Any], pd.DataFrame | None]:
-    """Evaluate one cell (in a worker) and return its CSV row and traces. Never raises an
-    ``Exception``: a failure becomes a row with ``status="failed"`` and the error."""
+    """Evaluate one cell (in a worker) and return its CSV row and traces (downsampled to
+    :data:`MAX_TRACE_ROWS`; ``None`` unless ``keep_traces``). Never raises an ``Exception``:
+    a failure becomes a row with ``status="failed"`` and the error."""
     if sys_path:
         for entry in reversed(list(sys_path)):
             if entry not in sys.path:
@@ -242,7 +246,7 @@ def execute_cell(
         if not isinstance(result, CellResult):
             raise TypeError(f"{evaluator} returned {type(result).__name__}, not CellResult")
         metrics = dict(result.row or {})
-        traces = result.traces
+        traces = _downsample(result.traces) if keep_traces and result.traces is not None else None
         error = result.error
     except Exception as exc:  # noqa: BLE001 - a crashing cell is recorded, the run goes on
         tb = traceback.extract_tb(exc.__traceback__)
@@ -382,14 +386,19 @@ class _Store:
         return self._sorted()
 
 
+def _downsample(df: pd.DataFrame) -> pd.DataFrame:
+    """At most MAX_TRACE_ROWS (+1) rows: a uniform stride, the last row kept."""
+    if len(df) <= MAX_TRACE_ROWS:
+        return df
+    step = -(-len(df) // MAX_TRACE_ROWS)
+    idx = list(range(0, len(df), step))
+    if idx[-1] != len(df) - 1:
+        idx.append(len(df) - 1)
+    return df.iloc[idx].reset_index(drop=True)
+
+
 def _write_traces(path: Path, traces: pd.DataFrame) -> None:
-    df = traces
-    if len(df) > MAX_TRACE_ROWS:
-        step = -(-len(df) // MAX_TRACE_ROWS)
-        idx = list(range(0, len(df), step))
-        if idx[-1] != len(df) - 1:
-            idx.append(len(df) - 1)
-        df = df.iloc[idx]
+    df = _downsample(traces)
     buf = io.BytesIO()
     df.to_csv(buf, index=False, float_format="%.7g", compression={"method": "gzip", "mtime": 0})
     atomic_write_bytes(path, buf.getvalue())
@@ -453,6 +462,12 @@ def _check_resumable(cfg: RunConfig, store: _Store) -> None:
             f"cannot resume: results in {cfg.out_dir} were made with scenario set {have}, "
             f"this run uses {want}; use another --out or run without --resume"
         )
+    for key, what in (("quick", "--quick"), ("plant", "--plant")):
+        if key in cfg.provenance and key in prev and cfg.provenance[key] != prev[key]:
+            raise ResumeError(
+                f"cannot resume: results in {cfg.out_dir} have {key}={prev[key]!r}, this run "
+                f"{key}={cfg.provenance[key]!r} ({what}); use another --out or run without --resume"
+            )
     store.load(read_rows(store.csv))
     cfg.provenance["_previous"] = prev
 
@@ -541,8 +556,7 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
     )
 
     def record(row: dict[str, Any], traces: pd.DataFrame | None, cell: Cell) -> None:
-        save = cfg.traces == "all" or (cfg.traces == "nominal" and cell.scenario.group == "nominal")
-        canon = store.add(row, traces, save)
+        canon = store.add(row, traces, _keep(cfg, cell))
         counts["run"] += 1
         if canon.get("status") != "ok":
             counts["failed"] += 1
@@ -559,7 +573,7 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
             _run_ray(todo, cfg, record)
         elif cfg.jobs == 1:
             for cell in todo:
-                row, traces = execute_cell(cell, cfg.evaluator)
+                row, traces = execute_cell(cell, cfg.evaluator, None, _keep(cfg, cell))
                 record(row, traces, cell)
         else:
             _run_pool(todo, cfg, record)
@@ -587,6 +601,11 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
     )
 
 
+def _keep(cfg: RunConfig, cell: Cell) -> bool:
+    """Whether the traces of ``cell`` are saved (``cfg.traces``: nominal, all, none)."""
+    return cfg.traces == "all" or (cfg.traces == "nominal" and cell.scenario.group == "nominal")
+
+
 def _progress_bar(total: int, enabled: bool, skipped: int) -> Any:
     if not enabled or total == 0:
         return None
@@ -607,7 +626,10 @@ def _run_pool(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> 
         broken: list[Cell] = []
         ex = ProcessPoolExecutor(max_workers=min(cfg.jobs, len(pending)), mp_context=ctx)
         try:
-            futures = {ex.submit(execute_cell, c, cfg.evaluator, sys_path): c for c in pending}
+            futures = {
+                ex.submit(execute_cell, c, cfg.evaluator, sys_path, _keep(cfg, c)): c
+                for c in pending
+            }
             remaining = set(futures)
             while remaining:
                 finished, remaining = wait(remaining, return_when=FIRST_COMPLETED)
@@ -672,7 +694,7 @@ def _run_ray(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> N
         started = True
     remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(execute_cell)
     sys_path = list(sys.path)
-    refs = {remote.remote(c, cfg.evaluator, sys_path): c for c in todo}
+    refs = {remote.remote(c, cfg.evaluator, sys_path, _keep(cfg, c)): c for c in todo}
     pending = list(refs)
     try:
         while pending:

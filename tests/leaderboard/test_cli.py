@@ -173,6 +173,10 @@ def test_cli_resume_and_subset_merge(tmp_path: Path, fake_evaluator: str) -> Non
     assert main([*base, "--agent", "casif1/none", "--resume"]) == 0
     df = pd.read_csv(out / runner.CSV_NAME)
     assert df["agent"].tolist() == ["casif1/none", "smc_mdi1/none"]  # merged, this run's first
+    full = [x for x in base if x != "--quick"]
+    assert main([*full, "--agent", "casif1/none", "--resume"]) == 2  # quick and full never mix
+    assert main([*base, "--agent", "casif1/none", "--resume", "--plant", "analytic"]) == 2
+    assert len(pd.read_csv(out / runner.CSV_NAME)) == 2
 
 
 @pytest.mark.skipif(
