@@ -1,0 +1,36 @@
+"""puma-gym: learning and control benchmark on the PUMA 560 (Gymnasium + MuJoCo).
+
+Importing the package registers the environment ids listed in :data:`ENV_IDS`; it imports
+neither torch nor a simulator until an environment is made.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+__version__ = "0.1.0"
+
+_VARIANTS: dict[str, dict[str, Any]] = {
+    # The thesis scenario, joint-torque actions (a controller or an RL agent drives the arm).
+    "Puma560Avoid-v0": {},
+    # The thesis scenario, actions = null-space input of a thesis controller (residual RL).
+    "Puma560AvoidSelfMotion-v0": {"action_mode": "self_motion"},
+    # A task whose self-motion reaches links 2-3 (position-only task), residual RL.
+    "Puma560AvoidRedundant-v0": {"action_mode": "self_motion", "task": "position"},
+}
+
+ENV_IDS: tuple[str, ...] = tuple(_VARIANTS)
+"""Every registered environment id (tests iterate over these)."""
+
+for _env_id, _kwargs in _VARIANTS.items():
+    if _env_id not in gym.registry:
+        gym.register(
+            id=_env_id,
+            entry_point="puma_gym.envs.puma560_avoid:make_env",
+            kwargs=_kwargs,
+            max_episode_steps=None,
+        )
+
+__all__ = ["ENV_IDS", "__version__"]
