@@ -83,33 +83,18 @@ _RLIABLE: Any = None
 def load_rliable() -> Any:
     """Import ``rliable.library`` (lazily; once).
 
-    rliable imports ``arch``, and arch 7.x decorates a method with pandas'
-    ``deprecate_kwarg`` in its pandas-2 signature, which fails on import under pandas 3
-    (``klass`` became the first, required argument). While arch is first imported, the
-    decorator is given its old signature (a ``FutureWarning`` class in front); nothing else
-    changes, the bootstrap is rliable's own.
+    rliable imports ``arch``; arch 7.x does not import under pandas 3, which is why the
+    project pins ``pandas<3`` (pyproject.toml, constraints.txt).
     """
     global _RLIABLE
     if _RLIABLE is not None:
         return _RLIABLE
-    import pandas.util._decorators as pd_dec
-
-    original = pd_dec.deprecate_kwarg
-
-    def compat(*args: Any, **kwargs: Any) -> Any:
-        if args and isinstance(args[0], str):
-            args = (FutureWarning, *args)
-        return original(*args, **kwargs)
-
-    pd_dec.deprecate_kwarg = compat
     try:
         from rliable import library
     except ImportError as exc:
         raise RuntimeError(
             f"the leaderboard aggregation needs rliable: pip install 'puma-gym[stats]' ({exc})"
         ) from None
-    finally:
-        pd_dec.deprecate_kwarg = original
     _RLIABLE = library
     return library
 
