@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import math
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -30,14 +33,32 @@ from puma_gym.robot.kinematics import (
     frames,
     task_coordinates_from_frames,
     task_dim,
-    task_error,
     task_jacobian_from_frames,
+    wrap_angle,
 )
-from puma_gym.robot.params import TORQUE_LIMITS, validate_tool_length
+from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS, validate_tool_length
 from puma_gym.task.obstacle import Obstacle, capsule_clearance, link_distances
-from puma_gym.task.trajectory import Trajectory, load_trajectory, thesis_trajectory
+from puma_gym.task.trajectory import (
+    ReachabilityReport,
+    Trajectory,
+    check_reachable,
+    load_trajectory,
+    thesis_trajectory,
+)
 
-__all__ = ["Puma560AvoidEnv", "make_env", "ACTION_MODES", "PLANTS", "DEFAULT_REWARD_WEIGHTS"]
+__all__ = [
+    "Puma560AvoidEnv",
+    "make_env",
+    "ACTION_MODES",
+    "PLANTS",
+    "REFERENCE_MODES",
+    "CONTROLLERS",
+    "DEFAULT_REWARD_WEIGHTS",
+    "ObservationLayout",
+    "decode_observation",
+    "start_configuration",
+    "thesis_payload",
+]
 
 ACTION_MODES = ("torque", "self_motion")
 PLANTS = ("mujoco", "analytic")
@@ -66,6 +87,19 @@ MAX_POSITION_ERROR = 0.05
 """Tracking bound (m): a position error beyond it terminates the episode."""
 MAX_ANGLE_ERROR = 0.5
 """Tracking bound (rad): an orientation error beyond it terminates the episode."""
+DIVERGENCE_PENALTY = 100.0
+"""Tracking-term penalty (times ``w_tracking``) of a step that ends in divergence."""
+
+BASE_COLUMN_RADIUS = 0.2
+"""Radius (m) about joint axis 1 of the region swept by the pedestal, trunk and shoulder."""
+BASE_COLUMN_Z = (-0.66, 0.25)
+"""Vertical extent (m, base frame) of that region: floor to above the shoulder housing."""
+FLOOR_Z = -0.66
+"""Floor height (m, base frame; ``scene.xml``)."""
+REACHABILITY_DT = 0.02
+"""Sampling period (s) of the construction-time reachability check of the trajectory."""
+HUMAN_RENDER_FPS = 50.0
+"""Frames per second of simulated time shown by ``render_mode="human"``."""
 
 _THESIS_PAYLOAD_BY_CONTROLLER = {
     "computed_torque": params.PAYLOAD_N["computed_torque"],
@@ -76,13 +110,24 @@ _THESIS_PAYLOAD_BY_CONTROLLER = {
     "casif1": params.PAYLOAD_N["casif"],
     "casif2": params.PAYLOAD_N["casif"],
 }
+CONTROLLERS: tuple[str, ...] = tuple(_THESIS_PAYLOAD_BY_CONTROLLER)
+"""Names accepted by ``base_controller`` (the thesis controllers, ``baselines.CONTROLLER_NAMES``)."""
+
+_RESET_OPTIONS = (
+    "obstacle_centre",
+    "obstacle_offset_range",
+    "payload",
+    "payload_range",
+    "mismatch",
+)
+_MISMATCH_KEYS = ("mass", "friction", "payload")
 
 
 def thesis_payload(controller: str) -> float:
     """The thesis's payload weight (N) for the test of ``controller``."""
     try:
         return _THESIS_PAYLOAD_BY_CONTROLLER[controller]
-    except KeyError:
+    except (KeyError, TypeError):
         raise ValueError(
             f"controller must be one of {sorted(_THESIS_PAYLOAD_BY_CONTROLLER)}, got {controller!r}"
         ) from None
@@ -129,27 +174,134 @@ def _error_scales(task: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return err, rate
 
 
+# ---------------------------------------------------------------------------- validators
+def _suggest(value: Any, allowed: tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(str(value), allowed, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def _check_range(name: str, value: Any, low: float, high: float) -> float:
+    msg = f"{name} must be a number in [{low}, {high}], got {value!r}"
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(msg)
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [{low}, {high}], got {value!r}") from None
-    if not np.isfinite(x) or x < low or x > high:
-        raise ValueError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+        raise ValueError(msg) from None
+    if not math.isfinite(x) or x < low or x > high:
+        raise ValueError(msg)
     return x
 
 
 def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+        raise ValueError(
+            f"{name} must be one of {list(allowed)}, got {value!r}{_suggest(value, allowed)}"
+        )
     return value
 
 
 def _check_vec3(name: str, value: Any) -> NDArray[np.float64]:
-    arr = np.asarray(value, dtype=np.float64) if value is not None else None
-    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be 3 finite numbers (m, base frame), got {value!r}")
+    msg = f"{name} must be 3 finite numbers (m, base frame), got {value!r}"
+    if value is None or isinstance(value, (str, bytes)):
+        raise ValueError(msg)
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(msg) from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(msg)
     return arr
+
+
+def _check_offset_range(name: str, value: Any) -> NDArray[np.float64] | None:
+    if value is None:
+        return None
+    arr = _check_vec3(name, value)
+    if np.any(arr < 0.0) or np.any(arr > 1.0):
+        raise ValueError(f"{name} must be 3 half-widths in [0, 1] m, got {value!r}")
+    return arr
+
+
+def _check_payload_range(name: str, value: Any) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be (low, high) in newtons, got {value!r}") from None
+    for v in (low, high):
+        if not math.isfinite(v) or v < 0.0 or v > 1000.0:
+            raise ValueError(f"{name} must be (low, high) within [0, 1000] N, got {value!r}")
+    if low > high:
+        raise ValueError(f"{name} must have low <= high, got {value!r}")
+    return (low, high)
+
+
+def _check_payload(name: str, value: Any) -> float:
+    try:
+        return validate_payload(value)
+    except ValueError:
+        raise ValueError(
+            f"{name} must be a weight in newtons in [0, 1000], got {value!r}"
+        ) from None
+
+
+def _check_mapping(name: str, value: Any) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{name} must be a dict of keyword arguments or None, got {value!r}")
+    return dict(value)
+
+
+@lru_cache(maxsize=64)
+def _reachability(
+    trajectory: Trajectory, tool_length: float, branch: str, payload: float
+) -> ReachabilityReport:
+    """``check_reachable`` without the torque check (cached: about 0.5 s for 8 s)."""
+    return check_reachable(
+        trajectory,
+        tool_length,
+        payload=payload,
+        branch=branch,
+        dt=REACHABILITY_DT,
+        torque_limits=None,
+    )
+
+
+def obstacle_placement_problem(
+    centre: NDArray[np.float64],
+    radius: float,
+    q0: NDArray[np.float64] | None = None,
+    tool_length: float = params.DEFAULT_TOOL_LENGTH,
+) -> str | None:
+    """Why a spherical obstacle (centre m, radius m) cannot be placed there, or None.
+
+    Rejected: a sphere reaching into the region swept by the robot base (a vertical column
+    of :data:`BASE_COLUMN_RADIUS` about axis 1, :data:`BASE_COLUMN_Z`), a centre below the
+    floor, and (given ``q0``) a sphere that already intersects link 2 or 3 at ``q0``.
+    """
+    radial = math.hypot(float(centre[0]), float(centre[1]))
+    z = float(centre[2])
+    dr = max(0.0, radial - BASE_COLUMN_RADIUS)
+    dz = max(0.0, BASE_COLUMN_Z[0] - z, z - BASE_COLUMN_Z[1])
+    if math.hypot(dr, dz) < radius:
+        return (
+            f"puts the obstacle (radius {radius} m) inside the robot base (the column of "
+            f"radius {BASE_COLUMN_RADIUS} m about axis 1, z in {list(BASE_COLUMN_Z)} m)"
+        )
+    if z <= FLOOR_Z:
+        return f"puts the obstacle centre below the floor (z = {FLOOR_Z} m)"
+    if q0 is not None:
+        clear = capsule_clearance(q0, Obstacle(centre, radius), tool_length=tool_length)
+        for link, c in clear.items():
+            if c < 0.0:
+                return (
+                    f"makes the obstacle intersect link {link} at the start configuration "
+                    f"(clearance {c:.3f} m)"
+                )
+    return None
 
 
 class Puma560AvoidEnv(gym.Env):
@@ -158,7 +310,9 @@ class Puma560AvoidEnv(gym.Env):
     The scenario of the source thesis (chapters 2-5): the tool point follows a desired
     position and two ZYZ Euler angles (alpha, beta) along an 8 s trajectory; the third
     angle is free, leaving one redundant degree of freedom; a fixed sphere sits near the
-    path of links 2 and 3.
+    path of links 2 and 3. The defaults are the thesis scenario; randomisation (obstacle
+    position, payload, plant-vs-model mismatch) is opt-in, through the kwargs or
+    ``reset(options=...)``.
 
     ## Action space
 
@@ -169,12 +323,16 @@ class Puma560AvoidEnv(gym.Env):
     | ``"torque"`` | joint torques, ``tau = a * TORQUE_LIMITS`` | N m |
     | ``"self_motion"`` | null-space input ``z = a * self_motion_scale`` | rad/s |
 
-    In ``"torque"`` mode actions outside [-1, 1] are clipped (``info["action_clipped"]``
-    is True). In ``"self_motion"`` mode a thesis controller (``base_controller``, with
-    ``avoidance``) runs at the control rate and the action's null-space projection
-    ``(I - J+ J) z`` is added to its joint reference velocity (the thesis's method-3
-    channel); by construction it does not move the task. A NaN/inf action or one of the
-    wrong shape raises ``ValueError``.
+    In ``"torque"`` mode the action is held over the ``action_repeat`` inner steps. In
+    ``"self_motion"`` mode a thesis control stack (``base_controller`` with ``avoidance``,
+    :func:`baselines.make_stack`) runs at every inner step, and the projection
+    ``(I - J+ J) z`` of the action on the null space of the task Jacobian (at the stack's
+    joint reference q_d) is added to its joint reference velocity, the thesis's method-3
+    channel: it does not move the task to first order. With a zero action the env runs
+    exactly the baseline ``baselines.make(base_controller, avoidance, ...)``.
+
+    Actions outside [-1, 1] are clipped (``info["action_clipped"]`` is True). An action of
+    the wrong shape, a non-numeric dtype, or NaN/inf raises ``ValueError``.
 
     ## Observation space
 
@@ -186,7 +344,7 @@ class Puma560AvoidEnv(gym.Env):
     | q | 6 | joint angles (rad) | pi |
     | qd | 6 | joint velocities (rad/s) | 2 |
     | task_error | m | X_d - X: position (m), angles (rad) | 1e-3 m, 1e-2 rad |
-    | task_error_rate | m | its time derivative | 1e-2 m/s, 0.1 rad/s |
+    | task_error_rate | m | Xd_dot - J qd | 1e-2 m/s, 0.1 rad/s |
     | task_desired | m | X_d | 1 m, pi rad |
     | obstacle_centre | 3 | base frame (m) | 1 |
     | distances | 2 | thesis D2, D3 (m) | 0.4 |
@@ -194,34 +352,49 @@ class Puma560AvoidEnv(gym.Env):
     | phase | 1 | t / duration | 1 |
     | payload | 1 | nominal payload weight (N) | 300 |
 
-    ``env.unwrapped.observation_layout.slices()`` gives the index ranges.
+    ``env.unwrapped.observation_layout.slices()`` gives the index ranges and
+    :func:`decode_observation` inverts the scaling.
 
     ## Rewards
 
-    Per inner step, averaged over the ``action_repeat`` inner steps of an ``env.step``:
+    Per inner step, averaged over the inner steps of an ``env.step``:
 
     * ``tracking = -w_tracking * (|e_p| / 1 mm + |e_a| / 0.01 rad) / 10``
     * ``effort = -w_effort * mean((tau / TORQUE_LIMITS)^2)``
     * ``clearance = -w_clearance * sum_i max(0, 1 - c_i / 0.1 m)^2`` for links i = 2, 3
 
-    ``reward`` is exactly the sum of ``info["reward_terms"]``. ``info["cost"]`` is 1.0 if the
-    minimum clearance went below 0.05 m during the step, else 0.0.
+    (``e_p``, ``e_a``: position and angle parts of the task error, ``tau`` the applied
+    torque, ``c_i`` the capsule clearances.) A step that ends in divergence gets
+    ``tracking = -100 w_tracking`` and zero for the other terms. ``reward`` is exactly the
+    sum of ``info["reward_terms"]``. ``info["cost"]`` is 1.0 if the clearance went below
+    0.05 m at any inner step of the ``env.step``, else 0.0 (a constrained-RL safety cost).
 
     ## Starting state
 
     The arm starts at rest on the analytic inverse kinematics of the trajectory's first
-    point (branch ``ik_branch``), so the initial tracking error is zero.
+    pose (branch ``ik_branch``), so the initial tracking error is zero.
 
     ## Episode end
 
-    * truncated when t reaches the trajectory's duration;
-    * terminated on collision (a clearance below 0), divergence (non-finite or exploding
-      state), or a tracking error beyond 0.05 m / 0.5 rad. ``info["termination"]`` says
-      which (``"collision"``, ``"diverged"``, ``"tracking"``, or ``None``).
+    * truncated when t reaches the trajectory's duration (the last ``env.step`` stops
+      there even if fewer than ``action_repeat`` inner steps remain);
+    * terminated on collision (a link-2/3 capsule clearance below 0), divergence (the plant
+      state became non-finite or beyond ``Plant.DIVERGENCE_BOUND``, or the commanded torque
+      was non-finite: the plant keeps the last finite state, which the final observation
+      and info show), or a tracking error beyond 0.05 m (position norm) or 0.5 rad (an
+      angle). ``info["termination"]`` says which (``"collision"``, ``"diverged"``,
+      ``"tracking"``, or ``None``); ``info["diverged"]`` is True on divergence.
+
+    After the episode ends, ``step`` raises ``RuntimeError`` until ``reset``.
 
     ## Arguments
 
-    ``gym.make("Puma560Avoid-v0", **kwargs)``; an unknown keyword raises ``ValueError``.
+    ``gym.make("Puma560Avoid-v0", **kwargs)``; an unknown keyword raises ``ValueError``
+    with a suggestion, and every value is validated at construction (the error names the
+    parameter). The trajectory is checked to be reachable (no singularity within the
+    margins of :func:`puma_gym.task.trajectory.check_reachable`, no IK branch jump) with a
+    static holding torque within the limits for the largest payload; the obstacle must not
+    reach into the robot base or touch links 2-3 at the start configuration.
 
     | kwarg | default | meaning |
     |---|---|---|
@@ -229,46 +402,62 @@ class Puma560AvoidEnv(gym.Env):
     | task | "thesis" | "thesis", "vertical_free", "position" (see kinematics.TASKS) |
     | tool_length | 0.05625 | l6 (m), tool point on z6 |
     | action_mode | "torque" | "torque" or "self_motion" |
-    | base_controller | "smc_mdi1" | controller of the self-motion mode |
-    | avoidance | "none" | avoidance method of the self-motion mode's stack |
-    | reference_mode | "clik" | joint reference of the stack: "thesis" (IK) or "clik" |
-    | controller_params | None | extra kwargs for the base controller |
-    | self_motion_scale | 0.5 | rad/s per unit action |
-    | payload | None | weight (N) at the tool; None: the thesis value for ``base_controller`` |
-    | payload_range | None | (low, high) N, sampled per episode |
+    | base_controller | "smc_mdi1" | controller of the self-motion mode (one of ``CONTROLLERS``); also sets the default payload |
+    | avoidance | "none" | avoidance method of the self-motion mode's stack ("none", "repulsive_forces", "repulsive_torques", "repulsive_velocity"); must be "none" in torque mode |
+    | reference_mode | "clik" | joint reference of the stack: "thesis" (IK, self-motion pulled back) or "clik" (self-motion accumulates) |
+    | controller_params | None | extra kwargs of the base controller (self-motion mode only) |
+    | avoidance_params | None | extra kwargs of the avoidance method (self-motion mode only) |
+    | self_motion_scale | 0.5 | rad/s per unit action, in [0, 10] |
+    | payload | None | weight (N) at the tool, in [0, 1000]; None: the thesis value for ``base_controller`` (310, 315 or 250 N) |
+    | payload_range | None | (low, high) N: payload sampled uniformly per episode |
     | obstacle_centre | (-0.25, -0.5, -0.4) | m, base frame |
-    | obstacle_radius | 0.1 | m |
-    | obstacle_offset_range | None | half-widths (m) of a uniform offset per episode |
-    | mismatch | 0.0 | relative plant-vs-model mismatch r: mass/inertia, friction and payload scale factors sampled in [1-r, 1+r] per episode |
-    | control_dt | 0.001 | inner control and plant step (s) |
-    | action_repeat | None | inner steps per env.step; None: 1 (torque), 10 (self_motion) |
+    | obstacle_radius | 0.1 | m, in [0.001, 1] |
+    | obstacle_offset_range | None | half-widths (m, each in [0, 1]) of a uniform offset of the centre per episode |
+    | mismatch | 0.0 | relative plant-vs-model mismatch r in [0, 0.5]: mass/inertia, friction and payload factors of the plant sampled in [1-r, 1+r] per episode (the controller keeps the nominal model) |
+    | control_dt | 0.001 | inner control and plant step (s), in (0, 0.1] |
+    | action_repeat | None | inner steps per env.step, in [1, 1000]; None: 1 (torque), 10 (self_motion) |
     | trajectory | None | None (thesis), a path to a trajectory JSON, or a Trajectory |
-    | ik_branch | None | IK branch of the start configuration; None: the trajectory's |
-    | reward_weights | see DEFAULT_REWARD_WEIGHTS | dict with keys tracking, effort, clearance |
-    | render_mode | None | "rgb_array" or "human" |
+    | ik_branch | None | IK branch of the start configuration (e.g. "ldn"); None: the trajectory's |
+    | reward_weights | see DEFAULT_REWARD_WEIGHTS | dict with keys in tracking, effort, clearance (>= 0) |
+    | render_mode | None | "rgb_array" or "human" (needs a display) |
     | width, height | 640, 480 | rendered frame size (px) |
 
-    ``reset(seed=..., options=...)`` options: ``obstacle_centre``, ``payload``, ``mismatch``
-    (explicit values for this episode, overriding the sampled ones).
+    ``reset(seed=..., options=...)`` options (this episode only; unknown keys raise
+    ``ValueError``): ``obstacle_centre`` (m, explicit), ``obstacle_offset_range``
+    (half-widths, m: sample an offset of the nominal centre), ``payload`` (N, explicit),
+    ``payload_range`` ((low, high) N: sample), ``mismatch`` (a float r: sample the factors
+    in [1-r, 1+r]; or a dict of explicit factors with keys in mass, friction, payload,
+    each in [0.1, 10]). Explicit values override sampled ones. A sampled obstacle centre is
+    checked like ``obstacle_centre`` (``ValueError`` naming the range if it fails).
 
     ## info
 
-    After every step: ``q``, ``qd`` (rad, rad/s), ``tau`` (applied, N m, after saturation),
-    ``tau_cmd`` (commanded), ``task_error`` (x, y, z in m; angles in rad; desired minus
-    actual), ``D2``, ``D3`` (m), ``clearance`` (m, min over links 2-3), ``clearance_links``,
-    ``cost``, ``t`` (s), ``reward_terms``, ``termination``, ``diverged``,
-    ``action_clipped``, ``saturated`` (joints at the torque limit), ``mismatch``,
-    ``payload``, ``obstacle_centre``, ``mujoco_warnings``, and the extrema over the inner
-    steps of the env.step: ``inner_max_abs_tau``, ``inner_max_abs_task_error``,
+    After ``reset`` and every step: ``q``, ``qd`` (rad, rad/s), ``tau`` (applied, N m, after
+    saturation at ``TORQUE_LIMITS``), ``tau_cmd`` (commanded), ``task_error`` (x, y, z in
+    m; angles in rad; desired minus actual), ``D2``, ``D3`` (m, thesis segment distances),
+    ``clearance`` (m, min over links 2-3), ``clearance_links`` ({2: m, 3: m}), ``cost``,
+    ``t`` (s), ``reward_terms``, ``termination``, ``diverged``, ``action_clipped``,
+    ``saturated`` (bool per joint at the torque limit), ``self_motion`` (rad/s, the
+    null-space velocity the action added; zeros in torque mode), ``mismatch`` (the plant's
+    factors this episode), ``payload`` (nominal N; the plant's is ``payload *
+    mismatch["payload"]``), ``obstacle_centre``, ``mujoco_warnings``, and the extrema over
+    the inner steps of the env.step: ``inner_max_abs_tau``, ``inner_max_abs_task_error``,
     ``inner_min_D2``, ``inner_min_D3``, ``inner_min_clearance``, ``inner_abs_dtau_sum``,
-    ``inner_steps``.
+    ``inner_steps``. The values at the end of the env.step are those of its last inner step.
+
+    With ``plant="mujoco"``, ``env.unwrapped.model`` and ``env.unwrapped.data`` are the
+    plant's ``MjModel`` / ``MjData`` (``data``'s derived quantities are refreshed at the
+    current state when the property is read). Rendering uses its own copy of the scene.
+
+    The env can be pickled (also mid-episode; the copy continues identically); the
+    renderer and viewer are not pickled and are recreated on the next ``render()``.
 
     ## Version history
 
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 1000}
 
     def __init__(
         self,
@@ -280,6 +469,7 @@ class Puma560AvoidEnv(gym.Env):
         avoidance: str = "none",
         reference_mode: str = "clik",
         controller_params: Mapping[str, Any] | None = None,
+        avoidance_params: Mapping[str, Any] | None = None,
         self_motion_scale: float = 0.5,
         payload: float | None = None,
         payload_range: tuple[float, float] | None = None,
@@ -297,136 +487,225 @@ class Puma560AvoidEnv(gym.Env):
         height: int = 480,
     ) -> None:
         super().__init__()
+        # ---- scalar and choice arguments
         self.plant_name = _check_choice("plant", plant, PLANTS)
         self.task = _check_choice("task", task, TASKS)
-        self.tool_length = validate_tool_length(tool_length)
+        self.tool_length = validate_tool_length(tool_length)  # its message names tool_length
         self.action_mode = _check_choice("action_mode", action_mode, ACTION_MODES)
-        self.base_controller_name = base_controller
-        self.avoidance_name = avoidance
+        self.base_controller_name = _check_choice("base_controller", base_controller, CONTROLLERS)
+        from puma_gym.avoidance import AVOIDANCE_METHODS
+
+        self.avoidance_name = _check_choice("avoidance", avoidance, tuple(AVOIDANCE_METHODS))
         self.reference_mode = _check_choice("reference_mode", reference_mode, REFERENCE_MODES)
-        self.controller_params = dict(controller_params or {})
+        self.controller_params = _check_mapping("controller_params", controller_params)
+        self.avoidance_params = _check_mapping("avoidance_params", avoidance_params)
+        if self.action_mode == "torque":
+            for name, given in (
+                ("avoidance", self.avoidance_name != "none"),
+                ("controller_params", bool(self.controller_params)),
+                ("avoidance_params", bool(self.avoidance_params)),
+            ):
+                if given:
+                    raise ValueError(
+                        f"{name} configures the control stack of action_mode='self_motion'; "
+                        "in action_mode='torque' the agent is the controller (pass it to "
+                        "baselines.make instead)"
+                    )
         self.self_motion_scale = _check_range("self_motion_scale", self_motion_scale, 0.0, 10.0)
         if payload is None:
-            payload = thesis_payload(base_controller)
-        self.nominal_payload = validate_payload(payload)
-        self.payload_range = self._check_payload_range(payload_range)
+            payload = thesis_payload(self.base_controller_name)
+        self.nominal_payload = _check_payload("payload", payload)
+        self.payload_range = _check_payload_range("payload_range", payload_range)
         self.nominal_obstacle_centre = _check_vec3("obstacle_centre", obstacle_centre)
         self.obstacle_radius = _check_range("obstacle_radius", obstacle_radius, 1e-3, 1.0)
-        if obstacle_radius <= 0:
-            raise ValueError(f"obstacle_radius must be > 0 m, got {obstacle_radius!r}")
-        self.obstacle_offset_range = (
-            None
-            if obstacle_offset_range is None
-            else np.abs(_check_vec3("obstacle_offset_range", obstacle_offset_range))
+        self.obstacle_offset_range = _check_offset_range(
+            "obstacle_offset_range", obstacle_offset_range
         )
         self.mismatch_range = _check_range("mismatch", mismatch, 0.0, 0.5)
         self.control_dt = validate_dt(control_dt, "control_dt")
         if action_repeat is None:
             action_repeat = 1 if self.action_mode == "torque" else 10
-        if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)):
-            raise ValueError(
-                f"action_repeat must be an integer in [1, 1000], got {action_repeat!r}"
-            )
-        if not 1 <= int(action_repeat) <= 1000:
+        if (
+            isinstance(action_repeat, (bool, np.bool_))
+            or not isinstance(action_repeat, (int, np.integer))
+            or not 1 <= int(action_repeat) <= 1000
+        ):
             raise ValueError(
                 f"action_repeat must be an integer in [1, 1000], got {action_repeat!r}"
             )
         self.action_repeat = int(action_repeat)
         self.reward_weights = self._check_reward_weights(reward_weights)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode is not None and render_mode not in type(self).metadata["render_modes"]:
             raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+                f"render_mode must be one of {type(self).metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        from puma_gym.envs.rendering import display_available
+
+        has_display = display_available()
+        if render_mode == "human" and not has_display:
+            raise ValueError(
+                "render_mode='human' needs a display (DISPLAY is not set); use "
+                "render_mode='rgb_array' (offscreen, MUJOCO_GL=egl) instead"
             )
         self.render_mode = render_mode
+        for name, value in (("width", width), ("height", height)):
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"{name} must be an integer number of pixels, got {value!r}")
         self.width = int(_check_range("width", width, 16, 4096))
         self.height = int(_check_range("height", height, 16, 4096))
+        # this instance's modes (human only where a window can open) and its real-time rate
+        self.metadata = {
+            **type(self).metadata,
+            "render_modes": ["rgb_array", "human"] if has_display else ["rgb_array"],
+            "render_fps": max(1, round(1.0 / (self.control_dt * self.action_repeat))),
+        }
 
+        # ---- trajectory: loadable, reachable, static torque within the limits
         self.trajectory = self._load_trajectory(trajectory)
-        self.ik_branch = ik_branch
-        self._check_obstacle_placement(self.nominal_obstacle_centre, "obstacle_centre")
+        if ik_branch is None:
+            branch = IKBranch.coerce(self.trajectory.ik_branch or IKBranch())
+        else:
+            try:
+                branch = IKBranch.coerce(ik_branch)
+            except ValueError as exc:
+                raise ValueError(f"ik_branch: {exc}") from None
+        self.ik_branch = branch
+        self.reachability = self._check_trajectory()
+        self._q0 = self._start_configuration()
 
+        # ---- obstacle placement (nominal, and the corners of its randomisation box)
+        self._check_obstacle(self.nominal_obstacle_centre, "obstacle_centre")
+        if self.obstacle_offset_range is not None:
+            self._check_offset_box(self.obstacle_offset_range, "obstacle_offset_range")
+
+        # ---- spaces
         m = task_dim(self.task)
         self.observation_layout = ObservationLayout(m)
         self._slices = self.observation_layout.slices()
         self._err_scale, self._err_rate_scale = _error_scales(self.task)
+        self._task_index = _TASK_INDEX[self.task]
         self.observation_space = spaces.Box(
             -np.inf, np.inf, shape=(self.observation_layout.size,), dtype=np.float64
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
+        # ---- plant and control stack
         self._plant: Plant = make_plant(
             self.plant_name,
             dt=self.control_dt,
             payload=self.nominal_payload,
             tool_length=self.tool_length,
         )
-        self._stack = None
+        self._stack: Any = None
         if self.action_mode == "self_motion":
             self._stack = self._build_stack()
-        self._q0 = self._start_configuration()
-        # per-episode scenario
+
+        # ---- per-episode state
         self.obstacle = Obstacle(self.nominal_obstacle_centre, self.obstacle_radius)
         self.payload = self.nominal_payload
-        self.mismatch: dict[str, float] = {"mass": 1.0, "friction": 1.0, "payload": 1.0}
+        self.mismatch: dict[str, float] = dict.fromkeys(_MISMATCH_KEYS, 1.0)
         self._renderer: Any = None
-        self._viewer: Any = None
-        self._render_model: Any = None
-        self._render_data: Any = None
         self._needs_reset = True
+        self._data_fresh = False
         self._t = 0.0
         self._tau_prev = np.zeros(6)
         self._last: dict[str, Any] = {}
+        self._human_frame_t = -np.inf
+        self._human_wall = 0.0
 
     # ------------------------------------------------------------------ validation
-    @staticmethod
-    def _check_payload_range(value: Any) -> tuple[float, float] | None:
-        if value is None:
-            return None
-        try:
-            low, high = (float(v) for v in value)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"payload_range must be (low, high) in newtons, got {value!r}"
-            ) from None
-        validate_payload(low)
-        validate_payload(high)
-        if low > high:
-            raise ValueError(f"payload_range must have low <= high, got {value!r}")
-        return (low, high)
-
     @staticmethod
     def _check_reward_weights(value: Mapping[str, float] | None) -> dict[str, float]:
         weights = dict(DEFAULT_REWARD_WEIGHTS)
         if value is None:
             return weights
+        if not isinstance(value, Mapping):
+            raise ValueError(f"reward_weights must be a dict, got {value!r}")
+        allowed = tuple(DEFAULT_REWARD_WEIGHTS)
         for key, w in dict(value).items():
             if key not in DEFAULT_REWARD_WEIGHTS:
                 raise ValueError(
-                    f"reward_weights has unknown key {key!r}; allowed: {sorted(DEFAULT_REWARD_WEIGHTS)}"
+                    f"reward_weights has unknown key {key!r}{_suggest(key, allowed)}; "
+                    f"allowed: {sorted(allowed)}"
                 )
             weights[key] = _check_range(f"reward_weights[{key!r}]", w, 0.0, 1.0e6)
         return weights
 
-    def _load_trajectory(self, trajectory: str | Path | Trajectory | None) -> Trajectory:
+    @staticmethod
+    def _load_trajectory(trajectory: str | Path | Trajectory | None) -> Trajectory:
         if trajectory is None:
             return thesis_trajectory()
         if isinstance(trajectory, Trajectory):
             return trajectory
         if isinstance(trajectory, (str, Path)):
-            return load_trajectory(trajectory)
+            try:
+                return load_trajectory(trajectory)
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"trajectory: {exc}") from None
         raise ValueError(
             f"trajectory must be None, a path to a trajectory JSON file or a Trajectory, got {trajectory!r}"
         )
 
-    def _check_obstacle_placement(self, centre: NDArray[np.float64], name: str) -> None:
-        """Reject an obstacle inside the robot's base column or touching the start posture."""
-        radial = float(np.hypot(centre[0], centre[1]))
-        base_column_radius = 0.2  # m, pedestal and link-1 casting around axis 1
-        if radial < base_column_radius + self.obstacle_radius and centre[2] < 0.3:
+    def _payload_bound(self) -> float:
+        high = self.payload_range[1] if self.payload_range is not None else 0.0
+        return max(self.nominal_payload, high)
+
+    def _check_trajectory(self) -> ReachabilityReport:
+        """Reject an unreachable trajectory (naming ``trajectory``) or a payload it cannot hold."""
+        payload = self._payload_bound()
+        try:
+            report = _reachability(self.trajectory, self.tool_length, self.ik_branch.code, payload)
+        except ValueError as exc:
+            reason = str(exc).splitlines()[0].rstrip(":")
             raise ValueError(
-                f"{name} {centre.tolist()} puts the obstacle inside the robot base "
-                f"(within {base_column_radius + self.obstacle_radius:.2f} m of axis 1 below the shoulder)"
+                f"trajectory is not reachable with tool_length={self.tool_length} m on IK "
+                f"branch {self.ik_branch.code!r}: {reason}"
+            ) from None
+        tau = np.asarray(report.max_static_torque)
+        if np.any(tau > TORQUE_LIMITS):
+            j = int(np.argmax(tau / TORQUE_LIMITS))
+            name = "payload_range" if payload > self.nominal_payload else "payload"
+            raise ValueError(
+                f"{name}: holding {payload} N along the trajectory needs a static torque of "
+                f"{tau[j]:.1f} N m on joint {j + 1}, beyond its limit {TORQUE_LIMITS[j]} N m "
+                f"(trajectory, tool_length={self.tool_length} m)"
             )
+        return report
+
+    def _check_obstacle(self, centre: NDArray[np.float64], name: str) -> None:
+        problem = obstacle_placement_problem(
+            centre, self.obstacle_radius, self._q0, self.tool_length
+        )
+        if problem is not None:
+            raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
+
+    def _check_offset_box(self, half: NDArray[np.float64], name: str) -> None:
+        """The base check on the whole box (exact), the start-posture check at its corners."""
+        c = self.nominal_obstacle_centre
+        lo, hi = c - half, c + half
+        nearest = np.clip(0.0, lo, hi)  # the box point nearest to axis 1, in x and y
+        z_near = float(np.clip(np.clip(c[2], *BASE_COLUMN_Z), lo[2], hi[2]))
+        base = obstacle_placement_problem(
+            np.array([nearest[0], nearest[1], z_near]), self.obstacle_radius
+        )
+        if base is not None or lo[2] <= FLOOR_Z:
+            problem = base or f"puts the obstacle centre below the floor (z = {FLOOR_Z} m)"
+            raise ValueError(
+                f"{name} {half.tolist()} around obstacle_centre {c.tolist()} {problem}"
+            )
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                for sz in (-1, 1):
+                    corner = c + half * np.array([sx, sy, sz])
+                    problem = obstacle_placement_problem(
+                        corner, self.obstacle_radius, self._q0, self.tool_length
+                    )
+                    if problem is not None:
+                        raise ValueError(
+                            f"{name} {half.tolist()}: the corner {np.round(corner, 6).tolist()} "
+                            f"{problem}"
+                        )
 
     # ------------------------------------------------------------------ construction
     def _build_stack(self) -> Any:
@@ -442,95 +721,134 @@ class Puma560AvoidEnv(gym.Env):
             obstacle=Obstacle(self.nominal_obstacle_centre, self.obstacle_radius),
             reference_mode=self.reference_mode,
             ik_branch=self.ik_branch,
+            avoidance_params=self.avoidance_params,
             **self.controller_params,
         )
 
     def _start_configuration(self) -> NDArray[np.float64]:
         """Analytic IK of the trajectory's first pose on the chosen branch (rad)."""
-        return start_configuration(self.trajectory, self.tool_length, self.ik_branch)
+        try:
+            return start_configuration(self.trajectory, self.tool_length, self.ik_branch)
+        except ValueError as exc:
+            raise ValueError(f"trajectory: its first pose is not reachable: {exc}") from None
 
     # ------------------------------------------------------------------ gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         super().reset(seed=seed)
-        options = dict(options or {})
-        allowed = {"obstacle_centre", "payload", "mismatch"}
-        unknown = set(options) - allowed
+        if options is None:
+            options = {}
+        if not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be a dict or None, got {options!r}")
+        unknown = [k for k in options if k not in _RESET_OPTIONS]
         if unknown:
+            hint = _suggest(unknown[0], _RESET_OPTIONS)
             raise ValueError(
-                f"reset options has unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}"
+                f"reset options has unknown keys {unknown}{hint}; allowed: {list(_RESET_OPTIONS)}"
             )
         rng = self.np_random
-        # obstacle
+        # ---- obstacle (known to the controller, as in the thesis)
+        offset_range = self.obstacle_offset_range
+        offset_name = "obstacle_offset_range"
+        if "obstacle_offset_range" in options:
+            offset_name = "options['obstacle_offset_range']"
+            offset_range = _check_offset_range(offset_name, options["obstacle_offset_range"])
         centre = self.nominal_obstacle_centre.copy()
-        if self.obstacle_offset_range is not None:
-            centre = centre + rng.uniform(-self.obstacle_offset_range, self.obstacle_offset_range)
+        if offset_range is not None:
+            centre = centre + rng.uniform(-offset_range, offset_range)
+            if "obstacle_centre" not in options:
+                problem = obstacle_placement_problem(
+                    centre, self.obstacle_radius, self._q0, self.tool_length
+                )
+                if problem is not None:
+                    raise ValueError(
+                        f"{offset_name}: the sampled obstacle centre "
+                        f"{np.round(centre, 6).tolist()} {problem}"
+                    )
         if "obstacle_centre" in options:
             centre = _check_vec3("options['obstacle_centre']", options["obstacle_centre"])
-            self._check_obstacle_placement(centre, "options['obstacle_centre']")
-        self.obstacle = Obstacle(centre, self.obstacle_radius)
-        # payload (known to the controller: the nominal payload of the episode)
+            self._check_obstacle(centre, "options['obstacle_centre']")
+        # ---- payload (nominal, known to the controller)
+        payload_range = self.payload_range
+        if "payload_range" in options:
+            payload_range = _check_payload_range(
+                "options['payload_range']", options["payload_range"]
+            )
         payload = self.nominal_payload
-        if self.payload_range is not None:
-            payload = float(rng.uniform(*self.payload_range))
+        if payload_range is not None:
+            payload = float(rng.uniform(*payload_range))
         if "payload" in options:
-            payload = validate_payload(options["payload"])
-        self.payload = payload
-        # plant-vs-model mismatch (unknown to the controller)
+            payload = _check_payload("options['payload']", options["payload"])
+        # ---- plant-vs-model mismatch (unknown to the controller)
         r = self.mismatch_range
-        mismatch = {"mass": 1.0, "friction": 1.0, "payload": 1.0}
-        if r > 0:
-            mismatch = {
-                k: float(rng.uniform(1 - r, 1 + r)) for k in ("mass", "friction", "payload")
-            }
+        given: Mapping[str, Any] = {}
         if "mismatch" in options:
-            given = options["mismatch"]
-            if not isinstance(given, Mapping) or set(given) - set(mismatch):
-                raise ValueError(
-                    f"options['mismatch'] must be a dict with keys in {sorted(mismatch)}, got {given!r}"
-                )
-            for k, v in given.items():
-                mismatch[k] = _check_range(f"options['mismatch'][{k!r}]", v, 0.1, 10.0)
-        self.mismatch = mismatch
-        self._plant.set_mismatch(mass_scale=mismatch["mass"], friction_scale=mismatch["friction"])
-        self._plant.payload = payload * mismatch["payload"]
-        if hasattr(self._plant, "set_obstacle"):
-            self._plant.set_obstacle(centre, self.obstacle_radius)
+            value = options["mismatch"]
+            if isinstance(value, Mapping):
+                given = value
+                bad = [k for k in given if k not in _MISMATCH_KEYS]
+                if bad:
+                    raise ValueError(
+                        f"options['mismatch'] has unknown keys {bad}; allowed: {list(_MISMATCH_KEYS)}"
+                    )
+            else:
+                r = _check_range("options['mismatch']", value, 0.0, 0.5)
+        mismatch = dict.fromkeys(_MISMATCH_KEYS, 1.0)
+        if r > 0.0:
+            mismatch = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k in _MISMATCH_KEYS}
+        for k, v in given.items():
+            mismatch[k] = _check_range(f"options['mismatch'][{k!r}]", v, 0.1, 10.0)
 
-        self._plant.reset(self._q0, np.zeros(6))
+        # ---- apply
+        self.obstacle = Obstacle(centre, self.obstacle_radius)
+        self.payload = payload
+        self.mismatch = mismatch
+        plant = self._plant
+        plant.set_mismatch(mass_scale=mismatch["mass"], friction_scale=mismatch["friction"])
+        plant.payload = min(payload * mismatch["payload"], 1000.0)
+        if hasattr(plant, "set_obstacle"):
+            plant.set_obstacle(centre, self.obstacle_radius)
+        plant.reset(self._q0, np.zeros(6))
         if self._stack is not None:
             self._stack.set_scenario(obstacle=self.obstacle, payload=payload)
             self._stack.reset(self._q0)
         self._t = 0.0
         self._tau_prev = np.zeros(6)
         self._needs_reset = False
-        measure = self._measure(self._plant.q, self._plant.qd, 0.0)
+        self._data_fresh = False
+        self._human_frame_t = -np.inf
+        measure = self._measure(plant.q, plant.qd, 0.0, rate=True)
         self._last = measure
-        obs = self._observation(measure)
         info = self._info(
             measure,
             tau=np.zeros(6),
             tau_cmd=np.zeros(6),
-            terms={k: 0.0 for k in self.reward_weights},
-            cost=0.0,
+            terms=dict.fromkeys(self.reward_weights, 0.0),
+            cost=float(measure["clearance"] < COST_MARGIN),
             termination=None,
             clipped=False,
-            extrema=self._empty_extrema(measure),
+            self_motion=np.zeros(6),
+            extrema=self._extrema_of(measure, np.zeros(6), 0),
         )
-        return obs, info
+        if self.render_mode == "human":
+            self._render_human_throttled()
+        return self._observation(measure), info
 
-    def _check_action(self, action: Any) -> tuple[NDArray[np.float64], bool]:
+    @staticmethod
+    def _check_action(action: Any) -> tuple[NDArray[np.float64], bool]:
         arr = np.asarray(action)
         if arr.shape != (6,):
             raise ValueError(f"action must have shape (6,), got shape {arr.shape}")
-        if not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
-            raise ValueError(f"action must be real numbers, got dtype {arr.dtype}")
+        if arr.dtype.kind not in "fiu":
+            raise ValueError(f"action must be real numbers (float or int), got dtype {arr.dtype}")
         arr = arr.astype(np.float64)
-        if not np.all(np.isfinite(arr)):
+        if not math.isfinite(float(arr.sum())) or not np.all(np.isfinite(arr)):
             raise ValueError(f"action must be finite, got {arr.tolist()}")
         clipped = bool(np.any(np.abs(arr) > 1.0))
-        return np.clip(arr, -1.0, 1.0), clipped
+        if clipped:
+            arr = np.clip(arr, -1.0, 1.0)
+        return arr, clipped
 
     def step(self, action: Any) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
@@ -538,97 +856,134 @@ class Puma560AvoidEnv(gym.Env):
                 "Puma560AvoidEnv: call reset() before step() (and after an episode ends)"
             )
         a, clipped = self._check_action(action)
+        plant, stack = self._plant, self._stack
         dt = self.control_dt
+        t_end = self.trajectory.duration - 0.5 * dt
         weights = self.reward_weights
-        terms = {k: 0.0 for k in weights}
+        terms = dict.fromkeys(weights, 0.0)
         cost = 0.0
         termination: str | None = None
-        extrema = self._empty_extrema(self._last)
+        extrema = self._extrema_of(self._last, np.zeros(6), 0)
+        first = True
         measure = self._last
         tau = np.zeros(6)
         tau_cmd = np.zeros(6)
+        self_motion = np.zeros(6)
+        z = a * self.self_motion_scale if stack is not None else None
         n_done = 0
         for _ in range(self.action_repeat):
-            q, qd = self._plant.q, self._plant.qd
-            if self.action_mode == "torque":
+            if n_done and self._t >= t_end:
+                break
+            if stack is None:
                 tau_cmd = a * TORQUE_LIMITS
             else:
-                assert self._stack is not None
-                z = a * self.self_motion_scale
-                out = self._stack.step(self._t, q, qd, dt, extra_self_motion=z)
+                if np.any(z):
+                    self_motion = stack.null_space_velocity(stack.reference.q_d, z)
+                out = stack.step(self._t, plant.q, plant.qd, dt, extra_self_motion=self_motion)
                 tau_cmd = out.tau_cmd
+            if not math.isfinite(float(np.sum(tau_cmd))):
+                termination = "diverged"
+                tau = np.zeros(6)
+                break
             tau = np.clip(tau_cmd, -TORQUE_LIMITS, TORQUE_LIMITS)
             try:
-                self._plant.step(tau)
+                plant.step(tau)
             except PlantDiverged:
                 termination = "diverged"
-                n_done += 1
                 break
-            self._t = self._plant.t
-            measure = self._measure(self._plant.q, self._plant.qd, self._t)
-            step_terms = self._reward_terms(measure, tau)
-            for k, v in step_terms.items():
+            self._t = plant.t
+            measure = self._measure(plant.q, plant.qd, self._t, rate=False)
+            for k, v in self._reward_terms(measure, tau).items():
                 terms[k] += v
             if measure["clearance"] < COST_MARGIN:
                 cost = 1.0
+            if first:
+                extrema = self._extrema_of(measure, tau, 0)
+                first = False
             self._update_extrema(extrema, measure, tau)
             n_done += 1
             if measure["clearance"] < 0.0:
                 termination = "collision"
                 break
+            e = measure["task_error"]
             if (
-                np.linalg.norm(measure["task_error"][:3]) > MAX_POSITION_ERROR
-                or np.max(np.abs(measure["task_error"][3:]), initial=0.0) > MAX_ANGLE_ERROR
+                math.sqrt(float(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])) > MAX_POSITION_ERROR
+                or float(np.max(np.abs(e[3:]), initial=0.0)) > MAX_ANGLE_ERROR
             ):
                 termination = "tracking"
                 break
-        terms = {k: v / max(n_done, 1) for k, v in terms.items()}
+        if n_done:
+            terms = {k: v / n_done for k, v in terms.items()}
         if termination == "diverged":
-            # the state is not trustworthy: a fixed, finite penalty and the last good measure
-            terms = {k: 0.0 for k in weights}
-            terms["tracking"] = -weights["tracking"] * 100.0
+            # the state is not trustworthy: a fixed, finite penalty and the last finite state
+            terms = dict.fromkeys(weights, 0.0)
+            terms["tracking"] = -weights["tracking"] * DIVERGENCE_PENALTY
         reward = float(sum(terms.values()))
+        measure = self._with_rate(measure)
         self._last = measure
+        self._data_fresh = False
         terminated = termination is not None
-        truncated = (not terminated) and self._t >= self.trajectory.duration - 0.5 * dt
+        truncated = (not terminated) and self._t >= t_end
         if terminated or truncated:
             self._needs_reset = True
-        info = self._info(measure, tau, tau_cmd, terms, cost, termination, clipped, extrema)
+        info = self._info(
+            measure, tau, tau_cmd, terms, cost, termination, clipped, self_motion, extrema
+        )
         if self.render_mode == "human":
-            self.render()
+            self._render_human_throttled()
         return self._observation(measure), reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ measurements
-    def _measure(self, q: NDArray[np.float64], qd: NDArray[np.float64], t: float) -> dict[str, Any]:
+    def _measure(
+        self, q: NDArray[np.float64], qd: NDArray[np.float64], t: float, rate: bool
+    ) -> dict[str, Any]:
         fr = frames(q, self.tool_length)
         X = task_coordinates_from_frames(fr, self.task)
         X_d6, Xd_dot6, _ = self.trajectory.sample(t)
-        idx = _TASK_INDEX[self.task]
-        X_d, Xd_dot = X_d6[idx], Xd_dot6[idx]
-        X_dot = task_jacobian_from_frames(fr, self.task) @ qd
+        idx = self._task_index
+        X_d = X_d6[idx]
+        e = X_d - X
+        if e.shape[0] > 3:
+            e[3:] = wrap_angle(e[3:])
         D2, D3 = link_distances(q, self.obstacle, self.tool_length)
-        clear = capsule_clearance(q, self.obstacle, tool_length=self.tool_length)
-        return {
+        r = self.obstacle.radius
+        clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
+        m = {
             "q": q,
             "qd": qd,
             "t": t,
-            "X": X,
             "X_d": X_d,
-            "task_error": task_error(X_d, X, self.task),
-            "task_error_rate": Xd_dot - X_dot,
+            "Xd_dot": Xd_dot6[idx],
+            "task_error": e,
             "D2": float(D2),
             "D3": float(D3),
             "clearance_links": clear,
-            "clearance": float(min(clear.values())),
+            "clearance": float(min(clear[2], clear[3])),
+            "_frames": fr,
         }
+        if rate:
+            m = self._with_rate(m)
+        return m
+
+    def _with_rate(self, m: dict[str, Any]) -> dict[str, Any]:
+        """Add ``task_error_rate`` (Xd_dot - J qd) to a measurement (observation only)."""
+        if "task_error_rate" not in m:
+            jac = task_jacobian_from_frames(m["_frames"], self.task)
+            m["task_error_rate"] = m["Xd_dot"] - jac @ m["qd"]
+        return m
 
     def _reward_terms(self, m: dict[str, Any], tau: NDArray[np.float64]) -> dict[str, float]:
         w = self.reward_weights
         e = m["task_error"]
-        e_pos = float(np.linalg.norm(e[:3])) / POS_ERROR_SCALE
+        e_pos = math.sqrt(float(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])) / POS_ERROR_SCALE
         e_ang = float(np.linalg.norm(e[3:])) / ANGLE_ERROR_SCALE if e.shape[0] > 3 else 0.0
-        effort = float(np.mean((tau / TORQUE_LIMITS) ** 2))
-        pen = sum(max(0.0, 1.0 - c / CLEARANCE_MARGIN) ** 2 for c in m["clearance_links"].values())
+        u = tau / TORQUE_LIMITS
+        effort = float(u @ u) / 6.0
+        pen = 0.0
+        for c in m["clearance_links"].values():
+            x = 1.0 - c / CLEARANCE_MARGIN
+            if x > 0.0:
+                pen += x * x
         return {
             "tracking": -w["tracking"] * (e_pos + e_ang) / 10.0,
             "effort": -w["effort"] * effort,
@@ -636,15 +991,16 @@ class Puma560AvoidEnv(gym.Env):
         }
 
     @staticmethod
-    def _empty_extrema(m: dict[str, Any]) -> dict[str, Any]:
+    def _extrema_of(m: dict[str, Any], tau: NDArray[np.float64], steps: int) -> dict[str, Any]:
+        """Extrema initialised at one measurement (``steps`` inner steps counted)."""
         return {
-            "inner_max_abs_tau": np.zeros(6),
-            "inner_max_abs_task_error": np.zeros_like(m["task_error"]),
-            "inner_min_D2": np.inf,
-            "inner_min_D3": np.inf,
-            "inner_min_clearance": np.inf,
+            "inner_max_abs_tau": np.abs(tau),
+            "inner_max_abs_task_error": np.abs(m["task_error"]),
+            "inner_min_D2": m["D2"],
+            "inner_min_D3": m["D3"],
+            "inner_min_clearance": m["clearance"],
             "inner_abs_dtau_sum": np.zeros(6),
-            "inner_steps": 0,
+            "inner_steps": steps,
         }
 
     def _update_extrema(
@@ -660,7 +1016,7 @@ class Puma560AvoidEnv(gym.Env):
         ex["inner_min_D3"] = min(ex["inner_min_D3"], m["D3"])
         ex["inner_min_clearance"] = min(ex["inner_min_clearance"], m["clearance"])
         ex["inner_abs_dtau_sum"] += np.abs(tau - self._tau_prev)
-        self._tau_prev = tau.copy()
+        self._tau_prev = tau
         ex["inner_steps"] += 1
 
     def _observation(self, m: dict[str, Any]) -> NDArray[np.float64]:
@@ -675,10 +1031,9 @@ class Puma560AvoidEnv(gym.Env):
         desired[3:] /= ANGLE_SCALE
         obs[s["task_desired"]] = desired
         obs[s["obstacle_centre"]] = self.obstacle.centre / POSITION_SCALE
-        obs[s["distances"]] = np.array([m["D2"], m["D3"]]) / DISTANCE_SCALE
-        obs[s["clearance"]] = (
-            np.array([m["clearance_links"][2], m["clearance_links"][3]]) / DISTANCE_SCALE
-        )
+        obs[s["distances"]] = (m["D2"] / DISTANCE_SCALE, m["D3"] / DISTANCE_SCALE)
+        clear = m["clearance_links"]
+        obs[s["clearance"]] = (clear[2] / DISTANCE_SCALE, clear[3] / DISTANCE_SCALE)
         obs[s["phase"]] = m["t"] / self.trajectory.duration
         obs[s["payload"]] = self.payload / PAYLOAD_SCALE
         return obs
@@ -696,14 +1051,16 @@ class Puma560AvoidEnv(gym.Env):
         cost: float,
         termination: str | None,
         clipped: bool,
+        self_motion: NDArray[np.float64],
         extrema: dict[str, Any],
     ) -> dict[str, Any]:
         warnings = self._plant.warnings() if hasattr(self._plant, "warnings") else {}
+        tau = np.array(tau, dtype=np.float64)
         info = {
             "q": m["q"].copy(),
             "qd": m["qd"].copy(),
-            "tau": np.asarray(tau, dtype=np.float64).copy(),
-            "tau_cmd": np.asarray(tau_cmd, dtype=np.float64).copy(),
+            "tau": tau,
+            "tau_cmd": np.array(tau_cmd, dtype=np.float64),
             "task_error": m["task_error"].copy(),
             "D2": m["D2"],
             "D3": m["D3"],
@@ -715,16 +1072,18 @@ class Puma560AvoidEnv(gym.Env):
             "termination": termination,
             "diverged": termination == "diverged",
             "action_clipped": clipped,
-            "saturated": np.abs(np.asarray(tau)) >= TORQUE_LIMITS - 1e-12,
+            "saturated": np.abs(tau) >= TORQUE_LIMITS - 1e-12,
+            "self_motion": np.array(self_motion, dtype=np.float64),
             "mismatch": dict(self.mismatch),
             "payload": self.payload,
             "obstacle_centre": self.obstacle.centre.copy(),
             "mujoco_warnings": warnings,
         }
-        info.update({k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in extrema.items()})
+        for k, v in extrema.items():
+            info[k] = v.copy() if isinstance(v, np.ndarray) else v
         return info
 
-    # ------------------------------------------------------------------ rendering
+    # ------------------------------------------------------------------ MuJoCo access
     @property
     def model(self) -> Any:
         """The MuJoCo ``MjModel`` (MuJoCo plant only), as in Gymnasium's MuJoCo envs."""
@@ -734,18 +1093,34 @@ class Puma560AvoidEnv(gym.Env):
 
     @property
     def data(self) -> Any:
-        """The MuJoCo ``MjData`` (MuJoCo plant only)."""
+        """The MuJoCo ``MjData`` (MuJoCo plant only), derived quantities at the current state."""
         if self.plant_name != "mujoco":
             raise AttributeError("data exists only with plant='mujoco'")
+        if not self._data_fresh:
+            self._plant.forward()  # type: ignore[attr-defined]
+            self._data_fresh = True
         return self._plant.data  # type: ignore[attr-defined]
 
+    @property
+    def plant(self) -> Plant:
+        """The simulated arm (:class:`puma_gym.plant.base.Plant`)."""
+        return self._plant
+
+    @property
+    def stack(self) -> Any:
+        """The self-motion mode's control stack (``None`` in torque mode)."""
+        return self._stack
+
+    # ------------------------------------------------------------------ rendering
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
-            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'.")
+            gym.logger.warn(
+                "render() called with render_mode=None; pass render_mode='rgb_array' to gym.make."
+            )
             return None
-        from puma_gym.envs.rendering import SceneRenderer
-
         if self._renderer is None:
+            from puma_gym.envs.rendering import SceneRenderer
+
             self._renderer = SceneRenderer(
                 self.trajectory,
                 self.tool_length,
@@ -753,13 +1128,54 @@ class Puma560AvoidEnv(gym.Env):
                 self.height,
                 human=self.render_mode == "human",
             )
-        return self._renderer.render(self._plant.q, self.obstacle)
+        t = self._t if self._last else None
+        return self._renderer.render(self._plant.q, self.obstacle, t=t)
+
+    def _render_human_throttled(self) -> None:
+        """Show at most HUMAN_RENDER_FPS frames per simulated second, paced to wall time."""
+        if self._t - self._human_frame_t < 1.0 / HUMAN_RENDER_FPS - 1e-12:
+            return
+        wait = (self._t - self._human_frame_t) - (time.perf_counter() - self._human_wall)
+        if np.isfinite(wait) and 0.0 < wait < 0.5:
+            time.sleep(wait)
+        self._human_frame_t = self._t
+        self._human_wall = time.perf_counter()
+        self.render()
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
         super().close()
+
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # OpenGL contexts and viewer windows are process-local
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        _rebind_plant_views(self._plant)
+
+
+def _rebind_plant_views(plant: Plant) -> None:
+    """Re-point a MuJoCo plant's cached views at its (unpickled) ``MjData`` buffers.
+
+    ``MujocoPlant`` caches numpy views of ``data.qpos`` etc.; pickle copies them as separate
+    arrays, so an unpickled plant would step a state that nothing reads. No-op otherwise.
+    """
+    data = getattr(plant, "data", None)
+    if data is None:
+        return
+    for attr, field in (
+        ("_qpos", "qpos"),
+        ("_qvel", "qvel"),
+        ("_ctrl", "ctrl"),
+        ("_qfrc_applied", "qfrc_applied"),
+    ):
+        if hasattr(plant, attr):
+            setattr(plant, attr, getattr(data, field))
 
 
 _TASK_INDEX: dict[str, list[int]] = {
@@ -803,17 +1219,17 @@ def start_configuration(
     return ik_pose(T, tool_length, IKBranch.coerce(branch))
 
 
-_ENV_PARAMETERS = [p for p in inspect.signature(Puma560AvoidEnv.__init__).parameters if p != "self"]
+_ENV_PARAMETERS = tuple(
+    p for p in inspect.signature(Puma560AvoidEnv.__init__).parameters if p != "self"
+)
 
 
 def make_env(**kwargs: Any) -> Puma560AvoidEnv:
-    """Entry point of ``Puma560Avoid-v0``: rejects unknown keywords with a suggestion."""
+    """Entry point of the registered ids: rejects unknown keywords with a suggestion."""
     for key in kwargs:
         if key not in _ENV_PARAMETERS:
-            close = difflib.get_close_matches(key, _ENV_PARAMETERS, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ValueError(
-                f"Puma560Avoid-v0 got an unknown keyword argument {key!r}{hint}; "
-                f"allowed: {_ENV_PARAMETERS}"
+                f"Puma560Avoid-v0 got an unknown keyword argument {key!r}"
+                f"{_suggest(key, _ENV_PARAMETERS)}; allowed: {list(_ENV_PARAMETERS)}"
             )
     return Puma560AvoidEnv(**kwargs)

@@ -1,14 +1,26 @@
 """Offscreen (and on-screen) rendering of the arm, the obstacle and the desired path.
 
-Rendering uses its own ``MjModel``/``MjData`` built from ``assets/scene.xml``, posed by
-kinematics only (``mj_kinematics``), so it works the same whichever plant simulates the
-arm and never perturbs a MuJoCo plant's state. Headless: set ``MUJOCO_GL=egl`` (the
-Makefile does) or ``osmesa``.
+Rendering uses its own ``MjModel``/``MjData`` (the packaged ``scene.xml`` with the episode's
+tool length, built by :class:`~puma_gym.plant.mujoco_plant.MujocoPlant`), posed by kinematics
+only (``mj_kinematics`` + ``mj_camlight``), so it works the same whichever plant simulates the
+arm and never perturbs a MuJoCo plant's state.
+
+Offscreen frames (``rgb_array``) use an OpenGL context this module creates itself, chosen by
+``MUJOCO_GL`` when the frame is first drawn: ``egl`` (the default when ``MUJOCO_GL`` is unset:
+headless GPU or Mesa), ``osmesa`` (software) or ``glfw`` (needs a display). Unlike
+``mujoco.Renderer``, this does not depend on ``MUJOCO_GL`` having been set before ``mujoco``
+was first imported. The ``human`` mode opens the passive MuJoCo viewer and needs a display.
+
+The scene shows the arm, the obstacle (its ``scene.xml`` material, semi-transparent red), the
+desired tool path (a green tube of :data:`PATH_POINTS` segments) and the desired tool point at
+the current time (a yellow dot), from the free camera :data:`DEFAULT_CAMERA`.
 """
 
 from __future__ import annotations
 
 import os
+import sys
+from collections.abc import Mapping
 from importlib import resources
 from typing import Any
 
@@ -18,14 +30,34 @@ from numpy.typing import NDArray
 from puma_gym.task.obstacle import Obstacle
 from puma_gym.task.trajectory import Trajectory
 
-__all__ = ["SceneRenderer", "scene_path"]
+__all__ = [
+    "DEFAULT_CAMERA",
+    "PATH_RGBA",
+    "TARGET_RGBA",
+    "SceneRenderer",
+    "display_available",
+    "scene_path",
+]
 
-CAMERA = "overview"
-"""Name of the scene camera that frames the arm, the obstacle and the path."""
-PATH_POINTS = 60
-"""Number of small spheres drawn along the desired tool path."""
-PATH_RGBA = np.array([0.1, 0.8, 0.2, 0.9], dtype=np.float32)
-PATH_DOT_RADIUS = 0.008  # m
+DEFAULT_CAMERA: dict[str, Any] = {
+    "lookat": (-0.13, -0.33, 0.03),
+    "distance": 1.75,
+    "azimuth": 125.0,
+    "elevation": -20.0,
+}
+"""Free camera (m, deg; MuJoCo ``mjvCamera`` conventions) framing the arm, the obstacle and
+the desired path of the thesis scenario. ``SceneRenderer(camera=...)`` takes another dict
+(keys of this one) or the name of a camera of the model (e.g. ``"overview"``)."""
+
+PATH_POINTS = 120
+"""Number of segments of the desired tool path tube."""
+PATH_RGBA = np.array([0.15, 0.85, 0.25, 1.0], dtype=np.float32)
+"""Colour of the desired path."""
+PATH_RADIUS = 0.005  # m
+TARGET_RGBA = np.array([1.0, 0.85, 0.1, 1.0], dtype=np.float32)
+"""Colour of the desired tool point at the current time."""
+TARGET_RADIUS = 0.014  # m
+_MAX_GEOM = 2000
 
 
 def scene_path() -> str:
@@ -33,8 +65,42 @@ def scene_path() -> str:
     return str(resources.files("puma_gym.assets").joinpath("scene.xml"))
 
 
+def display_available() -> bool:
+    """True if an on-screen window can be opened (always True off Linux)."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _gl_context(width: int, height: int) -> Any:
+    """An offscreen OpenGL context for ``MUJOCO_GL`` (egl when unset), made current."""
+    backend = os.environ.get("MUJOCO_GL", "").strip().lower() or "egl"
+    if backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend in ("glfw", "glx", "enable", "enabled", "on", "true", "1"):
+        from mujoco.glfw import GLContext
+    elif backend == "egl":
+        from mujoco.egl import GLContext
+    else:
+        raise RuntimeError(
+            f"cannot render offscreen with MUJOCO_GL={backend!r}; use egl, osmesa or glfw"
+        )
+    ctx = GLContext(width, height)
+    ctx.make_current()
+    return ctx
+
+
 class SceneRenderer:
-    """Renders frames of the PUMA scene at a joint configuration."""
+    """Renders frames of the PUMA scene at a joint configuration.
+
+    Args:
+        trajectory: the desired trajectory (its tool path is drawn).
+        tool_length: l6 (m), sets the tool shaft as in the MuJoCo plant.
+        width, height: frame size (px).
+        human: open the passive MuJoCo viewer instead of rendering offscreen.
+        camera: ``None`` (:data:`DEFAULT_CAMERA`), a dict of free-camera settings, or the
+            name of a model camera.
+    """
 
     def __init__(
         self,
@@ -43,70 +109,171 @@ class SceneRenderer:
         width: int,
         height: int,
         human: bool = False,
+        camera: str | Mapping[str, Any] | None = None,
     ) -> None:
-        if not human:
-            os.environ.setdefault("MUJOCO_GL", "egl")
         import mujoco
 
+        from puma_gym.plant.mujoco_plant import MujocoPlant
+
         self._mj = mujoco
-        self.model = mujoco.MjModel.from_xml_path(scene_path())
-        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
-        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
-        self.data = mujoco.MjData(self.model)
-        self.width, self.height = width, height
-        self.human = human
-        self._renderer: Any = None
+        holder = MujocoPlant(tool_length=tool_length)  # the scene, tool shaft set as simulated
+        self.model = holder.model
+        self.data = holder.data
+        g = self.model.vis.global_
+        g.offwidth = max(int(g.offwidth), int(width))
+        g.offheight = max(int(g.offheight), int(height))
+        self.width, self.height = int(width), int(height)
+        self.human = bool(human)
+        self._camera = self._make_camera(camera)
+        self._option = mujoco.MjvOption()
+        self._perturb = mujoco.MjvPerturb()
+        self._scene: Any = None
+        self._context: Any = None
+        self._gl: Any = None
         self._viewer: Any = None
-        times = np.linspace(0.0, trajectory.duration, PATH_POINTS)
-        self._path = np.array([trajectory.sample(float(t))[0][:3] for t in times])
+        times = np.linspace(0.0, trajectory.duration, PATH_POINTS + 1)
+        self._path = np.asarray(trajectory.sample_many(times)[0][:, :3], dtype=np.float64)
+        self._trajectory = trajectory
         self._obstacle_mocap = int(self.model.body("obstacle_body").mocapid[0])
         self._obstacle_geom = self.model.geom("obstacle").id
+
+    # ------------------------------------------------------------------ scene
+    def _make_camera(self, camera: str | Mapping[str, Any] | None) -> Any:
+        mj = self._mj
+        cam = mj.MjvCamera()
+        if isinstance(camera, str):
+            cam.type = mj.mjtCamera.mjCAMERA_FIXED
+            cam.fixedcamid = self.model.camera(camera).id
+            return cam
+        settings = dict(DEFAULT_CAMERA)
+        if camera is not None:
+            unknown = set(camera) - set(DEFAULT_CAMERA)
+            if unknown:
+                raise ValueError(
+                    f"camera has unknown keys {sorted(unknown)}; allowed: {sorted(DEFAULT_CAMERA)}"
+                )
+            settings.update(camera)
+        cam.type = mj.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = np.asarray(settings["lookat"], dtype=np.float64)
+        cam.distance = float(settings["distance"])
+        cam.azimuth = float(settings["azimuth"])
+        cam.elevation = float(settings["elevation"])
+        return cam
 
     def _pose(self, q: NDArray[np.float64], obstacle: Obstacle) -> None:
         mj = self._mj
         self.data.qpos[:6] = q
         self.data.mocap_pos[self._obstacle_mocap] = obstacle.centre
-        self.model.geom_size[self._obstacle_geom, 0] = obstacle.radius
+        g = self._obstacle_geom
+        self.model.geom_size[g, 0] = obstacle.radius
+        self.model.geom_rbound[g] = obstacle.radius
         mj.mj_kinematics(self.model, self.data)
+        mj.mj_camlight(self.model, self.data)
 
-    def _add_path(self, scene: Any) -> None:
+    def _add_geom(self, scene: Any) -> Any:
+        if scene.ngeom >= scene.maxgeom:
+            return None
+        geom = scene.geoms[scene.ngeom]
+        scene.ngeom += 1
+        return geom
+
+    def _add_overlays(self, scene: Any, t: float | None) -> None:
         mj = self._mj
-        for p in self._path:
-            if scene.ngeom >= scene.maxgeom:
-                break
+        eye = np.eye(3).ravel()
+        for a, b in zip(self._path[:-1], self._path[1:], strict=True):
+            geom = self._add_geom(scene)
+            if geom is None:
+                return
             mj.mjv_initGeom(
-                scene.geoms[scene.ngeom],
-                mj.mjtGeom.mjGEOM_SPHERE,
-                np.array([PATH_DOT_RADIUS, 0, 0]),
-                p,
-                np.eye(3).ravel(),
-                PATH_RGBA,
+                geom, mj.mjtGeom.mjGEOM_SPHERE, np.zeros(3), np.zeros(3), eye, PATH_RGBA
             )
-            scene.ngeom += 1
+            mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, PATH_RADIUS, a, b)
+        if t is not None:
+            p = np.asarray(self._trajectory.sample(float(t))[0][:3], dtype=np.float64)
+            geom = self._add_geom(scene)
+            if geom is not None:
+                size = np.array([TARGET_RADIUS, 0.0, 0.0])
+                mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_SPHERE, size, p, eye, TARGET_RGBA)
 
-    def render(self, q: NDArray[np.float64], obstacle: Obstacle) -> NDArray[np.uint8] | None:
-        """An RGB frame (height, width, 3) uint8, or None in human mode (window updated)."""
+    # ------------------------------------------------------------------ frames
+    def render(
+        self, q: NDArray[np.float64], obstacle: Obstacle, t: float | None = None
+    ) -> NDArray[np.uint8] | None:
+        """An RGB frame (height, width, 3) uint8, or None in human mode (window updated).
+
+        ``t`` (s): also mark the desired tool point at that time.
+        """
         self._pose(q, obstacle)
         if self.human:
-            if self._viewer is None:
-                import mujoco.viewer
+            return self._render_human(t)
+        mj = self._mj
+        if self._context is None:
+            self._gl = _gl_context(self.width, self.height)
+            self._context = mj.MjrContext(self.model, mj.mjtFontScale.mjFONTSCALE_150)
+            mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+            self._scene = mj.MjvScene(self.model, maxgeom=_MAX_GEOM)
+        else:
+            self._gl.make_current()
+        scene = self._scene
+        mj.mjv_updateScene(
+            self.model,
+            self.data,
+            self._option,
+            self._perturb,
+            self._camera,
+            mj.mjtCatBit.mjCAT_ALL,
+            scene,
+        )
+        self._add_overlays(scene, t)
+        viewport = mj.MjrRect(0, 0, self.width, self.height)
+        mj.mjr_render(viewport, scene, self._context)
+        frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        mj.mjr_readPixels(frame, None, viewport, self._context)
+        return np.ascontiguousarray(frame[::-1])
 
-                self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+    def _render_human(self, t: float | None) -> None:
+        if self._viewer is None:
+            if not display_available():
+                raise RuntimeError("render_mode='human' needs a display (DISPLAY is not set)")
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(
+                self.model, self.data, show_left_ui=False, show_right_ui=False
+            )
             with self._viewer.lock():
-                self._viewer.user_scn.ngeom = 0
-                self._add_path(self._viewer.user_scn)
-            self._viewer.sync()
+                cam = self._viewer.cam
+                cam.type = self._camera.type
+                cam.fixedcamid = self._camera.fixedcamid
+                cam.lookat[:] = self._camera.lookat
+                cam.distance = self._camera.distance
+                cam.azimuth = self._camera.azimuth
+                cam.elevation = self._camera.elevation
+        if not self._viewer.is_running():
             return None
-        if self._renderer is None:
-            self._renderer = self._mj.Renderer(self.model, height=self.height, width=self.width)
-        self._renderer.update_scene(self.data, camera=CAMERA)
-        self._add_path(self._renderer.scene)
-        return self._renderer.render().copy()
+        with self._viewer.lock():
+            self._viewer.user_scn.ngeom = 0
+            self._add_overlays(self._viewer.user_scn, t)
+        self._viewer.sync()
+        return None
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Release the OpenGL context and close the viewer (idempotent)."""
+        if self._context is not None:
+            try:
+                self._gl.make_current()
+                self._context.free()
+            finally:
+                self._context = None
+                self._scene = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+
+    def __del__(self) -> None:  # best effort: contexts are process resources
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - never raise from a finaliser
+            pass
