@@ -1,0 +1,478 @@
+"""The benchmark cases of ``python -m benchmarks`` (see the package docstring)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+import types
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from benchmarks.core import Row, Settings, Table, machine_lines, time_blocks, time_calls
+
+DT = 1.0e-3
+CONTROLLERS = (
+    "computed_torque", "smc_mdi1", "smc_mdi2", "smc_mdd1", "smc_mdd2", "casif1", "casif2"
+)
+AVOIDANCE = ("none", "repulsive_forces", "repulsive_torques", "repulsive_velocity")
+THESIS_STACK = ("smc_mdi1", "repulsive_velocity")
+SECTIONS = ("mujoco", "plant", "pieces", "inner", "env", "vector", "peer")
+
+
+# ------------------------------------------------------------------------------ scenario
+def _payload(controller: str) -> float:
+    from puma_gym.robot.params import PAYLOAD_N
+
+    key = {"computed_torque": "computed_torque"}.get(controller)
+    if key is None:
+        key = "casif" if controller.startswith("casif") else "smc"
+    return float(PAYLOAD_N[key])
+
+
+def _q0() -> np.ndarray:
+    from puma_gym.envs.puma560_avoid import start_configuration
+    from puma_gym.robot.params import DEFAULT_TOOL_LENGTH
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    return start_configuration(thesis_trajectory(), DEFAULT_TOOL_LENGTH)
+
+
+def _stack(controller: str, avoidance: str, mode: str, fast: bool) -> Any:
+    from baselines import make_stack
+
+    st = make_stack(controller, avoidance, reference_mode=mode)
+    if fast:
+        if not hasattr(st, "fast"):
+            raise RuntimeError("ControlStack has no fast path in this tree")
+        st.fast = True
+    return st
+
+
+class ClosedLoop:
+    """A control stack closing the loop on the MuJoCo plant, stepped like the env does."""
+
+    def __init__(self, controller: str, avoidance: str, mode: str = "thesis", fast: bool = False):
+        from puma_gym.plant import make_plant
+        from puma_gym.robot.params import TORQUE_LIMITS
+
+        self.stack = _stack(controller, avoidance, mode, fast)
+        self.plant = make_plant("mujoco", dt=DT, payload=_payload(controller))
+        self.limits = np.asarray(TORQUE_LIMITS, dtype=np.float64)
+        self.q0 = _q0()
+        self.duration = float(self.stack.reference.trajectory.duration)
+        self.reset()
+
+    def reset(self) -> None:
+        self.plant.reset(self.q0)
+        self.stack.reset(self.q0)
+
+    def run(self, n: int, record: list[Any] | None = None, every: int = 1) -> None:
+        from puma_gym.plant.base import PlantDiverged
+
+        plant, stack, lim = self.plant, self.stack, self.limits
+        for k in range(n):
+            if plant.t >= self.duration - 0.5 * DT:
+                self.reset()
+            q, qd = plant.q, plant.qd
+            out = stack.step(plant.t, q, qd, DT)
+            tau = np.clip(out.tau_cmd, -lim, lim)
+            if record is not None and k % every == 0:
+                record.append((q, qd, out.reference, tau))
+            try:
+                plant.step(tau)
+            except PlantDiverged:
+                self.reset()
+
+
+_RECORD: dict[str, list[Any]] = {}
+
+
+def recorded_states() -> list[Any]:
+    """(q, qd, reference, tau) every 8 ms along one closed-loop thesis episode (SMC-MDI1 +
+    repulsive velocity, thesis reference), so pieces are timed on realistic states,
+    avoidance zone included."""
+    if "thesis" not in _RECORD:
+        loop = ClosedLoop(*THESIS_STACK, mode="thesis", fast=False)
+        rec: list[Any] = []
+        loop.run(int(round(loop.duration / DT)), record=rec, every=8)
+        _RECORD["thesis"] = rec
+    return _RECORD["thesis"]
+
+
+def _cycle(seq: list[Any], fn: Callable[[Any], object]) -> Callable[[int], None]:
+    state = {"i": 0}
+    n_seq = len(seq)
+
+    def run(n: int) -> None:
+        i = state["i"]
+        for _ in range(n):
+            fn(seq[i])
+            i = (i + 1) % n_seq
+        state["i"] = i
+
+    return run
+
+
+# ------------------------------------------------------------------------------ sections
+def bench_mujoco(t: Table, s: Settings) -> None:
+    import mujoco
+
+    from puma_gym.plant.mujoco_plant import load_model
+
+    q0 = _q0()
+
+    def bare(integrator: str | None) -> Row:
+        m = load_model()
+        if integrator is not None:
+            m.opt.integrator = getattr(mujoco.mjtIntegrator, integrator)
+        d = mujoco.MjData(m)
+        d.qpos[:6] = q0
+        mujoco.mj_forward(m, d)
+        step = mujoco.mj_step
+
+        def run(n: int) -> None:
+            for _ in range(n):
+                step(m, d)
+            d.qpos[:6] = q0  # keep the state in the workspace
+            d.qvel[:] = 0.0
+
+        row = time_blocks(run, s)
+        name = mujoco.mjtIntegrator(m.opt.integrator).name
+        row.note = f"project MJCF, opt.integrator = {name}, dt = {m.opt.timestep:g} s"
+        return row
+
+    base = t.guarded("MuJoCo", "bare mj_step (project model)", lambda: bare(None))
+    if base.us is not None:
+        t.base_us = base.us
+        t.base_name = "bare mj_step"
+    t.guarded("MuJoCo", "bare mj_step, Euler", lambda: bare("mjINT_EULER"))
+    t.guarded("MuJoCo", "bare mj_step, implicitfast", lambda: bare("mjINT_IMPLICITFAST"))
+
+
+def bench_plant(t: Table, s: Settings) -> None:
+    from puma_gym.plant import make_plant
+    from puma_gym.robot.dynamics import ClosedFormModel
+
+    q0 = _q0()
+    hold = ClosedFormModel(payload=315.0).gravity(q0)
+
+    def plant_row(backend: str) -> Row:
+        pl = make_plant(backend, dt=DT, payload=315.0)
+        pl.reset(q0)
+
+        def run(n: int) -> None:
+            for _ in range(n):
+                pl.step(hold)
+            pl.reset(q0)
+
+        row = time_blocks(run, s)
+        row.note = f"friction on, payload 315 N, holding torque, dt = {DT:g} s"
+        return row
+
+    t.guarded("Plant", "MujocoPlant.step", lambda: plant_row("mujoco"))
+    t.guarded("Plant", "AnalyticPlant.step (RK4)", lambda: plant_row("analytic"))
+
+
+def bench_pieces(t: Table, s: Settings) -> None:
+    from baselines import make_controller
+    from baselines.reference import JointReferenceGenerator
+    from puma_gym.avoidance import make_avoidance
+    from puma_gym.robot.kinematics import task_jacobian
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    sec = "Pieces (one call, states along a closed-loop thesis episode)"
+    traj = thesis_trajectory()
+    n_ep = int(round(traj.duration / DT))
+
+    def reference_row(mode: str, fast: bool) -> Row:
+        kw = {"fast": True} if fast else {}
+        gen = JointReferenceGenerator(traj, mode=mode, **kw)
+        gen.reset()
+        state = {"k": 0}
+
+        def run(n: int) -> None:
+            k = state["k"]
+            for _ in range(n):
+                k += 1
+                if k >= n_ep:
+                    gen.reset()
+                    k = 0
+                gen.step(k * DT, DT)
+            state["k"] = k
+
+        row = time_blocks(run, s)
+        row.note = "JointReferenceGenerator.step, no self-motion"
+        return row
+
+    for mode in ("thesis", "clik"):
+        t.guarded(sec, f"reference {mode} mode, numpy", lambda m=mode: reference_row(m, False))
+        t.guarded(sec, f"reference {mode} mode, fast", lambda m=mode: reference_row(m, True))
+
+    def controller_row(name: str, fast: bool) -> Row:
+        rec = recorded_states()
+        ctrl = make_controller(name, payload=_payload(name))
+        if fast:
+            from puma_gym.fast import fast_controller
+
+            ctrl = fast_controller(ctrl)
+        ctrl.reset()
+        row = time_blocks(_cycle(rec, lambda r: ctrl.compute(r[0], r[1], r[2], DT)), s)
+        row.note = "compute(q, qd, ref, dt)"
+        return row
+
+    for name in CONTROLLERS:
+        t.guarded(sec, f"controller {name}, numpy", lambda n=name: controller_row(n, False))
+        t.guarded(sec, f"controller {name}, fast", lambda n=name: controller_row(n, True))
+
+    def avoidance_row(name: str, fast: bool) -> Row:
+        rec = recorded_states()
+        av = make_avoidance(name)
+        if fast:
+            from puma_gym.fast import fast_avoidance
+
+            av = fast_avoidance(av)
+        if av.kind == "velocity":
+            items = [(r[2].q_d, task_jacobian(r[2].q_d, "thesis")) for r in rec]
+            row = time_blocks(_cycle(items, lambda x: av.velocity(x[0], x[1])), s)
+            row.note = "velocity(q, J_task)"
+        else:
+            row = time_blocks(_cycle(rec, lambda r: av.torque(r[0], r[1])), s)
+            row.note = "torque(q, qd)"
+        return row
+
+    for name in AVOIDANCE:
+        t.guarded(sec, f"avoidance {name}, numpy", lambda n=name: avoidance_row(n, False))
+        t.guarded(sec, f"avoidance {name}, fast", lambda n=name: avoidance_row(n, True))
+
+
+def bench_inner(t: Table, s: Settings) -> None:
+    sec = "Inner step: plant + reference + controller + avoidance (MuJoCo plant, closed loop)"
+
+    def inner_row(ctrl: str, av: str, mode: str, fast: bool) -> Row:
+        loop = ClosedLoop(ctrl, av, mode=mode, fast=fast)
+        row = time_blocks(loop.run, s)
+        row.note = f"{mode} reference; blocks of {s.block} steps along the episode"
+        return row
+
+    for mode in ("thesis", "clik"):
+        for fast in (False, True):
+            tag = "fast" if fast else "numpy"
+            t.guarded(
+                sec,
+                f"THESIS STACK smc_mdi1/repulsive_velocity, {mode} ref, {tag}",
+                lambda m=mode, f=fast: inner_row(*THESIS_STACK, m, f),
+            )
+    for ctrl in CONTROLLERS:
+        for av in AVOIDANCE:
+            for fast in (False, True):
+                tag = "fast" if fast else "numpy"
+                t.guarded(
+                    sec,
+                    f"{ctrl}/{av}, {tag}",
+                    lambda c=ctrl, a=av, f=fast: inner_row(c, a, "thesis", f),
+                )
+
+
+def _recorded_actions() -> np.ndarray:
+    from puma_gym.robot.params import TORQUE_LIMITS
+
+    rec = recorded_states()
+    # torques recorded every 8 ms; hold each for 8 steps (an open-loop replay: the env
+    # follows the thesis motion closely, and resets if it drifts out of the tracking bound)
+    tau = np.array([r[3] for r in rec])
+    return np.repeat(tau / np.asarray(TORQUE_LIMITS), 8, axis=0)
+
+
+def _env_row(env: Any, actions: np.ndarray, s: Settings, inner: int) -> Row:
+    state = {"k": 0}
+    env.reset(seed=0)
+    n_act = len(actions)
+
+    def run(n: int) -> float:
+        k = state["k"]
+        spent = 0.0
+        for _ in range(n):
+            a = actions[k % n_act]
+            k += 1
+            t0 = time.perf_counter()
+            _, _, term, trunc, _ = env.step(a)
+            spent += time.perf_counter() - t0
+            if term or trunc:
+                env.reset()
+                k = 0
+        state["k"] = k
+        return spent
+
+    row = time_calls(run, s, steps_per_call=inner)
+    return row
+
+
+def bench_env(t: Table, s: Settings) -> None:
+    import gymnasium as gym
+
+    import puma_gym  # noqa: F401 - registers the ids
+
+    sec = "env.step (gym.make, MuJoCo plant, default rates; resets excluded)"
+
+    def torque_row() -> Row:
+        env = gym.make("Puma560Avoid-v0")
+        row = _env_row(env, _recorded_actions(), s, 1)
+        row.note = "torque mode, action_repeat 1: per env.step = per inner step"
+        return row
+
+    def self_motion_row(avoidance: str, fast: bool) -> Row:
+        env = gym.make("Puma560AvoidSelfMotion-v0", avoidance=avoidance)
+        rep = int(env.unwrapped.action_repeat)
+        if fast:
+            st = env.unwrapped._stack
+            if not hasattr(st, "fast"):
+                raise RuntimeError("ControlStack has no fast path in this tree")
+            st.fast = True
+        actions = np.zeros((1, 6))
+        row = _env_row(env, actions, Settings(max(s.block // rep, 20), s.repeats, 5), rep)
+        per_call = row.us * rep
+        row.note = (
+            f"self-motion mode, smc_mdi1/{avoidance}, clik ref, zero action; per inner step "
+            f"(env.step = {rep} inner steps = {per_call:.0f} us)"
+            + ("; stack.fast set by the bench" if fast else "")
+        )
+        return row
+
+    t.guarded(sec, "Puma560Avoid-v0 torque mode", torque_row)
+    for av in ("none", "repulsive_velocity"):
+        for fast in (False, True):
+            tag = "fast stack" if fast else "numpy stack"
+            t.guarded(
+                sec,
+                f"Puma560AvoidSelfMotion-v0 {av}, {tag}",
+                lambda a=av, f=fast: self_motion_row(a, f),
+            )
+
+
+def bench_vector(t: Table, s: Settings) -> None:
+    import gymnasium as gym
+
+    from puma_gym.envs.puma560_avoid import make_env
+
+    sec = "Vector env, torque mode (aggregate inner steps per second)"
+    actions = _recorded_actions()
+
+    def sync_row(n_envs: int) -> Row:
+        venv = gym.vector.SyncVectorEnv([make_env for _ in range(n_envs)])
+        venv.reset(seed=0)
+        state = {"k": 0}
+
+        def run(n: int) -> None:
+            k = state["k"]
+            for _ in range(n):
+                venv.step(np.tile(actions[k % len(actions)], (n_envs, 1)))
+                k += 1
+            state["k"] = k
+
+        steps = max(20, s.block // n_envs)
+        row = time_blocks(run, Settings(steps, max(3, s.repeats // 2), 5), steps_per_call=n_envs)
+        row.rate = 1e6 / row.us
+        row.note = f"gymnasium.vector.SyncVectorEnv, N = {n_envs} (autoreset included)"
+        venv.close()
+        return row
+
+    for n in (1, 8, 64):
+        t.guarded(sec, f"SyncVectorEnv N={n}", lambda n=n: sync_row(n))
+
+    def batched_row(n_envs: int) -> Row | None:
+        if importlib.util.find_spec("puma_gym.envs.batched") is None:
+            raise RuntimeError("puma_gym.envs.batched does not exist yet")
+        mod = importlib.import_module("puma_gym.envs.batched")
+        maker = None
+        for name in ("make_batched_env", "make_vector_env", "BatchedPuma560Avoid",
+                     "BatchedPuma560AvoidEnv", "Puma560AvoidVectorEnv"):
+            if hasattr(mod, name):
+                maker = getattr(mod, name)
+                break
+        if maker is None:
+            raise RuntimeError(f"no known constructor in puma_gym.envs.batched ({dir(mod)[:8]})")
+        venv = maker(num_envs=n_envs)
+        venv.reset(seed=0)
+        state = {"k": 0}
+
+        def run(n: int) -> None:
+            k = state["k"]
+            for _ in range(n):
+                venv.step(np.tile(actions[k % len(actions)], (n_envs, 1)))
+                k += 1
+            state["k"] = k
+
+        steps = max(20, s.block // n_envs)
+        row = time_blocks(run, Settings(steps, max(3, s.repeats // 2), 5), steps_per_call=n_envs)
+        row.rate = 1e6 / row.us
+        row.note = f"puma_gym.envs.batched.{maker.__name__}, N = {n_envs}"
+        return row
+
+    for n in (1, 8, 64):
+        t.guarded(sec, f"batched env N={n}", lambda n=n: batched_row(n))
+
+
+def bench_peer(t: Table, s: Settings) -> None:
+    import gymnasium as gym
+
+    sec = "Peer reference"
+    note = ""
+    if importlib.util.find_spec("imageio") is None:
+        # gymnasium.envs.mujoco imports imageio at module level for video rendering only;
+        # the bench never renders, so a stand-in lets Reacher-v5 construct without it.
+        sys.modules.setdefault("imageio", types.ModuleType("imageio"))
+        note = " (imageio not installed: a stand-in module was used; rendering unused)"
+
+    def reacher() -> Row:
+        env = gym.make("Reacher-v5")
+        env.action_space.seed(0)
+        actions = np.array([env.action_space.sample() for _ in range(1000)])
+        row = _env_row(env, actions, s, 1)
+        row.note = "gymnasium Reacher-v5 env.step (gym.make, frame_skip 2, resets excluded)" + note
+        return row
+
+    t.guarded(sec, "Reacher-v5 env.step", reacher)
+
+
+_BENCHES: dict[str, Callable[[Table, Settings], None]] = {
+    "mujoco": bench_mujoco,
+    "plant": bench_plant,
+    "pieces": bench_pieces,
+    "inner": bench_inner,
+    "env": bench_env,
+    "vector": bench_vector,
+    "peer": bench_peer,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
+    p.add_argument("--quick", action="store_true", help="short blocks (a smoke run)")
+    p.add_argument("--only", nargs="+", choices=SECTIONS, help="run only these sections")
+    args = p.parse_args(argv)
+    s = Settings.make(args.quick)
+    t = Table()
+    header = machine_lines()
+    t0 = time.perf_counter()
+    sections = args.only or list(SECTIONS)
+    if "mujoco" not in sections:
+        sections = ["mujoco", *sections]  # the ratio denominator is always measured
+    for name in SECTIONS:
+        if name in sections:
+            _BENCHES[name](t, s)
+            print(f"[bench] {name} done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    print("puma-gym benchmark: one inner step and its pieces (all figures from this run)")
+    for line in header:
+        print(line)
+    print(
+        f"timing: median over {s.repeats} blocks of {s.block} consecutive steps "
+        f"(min-max shown), after {s.warmup} warm-up steps; ratio = figure / bare mj_step of "
+        f"the project model ({t.base_us:.2f} us)" if t.base_us else "timing: n/a"
+    )
+    print(t.render())
+    print(f"\n(total bench time {time.perf_counter() - t0:.0f} s)")
+    return 0
