@@ -64,8 +64,9 @@ same t again recomputes the reference (e.g. with another qs_dot) without advanci
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from typing import Literal, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -168,6 +169,12 @@ class JointReferenceGenerator:
             "trajectory".
         free0: initial free coordinate(s) (rad) when ``reset`` gets no ``q0``; ``None`` = the
             trajectory's (its gamma_d(0) for the thesis task) if it has one, else 0.
+        fast: use the compiled path (:mod:`puma_gym.fast.reference`, numba): same
+            reference to rounding, several times cheaper. The numpy path stays the ground
+            truth (``tests/fast``); any error the compiled step reports (unreachable
+            target, Euler singularity) is re-run on the numpy path, which raises it.
+            Settable later (``gen.fast = True``). The parameters above are read when the
+            compiled path is built: change them only with ``fast`` off.
     """
 
     def __init__(
@@ -180,6 +187,7 @@ class JointReferenceGenerator:
         clik_gain: float | Sequence[float] | ArrayLike = 100.0,
         free_coordinate: Literal["min_norm", "hold", "trajectory"] = "min_norm",
         free0: float | Sequence[float] | None = None,
+        fast: bool = False,
     ) -> None:
         if not callable(getattr(trajectory, "sample", None)):
             raise TypeError("trajectory must have a sample(t) -> (X_d, Xd_dot, Xdd_d) method")
@@ -229,6 +237,29 @@ class JointReferenceGenerator:
         self._free_hold: Vec = np.zeros(n_free)
         self._free_prev: Vec = np.zeros(n_free)
         self._ready = False
+        self._fast: Any = None
+        self.fast = fast
+
+    # --- compiled path -----------------------------------------------------------------
+    @property
+    def fast(self) -> bool:
+        """Whether :meth:`step` runs the compiled path (see the class docstring)."""
+        return self._fast is not None
+
+    @fast.setter
+    def fast(self, value: bool) -> None:
+        if value and self._fast is None:
+            from puma_gym.fast.reference import ReferenceKernel
+
+            self._fast = ReferenceKernel(self)
+        elif not value and self._fast is not None:
+            self._fast.unpack()
+            self._fast = None
+
+    def _sync(self) -> None:
+        """Bring the numpy attributes up to date with the compiled path's state."""
+        if self._fast is not None:
+            self._fast.unpack()
 
     # --- trajectory helpers ------------------------------------------------------------
     def _sample_full(self, t: float) -> tuple[Vec, Vec, Vec, Vec | None]:
@@ -286,6 +317,7 @@ class JointReferenceGenerator:
         coordinate too, so a q0 on the task gives q_d(0) = q0); otherwise the branch
         ``branch`` with the free coordinate ``free0`` (or the trajectory's, or 0).
         """
+        self._sync()
         x_d, _, _ = self._sample(0.0)
         if q0 is not None:
             qref = as_joint_vector(q0, "q0")
@@ -315,6 +347,8 @@ class JointReferenceGenerator:
     @property
     def q_d(self) -> Vec:
         """Current joint position reference (rad), a copy."""
+        if self._fast is not None and self._fast.owned:
+            return self._fast.rs[0:6].copy()
         return self._q.copy()
 
     def step(self, t: float, dt: float, qs_dot: ArrayLike | None = None) -> Reference:
@@ -328,7 +362,7 @@ class JointReferenceGenerator:
             raise RuntimeError("JointReferenceGenerator.step called before reset()")
         t = float(t)
         step_dt = float(dt)
-        if not (np.isfinite(t) and np.isfinite(step_dt) and step_dt > 0.0):
+        if not (math.isfinite(t) and math.isfinite(step_dt) and step_dt > 0.0):
             raise ValueError(f"t must be finite and dt a positive period (s), got t={t}, dt={dt}")
         qs = None if qs_dot is None else as_joint_vector(qs_dot, "qs_dot")
         if self._t is None:
@@ -340,6 +374,14 @@ class JointReferenceGenerator:
             if h < -1e-12:
                 raise ValueError(f"time went backwards: t = {t} after t = {self._t}")
             h = max(h, 0.0)
+        fk = self._fast
+        if fk is not None:
+            fk.prepare(t, qs)
+            if fk.step(t, h) == 0:
+                self._t = t
+                x_d, xd_dot, xdd_d, q, qd, qdd = fk.outputs()
+                return Reference(t, x_d, xd_dot, xdd_d, q, qd, qdd)
+            fk.unpack()  # the numpy path raises the error (or, if it succeeds, is used)
         x_d, xd_dot, xdd_d, traj_free = self._sample_full(t)
         if self.mode == "thesis":
             ref = self._step_thesis(t, h, x_d, xd_dot, xdd_d, qs, traj_free)

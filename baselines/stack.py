@@ -12,6 +12,7 @@ reference velocity. A learned residual adds its own null-space velocity the same
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +47,7 @@ class ControlStack:
         reference: JointReferenceGenerator,
         task: str,
         tool_length: float,
+        fast: bool = False,
     ) -> None:
         self.controller = controller
         self.avoidance = avoidance
@@ -53,12 +55,42 @@ class ControlStack:
         self.task = task
         self.tool_length = tool_length
         self._q_ref: NDArray[np.float64] | None = None
+        self._kernel: Any = None
+        self.fast = fast
+
+    @property
+    def fast(self) -> bool:
+        """Run :meth:`step` on the compiled path (:mod:`puma_gym.fast.stack`, numba).
+
+        One compiled call per control step for reference + controller + avoidance, with
+        the same torques to rounding as the numpy path (the tested ground truth,
+        ``tests/fast``). Pieces without a kernel keep their numpy code; a replaced
+        controller, model, avoidance or reference object is picked up at the next step;
+        parameters changed in place on those objects are not (toggle ``fast`` to rebuild).
+        Setting it also sets ``reference.fast``.
+        """
+        return self._kernel is not None
+
+    @fast.setter
+    def fast(self, value: bool) -> None:
+        if value and self._kernel is None:
+            from puma_gym.fast.stack import StackKernel
+
+            self._kernel = StackKernel(self)
+            self._kernel.started = self._q_ref is not None  # mid-episode: q_ref is the last q_d
+        elif not value and self._kernel is not None:
+            if self._kernel.started:
+                self._q_ref = self.reference.q_d
+            self._kernel = None
+            self.reference.fast = False
 
     def reset(self, q0: NDArray[np.float64] | None = None) -> None:
         """Start a new episode: the reference at the trajectory start (q0 picks the IK branch)."""
         self.controller.reset()
         self.reference.reset(q0)
         self._q_ref = None
+        if self._kernel is not None:
+            self._kernel.started = False
 
     def null_space_velocity(
         self, q: NDArray[np.float64], z: NDArray[np.float64]
@@ -80,6 +112,19 @@ class ControlStack:
         ``extra_self_motion`` (rad/s, shape (6,), already in the null space) is added to the
         avoidance's self-motion velocity: the learned residual's channel.
         """
+        kernel = self._kernel
+        if kernel is not None:
+            if not kernel.current():
+                from puma_gym.fast.stack import StackKernel
+
+                started = kernel.started
+                kernel = self._kernel = StackKernel(self)
+                kernel.started = started
+            out = kernel.step(t, q, qd, dt, extra_self_motion)
+            if out is not None:
+                return out
+            if kernel.started:  # the numpy path takes over this step
+                self._q_ref = self.reference.q_d
         q_ref = q if self._q_ref is None else self._q_ref
         qs = np.zeros(6)
         if self.avoidance.kind == "velocity":
@@ -90,6 +135,8 @@ class ControlStack:
             qs = qs + extra_self_motion
         ref = self.reference.step(t, dt, qs_dot=qs if np.any(qs) else None)
         self._q_ref = ref.q_d
+        if kernel is not None:
+            kernel.started = True
         tau_task = self.controller.compute(q, qd, ref, dt)
         tau_avoid = self.avoidance.torque(q, qd) if self.avoidance.kind == "torque" else np.zeros(6)
         return StackOutput(

@@ -1,0 +1,340 @@
+"""Compiled joint-reference generation (baselines.reference, thesis and CLIK modes).
+
+Packed arrays (built by :mod:`puma_gym.fast.reference`):
+
+* ``ri`` int64: [task, mode (0 thesis, 1 clik), free_mode (0 min_norm, 1 hold,
+  2 trajectory), m, n_free]
+* ``rf`` float64: [l6, duration, K_0 .. K_{m-1}]
+* ``rs`` float64 state (36): q 0:6, qd0 6:12, qdd0 12:18, qd 18:24, qdd 24:30,
+  free_hold 30:33, free_prev 33:36
+* trajectory: ``tb`` breaks (nb,), ``tc`` coefficients (nb, 6, 6), ``tse`` (2, 3, 6) the
+  start and end (x, v, a) held outside [0, duration]
+* ``fl`` int64 flags: [use_sampler, has_free_in, has_qs]
+* ``buf`` float64 (64): in 0:6 x, 6:12 v, 12:18 a (samples, when not use_sampler), 18:21
+  free_in, 21:27 qs; out 27:32 X_d, 32:37 Xd_dot, 37:42 Xdd_d, 42:48 q_d, 48:54 qd_d,
+  54:60 qdd_d
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from puma_gym.fast._kin import (
+    OK,
+    chol_solve,
+    euler_fr,
+    fk,
+    ik_continuous,
+    jjt_chol,
+    pinv_apply,
+    task_coordinates,
+    task_error,
+    task_jacobian,
+    task_pose,
+    task_state,
+)
+
+_JDOT_FD_STEP = 1e-6
+BUF = 64
+O_X, O_V, O_A, O_FREE, O_QS = 0, 6, 12, 18, 21
+O_XD, O_XDD, O_XDDD, O_Q, O_QD, O_QDD = 27, 32, 37, 42, 48, 54
+STATE = 36
+
+
+@njit(cache=True)
+def traj_sample(tb, tc, tse, dur, t, buf):
+    """Trajectory.sample(t) into buf[0:18] (full pose x, v, a)."""
+    if not t < dur:
+        for r in range(3):
+            for c in range(6):
+                buf[6 * r + c] = tse[1, r, c]
+        return
+    if t <= 0.0:
+        for r in range(3):
+            for c in range(6):
+                buf[6 * r + c] = tse[0, r, c]
+        return
+    k = np.searchsorted(tb, t, side="right") - 1
+    s = t - tb[k]
+    s2 = s * s
+    s3 = s2 * s
+    b0 = (1.0, s, s2, s3, s3 * s, s3 * s2)
+    b1 = (0.0, 1.0, 2.0 * s, 3.0 * s2, 4.0 * s3, 5.0 * s3 * s)
+    b2 = (0.0, 0.0, 2.0, 6.0 * s, 12.0 * s2, 20.0 * s3)
+    for c in range(6):
+        x = 0.0
+        v = 0.0
+        a = 0.0
+        for p in range(6):
+            cc = tc[k, p, c]
+            x += b0[p] * cc
+            v += b1[p] * cc
+            a += b2[p] * cc
+        buf[c] = x
+        buf[6 + c] = v
+        buf[12 + c] = a
+
+
+@njit(cache=True, inline="always")
+def _pose_index(task, k):
+    """_POSE_INDEX: task coordinate k within a full pose (x, y, z, alpha, beta, gamma)."""
+    if task == 1 and k >= 3:
+        return k + 1
+    return k
+
+
+@njit(cache=True, inline="always")
+def _free_euler(task, k):
+    """_FREE_EULER: thesis gamma, vertical_free alpha, position (alpha, beta, gamma)."""
+    if task == 0:
+        return 2
+    if task == 1:
+        return 0
+    return k
+
+
+@njit(cache=True)
+def _jdot_t_y(q, qdot, y, task, m, l6, out):
+    """``Jdot(q, qdot)^T y`` by a central difference of J along qdot."""
+    sp = 0.0
+    for j in range(6):
+        sp += qdot[j] * qdot[j]
+    speed = math.sqrt(sp)
+    for j in range(6):
+        out[j] = 0.0
+    if speed == 0.0:
+        return OK
+    h = _JDOT_FD_STEP / speed
+    qp = np.empty(6)
+    qm = np.empty(6)
+    for j in range(6):
+        qp[j] = q[j] + h * qdot[j]
+        qm[j] = q[j] - h * qdot[j]
+    fr = np.empty((8, 4, 4))
+    jp = np.empty((m, 6))
+    jm = np.empty((m, 6))
+    fk(qp, l6, fr)
+    st = task_jacobian(fr, task, jp)
+    if st != OK:
+        return st
+    fk(qm, l6, fr)
+    st = task_jacobian(fr, task, jm)
+    if st != OK:
+        return st
+    for j in range(6):
+        s = 0.0
+        for k in range(m):
+            s += (jp[k, j] - jm[k, j]) / (2.0 * h) * y[k]
+        out[j] = s
+    return OK
+
+
+@njit(cache=True)
+def _null_term(q, qdot, J, L, m, r, task, l6, out):
+    """``N Jdot^T (J J^T)^-1 r`` (zero for the thesis task)."""
+    for j in range(6):
+        out[j] = 0.0
+    if task == 0:
+        return OK
+    y = np.empty(m)
+    chol_solve(L, m, r, y)
+    z = np.empty(6)
+    st = _jdot_t_y(q, qdot, y, task, m, l6, z)
+    if st != OK:
+        return st
+    jz = np.empty(m)
+    for k in range(m):
+        s = 0.0
+        for j in range(6):
+            s += J[k, j] * z[j]
+        jz[k] = s
+    tmp = np.empty(6)
+    pinv_apply(J, L, m, jz, tmp)
+    for j in range(6):
+        out[j] = z[j] - tmp[j]
+    return OK
+
+
+@njit(cache=True)
+def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
+    """One JointReferenceGenerator step (state committed only on success); status."""
+    task = ri[0]
+    mode = ri[1]
+    fmode = ri[2]
+    m = ri[3]
+    nf = ri[4]
+    l6 = rf[0]
+    if fl[0] != 0:
+        traj_sample(tb, tc, tse, rf[1], t, buf)
+    x_d = np.empty(m)
+    xd_dot = np.empty(m)
+    xdd_d = np.empty(m)
+    traj_free = np.empty(3)
+    if fl[0] != 0:
+        for k in range(m):
+            p = _pose_index(task, k)
+            x_d[k] = buf[O_X + p]
+            xd_dot[k] = buf[O_V + p]
+            xdd_d[k] = buf[O_A + p]
+        for k in range(nf):
+            traj_free[k] = buf[O_X + 3 + _free_euler(task, k)]
+    else:
+        for k in range(m):
+            x_d[k] = buf[O_X + k]
+            xd_dot[k] = buf[O_V + k]
+            xdd_d[k] = buf[O_A + k]
+        for k in range(nf):
+            traj_free[k] = buf[O_FREE + k]
+    has_qs = fl[2] != 0
+    qs = buf[O_QS:O_QS + 6]
+    q = np.empty(6)
+    fr = np.empty((8, 4, 4))
+    J = np.empty((m, 6))
+    L = np.empty((m, m))
+    X = np.empty(m)
+    Xdot = np.empty(m)
+    Jt = np.empty((m, 6))
+    Jdq = np.empty(m)
+    rhs = np.empty(m)
+    nt = np.empty(6)
+    qd_out = np.empty(6)
+    qdd_out = np.empty(6)
+    if mode == 0:
+        free_prev = rs[33]
+        if h > 0.0:
+            q_pred = np.empty(6)
+            free = np.empty(3)
+            if fmode == 0:
+                c2 = 0.5 * h * h
+                for j in range(6):
+                    q_pred[j] = rs[j] + h * rs[6 + j] + c2 * rs[12 + j]
+                if task == 0:
+                    free[0] = rs[33]
+                else:
+                    phi = np.empty(3)
+                    fk(q_pred, l6, fr)
+                    euler_fr(fr, phi)
+                    for k in range(nf):
+                        free[k] = phi[_free_euler(task, k)]
+            elif fmode == 1:
+                for j in range(6):
+                    q_pred[j] = rs[j]
+                for k in range(nf):
+                    free[k] = rs[30 + k]
+            else:
+                if fl[0] == 0 and fl[1] == 0:
+                    return 5
+                for j in range(6):
+                    q_pred[j] = rs[j]
+                for k in range(nf):
+                    free[k] = traj_free[k]
+            T = np.empty((4, 4))
+            task_pose(x_d, task, free, T)
+            st = ik_continuous(T, l6, q_pred, q)
+            if st != OK:
+                return st
+            if task == 0 and fmode == 0:
+                q[5] = q_pred[5]
+        else:
+            for j in range(6):
+                q[j] = rs[j]
+        fk(q, l6, fr)
+        if task == 0:
+            phi = np.empty(3)
+            euler_fr(fr, phi)
+            free_prev = phi[2]
+        st = task_jacobian(fr, task, J)
+        if st != OK:
+            return st
+        st = jjt_chol(J, m, L)
+        if st != OK:
+            return st
+        qd0 = np.empty(6)
+        pinv_apply(J, L, m, xd_dot, qd0)
+        st = task_state(fr, qd0, task, X, Xdot, Jt, Jdq)
+        if st != OK:
+            return st
+        for k in range(m):
+            rhs[k] = xdd_d[k] - Jdq[k]
+        pinv_apply(J, L, m, rhs, qdd_out)
+        st = _null_term(q, qd0, J, L, m, xd_dot, task, l6, nt)
+        if st != OK:
+            return st
+        for j in range(6):
+            qdd_out[j] = qdd_out[j] + nt[j]
+            qd_out[j] = qd0[j] + qs[j] if has_qs else qd0[j]
+        # commit
+        for j in range(6):
+            rs[j] = q[j]
+            rs[6 + j] = qd0[j]
+            rs[12 + j] = qdd_out[j]
+        if task == 0:
+            rs[33] = free_prev
+    else:
+        if h > 0.0:
+            c2 = 0.5 * h * h
+            for j in range(6):
+                q[j] = rs[j] + h * rs[18 + j] + c2 * rs[24 + j]
+        else:
+            for j in range(6):
+                q[j] = rs[j]
+        fk(q, l6, fr)
+        st = task_jacobian(fr, task, J)
+        if st != OK:
+            return st
+        st = jjt_chol(J, m, L)
+        if st != OK:
+            return st
+        task_coordinates(fr, task, X)
+        e = np.empty(m)
+        task_error(x_d, X, m, e)
+        r = np.empty(m)
+        for k in range(m):
+            r[k] = xd_dot[k] + rf[2 + k] * e[k]
+        pinv_apply(J, L, m, r, qd_out)
+        if has_qs:
+            jq = np.empty(m)
+            for k in range(m):
+                s = 0.0
+                for j in range(6):
+                    s += J[k, j] * qs[j]
+                jq[k] = s
+            tmp = np.empty(6)
+            pinv_apply(J, L, m, jq, tmp)
+            for j in range(6):
+                qd_out[j] = qd_out[j] + qs[j] - tmp[j]
+        st = task_state(fr, qd_out, task, X, Xdot, Jt, Jdq)
+        if st != OK:
+            return st
+        for k in range(m):
+            s = 0.0
+            for j in range(6):
+                s += J[k, j] * qd_out[j]
+            rhs[k] = xdd_d[k] + rf[2 + k] * (xd_dot[k] - s) - Jdq[k]
+        pinv_apply(J, L, m, rhs, qdd_out)
+        st = _null_term(q, qd_out, J, L, m, r, task, l6, nt)
+        if st != OK:
+            return st
+        for j in range(6):
+            qdd_out[j] = qdd_out[j] + nt[j]
+        for j in range(6):
+            rs[j] = q[j]
+            rs[18 + j] = qd_out[j]
+            rs[24 + j] = qdd_out[j]
+    for k in range(m):
+        buf[O_XD + k] = x_d[k]
+        buf[O_XDD + k] = xd_dot[k]
+        buf[O_XDDD + k] = xdd_d[k]
+    for j in range(6):
+        buf[O_Q + j] = q[j]
+        buf[O_QD + j] = qd_out[j]
+        buf[O_QDD + j] = qdd_out[j]
+    return OK
+
+
+@njit(cache=True)
+def ref_step(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
+    return ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf)

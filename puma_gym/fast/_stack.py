@@ -1,0 +1,87 @@
+"""The fused compiled control step: avoidance velocity + reference + controller + avoidance torque.
+
+``out`` (float64, 30): tau_cmd 0:6, tau_task 6:12, tau_avoid 12:18, qs_dot 18:24, S 24:30.
+Status: 0 ok; 10 + code: the avoidance velocity failed (nothing committed); 20 + code: the
+reference failed (nothing committed); 30 + code: the controller failed (the reference
+step *is* committed, its outputs are in ``buf``). ``ck`` 0 (or ``ak`` < 0) means that piece
+is left to numpy by the caller.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from puma_gym.fast._avoid import (
+    KIND_FORCES,
+    KIND_TORQUES,
+    KIND_VELOCITY,
+    forces_torque,
+    torques_torque,
+    velocity,
+)
+from puma_gym.fast._ctrl import ct_compute, smc_compute
+from puma_gym.fast._kin import OK, fk, task_jacobian
+from puma_gym.fast._ref import O_Q, O_QD, O_QDD, O_QS, O_XD, O_XDD, O_XDDD, ref_core
+
+OUT = 30
+
+
+@njit(cache=True)
+def stack_step(
+    t, h, q, qd, dt, sflags, extra, stask, sm,
+    ri, rf, rs, tb, tc, tse, fl, buf,
+    ck, cp, ci, mp, theta, ct_l6,
+    ak, ap, out,
+):
+    """sflags: [has_qref (use the reference's q as q_ref), has_extra]."""
+    for j in range(OUT):
+        out[j] = 0.0
+    qs = out[18:24]
+    if ak == KIND_VELOCITY:
+        qref = rs[0:6] if sflags[0] != 0 else q
+        fr = np.empty((8, 4, 4))
+        fk(qref, rf[0], fr)
+        J = np.empty((sm, 6))
+        st = task_jacobian(fr, stask, J)
+        if st != OK:
+            return 10 + st
+        st = velocity(qref, J, sm, ap, qs)
+        if st != OK:
+            return 10 + st
+    if sflags[1] != 0:
+        for j in range(6):
+            qs[j] = qs[j] + extra[j]
+    any_qs = False
+    for j in range(6):
+        buf[O_QS + j] = qs[j]
+        if qs[j] != 0.0:
+            any_qs = True
+    fl[2] = 1 if any_qs else 0
+    st = ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf)
+    if st != OK:
+        return 20 + st
+    tau = out[6:12]
+    m = ri[3]
+    if ck == 1:
+        st = smc_compute(
+            q, qd, buf[O_Q:O_Q + 6], buf[O_QD:O_QD + 6], buf[O_QDD:O_QDD + 6], dt,
+            cp, ci, mp, theta, tau, out[24:30],
+        )
+        if st != OK:
+            return 30 + st
+    elif ck == 2:
+        st = ct_compute(
+            q, qd, buf[O_XD:O_XD + m], buf[O_XDD:O_XDD + m], buf[O_XDDD:O_XDDD + m],
+            buf[O_QD:O_QD + 6], ct_l6, cp, ci, mp, tau,
+        )
+        if st != OK:
+            return 30 + st
+    tav = out[12:18]
+    if ak == KIND_FORCES:
+        forces_torque(q, ap, tav)
+    elif ak == KIND_TORQUES:
+        torques_torque(q, ap, tav)
+    for j in range(6):
+        out[j] = tau[j] + tav[j]
+    return OK

@@ -1,0 +1,159 @@
+"""Compiled path of :class:`baselines.stack.ControlStack` (``fast=True``): one kernel call per
+control step for the avoidance velocity, the joint reference, the controller and the
+avoidance torque. Pieces without a compiled kernel (CASIF, a custom model or avoidance
+subclass) run their numpy code around the kernel; any error a kernel reports is re-run on
+the numpy path, which raises it (or, if it succeeds, is used).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from baselines.base import Reference
+from puma_gym.fast import _stack
+from puma_gym.fast._kin import TASK_IDS, TASK_M
+from puma_gym.fast.pieces import (
+    CTRL_NONE,
+    CTRL_SMC,
+    AvoidancePack,
+    ControllerPack,
+    controller_theta,
+)
+
+__all__ = ["StackKernel"]
+
+_NO_EXTRA = np.zeros(6)
+
+
+class StackKernel:
+    """Packed pieces of one ControlStack; rebuilt when one of its objects is replaced."""
+
+    def __init__(self, stack: Any) -> None:
+        self.stack = stack
+        self.controller = stack.controller
+        self.avoidance = stack.avoidance
+        self.reference = stack.reference
+        self.reference.fast = True
+        self.rk = self.reference._fast
+        self.cpack = ControllerPack(stack.controller)
+        self.apack = AvoidancePack(stack.avoidance)
+        self.stask = TASK_IDS[stack.task]
+        self.sm = int(TASK_M[self.stask])
+        self.ct_l6 = float(getattr(self.cpack, "tool_length", 0.0))
+        self.out = np.zeros(_stack.OUT)
+        self.sflags = np.zeros(2, dtype=np.int64)
+        self.started = False
+
+    def current(self) -> bool:
+        s = self.stack
+        return (
+            s.controller is self.controller
+            and s.avoidance is self.avoidance
+            and s.reference is self.reference
+            and self.reference._fast is self.rk
+            and self.cpack.current()
+        )
+
+    def step(
+        self, t: float, q: np.ndarray, qd: np.ndarray, dt: float, extra: np.ndarray | None
+    ) -> Any:
+        """One control step; returns a StackOutput, or None to ask for the numpy path."""
+        from baselines.stack import StackOutput
+
+        gen = self.reference
+        ctrl = self.controller
+        ck = self.cpack.kind
+        if ck != CTRL_NONE and not getattr(ctrl, "_ready", False):
+            return None  # the numpy controller raises its own "before reset" error
+        if not gen._ready:
+            return None
+        t = float(t)
+        step_dt = float(dt)
+        if not (math.isfinite(t) and math.isfinite(step_dt) and step_dt > 0.0):
+            return None
+        if gen._t is None:
+            if abs(t) > 1e-12:
+                return None
+            h = 0.0
+        else:
+            h = t - gen._t
+            if h < -1e-12:
+                return None
+            h = max(h, 0.0)
+        qv = _joint(q, "q")
+        qdv = _joint(qd, "qd")
+        sf = self.sflags
+        sf[0] = 1 if self.started else 0
+        ex = _NO_EXTRA
+        ak = self.apack.kind
+        av = self.avoidance
+        if extra is not None:
+            ex = np.asarray(extra, dtype=np.float64)
+            if ex.shape != (6,):
+                return None
+        if ak < 0 and av.kind == "velocity":
+            from puma_gym.robot.kinematics import task_jacobian
+
+            q_ref = gen.q_d if self.started else qv
+            v = np.asarray(av.velocity(q_ref, task_jacobian(q_ref, self.stack.task,
+                                                            self.stack.tool_length)))
+            ex = v if extra is None else v + ex
+        sf[1] = 0 if (extra is None and not (ak < 0 and av.kind == "velocity")) else 1
+        rk = self.rk
+        rk.prepare(t, None)
+        cp = self.cpack
+        theta = controller_theta(ctrl) if ck == CTRL_SMC else _stack_theta
+        out = self.out
+        st = _stack.stack_step(
+            t, h, qv, qdv, step_dt, sf, ex, self.stask, self.sm,
+            rk.ri, rk.rf, rk.rs, rk.tb, rk.tc, rk.tse, rk.fl, rk.buf,
+            ck, cp.cp, cp.ci, cp.mp, theta, self.ct_l6,
+            ak, self.apack.ap, out,
+        )
+        if 0 < st < 30:
+            return None
+        gen._t = t
+        self.started = True
+        x_d, xd_dot, xdd_d, q_d, qd_d, qdd_d = rk.outputs()
+        ref = Reference(t, x_d, xd_dot, xdd_d, q_d, qd_d, qdd_d)
+        res = out.copy()  # one copy; the results below are views of it
+        if st != 0 or ck == CTRL_NONE or ak < 0:
+            if st != 0 or ck == CTRL_NONE:
+                tau_task = np.asarray(ctrl.compute(qv, qdv, ref, dt), dtype=np.float64)
+            else:
+                tau_task = res[6:12]
+            if ak < 0:
+                tau_avoid = (
+                    np.asarray(av.torque(qv, qdv), dtype=np.float64)
+                    if av.kind == "torque" else np.zeros(6)
+                )
+            else:
+                tau_avoid = res[12:18]
+            tau_cmd = tau_task + tau_avoid
+        else:
+            tau_cmd, tau_task, tau_avoid = res[0:6], res[6:12], res[12:18]
+        if ck == CTRL_SMC and st == 0:
+            ctrl.last_S = res[24:30]
+        return StackOutput(
+            tau_cmd=tau_cmd,
+            tau_task=tau_task,
+            tau_avoid=tau_avoid,
+            qs_dot=res[18:24],
+            reference=ref,
+        )
+
+
+def _joint(x: Any, name: str) -> np.ndarray:
+    """as_joint_vector with a fast path for a finite float64 (6,) array (no copy)."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (6,):
+        if math.isfinite(x.dot(x)):
+            return np.ascontiguousarray(x)
+    from puma_gym.robot.kinematics import as_joint_vector
+
+    return as_joint_vector(x, name)
+
+
+_stack_theta = np.zeros((6, 5))

@@ -1,0 +1,101 @@
+"""ControlStack(fast=True) gives the numpy stack's torques to rounding, every combination."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from baselines import CONTROLLER_NAMES, make_stack  # noqa: E402
+from puma_gym.robot import kinematics  # noqa: E402
+from puma_gym.task.obstacle import Obstacle  # noqa: E402
+from tests.fast.test_kernels import L6, close  # noqa: E402
+
+DT = 1e-3
+AVOIDANCE = ("none", "repulsive_forces", "repulsive_torques", "repulsive_velocity")
+
+
+def _obstacle_near_arm(q):
+    o = kinematics.joint_origins(q, L6)
+    # inside the influence zone (D < 0.4 m) but not in contact: the methods are active and
+    # well conditioned (deep inside, the floored distances make method 3 rounding-dominated)
+    return Obstacle(0.5 * (o[3] + o[4]) + np.array([0.0, 0.0, -0.30]), 0.1)
+
+
+def _compare(a, b, steps, rng, extra=False, t0=0.0):
+    for k in range(steps):
+        t = t0 + k * DT
+        q = b.reference.q_d + rng.normal(size=6) * 2e-3
+        qd = rng.normal(size=6) * 0.05
+        z = rng.normal(size=6) * 0.1 if extra and k % 2 else None
+        oa = a.step(t, q, qd, DT, extra_self_motion=z)
+        ob = b.step(t, q, qd, DT, extra_self_motion=z)
+        for f in ("tau_cmd", "tau_task", "tau_avoid", "qs_dot"):
+            # qs_dot: a null-space projection of xi grad h (|grad h| up to ~1e2 here), whose
+            # row-space residue is rounding noise of that size (1e-13 rad/s)
+            atol = 1e-10 if f == "qs_dot" else 1e-12
+            assert close(getattr(oa, f), getattr(ob, f), atol=atol), (k, f, getattr(oa, f),
+                                                                      getattr(ob, f))
+        for f in ("q_d", "qd_d", "qdd_d", "X_d"):
+            # CLIK's qdd_d carries K^2 times the rounding of the task error (test_pieces)
+            atol = 1e-10 if a.reference.mode == "clik" or f == "qd_d" else 1e-12
+            assert close(getattr(oa.reference, f), getattr(ob.reference, f), atol=atol), (k, f)
+
+
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+@pytest.mark.parametrize("avoidance", AVOIDANCE)
+def test_stack_equals_numpy(controller, avoidance):
+    rng = np.random.default_rng(5)
+    a = make_stack(controller, avoidance)
+    q0 = a.reference.reset().q_d
+    ob = _obstacle_near_arm(q0)
+    a = make_stack(controller, avoidance, obstacle=ob)
+    b = make_stack(controller, avoidance, obstacle=ob)
+    b.fast = True
+    assert b.fast and b.reference.fast
+    a.reset(q0)
+    b.reset(q0)
+    _compare(a, b, 25, rng, extra=True)
+    if hasattr(a.controller, "theta"):
+        assert close(a.controller.theta, b.controller.theta)
+
+
+@pytest.mark.parametrize("mode", ["thesis", "clik"])
+def test_thesis_stack_active_avoidance_and_switching(mode):
+    rng = np.random.default_rng(9)
+    a = make_stack("smc_mdi1", "repulsive_velocity", reference_mode=mode)
+    q0 = a.reference.reset().q_d
+    ob = _obstacle_near_arm(q0)
+    a = make_stack("smc_mdi1", "repulsive_velocity", reference_mode=mode, obstacle=ob)
+    b = make_stack("smc_mdi1", "repulsive_velocity", reference_mode=mode, obstacle=ob)
+    b.fast = True
+    a.reset(q0)
+    b.reset(q0)
+    out = b.step(0.0, q0, np.zeros(6), DT)
+    a.step(0.0, q0, np.zeros(6), DT)
+    assert np.any(out.qs_dot != 0.0)  # avoidance is active in this comparison
+    _compare(a, b, 30, rng, t0=DT)
+    b.fast = False  # hand over to numpy mid-episode
+    _compare(a, b, 5, rng, t0=31 * DT)
+    b.fast = True  # and back
+    _compare(a, b, 5, rng, t0=36 * DT)
+    # a new episode, a new obstacle and payload (the env's set_scenario): picked up
+    ob2 = Obstacle(ob.centre + 0.05, 0.12)
+    for s in (a, b):
+        s.set_scenario(obstacle=ob2, payload=200.0)
+        s.reset(q0)
+    _compare(a, b, 20, rng)
+
+
+def test_stack_errors_match_numpy():
+    b = make_stack("smc_mdi1", "none")
+    b.fast = True
+    with pytest.raises(RuntimeError):
+        b.step(0.0, np.zeros(6), np.zeros(6), DT)  # before reset
+    b.reset()
+    with pytest.raises(ValueError):
+        b.step(0.0, np.full(6, np.nan), np.zeros(6), DT)
+    b.step(0.0, b.reference.q_d, np.zeros(6), DT)
+    with pytest.raises(ValueError):
+        b.step(-1.0, b.reference.q_d, np.zeros(6), DT)
