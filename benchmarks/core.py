@@ -40,6 +40,7 @@ class Row:
     note: str = ""
     rate: float | None = None  # aggregate steps per second, for vector rows
     spread: tuple[float, float] | None = None  # min and max over the repeats (us)
+    dropped: int = 0  # mini-blocks dropped as OS preemptions
 
 
 @dataclass
@@ -47,6 +48,8 @@ class Table:
     rows: list[Row] = field(default_factory=list)
     base_us: float | None = None
     base_name: str = ""
+    probes: list[float] = field(default_factory=list)
+    probe: Callable[[], None] | None = None
 
     def add(self, row: Row) -> Row:
         self.rows.append(row)
@@ -64,6 +67,8 @@ class Table:
                 traceback.print_exc()
             row = Row(section, name, note=f"n/a ({reason[:150]})")
         row.section, row.name = section, name
+        if self.probe is not None:
+            self.probe()  # a bare mj_step sample between rows (the ratio denominator)
         return self.add(row)
 
     def render(self) -> str:
@@ -83,41 +88,61 @@ class Table:
             ratio = f"{r.us / self.base_us:.2f}" if self.base_us else "n/a"
             spread = f"{r.spread[0]:.1f}-{r.spread[1]:.1f}" if r.spread else ""
             note = r.note
+            if r.dropped:
+                note += f" [{r.dropped} preempted mini-blocks dropped]"
             if r.rate is not None:
                 note = f"{r.rate:,.0f} inner steps/s. " + note
             out.append(f"{r.name:<{w_name}}{r.us:>10.2f}{ratio:>11}{spread:>17}  {note}")
         return "\n".join(out)
 
 
-def _summary(per_step: list[float]) -> tuple[float, tuple[float, float]]:
-    return statistics.median(per_step), (min(per_step), max(per_step))
+MINI = 10
+"""Steps per timed mini-block. A repeat of ``block`` steps is timed as mini-blocks of 10
+steps; a mini-block longer than OUTLIER times the repeat's median mini-block was
+interrupted by the OS scheduler (a time slice is ~4 ms, i.e. hundreds of steps) and is
+dropped (the count is reported). Every remaining step is kept, so steps that are
+genuinely more expensive (avoidance active, IK branch fallback) stay in the mean."""
+OUTLIER = 20.0
+
+
+def _repeat(run: Callable[[int], float | None], n: int) -> tuple[float, int]:
+    """Per-step seconds over n steps (mini-blocks, preemptions dropped), and the drop count."""
+    times: list[float] = []
+    for _ in range(max(1, n // MINI)):
+        t0 = time.perf_counter()
+        spent = run(MINI)
+        dt = time.perf_counter() - t0 if spent is None else spent
+        times.append(dt)
+    med = statistics.median(times)
+    kept = [x for x in times if x <= OUTLIER * med]
+    return sum(kept) / (len(kept) * MINI), len(times) - len(kept)
+
+
+def _row(run: Callable[[int], float | None], s: Settings, steps_per_call: int) -> Row:
+    run(s.warmup)
+    per: list[float] = []
+    dropped = 0
+    for _ in range(s.repeats):
+        sec, d = _repeat(run, s.block)
+        per.append(sec / steps_per_call * 1e6)
+        dropped += d
+    row = Row("", "", statistics.median(per), spread=(min(per), max(per)))
+    row.dropped = dropped
+    return row
 
 
 def time_blocks(run: Callable[[int], object], s: Settings, steps_per_call: int = 1) -> Row:
-    """Median over ``s.repeats`` blocks of ``run(s.block)`` (consecutive steps), per step (us).
+    """Median over ``s.repeats`` repeats of ``s.block`` consecutive steps, per step (us).
 
     ``run(n)`` performs n steps; ``steps_per_call`` divides further (e.g. N envs per call).
     """
-    run(s.warmup)
-    per: list[float] = []
-    for _ in range(s.repeats):
-        t0 = time.perf_counter()
-        run(s.block)
-        per.append((time.perf_counter() - t0) / (s.block * steps_per_call) * 1e6)
-    med, spread = _summary(per)
-    return Row("", "", med, spread=spread)
+    return _row(lambda n: (run(n), None)[1], s, steps_per_call)
 
 
 def time_calls(run: Callable[[int], float], s: Settings, steps_per_call: int = 1) -> Row:
     """Like :func:`time_blocks` for a ``run(n)`` that returns its own timed seconds (so that
     resets between episodes are excluded)."""
-    run(s.warmup)
-    per: list[float] = []
-    for _ in range(s.repeats):
-        sec = run(s.block)
-        per.append(sec / (s.block * steps_per_call) * 1e6)
-    med, spread = _summary(per)
-    return Row("", "", med, spread=spread)
+    return _row(run, s, steps_per_call)
 
 
 def _version(name: str) -> str:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import importlib.util
+import statistics
 import sys
 import time
 import types
@@ -91,6 +93,14 @@ class ClosedLoop:
 _RECORD: dict[str, list[Any]] = {}
 
 
+def _HOLD() -> np.ndarray:  # noqa: N802 - a constant, computed once
+    from puma_gym.robot.dynamics import ClosedFormModel
+
+    if "hold" not in _RECORD:
+        _RECORD["hold"] = [ClosedFormModel().gravity(_q0())]
+    return _RECORD["hold"][0]
+
+
 def recorded_states() -> list[Any]:
     """(q, qd, reference, tau) every 8 ms along one closed-loop thesis episode (SMC-MDI1 +
     repulsive velocity, thesis reference), so pieces are timed on realistic states,
@@ -132,23 +142,47 @@ def bench_mujoco(t: Table, s: Settings) -> None:
         d = mujoco.MjData(m)
         d.qpos[:6] = q0
         mujoco.mj_forward(m, d)
+        # held by the closed-form gravity torque (not MuJoCo's exact bias, which would leave
+        # the state at rest with denormal velocities, slow arithmetic that no episode has)
+        d.qfrc_applied[:6] = _HOLD()
         step = mujoco.mj_step
 
         def run(n: int) -> None:
             for _ in range(n):
                 step(m, d)
-            d.qpos[:6] = q0  # keep the state in the workspace
+            d.qpos[:6] = q0  # back to the start pose for the next block
             d.qvel[:] = 0.0
 
-        row = time_blocks(run, s)
+        row = time_blocks(run, Settings(s.block, max(s.repeats, 15), s.warmup))
         name = mujoco.mjtIntegrator(m.opt.integrator).name
-        row.note = f"project MJCF, opt.integrator = {name}, dt = {m.opt.timestep:g} s"
+        row.note = (
+            f"project MJCF, opt.integrator = {name}, dt = {m.opt.timestep:g} s, at the "
+            "start pose, held by the closed-form gravity torque (qfrc_applied)"
+        )
         return row
 
     base = t.guarded("MuJoCo", "bare mj_step (project model)", lambda: bare(None))
     if base.us is not None:
         t.base_us = base.us
         t.base_name = "bare mj_step"
+        m = load_model()
+        d = mujoco.MjData(m)
+        d.qpos[:6] = q0
+        mujoco.mj_forward(m, d)
+        d.qfrc_applied[:6] = _HOLD()
+
+        def probe() -> None:
+            laps = []
+            for _ in range(20):
+                t0 = time.perf_counter()
+                for _ in range(10):
+                    mujoco.mj_step(m, d)
+                laps.append(time.perf_counter() - t0)
+            t.probes.append(statistics.median(laps) / 10 * 1e6)
+            d.qpos[:6] = q0
+            d.qvel[:] = 0.0
+
+        t.probe = probe
     t.guarded("MuJoCo", "bare mj_step, Euler", lambda: bare("mjINT_EULER"))
     t.guarded("MuJoCo", "bare mj_step, implicitfast", lambda: bare("mjINT_IMPLICITFAST"))
 
@@ -464,14 +498,23 @@ def main(argv: list[str] | None = None) -> int:
     for name in SECTIONS:
         if name in sections:
             _BENCHES[name](t, s)
+            if name == "mujoco" and t.base_us is not None:
+                t.probes.append(t.base_us)
             print(f"[bench] {name} done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
     print("puma-gym benchmark: one inner step and its pieces (all figures from this run)")
     for line in header:
         print(line)
+    if t.probes:
+        t.base_us = statistics.median(t.probes)
     print(
-        f"timing: median over {s.repeats} blocks of {s.block} consecutive steps "
-        f"(min-max shown), after {s.warmup} warm-up steps; ratio = figure / bare mj_step of "
-        f"the project model ({t.base_us:.2f} us)" if t.base_us else "timing: n/a"
+        f"timing: median over {s.repeats} repeats of {s.block} consecutive steps "
+        f"(min-max shown), after {s.warmup} warm-up steps; each repeat timed in mini-blocks "
+        f"of 10 steps, those longer than 20x the repeat's median (OS preemption on this "
+        f"shared machine) dropped and counted. Ratio = figure / bare mj_step of "
+        f"the project model = {t.base_us:.2f} us: the median of {len(t.probes)} mj_step "
+        f"probes (median of 20 x 10 steps) interleaved with the rows of this run (min "
+        f"{min(t.probes):.2f}, max {max(t.probes):.2f} us), so that load changes during the "
+        f"run affect numerator and denominator alike" if t.base_us else "timing: n/a"
     )
     print(t.render())
     print(f"\n(total bench time {time.perf_counter() - t0:.0f} s)")
