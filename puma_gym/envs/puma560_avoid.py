@@ -445,9 +445,26 @@ class Puma560AvoidEnv(gym.Env):
     ``inner_min_D2``, ``inner_min_D3``, ``inner_min_clearance``, ``inner_abs_dtau_sum``,
     ``inner_steps``. The values at the end of the env.step are those of its last inner step.
 
-    With ``plant="mujoco"``, ``env.unwrapped.model`` and ``env.unwrapped.data`` are the
-    plant's ``MjModel`` / ``MjData`` (``data``'s derived quantities are refreshed at the
-    current state when the property is read). Rendering uses its own copy of the scene.
+    ## Rendering
+
+    ``render_mode="rgb_array"``: ``render()`` returns a (height, width, 3) uint8 frame drawn
+    offscreen (EGL by default, ``MUJOCO_GL=osmesa`` for software rendering) from a free
+    camera that frames the arm, the obstacle (semi-transparent red), the desired tool path
+    (green tube) and the desired tool point now (yellow dot); see
+    :mod:`puma_gym.envs.rendering`. ``render_mode="human"`` opens the passive MuJoCo viewer
+    (needs a display; frames at 50 per simulated second, paced to real time; ``close()``
+    closes it). ``metadata["render_fps"]`` is the env-step rate, 1 / (control_dt *
+    action_repeat).
+
+    ## Attributes
+
+    ``env.unwrapped``: ``plant`` (the :class:`~puma_gym.plant.base.Plant`), ``stack`` (the
+    self-motion mode's :class:`~baselines.stack.ControlStack`, else None), ``trajectory``,
+    ``obstacle`` (this episode's), ``payload``, ``mismatch``, ``reachability`` (the
+    :class:`~puma_gym.task.trajectory.ReachabilityReport` of the construction check),
+    ``observation_layout``. With ``plant="mujoco"``, ``model`` and ``data`` are the plant's
+    ``MjModel`` / ``MjData`` (``data``'s derived quantities are refreshed at the current
+    state when the property is read). Rendering uses its own copy of the scene.
 
     The env can be pickled (also mid-episode; the copy continues identically); the
     renderer and viewer are not pickled and are recreated on the next ``render()``.
@@ -837,6 +854,11 @@ class Puma560AvoidEnv(gym.Env):
 
     @staticmethod
     def _check_action(action: Any) -> tuple[NDArray[np.float64], bool]:
+        if type(action) is np.ndarray and action.shape == (6,) and action.dtype.kind == "f":
+            arr = action.astype(np.float64)  # fast path: a float array (the usual case)
+            lo, hi = arr.min(), arr.max()
+            if -1.0 <= lo and hi <= 1.0:  # also proves finiteness (NaN fails comparisons)
+                return arr, False
         arr = np.asarray(action)
         if arr.shape != (6,):
             raise ValueError(f"action must have shape (6,), got shape {arr.shape}")
@@ -1054,7 +1076,7 @@ class Puma560AvoidEnv(gym.Env):
         self_motion: NDArray[np.float64],
         extrema: dict[str, Any],
     ) -> dict[str, Any]:
-        warnings = self._plant.warnings() if hasattr(self._plant, "warnings") else {}
+        warnings = self._mujoco_warnings()
         tau = np.array(tau, dtype=np.float64)
         info = {
             "q": m["q"].copy(),
@@ -1082,6 +1104,13 @@ class Puma560AvoidEnv(gym.Env):
         for k, v in extrema.items():
             info[k] = v.copy() if isinstance(v, np.ndarray) else v
         return info
+
+    def _mujoco_warnings(self) -> dict[str, int]:
+        """The MuJoCo plant's warning counts since reset ({} when none, or another plant)."""
+        data = getattr(self._plant, "data", None)
+        if data is None or not data.warning.number.any():  # cheap test of the counters
+            return {}
+        return self._plant.warnings()  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ MuJoCo access
     @property

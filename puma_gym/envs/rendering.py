@@ -18,8 +18,11 @@ the current time (a yellow dot), from the free camera :data:`DEFAULT_CAMERA`.
 
 from __future__ import annotations
 
+import atexit
 import os
 import sys
+import threading
+import weakref
 from collections.abc import Mapping
 from importlib import resources
 from typing import Any
@@ -131,6 +134,7 @@ class SceneRenderer:
         self._context: Any = None
         self._gl: Any = None
         self._viewer: Any = None
+        self._viewer_threads: list[threading.Thread] = []
         times = np.linspace(0.0, trajectory.duration, PATH_POINTS + 1)
         self._path = np.asarray(trajectory.sample_many(times)[0][:, :3], dtype=np.float64)
         self._trajectory = trajectory
@@ -237,9 +241,15 @@ class SceneRenderer:
                 raise RuntimeError("render_mode='human' needs a display (DISPLAY is not set)")
             import mujoco.viewer
 
+            before = set(threading.enumerate())
             self._viewer = mujoco.viewer.launch_passive(
                 self.model, self.data, show_left_ui=False, show_right_ui=False
             )
+            # the passive viewer runs in a daemon thread that must finish tearing down its
+            # window before the interpreter exits (else MuJoCo segfaults at exit): close()
+            # joins it, and an exit hook closes a viewer the user did not close
+            self._viewer_threads = [t for t in threading.enumerate() if t not in before]
+            atexit.register(_close_at_exit, weakref.ref(self))
             with self._viewer.lock():
                 cam = self._viewer.cam
                 cam.type = self._camera.type
@@ -271,9 +281,18 @@ class SceneRenderer:
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+            for thread in self._viewer_threads:
+                thread.join(timeout=5.0)
+            self._viewer_threads = []
 
     def __del__(self) -> None:  # best effort: contexts are process resources
         try:
             self.close()
         except Exception:  # noqa: BLE001 - never raise from a finaliser
             pass
+
+
+def _close_at_exit(ref: weakref.ref[SceneRenderer]) -> None:
+    renderer = ref()
+    if renderer is not None:
+        renderer.close()

@@ -110,3 +110,16 @@ def test_scene_renderer_marks_the_desired_point() -> None:
     yellow = (f[..., 0] > 180) & (f[..., 1] > 150) & (f[..., 2] < 90)
     assert yellow.sum() > yellow.size * 1e-4
     assert not np.array_equal(plain, marked)
+
+
+@pytest.mark.skipif(not rendering.display_available(), reason="needs a display (e.g. xvfb-run)")
+def test_human_mode_opens_and_closes_the_viewer() -> None:
+    env = make("Puma560AvoidSelfMotion-v0", render_mode="human", plant="analytic")
+    env.reset(seed=0)
+    for _ in range(3):
+        assert env.step(np.zeros(6, dtype=np.float32))[2] is False
+    viewer = env.unwrapped._renderer._viewer
+    assert viewer is not None and viewer.is_running()
+    assert env.render() is None
+    env.close()
+    assert env.unwrapped._renderer is None
