@@ -1,0 +1,956 @@
+"""``BatchedPuma560AvoidEnv``: N copies of ``Puma560Avoid-v0`` (analytic plant) stepped together.
+
+A :class:`gymnasium.vector.VectorEnv` whose N environments share one set of numpy arrays:
+the closed-form dynamics, RK4, kinematics, distances, rewards and observations are
+computed for all N at once (:mod:`puma_gym.envs.batched_dynamics`), so the per-env cost of
+an inner step falls well below the single env's. :class:`BatchedSB3VecEnv` adapts it to
+Stable-Baselines3.
+
+Semantics are those of ``gymnasium.vector.SyncVectorEnv`` over N
+``Puma560AvoidEnv(plant="analytic", **kwargs)`` (tested in ``tests/envs/test_batched.py``):
+the same observation layout, action scaling, reward terms, cost, termination and
+truncation rules and info keys (as arrays over envs, with the ``_key`` masks of gymnasium's
+vector info), the same per-env scenario draws (obstacle offset, payload, mismatch) from
+per-env generators seeded as ``SyncVectorEnv`` seeds them (``seed + i``), and the same
+autoreset (``metadata["autoreset_mode"]``, ``NEXT_STEP`` by default, ``SAME_STEP`` on
+request). Numbers agree to rounding (see the batched-dynamics module), not bitwise.
+
+Supported configurations: ``plant="analytic"``; ``action_mode="torque"`` (any task); and
+``action_mode="self_motion"`` with ``task="thesis"``, ``base_controller="smc_mdi1"``,
+``reference_mode="clik"``, ``avoidance="none"`` (the RL residual's configuration). Other
+configurations raise ``NotImplementedError``. No rendering.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from functools import lru_cache
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from numpy.typing import NDArray
+
+from puma_gym.envs import puma560_avoid as single
+from puma_gym.envs.batched_dynamics import (
+    DIVERGENCE_BOUND,
+    BatchedDynamics,
+    BatchedKinematics,
+    euler_rate_rows,
+    wrap_angle,
+)
+from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
+from puma_gym.task.trajectory import Trajectory
+
+__all__ = ["BatchedPuma560AvoidEnv", "BatchedSB3VecEnv", "make_batched_env"]
+
+Arr = NDArray[np.float64]
+
+_TL = np.asarray(TORQUE_LIMITS, dtype=np.float64)[:, None]  # (6, 1)
+_SAT = _TL - 1e-12
+_REWARD_KEYS = ("tracking", "effort", "clearance")
+_TERMINATIONS = (None, "collision", "diverged", "tracking")
+_COLLISION, _DIVERGED, _TRACKING = 1, 2, 3
+_EULER_ROWS = {"thesis": (0, 1), "vertical_free": (1, 2), "position": ()}
+
+
+@lru_cache(maxsize=8)
+def _trajectory_table(trajectory: Trajectory, dt: float, task: str) -> tuple[Arr, Arr, Arr, int]:
+    """(X_d, Xd_dot, Xdd_d) of ``task`` at t = k dt for k = 0..k_end (rows k), and k_end,
+    the first step index with ``k dt >= duration - dt / 2`` (the truncation step)."""
+    t_end = trajectory.duration - 0.5 * dt
+    k_end = max(int(t_end / dt) - 2, 0)
+    while k_end * dt < t_end:
+        k_end += 1
+    idx = single._TASK_INDEX[task]
+    xs, vs, acs = [], [], []
+    for k in range(k_end + 1):
+        x, v, a = trajectory.sample(k * dt)
+        xs.append(x[idx])
+        vs.append(v[idx])
+        acs.append(a[idx])
+    out = tuple(np.ascontiguousarray(np.array(z)) for z in (xs, vs, acs))
+    for a in out:
+        a.setflags(write=False)
+    return out[0], out[1], out[2], k_end
+
+
+class BatchedPuma560AvoidEnv(VectorEnv):
+    """N ``Puma560Avoid-v0`` environments on the analytic plant, stepped as one batch.
+
+    Args:
+        num_envs: N >= 1.
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default, as ``SyncVectorEnv``: the
+            step after an episode end resets that env, ignores its action and returns
+            reward 0) or ``AutoresetMode.SAME_STEP`` (the env is reset in the step that
+            ends the episode; ``info["final_obs"]`` and ``info["final_info"]`` hold the
+            terminal observation and info). ``DISABLED`` is not supported.
+        full_info: build the full info dict (the single env's keys as arrays, with masks).
+            ``False`` returns only ``final_obs`` / ``final_info`` (SAME_STEP) and saves
+            about a third of the step time at N = 64.
+        **kwargs: the keyword arguments of ``Puma560AvoidEnv`` (validated by it);
+            ``plant`` defaults to (and must be) ``"analytic"``.
+
+    Observations are ``(N, 21 + 3 m)`` float64, actions ``(N, 6)`` in [-1, 1] (float32
+    space; any real dtype accepted, as the single env). ``reset(seed=int)`` seeds env i
+    with ``seed + i``; ``reset(seed=[...])`` one seed per env; ``options`` are the single
+    env's reset options (applied to every env being reset) plus ``reset_mask`` (bool
+    (N,)): reset only those envs.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 64,
+        *,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        full_info: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        mode = AutoresetMode(autoreset_mode)
+        if mode is AutoresetMode.DISABLED:
+            raise NotImplementedError("autoreset_mode DISABLED is not supported")
+        kwargs.setdefault("plant", "analytic")
+        if kwargs["plant"] != "analytic":
+            raise NotImplementedError("BatchedPuma560AvoidEnv runs the analytic plant only")
+        if kwargs.get("render_mode") is not None:
+            raise NotImplementedError("BatchedPuma560AvoidEnv does not render")
+        tpl = single.make_env(**kwargs)  # every argument validated as the single env does
+        self._template = tpl
+        if tpl.action_mode == "self_motion":
+            unsupported = {
+                "task": (tpl.task, "thesis"),
+                "base_controller": (tpl.base_controller_name, "smc_mdi1"),
+                "reference_mode": (tpl.reference_mode, "clik"),
+                "avoidance": (tpl.avoidance_name, "none"),
+            }
+            for name, (got, want) in unsupported.items():
+                if got != want:
+                    raise NotImplementedError(
+                        f"self_motion mode is batched for {name}={want!r} only, got {got!r}"
+                    )
+        self.kwargs = dict(kwargs)
+        n = self.num_envs = int(num_envs)
+        self.autoreset_mode = mode
+        self.full_info = bool(full_info)
+        self.metadata = {"autoreset_mode": mode, "render_modes": []}
+        self.render_mode = None
+        self.spec = None
+        self.closed = False
+
+        # ---- configuration (from the validated template)
+        self.task = tpl.task
+        self.m = m = single.task_dim(self.task)
+        self.tool_length = tpl.tool_length
+        self.action_mode = tpl.action_mode
+        self.dt = tpl.control_dt
+        self.action_repeat = tpl.action_repeat
+        self.trajectory = tpl.trajectory
+        self.duration = tpl.trajectory.duration
+        self.reward_weights = dict(tpl.reward_weights)
+        self.observation_layout = tpl.observation_layout
+        self._q0 = np.array(tpl._q0, dtype=np.float64)
+        self._t_end = self.duration - 0.5 * self.dt
+        self._xd_tab, self._xdd_tab, self._xddd_tab, self._k_end = _trajectory_table(
+            self.trajectory, self.dt, self.task
+        )
+        self._euler_rows = _EULER_ROWS[self.task]
+        err, rate = single._error_scales(self.task)
+        self._err_scale = err[:, None]
+        self._rate_scale = rate[:, None]
+        self._desired_scale = np.array(
+            [single.POSITION_SCALE] * 3 + [single.ANGLE_SCALE] * (m - 3)
+        )[:, None]
+
+        # ---- spaces
+        self.single_observation_space = tpl.observation_space
+        self.single_action_space = tpl.action_space
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
+
+        # ---- batched model and state
+        self._dyn = BatchedDynamics(n, self.tool_length, friction=True)
+        self._kin = BatchedKinematics(n, self.tool_length)
+        self._trig_valid = False  # kin.sin/cos are those of the current state
+        self._state = np.zeros((12, n))
+        self._state_new = np.zeros((12, n))
+        self._k = np.zeros(n, dtype=np.int64)
+        self._tau_prev = np.zeros((6, n))
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._centre = np.tile(tpl.nominal_obstacle_centre[:, None], (1, n))
+        self._payload = np.full(n, tpl.nominal_payload)
+        self._mismatch = np.ones((3, n))  # mass, friction, payload
+        self._radius = float(tpl.obstacle_radius)
+        self._capsule = np.array([LINK_CAPSULE_RADIUS[2], LINK_CAPSULE_RADIUS[3]])[:, None]
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._needs_reset = True
+        self._obs_buf = np.empty((self.observation_layout.size, n))
+        s = self.observation_layout.slices()
+        self._slices = {k: (v.start, v.stop) for k, v in s.items()}
+        self._stack: Any = None
+        if self.action_mode == "self_motion":
+            from puma_gym.envs.batched_dynamics import BatchedStack
+
+            self._stack = BatchedStack(n, tpl)
+        # measurement of the current state (filled by _measure)
+        self._meas: dict[str, Arr] = {}
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def unwrapped(self) -> BatchedPuma560AvoidEnv:
+        return self
+
+    @property
+    def t(self) -> Arr:
+        """Simulated time of each env (s), ``steps * control_dt``."""
+        return self._k * self.dt
+
+    # ------------------------------------------------------------------ scenario
+    def _rng(self, i: int) -> np.random.Generator:
+        rng = self._rngs[i]
+        if rng is None:
+            rng, _ = seeding.np_random()
+            self._rngs[i] = rng
+        return rng
+
+    def _draw_scenario(
+        self, rng: np.random.Generator, options: Mapping[str, Any]
+    ) -> tuple[Arr, float, dict[str, float]]:
+        """Obstacle centre, nominal payload and mismatch factors of one episode, drawn in
+        the order and with the checks of ``Puma560AvoidEnv.reset``."""
+        tpl = self._template
+        offset_range = tpl.obstacle_offset_range
+        offset_name = "obstacle_offset_range"
+        if "obstacle_offset_range" in options:
+            offset_name = "options['obstacle_offset_range']"
+            offset_range = single._check_offset_range(offset_name, options["obstacle_offset_range"])
+        centre = tpl.nominal_obstacle_centre.copy()
+        if offset_range is not None:
+            centre = centre + rng.uniform(-offset_range, offset_range)
+            if "obstacle_centre" not in options:
+                problem = single.obstacle_placement_problem(
+                    centre, tpl.obstacle_radius, tpl._q0, tpl.tool_length
+                )
+                if problem is not None:
+                    raise ValueError(
+                        f"{offset_name}: the sampled obstacle centre "
+                        f"{np.round(centre, 6).tolist()} {problem}"
+                    )
+        if "obstacle_centre" in options:
+            centre = single._check_vec3("options['obstacle_centre']", options["obstacle_centre"])
+            tpl._check_obstacle(centre, "options['obstacle_centre']")
+        payload_range = tpl.payload_range
+        if "payload_range" in options:
+            payload_range = single._check_payload_range(
+                "options['payload_range']", options["payload_range"]
+            )
+        payload = tpl.nominal_payload
+        if payload_range is not None:
+            payload = float(rng.uniform(*payload_range))
+        if "payload" in options:
+            payload = single._check_payload("options['payload']", options["payload"])
+        r = tpl.mismatch_range
+        given: Mapping[str, Any] = {}
+        if "mismatch" in options:
+            value = options["mismatch"]
+            if isinstance(value, Mapping):
+                given = value
+                bad = [k for k in given if k not in single._MISMATCH_KEYS]
+                if bad:
+                    raise ValueError(
+                        f"options['mismatch'] has unknown keys {bad}; "
+                        f"allowed: {list(single._MISMATCH_KEYS)}"
+                    )
+            else:
+                r = single._check_range("options['mismatch']", value, 0.0, 0.5)
+        mismatch = dict.fromkeys(single._MISMATCH_KEYS, 1.0)
+        if r > 0.0:
+            mismatch = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k in single._MISMATCH_KEYS}
+        for k, v in given.items():
+            mismatch[k] = single._check_range(f"options['mismatch'][{k!r}]", v, 0.1, 10.0)
+        return centre, payload, mismatch
+
+    def _reset_envs(
+        self,
+        mask: NDArray[np.bool_],
+        seeds: Sequence[int | None] | None = None,
+        options: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Draw the scenarios of the envs in ``mask`` and put them at the start state."""
+        options = {} if options is None else options
+        if not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be a dict or None, got {options!r}")
+        unknown = [k for k in options if k not in single._RESET_OPTIONS]
+        if unknown:
+            raise ValueError(
+                f"reset options has unknown keys {unknown}; allowed: {list(single._RESET_OPTIONS)}"
+            )
+        idx = np.flatnonzero(mask)
+        drawn = []
+        for i in idx:
+            if seeds is not None and seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
+            drawn.append(self._draw_scenario(self._rng(int(i)), options))
+        for i, (centre, payload, mismatch) in zip(idx, drawn, strict=True):
+            self._centre[:, i] = centre
+            self._payload[i] = payload
+            self._mismatch[:, i] = (mismatch["mass"], mismatch["friction"], mismatch["payload"])
+        ms = self._mismatch[:, idx]
+        self._dyn.set_params(
+            idx,
+            inertia_scale=ms[0],
+            gravity_scale=ms[0],
+            friction_scale=ms[1],
+            payload=np.minimum(self._payload[idx] * ms[2], 1000.0),
+        )
+        self._trig_valid = False
+        self._state[:6, idx] = self._q0[:, None]
+        self._state[6:, idx] = 0.0
+        self._k[idx] = 0
+        self._tau_prev[:, idx] = 0.0
+        if self._stack is not None:
+            self._stack.reset(idx, self._payload[idx])
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[Arr, dict[str, Any]]:
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(
+                    f"If seeds are passed as a list the length must match num_envs={n} "
+                    f"but got length={len(seeds)}."
+                )
+        options = dict(options or {})
+        mask = np.ones(n, dtype=bool)
+        if "reset_mask" in options:
+            mask = options.pop("reset_mask")
+            if not isinstance(mask, np.ndarray) or mask.shape != (n,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must contain at least one True value")
+            if self._needs_reset and not mask.all():
+                raise ValueError("the first reset must reset every env")
+        self._reset_envs(mask, seeds, options)
+        self._autoreset[mask] = False
+        self._needs_reset = False
+        self._measure(rate=True)
+        obs = self._observation()
+        zeros6 = np.zeros((6, n))
+        info: dict[str, Any] = {}
+        if self.full_info:
+            info = self._info(
+                tau=zeros6,
+                tau_cmd=zeros6,
+                terms=np.zeros((3, n)),
+                cost=(self._meas["clearance"] < single.COST_MARGIN).astype(np.float64),
+                code=np.zeros(n, dtype=np.int8),
+                clipped=np.zeros(n, dtype=bool),
+                self_motion=zeros6,
+                extrema=self._extrema_empty(),
+            )
+            if not mask.all():  # only the envs reset report an info (as SyncVectorEnv)
+                info = _mask_info(info, mask)
+        return obs, info
+
+    def set_state(self, q: Any, qd: Any, mask: NDArray[np.bool_] | None = None) -> Arr:
+        """Put the envs in ``mask`` (default all) at joint state (q, qd), each (N, 6) (rad,
+        rad/s), keeping their clock and scenario; return the observations (N, obs).
+
+        For tests and diagnostics, as ``plant.reset(q, qd)`` on a single env's plant."""
+        if self._needs_reset:
+            raise RuntimeError("BatchedPuma560AvoidEnv: call reset() before set_state()")
+        n = self.num_envs
+        qa = np.asarray(q, dtype=np.float64).reshape(n, 6).T
+        qda = np.asarray(qd, dtype=np.float64).reshape(n, 6).T
+        if not (np.all(np.isfinite(qa)) and np.all(np.isfinite(qda))):
+            raise ValueError("q and qd must be finite")
+        sel = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        self._state[:6, sel] = qa[:, sel]
+        self._state[6:, sel] = qda[:, sel]
+        self._trig_valid = False
+        self._measure(rate=True)
+        return self._observation()
+
+    def _check_actions(self, actions: Any) -> tuple[Arr, NDArray[np.bool_]]:
+        arr = np.asarray(actions)
+        n = self.num_envs
+        if arr.shape != (n, 6):
+            raise ValueError(f"actions must have shape ({n}, 6), got shape {arr.shape}")
+        if arr.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be real numbers (float or int), got dtype {arr.dtype}")
+        a = arr.T.astype(np.float64)  # (6, N)
+        if not math.isfinite(float(a.sum())):
+            fin = np.isfinite(a).all(axis=0)
+            if not fin.all():
+                bad = np.flatnonzero(~fin)
+                raise ValueError(f"actions must be finite (envs {bad.tolist()})")
+        big = np.abs(a) > 1.0
+        clipped = big.any(axis=0)
+        if clipped.any():
+            np.clip(a, -1.0, 1.0, out=a)
+        return a, clipped
+
+    def step(
+        self, actions: Any
+    ) -> tuple[Arr, Arr, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("BatchedPuma560AvoidEnv: call reset() before step()")
+        a, clipped = self._check_actions(actions)
+        n = self.num_envs
+        dt = self.dt
+        reset_now = self._autoreset
+        any_reset = bool(reset_now.any())
+        if any_reset:
+            reset_now = reset_now.copy()
+            self._reset_envs(reset_now)
+            clipped &= ~reset_now
+        active = ~reset_now
+        state, new = self._state, self._state_new
+        k = self._k
+        tau_prev = self._tau_prev
+        stack = self._stack
+        repeat = self.action_repeat
+        terms = np.zeros((3, n))
+        cost = np.zeros(n, dtype=bool)
+        code = np.zeros(n, dtype=np.int8)
+        n_done = np.zeros(n, dtype=np.int64)
+        tau = np.zeros((6, n))
+        tau_cmd = np.zeros((6, n))
+        self_motion = np.zeros((6, n))
+        ex_tau = np.zeros((6, n))
+        ex_err = np.zeros((self.m, n))
+        ex_d = np.full((3, n), np.inf)  # D2, D3, clearance
+        ex_dtau = np.zeros((6, n))
+        if stack is None:
+            cmd_r = a * _TL
+            tau_r = np.minimum(cmd_r, _TL)
+            np.maximum(tau_r, -_TL, out=tau_r)
+            z = None
+        else:
+            z = a * self._template.self_motion_scale
+        for r in range(repeat):
+            if r:
+                active &= (n_done == 0) | (k * dt < self._t_end)
+                if not active.any():
+                    break
+            all_active = not any_reset and (r == 0 or bool(active.all()))
+            if stack is not None:
+                cmd_r, sm_r = stack.step(k * dt, state, z, active, dt)
+                tau_r = np.minimum(cmd_r, _TL)
+                np.maximum(tau_r, -_TL, out=tau_r)
+                if not np.isfinite(tau_r.sum()):
+                    finite = np.isfinite(cmd_r).all(axis=0)
+                    bad = active & ~finite
+                    code[bad] = _DIVERGED
+                    tau_r[:, ~finite] = 0.0
+                    tau[:, bad] = 0.0
+                    tau_cmd[:, bad] = cmd_r[:, bad]
+                    self_motion[:, bad] = sm_r[:, bad]
+                    active &= finite
+                    all_active = False
+                if all_active:
+                    self_motion[:] = sm_r
+                else:
+                    self_motion[:, active] = sm_r[:, active]
+            if all_active:
+                tau_cmd[:] = cmd_r
+                tau[:] = tau_r
+            else:
+                tau_cmd[:, active] = cmd_r[:, active]
+                tau[:, active] = tau_r[:, active]
+            trig = self._kin.dyn_trig() if self._trig_valid else None
+            with np.errstate(all="ignore"):
+                self._dyn.rk4(state, tau_r, dt, new, trig)
+                ok_all = bool(np.abs(new).max() < DIVERGENCE_BOUND)
+            if ok_all and all_active:
+                stepped = active
+                div = None
+                state[:] = new
+            else:
+                with np.errstate(invalid="ignore"):
+                    ok = (np.abs(new) < DIVERGENCE_BOUND).all(axis=0)
+                stepped = active & ok
+                div = active & ~ok
+                np.copyto(state, new, where=stepped)
+                all_active = False
+            self._trig_valid = False
+            k += stepped
+            self._measure(rate=False)
+            mm = self._meas
+            st = self._reward_terms(tau_r)
+            abs_tau = np.abs(tau_r)
+            dtau = np.abs(tau_r - tau_prev)
+            low = mm["clearance"] < single.COST_MARGIN
+            if all_active:
+                terms += st
+                cost |= low
+                np.maximum(ex_tau, abs_tau, out=ex_tau)
+                np.maximum(ex_err, np.abs(mm["task_error"]), out=ex_err)
+                np.minimum(ex_d, mm["dc"][0:3], out=ex_d)
+                ex_dtau += dtau
+                tau_prev[:] = tau_r
+            else:
+                terms += np.where(stepped, st, 0.0)
+                cost |= stepped & low
+                np.maximum(ex_tau, np.where(stepped, abs_tau, 0.0), out=ex_tau)
+                np.maximum(ex_err, np.where(stepped, np.abs(mm["task_error"]), 0.0), out=ex_err)
+                np.minimum(ex_d, np.where(stepped, mm["dc"][0:3], np.inf), out=ex_d)
+                ex_dtau += np.where(stepped, dtau, 0.0)
+                np.copyto(tau_prev, tau_r, where=stepped)
+            n_done += stepped
+            if div is not None:
+                code[div] = _DIVERGED
+            coll = mm["clearance"] < 0.0
+            track = mm["pos_err"] > single.MAX_POSITION_ERROR
+            if self.m > 3:
+                track |= np.abs(mm["task_error"][3:]).max(axis=0) > single.MAX_ANGLE_ERROR
+            ended = coll | track
+            if ended.any():
+                coll &= stepped
+                track &= stepped & ~coll
+                code[coll] = _COLLISION
+                code[track] = _TRACKING
+                active &= ~(coll | track)
+            if div is not None:
+                active &= ~div
+            if repeat > 1 and not active.any():
+                break
+        # per-step averages; divergence penalty
+        terms /= np.maximum(n_done, 1)
+        diverged = code == _DIVERGED
+        if diverged.any():
+            terms[:, diverged] = 0.0
+            terms[0, diverged] = -self.reward_weights["tracking"] * single.DIVERGENCE_PENALTY
+        reward = terms[0] + terms[1]
+        reward += terms[2]
+        self._measure(rate=True, kinematics_done=True)
+        terminated = code != 0
+        truncated = ~terminated & (k * dt >= self._t_end)
+        obs = self._observation()
+        info: dict[str, Any] = {}
+        if self.full_info:
+            extrema = self._extrema_final(ex_tau, ex_err, ex_d, ex_dtau, n_done.copy())
+            cost_f = cost.astype(np.float64)
+            if any_reset:  # the envs reset this step report their reset info (SyncVectorEnv)
+                cost_f[reset_now] = self._meas["clearance"][reset_now] < single.COST_MARGIN
+            info = self._info(tau, tau_cmd, terms, cost_f, code, clipped, self_motion, extrema)
+        if any_reset:
+            reward[reset_now] = 0.0
+        done = terminated | truncated
+        if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = obs[i]
+            final_info = _mask_info(info, done) if self.full_info else {}
+            self._reset_envs(done)
+            self._measure(rate=True)
+            obs = self._observation()
+            if self.full_info:
+                info = _merge_info(info, self._reset_info(), done)
+            info["final_obs"] = final_obs
+            info["_final_obs"] = done.copy()
+            info["final_info"] = final_info
+            info["_final_info"] = done.copy()
+            self._autoreset = np.zeros(n, dtype=bool)
+        else:
+            self._autoreset = done
+        return obs, reward, terminated, truncated, info
+
+    def _reset_info(self) -> dict[str, Any]:
+        n = self.num_envs
+        zeros6 = np.zeros((6, n))
+        return self._info(
+            tau=zeros6,
+            tau_cmd=zeros6,
+            terms=np.zeros((3, n)),
+            cost=(self._meas["clearance"] < single.COST_MARGIN).astype(np.float64),
+            code=np.zeros(n, dtype=np.int8),
+            clipped=np.zeros(n, dtype=bool),
+            self_motion=zeros6,
+            extrema=self._extrema_empty(),
+        )
+
+    # ------------------------------------------------------------------ measurements
+    def _measure(self, rate: bool, kinematics_done: bool = False) -> None:
+        """Task error, distances, clearances (and the error rate) of the current state."""
+        state = self._state
+        kin = self._kin
+        mm = self._meas
+        n = self.num_envs
+        if not kinematics_done:
+            kin.forward(state[:6])
+            self._trig_valid = True
+            x_d = self._xd_tab.take(self._k, axis=0).T  # (m, N)
+            m = self.m
+            e = np.empty((m, n))
+            np.subtract(x_d[:3], kin.p, out=e[:3])
+            if m > 3:
+                alpha, beta, gamma = kin.euler()
+                angles = (alpha, beta, gamma)
+                r0, r1 = self._euler_rows
+                np.subtract(x_d[3], angles[r0], out=e[3])
+                np.subtract(x_d[4], angles[r1], out=e[4])
+                e[3:] = wrap_angle(e[3:])
+                mm["alpha"], mm["beta"] = alpha, beta
+            mm["x_d"] = x_d
+            mm["task_error"] = e
+            sq = e[:3] * e[:3]
+            pos = sq[0] + sq[1]
+            pos += sq[2]
+            mm["pos_err"] = np.sqrt(pos)
+            # thesis segment distances of links 2 (O2 -> O3) and 3 (O3 -> O4)
+            o = kin.o
+            a = o[1:3]
+            seg = o[2:4] - a
+            v = a - self._centre
+            ss = seg * seg
+            den = ss[:, 0] + ss[:, 1]
+            den += ss[:, 2]
+            ss = v * seg
+            num = ss[:, 0] + ss[:, 1]
+            num += ss[:, 2]
+            np.negative(num, out=num)
+            if den.min() > 0.0:
+                num /= den
+            else:
+                num = np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)
+            np.clip(num, 0.0, 1.0, out=num)
+            seg *= num[:, None]
+            seg += v  # N_i - centre
+            seg *= seg
+            dc = np.empty((5, n))  # D2, D3, min clearance, clearance of links 2, 3
+            d = dc[0:2]
+            np.add(seg[:, 0], seg[:, 1], out=d)
+            d += seg[:, 2]
+            np.sqrt(d, out=d)
+            clear = dc[3:5]
+            np.subtract(d, self._capsule, out=clear)
+            clear -= self._radius
+            np.minimum(clear[0], clear[1], out=dc[2])
+            mm["dc"] = dc
+            mm["clearance_links"] = clear
+            mm["clearance"] = dc[2]
+        if rate:
+            v_t, omega = kin.tool_twist(state[6:])
+            xdot = self._xdd_tab.take(self._k, axis=0).T
+            er = np.empty((self.m, n))
+            np.subtract(xdot[:3], v_t, out=er[:3])
+            if self.m > 3:
+                rows = euler_rate_rows(mm["alpha"], mm["beta"], self._euler_rows)
+                phid = rows[:, 0] * omega[0]
+                phid += rows[:, 1] * omega[1]
+                phid += rows[:, 2] * omega[2]
+                np.subtract(xdot[3:], phid, out=er[3:])
+            mm["task_error_rate"] = er
+
+    def _reward_terms(self, tau: Arr) -> Arr:
+        """(3, N): tracking, effort, clearance terms of one inner step."""
+        w = self.reward_weights
+        mm = self._meas
+        out = np.empty((3, self.num_envs))
+        e = mm["task_error"]
+        track = mm["pos_err"] / single.POS_ERROR_SCALE
+        if self.m > 3:
+            sa = e[3:] * e[3:]
+            ang = np.sqrt(sa.sum(axis=0))
+            ang /= single.ANGLE_ERROR_SCALE
+            track += ang
+        np.multiply(track, -w["tracking"], out=out[0])
+        out[0] /= 10.0
+        u = tau / _TL
+        u *= u
+        np.sum(u, axis=0, out=out[1])
+        out[1] /= 6.0
+        out[1] *= -w["effort"]
+        x = mm["clearance_links"] / -single.CLEARANCE_MARGIN
+        x += 1.0
+        np.maximum(x, 0.0, out=x)
+        x *= x
+        np.add(x[0], x[1], out=out[2])
+        out[2] *= -w["clearance"]
+        return out
+
+    def _observation(self) -> Arr:
+        mm = self._meas
+        o = self._obs_buf
+        s = self._slices
+        state = self._state
+        np.divide(state[:6], single.Q_SCALE, out=o[slice(*s["q"])])
+        np.divide(state[6:], single.QD_SCALE, out=o[slice(*s["qd"])])
+        np.divide(mm["task_error"], self._err_scale, out=o[slice(*s["task_error"])])
+        np.divide(mm["task_error_rate"], self._rate_scale, out=o[slice(*s["task_error_rate"])])
+        np.divide(mm["x_d"], self._desired_scale, out=o[slice(*s["task_desired"])])
+        np.divide(self._centre, single.POSITION_SCALE, out=o[slice(*s["obstacle_centre"])])
+        np.divide(mm["dc"][0:2], single.DISTANCE_SCALE, out=o[slice(*s["distances"])])
+        np.divide(mm["clearance_links"], single.DISTANCE_SCALE, out=o[slice(*s["clearance"])])
+        np.divide(self._k * self.dt, self.duration, out=o[s["phase"][0]])
+        np.divide(self._payload, single.PAYLOAD_SCALE, out=o[s["payload"][0]])
+        return o.T.copy()
+
+    # ------------------------------------------------------------------ info
+    def _extrema_empty(self) -> dict[str, Any]:
+        mm = self._meas
+        n = self.num_envs
+        dc = mm["dc"]
+        return {
+            "inner_max_abs_tau": np.zeros((n, 6)),
+            "inner_max_abs_task_error": np.abs(mm["task_error"]).T,
+            "inner_min_D2": dc[0].copy(),
+            "inner_min_D3": dc[1].copy(),
+            "inner_min_clearance": dc[2].copy(),
+            "inner_abs_dtau_sum": np.zeros((n, 6)),
+            "inner_steps": np.zeros(n, dtype=np.int64),
+        }
+
+    def _extrema_final(
+        self, ex_tau: Arr, ex_err: Arr, ex_d: Arr, ex_dtau: Arr, ex_steps: NDArray[np.int64]
+    ) -> dict[str, Any]:
+        none = ex_steps == 0
+        if none.any():  # no inner step completed: the extrema of the current measurement
+            mm = self._meas
+            ex_err[:, none] = np.abs(mm["task_error"][:, none])
+            ex_d[:, none] = mm["dc"][0:3][:, none]
+        return {
+            "inner_max_abs_tau": ex_tau.T.copy(),
+            "inner_max_abs_task_error": ex_err.T.copy(),
+            "inner_min_D2": ex_d[0].copy(),
+            "inner_min_D3": ex_d[1].copy(),
+            "inner_min_clearance": ex_d[2].copy(),
+            "inner_abs_dtau_sum": ex_dtau.T.copy(),
+            "inner_steps": ex_steps,
+        }
+
+    def _info(
+        self,
+        tau: Arr,
+        tau_cmd: Arr,
+        terms: Arr,
+        cost: Arr,
+        code: NDArray[np.int8],
+        clipped: NDArray[np.bool_],
+        self_motion: Arr,
+        extrema: dict[str, Any],
+    ) -> dict[str, Any]:
+        """The single env's info keys as (N, ...) arrays with gymnasium's ``_key`` masks."""
+        n = self.num_envs
+        mm = self._meas
+        ones = np.ones(n, dtype=bool)
+        state = self._state
+        term = np.array(_TERMINATIONS, dtype=object)[code]
+        clear = mm["clearance_links"]
+        info: dict[str, Any] = {
+            "q": state[:6].T.copy(),
+            "qd": state[6:].T.copy(),
+            "tau": tau.T.copy(),
+            "tau_cmd": tau_cmd.T.copy(),
+            "task_error": mm["task_error"].T.copy(),
+            "D2": mm["dc"][0].copy(),
+            "D3": mm["dc"][1].copy(),
+            "clearance": mm["dc"][2].copy(),
+            "clearance_links": {2: clear[0].copy(), 3: clear[1].copy(), "_2": ones, "_3": ones},
+            "cost": cost,
+            "t": self._k * self.dt,
+            "reward_terms": {
+                "tracking": terms[0].copy(),
+                "effort": terms[1].copy(),
+                "clearance": terms[2].copy(),
+                "_tracking": ones,
+                "_effort": ones,
+                "_clearance": ones,
+            },
+            "termination": term,
+            "diverged": code == _DIVERGED,
+            "action_clipped": clipped.copy(),
+            "saturated": (np.abs(tau) >= _SAT).T.copy(),
+            "self_motion": self_motion.T.copy(),
+            "mismatch": {
+                "mass": self._mismatch[0].copy(),
+                "friction": self._mismatch[1].copy(),
+                "payload": self._mismatch[2].copy(),
+                "_mass": ones,
+                "_friction": ones,
+                "_payload": ones,
+            },
+            "payload": self._payload.copy(),
+            "obstacle_centre": self._centre.T.copy(),
+            "mujoco_warnings": {},
+        }
+        info.update(extrema)
+        for key in list(info):
+            info[f"_{key}"] = ones
+        return info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._template.close()
+
+
+def _mask_info(info: dict[str, Any], mask: NDArray[np.bool_]) -> dict[str, Any]:
+    """``info`` restricted to the envs in ``mask`` (zeros / None elsewhere), as gymnasium's
+    ``_add_info`` builds ``final_info`` from the done envs only."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if isinstance(value, dict):
+            out[key] = _mask_info(value, mask)
+        elif isinstance(key, str) and key.startswith("_"):
+            out[key] = mask.copy()
+        else:
+            v = np.array(value, copy=True)
+            if v.dtype == object:
+                v[~mask] = None
+            else:
+                v[~mask] = 0
+            out[key] = v
+    return out
+
+
+def _merge_info(
+    step_info: dict[str, Any], reset_info: dict[str, Any], mask: NDArray[np.bool_]
+) -> dict[str, Any]:
+    """Per key: ``reset_info`` for the envs in ``mask``, ``step_info`` elsewhere."""
+    out: dict[str, Any] = {}
+    for key, value in step_info.items():
+        if isinstance(value, dict):
+            out[key] = _merge_info(value, reset_info[key], mask)
+        elif isinstance(key, str) and key.startswith("_"):
+            out[key] = value
+        else:
+            v = np.array(value, copy=True)
+            v[mask] = reset_info[key][mask]
+            out[key] = v
+    return out
+
+
+def make_batched_env(num_envs: int = 64, **kwargs: Any) -> BatchedPuma560AvoidEnv:
+    """``BatchedPuma560AvoidEnv(num_envs, **kwargs)`` (the vector entry point)."""
+    return BatchedPuma560AvoidEnv(num_envs, **kwargs)
+
+
+# =========================================================================================
+# Stable-Baselines3 adapter
+# =========================================================================================
+try:  # SB3 is an optional dependency (the "rl" extra)
+    from stable_baselines3.common.vec_env import VecEnv as _SB3VecEnv
+except ImportError:  # pragma: no cover - exercised only without SB3
+    _SB3VecEnv = object  # type: ignore[assignment,misc]
+
+
+class BatchedSB3VecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
+    """Stable-Baselines3 ``VecEnv`` over a :class:`BatchedPuma560AvoidEnv`.
+
+    SB3 semantics: ``reset()`` returns the observations only (seeds from ``seed()`` and
+    options from ``set_options()`` apply at the next reset); ``step`` resets finished envs
+    in the same step, returns ``done = terminated | truncated``, and each finished env's
+    info dict carries ``terminal_observation`` and ``TimeLimit.truncated``. The per-env
+    info dicts hold only the keys in ``info_keys`` (default ``("cost", "termination")``):
+    building all the batched env's keys for every env would cost more than the physics.
+    Wrap with ``VecMonitor`` for episode statistics.
+
+    Args:
+        env: a ``BatchedPuma560AvoidEnv`` (it is switched to SAME_STEP autoreset), or
+            None to build one from ``num_envs`` and ``**kwargs``.
+        info_keys: batched-info keys copied into the per-env info dicts (scalar keys of
+            the single env's info, e.g. "cost", "termination", "clearance", "t").
+    """
+
+    def __init__(
+        self,
+        env: BatchedPuma560AvoidEnv | None = None,
+        num_envs: int = 64,
+        info_keys: Sequence[str] = ("cost", "termination"),
+        **kwargs: Any,
+    ) -> None:
+        if env is None:
+            env = BatchedPuma560AvoidEnv(
+                num_envs,
+                autoreset_mode=AutoresetMode.SAME_STEP,
+                full_info=bool(info_keys),
+                **kwargs,
+            )
+        elif kwargs:
+            raise ValueError("give either env or the env's keyword arguments, not both")
+        env.autoreset_mode = AutoresetMode.SAME_STEP
+        env.metadata["autoreset_mode"] = AutoresetMode.SAME_STEP
+        if info_keys:
+            env.full_info = True
+        self.env = env
+        self.info_keys = tuple(info_keys)
+        super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
+        self._actions: Arr | None = None
+
+    def reset(self) -> Arr:
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        options = self._options
+        opts: dict[str, Any] | None = None
+        if any(options):
+            if not all(o == options[0] for o in options):
+                raise ValueError("BatchedSB3VecEnv applies one options dict to every env")
+            opts = dict(options[0])
+        obs, _ = self.env.reset(seed=seeds, options=opts)
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> tuple[Arr, Arr, NDArray[np.bool_], list[dict[str, Any]]]:
+        assert self._actions is not None, "step_async must be called before step_wait"
+        obs, reward, terminated, truncated, info = self.env.step(self._actions)
+        self._actions = None
+        done = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        src = info.get("final_info", {}) if done.any() else {}
+        for key in self.info_keys:
+            values = info[key]
+            final = src.get(key) if src else None
+            for i in range(self.num_envs):
+                v = final[i] if (final is not None and done[i]) else values[i]
+                infos[i][key] = v.item() if isinstance(v, np.generic) else v
+        if done.any():
+            final_obs = info["final_obs"]
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = final_obs[i]
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        self.env.close()
+
+    # --- attribute access (one underlying object holds every env) --------------------
+    def _indices(self, indices: Any) -> list[int]:
+        return list(self._get_indices(indices))
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        value = getattr(self.env, attr_name)
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self.env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
+    ) -> list[Any]:
+        result = getattr(self.env, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]

@@ -1,0 +1,326 @@
+"""The batched vector env gives the rollouts of N single envs (analytic plant).
+
+Reference: ``gymnasium.vector.SyncVectorEnv`` over N ``Puma560AvoidEnv(plant="analytic")``
+with the same kwargs, seeds and actions; compared: observations, rewards, terminations,
+truncations and every info key (values, dtypes, masks), including autoresets, collision,
+tracking and divergence terminations.
+
+Tolerance (``RTOL = 1e-9``, ``ATOL = 1e-10``): the batched code evaluates the same
+closed forms with other associations of the floating-point sums (matrix products over
+monomial tables, an adjugate instead of a Cholesky solve), so single operations differ in
+the last bits (~1e-16 relative). The observation divides task errors by 1e-3 m and 1e-2
+rad, which turns an ulp of a 0.5 m position (1e-16 m) into ~1e-13, and the dynamics
+propagate differences over a few hundred steps without amplifying them much (measured:
+max |difference| ~2e-13 in the observations, ~1e-15 in q, qd); 1e-10 / 1e-9 keeps three
+orders of margin while any real discrepancy (a wrong term, a missed reset, a draw out of
+order) shows at 1e-6 or above.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import baselines
+from puma_gym.envs.batched import BatchedPuma560AvoidEnv, BatchedSB3VecEnv
+from puma_gym.envs.batched_dynamics import BatchedDynamics, BatchedKinematics
+from puma_gym.envs.puma560_avoid import Puma560AvoidEnv
+from puma_gym.plant.analytic_plant import AnalyticPlant
+from puma_gym.plant.base import PlantDiverged
+from puma_gym.robot.dynamics import ClosedFormModel
+from puma_gym.robot.kinematics import euler_zyz, frames, joint_origins, task_jacobian
+from puma_gym.robot.params import LINK_CAPSULE_RADIUS, OBSTACLE_RADIUS
+from tests.envs._helpers import short_trajectory
+
+RTOL = 1e-9
+ATOL = 1e-10
+
+RANDOMISED = {
+    "mismatch": 0.2,
+    "payload_range": (100.0, 300.0),
+    "obstacle_offset_range": (0.05, 0.05, 0.05),
+}
+
+
+def assert_same(actual: Any, desired: Any, path: str = "") -> None:
+    """Recursive comparison of gymnasium vector outputs (dicts of arrays with masks)."""
+    if isinstance(desired, tuple):
+        assert isinstance(actual, tuple) and len(actual) == len(desired), path
+        for j, (a, d) in enumerate(zip(actual, desired, strict=True)):
+            assert_same(a, d, f"{path}[{j}]")
+        return
+    if isinstance(desired, dict):
+        assert isinstance(actual, dict), path
+        assert set(actual) == set(desired), f"{path}: keys differ {set(actual) ^ set(desired)}"
+        for key in desired:
+            assert_same(actual[key], desired[key], f"{path}/{key}")
+        return
+    a, d = np.asarray(actual), np.asarray(desired)
+    assert a.shape == d.shape, f"{path}: shape {a.shape} != {d.shape}"
+    assert a.dtype == d.dtype, f"{path}: dtype {a.dtype} != {d.dtype}"
+    if d.dtype.kind == "f":
+        np.testing.assert_allclose(a, d, rtol=RTOL, atol=ATOL, err_msg=path)
+    elif d.dtype == object:
+        for x, y in zip(a.ravel(), d.ravel(), strict=True):
+            if isinstance(y, np.ndarray):
+                np.testing.assert_allclose(x, y, rtol=RTOL, atol=ATOL, err_msg=path)
+            else:
+                assert x == y, f"{path}: {x!r} != {y!r}"
+    else:
+        np.testing.assert_array_equal(a, d, err_msg=path)
+
+
+def reference(n: int, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP, **kw: Any):
+    return gym.vector.SyncVectorEnv(
+        [lambda: Puma560AvoidEnv(plant="analytic", **kw) for _ in range(n)],
+        autoreset_mode=autoreset_mode,
+    )
+
+
+def assert_step(batched: Any, ref: Any, t: int) -> None:
+    for name, a, d in zip(("obs", "reward", "terminated", "truncated"), batched, ref, strict=False):
+        assert_same(a, d, f"step {t} {name}")
+    assert_same(batched[4], ref[4], f"step {t} info")
+
+
+# ------------------------------------------------------------------ batched pieces
+def test_dynamics_and_rk4_match_the_scalar_model() -> None:
+    rng = np.random.default_rng(0)
+    n = 16
+    q = rng.uniform(-3, 3, (6, n))
+    qd = rng.uniform(-2, 2, (6, n))
+    qd[0, :3] = 0.0  # friction is exactly 0 at qd == 0
+    tau = rng.uniform(-50, 50, (6, n))
+    ks, fs, w = rng.uniform(0.5, 1.5, n), rng.uniform(0.5, 1.5, n), rng.uniform(0, 400, n)
+    dyn = BatchedDynamics(n, 0.05625)
+    dyn.set_params(slice(None), ks, ks, fs, w)
+    mass = dyn.mass_matrix(q)
+    bias = dyn.bias(q, qd)
+    qdd = dyn.forward_dynamics(q, qd, tau)
+    state = np.vstack([q, qd])
+    out = np.empty_like(state)
+    dyn.rk4(state, tau, 1e-3, out)
+    for i in range(n):
+        model = ClosedFormModel(
+            payload=w[i], inertia_scale=ks[i], gravity_scale=ks[i], friction_scale=fs[i]
+        )
+        a, b = model.mass_matrix_and_bias(q[:, i], qd[:, i])
+        np.testing.assert_allclose(mass[:, :, i], a, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(bias[:, i], b, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(
+            qdd[:, i], model.forward_dynamics(q[:, i], qd[:, i], tau[:, i]), rtol=1e-12, atol=1e-11
+        )
+        plant = AnalyticPlant(payload=w[i])
+        plant.set_mismatch(ks[i], fs[i])
+        plant.reset(q[:, i], qd[:, i])
+        plant.step(tau[:, i])
+        np.testing.assert_allclose(out[:6, i], plant.q, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(out[6:, i], plant.qd, rtol=1e-13, atol=1e-13)
+
+
+def test_kinematics_match_frames_euler_and_jacobian() -> None:
+    rng = np.random.default_rng(1)
+    n = 12
+    q = rng.uniform(-3, 3, (6, n))
+    qd = rng.uniform(-2, 2, (6, n))
+    kin = BatchedKinematics(n, 0.05625)
+    kin.forward(q)
+    alpha, beta, gamma = kin.euler()
+    v, omega = kin.tool_twist(qd)
+    for i in range(n):
+        fr = frames(q[:, i])
+        np.testing.assert_allclose(kin.p[:, i], fr[7, :3, 3], atol=1e-15)
+        np.testing.assert_allclose(kin.z[:, :, i], fr[1:7, :3, 2], atol=1e-15)
+        np.testing.assert_allclose(kin.o[:, :, i], fr[1:7, :3, 3], atol=1e-15)
+        np.testing.assert_allclose(
+            [alpha[i], beta[i], gamma[i]], euler_zyz(fr[7]), rtol=1e-13, atol=1e-13
+        )
+        jac = task_jacobian(q[:, i], "position")
+        np.testing.assert_allclose(v[:, i], jac @ qd[:, i], atol=1e-14)
+        np.testing.assert_allclose(omega[:, i], fr[1:7, :3, 2].T @ qd[:, i], atol=1e-14)
+
+
+# ------------------------------------------------------------------ rollouts
+def _policies(n: int) -> list[Any]:
+    return [baselines.make("computed_torque") for _ in range(n)]
+
+
+def test_torque_rollouts_match_single_envs() -> None:
+    """Randomised scenarios; env 0..1 follow a tracking controller (long episodes, plus
+    noise), env 2 takes random actions (short episodes ending in "tracking" and autoresets)."""
+    n, steps = 3, 300
+    ref = reference(n, **RANDOMISED)
+    env = BatchedPuma560AvoidEnv(n, **RANDOMISED)
+    assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    obs_r, info_r = ref.reset(seed=7)
+    obs_b, info_b = env.reset(seed=7)
+    assert_same(obs_b, obs_r, "reset obs")
+    assert_same(info_b, info_r, "reset info")
+    pols = _policies(n)
+    fresh = [True] * n
+    rng = np.random.default_rng(3)
+    ends = {"tracking": 0, "autoreset": 0}
+    for t in range(steps):
+        actions = rng.uniform(-1.2, 1.2, (n, 6))  # beyond [-1, 1]: clipped
+        for i in range(2):
+            if fresh[i]:
+                pols[i].reset()
+                fresh[i] = False
+            actions[i] = pols[i].predict(obs_r[i])[0] + rng.normal(0.0, 0.01, 6)
+        out_r = ref.step(actions)
+        out_b = env.step(actions)
+        assert_step(out_b, out_r, t)
+        obs_r = out_r[0]
+        done = out_r[2] | out_r[3]
+        for i in np.flatnonzero(done):
+            fresh[i] = True
+        ends["tracking"] += int(np.sum(out_r[4]["termination"] == "tracking"))
+        ends["autoreset"] += int(np.sum(out_r[4]["inner_steps"] == 0))
+    assert ends["tracking"] >= 2 and ends["autoreset"] >= 2  # the autoreset path ran
+
+
+def _obstacle_by_link3(q0: np.ndarray, gap: float) -> np.ndarray:
+    """A sphere centre beside the middle of link 3 at q0, ``gap`` m from its capsule, on
+    the side that a positive joint-1 rotation moves the link towards."""
+    o = joint_origins(q0)
+    mid = 0.5 * (o[3] + o[4])
+    direction = np.array([-mid[1], mid[0], 0.0])
+    direction /= np.linalg.norm(direction)
+    return mid + direction * (LINK_CAPSULE_RADIUS[3] + OBSTACLE_RADIUS + gap)
+
+
+def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch) -> None:
+    """env 0 drives link 3 into the obstacle ("collision"), env 1's plant diverges at its
+    4th step (fault injected into both implementations: "diverged", penalty, last finite
+    state), env 2 falls ("tracking"); then every env autoresets and goes on."""
+    n = 3
+    kw = {"trajectory": short_trajectory(0.3), "payload": 0.0}
+    probe = Puma560AvoidEnv(plant="analytic", **kw)
+    probe.reset(seed=0)
+    centre = _obstacle_by_link3(probe.plant.q, 0.01)
+    ref = reference(n, **kw)
+    env = BatchedPuma560AvoidEnv(n, **kw)
+    options = {"obstacle_centre": centre}
+    assert_same(env.reset(seed=1, options=options), ref.reset(seed=1, options=options))
+
+    # fault injection: the 4th plant step of env 1 diverges
+    calls = {"single": 0, "batched": 0}
+    plant = ref.envs[1].unwrapped.plant
+    real_step = plant.step
+
+    def faulty_step(tau: np.ndarray) -> None:
+        calls["single"] += 1
+        if calls["single"] == 4:
+            plant.diverged = True
+            raise PlantDiverged("injected")
+        real_step(tau)
+
+    monkeypatch.setattr(plant, "step", faulty_step)
+    real_rk4 = env._dyn.rk4
+
+    def faulty_rk4(state, tau, h, out, trig=None):  # type: ignore[no-untyped-def]
+        real_rk4(state, tau, h, out, trig)
+        calls["batched"] += 1
+        if calls["batched"] == 4:
+            out[7, 1] = math.nan
+        return out
+
+    monkeypatch.setattr(env._dyn, "rk4", faulty_rk4)
+    push = np.zeros((n, 6))
+    push[0, 0] = 1.0  # joint 1 towards the obstacle
+    push[1, 1] = 0.3
+    push[2, 2] = 1.0  # joint 3 away from the obstacle: "tracking"
+    seen: set[str] = set()
+    for t in range(70):
+        out_r = ref.step(push)
+        out_b = env.step(push)
+        assert_step(out_b, out_r, t)
+        seen |= {x for x in out_r[4]["termination"] if x is not None}
+    assert {"collision", "diverged", "tracking"} <= seen
+
+
+def test_real_divergence_is_detected_and_state_kept() -> None:
+    env = BatchedPuma560AvoidEnv(2, trajectory=short_trajectory(0.3))
+    _, info = env.reset(seed=0)
+    qd = np.zeros((2, 6))
+    qd[0, 1] = 9000.0  # a joint-2 rate near the divergence bound: Coriolis blows up
+    obs0 = env.set_state(info["q"], qd)
+    obs, reward, terminated, truncated, info = env.step(np.zeros((2, 6)))
+    assert terminated.tolist() == [True, False]
+    assert info["termination"][0] == "diverged" and info["diverged"].tolist() == [True, False]
+    assert reward[0] == -100.0 and info["inner_steps"][0] == 0
+    np.testing.assert_array_equal(obs[0], obs0[0])  # the last finite state
+    assert np.all(np.isfinite(obs))
+
+
+def test_same_step_autoreset_matches() -> None:
+    n = 2
+    mode = AutoresetMode.SAME_STEP
+    ref = reference(n, autoreset_mode=mode, **RANDOMISED)
+    env = BatchedPuma560AvoidEnv(n, autoreset_mode=mode, **RANDOMISED)
+    assert env.metadata["autoreset_mode"] is mode
+    assert_same(env.reset(seed=11), ref.reset(seed=11))
+    rng = np.random.default_rng(5)
+    finals = 0
+    for t in range(150):
+        actions = rng.uniform(-1, 1, (n, 6))
+        out_r = ref.step(actions)
+        out_b = env.step(actions)
+        assert_step(out_b, out_r, t)
+        finals += int("final_obs" in out_r[4])
+    assert finals >= 2
+
+
+def test_reset_seeds_options_and_mask() -> None:
+    n = 3
+    ref = reference(n, **RANDOMISED)
+    env = BatchedPuma560AvoidEnv(n, **RANDOMISED)
+    seeds = [5, None, 9]
+    assert_same(env.reset(seed=[1, 2, 3]), ref.reset(seed=[1, 2, 3]))
+    mask = np.array([True, False, True])
+    options = {"payload": 120.0, "reset_mask": mask}
+    assert_same(
+        env.reset(seed=seeds, options=dict(options)), ref.reset(seed=seeds, options=dict(options))
+    )
+    with pytest.raises(ValueError, match="unknown keys"):
+        env.reset(options={"payloads": 1.0})
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros((n + 1, 6)))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full((n, 6), np.nan))
+
+
+def test_unsupported_configurations_raise() -> None:
+    with pytest.raises(NotImplementedError):
+        BatchedPuma560AvoidEnv(2, plant="mujoco")
+    with pytest.raises(ValueError, match="unknown keyword"):
+        BatchedPuma560AvoidEnv(2, not_a_kwarg=1)
+
+
+# ------------------------------------------------------------------ SB3 adapter
+def test_sb3_adapter_steps_resets_and_trains() -> None:
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    venv = BatchedSB3VecEnv(num_envs=4, trajectory=short_trajectory(0.05))
+    venv.seed(3)
+    obs = venv.reset()
+    assert obs.shape == (4, 36)
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(60):
+        obs, reward, done, infos = venv.step(rng.uniform(-1, 1, (4, 6)).astype(np.float32))
+        assert obs.shape == (4, 36) and reward.shape == (4,) and len(infos) == 4
+        for i in np.flatnonzero(done):
+            dones += 1
+            assert infos[i]["terminal_observation"].shape == (36,)
+            assert "TimeLimit.truncated" in infos[i] and "cost" in infos[i]
+    assert dones > 0
+    model = PPO("MlpPolicy", VecMonitor(venv), n_steps=16, batch_size=32, n_epochs=1, seed=0)
+    model.learn(total_timesteps=64)
