@@ -39,6 +39,7 @@ from puma_gym.envs.batched_dynamics import (
     DIVERGENCE_BOUND,
     BatchedDynamics,
     BatchedKinematics,
+    BatchedStack,
     euler_rate_rows,
     wrap_angle,
 )
@@ -195,8 +196,6 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._slices = {k: (v.start, v.stop) for k, v in s.items()}
         self._stack: Any = None
         if self.action_mode == "self_motion":
-            from puma_gym.envs.batched_dynamics import BatchedStack
-
             self._stack = BatchedStack(n, tpl)
         # measurement of the current state (filled by _measure)
         self._meas: dict[str, Arr] = {}
@@ -451,7 +450,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                     break
             all_active = not any_reset and (r == 0 or bool(active.all()))
             if stack is not None:
-                cmd_r, sm_r = stack.step(k * dt, state, z, active, dt)
+                trig = self._kin.dyn_trig() if self._trig_valid else None
+                cmd_r, sm_r = stack.step(k, k * dt, state, z, active, dt, trig)
                 tau_r = np.minimum(cmd_r, _TL)
                 np.maximum(tau_r, -_TL, out=tau_r)
                 if not np.isfinite(tau_r.sum()):

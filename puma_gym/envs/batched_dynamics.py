@@ -40,6 +40,7 @@ from puma_gym.robot.params import MDH_A_PREV, MDH_D
 __all__ = [
     "BatchedDynamics",
     "BatchedKinematics",
+    "BatchedStack",
     "wrap_angle",
     "euler_rate_rows",
     "DIVERGENCE_BOUND",
@@ -654,3 +655,217 @@ def euler_rate_rows(alpha: Arr, beta: Arr, rows: tuple[int, ...]) -> Arr:
             out[r, 0] = ca / sb
             out[r, 1] = sa / sb
     return out
+
+
+# =========================================================================================
+# Self-motion mode: CLIK reference + null-space projection + SMC-MDI1
+# =========================================================================================
+def _spd_inverse(m: Arr) -> Arr:
+    """Inverse of N symmetric positive-definite (k, k, N) matrices by Gauss-Jordan
+    elimination without pivoting (stable for SPD), one grouped update per pivot."""
+    k, _, n = m.shape
+    aug = np.zeros((k, 2 * k, n))
+    aug[:, :k] = m
+    for i in range(k):
+        aug[i, k + i] = 1.0
+    for i in range(k):
+        aug[i] /= aug[i, i]
+        f = aug[:, i].copy()
+        f[i] = 0.0
+        aug -= f[:, None] * aug[i][None]
+    return aug[:, k:]
+
+
+class BatchedStack:
+    """The self-motion mode's control stack for N envs: ``baselines.make_stack("smc_mdi1",
+    avoidance="none", reference_mode="clik", task="thesis")`` plus the env's null-space
+    projection of the action, vectorised over envs.
+
+    Per control step (as ``Puma560AvoidEnv.step`` with ``ControlStack.step``):
+
+    1. ``qs = (I - J+ J) z`` at the reference's q_d (``ControlStack.null_space_velocity``);
+    2. CLIK reference (``JointReferenceGenerator._step_clik``): q_d advanced by the
+       2nd-order Taylor step over ``h = t - t_prev``, ``qd_d = J+ (Xd_dot + K e) +
+       (I - J+ J) qs``, ``qdd_d = J+ (r_dot - Jdot qd_d)`` (no null-space term for the
+       thesis task);
+    3. SMC-MDI1 (``SlidingModeController.compute``): ``u = a0_ii v + H0 + K sw(S)`` on the
+       nominal closed-form model with this episode's nominal payload.
+
+    Parameters (gains, boundary layer, CLIK gain, initial reference) are read from the
+    single env's stack (``template.stack``), which validated them.
+    """
+
+    def __init__(self, n: int, template: object) -> None:
+        from baselines.smc import SMC_MDI1
+        from puma_gym.robot.dynamics import ClosedFormModel
+
+        stack = template.stack  # type: ignore[attr-defined]
+        ctrl = stack.controller
+        if type(ctrl) is not SMC_MDI1:
+            raise NotImplementedError("the batched self-motion mode runs smc_mdi1 only")
+        model = ctrl.model
+        if not (
+            type(model) is ClosedFormModel
+            and model.inertia_scale == 1.0
+            and model.gravity_scale == 1.0
+            and model.friction_scale == 1.0
+            and not model.wrist_friction
+        ):
+            raise NotImplementedError("smc_mdi1 with a custom nominal model is not batched")
+        ref = stack.reference
+        if ref.task != "thesis" or ref.mode != "clik":
+            raise NotImplementedError("the batched reference is CLIK on the thesis task only")
+        self.n = n = int(n)
+        self.l6 = float(template.tool_length)  # type: ignore[attr-defined]
+        self.lam = ctrl.lam[:, None].copy()
+        self.k_sw = ctrl.K[:, None].copy()
+        self.switching = ctrl.switching
+        self.phi = None if ctrl.phi is None else ctrl.phi[:, None].copy()
+        self.boundary_gain = float(ctrl.boundary_gain)
+        self.clik_gain = np.asarray(ref.clik_gain, dtype=np.float64)[:, None].copy()
+        self.nominal = BatchedDynamics(n, self.l6, friction=model.friction)
+        self.kin = BatchedKinematics(n, self.l6)
+        # the episode-start reference (identical for every episode: q0 is fixed)
+        stack.reset(template._q0)  # type: ignore[attr-defined]
+        ref._sync()
+        self._q_init = np.array(ref._q, dtype=np.float64)
+        self._qd_init = np.array(ref._qd, dtype=np.float64)
+        self._qdd_init = np.array(ref._qdd, dtype=np.float64)
+        traj = template.trajectory  # type: ignore[attr-defined]
+        dt = template.control_dt  # type: ignore[attr-defined]
+        from puma_gym.envs.batched import _trajectory_table
+
+        self._xd, self._xdd, self._xddd, _ = _trajectory_table(traj, dt, "thesis")
+        self.q = np.tile(self._q_init[:, None], (1, n))
+        self.qd = np.tile(self._qd_init[:, None], (1, n))
+        self.qdd = np.tile(self._qdd_init[:, None], (1, n))
+        self.t_prev = np.zeros(n)
+
+    def reset(self, idx: NDArray[np.intp], payload: Arr) -> None:
+        """Start the episodes of envs ``idx`` with nominal payloads ``payload`` (N)."""
+        self.q[:, idx] = self._q_init[:, None]
+        self.qd[:, idx] = self._qd_init[:, None]
+        self.qdd[:, idx] = self._qdd_init[:, None]
+        self.t_prev[idx] = 0.0
+        self.nominal.set_params(idx, 1.0, 1.0, 1.0, payload)
+
+    # --- task kinematics at the reference ---------------------------------------------
+    def _jacobian(self) -> tuple[Arr, Arr, Arr, Arr, Arr]:
+        """At the FK stored in ``self.kin``: (J (5, 6, N), X (5, N), E^-1 (3, 3, N),
+        r_j = p - O_j (6, 3, N), (alpha, beta))."""
+        kin = self.kin
+        alpha, beta, _ = kin.euler()
+        einv = euler_rate_rows(alpha, beta, (0, 1, 2))
+        r = kin.p - kin.o
+        zxr = _cross(kin.z, r)  # (6, 3, N): columns of Jv
+        jac = np.empty((5, 6, self.n))
+        jac[:3] = zxr.transpose(1, 0, 2)
+        # angle rows: E^-1[alpha, beta] @ z_j
+        z = kin.z
+        for row in range(2):
+            e = einv[row]
+            np.multiply(e[0], z[:, 0], out=jac[3 + row])
+            jac[3 + row] += e[1] * z[:, 1]
+            jac[3 + row] += e[2] * z[:, 2]
+        x = np.empty((5, self.n))
+        x[:3] = kin.p
+        x[3] = alpha
+        x[4] = beta
+        return jac, x, einv, r, np.stack([alpha, beta])
+
+    def _jdot_qd(self, qd: Arr, r: Arr, einv: Arr, ab: Arr) -> Arr:
+        """``Jdot qd`` (5, N) of the thesis task at the stored FK (kinematics.task_state)."""
+        z = self.kin.z
+        w = z * qd[:, None, :]  # qd_j z_j
+        omega = np.cumsum(w, axis=0)  # angular velocity of frame j
+        zxr = _cross(z, r)
+        wxr = _cross(omega, r)
+        zdot = _cross(omega, z)
+        c = zxr * qd[:, None, :]
+        v_tool = c.sum(axis=0)
+        rdot = wxr + (v_tool - np.cumsum(c, axis=0))
+        a_bias = (_cross(zdot, r) * qd[:, None, :]).sum(axis=0) + _cross(w, rdot).sum(axis=0)
+        wdot = (zdot * qd[:, None, :]).sum(axis=0)
+        om = omega[-1]
+        phid = (einv * om[None]).sum(axis=1)  # (3, N)
+        ca, cb = np.cos(ab)
+        sa, sb = np.sin(ab)
+        ad, bd, gd = phid
+        edot = np.empty((3, self.n))
+        edot[0] = -ca * ad * bd + (-sa * sb * ad + ca * cb * bd) * gd
+        edot[1] = -sa * ad * bd + (ca * sb * ad + sa * cb * bd) * gd
+        edot[2] = -sb * bd * gd
+        phidd = (einv[:2] * (wdot - edot)[None]).sum(axis=1)
+        out = np.empty((5, self.n))
+        out[:3] = a_bias
+        out[3:] = phidd
+        return out
+
+    # --- one control step -------------------------------------------------------------
+    def step(
+        self,
+        k: NDArray[np.int64],
+        t: Arr,
+        state: Arr,
+        z: Arr,
+        active: NDArray[np.bool_],
+        dt: float,
+        trig: tuple[Arr, Arr] | None = None,
+    ) -> tuple[Arr, Arr]:
+        """(tau_cmd (6, N), qs (6, N)) at steps ``k`` / times ``t`` (N,) for the measured ``state``
+        (12, N) and actions ``z`` (6, N, rad/s); the reference advances for ``active``."""
+        kin = self.kin
+        with np.errstate(all="ignore"):
+            # 1. null-space projection of the action at the current q_d
+            kin.forward(self.q)
+            jac, _, _, _, _ = self._jacobian()
+            jjt = (jac[:, None] * jac[None, :]).sum(axis=2)
+            minv = _spd_inverse(jjt)
+            jz = (jac * z[None]).sum(axis=1)
+            y = (minv * jz[None]).sum(axis=1)
+            qs = z - (jac * y[:, None]).sum(axis=0)
+            # 2. CLIK reference: advance q_d over h, then qd_d, qdd_d
+            h = t - self.t_prev
+            q_new = self.q + h * self.qd
+            q_new += (0.5 * h * h) * self.qdd
+            kin.forward(q_new)
+            jac, x, einv, r, ab = self._jacobian()
+            jjt = (jac[:, None] * jac[None, :]).sum(axis=2)
+            minv = _spd_inverse(jjt)
+            x_d = self._xd.take(k, axis=0).T
+            xd_dot = self._xdd.take(k, axis=0).T
+            xdd_d = self._xddd.take(k, axis=0).T
+            e = x_d - x
+            e[3:] = wrap_angle(e[3:])
+            rr = xd_dot + self.clik_gain * e
+            y = (minv * rr[None]).sum(axis=1)
+            qd_new = (jac * y[:, None]).sum(axis=0)
+            jq = (jac * qs[None]).sum(axis=1)
+            y = (minv * jq[None]).sum(axis=1)
+            qd_new = qd_new + qs - (jac * y[:, None]).sum(axis=0)
+            jdq = self._jdot_qd(qd_new, r, einv, ab)
+            r_dot = xdd_d + self.clik_gain * (xd_dot - (jac * qd_new[None]).sum(axis=1))
+            y = (minv * (r_dot - jdq)[None]).sum(axis=1)
+            qdd_new = (jac * y[:, None]).sum(axis=0)
+            # 3. SMC-MDI1 on the measured state
+            q, qd = state[:6], state[6:]
+            e_q = q_new - q
+            e_dot = qd_new - qd
+            s = e_dot + self.lam * e_q
+            v = qdd_new + self.lam * e_dot
+            m, h0 = self.nominal.diag_and_bias(q, qd, trig)
+            if self.switching == "sign":
+                sw = np.sign(s)
+            else:
+                phi = self.phi
+                if phi is None:
+                    phi = np.maximum(self.k_sw * dt / (self.boundary_gain * m), 1e-12)
+                sw = np.clip(s / phi, -1.0, 1.0) if self.switching == "sat" else np.tanh(s / phi)
+            tau = m * v + h0
+            tau += self.k_sw * sw
+        # commit the reference state of the envs that stepped
+        np.copyto(self.q, q_new, where=active)
+        np.copyto(self.qd, qd_new, where=active)
+        np.copyto(self.qdd, qdd_new, where=active)
+        np.copyto(self.t_prev, t, where=active)
+        return tau, qs

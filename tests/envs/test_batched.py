@@ -39,6 +39,8 @@ from tests.envs._helpers import short_trajectory
 
 RTOL = 1e-9
 ATOL = 1e-10
+TORQUE_KEYS = ("tau", "tau_cmd", "inner_max_abs_tau", "inner_abs_dtau_sum")
+ATOL_TORQUE_SELF_MOTION = 1e-7  # N m, see test_self_motion_rollouts_match_single_envs
 
 RANDOMISED = {
     "mismatch": 0.2,
@@ -47,24 +49,25 @@ RANDOMISED = {
 }
 
 
-def assert_same(actual: Any, desired: Any, path: str = "") -> None:
+def assert_same(actual: Any, desired: Any, path: str = "", atol_torque: float = ATOL) -> None:
     """Recursive comparison of gymnasium vector outputs (dicts of arrays with masks)."""
     if isinstance(desired, tuple):
         assert isinstance(actual, tuple) and len(actual) == len(desired), path
         for j, (a, d) in enumerate(zip(actual, desired, strict=True)):
-            assert_same(a, d, f"{path}[{j}]")
+            assert_same(a, d, f"{path}[{j}]", atol_torque)
         return
     if isinstance(desired, dict):
         assert isinstance(actual, dict), path
         assert set(actual) == set(desired), f"{path}: keys differ {set(actual) ^ set(desired)}"
         for key in desired:
-            assert_same(actual[key], desired[key], f"{path}/{key}")
+            assert_same(actual[key], desired[key], f"{path}/{key}", atol_torque)
         return
     a, d = np.asarray(actual), np.asarray(desired)
     assert a.shape == d.shape, f"{path}: shape {a.shape} != {d.shape}"
     assert a.dtype == d.dtype, f"{path}: dtype {a.dtype} != {d.dtype}"
     if d.dtype.kind == "f":
-        np.testing.assert_allclose(a, d, rtol=RTOL, atol=ATOL, err_msg=path)
+        atol = atol_torque if path.rsplit("/", 1)[-1] in TORQUE_KEYS else ATOL
+        np.testing.assert_allclose(a, d, rtol=RTOL, atol=atol, err_msg=path)
     elif d.dtype == object:
         for x, y in zip(a.ravel(), d.ravel(), strict=True):
             if isinstance(y, np.ndarray):
@@ -82,10 +85,10 @@ def reference(n: int, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP, *
     )
 
 
-def assert_step(batched: Any, ref: Any, t: int) -> None:
+def assert_step(batched: Any, ref: Any, t: int, atol_torque: float = ATOL) -> None:
     for name, a, d in zip(("obs", "reward", "terminated", "truncated"), batched, ref, strict=False):
         assert_same(a, d, f"step {t} {name}")
-    assert_same(batched[4], ref[4], f"step {t} info")
+    assert_same(batched[4], ref[4], f"step {t} info", atol_torque)
 
 
 # ------------------------------------------------------------------ batched pieces
@@ -182,6 +185,37 @@ def test_torque_rollouts_match_single_envs() -> None:
         ends["tracking"] += int(np.sum(out_r[4]["termination"] == "tracking"))
         ends["autoreset"] += int(np.sum(out_r[4]["inner_steps"] == 0))
     assert ends["tracking"] >= 2 and ends["autoreset"] >= 2  # the autoreset path ran
+
+
+def test_self_motion_rollouts_match_single_envs() -> None:
+    """The RL residual's configuration (smc_mdi1, CLIK reference, no avoidance, action
+    projected on the null space), randomised scenarios, a 0.12 s trajectory so that
+    episodes truncate and autoreset; env 0 takes zero actions (the pure baseline).
+
+    Torques get a looser absolute tolerance (1e-7 N m): inside its boundary layer the
+    SMC's switching term has a gain c a_ii / dt ~ 3e3 N m per rad/s on the sliding
+    variable, and the joint reference comes from solves with J J^T (condition number up
+    to ~1e6: the wrist columns of the position rows scale with the 5.6 cm tool), so
+    reference differences of ~1e-13 rad/s show as ~1e-9 N m (measured <= 2e-9 over 1000
+    inner steps); every other quantity keeps the default tolerance.
+    """
+    n, steps = 3, 30
+    kw = {"action_mode": "self_motion", "trajectory": short_trajectory(0.12), **RANDOMISED}
+    ref = reference(n, **kw)
+    env = BatchedPuma560AvoidEnv(n, **kw)
+    assert env.action_repeat == 10
+    assert_same(env.reset(seed=4), ref.reset(seed=4))
+    rng = np.random.default_rng(2)
+    truncations = 0
+    for t in range(steps):
+        actions = rng.uniform(-1.0, 1.0, (n, 6))
+        actions[0] = 0.0
+        out_r = ref.step(actions)
+        out_b = env.step(actions)
+        assert_step(out_b, out_r, t, ATOL_TORQUE_SELF_MOTION)
+        truncations += int(out_r[3].sum())
+        assert np.all(out_r[4]["self_motion"][0] == 0.0)
+    assert truncations >= n
 
 
 def _obstacle_by_link3(q0: np.ndarray, gap: float) -> np.ndarray:
