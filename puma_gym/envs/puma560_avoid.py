@@ -327,8 +327,9 @@ class Puma560AvoidEnv(gym.Env):
     ``"self_motion"`` mode a thesis control stack (``base_controller`` with ``avoidance``,
     :func:`baselines.make_stack`) runs at every inner step, and the projection
     ``(I - J+ J) z`` of the action on the null space of the task Jacobian (at the stack's
-    joint reference q_d) is added to its joint reference velocity, the thesis's method-3
-    channel: it does not move the task to first order. With a zero action the env runs
+    joint reference q_d, at every inner step) is added to its joint reference velocity, the
+    thesis's method-3 channel: it does not move the task to first order.
+    ``info["self_motion"]`` is that projection (at the end of the env.step). With a zero action the env runs
     exactly the baseline ``baselines.make(base_controller, avoidance, ...)``.
 
     Actions outside [-1, 1] are clipped (``info["action_clipped"]`` is True). An action of
@@ -891,7 +892,11 @@ class Puma560AvoidEnv(gym.Env):
         tau = np.zeros(6)
         tau_cmd = np.zeros(6)
         self_motion = np.zeros(6)
-        z = a * self.self_motion_scale if stack is not None else None
+        z = a * self.self_motion_scale
+        moving = stack is not None and bool(np.any(z))
+        # thesis reference mode adds qs_dot to qd_d as given: project it here at every inner
+        # step; the clik reference projects it itself (I - J+ J at its q_d)
+        project_each_step = moving and self.reference_mode == "thesis"
         n_done = 0
         for _ in range(self.action_repeat):
             if n_done and self._t >= t_end:
@@ -899,9 +904,12 @@ class Puma560AvoidEnv(gym.Env):
             if stack is None:
                 tau_cmd = a * TORQUE_LIMITS
             else:
-                if np.any(z):
-                    self_motion = stack.null_space_velocity(stack.reference.q_d, z)
-                out = stack.step(self._t, plant.q, plant.qd, dt, extra_self_motion=self_motion)
+                extra = self_motion
+                if project_each_step:
+                    extra = self_motion = stack.null_space_velocity(stack.reference.q_d, z)
+                elif moving:
+                    extra = z  # the clik reference projects it at its own q_d, exactly
+                out = stack.step(self._t, plant.q, plant.qd, dt, extra_self_motion=extra)
                 tau_cmd = out.tau_cmd
             if not math.isfinite(float(np.sum(tau_cmd))):
                 termination = "diverged"
@@ -941,6 +949,8 @@ class Puma560AvoidEnv(gym.Env):
             terms = dict.fromkeys(weights, 0.0)
             terms["tracking"] = -weights["tracking"] * DIVERGENCE_PENALTY
         reward = float(sum(terms.values()))
+        if moving and not project_each_step:  # for info: the projection at the end of the step
+            self_motion = stack.null_space_velocity(stack.reference.q_d, z)
         measure = self._with_rate(measure)
         self._last = measure
         self._data_fresh = False

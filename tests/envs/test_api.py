@@ -231,3 +231,27 @@ def test_model_and_data_are_mujoco_objects() -> None:
     np.testing.assert_allclose(tool, tool_pose(u.plant.q, u.tool_length)[:3, 3], atol=1e-9)
     with pytest.raises(AttributeError, match="mujoco"):
         _ = make(plant="analytic").unwrapped.model
+
+
+def test_self_motion_moves_the_joints_not_the_task() -> None:
+    """clik reference (default): the action accumulates as self-motion of links 2-3 while
+    the joint reference stays on the task (position task: 3 redundant DOF); the measured
+    tool error is the base controller's lag behind the moving reference (~v / lambda)."""
+    from puma_gym.robot.kinematics import task_coordinates
+
+    env = make("Puma560AvoidRedundant-v0", plant="analytic")
+    still = make("Puma560AvoidRedundant-v0", plant="analytic")
+    env.reset(seed=0)
+    still.reset(seed=0)
+    u = env.unwrapped
+    a = np.full(6, 0.3, dtype=np.float32)
+    for _ in range(10):  # 0.1 s
+        _, _, term, trunc, info = env.step(a)
+        _, _, _, _, ref = still.step(np.zeros(6, dtype=np.float32))
+        assert not (term or trunc)
+        x_ref = task_coordinates(u.stack.reference.q_d, "position", u.tool_length)
+        x_des = u.trajectory.sample(info["t"] - u.control_dt)[0][:3]  # q_d of the last inner step
+        assert np.linalg.norm(x_des - x_ref) < 1e-6  # the reference does not leave the task
+    assert np.max(np.abs(info["q"] - ref["q"])) > 0.005  # the arm moved in the null space
+    assert np.linalg.norm(info["task_error"]) < 1e-3  # the tool stayed within 1 mm
+    assert np.linalg.norm(info["self_motion"]) > 0.1
