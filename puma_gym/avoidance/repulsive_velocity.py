@@ -99,7 +99,9 @@ class RepulsiveVelocity(AvoidanceMethod):
     1/2 q^T q in h, default True), ``distance_floor`` (m^2, default
     :data:`~puma_gym.task.obstacle.CONE_DISTANCE_FLOOR`), ``max_speed`` (rad/s, bound on
     |qs_dot|, default :data:`MAX_SELF_MOTION_SPEED`; the direction is kept, so the bounded
-    qs_dot stays in the null space).
+    qs_dot stays in the null space), ``clip_to_segment`` (bool, default False = the thesis's
+    unclipped cone line; True uses the link end points beyond the ends, see
+    :func:`~puma_gym.task.obstacle.cone_sphere_distance`).
     """
 
     name: ClassVar[str] = "repulsive_velocity"
@@ -120,6 +122,7 @@ class RepulsiveVelocity(AvoidanceMethod):
         energy_term: bool = True,
         distance_floor: float = CONE_DISTANCE_FLOOR,
         max_speed: float = MAX_SELF_MOTION_SPEED,
+        clip_to_segment: bool = False,
     ):
         super().__init__(obstacle, tool_length)
         self.rho = _per_link(THESIS_RHO if rho is None else rho, "rho", allow_zero=True)
@@ -137,11 +140,13 @@ class RepulsiveVelocity(AvoidanceMethod):
         for flag, value in (
             ("active_only_in_influence", active_only_in_influence),
             ("energy_term", energy_term),
+            ("clip_to_segment", clip_to_segment),
         ):
             if not isinstance(value, bool | np.bool_):
                 raise ValueError(f"{flag} must be True or False, got {value!r}")
         self.active_only_in_influence = bool(active_only_in_influence)
         self.energy_term = bool(energy_term)
+        self.clip_to_segment = bool(clip_to_segment)
         self.distance_floor = _positive(distance_floor, "distance_floor")
         self.max_speed = _positive(max_speed, "max_speed")
         self._rho = (self.rho[2], self.rho[3])
@@ -163,6 +168,7 @@ class RepulsiveVelocity(AvoidanceMethod):
             "energy_term": self.energy_term,
             "distance_floor": self.distance_floor,
             "max_speed": self.max_speed,
+            "clip_to_segment": self.clip_to_segment,
         }
 
     def _weights(self, geo: ArmGeometry) -> tuple[tuple[float, float], float]:
@@ -182,7 +188,9 @@ class RepulsiveVelocity(AvoidanceMethod):
         weights: tuple[float, float],
         energy: float,
     ) -> tuple[float, NDArray[np.float64]]:
-        dc, gc = _cone_sphere(geo, self.obstacle._c, self._radii, self.sphere_radius)
+        dc, gc = _cone_sphere(
+            geo, self.obstacle._c, self._radii, self.sphere_radius, clip=self.clip_to_segment
+        )
         h = 0.5 * energy * float(qv @ qv)
         grad = [energy * x for x in qv.tolist()]
         for k in range(2):

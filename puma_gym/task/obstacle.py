@@ -418,14 +418,19 @@ def _cone_sphere(
     end_radius: tuple[float, float],
     sphere_radius: float,
     with_gradient: bool = True,
+    clip: bool = False,
 ) -> tuple[tuple[float, float], tuple[list[float], list[float]]]:
     """Cone-sphere D (m^2) of links 2, 3 and gradients dD/dq (m^2/rad, lists of 6).
 
     Works in the base frame: V_i = Oob - O_i and P_{i+1} = O_{i+1} - O_i have the same
     norms and dot products in every frame, so D_i equals the thesis's frame-i expression.
     dO_i/dq_j = z_j x (O_i - O_j) (zero for j >= i), dP_{i+1}/dq_j = z_j x P_{i+1} (j <= i).
+    ``clip``: beyond the ends (lambda = P.V / l^2 outside [0, 1]) use the end points, i.e.
+    D = |V|^2 - r_b^2 before O_i (cone radius 0) and |V - P|^2 - r_i^2 - r_b^2 beyond
+    O_{i+1}; continuous with the thesis form at lambda = 0 and 1.
     """
     o, z = geo.origins, geo.axes
+    rb2 = sphere_radius * sphere_radius
     values = []
     grads: list[list[float]] = []
     for k, i in enumerate(AVOIDANCE_LINKS):
@@ -435,13 +440,25 @@ def _cone_sphere(
         len2 = _dot(p, p)
         c0 = 1.0 / len2 + end_radius[k] ** 2 / (len2 * len2)
         s = _dot(p, v)
-        values.append(_dot(v, v) - c0 * s * s - sphere_radius * sphere_radius)
+        region = 0 if not clip else (-1 if s <= 0.0 else (1 if s >= len2 else 0))
+        if region == 0:
+            values.append(_dot(v, v) - c0 * s * s - rb2)
+        elif region < 0:
+            values.append(_dot(v, v) - rb2)
+        else:
+            w = _sub(v, p)
+            values.append(_dot(w, w) - end_radius[k] ** 2 - rb2)
         g = [0.0] * 6
         if with_gradient:
             for j in range(i):
                 d_v = _mul(-1.0, _cross3(z[j], _sub(oi, o[j])))  # dV/dq_j = -dO_i/dq_j
                 d_p = _cross3(z[j], p)
-                g[j] = 2.0 * _dot(v, d_v) - 2.0 * c0 * s * (_dot(d_p, v) + _dot(p, d_v))
+                if region == 0:
+                    g[j] = 2.0 * _dot(v, d_v) - 2.0 * c0 * s * (_dot(d_p, v) + _dot(p, d_v))
+                elif region < 0:
+                    g[j] = 2.0 * _dot(v, d_v)
+                else:
+                    g[j] = 2.0 * _dot(_sub(v, p), _sub(d_v, d_p))
         grads.append(g)
     return (values[0], values[1]), (grads[0], grads[1])
 
@@ -452,6 +469,7 @@ def cone_sphere_distance(
     end_radius: dict[int, float] | None = None,
     sphere_radius: float | None = None,
     tool_length: float = DEFAULT_TOOL_LENGTH,
+    clip_to_segment: bool = False,
 ) -> dict[int, float]:
     """Cone-sphere criterion D_i (m^2) of method 3 for links 2 and 3 (3.104).
 
@@ -462,12 +480,26 @@ def cone_sphere_distance(
     (not clipped to the segment) and r_d,i the cone radius at the foot of that perpendicular.
     ``end_radius`` defaults to :data:`CONE_END_RADIUS`, ``sphere_radius`` r_b to the
     obstacle radius (0.1 m for the thesis obstacle).
+
+    Finding: because the line is not clipped, D_i is small (even negative) when the
+    obstacle is near the *extension* of a link: on the reconstructed thesis trajectory D2
+    reaches -0.018 m^2 at t = 2.84 s while the link-2 capsule is 0.12 m from the sphere
+    (the elbow is the closest point). ``clip_to_segment=True`` (not the thesis's) uses the
+    end points beyond the ends (see :func:`cone_sphere_gradient`).
     """
     obs = _obstacle(obstacle)
     radii, rb = _cone_params(end_radius, sphere_radius, obs)
     geo = _geometry(q, tool_length)
-    d, _ = _cone_sphere(geo, obs._c, radii, rb, with_gradient=False)
+    d, _ = _cone_sphere(
+        geo, obs._c, radii, rb, with_gradient=False, clip=_flag(clip_to_segment)
+    )
     return {2: d[0], 3: d[1]}
+
+
+def _flag(value: object, name: str = "clip_to_segment") -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
 
 
 def cone_sphere_gradient(
@@ -476,6 +508,7 @@ def cone_sphere_gradient(
     end_radius: dict[int, float] | None = None,
     sphere_radius: float | None = None,
     tool_length: float = DEFAULT_TOOL_LENGTH,
+    clip_to_segment: bool = False,
 ) -> tuple[dict[int, float], dict[int, NDArray[np.float64]]]:
     """D_i (m^2) and its analytic gradient dD_i/dq (m^2/rad, shape (6,)) for links 2, 3.
 
@@ -483,11 +516,12 @@ def cone_sphere_gradient(
     with dO_i/dq_j = z_j x (O_i - O_j) and dP_{i+1}/dq_j = z_j x P_{i+1} for j <= i; only
     joints 1-2 enter dD2 and joints 1-3 enter dD3. (The thesis's 3.110 prints
     ``d_j(V) - C0 d_j(PV)``, dropping the factor 2 (P.V) of 3.105; 3.105 is the right one.)
+    With ``clip_to_segment``: dD = 2 V . dV before O_i, 2 (V - P) . (dV - dP) beyond O_{i+1}.
     """
     obs = _obstacle(obstacle)
     radii, rb = _cone_params(end_radius, sphere_radius, obs)
     geo = _geometry(q, tool_length)
-    d, g = _cone_sphere(geo, obs._c, radii, rb)
+    d, g = _cone_sphere(geo, obs._c, radii, rb, clip=_flag(clip_to_segment))
     return {2: d[0], 3: d[1]}, {2: np.array(g[0]), 3: np.array(g[1])}
 
 

@@ -387,9 +387,10 @@ def test_literal_reading_acts_on_joint_i_only_and_can_pull_toward_the_obstacle()
 # --------------------------------------------------------------------------------------
 
 
-def test_velocity_gradient_matches_finite_differences_of_h() -> None:
+@pytest.mark.parametrize("clip", [False, True])
+def test_velocity_gradient_matches_finite_differences_of_h(clip: bool) -> None:
     rng = np.random.default_rng(8)
-    m = RepulsiveVelocity(active_only_in_influence=False)
+    m = RepulsiveVelocity(active_only_in_influence=False, clip_to_segment=clip)
     h = 1e-6
     for q in _sample(rng, 10, lambda d2, d3: min(d2, d3) < 0.4):
         if min(cone_sphere_distance(q).values()) < 0.01:

@@ -236,25 +236,52 @@ def test_cone_sphere_distance_matches_the_cone_construction(q) -> None:
         assert d[link] == pytest.approx(_cone_geometric(q, link), abs=1e-12)
 
 
-def test_cone_sphere_gradient_matches_central_differences() -> None:
+@pytest.mark.parametrize("clip", [False, True])
+def test_cone_sphere_gradient_matches_central_differences(clip: bool) -> None:
     rng = np.random.default_rng(3)
     h = 1e-6
     for _ in range(40):
         q = rng.uniform(-np.pi, np.pi, 6)
-        _, grad = cone_sphere_gradient(q)
+        _, grad = cone_sphere_gradient(q, clip_to_segment=clip)
         for link in (2, 3):
             fd = np.zeros(6)
             for j in range(6):
                 e = np.zeros(6)
                 e[j] = h
                 fd[j] = (
-                    cone_sphere_distance(q + e)[link] - cone_sphere_distance(q - e)[link]
+                    cone_sphere_distance(q + e, clip_to_segment=clip)[link]
+                    - cone_sphere_distance(q - e, clip_to_segment=clip)[link]
                 ) / (2 * h)
             # Central differences: truncation O(h^2 |D'''|) ~ 1e-12, rounding ~ 1e-16 / h:
             # 1e-8 m^2/rad absolute is 4 orders above both and far below |grad| ~ 0.1-1.
             np.testing.assert_allclose(grad[link], fd, atol=1e-8)
             # Joints beyond the link do not move it (thesis: 1-2 for D2, 1-3 for D3).
             assert np.all(grad[link][link:] == 0.0)
+
+
+def test_clipped_cone_criterion_uses_the_end_points_beyond_the_ends() -> None:
+    rng = np.random.default_rng(4)
+    seen = set()
+    for _ in range(300):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        thesis = cone_sphere_distance(q)
+        clipped = cone_sphere_distance(q, clip_to_segment=True)
+        for link in (2, 3):
+            lam = link_closest_points(q)[link].lam
+            if 0.0 < lam < 1.0:
+                assert clipped[link] == pytest.approx(thesis[link], abs=1e-12)
+                seen.add("inside")
+            else:
+                # beyond an end the line distance is shorter than the end-point distance
+                assert clipped[link] >= thesis[link] - 1e-12
+                end = kin.joint_origins(q)[link if lam == 0.0 else link + 1]
+                r = 0.0 if lam == 0.0 else CONE_END_RADIUS[link]
+                d2 = float(np.sum((end - OBSTACLE_CENTRE) ** 2))
+                assert clipped[link] == pytest.approx(d2 - r**2 - OBSTACLE_RADIUS**2, abs=1e-12)
+                seen.add("outside")
+    assert seen == {"inside", "outside"}
+    with pytest.raises(ValueError, match="clip_to_segment"):
+        cone_sphere_distance(np.zeros(6), clip_to_segment="yes")  # type: ignore[arg-type]
 
 
 def test_cone_sphere_thesis_printed_gradient_3_110_is_wrong() -> None:
