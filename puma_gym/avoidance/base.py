@@ -19,14 +19,10 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from puma_gym.robot.ik import null_space_projector
 from puma_gym.robot.kinematics import as_joint_vector
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, N_JOINTS, validate_tool_length
 from puma_gym.task.obstacle import Obstacle
-
-try:  # the project's generalised inverse (docs/DESIGN.md, ik.py)
-    from puma_gym.robot.ik import null_space_projector as _null_space_projector
-except ImportError:  # pragma: no cover - fallback while ik.py is not in the tree
-    _null_space_projector = None
 
 __all__ = [
     "AvoidanceKind",
@@ -85,20 +81,13 @@ def as_task_jacobian(J: ArrayLike, name: str = "J_task") -> NDArray[np.float64]:
 def null_space_projection(J: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
     """``(I - J+ J) z`` with ``J+ = J^T (J J^T)^-1`` (thesis 1.9-1.10).
 
-    Uses the project's :func:`puma_gym.robot.ik.null_space_projector` when it is available,
-    else solves ``(J J^T) y = J z`` and returns ``z - J^T y``. Raises ValueError if J J^T
-    is singular (the task Jacobian is rank deficient).
+    The project's :func:`puma_gym.robot.ik.null_space_projector` (exact, no damping).
+    Raises ValueError if J J^T is singular (the task Jacobian is rank deficient).
     """
-    if _null_space_projector is not None:
-        try:
-            return _null_space_projector(J) @ z
-        except ValueError:
-            raise ValueError("J_task is rank deficient (J J^T singular)") from None
-    try:  # pragma: no cover - used only while ik.py is absent
-        y = np.linalg.solve(J @ J.T, J @ z)
-    except np.linalg.LinAlgError:  # pragma: no cover
+    try:
+        return null_space_projector(J) @ z
+    except ValueError:
         raise ValueError("J_task is rank deficient (J J^T singular)") from None
-    return z - J.T @ y  # pragma: no cover
 
 
 def _positive(value: Any, name: str, allow_zero: bool = False) -> float:

@@ -163,7 +163,10 @@ class RepulsiveTorques(AvoidanceMethod):
         self.link_axes: dict[int, tuple[float, ...]] = {
             i: tuple(float(x) for x in arr[k]) for k, i in enumerate(AVOIDANCE_LINKS)
         }
-        self._axes = tuple(tuple(float(x) for x in row) for row in arr)
+        self._axes: tuple[Vec3, Vec3] = (
+            (float(arr[0, 0]), float(arr[0, 1]), float(arr[0, 2])),
+            (float(arr[1, 0]), float(arr[1, 1]), float(arr[1, 2])),
+        )
         self._gain = tuple(self.gain[i] for i in AVOIDANCE_LINKS)
         self._d0 = tuple(self.d0[i] for i in AVOIDANCE_LINKS)
 

@@ -257,7 +257,7 @@ def speed_calibration(
 
     m = RepulsiveVelocity(obstacle, xi=1.0, energy_term=False, max_speed=1e12)
     rng = np.random.default_rng(seed)
-    speeds = []
+    speeds: list[float] = []
     while len(speeds) < samples:
         q = rng.uniform(-np.pi, np.pi, 6)
         s2, s3 = _link_segments(_arm_geometry(q.tolist()), m.obstacle._c)
