@@ -116,6 +116,8 @@ CONTROLLERS: tuple[str, ...] = tuple(_THESIS_PAYLOAD_BY_CONTROLLER)
 _RESET_OPTIONS = (
     "obstacle_centre",
     "obstacle_offset_range",
+    "obstacle_radius",
+    "obstacle_radius_range",
     "payload",
     "payload_range",
     "mismatch",
@@ -238,6 +240,21 @@ def _check_payload_range(name: str, value: Any) -> tuple[float, float] | None:
     return (low, high)
 
 
+def _check_radius_range(name: str, value: Any) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be (low, high) in metres, got {value!r}") from None
+    for v in (low, high):
+        if not math.isfinite(v) or v < 1e-3 or v > 1.0:
+            raise ValueError(f"{name} must be (low, high) within [0.001, 1] m, got {value!r}")
+    if low > high:
+        raise ValueError(f"{name} must have low <= high, got {value!r}")
+    return (low, high)
+
+
 def _check_payload(name: str, value: Any) -> float:
     try:
         return validate_payload(value)
@@ -298,8 +315,8 @@ def obstacle_placement_problem(
         for link, c in clear.items():
             if c < 0.0:
                 return (
-                    f"makes the obstacle intersect link {link} at the start configuration "
-                    f"(clearance {c:.3f} m)"
+                    f"makes the obstacle (radius {radius} m) intersect link {link} at the "
+                    f"start configuration (clearance {c:.3f} m)"
                 )
     return None
 
@@ -414,6 +431,7 @@ class Puma560AvoidEnv(gym.Env):
     | obstacle_centre | (-0.25, -0.5, -0.4) | m, base frame |
     | obstacle_radius | 0.1 | m, in [0.001, 1] |
     | obstacle_offset_range | None | half-widths (m, each in [0, 1]) of a uniform offset of the centre per episode |
+    | obstacle_radius_range | None | (low, high) m within [0.001, 1]: radius sampled uniformly per episode |
     | mismatch | 0.0 | relative plant-vs-model mismatch r in [0, 0.5]: mass/inertia, friction and payload factors of the plant sampled in [1-r, 1+r] per episode (the controller keeps the nominal model) |
     | control_dt | 0.001 | inner control and plant step (s), in (0, 0.1] |
     | action_repeat | None | inner steps per env.step, in [1, 1000]; None: 1 (torque), 10 (self_motion) |
@@ -425,11 +443,15 @@ class Puma560AvoidEnv(gym.Env):
 
     ``reset(seed=..., options=...)`` options (this episode only; unknown keys raise
     ``ValueError``): ``obstacle_centre`` (m, explicit), ``obstacle_offset_range``
-    (half-widths, m: sample an offset of the nominal centre), ``payload`` (N, explicit),
+    (half-widths, m: sample an offset of the nominal centre), ``obstacle_radius`` (m,
+    explicit), ``obstacle_radius_range`` ((low, high) m: sample), ``payload`` (N, explicit),
     ``payload_range`` ((low, high) N: sample), ``mismatch`` (a float r: sample the factors
     in [1-r, 1+r]; or a dict of explicit factors with keys in mass, friction, payload,
-    each in [0.1, 10]). Explicit values override sampled ones. A sampled obstacle centre is
-    checked like ``obstacle_centre`` (``ValueError`` naming the range if it fails).
+    each in [0.1, 10]). Explicit values override sampled ones. The episode's obstacle is
+    checked like ``obstacle_centre`` (``ValueError`` naming the option or range if it
+    fails; construction already checked the corners of the offset box at the largest
+    radius). Random draws, in this order and only when enabled: centre offset (3), payload
+    (1), mismatch factors (3: mass, friction, payload), radius (1).
 
     ## info
 
@@ -441,7 +463,8 @@ class Puma560AvoidEnv(gym.Env):
     ``saturated`` (bool per joint at the torque limit), ``self_motion`` (rad/s, the
     null-space velocity the action added; zeros in torque mode), ``mismatch`` (the plant's
     factors this episode), ``payload`` (nominal N; the plant's is ``payload *
-    mismatch["payload"]``), ``obstacle_centre``, ``mujoco_warnings``, and the extrema over
+    mismatch["payload"]``), ``obstacle_centre`` (m), ``obstacle_radius`` (m),
+    ``mujoco_warnings``, and the extrema over
     the inner steps of the env.step: ``inner_max_abs_tau``, ``inner_max_abs_task_error``,
     ``inner_min_D2``, ``inner_min_D3``, ``inner_min_clearance``, ``inner_abs_dtau_sum``,
     ``inner_steps``. The values at the end of the env.step are those of its last inner step.
@@ -494,6 +517,7 @@ class Puma560AvoidEnv(gym.Env):
         obstacle_centre: Any = tuple(params.OBSTACLE_CENTRE),
         obstacle_radius: float = params.OBSTACLE_RADIUS,
         obstacle_offset_range: Any = None,
+        obstacle_radius_range: tuple[float, float] | None = None,
         mismatch: float = 0.0,
         control_dt: float = 1.0e-3,
         action_repeat: int | None = None,
@@ -536,6 +560,9 @@ class Puma560AvoidEnv(gym.Env):
         self.payload_range = _check_payload_range("payload_range", payload_range)
         self.nominal_obstacle_centre = _check_vec3("obstacle_centre", obstacle_centre)
         self.obstacle_radius = _check_range("obstacle_radius", obstacle_radius, 1e-3, 1.0)
+        self.obstacle_radius_range = _check_radius_range(
+            "obstacle_radius_range", obstacle_radius_range
+        )
         self.obstacle_offset_range = _check_offset_range(
             "obstacle_offset_range", obstacle_offset_range
         )
@@ -592,10 +619,17 @@ class Puma560AvoidEnv(gym.Env):
         self.reachability = self._check_trajectory()
         self._q0 = self._start_configuration()
 
-        # ---- obstacle placement (nominal, and the corners of its randomisation box)
-        self._check_obstacle(self.nominal_obstacle_centre, "obstacle_centre")
+        # ---- obstacle placement (nominal, and the corners of its randomisation box), with
+        # the largest radius it can have (both checks are monotone in the radius)
+        r_max = max(self.obstacle_radius, (self.obstacle_radius_range or (0.0, 0.0))[1])
+        name = (
+            "obstacle_centre"
+            if r_max == self.obstacle_radius
+            else ("obstacle_centre (with obstacle_radius_range)")
+        )
+        self._check_obstacle(self.nominal_obstacle_centre, r_max, name)
         if self.obstacle_offset_range is not None:
-            self._check_offset_box(self.obstacle_offset_range, "obstacle_offset_range")
+            self._check_offset_box(self.obstacle_offset_range, r_max, "obstacle_offset_range")
 
         # ---- spaces
         m = task_dim(self.task)
@@ -691,22 +725,18 @@ class Puma560AvoidEnv(gym.Env):
             )
         return report
 
-    def _check_obstacle(self, centre: NDArray[np.float64], name: str) -> None:
-        problem = obstacle_placement_problem(
-            centre, self.obstacle_radius, self._q0, self.tool_length
-        )
+    def _check_obstacle(self, centre: NDArray[np.float64], radius: float, name: str) -> None:
+        problem = obstacle_placement_problem(centre, radius, self._q0, self.tool_length)
         if problem is not None:
             raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
 
-    def _check_offset_box(self, half: NDArray[np.float64], name: str) -> None:
+    def _check_offset_box(self, half: NDArray[np.float64], radius: float, name: str) -> None:
         """The base check on the whole box (exact), the start-posture check at its corners."""
         c = self.nominal_obstacle_centre
         lo, hi = c - half, c + half
         nearest = np.clip(0.0, lo, hi)  # the box point nearest to axis 1, in x and y
         z_near = float(np.clip(np.clip(c[2], *BASE_COLUMN_Z), lo[2], hi[2]))
-        base = obstacle_placement_problem(
-            np.array([nearest[0], nearest[1], z_near]), self.obstacle_radius
-        )
+        base = obstacle_placement_problem(np.array([nearest[0], nearest[1], z_near]), radius)
         if base is not None or lo[2] <= FLOOR_Z:
             problem = base or f"puts the obstacle centre below the floor (z = {FLOOR_Z} m)"
             raise ValueError(
@@ -716,9 +746,7 @@ class Puma560AvoidEnv(gym.Env):
             for sy in (-1, 1):
                 for sz in (-1, 1):
                     corner = c + half * np.array([sx, sy, sz])
-                    problem = obstacle_placement_problem(
-                        corner, self.obstacle_radius, self._q0, self.tool_length
-                    )
+                    problem = obstacle_placement_problem(corner, radius, self._q0, self.tool_length)
                     if problem is not None:
                         raise ValueError(
                             f"{name} {half.tolist()}: the corner {np.round(corner, 6).tolist()} "
@@ -775,18 +803,8 @@ class Puma560AvoidEnv(gym.Env):
         centre = self.nominal_obstacle_centre.copy()
         if offset_range is not None:
             centre = centre + rng.uniform(-offset_range, offset_range)
-            if "obstacle_centre" not in options:
-                problem = obstacle_placement_problem(
-                    centre, self.obstacle_radius, self._q0, self.tool_length
-                )
-                if problem is not None:
-                    raise ValueError(
-                        f"{offset_name}: the sampled obstacle centre "
-                        f"{np.round(centre, 6).tolist()} {problem}"
-                    )
         if "obstacle_centre" in options:
             centre = _check_vec3("options['obstacle_centre']", options["obstacle_centre"])
-            self._check_obstacle(centre, "options['obstacle_centre']")
         # ---- payload (nominal, known to the controller)
         payload_range = self.payload_range
         if "payload_range" in options:
@@ -817,16 +835,41 @@ class Puma560AvoidEnv(gym.Env):
             mismatch = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k in _MISMATCH_KEYS}
         for k, v in given.items():
             mismatch[k] = _check_range(f"options['mismatch'][{k!r}]", v, 0.1, 10.0)
+        # ---- obstacle radius (drawn last: the draws above keep their order without it)
+        radius_range = self.obstacle_radius_range
+        if "obstacle_radius_range" in options:
+            radius_range = _check_radius_range(
+                "options['obstacle_radius_range']", options["obstacle_radius_range"]
+            )
+        radius = self.obstacle_radius
+        if radius_range is not None:
+            radius = float(rng.uniform(*radius_range))
+        if "obstacle_radius" in options:
+            radius = _check_range(
+                "options['obstacle_radius']", options["obstacle_radius"], 1e-3, 1.0
+            )
+        # ---- the episode's obstacle must be placeable
+        problem = obstacle_placement_problem(centre, radius, self._q0, self.tool_length)
+        if problem is not None:
+            if "obstacle_centre" in options:
+                name = "options['obstacle_centre']"
+            elif "obstacle_radius" in options:
+                name = "options['obstacle_radius']: with the obstacle centre"
+            elif offset_range is not None:
+                name = f"{offset_name}: the sampled obstacle centre"
+            else:
+                name = "obstacle_radius_range: the sampled radius, with the obstacle centre"
+            raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
 
         # ---- apply
-        self.obstacle = Obstacle(centre, self.obstacle_radius)
+        self.obstacle = Obstacle(centre, radius)
         self.payload = payload
         self.mismatch = mismatch
         plant = self._plant
         plant.set_mismatch(mass_scale=mismatch["mass"], friction_scale=mismatch["friction"])
         plant.payload = min(payload * mismatch["payload"], 1000.0)
         if hasattr(plant, "set_obstacle"):
-            plant.set_obstacle(centre, self.obstacle_radius)
+            plant.set_obstacle(centre, radius)
         plant.reset(self._q0, np.zeros(6))
         if self._stack is not None:
             self._stack.set_scenario(obstacle=self.obstacle, payload=payload)
@@ -1109,6 +1152,7 @@ class Puma560AvoidEnv(gym.Env):
             "mismatch": dict(self.mismatch),
             "payload": self.payload,
             "obstacle_centre": self.obstacle.centre.copy(),
+            "obstacle_radius": self.obstacle.radius,
             "mujoco_warnings": warnings,
         }
         for k, v in extrema.items():

@@ -43,6 +43,9 @@ BAD_KWARGS = [
     ({"obstacle_radius": 0.0}, "obstacle_radius"),
     ({"obstacle_radius": True}, "obstacle_radius"),
     ({"obstacle_offset_range": (0.1, -0.1, 0.0)}, "obstacle_offset_range"),
+    ({"obstacle_radius_range": (0.2, 0.1)}, "obstacle_radius_range"),
+    ({"obstacle_radius_range": (0.0, 0.1)}, "obstacle_radius_range"),
+    ({"obstacle_radius_range": (0.05, 0.6)}, r"obstacle_centre \(with obstacle_radius_range\)"),
     ({"mismatch": 0.9}, "mismatch"),
     ({"mismatch": "small"}, "mismatch"),
     ({"control_dt": 0.0}, "control_dt"),
@@ -94,7 +97,7 @@ def test_obstacle_touching_the_start_posture_is_rejected() -> None:
     env = make(plant="analytic")
     q0 = env.unwrapped._q0
     elbow = joint_origins(q0)[3]  # O3, the end of link 2
-    with pytest.raises(ValueError, match=r"obstacle_centre .*intersect link [23] at the start"):
+    with pytest.raises(ValueError, match=r"obstacle_centre .*intersect link [23] at the\s+start"):
         make(plant="analytic", obstacle_centre=elbow + np.array([0.0, 0.0, 0.05]))
 
 
@@ -158,6 +161,9 @@ def test_defaults_are_the_thesis_scenario() -> None:
         ({"obstacle_centre": [0.0, 0.0, -0.3]}, r"options\['obstacle_centre'\].*robot base"),
         ({"obstacle_offset_range": [-1, 0, 0]}, r"options\['obstacle_offset_range'\]"),
         ({"payload": -1.0}, r"options\['payload'\]"),
+        ({"obstacle_radius": 0.0}, r"options\['obstacle_radius'\]"),
+        ({"obstacle_radius": 0.5}, r"options\['obstacle_radius'\]: .*robot base"),
+        ({"obstacle_radius_range": [0.2]}, r"options\['obstacle_radius_range'\]"),
         ({"payload_range": [5.0, 1.0]}, r"options\['payload_range'\]"),
         ({"mismatch": 2.0}, r"options\['mismatch'\]"),
         ({"mismatch": {"inertia": 1.1}}, r"options\['mismatch'\] has unknown keys"),
@@ -281,3 +287,27 @@ def test_out_of_range_actions_are_clipped_and_reported() -> None:
     env.reset(seed=0)
     _, _, _, _, info = env.step([-7.0, 0, 0, 0, 0, 0])  # lists are accepted
     assert info["tau_cmd"][0] == -TORQUE_LIMITS[0]
+
+
+def test_obstacle_radius_randomisation() -> None:
+    env = make(plant="analytic", obstacle_radius_range=(0.05, 0.15))
+    radii = []
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        radii.append(info["obstacle_radius"])
+        assert 0.05 <= info["obstacle_radius"] <= 0.15
+        assert info["clearance_links"][2] == pytest.approx(info["D2"] - 0.075 - radii[-1])
+        assert env.unwrapped.obstacle.radius == radii[-1]
+    assert len(set(radii)) == 5
+    mj = make(obstacle_radius_range=(0.05, 0.15))
+    _, info = mj.reset(seed=1)
+    assert mj.unwrapped.plant.obstacle_radius == info["obstacle_radius"] == radii[1]
+    _, again = env.reset(seed=3)
+    assert again["obstacle_radius"] == radii[3]
+    _, info = env.reset(seed=0, options={"obstacle_radius": 0.12})
+    assert info["obstacle_radius"] == 0.12
+    plain = make(plant="analytic")
+    _, info = plain.reset(seed=0)
+    assert info["obstacle_radius"] == 0.1
+    _, info = plain.reset(seed=0, options={"obstacle_radius_range": (0.02, 0.04)})
+    assert 0.02 <= info["obstacle_radius"] <= 0.04
