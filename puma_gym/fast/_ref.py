@@ -5,8 +5,9 @@ Packed arrays (built by :mod:`puma_gym.fast.reference`):
 * ``ri`` int64: [task, mode (0 thesis, 1 clik), free_mode (0 min_norm, 1 hold,
   2 trajectory), m, n_free]
 * ``rf`` float64: [l6, duration, K_0 .. K_{m-1}]
-* ``rs`` float64 state (36): q 0:6, qd0 6:12, qdd0 12:18, qd 18:24, qdd 24:30,
-  free_hold 30:33, free_prev 33:36
+* ``rs`` float64 state (67): q 0:6, qd0 6:12, qdd0 12:18, qd 18:24, qdd 24:30,
+  free_hold 30:33, free_prev 33:36, and a cache of the task Jacobian at q (36:66, valid
+  when rs[66] == 1; the stack's avoidance velocity reads it at q_ref = q_d)
 * trajectory: ``tb`` breaks (nb,), ``tc`` coefficients (nb, 6, 6), ``tse`` (2, 3, 6) the
   start and end (x, v, a) held outside [0, duration]
 * ``fl`` int64 flags: [use_sampler, has_free_in, has_qs]
@@ -41,7 +42,8 @@ _JDOT_FD_STEP = 1e-6
 BUF = 64
 O_X, O_V, O_A, O_FREE, O_QS = 0, 6, 12, 18, 21
 O_XD, O_XDD, O_XDDD, O_Q, O_QD, O_QDD = 27, 32, 37, 42, 48, 54
-STATE = 36
+STATE = 67
+O_JC = 36  # cache: task Jacobian (m x 6, row-major) at the state's q; rs[66] = 1 if valid
 
 
 @njit(cache=True)
@@ -159,6 +161,14 @@ def _null_term(q, qdot, J, L, m, r, task, l6, out):
 
 
 @njit(cache=True)
+def _cache_jacobian(rs, J, m):
+    for k in range(m):
+        for j in range(6):
+            rs[O_JC + 6 * k + j] = J[k, j]
+    rs[66] = 1.0
+
+
+@njit(cache=True)
 def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
     """One JointReferenceGenerator step (state committed only on success); status."""
     task = ri[0]
@@ -273,6 +283,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             rs[12 + j] = qdd_out[j]
         if task == 0:
             rs[33] = free_prev
+        _cache_jacobian(rs, J, m)
     else:
         if h > 0.0:
             c2 = 0.5 * h * h
@@ -324,6 +335,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             rs[j] = q[j]
             rs[18 + j] = qd_out[j]
             rs[24 + j] = qdd_out[j]
+        _cache_jacobian(rs, J, m)
     for k in range(m):
         buf[O_XD + k] = x_d[k]
         buf[O_XDD + k] = xd_dot[k]

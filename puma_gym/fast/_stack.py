@@ -1,6 +1,8 @@
 """The fused compiled control step: avoidance velocity + reference + controller + avoidance torque.
 
-``out`` (float64, 30): tau_cmd 0:6, tau_task 6:12, tau_avoid 12:18, qs_dot 18:24, S 24:30.
+``out`` (float64, 63): tau_cmd 0:6, tau_task 6:12, tau_avoid 12:18, qs_dot 18:24, S 24:30,
+and the reference outputs (buf[27:60]) at 30:63: X_d 30:35, Xd_dot 35:40, Xdd_d 40:45,
+q_d 45:51, qd_d 51:57, qdd_d 57:63.
 Status: 0 ok; 10 + code: the avoidance velocity failed (nothing committed); 20 + code: the
 reference failed (nothing committed); 30 + code: the controller failed (the reference
 step *is* committed, its outputs are in ``buf``). ``ck`` 0 (or ``ak`` < 0) means that piece
@@ -22,9 +24,9 @@ from puma_gym.fast._avoid import (
 )
 from puma_gym.fast._ctrl import ct_compute, smc_compute
 from puma_gym.fast._kin import OK, fk, task_jacobian
-from puma_gym.fast._ref import O_Q, O_QD, O_QDD, O_QS, O_XD, O_XDD, O_XDDD, ref_core
+from puma_gym.fast._ref import O_JC, O_Q, O_QD, O_QDD, O_QS, O_XD, O_XDD, O_XDDD, ref_core
 
-OUT = 30
+OUT = 63
 
 
 @njit(cache=True)
@@ -34,18 +36,25 @@ def stack_step(
     ck, cp, ci, mp, theta, ct_l6,
     ak, ap, out,
 ):
-    """sflags: [has_qref (use the reference's q as q_ref), has_extra]."""
+    """sflags: [has_qref (use the reference's q as q_ref), has_extra, same_l6 (the stack's
+    tool length is the reference's: the cached J(q_d) may be used)]."""
     for j in range(OUT):
         out[j] = 0.0
     qs = out[18:24]
     if ak == KIND_VELOCITY:
         qref = rs[0:6] if sflags[0] != 0 else q
-        fr = np.empty((8, 4, 4))
-        fk(qref, rf[0], fr)
         J = np.empty((sm, 6))
-        st = task_jacobian(fr, stask, J)
-        if st != OK:
-            return 10 + st
+        if sflags[0] != 0 and rs[66] == 1.0 and stask == ri[0] and sflags[2] != 0:
+            # J(q_d) of the previous reference step: the same numbers task_jacobian gives
+            for k in range(sm):
+                for j in range(6):
+                    J[k, j] = rs[O_JC + 6 * k + j]
+        else:
+            fr = np.empty((8, 4, 4))
+            fk(qref, rf[0], fr)
+            st = task_jacobian(fr, stask, J)
+            if st != OK:
+                return 10 + st
         st = velocity(qref, J, sm, ap, qs)
         if st != OK:
             return 10 + st
@@ -61,6 +70,8 @@ def stack_step(
     st = ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf)
     if st != OK:
         return 20 + st
+    for j in range(33):
+        out[30 + j] = buf[27 + j]
     tau = out[6:12]
     m = ri[3]
     if ck == 1:

@@ -80,6 +80,7 @@ class ReferenceKernel:
         rs[24:30] = g._qdd
         rs[30 : 30 + self.n_free] = g._free_hold
         rs[33 : 33 + self.n_free] = g._free_prev
+        rs[66] = 0.0  # no cached Jacobian for a state that came from the numpy path
         self.owned = True
 
     def unpack(self) -> None:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Reference
+from baselines.stack import StackOutput
 from puma_gym.fast import _stack
 from puma_gym.fast._kin import TASK_IDS, TASK_M
 from puma_gym.fast.pieces import (
@@ -44,7 +45,9 @@ class StackKernel:
         self.sm = int(TASK_M[self.stask])
         self.ct_l6 = float(getattr(self.cpack, "tool_length", 0.0))
         self.out = np.zeros(_stack.OUT)
-        self.sflags = np.zeros(2, dtype=np.int64)
+        self.sflags = np.zeros(3, dtype=np.int64)
+        self.sflags[2] = 1 if float(stack.tool_length) == float(self.reference.tool_length) else 0
+        self.rm = int(self.reference.m)
         self.started = False
 
     def current(self) -> bool:
@@ -61,89 +64,89 @@ class StackKernel:
         self, t: float, q: np.ndarray, qd: np.ndarray, dt: float, extra: np.ndarray | None
     ) -> Any:
         """One control step; returns a StackOutput, or None to ask for the numpy path."""
-        from baselines.stack import StackOutput
-
         gen = self.reference
         ctrl = self.controller
         ck = self.cpack.kind
-        if ck != CTRL_NONE and not getattr(ctrl, "_ready", False):
-            return None  # the numpy controller raises its own "before reset" error
-        if not gen._ready:
-            return None
+        if (ck != CTRL_NONE and not ctrl._ready) or not gen._ready:
+            return None  # the numpy path raises its own "before reset" error
         t = float(t)
         step_dt = float(dt)
         if not (math.isfinite(t) and math.isfinite(step_dt) and step_dt > 0.0):
             return None
-        if gen._t is None:
+        t_prev = gen._t
+        if t_prev is None:
             if abs(t) > 1e-12:
                 return None
             h = 0.0
         else:
-            h = t - gen._t
+            h = t - t_prev
             if h < -1e-12:
                 return None
-            h = max(h, 0.0)
+            if h < 0.0:
+                h = 0.0
         qv = _joint(q, "q")
         qdv = _joint(qd, "qd")
         sf = self.sflags
         sf[0] = 1 if self.started else 0
         ex = _NO_EXTRA
         ak = self.apack.kind
-        av = self.avoidance
+        py_velocity = ak < 0 and self.avoidance.kind == "velocity"
         if extra is not None:
             ex = np.asarray(extra, dtype=np.float64)
             if ex.shape != (6,):
                 return None
-        if ak < 0 and av.kind == "velocity":
+        if py_velocity:
             from puma_gym.robot.kinematics import task_jacobian
 
             q_ref = gen.q_d if self.started else qv
-            v = np.asarray(av.velocity(q_ref, task_jacobian(q_ref, self.stack.task,
-                                                            self.stack.tool_length)))
+            st_ = self.stack
+            v = np.asarray(
+                self.avoidance.velocity(q_ref, task_jacobian(q_ref, st_.task, st_.tool_length))
+            )
             ex = v if extra is None else v + ex
-        sf[1] = 0 if (extra is None and not (ak < 0 and av.kind == "velocity")) else 1
+        sf[1] = 0 if (extra is None and not py_velocity) else 1
         rk = self.rk
-        rk.prepare(t, None)
+        if not rk.owned:
+            rk.pack()
+        if not rk.use_sampler:
+            rk.prepare(t, None)
         cp = self.cpack
-        theta = controller_theta(ctrl) if ck == CTRL_SMC else _stack_theta
         out = self.out
         st = _stack.stack_step(
             t, h, qv, qdv, step_dt, sf, ex, self.stask, self.sm,
             rk.ri, rk.rf, rk.rs, rk.tb, rk.tc, rk.tse, rk.fl, rk.buf,
-            ck, cp.cp, cp.ci, cp.mp, theta, self.ct_l6,
+            ck, cp.cp, cp.ci, cp.mp,
+            controller_theta(ctrl) if ck == CTRL_SMC else _stack_theta, self.ct_l6,
             ak, self.apack.ap, out,
         )
         if 0 < st < 30:
             return None
         gen._t = t
         self.started = True
-        x_d, xd_dot, xdd_d, q_d, qd_d, qdd_d = rk.outputs()
-        ref = Reference(t, x_d, xd_dot, xdd_d, q_d, qd_d, qdd_d)
-        res = out.copy()  # one copy; the results below are views of it
+        r = out.copy()  # one copy; every result below is a view of it
+        m = self.rm
+        ref = Reference(
+            t, r[30 : 30 + m], r[35 : 35 + m], r[40 : 40 + m], r[45:51], r[51:57], r[57:63]
+        )
         if st != 0 or ck == CTRL_NONE or ak < 0:
             if st != 0 or ck == CTRL_NONE:
                 tau_task = np.asarray(ctrl.compute(qv, qdv, ref, dt), dtype=np.float64)
             else:
-                tau_task = res[6:12]
+                tau_task = r[6:12]
             if ak < 0:
+                av = self.avoidance
                 tau_avoid = (
                     np.asarray(av.torque(qv, qdv), dtype=np.float64)
                     if av.kind == "torque" else np.zeros(6)
                 )
             else:
-                tau_avoid = res[12:18]
+                tau_avoid = r[12:18]
             tau_cmd = tau_task + tau_avoid
         else:
-            tau_cmd, tau_task, tau_avoid = res[0:6], res[6:12], res[12:18]
+            tau_cmd, tau_task, tau_avoid = r[0:6], r[6:12], r[12:18]
         if ck == CTRL_SMC and st == 0:
-            ctrl.last_S = res[24:30]
-        return StackOutput(
-            tau_cmd=tau_cmd,
-            tau_task=tau_task,
-            tau_avoid=tau_avoid,
-            qs_dot=res[18:24],
-            reference=ref,
-        )
+            ctrl.last_S = r[24:30]
+        return StackOutput(tau_cmd, tau_task, tau_avoid, r[18:24], ref)
 
 
 def _joint(x: Any, name: str) -> np.ndarray:
