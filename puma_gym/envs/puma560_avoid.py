@@ -272,6 +272,19 @@ def _check_mapping(name: str, value: Any) -> dict[str, Any]:
     return dict(value)
 
 
+AVOIDANCE_NAMES = ("none", "repulsive_forces", "repulsive_torques", "repulsive_velocity")
+"""The thesis avoidance settings (``puma_gym.avoidance.AVOIDANCE_METHODS``)."""
+
+
+def _avoidance_names() -> tuple[str, ...]:
+    """The registered avoidance methods (the thesis's four if the registry is unavailable)."""
+    try:
+        from puma_gym.avoidance import AVOIDANCE_METHODS
+    except ImportError:
+        return AVOIDANCE_NAMES
+    return tuple(AVOIDANCE_METHODS)
+
+
 @lru_cache(maxsize=64)
 def _reachability(
     trajectory: Trajectory, tool_length: float, branch: str, payload: float
@@ -328,7 +341,7 @@ class Puma560AvoidEnv(gym.Env):
     position and two ZYZ Euler angles (alpha, beta) along an 8 s trajectory; the third
     angle is free, leaving one redundant degree of freedom; a fixed sphere sits near the
     path of links 2 and 3. The defaults are the thesis scenario; randomisation (obstacle
-    position, payload, plant-vs-model mismatch) is opt-in, through the kwargs or
+    position and radius, payload, plant-vs-model mismatch) is opt-in, through the kwargs or
     ``reset(options=...)``.
 
     ## Action space
@@ -345,9 +358,11 @@ class Puma560AvoidEnv(gym.Env):
     :func:`baselines.make_stack`) runs at every inner step, and the projection
     ``(I - J+ J) z`` of the action on the null space of the task Jacobian (at the stack's
     joint reference q_d, at every inner step) is added to its joint reference velocity, the
-    thesis's method-3 channel: it does not move the task to first order.
-    ``info["self_motion"]`` is that projection (at the end of the env.step). With a zero action the env runs
-    exactly the baseline ``baselines.make(base_controller, avoidance, ...)``.
+    thesis's method-3 channel: it does not move the task to first order
+    (``info["self_motion"]`` is that projection at the end of the env.step). With a zero
+    action the env runs exactly the baseline ``baselines.make(base_controller, avoidance,
+    reference_mode=...)`` with the same ``reference_mode`` (the env's default is "clik", in
+    which self-motion accumulates; ``baselines.make``'s is "thesis").
 
     Actions outside [-1, 1] are clipped (``info["action_clipped"]`` is True). An action of
     the wrong shape, a non-numeric dtype, or NaN/inf raises ``ValueError``.
@@ -464,10 +479,11 @@ class Puma560AvoidEnv(gym.Env):
     null-space velocity the action added; zeros in torque mode), ``mismatch`` (the plant's
     factors this episode), ``payload`` (nominal N; the plant's is ``payload *
     mismatch["payload"]``), ``obstacle_centre`` (m), ``obstacle_radius`` (m),
-    ``mujoco_warnings``, and the extrema over
-    the inner steps of the env.step: ``inner_max_abs_tau``, ``inner_max_abs_task_error``,
-    ``inner_min_D2``, ``inner_min_D3``, ``inner_min_clearance``, ``inner_abs_dtau_sum``,
-    ``inner_steps``. The values at the end of the env.step are those of its last inner step.
+    ``mujoco_warnings``, and the extrema over the inner steps of the env.step:
+    ``inner_max_abs_tau``, ``inner_max_abs_task_error``, ``inner_min_D2``, ``inner_min_D3``,
+    ``inner_min_clearance``, ``inner_abs_dtau_sum``, ``inner_steps`` (after ``reset``, or
+    when no inner step completed, the values at the current state with zero torque and
+    ``inner_steps = 0``). The other values are those after the last inner step.
 
     ## Rendering
 
@@ -535,9 +551,7 @@ class Puma560AvoidEnv(gym.Env):
         self.tool_length = validate_tool_length(tool_length)  # its message names tool_length
         self.action_mode = _check_choice("action_mode", action_mode, ACTION_MODES)
         self.base_controller_name = _check_choice("base_controller", base_controller, CONTROLLERS)
-        from puma_gym.avoidance import AVOIDANCE_METHODS
-
-        self.avoidance_name = _check_choice("avoidance", avoidance, tuple(AVOIDANCE_METHODS))
+        self.avoidance_name = _check_choice("avoidance", avoidance, _avoidance_names())
         self.reference_mode = _check_choice("reference_mode", reference_mode, REFERENCE_MODES)
         self.controller_params = _check_mapping("controller_params", controller_params)
         self.avoidance_params = _check_mapping("avoidance_params", avoidance_params)
