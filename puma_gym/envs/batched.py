@@ -56,6 +56,8 @@ _REWARD_KEYS = ("tracking", "effort", "clearance")
 _TERMINATIONS = (None, "collision", "diverged", "tracking")
 _COLLISION, _DIVERGED, _TRACKING = 1, 2, 3
 _EULER_ROWS = {"thesis": (0, 1), "vertical_free": (1, 2), "position": ()}
+# the single env's info has "obstacle_radius" since the radius became randomisable
+_INFO_RADIUS = "obstacle_radius" in single._RESET_OPTIONS
 
 
 @lru_cache(maxsize=8)
@@ -187,7 +189,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._centre = np.tile(tpl.nominal_obstacle_centre[:, None], (1, n))
         self._payload = np.full(n, tpl.nominal_payload)
         self._mismatch = np.ones((3, n))  # mass, friction, payload
-        self._radius = float(tpl.obstacle_radius)
+        self._radius = np.full(n, float(tpl.obstacle_radius))
+        self._info_radius = _INFO_RADIUS
         self._capsule = np.array([LINK_CAPSULE_RADIUS[2], LINK_CAPSULE_RADIUS[3]])[:, None]
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
@@ -220,9 +223,9 @@ class BatchedPuma560AvoidEnv(VectorEnv):
 
     def _draw_scenario(
         self, rng: np.random.Generator, options: Mapping[str, Any]
-    ) -> tuple[Arr, float, dict[str, float]]:
-        """Obstacle centre, nominal payload and mismatch factors of one episode, drawn in
-        the order and with the checks of ``Puma560AvoidEnv.reset``."""
+    ) -> tuple[Arr, float, dict[str, float], float]:
+        """Obstacle centre, nominal payload, mismatch factors and obstacle radius of one
+        episode, drawn in the order and with the checks of ``Puma560AvoidEnv.reset``."""
         tpl = self._template
         offset_range = tpl.obstacle_offset_range
         offset_name = "obstacle_offset_range"
@@ -232,18 +235,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         centre = tpl.nominal_obstacle_centre.copy()
         if offset_range is not None:
             centre = centre + rng.uniform(-offset_range, offset_range)
-            if "obstacle_centre" not in options:
-                problem = single.obstacle_placement_problem(
-                    centre, tpl.obstacle_radius, tpl._q0, tpl.tool_length
-                )
-                if problem is not None:
-                    raise ValueError(
-                        f"{offset_name}: the sampled obstacle centre "
-                        f"{np.round(centre, 6).tolist()} {problem}"
-                    )
         if "obstacle_centre" in options:
             centre = single._check_vec3("options['obstacle_centre']", options["obstacle_centre"])
-            tpl._check_obstacle(centre, "options['obstacle_centre']")
         payload_range = tpl.payload_range
         if "payload_range" in options:
             payload_range = single._check_payload_range(
@@ -273,7 +266,31 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             mismatch = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k in single._MISMATCH_KEYS}
         for k, v in given.items():
             mismatch[k] = single._check_range(f"options['mismatch'][{k!r}]", v, 0.1, 10.0)
-        return centre, payload, mismatch
+        # obstacle radius (drawn last)
+        radius_range = getattr(tpl, "obstacle_radius_range", None)
+        if "obstacle_radius_range" in options:
+            radius_range = single._check_radius_range(
+                "options['obstacle_radius_range']", options["obstacle_radius_range"]
+            )
+        radius = tpl.obstacle_radius
+        if radius_range is not None:
+            radius = float(rng.uniform(*radius_range))
+        if "obstacle_radius" in options:
+            radius = single._check_range(
+                "options['obstacle_radius']", options["obstacle_radius"], 1e-3, 1.0
+            )
+        problem = single.obstacle_placement_problem(centre, radius, tpl._q0, tpl.tool_length)
+        if problem is not None:
+            if "obstacle_centre" in options:
+                name = "options['obstacle_centre']"
+            elif "obstacle_radius" in options:
+                name = "options['obstacle_radius']: with the obstacle centre"
+            elif offset_range is not None:
+                name = f"{offset_name}: the sampled obstacle centre"
+            else:
+                name = "obstacle_radius_range: the sampled radius, with the obstacle centre"
+            raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
+        return centre, payload, mismatch, radius
 
     def _reset_envs(
         self,
@@ -296,8 +313,9 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             if seeds is not None and seeds[i] is not None:
                 self._rngs[i], _ = seeding.np_random(int(seeds[i]))
             drawn.append(self._draw_scenario(self._rng(int(i)), options))
-        for i, (centre, payload, mismatch) in zip(idx, drawn, strict=True):
+        for i, (centre, payload, mismatch, radius) in zip(idx, drawn, strict=True):
             self._centre[:, i] = centre
+            self._radius[i] = radius
             self._payload[i] = payload
             self._mismatch[:, i] = (mismatch["mass"], mismatch["friction"], mismatch["payload"])
         ms = self._mismatch[:, idx]
@@ -451,7 +469,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             all_active = not any_reset and (r == 0 or bool(active.all()))
             if stack is not None:
                 trig = self._kin.dyn_trig() if self._trig_valid else None
-                cmd_r, sm_r = stack.step(k, k * dt, state, z, active, dt, trig)
+                cmd_r = stack.step(k, k * dt, state, z, active, dt, trig)
                 tau_r = np.minimum(cmd_r, _TL)
                 np.maximum(tau_r, -_TL, out=tau_r)
                 if not np.isfinite(tau_r.sum()):
@@ -461,13 +479,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                     tau_r[:, ~finite] = 0.0
                     tau[:, bad] = 0.0
                     tau_cmd[:, bad] = cmd_r[:, bad]
-                    self_motion[:, bad] = sm_r[:, bad]
                     active &= finite
                     all_active = False
-                if all_active:
-                    self_motion[:] = sm_r
-                else:
-                    self_motion[:, active] = sm_r[:, active]
             if all_active:
                 tau_cmd[:] = cmd_r
                 tau[:] = tau_r
@@ -531,6 +544,12 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 active &= ~div
             if repeat > 1 and not active.any():
                 break
+        if stack is not None:
+            # info: the null-space projection of the action at the final q_d (zero for a
+            # zero action and for the envs reset this step)
+            moving = np.any(z != 0.0, axis=0) & ~reset_now
+            if moving.any():
+                np.copyto(self_motion, stack.null_space_velocity(z), where=moving)
         # per-step averages; divergence penalty
         terms /= np.maximum(n_done, 1)
         diverged = code == _DIVERGED
@@ -727,12 +746,12 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             ex_err[:, none] = np.abs(mm["task_error"][:, none])
             ex_d[:, none] = mm["dc"][0:3][:, none]
         return {
-            "inner_max_abs_tau": ex_tau.T.copy(),
-            "inner_max_abs_task_error": ex_err.T.copy(),
-            "inner_min_D2": ex_d[0].copy(),
-            "inner_min_D3": ex_d[1].copy(),
-            "inner_min_clearance": ex_d[2].copy(),
-            "inner_abs_dtau_sum": ex_dtau.T.copy(),
+            "inner_max_abs_tau": ex_tau.T,
+            "inner_max_abs_task_error": ex_err.T,
+            "inner_min_D2": ex_d[0],
+            "inner_min_D3": ex_d[1],
+            "inner_min_clearance": ex_d[2],
+            "inner_abs_dtau_sum": ex_dtau.T,
             "inner_steps": ex_steps,
         }
 
@@ -754,31 +773,32 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         state = self._state
         term = np.array(_TERMINATIONS, dtype=object)[code]
         clear = mm["clearance_links"]
+        # arrays computed afresh for this step are returned as (transposed) views
         info: dict[str, Any] = {
             "q": state[:6].T.copy(),
             "qd": state[6:].T.copy(),
-            "tau": tau.T.copy(),
-            "tau_cmd": tau_cmd.T.copy(),
-            "task_error": mm["task_error"].T.copy(),
-            "D2": mm["dc"][0].copy(),
-            "D3": mm["dc"][1].copy(),
-            "clearance": mm["dc"][2].copy(),
-            "clearance_links": {2: clear[0].copy(), 3: clear[1].copy(), "_2": ones, "_3": ones},
+            "tau": tau.T,
+            "tau_cmd": tau_cmd.T,
+            "task_error": mm["task_error"].T,
+            "D2": mm["dc"][0],
+            "D3": mm["dc"][1],
+            "clearance": mm["dc"][2],
+            "clearance_links": {2: clear[0], 3: clear[1], "_2": ones, "_3": ones},
             "cost": cost,
             "t": self._k * self.dt,
             "reward_terms": {
-                "tracking": terms[0].copy(),
-                "effort": terms[1].copy(),
-                "clearance": terms[2].copy(),
+                "tracking": terms[0],
+                "effort": terms[1],
+                "clearance": terms[2],
                 "_tracking": ones,
                 "_effort": ones,
                 "_clearance": ones,
             },
             "termination": term,
             "diverged": code == _DIVERGED,
-            "action_clipped": clipped.copy(),
-            "saturated": (np.abs(tau) >= _SAT).T.copy(),
-            "self_motion": self_motion.T.copy(),
+            "action_clipped": clipped,
+            "saturated": (np.abs(tau) >= _SAT).T,
+            "self_motion": self_motion.T,
             "mismatch": {
                 "mass": self._mismatch[0].copy(),
                 "friction": self._mismatch[1].copy(),
@@ -791,6 +811,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             "obstacle_centre": self._centre.T.copy(),
             "mujoco_warnings": {},
         }
+        if self._info_radius:
+            info["obstacle_radius"] = self._radius.copy()
         info.update(extrema)
         for key in list(info):
             info[f"_{key}"] = ones

@@ -481,17 +481,21 @@ def wrap_angle(x: Arr) -> Arr:
     return out
 
 
-def _cross(a: Arr, b: Arr) -> Arr:
-    """Cross product over axis -2 of (..., 3, N) arrays."""
+def _cross(a: Arr, b: Arr, out: Arr | None = None) -> Arr:
+    """Cross product over axis -2 of (..., 3, N) arrays (broadcast)."""
     a0, a1, a2 = a[..., 0, :], a[..., 1, :], a[..., 2, :]
     b0, b1, b2 = b[..., 0, :], b[..., 1, :], b[..., 2, :]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    np.multiply(a1, b2, out=out[..., 0, :])
-    out[..., 0, :] -= a2 * b1
-    np.multiply(a2, b0, out=out[..., 1, :])
-    out[..., 1, :] -= a0 * b2
-    np.multiply(a0, b1, out=out[..., 2, :])
-    out[..., 2, :] -= a1 * b0
+    if out is None:
+        out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
+    t = a1 * b2
+    np.multiply(a2, b1, out=out[..., 0, :])
+    np.subtract(t, out[..., 0, :], out=out[..., 0, :])
+    t = a2 * b0
+    np.multiply(a0, b2, out=out[..., 1, :])
+    np.subtract(t, out[..., 1, :], out=out[..., 1, :])
+    t = a0 * b1
+    np.multiply(a1, b0, out=out[..., 2, :])
+    np.subtract(t, out[..., 2, :], out=out[..., 2, :])
     return out
 
 
@@ -683,12 +687,11 @@ class BatchedStack:
 
     Per control step (as ``Puma560AvoidEnv.step`` with ``ControlStack.step``):
 
-    1. ``qs = (I - J+ J) z`` at the reference's q_d (``ControlStack.null_space_velocity``);
-    2. CLIK reference (``JointReferenceGenerator._step_clik``): q_d advanced by the
+    1. CLIK reference (``JointReferenceGenerator._step_clik``): q_d advanced by the
        2nd-order Taylor step over ``h = t - t_prev``, ``qd_d = J+ (Xd_dot + K e) +
-       (I - J+ J) qs``, ``qdd_d = J+ (r_dot - Jdot qd_d)`` (no null-space term for the
-       thesis task);
-    3. SMC-MDI1 (``SlidingModeController.compute``): ``u = a0_ii v + H0 + K sw(S)`` on the
+       (I - J+ J) z`` (the action z enters unprojected, as in the single env's clik mode),
+       ``qdd_d = J+ (r_dot - Jdot qd_d)`` (no null-space term for the thesis task);
+    2. SMC-MDI1 (``SlidingModeController.compute``): ``u = a0_ii v + H0 + K sw(S)`` on the
        nominal closed-form model with this episode's nominal payload.
 
     Parameters (gains, boundary layer, CLIK gain, initial reference) are read from the
@@ -740,6 +743,14 @@ class BatchedStack:
         self.qd = np.tile(self._qd_init[:, None], (1, n))
         self.qdd = np.tile(self._qdd_init[:, None], (1, n))
         self.t_prev = np.zeros(n)
+        # J and J^T (J J^T)^-1 at the current q_d (those of the last control step)
+        self._kin1 = BatchedKinematics(1, self.l6)
+        self._kin1.forward(self._q_init[:, None])
+        jac0, _, _, _, _ = self._jacobian(self._kin1)
+        self._jac_init = jac0[:, :, 0].copy()
+        self._pinv_init = self._pseudo_inverse(jac0)[:, :, 0].copy()
+        self.jac = np.repeat(jac0, n, axis=2)
+        self.pinv = np.repeat(self._pinv_init[:, :, None], n, axis=2)
 
     def reset(self, idx: NDArray[np.intp], payload: Arr) -> None:
         """Start the episodes of envs ``idx`` with nominal payloads ``payload`` (N)."""
@@ -747,58 +758,68 @@ class BatchedStack:
         self.qd[:, idx] = self._qd_init[:, None]
         self.qdd[:, idx] = self._qdd_init[:, None]
         self.t_prev[idx] = 0.0
+        self.jac[:, :, idx] = self._jac_init[:, :, None]
+        self.pinv[:, :, idx] = self._pinv_init[:, :, None]
         self.nominal.set_params(idx, 1.0, 1.0, 1.0, payload)
 
     # --- task kinematics at the reference ---------------------------------------------
-    def _jacobian(self) -> tuple[Arr, Arr, Arr, Arr, Arr]:
-        """At the FK stored in ``self.kin``: (J (5, 6, N), X (5, N), E^-1 (3, 3, N),
-        r_j = p - O_j (6, 3, N), (alpha, beta))."""
-        kin = self.kin
+    def _jacobian(self, kin: BatchedKinematics) -> tuple[Arr, Arr, Arr, Arr, Arr]:
+        """At the FK stored in ``kin``: (J (5, 6, N), X (5, N), E^-1 (3, 3, N),
+        r_j = p - O_j (6, 3, N), zxr = z_j x r_j (6, 3, N))."""
         alpha, beta, _ = kin.euler()
         einv = euler_rate_rows(alpha, beta, (0, 1, 2))
         r = kin.p - kin.o
         zxr = _cross(kin.z, r)  # (6, 3, N): columns of Jv
-        jac = np.empty((5, 6, self.n))
+        n = kin.n
+        jac = np.empty((5, 6, n))
         jac[:3] = zxr.transpose(1, 0, 2)
         # angle rows: E^-1[alpha, beta] @ z_j
-        z = kin.z
-        for row in range(2):
-            e = einv[row]
-            np.multiply(e[0], z[:, 0], out=jac[3 + row])
-            jac[3 + row] += e[1] * z[:, 1]
-            jac[3 + row] += e[2] * z[:, 2]
-        x = np.empty((5, self.n))
+        np.einsum("kcn,jcn->kjn", einv[:2], kin.z, out=jac[3:])
+        x = np.empty((5, n))
         x[:3] = kin.p
         x[3] = alpha
         x[4] = beta
-        return jac, x, einv, r, np.stack([alpha, beta])
+        self._ab = np.stack([alpha, beta])
+        return jac, x, einv, r, zxr
 
-    def _jdot_qd(self, qd: Arr, r: Arr, einv: Arr, ab: Arr) -> Arr:
+    @staticmethod
+    def _pseudo_inverse(jac: Arr) -> Arr:
+        """``J+ = J^T (J J^T)^-1`` (6, 5, N)."""
+        jjt = np.einsum("ajn,bjn->abn", jac, jac)
+        minv = _spd_inverse(jjt)
+        return np.einsum("ajn,abn->jbn", jac, minv)
+
+    def _jdot_qd(self, qd: Arr, r: Arr, zxr: Arr, einv: Arr) -> Arr:
         """``Jdot qd`` (5, N) of the thesis task at the stored FK (kinematics.task_state)."""
         z = self.kin.z
-        w = z * qd[:, None, :]  # qd_j z_j
+        qdc = qd[:, None, :]
+        w = z * qdc  # qd_j z_j
         omega = np.cumsum(w, axis=0)  # angular velocity of frame j
-        zxr = _cross(z, r)
-        wxr = _cross(omega, r)
-        zdot = _cross(omega, z)
-        c = zxr * qd[:, None, :]
-        v_tool = c.sum(axis=0)
-        rdot = wxr + (v_tool - np.cumsum(c, axis=0))
-        a_bias = (_cross(zdot, r) * qd[:, None, :]).sum(axis=0) + _cross(w, rdot).sum(axis=0)
-        wdot = (zdot * qd[:, None, :]).sum(axis=0)
-        om = omega[-1]
-        phid = (einv * om[None]).sum(axis=1)  # (3, N)
-        ca, cb = np.cos(ab)
-        sa, sb = np.sin(ab)
+        first = _cross(omega[None], np.stack([r, z]))  # omega_j x r_j, zdot_j = omega_j x z_j
+        wxr, zdot = first[0], first[1]
+        c = zxr * qdc
+        csum = np.cumsum(c, axis=0)
+        rdot = wxr + (csum[-1] - csum)
+        second = _cross(np.stack([zdot, w]), np.stack([r, rdot]))
+        second[0] *= qdc
+        a_bias = second.sum(axis=(0, 1))
+        wdot = (zdot * qdc).sum(axis=0)
+        phid = np.einsum("kcn,cn->kn", einv, omega[-1])
+        ab = self._ab
+        cs = np.cos(ab)
+        sn = np.sin(ab)
+        ca, cb = cs
+        sa, sb = sn
         ad, bd, gd = phid
+        adbd = ad * bd
         edot = np.empty((3, self.n))
-        edot[0] = -ca * ad * bd + (-sa * sb * ad + ca * cb * bd) * gd
-        edot[1] = -sa * ad * bd + (ca * sb * ad + sa * cb * bd) * gd
+        edot[0] = -ca * adbd + (-sa * sb * ad + ca * cb * bd) * gd
+        edot[1] = -sa * adbd + (ca * sb * ad + sa * cb * bd) * gd
         edot[2] = -sb * bd * gd
-        phidd = (einv[:2] * (wdot - edot)[None]).sum(axis=1)
+        wdot -= edot
         out = np.empty((5, self.n))
         out[:3] = a_bias
-        out[3:] = phidd
+        np.einsum("kcn,cn->kn", einv[:2], wdot, out=out[3:])
         return out
 
     # --- one control step -------------------------------------------------------------
@@ -812,47 +833,43 @@ class BatchedStack:
         dt: float,
         trig: tuple[Arr, Arr] | None = None,
     ) -> tuple[Arr, Arr]:
-        """(tau_cmd (6, N), qs (6, N)) at steps ``k`` / times ``t`` (N,) for the measured ``state``
-        (12, N) and actions ``z`` (6, N, rad/s); the reference advances for ``active``."""
+        """tau_cmd (6, N) at steps ``k`` / times ``t`` (N,) for the measured ``state``
+        (12, N) and actions ``z`` (6, N, rad/s, passed to the reference unprojected: it
+        projects them on the null space at its q_d); the reference advances for ``active``."""
         kin = self.kin
+        qs = z  # the CLIK reference projects it at its own q_d
         with np.errstate(all="ignore"):
-            # 1. null-space projection of the action at the current q_d
-            kin.forward(self.q)
-            jac, _, _, _, _ = self._jacobian()
-            jjt = (jac[:, None] * jac[None, :]).sum(axis=2)
-            minv = _spd_inverse(jjt)
-            jz = (jac * z[None]).sum(axis=1)
-            y = (minv * jz[None]).sum(axis=1)
-            qs = z - (jac * y[:, None]).sum(axis=0)
-            # 2. CLIK reference: advance q_d over h, then qd_d, qdd_d
+            # 1. CLIK reference: advance q_d over h, then qd_d, qdd_d
             h = t - self.t_prev
             q_new = self.q + h * self.qd
             q_new += (0.5 * h * h) * self.qdd
             kin.forward(q_new)
-            jac, x, einv, r, ab = self._jacobian()
-            jjt = (jac[:, None] * jac[None, :]).sum(axis=2)
-            minv = _spd_inverse(jjt)
+            jac, x, einv, r, zxr = self._jacobian(kin)
+            pinv = self._pseudo_inverse(jac)
             x_d = self._xd.take(k, axis=0).T
             xd_dot = self._xdd.take(k, axis=0).T
             xdd_d = self._xddd.take(k, axis=0).T
             e = x_d - x
             e[3:] = wrap_angle(e[3:])
             rr = xd_dot + self.clik_gain * e
-            y = (minv * rr[None]).sum(axis=1)
-            qd_new = (jac * y[:, None]).sum(axis=0)
-            jq = (jac * qs[None]).sum(axis=1)
-            y = (minv * jq[None]).sum(axis=1)
-            qd_new = qd_new + qs - (jac * y[:, None]).sum(axis=0)
-            jdq = self._jdot_qd(qd_new, r, einv, ab)
-            r_dot = xdd_d + self.clik_gain * (xd_dot - (jac * qd_new[None]).sum(axis=1))
-            y = (minv * (r_dot - jdq)[None]).sum(axis=1)
-            qdd_new = (jac * y[:, None]).sum(axis=0)
-            # 3. SMC-MDI1 on the measured state
+            qd_new = np.einsum("jan,an->jn", pinv, rr)
+            jq = np.einsum("ajn,jn->an", jac, qs)
+            qd_new += qs
+            qd_new -= np.einsum("jan,an->jn", pinv, jq)
+            jdq = self._jdot_qd(qd_new, r, zxr, einv)
+            r_dot = xd_dot - np.einsum("ajn,jn->an", jac, qd_new)
+            r_dot *= self.clik_gain
+            r_dot += xdd_d
+            r_dot -= jdq
+            qdd_new = np.einsum("jan,an->jn", pinv, r_dot)
+            # 2. SMC-MDI1 on the measured state
             q, qd = state[:6], state[6:]
-            e_q = q_new - q
             e_dot = qd_new - qd
-            s = e_dot + self.lam * e_q
-            v = qdd_new + self.lam * e_dot
+            s = q_new - q
+            s *= self.lam
+            s += e_dot
+            v = e_dot * self.lam
+            v += qdd_new
             m, h0 = self.nominal.diag_and_bias(q, qd, trig)
             if self.switching == "sign":
                 sw = np.sign(s)
@@ -864,8 +881,20 @@ class BatchedStack:
             tau = m * v + h0
             tau += self.k_sw * sw
         # commit the reference state of the envs that stepped
-        np.copyto(self.q, q_new, where=active)
-        np.copyto(self.qd, qd_new, where=active)
-        np.copyto(self.qdd, qdd_new, where=active)
-        np.copyto(self.t_prev, t, where=active)
-        return tau, qs
+        if active.all():
+            self.q, self.qd, self.qdd = q_new, qd_new, qdd_new
+            self.jac, self.pinv = jac, pinv
+            self.t_prev = t.copy()
+        else:
+            np.copyto(self.q, q_new, where=active)
+            np.copyto(self.qd, qd_new, where=active)
+            np.copyto(self.qdd, qdd_new, where=active)
+            np.copyto(self.jac, jac, where=active)
+            np.copyto(self.pinv, pinv, where=active)
+            np.copyto(self.t_prev, t, where=active)
+        return tau
+
+    def null_space_velocity(self, z: Arr) -> Arr:
+        """``(I - J+ J) z`` (6, N) at the current q_d (``ControlStack.null_space_velocity``)."""
+        jz = np.einsum("ajn,jn->an", self.jac, z)
+        return z - np.einsum("jan,an->jn", self.pinv, jz)

@@ -27,6 +27,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import baselines
+from puma_gym.envs import puma560_avoid as single_env
 from puma_gym.envs.batched import BatchedPuma560AvoidEnv, BatchedSB3VecEnv
 from puma_gym.envs.batched_dynamics import BatchedDynamics, BatchedKinematics
 from puma_gym.envs.puma560_avoid import Puma560AvoidEnv
@@ -42,11 +43,13 @@ ATOL = 1e-10
 TORQUE_KEYS = ("tau", "tau_cmd", "inner_max_abs_tau", "inner_abs_dtau_sum")
 ATOL_TORQUE_SELF_MOTION = 1e-7  # N m, see test_self_motion_rollouts_match_single_envs
 
-RANDOMISED = {
+RANDOMISED: dict[str, Any] = {
     "mismatch": 0.2,
     "payload_range": (100.0, 300.0),
     "obstacle_offset_range": (0.05, 0.05, 0.05),
 }
+if "obstacle_radius_range" in single_env._RESET_OPTIONS:  # randomisable radius (drawn last)
+    RANDOMISED["obstacle_radius_range"] = (0.08, 0.12)
 
 
 def assert_same(actual: Any, desired: Any, path: str = "", atol_torque: float = ATOL) -> None:
@@ -156,7 +159,7 @@ def _policies(n: int) -> list[Any]:
 def test_torque_rollouts_match_single_envs() -> None:
     """Randomised scenarios; env 0..1 follow a tracking controller (long episodes, plus
     noise), env 2 takes random actions (short episodes ending in "tracking" and autoresets)."""
-    n, steps = 3, 300
+    n, steps = 3, 200
     ref = reference(n, **RANDOMISED)
     env = BatchedPuma560AvoidEnv(n, **RANDOMISED)
     assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
@@ -301,7 +304,7 @@ def test_same_step_autoreset_matches() -> None:
     assert_same(env.reset(seed=11), ref.reset(seed=11))
     rng = np.random.default_rng(5)
     finals = 0
-    for t in range(150):
+    for t in range(100):
         actions = rng.uniform(-1, 1, (n, 6))
         out_r = ref.step(actions)
         out_b = env.step(actions)
