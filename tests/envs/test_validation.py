@@ -5,6 +5,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from puma_gym.envs.puma560_avoid import Puma560AvoidEnv, make_env
 from puma_gym.robot.params import TORQUE_LIMITS
@@ -311,3 +314,26 @@ def test_obstacle_radius_randomisation() -> None:
     assert info["obstacle_radius"] == 0.1
     _, info = plain.reset(seed=0, options={"obstacle_radius_range": (0.02, 0.04)})
     assert 0.02 <= info["obstacle_radius"] <= 0.04
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    arrays(
+        np.float64,
+        6,
+        elements=st.floats(allow_nan=True, allow_infinity=True, width=64),
+    )
+)
+def test_any_float_action_is_clipped_or_rejected(action: np.ndarray) -> None:
+    env = _PROPERTY_ENV
+    env.reset(seed=0)
+    if not np.all(np.isfinite(action)):
+        with pytest.raises(ValueError, match="finite"):
+            env.step(action)
+        return
+    _, _, _, _, info = env.step(action)
+    assert info["action_clipped"] is bool(np.any(np.abs(action) > 1.0))
+    np.testing.assert_array_equal(info["tau_cmd"], np.clip(action, -1.0, 1.0) * TORQUE_LIMITS)
+
+
+_PROPERTY_ENV = Puma560AvoidEnv(plant="analytic", trajectory=SHORT)
