@@ -304,7 +304,7 @@ def test_same_step_autoreset_matches() -> None:
     assert_same(env.reset(seed=11), ref.reset(seed=11))
     rng = np.random.default_rng(5)
     finals = 0
-    for t in range(100):
+    for t in range(150):
         actions = rng.uniform(-1, 1, (n, 6))
         out_r = ref.step(actions)
         out_b = env.step(actions)
