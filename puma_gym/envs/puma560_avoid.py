@@ -649,6 +649,7 @@ class Puma560AvoidEnv(gym.Env):
         m = task_dim(self.task)
         self.observation_layout = ObservationLayout(m)
         self._slices = self.observation_layout.slices()
+        self._obs_size = self.observation_layout.size
         self._err_scale, self._err_rate_scale = _error_scales(self.task)
         self._task_index = _TASK_INDEX[self.task]
         self.observation_space = spaces.Box(
@@ -1110,7 +1111,7 @@ class Puma560AvoidEnv(gym.Env):
 
     def _observation(self, m: dict[str, Any]) -> NDArray[np.float64]:
         s = self._slices
-        obs = np.empty(self.observation_layout.size)
+        obs = np.empty(self._obs_size)
         obs[s["q"]] = m["q"] / Q_SCALE
         obs[s["qd"]] = m["qd"] / QD_SCALE
         obs[s["task_error"]] = m["task_error"] / self._err_scale
