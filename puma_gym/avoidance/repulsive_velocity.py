@@ -82,9 +82,10 @@ MAX_SELF_MOTION_SPEED: float = 1.0
 
 SPEC **decide**: the cone-sphere criterion is unclipped (the link *line*), so it can be
 small or negative near the extensions of a link even when the segment distance is 0.3 m
-(5 % of the calibration set has D_i < 0); its penalty rho / D_i then has a heavy tail
+(12 % of the calibration set has a negative D_i); its penalty rho / D_i then has a heavy tail
 (90 % quantile of the speed above 100 rad/s at xi = 0.1). 1 rad/s bounds the self-motion
-to the order of the arm's own joint speeds along the task.
+to the order of the arm's own joint speeds along the reconstructed thesis trajectory (peak
+0.64 rad/s on joint 1).
 """
 
 
