@@ -88,7 +88,7 @@ def segment(o, ia, ib, c, n):
     return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), lam
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def gate(distance, d0, width):
     """avoidance.base.influence_gate."""
     if distance >= d0:
@@ -101,7 +101,7 @@ def gate(distance, d0, width):
     return t * t * (3.0 - 2.0 * t)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cr(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 

@@ -194,7 +194,7 @@ def mass_solve(a, b, x):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _switch(s, kind, phi):
     if kind == 0:
         return 0.0 if s == 0.0 else (1.0 if s > 0.0 else -1.0)

@@ -40,7 +40,7 @@ TASK_IDS = {"thesis": 0, "vertical_free": 1, "position": 2}
 TASK_M = np.array([5, 5, 3], dtype=np.int64)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def pymod(a, b):
     """numpy/Python float modulo (result has the sign of b)."""
     m = np.fmod(a, b)
@@ -52,7 +52,7 @@ def pymod(a, b):
     return m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def wrap(x):
     """kinematics.wrap_angle on one float: (-pi, pi]."""
     out = math.pi - pymod(math.pi - x, 2.0 * math.pi)
@@ -101,7 +101,7 @@ def fk(q, l6, fr):
         fr[7, r, 3] += l6 * fr[6, r, 2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cr(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
@@ -233,7 +233,7 @@ def einv_into(alpha, beta, e):
     return OK
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sel(task, k):
     """Euler index of the k-th angle row of ``task`` (thesis: alpha, beta; vf: beta, gamma)."""
     return k if task == 0 else k + 1

@@ -80,7 +80,7 @@ def traj_sample(tb, tc, tse, dur, t, buf):
         buf[12 + c] = a
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _pose_index(task, k):
     """_POSE_INDEX: task coordinate k within a full pose (x, y, z, alpha, beta, gamma)."""
     if task == 1 and k >= 3:
@@ -88,7 +88,7 @@ def _pose_index(task, k):
     return k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _free_euler(task, k):
     """_FREE_EULER: thesis gamma, vertical_free alpha, position (alpha, beta, gamma)."""
     if task == 0:
