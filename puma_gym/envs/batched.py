@@ -4,26 +4,51 @@ A :class:`gymnasium.vector.VectorEnv` whose N environments share one set of nump
 the closed-form dynamics, RK4, kinematics, distances, rewards and observations are
 computed for all N at once (:mod:`puma_gym.envs.batched_dynamics`), so the per-env cost of
 an inner step falls well below the single env's. :class:`BatchedSB3VecEnv` adapts it to
-Stable-Baselines3.
+Stable-Baselines3::
+
+    from puma_gym.envs.batched import BatchedPuma560AvoidEnv, BatchedSB3VecEnv
+    envs = BatchedPuma560AvoidEnv(64, mismatch=0.2, payload_range=(250, 315))
+    obs, info = envs.reset(seed=0)                    # (64, 36); env i seeded with 0 + i
+    obs, reward, terminated, truncated, info = envs.step(actions)   # actions (64, 6)
+    venv = BatchedSB3VecEnv(num_envs=64, action_mode="self_motion")  # for SB3 (PPO, SAC)
 
 Semantics are those of ``gymnasium.vector.SyncVectorEnv`` over N
 ``Puma560AvoidEnv(plant="analytic", **kwargs)`` (tested in ``tests/envs/test_batched.py``):
-the same observation layout, action scaling, reward terms, cost, termination and
-truncation rules and info keys (as arrays over envs, with the ``_key`` masks of gymnasium's
-vector info), the same per-env scenario draws (obstacle offset, payload, mismatch) from
-per-env generators seeded as ``SyncVectorEnv`` seeds them (``seed + i``), and the same
-autoreset (``metadata["autoreset_mode"]``, ``NEXT_STEP`` by default, ``SAME_STEP`` on
-request). Numbers agree to rounding (see the batched-dynamics module), not bitwise.
+the same observation layout, action scaling and clipping, reward terms, cost, termination
+and truncation rules and info keys (as arrays over envs, with the ``_key`` masks of
+gymnasium's vector info), the same per-env scenario draws (obstacle offset and radius,
+payload, mismatch) from per-env generators seeded as ``SyncVectorEnv`` seeds them
+(``seed + i``), and the same autoreset (``metadata["autoreset_mode"]``: ``NEXT_STEP`` by
+default, ``SAME_STEP`` on request).
 
-Supported configurations: ``plant="analytic"``; ``action_mode="torque"`` (any task); and
-``action_mode="self_motion"`` with ``task="thesis"``, ``base_controller="smc_mdi1"``,
-``reference_mode="clik"``, ``avoidance="none"`` (the RL residual's configuration). Other
-configurations raise ``NotImplementedError``. No rendering.
+Differences from ``SyncVectorEnv`` of single envs:
+
+* numbers agree to rounding, not bitwise (other associations of the same sums, another
+  exact 6x6 / 5x5 solver); measured over hundreds of steps: ~1e-13 in the observations,
+  ~1e-15 in q, qd; torques of the self-motion mode ~1e-9 N m (high-gain SMC);
+* info arrays computed afresh each step are returned as transposed views (not
+  C-contiguous), and all ``_key`` masks of one info dict are one shared array;
+  ``mujoco_warnings`` is always ``{}``;
+* divergence is detected from the state (non-finite or beyond ``DIVERGENCE_BOUND``); the
+  scalar plant also treats arithmetic exceptions as divergence, which for finite states
+  cannot occur (A(q) is positive definite);
+* extra: ``set_state(q, qd, mask)`` (tests and diagnostics), ``full_info=False`` (skip the
+  info dict, about 15 % of a torque step at N = 64);
+* supported: ``plant="analytic"``; ``action_mode="torque"`` (any task, any
+  ``action_repeat``); ``action_mode="self_motion"`` with ``task="thesis"``,
+  ``base_controller="smc_mdi1"``, ``reference_mode="clik"``, ``avoidance="none"`` (the RL
+  residual's configuration). Other configurations raise ``NotImplementedError``. No
+  rendering.
+
+Cost (this 2-core machine, best of repeated blocks, i.e. without preemption by other jobs;
+``python -m puma_gym.envs.batched`` measures it): torque mode about 0.3 ms per batched
+step at N = 1, 0.45 ms at N = 64 (about 140,000 inner steps/s in aggregate, against about
+6,000 for one single env and about 1,200 for ``SyncVectorEnv`` of 64); self-motion mode
+about 0.8 ms per inner step at N = 64 (about 80,000 inner steps/s, single env about 1,000).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
@@ -40,9 +65,9 @@ from puma_gym.envs.batched_dynamics import (
     BatchedDynamics,
     BatchedKinematics,
     BatchedStack,
-    euler_rate_rows,
     wrap_angle,
 )
+from puma_gym.robot.kinematics import EULER_SINGULARITY_TOL, EulerSingularityError
 from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
 from puma_gym.task.trajectory import Trajectory
 
@@ -412,15 +437,14 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         if arr.dtype.kind not in "fiu":
             raise ValueError(f"actions must be real numbers (float or int), got dtype {arr.dtype}")
         a = arr.T.astype(np.float64)  # (6, N)
-        if not math.isfinite(float(a.sum())):
-            fin = np.isfinite(a).all(axis=0)
-            if not fin.all():
-                bad = np.flatnonzero(~fin)
-                raise ValueError(f"actions must be finite (envs {bad.tolist()})")
-        big = np.abs(a) > 1.0
-        clipped = big.any(axis=0)
-        if clipped.any():
-            np.clip(a, -1.0, 1.0, out=a)
+        if -1.0 <= a.min() and a.max() <= 1.0:  # the usual case; also proves finiteness
+            return a, np.zeros(n, dtype=bool)
+        fin = np.isfinite(a).all(axis=0)
+        if not fin.all():
+            bad = np.flatnonzero(~fin)
+            raise ValueError(f"actions must be finite (envs {bad.tolist()})")
+        clipped = (np.abs(a) > 1.0).any(axis=0)
+        np.clip(a, -1.0, 1.0, out=a)
         return a, clipped
 
     def step(
@@ -437,6 +461,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             reset_now = reset_now.copy()
             self._reset_envs(reset_now)
             clipped &= ~reset_now
+        if self._stack is None and self.action_repeat == 1:
+            return self._step_torque_once(a, clipped, reset_now, any_reset)
         active = ~reset_now
         state, new = self._state, self._state_new
         k = self._k
@@ -571,6 +597,18 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             info = self._info(tau, tau_cmd, terms, cost_f, code, clipped, self_motion, extrema)
         if any_reset:
             reward[reset_now] = 0.0
+        return self._finish(obs, reward, terminated, truncated, info)
+
+    def _finish(
+        self,
+        obs: Arr,
+        reward: Arr,
+        terminated: NDArray[np.bool_],
+        truncated: NDArray[np.bool_],
+        info: dict[str, Any],
+    ) -> tuple[Arr, Arr, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Autoreset bookkeeping (NEXT_STEP: flag; SAME_STEP: reset now, final_obs/info)."""
+        n = self.num_envs
         done = terminated | truncated
         if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(n, None, dtype=object)
@@ -590,6 +628,102 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         else:
             self._autoreset = done
         return obs, reward, terminated, truncated, info
+
+    def _step_torque_once(
+        self,
+        a: Arr,
+        clipped: NDArray[np.bool_],
+        reset_now: NDArray[np.bool_],
+        any_reset: bool,
+    ) -> tuple[Arr, Arr, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """``step`` for torque actions with one inner step (the default torque mode)."""
+        n = self.num_envs
+        dt = self.dt
+        state, new = self._state, self._state_new
+        k = self._k
+        tau_cmd = a * _TL
+        tau = np.minimum(tau_cmd, _TL)
+        np.maximum(tau, -_TL, out=tau)
+        if any_reset:
+            tau_cmd[:, reset_now] = 0.0
+            tau[:, reset_now] = 0.0
+        trig = self._kin.dyn_trig() if self._trig_valid else None
+        with np.errstate(all="ignore"):
+            self._dyn.rk4(state, tau, dt, new, trig)
+            ok_all = bool(np.abs(new).max() < DIVERGENCE_BOUND)
+        div = None
+        if ok_all and not any_reset:
+            stepped = None
+            state[:] = new
+            k += 1
+        else:
+            with np.errstate(invalid="ignore"):
+                ok = (np.abs(new) < DIVERGENCE_BOUND).all(axis=0)
+            stepped = ~reset_now & ok
+            div = ~reset_now & ~ok
+            np.copyto(state, new, where=stepped)
+            k += stepped
+        self._trig_valid = False
+        self._measure(rate=False)
+        mm = self._meas
+        terms = self._reward_terms(tau)
+        code = np.zeros(n, dtype=np.int8)
+        cost = mm["clearance"] < single.COST_MARGIN
+        coll = mm["clearance"] < 0.0
+        track = mm["pos_err"] > single.MAX_POSITION_ERROR
+        if self.m > 3:
+            track |= np.abs(mm["task_error"][3:]).max(axis=0) > single.MAX_ANGLE_ERROR
+        if stepped is not None:
+            terms[:, ~stepped] = 0.0
+            cost &= stepped
+            coll &= stepped
+            track &= stepped
+        if coll.any() or track.any():
+            code[track] = _TRACKING
+            code[coll] = _COLLISION
+        if div is not None and div.any():
+            code[div] = _DIVERGED
+            terms[:, div] = 0.0
+            terms[0, div] = -self.reward_weights["tracking"] * single.DIVERGENCE_PENALTY
+        reward = terms[0] + terms[1]
+        reward += terms[2]
+        self._measure(rate=True, kinematics_done=True)
+        terminated = code != 0
+        truncated = k * dt >= self._t_end
+        truncated &= ~terminated
+        obs = self._observation()
+        tau_prev = self._tau_prev
+        info: dict[str, Any] = {}
+        if self.full_info:
+            abs_tau = np.abs(tau)
+            dtau = np.abs(tau - tau_prev)
+            if stepped is not None:
+                abs_tau[:, ~stepped] = 0.0
+                dtau[:, ~stepped] = 0.0
+                steps = stepped.astype(np.int64)
+            else:
+                steps = np.ones(n, dtype=np.int64)
+            dc = mm["dc"]
+            extrema = {
+                "inner_max_abs_tau": abs_tau.T,
+                "inner_max_abs_task_error": np.abs(mm["task_error"]).T,
+                "inner_min_D2": dc[0].copy(),
+                "inner_min_D3": dc[1].copy(),
+                "inner_min_clearance": dc[2].copy(),
+                "inner_abs_dtau_sum": dtau.T,
+                "inner_steps": steps,
+            }
+            cost_f = cost.astype(np.float64)
+            if any_reset:  # the envs reset this step report their reset info (SyncVectorEnv)
+                cost_f[reset_now] = mm["clearance"][reset_now] < single.COST_MARGIN
+            info = self._info(tau, tau_cmd, terms, cost_f, code, clipped, np.zeros((6, n)), extrema)
+        if stepped is None:
+            tau_prev[:] = tau
+        else:
+            np.copyto(tau_prev, tau, where=stepped)
+        if any_reset:
+            reward[reset_now] = 0.0
+        return self._finish(obs, reward, terminated, truncated, info)
 
     def _reset_info(self) -> dict[str, Any]:
         n = self.num_envs
@@ -671,11 +805,25 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             er = np.empty((self.m, n))
             np.subtract(xdot[:3], v_t, out=er[:3])
             if self.m > 3:
-                rows = euler_rate_rows(mm["alpha"], mm["beta"], self._euler_rows)
-                phid = rows[:, 0] * omega[0]
-                phid += rows[:, 1] * omega[1]
-                phid += rows[:, 2] * omega[2]
-                np.subtract(xdot[3:], phid, out=er[3:])
+                # Euler rates E^-1 omega (kinematics.euler_rate_matrix_inverse rows)
+                ab = np.empty((2, n))
+                ab[0], ab[1] = mm["alpha"], mm["beta"]
+                cs, sn = np.cos(ab), np.sin(ab)
+                ca, cb, sa, sb = cs[0], cs[1], sn[0], sn[1]
+                if float(np.abs(sb).min()) < EULER_SINGULARITY_TOL:
+                    raise EulerSingularityError("sin(beta) = 0: the Euler-rate matrix is singular")
+                u = ca * omega[0]
+                u += sa * omega[1]  # omega . (Ca, Sa, 0)
+                rates = {}
+                if 0 in self._euler_rows:
+                    rates[0] = omega[2] - u * (cb / sb)  # alpha_dot
+                if 1 in self._euler_rows:
+                    rates[1] = ca * omega[1] - sa * omega[0]  # beta_dot
+                if 2 in self._euler_rows:
+                    rates[2] = u / sb  # gamma_dot
+                r0, r1 = self._euler_rows
+                np.subtract(xdot[3], rates[r0], out=er[3])
+                np.subtract(xdot[4], rates[r1], out=er[4])
             mm["task_error_rate"] = er
 
     def _reward_terms(self, tau: Arr) -> Arr:
@@ -976,3 +1124,52 @@ class BatchedSB3VecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None for _ in range(self.num_envs)]
+
+
+# =========================================================================================
+# Throughput measurement: python -m puma_gym.envs.batched [num_envs ...]
+# =========================================================================================
+def benchmark(
+    num_envs: int = 64, action_mode: str = "torque", steps: int = 200, full_info: bool = True
+) -> dict[str, float]:
+    """Inner steps per second of a ``BatchedPuma560AvoidEnv`` on small random actions.
+
+    Times blocks of env steps and reports the median and the best block (the best block
+    is the cost without preemption by other processes on a loaded machine)."""
+    import time
+
+    env = BatchedPuma560AvoidEnv(num_envs, action_mode=action_mode, full_info=full_info)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.05, 0.05, (64, num_envs, 6))
+    if action_mode == "torque":
+        actions[:, :, 1] += 0.35  # roughly the shoulder's holding torque
+    block = 10 if action_mode == "torque" else 1
+    times = []
+    for b in range(max(1, steps // block)):
+        t0 = time.perf_counter()
+        for i in range(block):
+            env.step(actions[(b * block + i) % 64])
+        times.append((time.perf_counter() - t0) / block)
+    inner = num_envs * env.action_repeat
+    best, median = float(np.min(times)), float(np.median(times))
+    return {
+        "step_s_best": best,
+        "step_s_median": median,
+        "inner_steps_per_s_best": inner / best,
+        "inner_steps_per_s_median": inner / median,
+    }
+
+
+if __name__ == "__main__":  # pragma: no cover - manual measurement
+    import sys
+
+    sizes = [int(a) for a in sys.argv[1:]] or [1, 8, 64]
+    for mode in ("torque", "self_motion"):
+        for n in sizes:
+            r = benchmark(n, mode, steps=300 if mode == "torque" else 40)
+            print(
+                f"{mode:11s} N={n:3d}: best {r['step_s_best'] * 1e6:8.0f} us/step "
+                f"({r['inner_steps_per_s_best']:9,.0f} inner steps/s), median "
+                f"{r['step_s_median'] * 1e6:8.0f} us ({r['inner_steps_per_s_median']:9,.0f}/s)"
+            )

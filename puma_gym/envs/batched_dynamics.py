@@ -751,6 +751,11 @@ class BatchedStack:
         self._pinv_init = self._pseudo_inverse(jac0)[:, :, 0].copy()
         self.jac = np.repeat(jac0, n, axis=2)
         self.pinv = np.repeat(self._pinv_init[:, :, None], n, axis=2)
+        self._lhs = np.empty((2, 6, 3, n))
+        self._rhs2 = np.empty((2, 6, 3, n))
+        self._first = np.empty((2, 6, 3, n))
+        self._second = np.empty((2, 6, 3, n))
+        self._om = np.empty((3, n))
 
     def reset(self, idx: NDArray[np.intp], payload: Arr) -> None:
         """Start the episodes of envs ``idx`` with nominal payloads ``payload`` (N)."""
@@ -765,21 +770,40 @@ class BatchedStack:
     # --- task kinematics at the reference ---------------------------------------------
     def _jacobian(self, kin: BatchedKinematics) -> tuple[Arr, Arr, Arr, Arr, Arr]:
         """At the FK stored in ``kin``: (J (5, 6, N), X (5, N), E^-1 (3, 3, N),
-        r_j = p - O_j (6, 3, N), zxr = z_j x r_j (6, 3, N))."""
+        r_j = p - O_j (6, 3, N), zxr = z_j x r_j (6, 3, N)).
+
+        Also keeps cos/sin of (alpha, beta) for :meth:`_jdot_qd`."""
         alpha, beta, _ = kin.euler()
-        einv = euler_rate_rows(alpha, beta, (0, 1, 2))
+        n = kin.n
+        ab = np.empty((2, n))
+        ab[0] = alpha
+        ab[1] = beta
+        cs, sn = np.cos(ab), np.sin(ab)
+        ca, cb, sa, sb = cs[0], cs[1], sn[0], sn[1]
+        if float(np.abs(sb).min()) < EULER_SINGULARITY_TOL:
+            raise EulerSingularityError("sin(beta) = 0: the ZYZ Euler-rate matrix is singular")
+        # E^-1 (kinematics.euler_rate_matrix_inverse)
+        einv = np.zeros((3, 3, n))
+        cot = cb / sb
+        np.multiply(ca, cot, out=einv[0, 0])
+        np.negative(einv[0, 0], out=einv[0, 0])
+        np.multiply(sa, cot, out=einv[0, 1])
+        np.negative(einv[0, 1], out=einv[0, 1])
+        einv[0, 2] = 1.0
+        np.negative(sa, out=einv[1, 0])
+        einv[1, 1] = ca
+        np.divide(ca, sb, out=einv[2, 0])
+        np.divide(sa, sb, out=einv[2, 1])
+        self._trig_ab = (ca, cb, sa, sb)
         r = kin.p - kin.o
         zxr = _cross(kin.z, r)  # (6, 3, N): columns of Jv
-        n = kin.n
         jac = np.empty((5, 6, n))
         jac[:3] = zxr.transpose(1, 0, 2)
         # angle rows: E^-1[alpha, beta] @ z_j
         np.einsum("kcn,jcn->kjn", einv[:2], kin.z, out=jac[3:])
         x = np.empty((5, n))
         x[:3] = kin.p
-        x[3] = alpha
-        x[4] = beta
-        self._ab = np.stack([alpha, beta])
+        x[3:] = ab
         return jac, x, einv, r, zxr
 
     @staticmethod
@@ -792,32 +816,39 @@ class BatchedStack:
     def _jdot_qd(self, qd: Arr, r: Arr, zxr: Arr, einv: Arr) -> Arr:
         """``Jdot qd`` (5, N) of the thesis task at the stored FK (kinematics.task_state)."""
         z = self.kin.z
+        n = self.n
         qdc = qd[:, None, :]
-        w = z * qdc  # qd_j z_j
-        omega = np.cumsum(w, axis=0)  # angular velocity of frame j
-        first = _cross(omega[None], np.stack([r, z]))  # omega_j x r_j, zdot_j = omega_j x z_j
-        wxr, zdot = first[0], first[1]
+        # first-level crosses: omega_j x r_j and zdot_j = omega_j x z_j (one grouped call)
+        lhs = self._lhs
+        rhs = self._rhs2
+        np.multiply(z, qdc, out=lhs[1])  # w_j = qd_j z_j
+        np.cumsum(lhs[1], axis=0, out=lhs[0])  # omega_j, angular velocity of frame j
+        rhs[0] = r
+        rhs[1] = z
+        first = _cross(lhs[0][None], rhs, out=self._first)
+        # second-level: zdot_j x r_j (times qd_j) and w_j x rdot_j
         c = zxr * qdc
         csum = np.cumsum(c, axis=0)
-        rdot = wxr + (csum[-1] - csum)
-        second = _cross(np.stack([zdot, w]), np.stack([r, rdot]))
+        rdot = rhs[1]  # reuse: rdot_j = omega_j x r_j + sum_{k > j} c_k
+        np.subtract(csum[-1], csum, out=rdot)
+        rdot += first[0]
+        lhs[0] = first[1]
+        second = _cross(lhs, rhs, out=self._second)  # [zdot x r, w x rdot]
         second[0] *= qdc
         a_bias = second.sum(axis=(0, 1))
-        wdot = (zdot * qdc).sum(axis=0)
-        phid = np.einsum("kcn,cn->kn", einv, omega[-1])
-        ab = self._ab
-        cs = np.cos(ab)
-        sn = np.sin(ab)
-        ca, cb = cs
-        sa, sb = sn
+        wdot = (first[1] * qdc).sum(axis=0)
+        om = self._om
+        np.sum(lhs[1], axis=0, out=om)
+        phid = np.einsum("kcn,cn->kn", einv, om)
+        ca, cb, sa, sb = self._trig_ab
         ad, bd, gd = phid
         adbd = ad * bd
-        edot = np.empty((3, self.n))
+        edot = np.empty((3, n))
         edot[0] = -ca * adbd + (-sa * sb * ad + ca * cb * bd) * gd
         edot[1] = -sa * adbd + (ca * sb * ad + sa * cb * bd) * gd
         edot[2] = -sb * bd * gd
         wdot -= edot
-        out = np.empty((5, self.n))
+        out = np.empty((5, n))
         out[:3] = a_bias
         np.einsum("kcn,cn->kn", einv[:2], wdot, out=out[3:])
         return out

@@ -190,6 +190,26 @@ def test_torque_rollouts_match_single_envs() -> None:
     assert ends["tracking"] >= 2 and ends["autoreset"] >= 2  # the autoreset path ran
 
 
+@pytest.mark.parametrize(("task", "repeat"), [("vertical_free", 1), ("position", 3)])
+def test_other_tasks_and_action_repeat_match(task: str, repeat: int) -> None:
+    """Other task definitions, and several inner steps per env.step (the last env.step of
+    an episode stops at the trajectory's end: 0.05 s is not a multiple of 3 ms)."""
+    n = 2
+    kw = {"task": task, "action_repeat": repeat, "trajectory": short_trajectory(0.05)}
+    ref = reference(n, **kw, **RANDOMISED)
+    env = BatchedPuma560AvoidEnv(n, **kw, **RANDOMISED)
+    assert_same(env.reset(seed=2), ref.reset(seed=2))
+    rng = np.random.default_rng(4)
+    ends = 0
+    for t in range(60):
+        actions = rng.uniform(-0.5, 0.5, (n, 6))
+        actions[:, 1] += 0.3
+        out_r = ref.step(actions)
+        assert_step(env.step(actions), out_r, t)
+        ends += int(np.sum(out_r[2] | out_r[3]))
+    assert ends >= n
+
+
 def test_self_motion_rollouts_match_single_envs() -> None:
     """The RL residual's configuration (smc_mdi1, CLIK reference, no avoidance, action
     projected on the null space), randomised scenarios, a 0.12 s trajectory so that
