@@ -101,7 +101,8 @@ def make_controller(
 
 def _set_nominal_payload(controller: Controller, payload: float) -> None:
     model = getattr(controller, "model", None)
-    if isinstance(model, ClosedFormModel) and model.payload != payload:
+    # the payload decoded from an observation carries rounding: rebuild only on a real change
+    if isinstance(model, ClosedFormModel) and abs(model.payload - payload) > 1e-6:
         controller.model = ClosedFormModel(  # type: ignore[attr-defined]
             payload=payload,
             tool_length=model.tool_length,
@@ -237,8 +238,12 @@ class BaselinePolicy:
         state: Any = None,
         episode_start: Any = None,
         deterministic: bool = True,
-    ) -> tuple[NDArray[np.float32], Any]:
-        """Normalised joint torques (6,) for one observation (SB3's predict signature)."""
+    ) -> tuple[NDArray[np.float64], Any]:
+        """Normalised joint torques (6,) for one observation (SB3's predict signature).
+
+        The action is float64 (the env accepts it) so that the torque the env applies is
+        exactly the controller's, with no float32 rounding.
+        """
         if not self._ready:
             raise RuntimeError(f"{self.name}: call reset() before predict()")
         obs = np.asarray(observation, dtype=np.float64)
@@ -257,7 +262,7 @@ class BaselinePolicy:
         )
         out = self.stack.step(d["t"], d["q"], d["qd"], self.control_dt)
         self.last_output = out
-        action = np.clip(out.tau_cmd / TORQUE_LIMITS, -1.0, 1.0).astype(np.float32)
+        action = np.clip(out.tau_cmd / TORQUE_LIMITS, -1.0, 1.0)
         return action, state
 
 

@@ -260,6 +260,22 @@ class MujocoPlant(Plant):
         if not self._friction:
             self._qfrc_applied[:] = 0.0
 
+    _DATA_VIEWS = ("_qpos", "_qvel", "_ctrl", "_qfrc_applied")
+
+    def __getstate__(self) -> dict[str, object]:
+        # the cached views alias MjData buffers; pickling would turn them into copies
+        state = self.__dict__.copy()
+        for name in self._DATA_VIEWS:
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        d = self.data
+        self._qpos, self._qvel, self._ctrl, self._qfrc_applied = (
+            d.qpos, d.qvel, d.ctrl, d.qfrc_applied
+        )
+
     def set_mismatch(self, mass_scale: float = 1.0, friction_scale: float = 1.0) -> None:
         """Scale body masses, body inertias and joint armatures by ``mass_scale`` (so M and
         gravity scale together, the payload is set separately) and the friction law by

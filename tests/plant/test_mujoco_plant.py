@@ -529,3 +529,20 @@ def test_bad_inputs_raise_value_error_naming_the_parameter(call, name: str) -> N
 def test_bad_constructor_arguments(kwargs: dict[str, object], name: str) -> None:
     with pytest.raises(ValueError, match=rf"\b{name}\b"):
         MujocoPlant(**kwargs)  # type: ignore[arg-type]
+
+
+def test_pickled_plant_continues_identically():
+    """A pickled-and-restored plant steps its own MjData (no stale cached views)."""
+    import pickle
+
+    plant = MujocoPlant(payload=300.0)
+    plant.reset(np.array([0.3, -0.6, 0.4, 0.2, 0.8, 0.1]), np.array([0.1, -0.2, 0.1, 0.0, 0.3, 0.0]))
+    for _ in range(10):
+        plant.step(np.full(6, 1.0))
+    clone = pickle.loads(pickle.dumps(plant))
+    for _ in range(20):
+        plant.step(np.full(6, 1.0))
+        clone.step(np.full(6, 1.0))
+    np.testing.assert_array_equal(clone.q, plant.q)
+    np.testing.assert_array_equal(clone.qd, plant.qd)
+    assert clone.t == plant.t
