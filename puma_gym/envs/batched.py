@@ -35,16 +35,27 @@ Differences from ``SyncVectorEnv`` of single envs:
 * extra: ``set_state(q, qd, mask)`` (tests and diagnostics), ``full_info=False`` (skip the
   info dict, about 15 % of a torque step at N = 64);
 * supported: ``plant="analytic"``; ``action_mode="torque"`` (any task, any
-  ``action_repeat``); ``action_mode="self_motion"`` with ``task="thesis"``,
-  ``base_controller="smc_mdi1"``, ``reference_mode="clik"``, ``avoidance="none"`` (the RL
-  residual's configuration). Other configurations raise ``NotImplementedError``. No
+  ``action_repeat``); ``action_mode="self_motion"`` with ``base_controller="smc_mdi1"``,
+  ``reference_mode="clik"``, ``avoidance="none"`` and ``task="thesis"`` or ``"position"``
+  (the residual agents' configuration: ``Puma560AvoidSelfMotion-v0`` and
+  ``Puma560AvoidRedundant-v0``). Other configurations raise ``NotImplementedError``. No
   rendering.
 
-Cost (this 2-core machine, best of repeated blocks, i.e. without preemption by other jobs;
-``python -m puma_gym.envs.batched`` measures it): torque mode about 0.3 ms per batched
-step at N = 1, 0.45 ms at N = 64 (about 140,000 inner steps/s in aggregate, against about
-6,000 for one single env and about 1,200 for ``SyncVectorEnv`` of 64); self-motion mode
-about 0.8 ms per inner step at N = 64 (about 80,000 inner steps/s, single env about 1,000).
+Cost (this 2-core machine shared with other jobs; ``python -m puma_gym.envs.batched``;
+"best" = the best block of 10 steps, i.e. without preemption, "CPU" = median on thread CPU
+time), inner steps per second in aggregate:
+
+==================  ==========  ==========  ===========  ===========================
+mode                N = 1       N = 8       N = 64       one single env (best block)
+==================  ==========  ==========  ===========  ===========================
+torque, best        3,300       25,500      155,000      6,100 (SyncVectorEnv x64:
+torque, CPU         2,800       22,800      120,000      4,100)
+self_motion, best   2,100       15,500      90,000       2,600
+==================  ==========  ==========  ===========  ===========================
+
+At N = 64 an inner step costs about 6.5 us per env in torque mode (0.4 ms per batched
+step) against about 160 us for the single env; at N = 1 the batched env is about half as
+fast as the single env (numpy call overhead on one-element arrays).
 """
 
 from __future__ import annotations
@@ -152,8 +163,11 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         tpl = single.make_env(**kwargs)  # every argument validated as the single env does
         self._template = tpl
         if tpl.action_mode == "self_motion":
+            if tpl.task not in ("thesis", "position"):
+                raise NotImplementedError(
+                    f"self_motion mode is batched for task 'thesis' or 'position', got {tpl.task!r}"
+                )
             unsupported = {
-                "task": (tpl.task, "thesis"),
                 "base_controller": (tpl.base_controller_name, "smc_mdi1"),
                 "reference_mode": (tpl.reference_mode, "clik"),
                 "avoidance": (tpl.avoidance_name, "none"),
@@ -1130,34 +1144,44 @@ class BatchedSB3VecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
 # Throughput measurement: python -m puma_gym.envs.batched [num_envs ...]
 # =========================================================================================
 def benchmark(
-    num_envs: int = 64, action_mode: str = "torque", steps: int = 200, full_info: bool = True
+    num_envs: int = 64,
+    action_mode: str = "torque",
+    steps: int = 2000,
+    full_info: bool = True,
+    **env_kwargs: Any,
 ) -> dict[str, float]:
     """Inner steps per second of a ``BatchedPuma560AvoidEnv`` on small random actions.
 
-    Times blocks of env steps and reports the median and the best block (the best block
-    is the cost without preemption by other processes on a loaded machine)."""
+    Times blocks of env steps (wall and thread CPU time) and reports the medians and the
+    best blocks: on a machine shared with other jobs, the best block is the cost without
+    preemption, the CPU time the cost without waiting."""
     import time
 
-    env = BatchedPuma560AvoidEnv(num_envs, action_mode=action_mode, full_info=full_info)
+    env = BatchedPuma560AvoidEnv(
+        num_envs, action_mode=action_mode, full_info=full_info, **env_kwargs
+    )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-0.05, 0.05, (64, num_envs, 6))
     if action_mode == "torque":
         actions[:, :, 1] += 0.35  # roughly the shoulder's holding torque
     block = 10 if action_mode == "torque" else 1
-    times = []
+    wall, cpu = [], []
     for b in range(max(1, steps // block)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         for i in range(block):
             env.step(actions[(b * block + i) % 64])
-        times.append((time.perf_counter() - t0) / block)
+        wall.append((time.perf_counter() - t0) / block)
+        cpu.append((time.thread_time() - c0) / block)
     inner = num_envs * env.action_repeat
-    best, median = float(np.min(times)), float(np.median(times))
+    best, median, cpu_median = float(np.min(wall)), float(np.median(wall)), float(np.median(cpu))
     return {
         "step_s_best": best,
         "step_s_median": median,
+        "step_cpu_s_median": cpu_median,
         "inner_steps_per_s_best": inner / best,
         "inner_steps_per_s_median": inner / median,
+        "inner_steps_per_s_cpu_median": inner / cpu_median,
     }
 
 
@@ -1167,9 +1191,10 @@ if __name__ == "__main__":  # pragma: no cover - manual measurement
     sizes = [int(a) for a in sys.argv[1:]] or [1, 8, 64]
     for mode in ("torque", "self_motion"):
         for n in sizes:
-            r = benchmark(n, mode, steps=300 if mode == "torque" else 40)
+            r = benchmark(n, mode, steps=2000 if mode == "torque" else 150)
             print(
-                f"{mode:11s} N={n:3d}: best {r['step_s_best'] * 1e6:8.0f} us/step "
-                f"({r['inner_steps_per_s_best']:9,.0f} inner steps/s), median "
-                f"{r['step_s_median'] * 1e6:8.0f} us ({r['inner_steps_per_s_median']:9,.0f}/s)"
+                f"{mode:11s} N={n:3d}: inner steps/s best block "
+                f"{r['inner_steps_per_s_best']:9,.0f} ({r['step_s_best'] * 1e6:6.0f} us/step), "
+                f"median {r['inner_steps_per_s_median']:9,.0f}, "
+                f"median on CPU time {r['inner_steps_per_s_cpu_median']:9,.0f}"
             )

@@ -682,15 +682,17 @@ def _spd_inverse(m: Arr) -> Arr:
 
 class BatchedStack:
     """The self-motion mode's control stack for N envs: ``baselines.make_stack("smc_mdi1",
-    avoidance="none", reference_mode="clik", task="thesis")`` plus the env's null-space
-    projection of the action, vectorised over envs.
+    avoidance="none", reference_mode="clik", task=...)`` for the "thesis" and "position"
+    tasks, plus the env's null-space projection of the action, vectorised over envs.
 
     Per control step (as ``Puma560AvoidEnv.step`` with ``ControlStack.step``):
 
     1. CLIK reference (``JointReferenceGenerator._step_clik``): q_d advanced by the
        2nd-order Taylor step over ``h = t - t_prev``, ``qd_d = J+ (Xd_dot + K e) +
        (I - J+ J) z`` (the action z enters unprojected, as in the single env's clik mode),
-       ``qdd_d = J+ (r_dot - Jdot qd_d)`` (no null-space term for the thesis task);
+       ``qdd_d = J+ (r_dot - Jdot qd_d) + N Jdot^T (J J^T)^-1 r`` (the last term is zero
+       for the thesis task; the single env takes ``Jdot^T y`` by a central difference of
+       J, this class from the exact twist recursion, which agrees to ~1e-10 relative);
     2. SMC-MDI1 (``SlidingModeController.compute``): ``u = a0_ii v + H0 + K sw(S)`` on the
        nominal closed-form model with this episode's nominal payload.
 
@@ -716,8 +718,12 @@ class BatchedStack:
         ):
             raise NotImplementedError("smc_mdi1 with a custom nominal model is not batched")
         ref = stack.reference
-        if ref.task != "thesis" or ref.mode != "clik":
-            raise NotImplementedError("the batched reference is CLIK on the thesis task only")
+        if ref.task not in ("thesis", "position") or ref.mode != "clik":
+            raise NotImplementedError(
+                "the batched reference is CLIK on the thesis or position task only"
+            )
+        self.task = ref.task
+        self.m = 5 if self.task == "thesis" else 3
         self.n = n = int(n)
         self.l6 = float(template.tool_length)  # type: ignore[attr-defined]
         self.lam = ctrl.lam[:, None].copy()
@@ -738,7 +744,7 @@ class BatchedStack:
         dt = template.control_dt  # type: ignore[attr-defined]
         from puma_gym.envs.batched import _trajectory_table
 
-        self._xd, self._xdd, self._xddd, _ = _trajectory_table(traj, dt, "thesis")
+        self._xd, self._xdd, self._xddd, _ = _trajectory_table(traj, dt, self.task)
         self.q = np.tile(self._q_init[:, None], (1, n))
         self.qd = np.tile(self._qd_init[:, None], (1, n))
         self.qdd = np.tile(self._qdd_init[:, None], (1, n))
@@ -748,7 +754,7 @@ class BatchedStack:
         self._kin1.forward(self._q_init[:, None])
         jac0, _, _, _, _ = self._jacobian(self._kin1)
         self._jac_init = jac0[:, :, 0].copy()
-        self._pinv_init = self._pseudo_inverse(jac0)[:, :, 0].copy()
+        self._pinv_init = self._pseudo_inverse(jac0)[0][:, :, 0].copy()
         self.jac = np.repeat(jac0, n, axis=2)
         self.pinv = np.repeat(self._pinv_init[:, :, None], n, axis=2)
         self._lhs = np.empty((2, 6, 3, n))
@@ -768,13 +774,18 @@ class BatchedStack:
         self.nominal.set_params(idx, 1.0, 1.0, 1.0, payload)
 
     # --- task kinematics at the reference ---------------------------------------------
-    def _jacobian(self, kin: BatchedKinematics) -> tuple[Arr, Arr, Arr, Arr, Arr]:
+    def _jacobian(self, kin: BatchedKinematics) -> tuple[Arr, Arr, Arr | None, Arr, Arr]:
         """At the FK stored in ``kin``: (J (5, 6, N), X (5, N), E^-1 (3, 3, N),
         r_j = p - O_j (6, 3, N), zxr = z_j x r_j (6, 3, N)).
 
-        Also keeps cos/sin of (alpha, beta) for :meth:`_jdot_qd`."""
-        alpha, beta, _ = kin.euler()
+        Also keeps cos/sin of (alpha, beta) for :meth:`_jdot_qd`. Position task: J = Jv,
+        X = p, no E^-1 (None)."""
         n = kin.n
+        if self.m == 3:
+            r = kin.p - kin.o
+            zxr = _cross(kin.z, r)
+            return zxr.transpose(1, 0, 2).copy(), kin.p.copy(), None, r, zxr
+        alpha, beta, _ = kin.euler()
         ab = np.empty((2, n))
         ab[0] = alpha
         ab[1] = beta
@@ -807,14 +818,15 @@ class BatchedStack:
         return jac, x, einv, r, zxr
 
     @staticmethod
-    def _pseudo_inverse(jac: Arr) -> Arr:
-        """``J+ = J^T (J J^T)^-1`` (6, 5, N)."""
+    def _pseudo_inverse(jac: Arr) -> tuple[Arr, Arr]:
+        """(``J+ = J^T (J J^T)^-1`` (6, m, N), ``(J J^T)^-1`` (m, m, N))."""
         jjt = np.einsum("ajn,bjn->abn", jac, jac)
         minv = _spd_inverse(jjt)
-        return np.einsum("ajn,abn->jbn", jac, minv)
+        return np.einsum("ajn,abn->jbn", jac, minv), minv
 
-    def _jdot_qd(self, qd: Arr, r: Arr, zxr: Arr, einv: Arr) -> Arr:
-        """``Jdot qd`` (5, N) of the thesis task at the stored FK (kinematics.task_state)."""
+    def _jdot_qd(self, qd: Arr, r: Arr, zxr: Arr, einv: Arr | None) -> tuple[Arr, Arr]:
+        """(``Jdot qd`` (m, N), the columns ``dJv_j/dt`` (6, 3, N)) at the stored FK, as
+        ``kinematics.task_state`` (exact: no finite difference)."""
         z = self.kin.z
         n = self.n
         qdc = qd[:, None, :]
@@ -826,19 +838,24 @@ class BatchedStack:
         rhs[0] = r
         rhs[1] = z
         first = _cross(lhs[0][None], rhs, out=self._first)
-        # second-level: zdot_j x r_j (times qd_j) and w_j x rdot_j
+        # rdot_j = v_T - v_{O_j} = omega_j x r_j + sum_{k > j} qd_k z_k x r_k
         c = zxr * qdc
         csum = np.cumsum(c, axis=0)
-        rdot = rhs[1]  # reuse: rdot_j = omega_j x r_j + sum_{k > j} c_k
+        rdot = rhs[1]
         np.subtract(csum[-1], csum, out=rdot)
         rdot += first[0]
+        # dJv_j/dt = zdot_j x r_j + z_j x rdot_j
         lhs[0] = first[1]
-        second = _cross(lhs, rhs, out=self._second)  # [zdot x r, w x rdot]
-        second[0] *= qdc
-        a_bias = second.sum(axis=(0, 1))
+        lhs[1] = z
+        second = _cross(lhs, rhs, out=self._second)
+        jdcol = second[0]
+        jdcol += second[1]
+        out = np.empty((self.m, n))
+        np.sum(jdcol * qdc, axis=0, out=out[:3])
+        if einv is None:
+            return out, jdcol
         wdot = (first[1] * qdc).sum(axis=0)
-        om = self._om
-        np.sum(lhs[1], axis=0, out=om)
+        om = np.einsum("jcn,jn->cn", z, qd)  # omega_6
         phid = np.einsum("kcn,cn->kn", einv, om)
         ca, cb, sa, sb = self._trig_ab
         ad, bd, gd = phid
@@ -848,10 +865,8 @@ class BatchedStack:
         edot[1] = -sa * adbd + (ca * sb * ad + sa * cb * bd) * gd
         edot[2] = -sb * bd * gd
         wdot -= edot
-        out = np.empty((5, n))
-        out[:3] = a_bias
         np.einsum("kcn,cn->kn", einv[:2], wdot, out=out[3:])
-        return out
+        return out, jdcol
 
     # --- one control step -------------------------------------------------------------
     def step(
@@ -876,23 +891,30 @@ class BatchedStack:
             q_new += (0.5 * h * h) * self.qdd
             kin.forward(q_new)
             jac, x, einv, r, zxr = self._jacobian(kin)
-            pinv = self._pseudo_inverse(jac)
+            pinv, minv = self._pseudo_inverse(jac)
             x_d = self._xd.take(k, axis=0).T
             xd_dot = self._xdd.take(k, axis=0).T
             xdd_d = self._xddd.take(k, axis=0).T
             e = x_d - x
-            e[3:] = wrap_angle(e[3:])
+            if self.m > 3:
+                e[3:] = wrap_angle(e[3:])
             rr = xd_dot + self.clik_gain * e
             qd_new = np.einsum("jan,an->jn", pinv, rr)
             jq = np.einsum("ajn,jn->an", jac, qs)
             qd_new += qs
             qd_new -= np.einsum("jan,an->jn", pinv, jq)
-            jdq = self._jdot_qd(qd_new, r, zxr, einv)
+            jdq, jdcol = self._jdot_qd(qd_new, r, zxr, einv)
             r_dot = xd_dot - np.einsum("ajn,jn->an", jac, qd_new)
             r_dot *= self.clik_gain
             r_dot += xdd_d
             r_dot -= jdq
             qdd_new = np.einsum("jan,an->jn", pinv, r_dot)
+            if self.task != "thesis":
+                # N Jdot^T (J J^T)^-1 r (JointReferenceGenerator._null_term)
+                y = np.einsum("abn,bn->an", minv, rr)
+                zt = np.einsum("jcn,cn->jn", jdcol, y)  # Jdot^T y (position rows)
+                qdd_new += zt
+                qdd_new -= np.einsum("jan,an->jn", pinv, np.einsum("ajn,jn->an", jac, zt))
             # 2. SMC-MDI1 on the measured state
             q, qd = state[:6], state[6:]
             e_dot = qd_new - qd

@@ -210,20 +210,26 @@ def test_other_tasks_and_action_repeat_match(task: str, repeat: int) -> None:
     assert ends >= n
 
 
-def test_self_motion_rollouts_match_single_envs() -> None:
+@pytest.mark.parametrize("task", ["thesis", "position"])
+def test_self_motion_rollouts_match_single_envs(task: str) -> None:
     """The RL residual's configuration (smc_mdi1, CLIK reference, no avoidance, action
-    projected on the null space), randomised scenarios, a 0.12 s trajectory so that
-    episodes truncate and autoreset; env 0 takes zero actions (the pure baseline).
+    projected on the null space; "position" is the agents' training task, "thesis" their
+    evaluation task), randomised scenarios, a 0.12 s trajectory so that episodes truncate
+    and autoreset; env 0 takes zero actions (the pure baseline).
 
     Torques get a looser absolute tolerance (1e-7 N m): inside its boundary layer the
     SMC's switching term has a gain c a_ii / dt ~ 3e3 N m per rad/s on the sliding
     variable, and the joint reference comes from solves with J J^T (condition number up
     to ~1e6: the wrist columns of the position rows scale with the 5.6 cm tool), so
     reference differences of ~1e-13 rad/s show as ~1e-9 N m (measured <= 2e-9 over 1000
-    inner steps); every other quantity keeps the default tolerance.
+    inner steps); every other quantity keeps the default tolerance. For the position task
+    the reference's null-space term uses Jdot^T y, which the single env takes by a central
+    difference of J and the batched stack exactly (they agree to ~1e-10 relative, below
+    these tolerances).
     """
     n, steps = 3, 30
-    kw = {"action_mode": "self_motion", "trajectory": short_trajectory(0.12), **RANDOMISED}
+    kw = {"action_mode": "self_motion", "task": task, "trajectory": short_trajectory(0.12)}
+    kw.update(RANDOMISED)
     ref = reference(n, **kw)
     env = BatchedPuma560AvoidEnv(n, **kw)
     assert env.action_repeat == 10
