@@ -98,11 +98,13 @@ class Table:
 
 MINI = 10
 """Steps per timed mini-block. A repeat of ``block`` steps is timed as mini-blocks of 10
-steps; a mini-block longer than OUTLIER times the repeat's median mini-block was
-interrupted by the OS scheduler (a time slice is ~4 ms, i.e. hundreds of steps) and is
-dropped (the count is reported). Every remaining step is kept, so steps that are
-genuinely more expensive (avoidance active, IK branch fallback) stay in the mean."""
-OUTLIER = 20.0
+steps; a mini-block that took more than OUTLIER times the repeat's median mini-block *and*
+more than PREEMPT seconds longer than it was interrupted by the OS scheduler (a time slice
+on a loaded machine is ~4 ms, far more than 10 genuinely expensive steps) and is dropped
+(the count is reported). Every other step is kept, so steps that are genuinely more
+expensive (avoidance active, IK branch fallback) stay in the mean."""
+OUTLIER = 3.0
+PREEMPT = 1.0e-3
 
 
 def _repeat(run: Callable[[int], float | None], n: int) -> tuple[float, int]:
@@ -114,7 +116,7 @@ def _repeat(run: Callable[[int], float | None], n: int) -> tuple[float, int]:
         dt = time.perf_counter() - t0 if spent is None else spent
         times.append(dt)
     med = statistics.median(times)
-    kept = [x for x in times if x <= OUTLIER * med]
+    kept = [x for x in times if x <= OUTLIER * med or x - med <= PREEMPT]
     return sum(kept) / (len(kept) * MINI), len(times) - len(kept)
 
 

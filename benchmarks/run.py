@@ -552,8 +552,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"timing: median over {s.repeats} repeats of {s.block} consecutive steps "
         f"(min-max shown), after {s.warmup} warm-up steps; each repeat timed in mini-blocks "
-        f"of 10 steps, those longer than 20x the repeat's median (OS preemption on this "
-        f"shared machine) dropped and counted. Ratio = figure / bare mj_step of "
+        f"of 10 steps, those longer than 3x the repeat's median and > 1 ms above it (OS "
+        f"preemption on this shared machine) dropped and counted. Ratio = figure / bare mj_step of "
         f"the project model = {t.base_us:.2f} us: the median of {len(t.probes)} mj_step "
         f"probes (median of 20 x 10 steps) interleaved with the rows of this run (min "
         f"{min(t.probes):.2f}, max {max(t.probes):.2f} us), so that load changes during the "

@@ -96,3 +96,18 @@ def stack_step(
     for j in range(6):
         out[j] = tau[j] + tav[j]
     return OK
+
+
+@njit(cache=True)
+def stack_step_packed(t, h, dt, q, qd, extra, ii, ff, rs, buf, theta, tb, tc, tse, out):
+    """:func:`stack_step` with its small parameter arrays packed (fewer arguments to box).
+
+    ii (int64): sflags 0:3, stask 3, sm 4, ck 5, ak 6, ri 7:12, fl 12:15, ci 15:23;
+    ff (float64): ct_l6 0, rf 1:8, cp 8:48, mp 48:55, ap 55:75.
+    """
+    return stack_step(
+        t, h, q, qd, dt, ii[0:3], extra, ii[3], ii[4],
+        ii[7:12], ff[1:8], rs, tb, tc, tse, ii[12:15], buf,
+        ii[5], ff[8:48], ii[15:23], ff[48:55], theta, ff[0],
+        ii[6], ff[55:75], out,
+    )

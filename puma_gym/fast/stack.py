@@ -45,10 +45,28 @@ class StackKernel:
         self.sm = int(TASK_M[self.stask])
         self.ct_l6 = float(getattr(self.cpack, "tool_length", 0.0))
         self.out = np.zeros(_stack.OUT)
-        self.sflags = np.zeros(3, dtype=np.int64)
-        self.sflags[2] = 1 if float(stack.tool_length) == float(self.reference.tool_length) else 0
         self.rm = int(self.reference.m)
         self.started = False
+        # packed small arrays (see _stack.stack_step_packed); the writable ones are views
+        rk, cp, ap = self.rk, self.cpack, self.apack
+        assert rk.ri.shape == (5,) and rk.fl.shape == (3,) and rk.rf.shape == (7,)
+        assert cp.cp.shape == (40,) and cp.ci.shape == (8,) and cp.mp.shape == (7,)
+        assert ap.ap.shape == (20,)
+        ii = np.zeros(23, dtype=np.int64)
+        ii[2] = 1 if float(stack.tool_length) == float(self.reference.tool_length) else 0
+        ii[3], ii[4], ii[5], ii[6] = self.stask, self.sm, cp.kind, ap.kind
+        ii[7:12] = rk.ri
+        ii[12:15] = rk.fl
+        ii[15:23] = cp.ci
+        rk.fl = ii[12:15]  # prepare() and the kernel write the flags here
+        ff = np.zeros(75)
+        ff[0] = self.ct_l6
+        ff[1:8] = rk.rf
+        ff[8:48] = cp.cp
+        ff[48:55] = cp.mp
+        ff[55:75] = ap.ap
+        self.ii, self.ff = ii, ff
+        self.sflags = ii[0:3]
 
     def current(self) -> bool:
         s = self.stack
@@ -110,14 +128,11 @@ class StackKernel:
             rk.pack()
         if not rk.use_sampler:
             rk.prepare(t, None)
-        cp = self.cpack
         out = self.out
-        st = _stack.stack_step(
-            t, h, qv, qdv, step_dt, sf, ex, self.stask, self.sm,
-            rk.ri, rk.rf, rk.rs, rk.tb, rk.tc, rk.tse, rk.fl, rk.buf,
-            ck, cp.cp, cp.ci, cp.mp,
-            controller_theta(ctrl) if ck == CTRL_SMC else _stack_theta, self.ct_l6,
-            ak, self.apack.ap, out,
+        st = _stack.stack_step_packed(
+            t, h, step_dt, qv, qdv, ex, self.ii, self.ff, rk.rs, rk.buf,
+            controller_theta(ctrl) if ck == CTRL_SMC else _stack_theta,
+            rk.tb, rk.tc, rk.tse, out,
         )
         if 0 < st < 30:
             return None
