@@ -88,7 +88,6 @@ Arr = NDArray[np.float64]
 
 _TL = np.asarray(TORQUE_LIMITS, dtype=np.float64)[:, None]  # (6, 1)
 _SAT = _TL - 1e-12
-_REWARD_KEYS = ("tracking", "effort", "clearance")
 _TERMINATIONS = (None, "collision", "diverged", "tracking")
 _COLLISION, _DIVERGED, _TRACKING = 1, 2, 3
 _EULER_ROWS = {"thesis": (0, 1), "vertical_free": (1, 2), "position": ()}
@@ -250,7 +249,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
     @property
     def t(self) -> Arr:
         """Simulated time of each env (s), ``steps * control_dt``."""
-        return self._k * self.dt
+        return np.asarray(self._k * self.dt, dtype=np.float64)
 
     # ------------------------------------------------------------------ scenario
     def _rng(self, i: int) -> np.random.Generator:
@@ -348,11 +347,12 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             )
         idx = np.flatnonzero(mask)
         drawn = []
-        for i in idx:
-            if seeds is not None and seeds[i] is not None:
-                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
-            drawn.append(self._draw_scenario(self._rng(int(i)), options))
-        for i, (centre, payload, mismatch, radius) in zip(idx, drawn, strict=True):
+        for i in idx.tolist():
+            seed_i = None if seeds is None else seeds[i]
+            if seed_i is not None:
+                self._rngs[i], _ = seeding.np_random(int(seed_i))
+            drawn.append(self._draw_scenario(self._rng(i), options))
+        for i, (centre, payload, mismatch, radius) in zip(idx.tolist(), drawn, strict=True):
             self._centre[:, i] = centre
             self._radius[i] = radius
             self._payload[i] = payload
@@ -386,7 +386,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
+            seeds = list(seed)  # type: ignore[arg-type]
             if len(seeds) != n:
                 raise ValueError(
                     f"If seeds are passed as a list the length must match num_envs={n} "
@@ -457,7 +457,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         if not fin.all():
             bad = np.flatnonzero(~fin)
             raise ValueError(f"actions must be finite (envs {bad.tolist()})")
-        clipped = (np.abs(a) > 1.0).any(axis=0)
+        clipped = np.asarray((np.abs(a) > 1.0).any(axis=0), dtype=bool)
         np.clip(a, -1.0, 1.0, out=a)
         return a, clipped
 
@@ -1034,7 +1034,7 @@ except ImportError:  # pragma: no cover - exercised only without SB3
     _SB3VecEnv = object  # type: ignore[assignment,misc]
 
 
-class BatchedSB3VecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
+class BatchedSB3VecEnv(_SB3VecEnv):
     """Stable-Baselines3 ``VecEnv`` over a :class:`BatchedPuma560AvoidEnv`.
 
     SB3 semantics: ``reset()`` returns the observations only (seeds from ``seed()`` and
@@ -1108,9 +1108,9 @@ class BatchedSB3VecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
                 infos[i][key] = v.item() if isinstance(v, np.generic) else v
         if done.any():
             final_obs = info["final_obs"]
-            for i in np.flatnonzero(done):
-                infos[i]["terminal_observation"] = final_obs[i]
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            for j in np.flatnonzero(done).tolist():
+                infos[j]["terminal_observation"] = final_obs[j]
+                infos[j]["TimeLimit.truncated"] = bool(truncated[j] and not terminated[j])
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:

@@ -42,7 +42,6 @@ __all__ = [
     "BatchedKinematics",
     "BatchedStack",
     "wrap_angle",
-    "euler_rate_rows",
     "DIVERGENCE_BOUND",
 ]
 
@@ -632,33 +631,6 @@ class BatchedKinematics:
         r = self.p - self.o
         v = _cross(w, r).sum(axis=0)
         return v, omega
-
-
-def euler_rate_rows(alpha: Arr, beta: Arr, rows: tuple[int, ...]) -> Arr:
-    """Rows ``rows`` of E^-1(alpha, beta) (len(rows), 3, N): ``phi_dot = E^-1 omega``.
-
-    Closed form of :func:`puma_gym.robot.kinematics.euler_rate_matrix_inverse`; raises
-    :class:`EulerSingularityError` where |sin(beta)| < EULER_SINGULARITY_TOL."""
-    ang = np.stack([alpha, beta])
-    cs = np.cos(ang)
-    sn = np.sin(ang)
-    ca, cb = cs[0], cs[1]
-    sa, sb = sn[0], sn[1]
-    if float(np.abs(sb).min()) < EULER_SINGULARITY_TOL:
-        raise EulerSingularityError("sin(beta) = 0: the ZYZ Euler-rate matrix is singular")
-    out = np.zeros((len(rows), 3, alpha.shape[0]))
-    for r, row in enumerate(rows):
-        if row == 0:  # alpha_dot = (-Ca Cb/Sb, -Sa Cb/Sb, 1) . omega
-            out[r, 0] = -ca * cb / sb
-            out[r, 1] = -sa * cb / sb
-            out[r, 2] = 1.0
-        elif row == 1:  # beta_dot = (-Sa, Ca, 0) . omega
-            np.negative(sa, out=out[r, 0])
-            out[r, 1] = ca
-        else:  # gamma_dot = (Ca/Sb, Sa/Sb, 0) . omega
-            out[r, 0] = ca / sb
-            out[r, 1] = sa / sb
-    return out
 
 
 # =========================================================================================

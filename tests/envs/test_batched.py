@@ -34,8 +34,10 @@ from puma_gym.envs.puma560_avoid import Puma560AvoidEnv
 from puma_gym.plant.analytic_plant import AnalyticPlant
 from puma_gym.plant.base import PlantDiverged
 from puma_gym.robot.dynamics import ClosedFormModel
+from puma_gym.robot.ik import branch_of
 from puma_gym.robot.kinematics import euler_zyz, frames, joint_origins, task_jacobian
 from puma_gym.robot.params import LINK_CAPSULE_RADIUS, OBSTACLE_RADIUS
+from puma_gym.task.trajectory import Trajectory
 from tests.envs._helpers import short_trajectory
 
 RTOL = 1e-9
@@ -247,14 +249,39 @@ def test_self_motion_rollouts_match_single_envs(task: str) -> None:
     assert truncations >= n
 
 
-def _obstacle_by_link3(q0: np.ndarray, gap: float) -> np.ndarray:
-    """A sphere centre beside the middle of link 3 at q0, ``gap`` m from its capsule, on
-    the side that a positive joint-1 rotation moves the link towards."""
+def _held_pose_trajectory(duration: float = 0.3) -> Trajectory:
+    """The tool pose of an extended arm (q = (-1.2, -0.5, 0.3, 0.3, 0.9, 0.2) rad), held:
+    a start posture independent of the thesis trajectory data, with room beside link 3."""
+    q = np.array([-1.2, -0.5, 0.3, 0.3, 0.9, 0.2])
+    fr = frames(q)
+    x = fr[7, :3, 3].tolist()
+    a, b, g = (float(v) for v in euler_zyz(fr[7]))
+    return Trajectory(
+        duration,
+        [0.0, duration],
+        [x, x],
+        alpha=([0.0], [a]),
+        beta=([0.0], [b]),
+        gamma=([0.0], [g]),
+        description="test: held pose of an extended arm",
+        ik_branch=branch_of(q).code,
+    )
+
+
+def _obstacle_by_link3(q0: np.ndarray, gap: float) -> tuple[np.ndarray, float]:
+    """A sphere centre beside link 3 at q0, ``gap`` m from its capsule, on the side that a
+    joint-1 rotation of sign ``s`` moves the link towards; returns (centre, s). The first
+    candidate that the env accepts (outside the base, off the start posture) is used."""
     o = joint_origins(q0)
-    mid = 0.5 * (o[3] + o[4])
-    direction = np.array([-mid[1], mid[0], 0.0])
-    direction /= np.linalg.norm(direction)
-    return mid + direction * (LINK_CAPSULE_RADIUS[3] + OBSTACLE_RADIUS + gap)
+    for frac in (0.5, 0.75, 0.9, 0.3):
+        point = o[3] + frac * (o[4] - o[3])
+        tangent = np.array([-point[1], point[0], 0.0])
+        tangent /= np.linalg.norm(tangent)
+        for sign in (1.0, -1.0):
+            centre = point + sign * tangent * (LINK_CAPSULE_RADIUS[3] + OBSTACLE_RADIUS + gap)
+            if single_env.obstacle_placement_problem(centre, OBSTACLE_RADIUS, q0) is None:
+                return centre, sign
+    raise AssertionError("no obstacle placement beside link 3 at q0")
 
 
 def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -262,10 +289,10 @@ def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch
     4th step (fault injected into both implementations: "diverged", penalty, last finite
     state), env 2 falls ("tracking"); then every env autoresets and goes on."""
     n = 3
-    kw = {"trajectory": short_trajectory(0.3), "payload": 0.0}
+    kw = {"trajectory": _held_pose_trajectory(0.3), "payload": 0.0}
     probe = Puma560AvoidEnv(plant="analytic", **kw)
     probe.reset(seed=0)
-    centre = _obstacle_by_link3(probe.plant.q, 0.01)
+    centre, sign = _obstacle_by_link3(probe.plant.q, 0.01)
     ref = reference(n, **kw)
     env = BatchedPuma560AvoidEnv(n, **kw)
     options = {"obstacle_centre": centre}
@@ -295,7 +322,7 @@ def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch
 
     monkeypatch.setattr(env._dyn, "rk4", faulty_rk4)
     push = np.zeros((n, 6))
-    push[0, 0] = 1.0  # joint 1 towards the obstacle
+    push[0, 0] = sign  # joint 1 towards the obstacle
     push[1, 1] = 0.3
     push[2, 2] = 1.0  # joint 3 away from the obstacle: "tracking"
     seen: set[str] = set()
@@ -308,10 +335,30 @@ def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch
 
 
 def test_real_divergence_is_detected_and_state_kept() -> None:
-    env = BatchedPuma560AvoidEnv(2, trajectory=short_trajectory(0.3))
+    """A joint state from which the scalar plant diverges in one step (Coriolis blow-up):
+    the batched env reports "diverged" for that env only, the penalty, and keeps the last
+    finite state."""
+    kw = {"trajectory": short_trajectory(0.3)}
+    env = BatchedPuma560AvoidEnv(2, **kw)
     _, info = env.reset(seed=0)
+    q0 = info["q"][0]
+    qd_bad = None
+    for speed in (3e3, 6e3, 9e3):
+        for joints in ((1,), (0, 1, 2), (1, 2)):
+            qd = np.zeros(6)
+            qd[list(joints)] = speed
+            plant = AnalyticPlant(payload=info["payload"][0])
+            plant.reset(q0, qd)
+            try:
+                plant.step(np.zeros(6))
+            except PlantDiverged:
+                qd_bad = qd
+                break
+        if qd_bad is not None:
+            break
+    assert qd_bad is not None, "no diverging state found"
     qd = np.zeros((2, 6))
-    qd[0, 1] = 9000.0  # a joint-2 rate near the divergence bound: Coriolis blows up
+    qd[0] = qd_bad
     obs0 = env.set_state(info["q"], qd)
     obs, reward, terminated, truncated, info = env.step(np.zeros((2, 6)))
     assert terminated.tolist() == [True, False]
