@@ -29,6 +29,8 @@ for _env_id, _kwargs in _VARIANTS.items():
         gym.register(
             id=_env_id,
             entry_point="puma_gym.envs.puma560_avoid:make_env",
+            # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point"): batched
+            vector_entry_point="puma_gym.envs.batched:make_batched_env",
             kwargs=_kwargs,
             max_episode_steps=None,
         )
