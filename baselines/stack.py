@@ -96,8 +96,30 @@ class ControlStack:
         self, q: NDArray[np.float64], z: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         """Project a joint velocity ``z`` (rad/s) on the task null space at ``q``."""
+        if self._kernel is not None:
+            out = self._kernel.null_space_velocity(q, z)
+            if out is not None:
+                return out
         jac = task_jacobian(q, self.task, self.tool_length)
         return null_space_projector(jac) @ z
+
+    def torque(
+        self,
+        t: float,
+        q: NDArray[np.float64],
+        qd: NDArray[np.float64],
+        dt: float,
+        extra_self_motion: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64]:
+        """``step(...).tau_cmd`` (N m): the same control step, returning only the commanded
+        torque. On the fast path it skips building the StackOutput and Reference objects
+        (the hot path of an env's inner loop, which reads nothing else)."""
+        kernel = self._kernel
+        if kernel is not None and kernel.current():
+            tau = kernel.step(t, q, qd, dt, extra_self_motion, lean=True)
+            if tau is not None:
+                return tau
+        return self.step(t, q, qd, dt, extra_self_motion).tau_cmd
 
     def step(
         self,

@@ -57,11 +57,15 @@ def _stack(controller: str, avoidance: str, mode: str, fast: bool) -> Any:
 class ClosedLoop:
     """A control stack closing the loop on the MuJoCo plant, stepped like the env does."""
 
-    def __init__(self, controller: str, avoidance: str, mode: str = "thesis", fast: bool = False):
+    def __init__(
+        self, controller: str, avoidance: str, mode: str = "thesis", fast: bool = False,
+        lean: bool = False,
+    ):
         from puma_gym.plant import make_plant
         from puma_gym.robot.params import TORQUE_LIMITS
 
         self.stack = _stack(controller, avoidance, mode, fast)
+        self.lean = lean  # stack.torque(...) instead of stack.step(...).tau_cmd
         self.plant = make_plant("mujoco", dt=DT, payload=_payload(controller))
         self.limits = np.asarray(TORQUE_LIMITS, dtype=np.float64)
         self.q0 = _q0()
@@ -76,6 +80,17 @@ class ClosedLoop:
         from puma_gym.plant.base import PlantDiverged
 
         plant, stack, lim = self.plant, self.stack, self.limits
+        if self.lean and record is None:
+            torque = stack.torque
+            for _ in range(n):
+                if plant.t >= self.duration - 0.5 * DT:
+                    self.reset()
+                tau = np.clip(torque(plant.t, plant.q, plant.qd, DT), -lim, lim)
+                try:
+                    plant.step(tau)
+                except PlantDiverged:
+                    self.reset()
+            return
         for k in range(n):
             if plant.t >= self.duration - 0.5 * DT:
                 self.reset()
@@ -286,10 +301,13 @@ def bench_pieces(t: Table, s: Settings) -> None:
 def bench_inner(t: Table, s: Settings) -> None:
     sec = "Inner step: plant + reference + controller + avoidance (MuJoCo plant, closed loop)"
 
-    def inner_row(ctrl: str, av: str, mode: str, fast: bool) -> Row:
-        loop = ClosedLoop(ctrl, av, mode=mode, fast=fast)
+    def inner_row(ctrl: str, av: str, mode: str, fast: bool, lean: bool = False) -> Row:
+        loop = ClosedLoop(ctrl, av, mode=mode, fast=fast, lean=lean)
         row = time_blocks(loop.run, s)
-        row.note = f"{mode} reference; blocks of {s.block} steps along the episode"
+        row.note = f"{mode} reference; repeats of {s.block} steps along the episode" + (
+            "; stack.torque(): the commanded torque only (no StackOutput/Reference objects)"
+            if lean else "; stack.step(...).tau_cmd, as the env does"
+        )
         return row
 
     for mode in ("thesis", "clik"):
@@ -300,6 +318,11 @@ def bench_inner(t: Table, s: Settings) -> None:
                 f"THESIS STACK smc_mdi1/repulsive_velocity, {mode} ref, {tag}",
                 lambda m=mode, f=fast: inner_row(*THESIS_STACK, m, f),
             )
+        t.guarded(
+            sec,
+            f"THESIS STACK smc_mdi1/repulsive_velocity, {mode} ref, fast, torque()",
+            lambda m=mode: inner_row(*THESIS_STACK, m, True, True),
+        )
     for ctrl in CONTROLLERS:
         for av in AVOIDANCE:
             for fast in (False, True):

@@ -140,13 +140,14 @@ def forces_torque(q, ap, tau):
 @njit(cache=True)
 def velocity(q, J, m, ap, qs):
     """RepulsiveVelocity.velocity (method 3) into qs (6,); status (J J^T singular)."""
-    o = np.empty((4, 3))
-    z = np.empty((3, 3))
+    ws = np.empty(72)  # one allocation for the temporaries (views below)
+    o = ws[0:12].reshape((4, 3))
+    z = ws[12:21].reshape((3, 3))
     arm_geometry(q, o, z)
     c = ap[0:3]
     energy = 1.0 if ap[14] != 0.0 else 0.0
     if ap[13] != 0.0:
-        n = np.empty(3)
+        n = ws[21:24]
         d2, _ = segment(o, 1, 2, c, n)
         d3, _ = segment(o, 2, 3, c, n)
         g2 = gate(d2, ap[4], ap[6])
@@ -159,7 +160,7 @@ def velocity(q, J, m, ap, qs):
         qs[j] = 0.0
     if energy == 0.0 and g2 == 0.0 and g3 == 0.0:
         return OK
-    grad = np.empty(6)
+    grad = ws[24:30]
     for j in range(6):
         grad[j] = energy * q[j]
     rb = ap[12]
@@ -195,11 +196,11 @@ def velocity(q, J, m, ap, qs):
                 (dp0 * v0 + dp1 * v1 + dp2 * v2) + (p0 * dv0 + p1 * dv1 + p2 * dv2)
             )
             grad[j] -= scale * gj
-    L = np.empty((m, m))
+    L = ws[30 : 30 + m * m].reshape((m, m))
     st = jjt_chol(J, m, L)
     if st != OK:
         return st
-    zz = np.empty(6)
+    zz = ws[66:72]
     for j in range(6):
         zz[j] = -grad[j]
     null_project(J, L, m, zz, qs)

@@ -212,17 +212,19 @@ def smc_compute(q, qd, q_d, qd_d, qdd_d, dt, cp, ci, mp, theta, tau, s_out):
     adaptive = ci[3] != 0
     reg = ci[4]
     c = cp[18]
-    v = np.empty(6)
+    ws = np.empty(29)  # one allocation for v, a, h0, adapt (views)
+    v = ws[0:6]
     for i in range(6):
         e = q_d[i] - q[i]
         ed = qd_d[i] - qd[i]
         lam = cp[i]
         s_out[i] = ed + lam * e
         v[i] = qdd_d[i] + lam * ed
-    a = np.empty(11)
-    h0 = np.empty(6)
+    a = ws[6:17]
+    h0 = ws[17:23]
     mass_and_bias(q, qd, mp, a, h0)
-    adapt = np.zeros(6)
+    adapt = ws[23:29]
+    adapt[:] = 0.0
     if adaptive:
         z = np.empty((6, 5))
         for i in range(6):

@@ -109,14 +109,15 @@ def _cr(a0, a1, a2, b0, b1, b2):
 @njit(cache=True)
 def tool_kinematics(fr, qd, jac, twist, bias):
     """kinematics._tool_kinematics: geometric J (6, 6), twist J qd (6,), bias Jdot qd (6,)."""
-    z = np.empty((6, 3))
-    r = np.empty((6, 3))
-    w = np.empty((6, 3))
-    om = np.empty((6, 3))
-    zxr = np.empty((6, 3))
-    wxr = np.empty((6, 3))
-    zdot = np.empty((6, 3))
-    c = np.empty((6, 3))
+    ws = np.empty((8, 6, 3))  # one allocation for the eight (6, 3) temporaries
+    z = ws[0]
+    r = ws[1]
+    w = ws[2]
+    om = ws[3]
+    zxr = ws[4]
+    wxr = ws[5]
+    zdot = ws[6]
+    c = ws[7]
     for j in range(6):
         for k in range(3):
             z[j, k] = fr[j + 1, k, 2]
@@ -246,25 +247,40 @@ def task_coordinates(fr, task, x):
         x[k] = fr[7, k, 3]
     if task == 2:
         return
-    phi = np.empty(3)
-    euler_fr(fr, phi)
-    x[3] = phi[_sel(task, 0)]
-    x[4] = phi[_sel(task, 1)]
+    sb = math.hypot(fr[7, 2, 0], fr[7, 2, 1])
+    beta = math.atan2(sb, fr[7, 2, 2])
+    if sb > 1e-12:
+        alpha = math.atan2(fr[7, 1, 2], fr[7, 0, 2])
+        gamma = math.atan2(fr[7, 2, 1], -fr[7, 2, 0])
+    elif fr[7, 2, 2] > 0.0:
+        alpha = 0.0
+        gamma = math.atan2(fr[7, 1, 0], fr[7, 0, 0])
+    else:
+        alpha = 0.0
+        gamma = math.atan2(fr[7, 0, 1], fr[7, 1, 1])
+    if task == 0:
+        x[3] = alpha
+        x[4] = beta
+    else:
+        x[3] = beta
+        x[4] = gamma
+
 
 
 @njit(cache=True)
 def task_jacobian(fr, task, J):
     """kinematics.task_jacobian_from_frames into J (m, 6); status."""
-    jg = np.empty((6, 6))
+    ws = np.empty(48)
+    jg = ws[0:36].reshape((6, 6))
     geometric_jacobian(fr, jg)
     for k in range(3):
         for j in range(6):
             J[k, j] = jg[k, j]
     if task == 2:
         return OK
-    phi = np.empty(3)
+    phi = ws[36:39]
     euler_fr(fr, phi)
-    e = np.empty((3, 3))
+    e = ws[39:48].reshape((3, 3))
     st = einv_into(phi[0], phi[1], e)
     if st != OK:
         return st
@@ -278,9 +294,10 @@ def task_jacobian(fr, task, J):
 @njit(cache=True)
 def task_state(fr, qd, task, X, Xdot, J, Jdq):
     """kinematics.task_state_from_frames: X, X_dot, J, Jdot qd (m rows); status."""
-    jg = np.empty((6, 6))
-    tw = np.empty(6)
-    bi = np.empty(6)
+    ws = np.empty(63)
+    jg = ws[0:36].reshape((6, 6))
+    tw = ws[36:42]
+    bi = ws[42:48]
     tool_kinematics(fr, qd, jg, tw, bi)
     for k in range(3):
         X[k] = fr[7, k, 3]
@@ -290,15 +307,15 @@ def task_state(fr, qd, task, X, Xdot, J, Jdq):
             J[k, j] = jg[k, j]
     if task == 2:
         return OK
-    phi = np.empty(3)
+    phi = ws[48:51]
     euler_fr(fr, phi)
     alpha = phi[0]
     beta = phi[1]
-    e = np.empty((3, 3))
+    e = ws[51:60].reshape((3, 3))
     st = einv_into(alpha, beta, e)
     if st != OK:
         return st
-    phid = np.empty(3)
+    phid = ws[60:63]
     for i in range(3):
         phid[i] = e[i, 0] * tw[3] + e[i, 1] * tw[4] + e[i, 2] * tw[5]
     ca = math.cos(alpha)
@@ -355,15 +372,14 @@ def jjt_chol(J, m, L):
 
 @njit(cache=True)
 def chol_solve(L, m, b, x):
-    """x = (L L^T)^-1 b."""
-    y = np.empty(m)
+    """x = (L L^T)^-1 b (x may not alias b; substitutions done in place in x)."""
     for i in range(m):
         s = b[i]
         for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
     for i in range(m - 1, -1, -1):
-        s = y[i]
+        s = x[i]
         for k in range(i + 1, m):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
@@ -384,13 +400,14 @@ def pinv_apply(J, L, m, b, out):
 @njit(cache=True)
 def null_project(J, L, m, z, out):
     """out = (I - J+ J) z."""
-    jz = np.empty(m)
+    ws = np.empty(12)
+    jz = ws[0:m]
     for k in range(m):
         s = 0.0
         for j in range(6):
             s += J[k, j] * z[j]
         jz[k] = s
-    tmp = np.empty(6)
+    tmp = ws[6:12]
     pinv_apply(J, L, m, jz, tmp)
     for j in range(6):
         out[j] = z[j] - tmp[j]
@@ -551,12 +568,13 @@ def ik_nearest(T, l6, q_ref, out):
 def ik_continuous(T, l6, q_ref, out):
     """baselines.reference.ik_continuous: q_ref's branch, unwrapped; 8-branch fallback."""
     s, e, w = branch_code(q_ref)
-    q = np.empty(6)
+    ws = np.empty(12)
+    q = ws[0:6]
     st = ik_solve(T, l6, s, e, w, 0.0, q)
     if st != OK:
         return st
     big = 0.0
-    dq = np.empty(6)
+    dq = ws[6:12]
     for j in range(6):
         dq[j] = wrap(q[j] - q_ref[j])
         big = max(big, abs(dq[j]))

@@ -43,6 +43,7 @@ BUF = 64
 O_X, O_V, O_A, O_FREE, O_QS = 0, 6, 12, 18, 21
 O_XD, O_XDD, O_XDDD, O_Q, O_QD, O_QDD = 27, 32, 37, 42, 48, 54
 STATE = 67
+WS = 330  # size of ref_core's workspace
 O_JC = 36  # cache: task Jacobian (m x 6, row-major) at the state's q; rs[66] = 1 if valid
 
 
@@ -179,10 +180,11 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
     l6 = rf[0]
     if fl[0] != 0:
         traj_sample(tb, tc, tse, rf[1], t, buf)
-    x_d = np.empty(m)
-    xd_dot = np.empty(m)
-    xdd_d = np.empty(m)
-    traj_free = np.empty(3)
+    ws = np.empty(WS)  # one allocation for every temporary of the step (views below)
+    x_d = ws[0:m]
+    xd_dot = ws[5 : 5 + m]
+    xdd_d = ws[10 : 10 + m]
+    traj_free = ws[15:18]
     if fl[0] != 0:
         for k in range(m):
             p = _pose_index(task, k)
@@ -200,23 +202,30 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             traj_free[k] = buf[O_FREE + k]
     has_qs = fl[2] != 0
     qs = buf[O_QS:O_QS + 6]
-    q = np.empty(6)
-    fr = np.empty((8, 4, 4))
-    J = np.empty((m, 6))
-    L = np.empty((m, m))
-    X = np.empty(m)
-    Xdot = np.empty(m)
-    Jt = np.empty((m, 6))
-    Jdq = np.empty(m)
-    rhs = np.empty(m)
-    nt = np.empty(6)
-    qd_out = np.empty(6)
-    qdd_out = np.empty(6)
+    q = ws[18:24]
+    fr = ws[24:152].reshape((8, 4, 4))
+    J = ws[152 : 152 + 6 * m].reshape((m, 6))
+    L = ws[182 : 182 + m * m].reshape((m, m))
+    X = ws[207 : 207 + m]
+    Xdot = ws[212 : 212 + m]
+    Jt = ws[217 : 217 + 6 * m].reshape((m, 6))
+    Jdq = ws[247 : 247 + m]
+    rhs = ws[252 : 252 + m]
+    nt = ws[257:263]
+    qd_out = ws[263:269]
+    qdd_out = ws[269:275]
+    q_pred = ws[275:281]
+    free = ws[281:284]
+    phi = ws[284:287]
+    T = ws[287:303].reshape((4, 4))
+    qd0 = ws[303:309]
+    e = ws[309:314]
+    r = ws[314 : 314 + m]
+    jq = ws[319 : 319 + m]
+    tmp = ws[324:330]
     if mode == 0:
         free_prev = rs[33]
         if h > 0.0:
-            q_pred = np.empty(6)
-            free = np.empty(3)
             if fmode == 0:
                 c2 = 0.5 * h * h
                 for j in range(6):
@@ -224,7 +233,6 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
                 if task == 0:
                     free[0] = rs[33]
                 else:
-                    phi = np.empty(3)
                     fk(q_pred, l6, fr)
                     euler_fr(fr, phi)
                     for k in range(nf):
@@ -241,7 +249,6 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
                     q_pred[j] = rs[j]
                 for k in range(nf):
                     free[k] = traj_free[k]
-            T = np.empty((4, 4))
             task_pose(x_d, task, free, T)
             st = ik_continuous(T, l6, q_pred, q)
             if st != OK:
@@ -253,7 +260,6 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
                 q[j] = rs[j]
         fk(q, l6, fr)
         if task == 0:
-            phi = np.empty(3)
             euler_fr(fr, phi)
             free_prev = phi[2]
         st = task_jacobian(fr, task, J)
@@ -262,7 +268,6 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
         st = jjt_chol(J, m, L)
         if st != OK:
             return st
-        qd0 = np.empty(6)
         pinv_apply(J, L, m, xd_dot, qd0)
         st = task_state(fr, qd0, task, X, Xdot, Jt, Jdq)
         if st != OK:
@@ -300,20 +305,16 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
         if st != OK:
             return st
         task_coordinates(fr, task, X)
-        e = np.empty(m)
         task_error(x_d, X, m, e)
-        r = np.empty(m)
         for k in range(m):
             r[k] = xd_dot[k] + rf[2 + k] * e[k]
         pinv_apply(J, L, m, r, qd_out)
         if has_qs:
-            jq = np.empty(m)
             for k in range(m):
                 s = 0.0
                 for j in range(6):
                     s += J[k, j] * qs[j]
                 jq[k] = s
-            tmp = np.empty(6)
             pinv_apply(J, L, m, jq, tmp)
             for j in range(6):
                 qd_out[j] = qd_out[j] + qs[j] - tmp[j]

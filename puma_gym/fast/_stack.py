@@ -23,7 +23,7 @@ from puma_gym.fast._avoid import (
     velocity,
 )
 from puma_gym.fast._ctrl import ct_compute, smc_compute
-from puma_gym.fast._kin import OK, fk, task_jacobian
+from puma_gym.fast._kin import OK, fk, jjt_chol, null_project, task_jacobian
 from puma_gym.fast._ref import O_JC, O_Q, O_QD, O_QDD, O_QS, O_XD, O_XDD, O_XDDD, ref_core
 
 OUT = 63
@@ -111,3 +111,20 @@ def stack_step_packed(t, h, dt, q, qd, extra, ii, ff, rs, buf, theta, tb, tc, ts
         ii[5], ff[8:48], ii[15:23], ff[48:55], theta, ff[0],
         ii[6], ff[55:75], out,
     )
+
+
+@njit(cache=True)
+def null_space_velocity(q, l6, task, m, z, out):
+    """ControlStack.null_space_velocity: (I - J+ J) z with J the task Jacobian at q; status."""
+    fr = np.empty((8, 4, 4))
+    fk(q, l6, fr)
+    J = np.empty((m, 6))
+    st = task_jacobian(fr, task, J)
+    if st != OK:
+        return st
+    L = np.empty((m, m))
+    st = jjt_chol(J, m, L)
+    if st != OK:
+        return st
+    null_project(J, L, m, z, out)
+    return OK

@@ -83,17 +83,18 @@ class ControllerPack:
             if ctrl.phi is not None:
                 cp[12:18] = ctrl.phi
             cp[18] = ctrl.boundary_gain
+            ad: Any = ctrl  # the adaptive subclass's attributes
             if adaptive:
-                cp[19:25] = ctrl.eta
-                cp[25:31] = ctrl.theta_bound
-                cp[31] = ctrl.leakage
-                cp[32] = ctrl._update_sign
+                cp[19:25] = ad.eta
+                cp[25:31] = ad.theta_bound
+                cp[31] = ad.leakage
+                cp[32] = ad._update_sign
             self.ci[:5] = (
                 0 if ctrl.family == "MDI" else 1,
                 _SWITCH[ctrl.switching],
                 0 if ctrl.phi is None else 1,
                 1 if adaptive else 0,
-                _REGRESSOR[ctrl.regressor] if adaptive else 0,
+                _REGRESSOR[ad.regressor] if adaptive else 0,
             )
             self.kind = CTRL_SMC
         elif type(ctrl) is ComputedTorque:

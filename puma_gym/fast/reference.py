@@ -58,7 +58,10 @@ class ReferenceKernel:
         self.use_sampler = arrays is not None
         if arrays is None:
             arrays = (np.zeros(1), np.zeros((1, 6, 6)), np.zeros((2, 3, 6)), 0.0)
-        self.tb, self.tc, self.tse, dur = arrays
+        self.tb: np.ndarray = arrays[0]
+        self.tc: np.ndarray = arrays[1]
+        self.tse: np.ndarray = arrays[2]
+        dur = arrays[3]
         self.rf = np.zeros(2 + 5)
         self.rf[0] = gen.tool_length
         self.rf[1] = dur

@@ -78,10 +78,23 @@ class StackKernel:
             and self.cpack.current()
         )
 
+    def null_space_velocity(self, q: Any, z: Any) -> np.ndarray | None:
+        """(I - J+ J) z at q (the stack's task), or None to ask for the numpy path."""
+        qv = _joint(q, "q")
+        zv = np.ascontiguousarray(z, dtype=np.float64)
+        if zv.shape != (6,):
+            return None
+        out = np.empty(6)
+        st = _stack.null_space_velocity(qv, float(self.stack.tool_length), self.stask, self.sm,
+                                        zv, out)
+        return out if st == 0 else None
+
     def step(
-        self, t: float, q: np.ndarray, qd: np.ndarray, dt: float, extra: np.ndarray | None
+        self, t: float, q: np.ndarray, qd: np.ndarray, dt: float, extra: np.ndarray | None,
+        lean: bool = False,
     ) -> Any:
-        """One control step; returns a StackOutput, or None to ask for the numpy path."""
+        """One control step; returns a StackOutput (``lean``: only tau_cmd), or None to ask
+        for the numpy path."""
         gen = self.reference
         ctrl = self.controller
         ck = self.cpack.kind
@@ -138,6 +151,11 @@ class StackKernel:
             return None
         gen._t = t
         self.started = True
+        if lean and st == 0 and ck != CTRL_NONE and ak >= 0:
+            r = out[0:30].copy()
+            if ck == CTRL_SMC:
+                ctrl.last_S = r[24:30]
+            return r[0:6]
         r = out.copy()  # one copy; every result below is a view of it
         m = self.rm
         ref = Reference(
@@ -161,6 +179,8 @@ class StackKernel:
             tau_cmd, tau_task, tau_avoid = r[0:6], r[6:12], r[12:18]
         if ck == CTRL_SMC and st == 0:
             ctrl.last_S = r[24:30]
+        if lean:
+            return tau_cmd
         return StackOutput(tau_cmd, tau_task, tau_avoid, r[18:24], ref)
 
 

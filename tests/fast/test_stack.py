@@ -99,3 +99,29 @@ def test_stack_errors_match_numpy():
     b.step(0.0, b.reference.q_d, np.zeros(6), DT)
     with pytest.raises(ValueError):
         b.step(-1.0, b.reference.q_d, np.zeros(6), DT)
+
+
+@pytest.mark.parametrize("mode", ["thesis", "clik"])
+def test_torque_and_null_space_velocity(mode):
+    """stack.torque() == stack.step().tau_cmd; the compiled null-space projection == numpy."""
+    rng = np.random.default_rng(4)
+    a = make_stack("smc_mdi2", "repulsive_velocity", reference_mode=mode)
+    q0 = a.reference.reset().q_d
+    ob = _obstacle_near_arm(q0)
+    a = make_stack("smc_mdi2", "repulsive_velocity", reference_mode=mode, obstacle=ob)
+    b = make_stack("smc_mdi2", "repulsive_velocity", reference_mode=mode, obstacle=ob)
+    b.fast = True
+    a.reset(q0)
+    b.reset(q0)
+    for k in range(30):
+        q = b.reference.q_d + rng.normal(size=6) * 2e-3
+        qd = rng.normal(size=6) * 0.05
+        z = rng.normal(size=6) * 0.1
+        za, zb = a.null_space_velocity(q, z), b.null_space_velocity(q, z)
+        assert close(za, zb)
+        ta = a.step(k * DT, q, qd, DT, extra_self_motion=za).tau_cmd
+        tb = b.torque(k * DT, q, qd, DT, extra_self_motion=zb)
+        assert close(ta, tb)
+        assert close(a.controller.last_S, b.controller.last_S)
+    assert close(a.controller.theta, b.controller.theta)
+    assert close(a.torque(30 * DT, q, qd, DT), b.step(30 * DT, q, qd, DT).tau_cmd)
