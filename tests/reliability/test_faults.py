@@ -1,0 +1,314 @@
+"""Faults (issue 8, part 2): forced simulation divergence, MuJoCo warnings, crashing cells.
+
+Divergence is forced for real, not mocked where the public surface allows it:
+
+* MuJoCo plant: the ``MjModel`` is public (``env.unwrapped.model``): a huge actuator gear
+  (huge torques) or a huge ``opt.timestep``.
+* analytic plant: ``plant.step`` with a huge torque; through the env, the env module's
+  torque limits raised (the action scaling) so that an action of 1 commands 1e9 N m.
+
+Every case must end the episode with ``info["diverged"] = True``, raise nothing (no numpy
+``RuntimeWarning`` either: warnings are errors here), keep a finite observation, and leave
+the env usable: after ``reset`` it runs exactly as a fresh env.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import math
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from puma_gym.envs import puma560_avoid
+from puma_gym.plant import PlantDiverged, make_plant
+from puma_gym.robot.params import TORQUE_LIMITS
+from tests.reliability._helpers import actions, first_difference, make, rollout
+
+ONES = np.ones(6, dtype=np.float32)
+
+
+@contextlib.contextmanager
+def no_warnings() -> Iterator[None]:
+    """Any Python warning (numpy overflow, invalid value, ...) is an error inside."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        yield
+
+
+@contextlib.contextmanager
+def huge_gear(model, gear: float = 1e9) -> Iterator[None]:  # noqa: ANN001
+    """Multiply every actuator's torque by ``gear`` (MjModel.actuator_gear), then restore."""
+    saved = model.actuator_gear[:, 0].copy()
+    model.actuator_gear[:, 0] = gear
+    try:
+        yield
+    finally:
+        model.actuator_gear[:, 0] = saved
+
+
+# ----------------------------------------------------------------------------- plants
+def test_analytic_plant_huge_torque_raises_plant_diverged_and_keeps_its_state() -> None:
+    plant = make_plant("analytic")
+    q0 = np.array([0.1, -0.2, 0.3, 0.0, 0.5, 0.0])
+    for tau in (1e8, 1e100, 1e300):
+        plant.reset(q0)
+        with no_warnings(), pytest.raises(PlantDiverged, match="non-finite or exceeded"):
+            plant.step(np.full(6, tau))
+        assert plant.diverged
+        np.testing.assert_array_equal(plant.q, q0)  # the last finite state
+        assert plant.t == 0.0
+        with pytest.raises(PlantDiverged, match="reset"):
+            plant.step(np.zeros(6))
+    plant.reset(q0)
+    plant.step(np.zeros(6))
+    assert not plant.diverged and plant.t == pytest.approx(1e-3)
+
+
+def test_mujoco_plant_diverges_on_a_huge_gear() -> None:
+    plant = make_plant("mujoco")
+    q0 = np.array([0.1, -0.2, 0.3, 0.0, 0.5, 0.0])
+    with huge_gear(plant.model, 1e30):
+        plant.reset(q0)
+        with no_warnings(), pytest.raises(PlantDiverged, match="mjWARN_BADQACC"):
+            plant.step(np.full(6, 1.0))
+        assert plant.diverged
+        np.testing.assert_array_equal(plant.q, q0)  # the last finite state
+        assert plant.warnings().get("mjWARN_BADQACC", 0) >= 1
+        with pytest.raises(PlantDiverged, match="reset"):
+            plant.step(np.zeros(6))
+    plant.reset(q0)
+    assert plant.warnings() == {}
+    plant.step(np.zeros(6))
+    assert not plant.diverged
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="puma_gym/plant/mujoco_plant.py:MujocoPlant.step: the fast finiteness check "
+    "math.isfinite(arr.dot(arr)) overflows for |tau| > ~1e154 and numpy emits RuntimeWarning "
+    "'overflow encountered in dot' (an error under the project's filterwarnings), although the "
+    "torque is finite and the documented behaviour is a silent clamp to ctrlrange",
+)
+def test_mujoco_plant_clamps_a_huge_finite_torque_silently() -> None:
+    plant = make_plant("mujoco")
+    plant.reset(np.array([0.1, -0.2, 0.3, 0.0, 0.5, 0.0]))
+    with no_warnings():
+        plant.step(np.full(6, 1e300))
+    assert not plant.diverged and np.all(np.isfinite(plant.qd))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="puma_gym/plant/analytic_plant.py:AnalyticPlant: dt is a plain attribute (Plant."
+    "__init__ validates it once); assigning plant.dt is not validated (MujocoPlant.dt is) and "
+    "does not change the RK4 step self._h, so t advances by the new dt while the state "
+    "integrates the old one",
+)
+def test_analytic_plant_dt_assignment_is_validated_and_used() -> None:
+    plant = make_plant("analytic")
+    with pytest.raises(ValueError, match="dt"):
+        plant.dt = 1.0e3  # MujocoPlant refuses it
+    plant.dt = 2.0e-3
+    plant.reset(np.zeros(6))
+    plant.step(np.zeros(6))
+    reference = make_plant("analytic", dt=2.0e-3)
+    reference.reset(np.zeros(6))
+    reference.step(np.zeros(6))
+    np.testing.assert_array_equal(plant.q, reference.q)
+
+
+# ----------------------------------------------------------------------------- env
+def _force(env, how: str, monkeypatch: pytest.MonkeyPatch, stack: contextlib.ExitStack) -> None:  # noqa: ANN001
+    u = env.unwrapped
+    if how == "huge_gear":
+        stack.enter_context(huge_gear(u.model))
+    elif how == "huge_timestep":
+        monkeypatch.setattr(u.model.opt, "timestep", 1.0e3)
+    elif how == "huge_torque":
+        monkeypatch.setattr(puma560_avoid, "TORQUE_LIMITS", TORQUE_LIMITS * 1e9)
+    else:  # pragma: no cover
+        raise ValueError(how)
+
+
+TORQUE_ENV, SELF_MOTION_ENV = "Puma560Avoid-v0", "Puma560AvoidSelfMotion-v0"
+
+
+@pytest.mark.parametrize(
+    ("env_id", "plant", "how"),
+    [
+        (TORQUE_ENV, "mujoco", "huge_gear"),
+        (TORQUE_ENV, "mujoco", "huge_timestep"),
+        (TORQUE_ENV, "analytic", "huge_torque"),
+        (SELF_MOTION_ENV, "mujoco", "huge_gear"),
+        (SELF_MOTION_ENV, "mujoco", "huge_timestep"),
+    ],
+)
+def test_forced_divergence_ends_the_episode_and_reset_recovers(
+    env_id: str, plant: str, how: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    env = make(env_id, plant=plant)
+    obs0, _ = env.reset(seed=0)
+    env.step(np.zeros(6, np.float32))  # a good step first
+    with monkeypatch.context() as m, contextlib.ExitStack() as stack:
+        _force(env, how, m, stack)
+        with no_warnings():
+            steps = 0
+            while True:
+                obs, reward, term, trunc, info = env.step(ONES)
+                steps += 1
+                if term or trunc or steps > 50:
+                    break
+        assert term and not trunc, info["termination"]
+        assert info["diverged"] is True and info["termination"] == "diverged"
+        assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+        assert math.isfinite(reward) and reward == sum(info["reward_terms"].values())
+        assert reward == -puma560_avoid.DIVERGENCE_PENALTY
+        if how == "huge_gear":
+            assert info["mujoco_warnings"].get("mjWARN_BADQACC", 0) >= 1  # surfaced in info
+        with pytest.raises(RuntimeError, match="reset"):
+            env.step(ONES)
+    # usable again: after reset it runs exactly as a fresh env
+    acts = actions(30, seed=5)
+    again = rollout(env, 3, acts)
+    fresh = rollout(make(env_id, plant=plant), 3, acts)
+    assert first_difference(again, fresh) is None
+    obs, info = env.reset(seed=0)
+    np.testing.assert_array_equal(obs, obs0)
+    assert not info["diverged"] and info["mujoco_warnings"] == {}
+
+
+@pytest.mark.parametrize("plant", ["analytic", "mujoco"])
+def test_time_step_extremes_of_the_documented_range(plant: str) -> None:
+    """control_dt at its bounds: 0.1 s (the arm cannot follow: a tracking end, not a
+    divergence) and 1e-6 s (runs, time exact); nothing raises."""
+    with no_warnings():
+        env = make(plant=plant, control_dt=0.1)
+        env.reset(seed=0)
+        obs, _, term, _, info = env.step(ONES)
+        assert term and info["termination"] == "tracking" and not info["diverged"]
+        assert np.all(np.isfinite(obs))
+        env = make(plant=plant, control_dt=1e-6)
+        env.reset(seed=0)
+        for _ in range(100):
+            obs, _, term, trunc, info = env.step(ONES)
+        assert not (term or trunc) and np.all(np.isfinite(obs))
+        assert info["t"] == pytest.approx(1e-4, rel=1e-12)
+
+
+@pytest.mark.parametrize("plant", ["analytic", "mujoco"])
+def test_extreme_valid_inputs_never_raise(plant: str) -> None:
+    """The harshest documented settings (lightest plant with 10x friction, 1000 N payload
+    on it, largest obstacle offsets, bang-bang torques, the longest action repeat): the
+    episode ends by the env's own rules and nothing raises."""
+    env = make(plant=plant, action_repeat=1000, obstacle_offset_range=(0.04, 0.04, 0.02))
+    options = {"payload": 1000.0, "mismatch": {"mass": 0.1, "friction": 10.0, "payload": 10.0}}
+    with no_warnings():
+        for seed in range(3):
+            env.reset(seed=seed, options=options)
+            for k in range(20):
+                obs, r, term, trunc, info = env.step(ONES * (-1) ** k)
+                assert np.all(np.isfinite(obs)) and math.isfinite(r)
+                if term or trunc:
+                    break
+            assert term or trunc
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="puma_gym/plant/mujoco_plant.py: MuJoCo's default warning handler (no "
+    "mujoco.set_mju_user_warning installed) prints each warning to stdout and appends it to "
+    "MUJOCO_LOG.TXT in the user's working directory; the warnings are already counted in "
+    "info['mujoco_warnings'], so the file is output nobody asked for",
+)
+def test_mujoco_warnings_do_not_write_files_in_the_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    env = make(plant="mujoco")
+    env.reset(seed=0)
+    with huge_gear(env.unwrapped.model):
+        info = env.step(ONES)[4]
+    assert info["diverged"] and info["mujoco_warnings"]
+    assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- leaderboard
+AGENTS = "tests.reliability._helpers:"
+
+
+def _leaderboard(tmp_path: Path, *argv: str) -> tuple[int, list[dict[str, str]], str]:
+    from leaderboard.__main__ import main
+
+    out = tmp_path / "out"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main([
+            "--quick", "--plant", "analytic", "--scenarios", "thesis", "--seeds", "0",
+            "--no-figures", "--no-progress", "--reps", "10", "--out", str(out), *argv,
+        ])  # fmt: skip
+    with open(out / "leaderboard.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return rc, rows, err.getvalue()
+
+
+def test_crashing_cells_are_recorded_as_failed_and_the_run_goes_on(tmp_path: Path) -> None:
+    """Real cells (no fake evaluator): a policy that raises, one that returns NaN actions
+    (refused by env.step) and a sound one, in one run."""
+    agents = ["CrashingPolicy", "NaNPolicy", "ZeroTorquePolicy"]
+    rc, rows, err = _leaderboard(
+        tmp_path, "--jobs", "1", "--strict", *[x for a in agents for x in ("--agent", AGENTS + a)]
+    )
+    assert rc == 1 and "2 cell(s) failed" in err  # --strict: exit status 1, everything written
+    by = {r["agent"].split(":")[-1]: r for r in rows}
+    assert set(by) == set(agents)
+    assert by["CrashingPolicy"]["status"] == "failed"
+    assert "ZeroDivisionError: reliability test: the policy crashed on purpose" in (
+        by["CrashingPolicy"]["error"]
+    )
+    assert by["NaNPolicy"]["status"] == "failed"
+    assert "action must be finite" in by["NaNPolicy"]["error"]
+    ok = by["ZeroTorquePolicy"]
+    assert ok["status"] == "ok" and ok["error"] == "" and float(ok["env_steps"]) > 0
+    report = (tmp_path / "out" / "LEADERBOARD.md").read_text()
+    assert "Failed cells" in report and "ZeroDivisionError" in report
+
+
+@pytest.mark.slow
+def test_a_dying_worker_is_recorded_as_failed_and_the_run_goes_on(tmp_path: Path) -> None:
+    """A cell whose worker process exits (os._exit) is retried once, then recorded as
+    failed; the run completes and writes its report."""
+    rc, rows, err = _leaderboard(tmp_path, "--jobs", "2", "--agent", AGENTS + "DyingPolicy")
+    assert rc == 0 and "1 cell(s) failed" in err
+    (row,) = rows
+    assert row["status"] == "failed" and "worker process died" in row["error"]
+    assert (tmp_path / "out" / "LEADERBOARD.md").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=False,  # timing-dependent: the bug shows in about 6 runs out of 10 here
+    reason="leaderboard/runner.py:_run_pool charges a BrokenProcessPool to every cell in "
+    "flight: a sound cell running beside a dying one is retried with it and, after "
+    "MAX_ATTEMPTS, recorded as 'worker process died' although it never failed. Whether it "
+    "happens depends on when concurrent.futures notices the death, so the same command gives "
+    "different CSVs from run to run (not strict for that reason)",
+)
+def test_a_dying_worker_does_not_fail_the_cells_beside_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sync = tmp_path / "sync"
+    sync.mkdir()
+    monkeypatch.setenv("PUMA_REL_SYNC", str(sync))  # the sound cell is in flight at the death
+    rc, rows, _ = _leaderboard(
+        tmp_path, "--jobs", "2", "--agent", AGENTS + "DyingPolicy", "--agent", AGENTS + "SlowZeroPolicy"
+    )
+    by = {r["agent"].split(":")[-1]: r for r in rows}
+    assert by["DyingPolicy"]["status"] == "failed"
+    log = (sync / "log.txt").read_text() if (sync / "log.txt").exists() else ""
+    assert by["SlowZeroPolicy"]["status"] == "ok", (by["SlowZeroPolicy"]["error"], log)
