@@ -14,6 +14,8 @@ $(STAMP): pyproject.toml constraints.txt
 	# CPU build of torch first (offline wheel on this machine); never a CUDA build.
 	$(PY) -m pip install --quiet -c constraints.txt "torch==2.13.0"
 	$(PY) -m pip install --quiet -c constraints.txt -e ".[rl,stats,dev]"
+	# compile and cache the numba kernels once (about 25 s of CPU) instead of in every test
+	$(PY) -m puma_gym.fast
 	touch $(STAMP)
 
 install: $(STAMP)
