@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-stamp
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install sysdeps test test-all leaderboard bench lint typecheck clean
+.PHONY: install sysdeps test test-all leaderboard leaderboard-full bench lint typecheck clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -34,7 +34,13 @@ test: $(STAMP) sysdeps
 test-all: $(STAMP) sysdeps
 	$(PY) -m pytest -q
 
+# The main job: every agent on the thesis scenario (MuJoCo plant), tables, figures, web page
+# and the published copy leaderboard/LEADERBOARD.md. The full sweep over the evaluation
+# scenario set is `make leaderboard-full` (python -m leaderboard with its defaults).
 leaderboard: $(STAMP)
+	$(PY) -m leaderboard --scenarios thesis --publish
+
+leaderboard-full: $(STAMP)
 	$(PY) -m leaderboard
 
 bench: $(STAMP)
