@@ -64,6 +64,7 @@ from __future__ import annotations
 import bisect
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -91,6 +92,8 @@ __all__ = [
     "WRIST_MARGIN",
     "ELBOW_MARGIN",
     "SHOULDER_MARGIN",
+    "EULER_MARGIN",
+    "NOMINAL_JOINT_LIMITS",
     "MAX_JOINT_STEP",
     "Trajectory",
     "JointPath",
@@ -145,6 +148,25 @@ SHOULDER_MARGIN: Final[float] = 0.05
 """Minimum |K| (m), the wrist centre's reach along x1 in the arm plane: the shoulder
 singularity (the two shoulder branches meet) is K = 0, the wrist centre on the vertical
 cylinder of radius d2 + d3 about axis 1."""
+EULER_MARGIN: Final[float] = 0.2
+"""Minimum |sin beta_d|: the ZYZ Euler-rate matrix, hence the thesis task Jacobian, is
+singular at sin(beta) = 0 (alpha undefined)."""
+NOMINAL_JOINT_LIMITS: Final[NDArray[np.float64]] = np.radians(
+    [
+        [-160.0, 160.0],
+        [-45.0, 225.0],
+        [-225.0, 45.0],
+        [-110.0, 170.0],
+        [-100.0, 100.0],
+        [-266.0, 266.0],
+    ]
+)
+"""Nominal PUMA 560 joint ranges (rad), shape (6, 2), for these MDH frames: Corke's toolbox
+ranges, as used with exactly this MDH table in MathWorks' puma560MDH model. Not in the
+thesis (optional in :func:`check_reachable`). The q5 range (wrist bend from straight,
++-100 deg) does not depend on the angle convention; the others assume that the MDH zero
+is the robot's zero."""
+NOMINAL_JOINT_LIMITS.setflags(write=False)
 MAX_JOINT_STEP: Final[float] = 0.1
 """Largest joint change (rad) accepted between consecutive samples of the reachability
 check (a larger one is a branch jump or an IK discontinuity)."""
@@ -616,8 +638,14 @@ class Trajectory:
         return d
 
     def to_json(self, indent: int | None = 2) -> str:
-        """The trajectory as JSON text (file format, angles in rad)."""
-        return json.dumps(self.to_dict(), indent=indent) + "\n"
+        """The trajectory as JSON text (file format, angles in rad).
+
+        With ``indent``, lists of numbers are kept on one line (one waypoint per line).
+        """
+        text = json.dumps(self.to_dict(), indent=indent)
+        if indent is not None:
+            text = _NUMBER_LIST.sub(_one_line, text)
+        return text + "\n"
 
     def save(self, path: str | Path) -> None:
         """Write the trajectory to ``path`` as JSON (readable by :func:`load_trajectory`)."""
@@ -636,6 +664,15 @@ class Trajectory:
             f"Trajectory(duration={self._duration} s, {self._position_t.size} waypoints, "
             f"alpha/beta/gamma knots {[self._angles[n][0].size for n in _ANGLES]})"
         )
+
+
+_NUMBER_LIST = re.compile(r"\[\s*((?:-?[0-9][0-9.eE+-]*,?\s*)+)\]")
+"""A JSON list of numbers spread over lines by json.dumps(indent=...)."""
+
+
+def _one_line(match: re.Match[str]) -> str:
+    items = (v.strip() for v in match.group(1).split(","))
+    return "[" + ", ".join(v for v in items if v) + "]"
 
 
 def _listify(x: Any) -> Any:
@@ -837,12 +874,13 @@ def joint_path(
 class ReachabilityReport:
     """Margins of a reachable trajectory (see :func:`check_reachable`).
 
-    Minimum |sin q5|, |cos(q3 + psi)| and shoulder reach |K| (m) with their times (s), the
-    largest joint step between samples (rad), the maximum static (gravity + payload)
-    torque per joint (N m) and its ratio to ``params.TORQUE_LIMITS``.
+    (value, time in s) of the minimum |sin q5|, |cos(q3 + psi)|, shoulder reach |K| (m) and
+    |sin beta_d|; the largest joint step between samples (rad); the maximum static
+    (gravity + payload) torque per joint (N m) and its largest ratio to the limits.
     """
 
     branch: str
+    euler: tuple[float, float]
     wrist: tuple[float, float]
     elbow: tuple[float, float]
     shoulder: tuple[float, float]
@@ -861,14 +899,19 @@ def check_reachable(
     elbow_margin: float = ELBOW_MARGIN,
     shoulder_margin: float = SHOULDER_MARGIN,
     torque_limits: ArrayLike | None = TORQUE_LIMITS,
+    euler_margin: float = EULER_MARGIN,
+    joint_limits: ArrayLike | None = None,
 ) -> ReachabilityReport:
     """Check that ``traj`` is reachable on one IK branch with margins; return the margins.
 
     Samples every ``dt`` s. Fails (ValueError naming the time t in s and the reason) if the
-    pose is unreachable, a singularity margin is violated, the joint motion jumps (more
+    pose is unreachable, a singularity margin is violated (including |sin beta_d| below
+    ``euler_margin``, the task's representation singularity), the joint motion jumps (more
     than :data:`MAX_JOINT_STEP` rad between samples), or the static holding torque
     (closed-form gravity + ``payload`` N at the tool point) exceeds ``torque_limits``
-    (N m; None skips that check). ``branch`` defaults to ``traj.ik_branch``; if both are
+    (N m; None skips that check), or a joint leaves ``joint_limits`` ((6, 2) array of
+    (min, max) in rad, applied to the continuous joint path; None, the default, skips it:
+    the thesis gives no joint ranges). ``branch`` defaults to ``traj.ik_branch``; if both are
     None every branch is tried and the first that passes is used (the error then reports
     the branch that stayed feasible longest).
     """
@@ -880,8 +923,19 @@ def check_reachable(
     code = branch if branch is not None else traj.ik_branch
     candidates = [code] if code is not None else [b.code for b in ALL_BRANCHES]
     lim = None if torque_limits is None else np.asarray(torque_limits, dtype=np.float64)
+    jlim = None if joint_limits is None else np.asarray(joint_limits, dtype=np.float64)
+    if jlim is not None and jlim.shape != (6, 2):
+        raise ValueError(f"joint_limits must have shape (6, 2) (rad), got {jlim.shape}")
     n = int(round(traj.duration / dt))
     ts = np.linspace(0.0, traj.duration, n + 1)
+    sin_beta = np.abs(np.sin(traj.sample_many(ts)[0][:, 4]))
+    k = int(np.argmin(sin_beta))
+    euler = (float(sin_beta[k]), float(ts[k]))
+    if euler[0] < euler_margin:
+        raise ValueError(
+            f"trajectory fails at t = {euler[1]:.4f} s: |sin beta_d| = {euler[0]:.4g} < "
+            f"{euler_margin} (ZYZ Euler singularity of the task)"
+        )
     best_err: tuple[float, str] | None = None
     for cand in candidates:
         try:
@@ -906,6 +960,15 @@ def check_reachable(
                     break
             if failure is None and i > 0 and steps[i - 1] > MAX_JOINT_STEP:
                 failure = (float(t), f"joint motion jumps by {steps[i - 1]:.3g} rad")
+            if failure is None and jlim is not None:
+                out = np.flatnonzero((qi < jlim[:, 0]) | (qi > jlim[:, 1]))
+                if out.size:
+                    j = int(out[0])
+                    failure = (
+                        float(t),
+                        f"joint {j + 1} at {qi[j]:.4g} rad is outside [{jlim[j, 0]:.4g}, "
+                        f"{jlim[j, 1]:.4g}] rad",
+                    )
             if failure is None:
                 tau = gravity_torque(qi) + payload_torque(qi, w, l6)
                 tau_max = np.maximum(tau_max, np.abs(tau))
@@ -922,6 +985,7 @@ def check_reachable(
             ratio = float(np.max(tau_max / lim)) if lim is not None else math.nan
             return ReachabilityReport(
                 path.branch,
+                euler,
                 worst["wrist"],
                 worst["elbow"],
                 worst["shoulder"],
