@@ -924,7 +924,7 @@ class Puma560AvoidEnv(gym.Env):
         if arr.dtype.kind not in "fiu":
             raise ValueError(f"action must be real numbers (float or int), got dtype {arr.dtype}")
         arr = arr.astype(np.float64)
-        if not math.isfinite(float(arr.sum())) or not np.all(np.isfinite(arr)):
+        if not np.all(np.isfinite(arr)):  # (a sum would overflow for huge finite entries)
             raise ValueError(f"action must be finite, got {arr.tolist()}")
         clipped = bool(np.any(np.abs(arr) > 1.0))
         if clipped:

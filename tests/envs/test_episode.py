@@ -41,18 +41,30 @@ def test_terminated_on_tracking_error() -> None:
     assert r == sum(info["reward_terms"].values())
 
 
-def test_terminated_on_collision_with_cost() -> None:
+def _beside_the_wrist(clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    """An obstacle centre beside O4 (outward and along +joint-1 motion) at ``clearance`` (m)
+    from link 3's capsule, and the joint-1 torque action that drives link 3 into it. The
+    start posture's elbow hangs beside the base column, so the wrist is the reachable side."""
     q0 = make(plant="analytic").unwrapped._q0
-    below_elbow = joint_origins(q0)[3] - np.array(
-        [0.0, 0.0, OBSTACLE_RADIUS + LINK_CAPSULE_RADIUS[2] + 0.01]
-    )
-    env = make(plant="analytic", obstacle_centre=below_elbow)
+    o4 = joint_origins(q0)[4]
+    radial = np.array([o4[0], o4[1], 0.0]) / np.hypot(o4[0], o4[1])
+    tangential = np.cross([0.0, 0.0, 1.0], radial)  # where joint 1 moves O4 for tau_1 > 0
+    d = (radial + tangential) / np.linalg.norm(radial + tangential)
+    centre = o4 + d * (OBSTACLE_RADIUS + LINK_CAPSULE_RADIUS[3] + clearance)
+    action = np.zeros(6, dtype=np.float32)
+    action[0] = 0.3
+    return centre, action
+
+
+def test_terminated_on_collision_with_cost() -> None:
+    centre, push = _beside_the_wrist(0.005)
+    env = make(plant="analytic", obstacle_centre=centre)
     _, info = env.reset(seed=0)
     assert 0.0 < info["clearance"] < 0.01
     assert info["cost"] == 1.0  # already within the cost margin
     term = False
-    while not term:  # the elbow falls onto the obstacle before the tool is 5 cm off
-        _, _, term, _, info = env.step(ZERO)
+    while not term:  # joint 1 swings link 3 onto the obstacle before the tool is 5 cm off
+        _, _, term, _, info = env.step(push)
     assert info["termination"] == "collision"
     assert info["clearance"] < 0.0 and info["inner_min_clearance"] < 0.0
     assert info["cost"] == 1.0

@@ -99,9 +99,10 @@ def test_obstacle_touching_the_start_posture_is_rejected() -> None:
 
     env = make(plant="analytic")
     q0 = env.unwrapped._q0
-    elbow = joint_origins(q0)[3]  # O3, the end of link 2
+    wrist = joint_origins(q0)[4]  # O4, the end of link 3 (the elbow hangs beside the base)
+    outward = np.array([wrist[0], wrist[1], 0.0]) / np.hypot(wrist[0], wrist[1])
     with pytest.raises(ValueError, match=r"obstacle_centre .*intersect link [23] at the\s+start"):
-        make(plant="analytic", obstacle_centre=elbow + np.array([0.0, 0.0, 0.05]))
+        make(plant="analytic", obstacle_centre=wrist + 0.12 * outward)
 
 
 def test_obstacle_offset_range_is_checked() -> None:
