@@ -110,15 +110,17 @@ def test_no_jumps_at_breakpoints(make) -> None:
 
 
 def test_c4_at_interior_knots() -> None:
-    """The quintic spline is C4 at interior knots: jerk and snap match across them
-    (estimated by one-sided differences; tolerance 1e-3 relative to their ~1 size)."""
+    """The quintic spline is C3 (indeed C4) at interior knots: the jerk, estimated by
+    one-sided differences of the acceleration (h = 1e-4 s, error ~ snap * h ~ 1e-3 m/s^3),
+    matches across each knot within 5e-3 m/s^3; the jerk itself is of order 0.1-0.5 m/s^3,
+    so a C2-only spline (jerk jump) would fail."""
     tr = _example()
     h = 1e-4
     for b in (1.3, 2.0, 4.5):
         acc = [tr.sample(b + k * h)[2][:3] for k in (-2, -1, 1, 2)]
         jerk_left = (acc[1] - acc[0]) / h
         jerk_right = (acc[3] - acc[2]) / h
-        assert np.allclose(jerk_left, jerk_right, atol=2e-2)
+        assert np.allclose(jerk_left, jerk_right, atol=5e-3)
 
 
 def test_end_conditions_and_hold() -> None:
