@@ -1,0 +1,40 @@
+# PPO hyperparameters of the residual self-motion agents, one entry per task preset
+# (same keys as sac.yml; see agents/README.md). Plain data (yaml.safe_load).
+redundant: &redundant
+  n_timesteps: 320000      # 1600 episodes of 8 s at 25 Hz
+  n_envs: 32
+  policy: MlpPolicy
+  learning_rate: 3.0e-4
+  n_steps: 200             # one full episode of each env per rollout (6400 samples)
+  batch_size: 640
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  use_sde: true
+  sde_sample_freq: 25      # a new exploration matrix every second
+  policy_kwargs:
+    net_arch: [128, 128]
+    log_std_init: -2.0
+    ortho_init: false
+  env_kwargs:
+    self_motion_scale: 1.0
+    action_repeat: 40
+  reward:
+    w_clearance: 10.0
+    clearance_margin: 0.25
+    w_tracking: 0.5
+    tracking_ref: 1.0e-5
+    w_torque: 1.0
+    torque_threshold: 0.97
+    w_joint_range: 1.0
+    w_action: 0.01
+    w_action_rate: 50.0
+  eval_freq: 32000
+  eval_scenarios: 4
+thesis:
+  <<: *redundant
+  n_timesteps: 64000
