@@ -3,7 +3,7 @@
 Usage::
 
     python tools/calibrate_trajectory.py                 # report on the shipped trajectory
-    python tools/calibrate_trajectory.py --search        # rerun the search (about 15 min, 2 cores)
+    python tools/calibrate_trajectory.py --search        # rerun the search (25-45 min, 2 cores)
     python tools/calibrate_trajectory.py --search --write  # ... and overwrite the data file
 
 The thesis (ch. 2 section 4, Fig. 2.4-2.5) gives its desired trajectory only as figures.
