@@ -175,6 +175,7 @@ def test_torque_rollouts_match_single_envs() -> None:
     ends = {"tracking": 0, "autoreset": 0}
     for t in range(steps):
         actions = rng.uniform(-1.2, 1.2, (n, 6))  # beyond [-1, 1]: clipped
+        actions[2:] += 1.0  # biased: the random env leaves its path fast (short episodes)
         for i in range(2):
             if fresh[i]:
                 pols[i].reset()
@@ -378,7 +379,7 @@ def test_same_step_autoreset_matches() -> None:
     rng = np.random.default_rng(5)
     finals = 0
     for t in range(150):
-        actions = rng.uniform(-1, 1, (n, 6))
+        actions = rng.uniform(-1, 1, (n, 6)) + 1.0  # biased: short episodes, several resets
         out_r = ref.step(actions)
         out_b = env.step(actions)
         assert_step(out_b, out_r, t)

@@ -44,7 +44,7 @@ def _vector_rollout(vec: gym.vector.VectorEnv, n: int) -> list:
     obs, info = vec.reset(seed=[3, 4])
     out = [obs, info]
     for _ in range(n):
-        a = (0.2 * rng.standard_normal((vec.num_envs, 6))).astype(np.float32)
+        a = (0.5 + 0.2 * rng.standard_normal((vec.num_envs, 6))).astype(np.float32)  # biased: the arm leaves its path
         out.append(vec.step(a))
     vec.close()
     return out
@@ -71,7 +71,7 @@ def test_sync_and_async_vector_envs_are_identical_and_match_single_envs() -> Non
     np.testing.assert_array_equal(obs, r_sync[0][0])
     rng = np.random.default_rng(0)
     for k in range(5):
-        a = (0.2 * rng.standard_normal((2, 6))).astype(np.float32)
+        a = (0.5 + 0.2 * rng.standard_normal((2, 6))).astype(np.float32)
         obs, rew, *_ = single.step(a[0])
         np.testing.assert_array_equal(obs, r_sync[2 + k][0][0])
         assert rew == r_sync[2 + k][1][0]

@@ -104,7 +104,7 @@ def test_scene_renderer_marks_the_desired_point() -> None:
     r = rendering.SceneRenderer(traj, 0.05625, W, H)
     q0 = start_configuration(traj, 0.05625)
     plain = r.render(q0, Obstacle())
-    marked = r.render(q0, Obstacle(), t=0.0)
+    marked = r.render(q0, Obstacle(), t=0.5 * traj.duration)  # a target away from the tool
     r.close()
     f = marked.astype(np.int32)
     yellow = (f[..., 0] > 180) & (f[..., 1] > 150) & (f[..., 2] < 90)

@@ -91,7 +91,7 @@ def test_obstacle_inside_the_robot_base_is_rejected() -> None:
         make(plant="analytic", obstacle_centre=(0.8, 0.0, -0.8))
     # the thesis obstacle and one just outside the base column are fine
     make(plant="analytic")
-    make(plant="analytic", obstacle_centre=(0.31, 0.0, -0.4))
+    make(plant="analytic", obstacle_centre=(-0.31, 0.0, -0.4))
 
 
 def test_obstacle_touching_the_start_posture_is_rejected() -> None:
@@ -153,7 +153,7 @@ def test_defaults_are_the_thesis_scenario() -> None:
     assert env.control_dt == 1e-3 and env.action_repeat == 1
     assert env.nominal_payload == 315.0 and env.mismatch_range == 0.0
     assert env.payload_range is None and env.obstacle_offset_range is None
-    assert env.reachability.branch == "ldn"
+    assert env.reachability.branch == env.unwrapped.trajectory.ik_branch == "ldf"
 
 
 # ------------------------------------------------------------------------ reset options
