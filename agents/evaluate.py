@@ -390,18 +390,35 @@ def _agent_spec(agent: Any) -> Any:
 
 
 def leaderboard_rows(
-    agent: Any, *, plant: str = "mujoco", seed: int = 0, task: str | None = None
+    agent: Any,
+    *,
+    plant: str = "mujoco",
+    seed: int = 0,
+    task: str | None = None,
+    reference: str | None = None,
 ) -> list[dict[str, Any]]:
     """The agent on the leaderboard's scenarios of its task (``task`` overrides it, for an
-    agent evaluated on another variant of the same observation size), one row per scenario."""
+    agent evaluated on another variant of the same observation size), one row per scenario:
+    each env built as the leaderboard's cell builds it and run by the leaderboard's own
+    episode loop (``leaderboard.evaluate.run_episode``), the agent loaded safely.
+    ``reference`` (a :data:`REFERENCES` name): the agent's base controller and interface
+    with zero action and that avoidance instead of the agent."""
     from dataclasses import replace
 
     from leaderboard.cells import Cell
     from leaderboard.scenarios import load_scenarios
 
+    try:
+        from leaderboard.evaluate import run_episode as lb_episode
+    except ImportError:  # pragma: no cover - older leaderboard without evaluate.py
+        lb_episode = None
     spec = _agent_spec(agent)
     if task is not None:
         spec = replace(spec, task=task)
+    policy: Any = agent
+    if reference is not None:
+        spec = replace(spec, name=reference, kind="trivial", **REFERENCES[reference])
+        policy = ZeroPolicy()
     rows = []
     for sc in load_scenarios().scenarios:
         sc = replace(sc, plant=plant)
@@ -411,7 +428,10 @@ def leaderboard_rows(
         env = _make_env(cell.env_id, cell.env_kwargs())
         try:
             agent.check_env(env)
-            row = run_episode(agent, env, seed=seed)
+            if lb_episode is not None:  # the leaderboard's own episode loop
+                row = _derived(lb_episode(env, policy, seed).summary())
+            else:
+                row = run_episode(policy, env, seed=seed)
         finally:
             env.close()
         row.update(cell.identity())
@@ -705,6 +725,13 @@ def main(argv: list[str] | None = None) -> int:
             task = TASK_PRESETS[args.task].task if args.task else None
             try:
                 rows.extend(leaderboard_rows(agent, plant=args.plant, seed=args.seed, task=task))
+                if args.references and agent is agents[0]:
+                    for ref in REFERENCES:
+                        rows.extend(
+                            leaderboard_rows(
+                                agent, plant=args.plant, seed=args.seed, task=task, reference=ref
+                            )
+                        )
             except CheckpointError as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
