@@ -148,9 +148,11 @@ def run_episode(
     rec.add(info)
     steps = inner = 0
     excess = 0.0
+    total = 0.0
     while True:
         action, _ = policy.predict(obs, deterministic=deterministic)
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
         rec.add(info)
         excess = max(excess, joint_range_excess(info["q"]))
         steps += 1
@@ -161,6 +163,7 @@ def run_episode(
     out["env_steps"] = float(steps)
     out["inner_steps"] = float(inner)
     out["joint_range_excess_rad"] = excess
+    out["return"] = total
     out["wall_s"] = time.perf_counter() - t0
     return out
 
@@ -182,9 +185,16 @@ def evaluate_policy(
     plant: str = "mujoco",
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    reward: Any = None,
 ) -> list[dict[str, Any]]:
-    """Rows (one per scenario) of ``policy`` in ``gym.make(env_id, plant=plant, **env_kwargs)``."""
+    """Rows (one per scenario) of ``policy`` in ``gym.make(env_id, plant=plant, **env_kwargs)``;
+    with ``reward`` (a ``RewardConfig`` or dict) the row's ``return`` is the training-reward
+    return (else the env's own reward)."""
     env = _make_env(env_id, {**dict(env_kwargs), "plant": plant})
+    if reward is not None:
+        from agents.residual import ResidualReward
+
+        env = ResidualReward(env, reward)
     check = getattr(policy, "check_env", None)
     if callable(check):
         check(env)

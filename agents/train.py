@@ -245,7 +245,12 @@ class _EvalCallback:
                     )
                 else:
                     rows = evaluate_policy(
-                        policy, preset.env_id, self.env_kwargs, self.scenarios, plant=self.plant
+                        policy,
+                        preset.env_id,
+                        self.env_kwargs,
+                        self.scenarios,
+                        plant=self.plant,
+                        reward=self.reward,
                     )
                 rec = {
                     "timesteps": int(self.num_timesteps),
@@ -269,7 +274,7 @@ class _EvalCallback:
                 best = self.best is None or (
                     np.isfinite(rec["return"]) and rec["return"] > self.best["return"]
                 )
-                if best and self.save_path is not None and self.num_timesteps > 0:
+                if best and self.save_path is not None:
                     self.model.save(self.save_path)
                     self.best = rec
                 elif self.best is None:

@@ -28,8 +28,8 @@ redundant: &redundant
     clearance_margin: 0.25
     w_tracking: 0.5
     tracking_ref: 1.0e-5
-    w_torque: 1.0
-    torque_threshold: 0.97
+    w_torque: 5.0
+    torque_threshold: 0.95
     w_joint_range: 1.0
     w_action: 0.01
     w_action_rate: 50.0
