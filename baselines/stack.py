@@ -7,6 +7,13 @@ so that a baseline and a learned residual run exactly the same inner loop.
 Wiring (thesis): avoidance methods 1-2 return a joint torque added to the controller's
 output; method 3 returns a self-motion joint velocity ``qs_dot`` added to the joint
 reference velocity. A learned residual adds its own null-space velocity the same way.
+
+``avoidance_projection`` (not in the thesis; docs/REPRODUCTION.md, issue 4 repair): with
+``"dynamic"`` the avoidance torque of methods 1-2 is first projected through the
+dynamically consistent null-space projector of the task (Khatib 1987),
+``N^T = I - J^T Jbar^T`` with ``Jbar = A^-1 J^T (J A^-1 J^T)^-1``, so that it causes no task
+acceleration (``J A^-1 N^T tau = 0``) and cannot disturb the tool. The thesis's reading is
+``"none"``: the torque is added as it is.
 """
 
 from __future__ import annotations
@@ -23,7 +30,34 @@ from puma_gym.avoidance.base import AvoidanceMethod
 from puma_gym.robot.ik import null_space_projector
 from puma_gym.robot.kinematics import task_jacobian
 
-__all__ = ["ControlStack", "StackOutput"]
+__all__ = [
+    "AVOIDANCE_PROJECTIONS",
+    "ControlStack",
+    "StackOutput",
+    "dynamic_null_space_torque",
+]
+
+AVOIDANCE_PROJECTIONS: tuple[str, ...] = ("none", "dynamic")
+"""Allowed ``avoidance_projection`` values: the thesis's (``"none"``), the repair."""
+
+
+def dynamic_null_space_torque(
+    tau: NDArray[np.float64], jac: NDArray[np.float64], mass: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Project a joint torque (N m, (6,)) on the dynamically consistent task null space.
+
+    ``N^T tau = tau - J^T Jbar^T tau`` with ``Jbar = A^-1 J^T (J A^-1 J^T)^-1`` (Khatib 1987):
+    the unique torque ``tau - J^T f`` that produces no task acceleration, ``J A^-1 N^T tau =
+    0``. ``jac`` is the (m, 6) task Jacobian, ``mass`` the (6, 6) inertia matrix A(q)
+    (kg m^2). Near a task singularity ``J A^-1 J^T`` is solved in the least-squares sense.
+    """
+    ainv_jt = np.linalg.solve(mass, jac.T)  # (6, m)
+    lam_inv = jac @ ainv_jt  # (m, m), the inverse task-space inertia
+    try:
+        f = np.linalg.solve(lam_inv, ainv_jt.T @ tau)
+    except np.linalg.LinAlgError:
+        f = np.linalg.lstsq(lam_inv, ainv_jt.T @ tau, rcond=None)[0]
+    return tau - jac.T @ f
 
 
 @dataclass
@@ -48,14 +82,16 @@ class ControlStack:
         task: str,
         tool_length: float,
         fast: bool = False,
+        avoidance_projection: str = "none",
     ) -> None:
+        self._kernel: Any = None
+        self.avoidance_projection = avoidance_projection  # validated by the property
         self.controller = controller
         self.avoidance = avoidance
         self.reference = reference
         self.task = task
         self.tool_length = tool_length
         self._q_ref: NDArray[np.float64] | None = None
-        self._kernel: Any = None
         self.fast = fast
 
     @property
@@ -73,6 +109,11 @@ class ControlStack:
 
     @fast.setter
     def fast(self, value: bool) -> None:
+        if value and self._avoidance_projection != "none":
+            raise ValueError(
+                "fast=True has no compiled avoidance_projection; use "
+                "avoidance_projection='none' or fast=False"
+            )
         if value and self._kernel is None:
             from puma_gym.fast.stack import StackKernel
 
@@ -91,6 +132,38 @@ class ControlStack:
         self._q_ref = None
         if self._kernel is not None:
             self._kernel.started = False
+
+    @property
+    def avoidance_projection(self) -> str:
+        """How method 1-2 torques are added: ``"none"`` (thesis: as they are) or
+        ``"dynamic"`` (through the dynamically consistent null-space projector, the issue-4
+        repair). Numpy path only: ``fast`` and ``"dynamic"`` exclude each other."""
+        return self._avoidance_projection
+
+    @avoidance_projection.setter
+    def avoidance_projection(self, value: str) -> None:
+        if not isinstance(value, str) or value not in AVOIDANCE_PROJECTIONS:
+            raise ValueError(
+                f"avoidance_projection must be one of {AVOIDANCE_PROJECTIONS}, got {value!r}"
+            )
+        if value != "none" and self._kernel is not None:
+            raise ValueError(
+                "fast=True has no compiled avoidance_projection; use "
+                "avoidance_projection='none' or fast=False"
+            )
+        self._avoidance_projection = value
+
+    def _projection_model(self) -> Any:
+        """The nominal model whose A(q) weights the projection: the controller's, if it has
+        one (computed torque, SMC), else the closed-form model without payload (CASIF)."""
+        model = getattr(self.controller, "model", None)
+        if model is None or not hasattr(model, "mass_matrix"):
+            from puma_gym.robot.dynamics import ClosedFormModel
+
+            model = self.__dict__.setdefault(
+                "_fallback_model", ClosedFormModel(tool_length=self.tool_length)
+            )
+        return model
 
     def null_space_velocity(
         self, q: NDArray[np.float64], z: NDArray[np.float64]
@@ -161,6 +234,12 @@ class ControlStack:
             kernel.started = True
         tau_task = self.controller.compute(q, qd, ref, dt)
         tau_avoid = self.avoidance.torque(q, qd) if self.avoidance.kind == "torque" else np.zeros(6)
+        if self.avoidance_projection == "dynamic" and self.avoidance.kind == "torque":
+            tau_avoid = dynamic_null_space_torque(
+                tau_avoid,
+                task_jacobian(q, self.task, self.tool_length),
+                self._projection_model().mass_matrix(q),
+            )
         return StackOutput(
             tau_cmd=tau_task + tau_avoid,
             tau_task=tau_task,
