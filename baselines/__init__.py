@@ -148,6 +148,7 @@ def make_stack(
     ik_branch: Any = None,
     avoidance_params: dict[str, Any] | None = None,
     reference_params: dict[str, Any] | None = None,
+    avoidance_projection: str = "none",
     **controller_params: Any,
 ) -> _Stack:
     """Reference generator + controller + avoidance for one scenario (see ControlStack)."""
@@ -168,7 +169,14 @@ def make_stack(
         **dict(reference_params or {}),
     )
     stack = _Stack(
-        ctrl, av, ref, task, tool_length, avoidance_name=avoidance, avoidance_params=av_params
+        ctrl,
+        av,
+        ref,
+        task,
+        tool_length,
+        avoidance_projection=avoidance_projection,
+        avoidance_name=avoidance,
+        avoidance_params=av_params,
     )
     stack._obstacle = obstacle
     return stack
