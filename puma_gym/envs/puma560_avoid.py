@@ -42,6 +42,7 @@ from puma_gym.task.trajectory import (
     ReachabilityReport,
     Trajectory,
     check_reachable,
+    joint_path,
     load_trajectory,
     thesis_trajectory,
 )
@@ -256,12 +257,8 @@ def _check_radius_range(name: str, value: Any) -> tuple[float, float] | None:
 
 
 def _check_payload(name: str, value: Any) -> float:
-    try:
-        return validate_payload(value)
-    except ValueError:
-        raise ValueError(
-            f"{name} must be a weight in newtons in [0, 1000], got {value!r}"
-        ) from None
+    """The payload weight (N) in [0, 1000] N; ValueError naming ``name`` (no bool, no str)."""
+    return validate_payload(value, name)
 
 
 def _check_mapping(name: str, value: Any) -> dict[str, Any]:
@@ -298,6 +295,26 @@ def _reachability(
         dt=REACHABILITY_DT,
         torque_limits=None,
     )
+
+
+@lru_cache(maxsize=64)
+def _static_torque_profile(
+    trajectory: Trajectory, tool_length: float, branch: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Along the trajectory's joint path (sampled every :data:`REACHABILITY_DT` s, as the
+    reachability check): the gravity torque G (n, 6) in N m and the holding torque of a
+    1 N payload B (n, 6) in N m/N. A payload of ``w`` N needs the static torque
+    ``|G + w B|``, which is linear in ``w`` (``dynamics.payload_torque``)."""
+    from puma_gym.robot.dynamics import gravity_torque, payload_torque
+
+    n = int(round(trajectory.duration / REACHABILITY_DT))
+    ts = np.linspace(0.0, trajectory.duration, n + 1)
+    path = joint_path(trajectory, tool_length, branch, ts)
+    g = np.array([gravity_torque(q) for q in path.q])
+    b = np.array([payload_torque(q, 1.0, tool_length) for q in path.q])
+    for arr in (g, b):
+        arr.setflags(write=False)
+    return g, b
 
 
 def obstacle_placement_problem(
@@ -740,6 +757,22 @@ class Puma560AvoidEnv(gym.Env):
             )
         return report
 
+    def _check_holdable(self, payload: float, name: str) -> None:
+        """Raise ValueError naming ``name`` if holding ``payload`` N along the trajectory
+        needs a static torque beyond :data:`TORQUE_LIMITS` (N m), the check ``__init__``
+        makes for ``payload`` and ``payload_range``. The static torque is convex in the
+        payload, so checking the largest payload of a range checks the whole range (the
+        arm alone, 0 N, holds every reachable trajectory)."""
+        g, b = _static_torque_profile(self.trajectory, self.tool_length, self.ik_branch.code)
+        tau = np.max(np.abs(g + payload * b), axis=0)
+        if np.any(tau > TORQUE_LIMITS):
+            j = int(np.argmax(tau / TORQUE_LIMITS))
+            raise ValueError(
+                f"{name}: holding {payload} N along the trajectory needs a static torque of "
+                f"{tau[j]:.1f} N m on joint {j + 1}, beyond its limit {TORQUE_LIMITS[j]} N m "
+                f"(trajectory, tool_length={self.tool_length} m)"
+            )
+
     def _check_obstacle(self, centre: NDArray[np.float64], radius: float, name: str) -> None:
         problem = obstacle_placement_problem(centre, radius, self._q0, self.tool_length)
         if problem is not None:
@@ -826,11 +859,14 @@ class Puma560AvoidEnv(gym.Env):
             payload_range = _check_payload_range(
                 "options['payload_range']", options["payload_range"]
             )
+            if payload_range is not None:
+                self._check_holdable(payload_range[1], "options['payload_range']")
         payload = self.nominal_payload
         if payload_range is not None:
             payload = float(rng.uniform(*payload_range))
         if "payload" in options:
             payload = _check_payload("options['payload']", options["payload"])
+            self._check_holdable(payload, "options['payload']")
         # ---- plant-vs-model mismatch (unknown to the controller)
         r = self.mismatch_range
         given: Mapping[str, Any] = {}

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from puma_gym.robot.kinematics import as_joint_vector
-from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, validate_tool_length
+from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, is_real_number, validate_tool_length
 
 __all__ = ["Plant", "PlantDiverged", "validate_dt", "validate_payload"]
 
@@ -34,24 +34,26 @@ class PlantDiverged(RuntimeError):
 
 
 def validate_dt(dt: float, name: str = "dt") -> float:
-    """Return ``dt`` (s) if it is a finite step in (0, 0.1] s, else raise ValueError."""
-    try:
-        value = float(dt)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a time step in seconds in (0, 0.1], got {dt!r}") from None
+    """Return ``dt`` (s) if it is a finite step in (0, 0.1] s, else raise ValueError naming
+    ``name`` (a bool or a string is not a time step)."""
+    msg = f"{name} must be a time step in seconds in (0, 0.1], got {dt!r}"
+    if not is_real_number(dt):
+        raise ValueError(msg)
+    value = float(dt)
     if not np.isfinite(value) or value <= 0.0 or value > 0.1:
-        raise ValueError(f"{name} must be a time step in seconds in (0, 0.1], got {dt!r}")
+        raise ValueError(msg)
     return value
 
 
-def validate_payload(payload: float) -> float:
-    """Return the payload weight (N) if it is finite and in [0, 1000] N, else raise ValueError."""
-    try:
-        value = float(payload)
-    except (TypeError, ValueError):
-        raise ValueError(f"payload must be a weight in newtons in [0, 1000], got {payload!r}") from None
+def validate_payload(payload: float, name: str = "payload") -> float:
+    """Return the payload weight (N) if it is a finite number in [0, 1000] N, else raise
+    ValueError naming ``name`` (a bool or a string such as ``"300"`` is not a weight)."""
+    msg = f"{name} must be a weight in newtons in [0, 1000], got {payload!r}"
+    if not is_real_number(payload):
+        raise ValueError(msg)
+    value = float(payload)
     if not np.isfinite(value) or value < 0.0 or value > 1000.0:
-        raise ValueError(f"payload must be a weight in newtons in [0, 1000], got {payload!r}")
+        raise ValueError(msg)
     return value
 
 

@@ -48,6 +48,7 @@ __all__ = [
     "PAYLOAD_N",
     "TRAJECTORY_DURATION",
     "thesis_parameters",
+    "is_real_number",
     "validate_tool_length",
     "OBSTACLE_RADIUS",
     "LINK_CAPSULE_RADIUS",
@@ -137,14 +138,27 @@ CASIF2's payload is not restated in the thesis: the CASIF1 value is used.
 TRAJECTORY_DURATION: float = float(_P["trajectory_duration_s"])
 """Duration of the thesis's desired trajectory (s)."""
 
+def is_real_number(value: Any) -> bool:
+    """True for a real number (Python or numpy int/float), False for bool, str and the rest.
+
+    ``float()`` alone would accept ``True`` (1.0) and ``"0.3"``; inputs are numbers, so both
+    are refused by the validators built on this.
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    return isinstance(value, (int, float, np.integer, np.floating)) or (
+        isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
+    )
+
+
 def validate_tool_length(tool_length: float) -> float:
-    """Return ``tool_length`` as float if it is a finite length in [0, 1] m, else raise ValueError."""
-    try:
-        value = float(tool_length)
-    except (TypeError, ValueError):
+    """Return ``tool_length`` (m) as float if it is a finite length in [0, 1] m, else raise
+    ValueError naming ``tool_length`` (a bool or a string is not a length)."""
+    if not is_real_number(tool_length):
         raise ValueError(
             f"tool_length must be a number of metres in [0, 1], got {tool_length!r}"
-        ) from None
+        )
+    value = float(tool_length)
     if not np.isfinite(value) or value < 0.0 or value > 1.0:
         raise ValueError(f"tool_length must be a finite length in [0, 1] m, got {tool_length!r}")
     return value

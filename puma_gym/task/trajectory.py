@@ -39,7 +39,7 @@ File format (JSON, ``format_version`` 1)
       "format": "puma_gym.trajectory",            # required, exactly this string
       "format_version": 1,                          # required
       "units": {"time": "s", "position": "m", "angle": "rad"},   # required; angle may be "deg"
-      "duration": 8.0,                              # s, > 0
+      "duration": 8.0,                              # s, in (0, MAX_DURATION]
       "position": {"t": [t0, ...], "xyz": [[x, y, z], ...]},      # >= 1 waypoint
       "alpha": {"t": [...], "value": [...]},        # >= 1 knot each
       "beta":  {"t": [...], "value": [...]},
@@ -49,10 +49,12 @@ File format (JSON, ``format_version`` 1)
       "provenance": {...}                           # optional, free JSON (not interpreted)
     }
 
-Knot times are in ``[0, duration]`` and strictly increasing per coordinate; values are
-finite; angles are continuous values (not wrapped: a profile from 3 to 3.5 rad is
-written as such, not wrapped to (-pi, pi]). At most :data:`MAX_KNOTS` knots per
-coordinate. Any violation raises ValueError naming the offending field. Files are written
+Knot times are in ``[0, duration]`` and strictly increasing per coordinate, at least
+:data:`MIN_KNOT_SPACING` (1 us) apart; ``duration`` is at most :data:`MAX_DURATION` (1 h);
+values are finite numbers (not booleans, not quoted numbers); angles are continuous
+values (not wrapped: a profile from 3 to 3.5 rad is written as such, not wrapped to
+(-pi, pi]). At most :data:`MAX_KNOTS` knots per coordinate. Any violation raises
+ValueError naming the offending field. Files are written
 with angles in rad.
 
 Speed: :meth:`Trajectory.sample` is called at 1 kHz by the environment; it does one
@@ -88,6 +90,8 @@ __all__ = [
     "FORMAT_VERSION",
     "COORDINATES",
     "MAX_KNOTS",
+    "MAX_DURATION",
+    "MIN_KNOT_SPACING",
     "THESIS_TRAJECTORY_FILE",
     "WRIST_MARGIN",
     "ELBOW_MARGIN",
@@ -115,6 +119,15 @@ COORDINATES: Final[tuple[str, ...]] = ("x", "y", "z", "alpha", "beta", "gamma")
 """Order of the coordinates in X (m, m, m, rad, rad, rad)."""
 MAX_KNOTS: Final[int] = 1000
 """Maximum knots per coordinate (the spline system is solved densely at load time)."""
+MAX_DURATION: Final[float] = 3600.0
+"""Maximum ``duration`` (s). The reachability check samples the whole trajectory (every
+0.01-0.02 s), so a duration like 1e12 s would not fit in memory; an hour is far beyond
+any episode (the thesis trajectory lasts 8 s)."""
+MIN_KNOT_SPACING: Final[float] = 1.0e-6
+"""Minimum time (s) between two knots of a coordinate. The quintic spline divides by the
+knot interval to the fifth power; knots closer than this make it overflow (1e-70 s
+apart: division by zero and NaN samples). 1 us is a thousandth of the default 1 ms
+control step."""
 THESIS_TRAJECTORY_FILE: Final[str] = "thesis_trajectory.json"
 """Name of the reconstructed thesis trajectory in package ``puma_gym.data``."""
 
@@ -312,6 +325,9 @@ def _number_array(value: Any, field: str, shape_tail: tuple[int, ...]) -> NDArra
         raise ValueError(f"{field} must have shape {want} with n >= 1, got shape {arr.shape}")
     if _has_bool(value):
         raise ValueError(f"{field} must contain numbers, not booleans")
+    bad = _first_non_number(value)
+    if bad is not None:
+        raise ValueError(f"{field} must contain numbers, got {bad!r} (a quoted number is a string)")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{field} must be finite, got non-finite values")
     if arr.shape[0] > MAX_KNOTS:
@@ -327,12 +343,36 @@ def _has_bool(value: Any) -> bool:
     return False
 
 
+def _first_non_number(value: Any) -> Any:
+    """The first leaf of nested lists/tuples that is not a real number (e.g. a string that
+    ``np.array(dtype=float64)`` would parse), or None if every leaf is a number."""
+    if isinstance(value, (list, tuple)):
+        for v in value:
+            bad = _first_non_number(v)
+            if bad is not None:
+                return bad
+        return None
+    if isinstance(value, np.ndarray):
+        return None if value.dtype.kind in "iuf" else value
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        return None
+    return value
+
+
 def _knot_times(value: Any, field: str, duration: float) -> NDArray[np.float64]:
+    """Knot times (s): strictly increasing, at least :data:`MIN_KNOT_SPACING` s apart, in
+    [0, ``duration``]; else ValueError naming ``field``."""
     t = _number_array(value, field, ())
     if t.size > 1 and not np.all(np.diff(t) > 0.0):
         k = int(np.argmin(np.diff(t) > 0.0))
         raise ValueError(
             f"{field} must be strictly increasing, got {t[k]!r} then {t[k + 1]!r} at index {k + 1}"
+        )
+    if t.size > 1 and np.min(np.diff(t)) < MIN_KNOT_SPACING:
+        k = int(np.argmin(np.diff(t)))
+        raise ValueError(
+            f"{field} knots must be at least MIN_KNOT_SPACING = {MIN_KNOT_SPACING} s apart, got "
+            f"{t[k]!r} then {t[k + 1]!r} at index {k + 1}"
         )
     if t[0] < 0.0 or t[-1] > duration:
         raise ValueError(f"{field} must lie in [0, duration = {duration}] s, got [{t[0]}, {t[-1]}]")
@@ -408,8 +448,11 @@ class Trajectory:
         provenance: Mapping[str, Any] | None = None,
     ) -> None:
         dur = _finite_number(duration, "duration")
-        if dur <= 0.0:
-            raise ValueError(f"duration must be > 0 s, got {duration!r}")
+        if dur <= 0.0 or dur > MAX_DURATION:
+            raise ValueError(
+                f"duration must be > 0 s and at most MAX_DURATION = {MAX_DURATION} s, "
+                f"got {duration!r}"
+            )
         pt = _knot_times(_listify(position_t), "position.t", dur)
         pxyz = _number_array(_listify(position_xyz), "position.xyz", (3,))
         if pxyz.shape[0] != pt.shape[0]:
@@ -724,9 +767,13 @@ def load_trajectory(path: str | Path) -> Trajectory:
     """Load a trajectory file (JSON, module docstring). ValueError names the bad field."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ValueError(f"cannot read trajectory file {str(p)!r}: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"trajectory file {str(p)!r} is not UTF-8 text (JSON): byte {exc.start}: {exc.reason}"
+        ) from None
     try:
         spec = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -9,7 +9,8 @@ inputs with a defined behaviour (clipping, a safe loader ignoring pickled code);
 ``run`` asserts it.
 
 Rows whose behaviour is wrong today carry ``bug="<what, file:function>"`` and run as
-``xfail(strict=True)``: the owner fixes the code, then the xfail is removed.
+``xfail(strict=True)``: the owner fixes the code, then renames ``bug=`` to ``fixed=`` (the
+row then runs as a plain test, and the doc table keeps the bug's B-number and text).
 
 docs/RELIABILITY.md reproduces this table (``test_the_doc_table_lists_every_case``).
 """
@@ -54,6 +55,7 @@ class Case:
     expect: type[BaseException] | tuple[type[BaseException], ...] | None
     names: tuple[str, ...] = ()
     bug: str | None = None
+    fixed: str | None = None  # the bug this row found, now fixed (keeps its B-number)
 
 
 CASES: list[Case] = []
@@ -67,10 +69,11 @@ def case(
     expect: Any = ValueError,
     names: tuple[str, ...] | str = (),
     bug: str | None = None,
+    fixed: str | None = None,
 ) -> None:
     if isinstance(names, str):
         names = (names,)
-    CASES.append(Case(id, surface, given, run, expect, tuple(names), bug))
+    CASES.append(Case(id, surface, given, run, expect, tuple(names), bug, fixed))
 
 
 def inputs(tmp: Path) -> Path:
@@ -115,7 +118,7 @@ case("env-tool-nan", ENV, "tool_length=nan", env_kw(tool_length=math.nan), names
 case("env-tool-mm", ENV, "tool_length=56.25 (mm, not m)", env_kw(tool_length=56.25),
      names=("tool_length", "[0, 1]"))
 case("env-tool-bool", ENV, "tool_length=True", env_kw(tool_length=True), names="tool_length must",
-     bug=BOOL_TOOL)
+     fixed=BOOL_TOOL)
 case("env-action-mode", ENV, "action_mode='velocity'", env_kw(action_mode="velocity"),
      names=("action_mode", "torque", "self_motion"))
 case("env-base-controller", ENV, "base_controller='pid'", env_kw(base_controller="pid"),
@@ -143,9 +146,9 @@ case("env-payload-huge", ENV, "payload=2000", env_kw(payload=2000), names=("payl
 case("env-payload-unholdable", ENV, "payload=900 (beyond the static torque limits)",
      env_kw(payload=900), names=("payload", "static torque", "limit"))
 case("env-payload-str", ENV, "payload='300'", env_kw(payload="300"), names="payload",
-     bug=STR_PAYLOAD)
+     fixed=STR_PAYLOAD)
 case("env-payload-bool", ENV, "payload=True", env_kw(payload=True), names="payload",
-     bug=STR_PAYLOAD)
+     fixed=STR_PAYLOAD)
 case("env-payload-range-order", ENV, "payload_range=(300, 100)",
      env_kw(payload_range=(300, 100)), names=("payload_range", "low <= high"))
 case("env-payload-range-scalar", ENV, "payload_range=5", env_kw(payload_range=5),
@@ -299,9 +302,14 @@ case("reset-payload-str", RESET, "{'payload': 'x'}", reset_with(payload="x"),
      names="options['payload']")
 case("reset-payload-unholdable", RESET, "{'payload': 1000} (beyond the static torque limits)",
      reset_with(payload=1000), names=("options['payload']", "static torque"),
-     bug="puma_gym/envs/puma560_avoid.py:Puma560AvoidEnv.reset does not check options['payload'] "
+     fixed="puma_gym/envs/puma560_avoid.py:Puma560AvoidEnv.reset does not check options['payload'] "
      "(nor options['payload_range']) against the static torque limits that __init__ enforces "
      "for payload=...: the arm cannot hold 1000 N and the episode ends on tracking after 35 steps")
+case("reset-payload-bool", RESET, "{'payload': True}", reset_with(payload=True),
+     names=("options['payload']", "[0, 1000]"))
+case("reset-payload-range-unholdable", RESET, "{'payload_range': (0, 1000)} (beyond the static "
+     "torque limits)", reset_with(payload_range=(0, 1000)),
+     names=("options['payload_range']", "static torque"))
 case("reset-centre-shape", RESET, "{'obstacle_centre': (0, 0)}", reset_with(obstacle_centre=(0, 0)),
      names="options['obstacle_centre']")
 case("reset-centre-in-base", RESET, "{'obstacle_centre': (0, 0, 0)}",
@@ -398,7 +406,7 @@ case("traj-not-json", TRAJ, "'{' (malformed JSON)", traj_file(text="{"),
 case("traj-empty", TRAJ, "an empty file", traj_file(text=""), names=("trajectory", "not valid JSON"))
 case("traj-binary", TRAJ, "non-UTF-8 bytes", traj_file(text=b"\xff\xfe\x00garbage"),
      names=("trajectory", "traj.json"),
-     bug="puma_gym/task/trajectory.py:load_trajectory catches OSError only around read_text: a "
+     fixed="puma_gym/task/trajectory.py:load_trajectory catches OSError only around read_text: a "
      "non-UTF-8 file raises a bare UnicodeDecodeError that does not name the file")
 case("traj-json-list", TRAJ, "[] (not an object)", traj_file(text="[]"),
      names=("trajectory", "JSON object"))
@@ -426,7 +434,7 @@ case("traj-duration-str", TRAJ, "duration='8'", traj_file(setp("duration", "8"))
 case("traj-duration-huge", TRAJ, "duration=1e12 s", traj_file(
     lambda d: (setp("duration", 1e12)(d), setp("position.t.1", 1e12)(d))),
     names=("trajectory", "duration"),
-    bug="puma_gym/task/trajectory.py:check_reachable (called by Puma560AvoidEnv._check_trajectory) "
+    fixed="puma_gym/task/trajectory.py:check_reachable (called by Puma560AvoidEnv._check_trajectory) "
     "allocates np.linspace(0, duration, duration/dt + 1): duration=1e12 s raises MemoryError from "
     "numpy; Trajectory/trajectory_from_dict should bound duration (as MAX_KNOTS bounds knots)")
 case("traj-knots-decreasing", TRAJ, "position.t=[0.1, 0.0]", traj_file(setp("position.t", [0.1, 0.0])),
@@ -435,7 +443,7 @@ case("traj-knot-after-end", TRAJ, "position.t=[0, 5] with duration 0.2",
      traj_file(setp("position.t", [0.0, 5.0])), names=("trajectory", "position.t", "duration"))
 case("traj-knots-too-close", TRAJ, "position.t=[0, 1e-70] (found by fuzzing)",
      traj_file(setp("position.t", [0.0, 1e-70])), names=("trajectory", "position.t"),
-     bug="puma_gym/task/trajectory.py:_knot_times accepts any strictly increasing times: knots "
+     fixed="puma_gym/task/trajectory.py:_knot_times accepts any strictly increasing times: knots "
      "1e-70 s apart make _quintic_segment divide by h**5 == 0 (numpy 'divide by zero' "
      "warnings) and Trajectory.sample return NaN between them; the env accepts the file (its "
      "reachability check samples every 0.02 s). A minimum knot spacing would reject it")
@@ -446,8 +454,13 @@ case("traj-bool", TRAJ, "true in position.xyz", traj_file(setp("position.xyz.1.0
 case("traj-string-number", TRAJ, "'-0.0163' (a string) in position.xyz",
      traj_file(setp("position.xyz.1.0", str(SHORT.position_knots[1][1][0]))),
      names=("trajectory", "position.xyz"),
-     bug="puma_gym/task/trajectory.py:_number_array converts with np.asarray(dtype=float64), which "
+     fixed="puma_gym/task/trajectory.py:_number_array converts with np.asarray(dtype=float64), which "
      "parses strings: a quoted number in a knot list is silently accepted")
+case("traj-string-time", TRAJ, "'0.2' (a string) in position.t",
+     traj_file(setp("position.t.1", "0.2")), names=("trajectory", "position.t", "'0.2'"))
+case("traj-duration-above-max", TRAJ, "duration=7200 s (MAX_DURATION = 3600 s)", traj_file(
+    lambda d: (setp("duration", 7200.0)(d), setp("position.t.1", 7200.0)(d))),
+    names=("trajectory", "duration", "MAX_DURATION"))
 case("traj-too-many-knots", TRAJ, "1001 alpha knots (MAX_KNOTS = 1000)", traj_file(
     lambda d: d.update(alpha={"t": np.linspace(0, 0.2, 1001).tolist(), "value": [-1.08] * 1001})),
     names=("trajectory", "alpha", "MAX_KNOTS"))
@@ -1058,10 +1071,14 @@ def doc_table() -> str:
             exc = c.expect.__name__ if isinstance(c.expect, type) else "/".join(e.__name__ for e in c.expect)
             expected = f"{exc} naming " + ", ".join(f"`{n}`" for n in c.names) if c.names else exc
         status = "ok"
-        if c.bug:
-            bugs.setdefault(c.bug, f"B{len(bugs) + 1}")
-            status = f"**xfail {bugs[c.bug]}**"
+        key = c.bug or c.fixed
+        if key:  # fixed bugs keep their number, so the tags of the open ones stay stable
+            tag = bugs.setdefault(key, f"B{len(bugs) + 1}")
+            status = f"**xfail {tag}**" if c.bug else f"ok (fixed {tag})"
         lines.append(f"| `{c.id}` | {c.surface} | {cell(c.given)} | {cell(expected)} | {status} |")
-    lines += ["", "Bugs of the table (each an `xfail(strict=True)` row):", ""]
-    lines += [f"* **{tag}** {cell(text)}" for text, tag in bugs.items()]
+    open_bugs = {c.bug for c in CASES if c.bug}
+    lines += ["", "Open bugs of the table (each an `xfail(strict=True)` row):", ""]
+    lines += [f"* **{tag}** {cell(text)}" for text, tag in bugs.items() if text in open_bugs]
+    lines += ["", "Fixed bugs of the table (the rows pass; the text is the bug as found):", ""]
+    lines += [f"* **{tag}** {cell(text)}" for text, tag in bugs.items() if text not in open_bugs]
     return "\n".join(lines)
