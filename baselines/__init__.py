@@ -23,11 +23,14 @@ from numpy.typing import NDArray
 from baselines.base import Controller
 from baselines.casif import CONTROLLERS as _CASIF
 from baselines.computed_torque import CONTROLLERS as _CT
+from baselines.reference import MODES as REFERENCE_MODES
 from baselines.reference import JointReferenceGenerator
 from baselines.smc import CONTROLLERS as _SMC
 from baselines.stack import ControlStack
 from puma_gym.avoidance import AVOIDANCE_METHODS, make_avoidance
+from puma_gym.plant.base import validate_dt, validate_payload
 from puma_gym.robot.dynamics import ClosedFormModel
+from puma_gym.robot.ik import IKBranch
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, TORQUE_LIMITS
 from puma_gym.task.obstacle import Obstacle
 from puma_gym.task.trajectory import Trajectory, load_trajectory, thesis_trajectory
@@ -78,10 +81,13 @@ def make_controller(
     """Build controller ``name`` with its thesis gains, overridden by ``params``.
 
     ``payload`` (N) is the nominal payload known to model-based laws (None: the thesis
-    test's value). Model-free laws (CASIF) ignore the model, and so the payload, by design.
-    Unknown parameters raise ValueError naming them.
+    test's value; else in [0, 1000] N). Model-free laws (CASIF) ignore the model, and so the
+    payload, by design. Unknown parameters, and a payload outside [0, 1000] N, raise
+    ValueError naming them.
     """
     _check_name(name, CONTROLLER_NAMES, "controller")
+    if payload is not None:
+        payload = validate_payload(payload)  # N, in [0, 1000]; names payload
     cls = _REGISTRY[name]
     kwargs = dict(params)
     if name == "computed_torque":
@@ -153,6 +159,15 @@ def make_stack(
 ) -> _Stack:
     """Reference generator + controller + avoidance for one scenario (see ControlStack)."""
     _check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
+    if not isinstance(reference_mode, str) or reference_mode not in REFERENCE_MODES:
+        raise ValueError(
+            f"reference_mode must be one of {list(REFERENCE_MODES)}, got {reference_mode!r}"
+        )
+    if ik_branch is not None:
+        try:
+            ik_branch = IKBranch.coerce(ik_branch)
+        except ValueError as exc:
+            raise ValueError(f"ik_branch: {exc}") from None
     traj = _trajectory(trajectory)
     ctrl = make_controller(
         controller, task=task, tool_length=tool_length, payload=payload, **controller_params
@@ -216,7 +231,7 @@ class BaselinePolicy:
         self.avoidance_name = avoidance
         self.name = f"{controller}/{avoidance}"
         self.task = task
-        self.control_dt = float(control_dt)
+        self.control_dt = validate_dt(control_dt, "control_dt")  # s, in (0, 0.1]
         self.trajectory = _trajectory(trajectory)
         self.stack = make_stack(
             controller,
@@ -259,6 +274,12 @@ class BaselinePolicy:
             if obs.shape[0] != 1:
                 raise ValueError("BaselinePolicy drives one env; got a batch of observations")
             obs = obs[0]
+        if not np.all(np.isfinite(obs)):
+            bad = np.flatnonzero(~np.isfinite(obs)).tolist()
+            raise ValueError(
+                f"{self.name}: observation must be finite, got NaN/inf at indices {bad[:10]}"
+                + (" ..." if len(bad) > 10 else "")
+            )
         if episode_start is not None and bool(np.any(episode_start)):
             self._started = False
         d = self._decode(obs, self.task, self.trajectory.duration)

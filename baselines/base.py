@@ -11,9 +11,12 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from puma_gym.robot.params import is_real_number
 
 __all__ = ["Reference", "Controller", "gain_vector", "SWITCHING_FUNCTIONS", "switch"]
 
@@ -55,6 +58,16 @@ class Controller(ABC):
         """
 
 
+def _all_real(value: Any) -> bool:
+    """True if ``value`` is a real number or a (nested) list/tuple/array of real numbers
+    (bools and strings are not numbers, though numpy would convert them)."""
+    if isinstance(value, (list, tuple)):
+        return all(_all_real(v) for v in value)
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "iuf"
+    return is_real_number(value)
+
+
 def gain_vector(
     value: float | Sequence[float] | ArrayLike,
     name: str,
@@ -63,8 +76,13 @@ def gain_vector(
 ) -> NDArray[np.float64]:
     """Validate a gain: a non-negative finite scalar (broadcast) or a vector of ``size``.
 
-    Raises ValueError naming ``name`` for a wrong length, a negative, NaN or inf entry.
+    Raises ValueError naming ``name`` for a wrong length, a negative, NaN or inf entry, or a
+    value that is not made of numbers (a string, even ``"5"``, a bool, a dict, None).
     """
+    if not _all_real(value):
+        raise ValueError(
+            f"{name} must be a number or a sequence of {size} numbers, got {value!r}"
+        )
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim == 0:
         arr = np.full(size, float(arr))

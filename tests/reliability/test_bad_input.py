@@ -759,34 +759,37 @@ case("gain-trajectory-missing", GAINS, "trajectory='/nowhere.json'",
      lambda _t: __import__("baselines").make("smc_mdi1", trajectory="/nowhere/traj.json"),
      names=("trajectory", "/nowhere/traj.json"))
 case("gain-str", GAINS, "K='a'", gains("smc_mdi1", K="a"), names="K",
-     bug=GAIN_BUG)
+     fixed=GAIN_BUG)
 case("gain-str-number", GAINS, "K='5'", gains("smc_mdi1", K="5"), names="K",
-     bug=GAIN_BUG)
+     fixed=GAIN_BUG)
 case("gain-bool", GAINS, "K=True", gains("smc_mdi1", K=True), names="K",
-     bug=GAIN_BUG)
+     fixed=GAIN_BUG)
 case("gain-dict", GAINS, "K={'a': 1}", gains("smc_mdi1", K={"a": 1}), names="K must",
-     bug=GAIN_BUG)
+     fixed=GAIN_BUG)
+case("gain-bool-list", GAINS, "K=[True] * 6", gains("smc_mdi1", K=[True] * 6), names="K must")
+case("gain-payload-str", GAINS, "payload='300'", gains("smc_mdi1", payload="300"),
+     names=("payload", "[0, 1000]"))
 case("gain-control-dt-zero", GAINS, "control_dt=0", gains("smc_mdi1", control_dt=0),
      names=("control_dt", "(0, 0.1]"),
-     bug=CONTROL_DT_BUG)
+     fixed=CONTROL_DT_BUG)
 case("gain-control-dt-str", GAINS, "control_dt='x'", gains("smc_mdi1", control_dt="x"),
      names="control_dt",
-     bug=CONTROL_DT_BUG)
+     fixed=CONTROL_DT_BUG)
 case("gain-reference-mode", GAINS, "reference_mode='x'", gains("smc_mdi1", reference_mode="x"),
      names=("reference_mode", "clik"),
-     bug="baselines/reference.py:JointReferenceGenerator.__init__ names the argument 'mode' "
+     fixed="baselines/reference.py:JointReferenceGenerator.__init__ names the argument 'mode' "
      "(\"mode must be one of\"), the user passed reference_mode to baselines.make")
 case("gain-ik-branch", GAINS, "ik_branch='zzz'", gains("smc_mdi1", ik_branch="zzz"),
      names=("ik_branch", "(l|r)(u|d)(n|f)"),
-     bug="baselines/reference.py:JointReferenceGenerator (puma_gym/robot/ik.py:IKBranch.coerce) "
+     fixed="baselines/reference.py:JointReferenceGenerator (puma_gym/robot/ik.py:IKBranch.coerce) "
      "says 'branch code must be ...' without naming ik_branch (the env prefixes 'ik_branch: ')")
 case("gain-payload-negative", GAINS, "payload=-5", gains("smc_mdi1", payload=-5),
      names=("payload", "[0, 1000]"),
-     bug="baselines/__init__.py:make_controller passes payload to the controller's "
+     fixed="baselines/__init__.py:make_controller passes payload to the controller's "
      "ClosedFormModel(nominal_payload=...) unchecked: a negative payload is accepted")
 case("gain-predict-nan-obs", GAINS, "BaselinePolicy.predict(NaN observation)",
      predict_nan_observation, names=("observation", "finite"),
-     bug="baselines/__init__.py:BaselinePolicy.predict does not check the observation: a NaN "
+     fixed="baselines/__init__.py:BaselinePolicy.predict does not check the observation: a NaN "
      "observation fails inside the reference generator as 'q0 must be finite'")
 
 
