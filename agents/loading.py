@@ -214,12 +214,23 @@ class ResidualAgent:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
+        """The policy's normalised action(s) in [-1, 1] (float32) for one observation of
+        ``observation_shape`` or a batch (n, *observation_shape) (SB3's predict signature).
+
+        Raises ValueError naming the observation for a wrong shape or a NaN/inf entry (the
+        network would turn it into NaN actions or fail inside torch)."""
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.shape == self.observation_shape
         if not single and obs.shape[1:] != self.observation_shape:
             raise ValueError(
                 f"agent {self.path} was trained for observations of shape {self.observation_shape} "
                 f"(task {self.task!r}), got shape {obs.shape}"
+            )
+        if not np.all(np.isfinite(obs)):
+            bad = np.argwhere(~np.isfinite(obs)).tolist()
+            raise ValueError(
+                f"agent {self.path}: observation must be finite, got NaN/inf at indices "
+                f"{bad[:10]}{' ...' if len(bad) > 10 else ''}"
             )
         action, _ = self.policy.predict(obs, deterministic=deterministic)
         action = np.asarray(action, dtype=np.float32)

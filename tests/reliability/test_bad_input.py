@@ -1012,7 +1012,7 @@ case("model-predict-shape", MODEL, "agent.predict(zeros(5))", agent_predict(np.z
      names=("shape (36,)", "(5,)"))
 case("model-predict-nan", MODEL, "agent.predict(NaN observation)", agent_predict(np.full(N_OBS, np.nan)),
      names=("observation", "finite"),
-     bug="agents/loading.py:ResidualAgent.predict passes a NaN observation to torch, which fails "
+     fixed="agents/loading.py:ResidualAgent.predict passes a NaN observation to torch, which fails "
      "deep inside torch.distributions ('Expected parameter loc ... to satisfy the constraint Real()')")
 
 
