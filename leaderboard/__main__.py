@@ -37,6 +37,7 @@ DEFAULT_SCENARIOS = "all"
 QUICK_SCENARIOS = "thesis"
 DEFAULT_REPS = 2000
 QUICK_REPS = 200
+MIN_REPS = 1
 
 
 class UsageError(ValueError):
@@ -228,6 +229,88 @@ def _print_list() -> None:
         )
 
 
+def check_out_dir(out: Path) -> None:
+    """``--out`` must be a folder, or a path where one can be created (nothing is written)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a folder; give a results folder")
+    parent = out
+    while not parent.exists():
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise UsageError(f"--out {out}: {parent} is a file, so the folder cannot be created")
+    if parent.exists() and not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: {parent} is not writable")
+
+
+def check_evaluator(path: str) -> None:
+    """``--evaluator`` must name an importable ``module:function``."""
+    import importlib
+
+    module_name, sep, attr = path.partition(":")
+    if not sep or not module_name or not attr:
+        raise UsageError(
+            f"--evaluator must be MODULE:FUNCTION (e.g. {DEFAULT_EVALUATOR}), got {path!r}"
+        )
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # noqa: BLE001 - any import failure is a bad --evaluator
+        raise UsageError(
+            f"--evaluator {path}: cannot import module {module_name!r} "
+            f"({type(exc).__name__}: {exc}); the default is {DEFAULT_EVALUATOR}"
+        ) from None
+    fn: Any = module
+    for part in attr.split("."):
+        fn = getattr(fn, part, None)
+        if fn is None:
+            raise UsageError(f"--evaluator {path}: module {module_name!r} has no {attr!r}")
+    if not callable(fn):
+        raise UsageError(f"--evaluator {path}: {attr!r} is not a function (cell -> CellResult)")
+
+
+def check_cells_against_env(cells: list[Cell], scenario_file: str) -> None:
+    """Build (on the cheap analytic plant, never stepped) the env of every distinct scenario
+    and agent configuration the cells use, so that a scenario the env refuses (obstacle in
+    the arm's base or at its start posture, a payload the arm cannot hold, ...) is an error
+    up front, naming the scenario and its field, instead of a failure of every cell."""
+    import gymnasium as gym
+
+    import puma_gym  # noqa: F401  (registers the env ids)
+
+    def build(env_id: str, kwargs: dict[str, Any]) -> None:
+        env = gym.make(env_id, disable_env_checker=True, **kwargs)
+        env.close()
+
+    seen: set[str] = set()
+    for c in cells:
+        # the scenario alone, in torque mode (its own fields)
+        kw = dict(c.scenario.env_kwargs(c.agent.controller), plant="analytic")
+        key = json.dumps([ENV_ID, kw], sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            try:
+                build(ENV_ID, kw)
+            except (ValueError, TypeError, gym.error.Error) as exc:
+                raise ScenarioFileError(
+                    f"scenario file {scenario_file}: scenario {c.scenario.name!r} is not one the "
+                    f"env accepts: {exc}"
+                ) from None
+        # the cell's own env (the agent's interface kwargs with the scenario)
+        kw = dict(c.env_kwargs(), plant="analytic")
+        key = json.dumps([c.env_id, kw], sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            try:
+                build(c.env_id, kw)
+            except (ValueError, TypeError, gym.error.Error) as exc:
+                raise UsageError(
+                    f"agent {c.agent.name!r} on scenario {c.scenario.name!r}: its env "
+                    f"{c.env_id} cannot be built: {exc}"
+                ) from None
+
+
 def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
     """Validate every input and plan the cells; raises before anything is written."""
     if args.jobs < 1:
@@ -236,6 +319,14 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
         raise UsageError("--retry-failed needs --resume")
     if args.publish and args.quick:
         raise UsageError("--publish publishes a full run; drop --quick")
+    if args.reps is not None and args.reps < MIN_REPS:
+        raise UsageError(
+            f"--reps (bootstrap resamples) must be an integer >= {MIN_REPS}, got {args.reps} "
+            f"(default {DEFAULT_REPS}; --quick {QUICK_REPS})"
+        )
+    check_out_dir(args.out)
+    if args.evaluator is not None:
+        check_evaluator(args.evaluator)
     ss = load_scenarios(args.scenario_file)
     scen_sel = args.scenarios or (QUICK_SCENARIOS if args.quick else DEFAULT_SCENARIOS)
     try:
@@ -254,6 +345,7 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
                 f"agent {a.name!r} (task {a.task!r}) has no scenario of its task among "
                 f"{[s.name for s in scenarios]}"
             )
+    check_cells_against_env(cells, ss.path)
     prov = provenance_base()
     prov.update(
         {

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
@@ -40,6 +41,7 @@ __all__ = [
     "AVOIDANCE_METHODS",
     "TASKS",
     "PLANTS",
+    "GROUPS",
     "ENV_ID",
     "IDENTITY_COLUMNS",
     "METRIC_COLUMNS",
@@ -75,6 +77,9 @@ TASKS: tuple[str, ...] = ("thesis", "vertical_free", "position")
 
 PLANTS: tuple[str, ...] = ("mujoco", "analytic")
 """Plant backends (``puma_gym.plant.make_plant``)."""
+
+GROUPS: tuple[str, ...] = ("nominal", "eval")
+"""Scenario groups: ``nominal`` (the deterministic thesis conditions), ``eval`` (the drawn set)."""
 
 AGENT_KINDS: tuple[str, ...] = ("baseline", "sb3", "trivial", "object")
 """``baseline``: a thesis controller (+ avoidance) in torque mode; ``sb3``: a saved
@@ -139,6 +144,20 @@ def thesis_payload(controller: str) -> float:
     return float(params.PAYLOAD_N[family])
 
 
+def _number(name: str, value: Any, unit: str) -> float:
+    """``value`` as a float, or a ValueError naming the field (no bools, no strings)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            import numpy as np
+
+            if isinstance(value, (np.integer, np.floating)) and not isinstance(value, np.bool_):
+                return float(value)
+        except ImportError:  # pragma: no cover
+            pass
+        raise ValueError(f"{name} must be a number ({unit}), got {value!r}")
+    return float(value)
+
+
 def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in allowed:
         raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
@@ -171,21 +190,45 @@ class Scenario:
             raise ValueError(
                 f"scenario name must be a non-empty string without '|', '/', ' ', got {self.name!r}"
             )
-        _check_choice(f"scenario {self.name!r}: task", self.task, TASKS)
-        _check_choice(f"scenario {self.name!r}: plant", self.plant, PLANTS)
-        centre = tuple(float(v) for v in self.obstacle_centre)
-        if len(centre) != 3:
-            raise ValueError(f"scenario {self.name!r}: obstacle_centre must be 3 numbers (m)")
+        where = f"scenario {self.name!r}"
+        _check_choice(f"{where}: task", self.task, TASKS)
+        _check_choice(f"{where}: plant", self.plant, PLANTS)
+        _check_choice(f"{where}: group", self.group, GROUPS)
+        if not isinstance(self.description, str):
+            raise ValueError(f"{where}: description must be a string, got {self.description!r}")
+        raw = self.obstacle_centre
+        if isinstance(raw, (str, bytes)) or not hasattr(raw, "__len__") or len(raw) != 3:
+            raise ValueError(
+                f"{where}: obstacle_centre must be 3 numbers (m, base frame), got {raw!r}"
+            )
+        centre = tuple(
+            _number(f"{where}: obstacle_centre[{i}]", v, "m (base frame)") for i, v in enumerate(raw)
+        )
+        if not all(math.isfinite(v) for v in centre):
+            raise ValueError(f"{where}: obstacle_centre must be 3 finite numbers (m), got {raw!r}")
         object.__setattr__(self, "obstacle_centre", centre)
         if self.payload is not None:
-            object.__setattr__(self, "payload", float(self.payload))
-            if not 0.0 <= self.payload <= 1000.0:
-                raise ValueError(f"scenario {self.name!r}: payload must be in [0, 1000] N")
-        object.__setattr__(self, "mismatch", float(self.mismatch))
-        if not 0.0 <= self.mismatch <= 0.5:
-            raise ValueError(f"scenario {self.name!r}: mismatch must be in [0, 0.5]")
-        object.__setattr__(self, "tool_length", float(self.tool_length))
-        object.__setattr__(self, "obstacle_radius", float(self.obstacle_radius))
+            payload = _number(f"{where}: payload", self.payload, "N, or null for the thesis's")
+            if not 0.0 <= payload <= 1000.0:  # (False for NaN)
+                raise ValueError(f"{where}: payload must be in [0, 1000] N, got {self.payload!r}")
+            object.__setattr__(self, "payload", payload)
+        mismatch = _number(f"{where}: mismatch", self.mismatch, "relative range")
+        if not 0.0 <= mismatch <= 0.5:
+            raise ValueError(f"{where}: mismatch must be in [0, 0.5], got {self.mismatch!r}")
+        object.__setattr__(self, "mismatch", mismatch)
+        tool = _number(f"{where}: tool_length", self.tool_length, "m")
+        if not 0.0 <= tool <= 1.0:
+            raise ValueError(
+                f"{where}: tool_length must be a length in [0, 1] m, got {self.tool_length!r}"
+            )
+        object.__setattr__(self, "tool_length", tool)
+        radius = _number(f"{where}: obstacle_radius", self.obstacle_radius, "m")
+        if not 1e-3 <= radius <= 1.0:
+            raise ValueError(
+                f"{where}: obstacle_radius must be a radius in [0.001, 1] m, got "
+                f"{self.obstacle_radius!r}"
+            )
+        object.__setattr__(self, "obstacle_radius", radius)
 
     @property
     def deterministic(self) -> bool:
@@ -215,6 +258,11 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        if not isinstance(data, Mapping):
+            raise ValueError(
+                f"a scenario must be a JSON object with the keys "
+                f"{[f.name for f in fields(cls)]}, got {type(data).__name__} {data!r:.60}"
+            )
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:

@@ -11,14 +11,21 @@ Built-in agents
   ``agents/checkpoints/<folder>/`` with ``model.zip`` and ``config.json``. The model is
   loaded only when the agent is validated or evaluated.
 
-``config.json`` of a checkpoint (all keys optional)::
+``config.json`` of a checkpoint (as ``agents.train`` writes it; ``algo`` and
+``policy_kwargs`` are what the safe loader rebuilds the network from)::
 
     {"algo": "SAC", "env_id": "Puma560AvoidSelfMotion-v0",
+     "policy_kwargs": {"net_arch": [128, 128]},
      "env_kwargs": {"base_controller": "smc_mdi1", "avoidance": "none", "task": "thesis", ...},
      "stochastic": false, "description": "..."}
 
-A user's own agent on the command line (``--agent``): a path to an SB3 ``.zip`` (with an
-optional ``config.json`` beside it, same format; without one the self-motion env on
+Model files are loaded with ``agents.loading.load_agent`` only: it never unpickles (SB3's
+``cls.load`` would run any code pickled in the zip), so ``--agent x.zip`` cannot run code
+from ``x.zip``.
+
+A user's own agent on the command line (``--agent``): a path to an SB3 ``.zip`` (with a
+``config.json`` beside it, same format; without one, the algorithm and plain-JSON
+``policy_kwargs`` are read from the zip's metadata and the self-motion env on
 :data:`BEST_BASE_CONTROLLER` is assumed), or ``module:attribute`` naming a policy object
 (or a zero-argument factory of one) with ``predict(obs) -> (action, state)`` and an
 ``action_mode`` attribute (``"torque"`` or ``"self_motion"``); optional attributes
@@ -31,10 +38,14 @@ from __future__ import annotations
 
 import difflib
 import fnmatch
+import contextlib
 import importlib
 import json
 import os
+import shutil
+import tempfile
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -362,21 +373,65 @@ def _detect_algo(data: dict[str, Any]) -> str:
     return "SAC"
 
 
-def _algo_class(algo: str) -> Any:
-    name = algo.upper()
+def _plain_policy_kwargs(data: dict[str, Any]) -> dict[str, Any] | None:
+    """The zip's ``policy_kwargs`` if SB3 stored them as plain JSON (else ``None``)."""
+    pk = data.get("policy_kwargs", {})
+    if not isinstance(pk, dict) or ":serialized:" in pk:
+        return None
+    if any(isinstance(v, dict) and ":serialized:" in v for v in pk.values()):
+        return None
+    return pk
+
+
+@contextlib.contextmanager
+def _checkpoint_folder(model: Path, algo: str, task: str | None) -> Iterator[Path]:
+    """A folder ``agents.loading.load_agent`` can read for ``model``: its own folder when a
+    ``config.json`` lies beside it (as ``agents.train`` writes it), else a temporary folder
+    with a link to the model and a ``config.json`` made from the zip's plain-JSON metadata
+    (algorithm, ``policy_kwargs``): a plain ``model.save`` zip from elsewhere."""
+    if (model.parent / "config.json").is_file():
+        yield model
+        return
+    data = _zip_metadata(model)
+    pk = _plain_policy_kwargs(data)
+    if pk is None:
+        raise AgentError(
+            f"agent model file {model}: its policy_kwargs are pickled (a custom activation "
+            "or network class), which the safe loader does not run; put a config.json beside "
+            'it with {"algo": "...", "policy_kwargs": {"net_arch": [...], "activation_fn": '
+            '"ReLU"}} (see agents/README.md)'
+        )
+    cfg = {"algo": algo, "policy_kwargs": pk, "env_kwargs": {"task": task} if task else {}}
+    with tempfile.TemporaryDirectory(prefix="puma_lb_model_") as tmp:
+        folder = Path(tmp)
+        try:
+            (folder / "model.zip").symlink_to(model.resolve())
+        except OSError:
+            shutil.copyfile(model, folder / "model.zip")
+        (folder / "config.json").write_text(json.dumps(cfg))
+        yield folder / "model.zip"
+
+
+def _safe_load(model: Path, algo: str, task: str | None) -> Any:
+    """Load ``model`` with ``agents.loading.load_agent`` (no unpickling: the network is
+    rebuilt from JSON and the weights read as plain tensors); :class:`AgentError` if not."""
     try:
-        if name in ("TQC", "RECURRENTPPO", "TRPO", "ARS", "CROSSQ"):
-            module = importlib.import_module("sb3_contrib")
-        else:
-            module = importlib.import_module("stable_baselines3")
+        from agents.loading import CheckpointError, load_agent
     except ImportError as exc:
         raise AgentError(
-            f"loading a {algo} model needs stable-baselines3: pip install 'puma-gym[rl]' ({exc})"
+            f"loading agent model {model} needs the agents package and torch/stable-baselines3: "
+            f"pip install 'puma-gym[rl]' ({exc})"
         ) from None
-    for attr in dir(module):
-        if attr.upper() == name:
-            return getattr(module, attr)
-    raise AgentError(f"unknown Stable-Baselines3 algorithm {algo!r}")
+    with _checkpoint_folder(model, algo, task) as path:
+        try:
+            return load_agent(path, task=task)
+        except CheckpointError as exc:
+            raise AgentError(f"agent model file {model} cannot be loaded: {exc}") from None
+        except ImportError as exc:
+            raise AgentError(
+                f"loading agent model {model} needs torch and stable-baselines3: "
+                f"pip install 'puma-gym[rl]' ({exc})"
+            ) from None
 
 
 def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
@@ -384,7 +439,10 @@ def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
 
     For an SB3 model: the file exists and is a readable SB3 zip, its observation space is the
     env's for the agent's task (inferred from the size if not configured), its action space
-    has 6 entries, and (``full_load``) SB3 can load it. Raises :class:`AgentError`.
+    has 6 entries, and (``full_load``) ``agents.loading.load_agent`` loads it: the network
+    is rebuilt from JSON and the weights read as plain tensors, nothing in the file is
+    unpickled (SB3's own ``load`` would run code pickled in the zip). Raises
+    :class:`AgentError`.
     """
     if spec.kind == "object":
         obj = _import_object(str(spec.path))
@@ -428,17 +486,11 @@ def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
         raise AgentError(f"agent model file {path} has action shape {act_shape}; the env's is (6,)")
     algo = spec.algo or _detect_algo(data)
     if full_load:
-        cls = _algo_class(algo)
-        try:
-            model = cls.load(str(path), device="cpu")
-        except Exception as exc:  # noqa: BLE001 - any load failure means a bad file
+        agent = _safe_load(path, algo, task)
+        if agent.observation_shape != obs_shape:
             raise AgentError(
-                f"agent model file {path} could not be loaded by {algo}: {exc}"
-            ) from None
-        shape = tuple(getattr(model.observation_space, "shape", ()) or ())
-        if shape != obs_shape:
-            raise AgentError(
-                f"agent model file {path}: loaded observation shape {shape} != {obs_shape}"
+                f"agent model file {path}: loaded observation shape {agent.observation_shape} "
+                f"!= {obs_shape}"
             )
     from dataclasses import replace
 
@@ -482,7 +534,7 @@ def load_policy(spec: AgentSpec, seed: int | None = None, **baseline_params: Any
     """A policy object for ``spec`` with ``predict(obs) -> (action, state)``.
 
     baseline: ``baselines.make(controller, avoidance=..., **baseline_params)``; sb3: the
-    loaded model (CPU); trivial: :class:`ZeroSelfMotionPolicy` /
+    model loaded by ``agents.loading.load_agent`` (safe, no unpickling; CPU); trivial: :class:`ZeroSelfMotionPolicy` /
     :class:`RandomSelfMotionPolicy` (seeded with ``seed``); object: the user's object.
     """
     if spec.kind == "baseline":
@@ -494,8 +546,8 @@ def load_policy(spec: AgentSpec, seed: int | None = None, **baseline_params: Any
             return RandomSelfMotionPolicy(seed)
         return ZeroSelfMotionPolicy()
     if spec.kind == "sb3":
-        cls = _algo_class(spec.algo or _detect_algo(_zip_metadata(Path(str(spec.path)))))
-        return cls.load(str(spec.path), device="cpu")
+        path = Path(str(spec.path))
+        return _safe_load(path, spec.algo or _detect_algo(_zip_metadata(path)), spec.task)
     obj = _import_object(str(spec.path))
     if isinstance(obj, type) or (callable(obj) and not hasattr(obj, "predict")):
         return obj()

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from leaderboard.cells import TASKS, Scenario
+from leaderboard.cells import GROUPS, TASKS, Scenario
 from puma_gym.robot import params
 
 __all__ = [
@@ -71,7 +71,6 @@ RANGES: dict[str, Any] = {
 PINNED_SHA256 = "4eb8cfcba007dd2a86e49783a65fdf1dbb3fb557df75707a83fc02daeaf8db74"
 """SHA-256 of the shipped ``scenarios.json`` content (see :func:`content_hash`)."""
 
-GROUPS = ("nominal", "eval")
 
 
 class ScenarioFileError(ValueError):
@@ -220,10 +219,19 @@ def load_scenarios(
             f"scenario file {p}: hash {actual} is not the expected {expected_sha256}; "
             "results would not be comparable with this version's leaderboard."
         )
-    try:
-        scenarios = tuple(Scenario.from_dict(d) for d in doc["scenarios"])
-    except (TypeError, ValueError) as exc:
-        raise ScenarioFileError(f"scenario file {p}: {exc}") from None
+    entries = doc["scenarios"]
+    if not isinstance(entries, list) or not entries:
+        raise ScenarioFileError(
+            f"scenario file {p}: 'scenarios' must be a non-empty list of scenario objects, "
+            f"got {type(entries).__name__} {entries!r:.60}"
+        )
+    scenarios_list = []
+    for i, entry in enumerate(entries):
+        try:
+            scenarios_list.append(Scenario.from_dict(entry))
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ScenarioFileError(f"scenario file {p}: scenarios[{i}]: {exc}") from None
+    scenarios = tuple(scenarios_list)
     names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
         raise ScenarioFileError(f"scenario file {p}: duplicate scenario names")

@@ -565,17 +565,12 @@ REPS_BUG = (
     "not allowed'; reps=0: IndexError) with a traceback"
 )
 case("cli-reps-negative", CLI, "--reps -5", cli("--reps", "-5"), CLIError,
-     names=("rc=2", "--reps"), bug=REPS_BUG)
-case("cli-reps-zero", CLI, "--reps 0", cli("--reps", "0"), CLIError, names=("rc=2", "--reps"),
-     bug=REPS_BUG)
+     names=("rc=2", "--reps"))
+case("cli-reps-zero", CLI, "--reps 0", cli("--reps", "0"), CLIError, names=("rc=2", "--reps"))
 case("cli-evaluator", CLI, "--evaluator no_such_module:run", cli("--evaluator", "nope_xyz:run"),
-     CLIError, names=("rc=2", "--evaluator"),
-     bug="leaderboard/__main__.py:prepare does not resolve --evaluator: every cell fails with "
-     "ModuleNotFoundError, the full report is written and the exit status is 0")
+     CLIError, names=("rc=2", "--evaluator"))
 case("cli-out-is-file", CLI, "--out <an existing file>", cli_out_is_file, CLIError,
-     names=("rc=2", "--out"),
-     bug="leaderboard/__main__.py:prepare does not check --out: runner.run_cells' mkdir raises a "
-     "bare FileExistsError traceback out of main()")
+     names=("rc=2", "--out"))
 
 
 # ----------------------------------------------------------------------------- scenario files
@@ -652,46 +647,36 @@ case("scen-duplicate", SCEN, "two scenarios named 'thesis'",
      names=("rc=2", "duplicate scenario names"))
 case("scen-centre-str", SCEN, "obstacle_centre='abc'",
      scenario_file(thesis_scenario("obstacle_centre", "abc")), CLIError,
-     names=("rc=2", "obstacle_centre"), bug=SCENARIO_FIELD_BUG)
+     names=("rc=2", "obstacle_centre"))
 case("scen-payload-str", SCEN, "payload='heavy'", scenario_file(thesis_scenario("payload", "heavy")),
-     CLIError, names=("rc=2", "payload"), bug=SCENARIO_FIELD_BUG)
+     CLIError, names=("rc=2", "payload"))
 case("scen-not-a-list", SCEN, "scenarios=5", scenario_file(lambda d: d.update(scenarios=5)),
-     CLIError, names=("rc=2", "scenarios"),
-     bug="leaderboard/scenarios.py:load_scenarios iterates doc['scenarios'] unchecked: "
-     "scenarios=5 gives \"'int' object is not iterable\" without naming the field")
+     CLIError, names=("rc=2", "scenarios"))
 case("scen-entry-not-object", SCEN, "scenarios=['thesis'] (found by fuzzing)",
-     scenario_file(lambda d: d.update(scenarios=["thesis"])), CLIError, names=("rc=2", "scenarios"),
-     bug="leaderboard/cells.py:Scenario.from_dict calls data.get on each entry: a string or list "
-     "entry (or scenarios given as a string or object) raises AttributeError, which "
-     "leaderboard/scenarios.py:load_scenarios does not catch, so `python -m leaderboard` dies "
-     "with a traceback")
+     scenario_file(lambda d: d.update(scenarios=["thesis"])), CLIError, names=("rc=2", "scenarios"))
 case("scen-group", SCEN, "group='x'", scenario_file(thesis_scenario("group", "x")), CLIError,
-     names=("rc=2", "group", "nominal"),
-     bug="leaderboard/cells.py:Scenario.__post_init__ does not check group against "
-     "scenarios.GROUPS ('nominal', 'eval'): an unknown group is silently accepted")
+     names=("rc=2", "group", "nominal"))
 case("scen-centre-mm", SCEN, "obstacle_centre in mm", scenario_file(
     thesis_scenario("obstacle_centre", [-250, -500, -400])), CLIError,
-    names=("rc=2", "obstacle_centre"), bug=SCENARIO_ENV_BUG)
+    names=("rc=2", "obstacle_centre"))
 case("scen-centre-in-base", SCEN, "obstacle_centre=[0, 0, 0]",
      scenario_file(thesis_scenario("obstacle_centre", [0, 0, 0])), CLIError,
-     names=("rc=2", "obstacle_centre"), bug=SCENARIO_ENV_BUG)
+     names=("rc=2", "obstacle_centre"))
 case("scen-centre-nan", SCEN, "obstacle_centre=[NaN, 0, 0]",
      scenario_file(thesis_scenario("obstacle_centre", [math.nan, 0, 0])), CLIError,
-     names=("rc=2", "obstacle_centre"), bug=SCENARIO_ENV_BUG)
+     names=("rc=2", "obstacle_centre"))
 case("scen-tool-negative", SCEN, "tool_length=-1", scenario_file(thesis_scenario("tool_length", -1)),
-     CLIError, names=("rc=2", "tool_length"), bug=SCENARIO_ENV_BUG)
+     CLIError, names=("rc=2", "tool_length"))
 case("scen-tool-mm", SCEN, "tool_length=56.25 (mm)",
-     scenario_file(thesis_scenario("tool_length", 56.25)), CLIError, names=("rc=2", "tool_length"),
-     bug=SCENARIO_ENV_BUG)
+     scenario_file(thesis_scenario("tool_length", 56.25)), CLIError, names=("rc=2", "tool_length"))
 case("scen-radius-zero", SCEN, "obstacle_radius=0",
      scenario_file(thesis_scenario("obstacle_radius", 0)), CLIError,
-     names=("rc=2", "obstacle_radius"), bug=SCENARIO_ENV_BUG)
+     names=("rc=2", "obstacle_radius"))
 case("scen-radius-mm", SCEN, "obstacle_radius=100 (mm)",
      scenario_file(thesis_scenario("obstacle_radius", 100)), CLIError,
-     names=("rc=2", "obstacle_radius"), bug=SCENARIO_ENV_BUG)
+     names=("rc=2", "obstacle_radius"))
 case("scen-payload-unholdable", SCEN, "payload=900 (beyond the static torque limits)",
-     scenario_file(thesis_scenario("payload", 900)), CLIError, names=("rc=2", "payload"),
-     bug=SCENARIO_ENV_BUG)
+     scenario_file(thesis_scenario("payload", 900)), CLIError, names=("rc=2", "payload"))
 
 
 # ----------------------------------------------------------------------------- gains
@@ -962,11 +947,7 @@ case("model-lb-action-shape", MODEL, "--agent <model with 3 actions>",
      lb_agent(lambda t: fake_sb3_zip(t, "a3.zip", N_OBS, 3)), AgentError,
      names=("a3.zip", "action shape (3,)", "(6,)"))
 case("model-lb-pickled-code", MODEL, "--agent <model.zip whose data holds pickled code>",
-     no_code_runs_leaderboard, expect=None,
-     bug="leaderboard/registry.py:validate_agent (full_load) and load_policy load user model files "
-     "with SB3's cls.load, which cloudpickle-loads every ':serialized:' entry of the zip's data: "
-     "`python -m leaderboard --agent x.zip` runs code embedded in x.zip (agents/loading.py:"
-     "load_agent is the safe loader)")
+     no_code_runs_leaderboard, expect=None)
 case("model-missing", MODEL, "load_agent(<no such folder>)",
      safe_load(lambda t: t / "in" / "nowhere"), CheckpointError, names=("nowhere", "not found"))
 case("model-no-config", MODEL, "model.zip without config.json", safe_load(
