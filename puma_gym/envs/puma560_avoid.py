@@ -770,8 +770,19 @@ class Puma560AvoidEnv(gym.Env):
             raise ValueError(
                 f"{name}: holding {payload} N along the trajectory needs a static torque of "
                 f"{tau[j]:.1f} N m on joint {j + 1}, beyond its limit {TORQUE_LIMITS[j]} N m "
-                f"(trajectory, tool_length={self.tool_length} m)"
+                f"(trajectory, tool_length={self.tool_length} m; the largest payload it "
+                f"holds is {math.floor(self.max_holdable_payload() * 10) / 10} N)"
             )
+
+    def max_holdable_payload(self) -> float:
+        """The largest payload (N, at most 1000) whose static torque ``|G + w B|`` stays
+        within :data:`TORQUE_LIMITS` along the trajectory's joint path (sampled every
+        :data:`REACHABILITY_DT` s); every payload in [0, it] is holdable (convexity)."""
+        g, b = _static_torque_profile(self.trajectory, self.tool_length, self.ik_branch.code)
+        lim = np.broadcast_to(TORQUE_LIMITS, g.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            upper = np.where(b > 0.0, (lim - g) / b, np.where(b < 0.0, (-lim - g) / b, np.inf))
+        return float(min(1000.0, max(0.0, float(np.min(upper)))))
 
     def _check_obstacle(self, centre: NDArray[np.float64], radius: float, name: str) -> None:
         problem = obstacle_placement_problem(centre, radius, self._q0, self.tool_length)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from puma_gym.plant.base import Plant, PlantDiverged, validate_payload
+from puma_gym.plant.base import Plant, PlantDiverged, validate_dt, validate_payload
 from puma_gym.robot.dynamics import ClosedFormModel, DynamicsModel
 from puma_gym.robot.kinematics import as_joint_vector
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, N_JOINTS, validate_tool_length
@@ -175,6 +175,24 @@ class AnalyticPlant(Plant):
         )
         self._fd = _wrap_model(self.model)
         self.mass_scale, self.friction_scale = ms, fs
+
+    @property
+    def dt(self) -> float:
+        """Step (s) of one :meth:`step`, in (0, 0.1]; setting it validates it (as
+        ``MujocoPlant.dt``) and sets the RK4 step to ``dt / substeps``. Between episodes:
+        ``t`` is ``n_steps * dt``."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        self._dt = validate_dt(value)
+        if "substeps" in self.__dict__:  # not yet during Plant.__init__ (set below)
+            self._h = self._dt / self.substeps
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        if "dt" in state:  # pickled before dt became a property
+            state["_dt"] = state.pop("dt")
+        self.__dict__.update(state)
 
     @property
     def payload(self) -> float:

@@ -25,6 +25,12 @@ What the MuJoCo model contributes and what this module adds
   checked (finite and within ``DIVERGENCE_BOUND``); on failure the last finite state is
   restored, ``diverged`` is set and :class:`~puma_gym.plant.base.PlantDiverged` is raised with
   the MuJoCo warnings (e.g. ``mjWARN_BADQACC``) of :meth:`MujocoPlant.warnings`.
+* **MuJoCo's warning text**: MuJoCo's default handler prints each warning to stdout and
+  appends it to ``MUJOCO_LOG.TXT`` in the working directory. The first plant installs a
+  handler (:func:`install_warning_handler`, unless the process already has one) that sends
+  the text to the ``puma_gym.plant.mujoco`` logger (level INFO: silent unless logging is
+  configured) instead; the counts are in :meth:`MujocoPlant.warnings` (and the env's
+  ``info["mujoco_warnings"]``), and a divergence raises PlantDiverged naming them.
 * **Obstacle and clearance**: the obstacle is the mocap body ``obstacle_body`` with the sphere
   geom ``obstacle``; :meth:`MujocoPlant.set_obstacle` moves/resizes it and
   :meth:`MujocoPlant.clearance` returns the signed distance (m) between the link-2 / link-3
@@ -38,6 +44,7 @@ the kinematics itself. Neither changes the trajectory.
 
 from __future__ import annotations
 
+import logging
 import math
 from importlib import resources
 from importlib.resources.abc import Traversable
@@ -68,7 +75,14 @@ from puma_gym.robot.params import (
     validate_tool_length,
 )
 
-__all__ = ["MujocoPlant", "load_model", "scene_path", "LINK_BODIES", "CAPSULE_GEOMS"]
+__all__ = [
+    "MujocoPlant",
+    "load_model",
+    "scene_path",
+    "install_warning_handler",
+    "LINK_BODIES",
+    "CAPSULE_GEOMS",
+]
 
 #: Body names of links 1..6 (body ``linkI`` is the modified-DH frame I).
 LINK_BODIES: tuple[str, ...] = tuple(f"link{i}" for i in range(1, N_JOINTS + 1))
@@ -120,6 +134,25 @@ def _friction_terms(wrist: bool) -> list[tuple[int, float, float, float, float]]
     return terms
 
 
+_LOG = logging.getLogger("puma_gym.plant.mujoco")
+
+
+def _log_mujoco_warning(message: str) -> None:
+    _LOG.info("MuJoCo: %s", message)
+
+
+def install_warning_handler() -> None:
+    """Route MuJoCo's warning text (``mju_warning``) to the ``puma_gym.plant.mujoco`` logger
+    (level INFO), unless a handler is already installed (by the user, or by an earlier call).
+
+    MuJoCo's default prints to stdout and appends to ``MUJOCO_LOG.TXT`` in the working
+    directory: output nobody asked for (the warnings are counted in ``data.warning``, see
+    :meth:`MujocoPlant.warnings`). The handler is process-wide, as MuJoCo's is.
+    """
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_log_mujoco_warning)
+
+
 class MujocoPlant(Plant):
     """The PUMA 560 simulated by MuJoCo (see the module docstring for the physics).
 
@@ -157,6 +190,7 @@ class MujocoPlant(Plant):
         integrator: str | None = None,
         wrist_friction: bool = False,
     ) -> None:
+        install_warning_handler()
         self.model: mujoco.MjModel = load_model()
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         m, d = self.model, self.data
@@ -316,9 +350,10 @@ class MujocoPlant(Plant):
         if self.diverged:
             raise PlantDiverged("the MuJoCo plant has diverged; call reset() first")
         arr = np.asarray(tau, dtype=np.float64)
-        # fast validation: a finite dot product proves every entry finite; otherwise the
-        # exact check (which raises ValueError naming tau, or accepts a mere overflow)
-        if arr.shape != _SHAPE6 or not math.isfinite(arr.dot(arr)):
+        # fast validation of the shape and of every entry's finiteness (math.isfinite per
+        # entry: no overflow, unlike a dot product for |tau| > ~1e154, and faster than
+        # np.isfinite on 6 entries); otherwise the exact check raises ValueError naming tau
+        if arr.shape != _SHAPE6 or not all(map(math.isfinite, arr.tolist())):
             arr = as_joint_vector(tau, "tau")
         qpos, qvel = self._qpos, self._qvel
         np.copyto(self._q_prev, qpos)

@@ -409,8 +409,17 @@ def euler_zyz(R: ArrayLike) -> NDArray[np.float64]:
     alpha, gamma in (-pi, pi]. ``R`` is (3, 3), or (4, 4) homogeneous (its rotation part).
     At the representation singularity sin(beta) < 1e-12 only alpha + gamma (beta = 0) or
     alpha - gamma (beta = pi) is defined: alpha = 0 is returned.
+
+    ``atan2(-0.0, x < 0)`` is -pi; that angle is returned as pi (the same rotation), so
+    alpha and gamma are always in (-pi, pi]. (The task coordinates, computed by the same
+    formulas bit for bit as the compiled kernels of ``puma_gym.fast``, keep atan2's -pi
+    there: the task error wraps angle differences to (-pi, pi], so it does not matter.)
     """
-    return _euler_unchecked(_as_rotation(R))
+    phi = _euler_unchecked(_as_rotation(R))
+    for i in (0, 2):
+        if phi[i] == -math.pi:
+            phi[i] = math.pi
+    return phi
 
 
 def euler_to_rotation(alpha: float, beta: float, gamma: float) -> NDArray[np.float64]:

@@ -88,13 +88,6 @@ def test_mujoco_plant_diverges_on_a_huge_gear() -> None:
     assert not plant.diverged
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="puma_gym/plant/mujoco_plant.py:MujocoPlant.step: the fast finiteness check "
-    "math.isfinite(arr.dot(arr)) overflows for |tau| > ~1e154 and numpy emits RuntimeWarning "
-    "'overflow encountered in dot' (an error under the project's filterwarnings), although the "
-    "torque is finite and the documented behaviour is a silent clamp to ctrlrange",
-)
 def test_mujoco_plant_clamps_a_huge_finite_torque_silently() -> None:
     plant = make_plant("mujoco")
     plant.reset(np.array([0.1, -0.2, 0.3, 0.0, 0.5, 0.0]))
@@ -103,13 +96,6 @@ def test_mujoco_plant_clamps_a_huge_finite_torque_silently() -> None:
     assert not plant.diverged and np.all(np.isfinite(plant.qd))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="puma_gym/plant/analytic_plant.py:AnalyticPlant: dt is a plain attribute (Plant."
-    "__init__ validates it once); assigning plant.dt is not validated (MujocoPlant.dt is) and "
-    "does not change the RK4 step self._h, so t advances by the new dt while the state "
-    "integrates the old one",
-)
 def test_analytic_plant_dt_assignment_is_validated_and_used() -> None:
     plant = make_plant("analytic")
     with pytest.raises(ValueError, match="dt"):
@@ -203,11 +189,13 @@ def test_time_step_extremes_of_the_documented_range(plant: str) -> None:
 
 @pytest.mark.parametrize("plant", ["analytic", "mujoco"])
 def test_extreme_valid_inputs_never_raise(plant: str) -> None:
-    """The harshest documented settings (lightest plant with 10x friction, 1000 N payload
-    on it, largest obstacle offsets, bang-bang torques, the longest action repeat): the
-    episode ends by the env's own rules and nothing raises."""
+    """The harshest documented settings (lightest plant with 10x friction, the largest
+    payload the trajectory can hold, 10x that (up to 1000 N) on the plant, largest obstacle
+    offsets, bang-bang torques, the longest action repeat): the episode ends by the env's
+    own rules and nothing raises."""
     env = make(plant=plant, action_repeat=1000, obstacle_offset_range=(0.04, 0.04, 0.02))
-    options = {"payload": 1000.0, "mismatch": {"mass": 0.1, "friction": 10.0, "payload": 10.0}}
+    heaviest = env.unwrapped.max_holdable_payload()  # options['payload'] above it is refused
+    options = {"payload": heaviest, "mismatch": {"mass": 0.1, "friction": 10.0, "payload": 10.0}}
     with no_warnings():
         for seed in range(3):
             env.reset(seed=seed, options=options)
@@ -219,13 +207,6 @@ def test_extreme_valid_inputs_never_raise(plant: str) -> None:
             assert term or trunc
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="puma_gym/plant/mujoco_plant.py: MuJoCo's default warning handler (no "
-    "mujoco.set_mju_user_warning installed) prints each warning to stdout and appends it to "
-    "MUJOCO_LOG.TXT in the user's working directory; the warnings are already counted in "
-    "info['mujoco_warnings'], so the file is output nobody asked for",
-)
 def test_mujoco_warnings_do_not_write_files_in_the_working_directory(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

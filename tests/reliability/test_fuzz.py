@@ -136,7 +136,7 @@ def test_euler_zyz_round_trips_every_rotation(qt: np.ndarray) -> None:
     """Including the singular beta = 0, pi: euler_to_rotation(euler_zyz(R)) == R."""
     R = rotation_from_quaternion(qt)
     a, b, g = kin.euler_zyz(R)
-    assert 0.0 <= b <= math.pi and -math.pi <= a <= math.pi and -math.pi <= g <= math.pi
+    assert 0.0 <= b <= math.pi and -math.pi < a <= math.pi and -math.pi < g <= math.pi
     np.testing.assert_allclose(kin.euler_to_rotation(a, b, g), R, atol=1e-9)
 
 
@@ -144,12 +144,6 @@ def _ry(beta: float) -> np.ndarray:
     return kin.rotation_y(beta)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="puma_gym/robot/kinematics.py:_euler_unchecked (euler_zyz) returns -pi for alpha or "
-    "gamma when atan2 meets a negative zero (R = diag(1, -1, -1) from a quaternion with a -0.0 "
-    "entry; or R13 < 0 with R23 = -0.0), outside the documented (-pi, pi]; found by hypothesis",
-)
 @pytest.mark.parametrize(
     "R",
     [
@@ -389,11 +383,7 @@ finite_torque = st.lists(st.floats(-1e308, 1e308, allow_nan=False), min_size=6, 
     "backend",
     [
         "analytic",
-        pytest.param("mujoco", marks=pytest.mark.xfail(
-            strict=True,
-            reason="puma_gym/plant/mujoco_plant.py:MujocoPlant.step: math.isfinite(arr.dot(arr)) "
-            "overflows for |tau| > ~1e154: numpy RuntimeWarning 'overflow encountered in dot' "
-            "(found again by this fuzz; see test_faults)")),
+        "mujoco",  # F1 (fixed): the finiteness check overflowed for |tau| > ~1e154
     ],
 )
 @settings(deadline=None, max_examples=60, suppress_health_check=[HealthCheck.too_slow,
@@ -468,23 +458,11 @@ def trajectory_docs(draw: Any) -> dict:
     return doc
 
 
-def _tiny_knot_interval(doc: dict) -> bool:
-    """Two knot times of a coordinate closer than 1e-9 s: the spline divides by h**5 and
-    samples NaN (table row traj-knots-too-close, xfail); found by this fuzz."""
-    for key in ("position", "alpha", "beta", "gamma"):
-        t = doc.get(key, {}).get("t") if isinstance(doc.get(key), dict) else None
-        if isinstance(t, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in t):
-            if any(0 < b - a < 1e-9 for a, b in zip(t, t[1:], strict=False)):
-                return True
-    return False
-
-
 @settings(deadline=None, max_examples=150, suppress_health_check=[HealthCheck.too_slow])
 @given(doc=trajectory_docs())
 def test_trajectory_documents_load_or_raise_value_error(doc: dict) -> None:
     from puma_gym.task.trajectory import Trajectory, trajectory_from_dict
 
-    assume(not _tiny_knot_interval(doc))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         try:
