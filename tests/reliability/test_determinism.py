@@ -5,8 +5,11 @@ plants, self-motion mode on the analytic plant), with the scenario randomised (o
 offset, payload, mismatch: the seed decides them), the reference is a single env's rollout
 over several episodes. Compared bitwise (observations, rewards, flags and the main info
 entries) with: another instance, the same instance re-seeded, env 0 of a sync and of an
-async vector env, the batched vector env, a pickled-and-restored env (mid-episode), and
-a fresh interpreter (two hash seeds), which also continues an env pickled here.
+async vector env, a pickled-and-restored env (mid-episode), and a fresh interpreter (two
+hash seeds), which also continues an env pickled here. The batched vector env is bitwise
+run to run, and against the single env only in the episode, the flags and the scenario
+and reference fields; the rest agrees to a measured tolerance (D1, decided: see
+:func:`test_batched_env_matches_the_single_env_to_rounding`).
 """
 
 from __future__ import annotations
@@ -111,21 +114,49 @@ def test_batched_env_is_run_to_run_bitwise_and_close_to_the_single_env(env_id: s
         np.testing.assert_allclose(a.astype(np.float64), b.astype(np.float64), rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="puma_gym/envs/batched.py:BatchedPuma560AvoidEnv runs its own batched kernels "
-    "(puma_gym/envs/batched_dynamics.py) that agree with Puma560AvoidEnv to rounding, not "
-    "bitwise (observations differ by ~4e-14 already at reset, at most 1.3e-13 over the first "
-    "episode), as its docstring says; the issue asks for bitwise identity across the batched "
-    "vector env",
-)
-def test_batched_env_is_bitwise_identical_to_the_single_env() -> None:
+BATCHED_BITWISE_FIELDS = ("task_desired", "obstacle_centre", "phase", "payload")
+"""Observation fields the batched env gives bit for bit as the single env: the seeded
+scenario and the reference (same draws, same formulas on scalars of the same value)."""
+BATCHED_OBS_ATOL = 1e-10
+"""Absolute tolerance on the other observation entries (joint state, scaled task error and
+rate, distances, clearances). Measured over the first episode of env 0, 8 seeds: at most
+1.4e-13 (torque mode) and 4.7e-12 (self-motion mode, task_error_rate); 1e-10 leaves 20x."""
+BATCHED_REWARD_ATOL = 1e-12
+"""Absolute tolerance on the reward (measured: at most 2.1e-14)."""
+
+
+@pytest.mark.parametrize(("env_id", "plant"), BATCHED_CONFIGS, ids=[f"{e}/{p}" for e, p in BATCHED_CONFIGS])
+def test_batched_env_matches_the_single_env_to_rounding(env_id: str, plant: str) -> None:
+    """D1 (decided): not bitwise. BatchedPuma560AvoidEnv evaluates the single env's
+    formulas with numpy array kernels over the batch (puma_gym/envs/batched_dynamics.py:
+    vectorised RK4, reductions, Gauss-Jordan inverses), in another operation order than
+    the single env's scalar code, so results differ in the last bits from the first step on
+    (the scaled task error already at reset, 5.6e-14). Bitwise identity would mean running
+    the scalar code per env, i.e. no batching. What is bitwise: the episode (same length,
+    same terminated/truncated flags) and the fields of :data:`BATCHED_BITWISE_FIELDS`;
+    everything else agrees to :data:`BATCHED_OBS_ATOL` / :data:`BATCHED_REWARD_ATOL`."""
     cls = _batched()
-    acts = actions(N_STEPS["Puma560Avoid-v0"], scale=0.3, num_envs=2)
-    acts[:, 0] = _acts()
-    single = rollout(make(plant="analytic", **RANDOMISED), SEED, acts[:, 0], with_info=False)
-    vec = cls(2, trajectory=SHORT, **RANDOMISED)
-    assert first_difference(vector_rollout_env0(vec, SEED, acts), single) is None
+    mode = {"action_mode": "self_motion"} if "SelfMotion" in env_id else {}
+    acts = actions(N_STEPS[env_id], scale=0.3, num_envs=2)
+    acts[:, 0] = _acts(env_id)
+    env = make(env_id, plant=plant, **RANDOMISED)
+    single = rollout(env, SEED, acts[:, 0], with_info=False)
+    vec = cls(2, trajectory=SHORT, **mode, **RANDOMISED)
+    got = vector_rollout_env0(vec, SEED, acts)
+    vec.close()
+    assert len(got) == len(single)  # the same episode length
+    slices = env.unwrapped.observation_layout.slices()
+    # records: the reset observation, then (observation, reward, terminated, truncated)
+    for i, (a, b) in enumerate(zip(got, single, strict=True)):
+        kind = "obs" if i == 0 or i % 4 == 1 else ("reward" if i % 4 == 2 else "flag")
+        if kind == "obs":
+            for name in BATCHED_BITWISE_FIELDS:
+                assert a[slices[name]].tobytes() == b[slices[name]].tobytes(), (i, name)
+            np.testing.assert_allclose(a, b, rtol=0.0, atol=BATCHED_OBS_ATOL, err_msg=f"record {i}")
+        elif kind == "reward":
+            np.testing.assert_allclose(a, b, rtol=0.0, atol=BATCHED_REWARD_ATOL, err_msg=f"record {i}")
+        else:
+            assert a.tobytes() == b.tobytes(), (i, a, b)  # terminated / truncated: exact
 
 
 # ----------------------------------------------------------------------------- pickling
