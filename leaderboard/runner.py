@@ -3,8 +3,10 @@
 * Executors: ``process`` (default; ``concurrent.futures.ProcessPoolExecutor`` with the
   ``spawn`` start method; ``jobs=1`` runs in this process) and ``ray`` (Ray tasks, one CPU
   each, on a local instance or ``ray_address``; Ray is imported only then).
-* A cell that raises is recorded as ``status=failed`` with its error and the run goes on; a
-  worker process that dies is replaced and its cell retried once, then recorded as failed.
+* A cell that raises is recorded as ``status=failed`` with its error and the run goes on. A
+  worker process that dies breaks the pool for every cell in flight; those cells are run
+  again, each alone in a worker of its own, so only the cell whose own worker dies is
+  recorded as failed (after one more attempt) and the cells beside it are not charged.
 * After every completed cell the whole CSV is rewritten to a temporary file and moved into
   place with ``os.replace`` (atomic on POSIX): an interrupt or a crash loses at most the
   cells in flight and never leaves a half-written file. ``resume=True`` keeps the rows of
@@ -618,46 +620,133 @@ def _progress_bar(total: int, enabled: bool, skipped: int) -> Any:
 
 
 def _run_pool(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> None:
+    """Run ``todo`` on a pool of ``cfg.jobs`` spawned worker processes.
+
+    A worker that dies (``os._exit``, a segfault, the OOM killer) breaks the whole
+    ``ProcessPoolExecutor``, and every cell in flight gets ``BrokenProcessPool``: the pool
+    cannot say whose worker died. So at most ``jobs`` cells are in flight at a time, and
+    the cells in flight at a breakage are *suspects*: each is run again alone, in a worker
+    of its own, where a death can only be its own. A suspect that completes there is
+    recorded as usual (a sound cell beside a dying one is never charged with the death);
+    one whose own worker dies is retried once more alone, then recorded as failed.
+    """
     ctx = multiprocessing.get_context("spawn")
     attempts: dict[str, int] = {}
-    pending = list(todo)
+    queue = list(todo)
+    queue.reverse()  # pop() from the end: the plan's order
+    suspects: list[Cell] = []
     sys_path = list(sys.path)
-    while pending:
-        broken: list[Cell] = []
-        ex = ProcessPoolExecutor(max_workers=min(cfg.jobs, len(pending)), mp_context=ctx)
-        try:
-            futures = {
-                ex.submit(execute_cell, c, cfg.evaluator, sys_path, _keep(cfg, c)): c
-                for c in pending
-            }
-            remaining = set(futures)
-            while remaining:
-                finished, remaining = wait(remaining, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    cell = futures[fut]
-                    try:
-                        row, traces = fut.result()
-                    except BrokenProcessPool:
-                        broken.append(cell)
-                        continue
-                    except Exception as exc:  # noqa: BLE001 - e.g. unpicklable result
-                        row, traces = _failed_row(cell, f"{type(exc).__name__}: {exc}"), None
-                    record(row, traces, cell)
-        except KeyboardInterrupt:
+    died_msg = "worker process died while evaluating this cell (alone in its own worker)"
+
+    def charge(cell: Cell) -> None:
+        attempts[cell.key] = attempts.get(cell.key, 0) + 1
+        if attempts[cell.key] >= MAX_ATTEMPTS:
+            record(_failed_row(cell, died_msg), None, cell)
+        else:
+            suspects.append(cell)
+
+    while queue or suspects:
+        if suspects:
+            batch, suspects[:] = suspects[: cfg.jobs], suspects[cfg.jobs :]
+            for cell in _run_isolated(batch, cfg, record, ctx, sys_path):
+                charge(cell)
+            continue
+        in_flight = _run_shared(queue, cfg, record, ctx, sys_path)
+        if len(in_flight) == 1:  # alone in flight: the death was its own
+            charge(in_flight[0])
+        else:
+            suspects.extend(in_flight)
+
+
+def _collect(fut: Any, cell: Cell, record: Callable[..., None]) -> bool:
+    """Record the result of ``fut``; False if its worker process died (BrokenProcessPool)."""
+    try:
+        row, traces = fut.result()
+    except BrokenProcessPool:
+        return False
+    except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
+        row, traces = _failed_row(cell, f"{type(exc).__name__}: {exc}"), None
+    record(row, traces, cell)
+    return True
+
+
+def _run_shared(
+    queue: list[Cell],
+    cfg: RunConfig,
+    record: Callable[..., None],
+    ctx: Any,
+    sys_path: list[str],
+) -> list[Cell]:
+    """Run cells popped from ``queue`` on one shared pool, at most ``cfg.jobs`` in flight,
+    until the queue is empty (returns ``[]``) or the pool breaks (returns the cells that
+    were in flight and lost; the ones not yet submitted stay in ``queue``)."""
+    ex = ProcessPoolExecutor(max_workers=min(cfg.jobs, len(queue)), mp_context=ctx)
+    in_flight: dict[Any, Cell] = {}
+    lost: list[Cell] = []
+    try:
+        while queue or in_flight:
+            while queue and len(in_flight) < cfg.jobs and not lost:
+                cell = queue.pop()
+                try:
+                    fut = ex.submit(execute_cell, cell, cfg.evaluator, sys_path, _keep(cfg, cell))
+                except BrokenProcessPool:
+                    queue.append(cell)
+                    break
+                in_flight[fut] = cell
+            if not in_flight:
+                break
+            finished, _ = wait(set(in_flight), return_when=FIRST_COMPLETED)
+            for fut in finished:
+                cell = in_flight.pop(fut)
+                if not _collect(fut, cell, record):
+                    lost.append(cell)
+            if lost:  # the pool is broken: collect what the others finished, then stop
+                rest, _ = wait(set(in_flight))
+                for fut in rest:
+                    cell = in_flight.pop(fut)
+                    if not _collect(fut, cell, record):
+                        lost.append(cell)
+                break
+    except KeyboardInterrupt:
+        ex.shutdown(wait=False, cancel_futures=True)
+        _terminate_workers(ex)
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+    return lost
+
+
+def _run_isolated(
+    cells: list[Cell],
+    cfg: RunConfig,
+    record: Callable[..., None],
+    ctx: Any,
+    sys_path: list[str],
+) -> list[Cell]:
+    """Run each cell in a one-worker pool of its own (all at once); returns the cells whose
+    own worker died."""
+    pools = [ProcessPoolExecutor(max_workers=1, mp_context=ctx) for _ in cells]
+    died: list[Cell] = []
+    try:
+        futures = {
+            ex.submit(execute_cell, c, cfg.evaluator, sys_path, _keep(cfg, c)): c
+            for ex, c in zip(pools, cells, strict=True)
+        }
+        remaining = set(futures)
+        while remaining:
+            finished, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                if not _collect(fut, futures[fut], record):
+                    died.append(futures[fut])
+    except KeyboardInterrupt:
+        for ex in pools:
             ex.shutdown(wait=False, cancel_futures=True)
             _terminate_workers(ex)
-            raise
-        finally:
+        raise
+    finally:
+        for ex in pools:
             ex.shutdown(wait=True, cancel_futures=True)
-        pending = []
-        for cell in broken:
-            attempts[cell.key] = attempts.get(cell.key, 0) + 1
-            if attempts[cell.key] >= MAX_ATTEMPTS:
-                record(
-                    _failed_row(cell, "worker process died while evaluating this cell"), None, cell
-                )
-            else:
-                pending.append(cell)
+    return died
 
 
 def _terminate_workers(ex: ProcessPoolExecutor) -> None:

@@ -7,14 +7,20 @@ The fake is a module-level function, importable by spawned worker processes and 
 Environment variables steer it (inherited by workers): ``PUMA_FAKE_CRASH`` (comma-separated
 agent names whose cells raise), ``PUMA_FAKE_INTERRUPT_AFTER`` (raise KeyboardInterrupt on
 that call number in this process, to simulate an interrupted run), ``PUMA_FAKE_SLEEP``
-(seconds each cell takes).
+(seconds each cell takes), ``PUMA_FAKE_DIE`` (comma-separated agent names whose cells kill
+their worker process with ``os._exit``; in the main process they raise instead) and
+``PUMA_FAKE_SYNC`` (a folder: a dying cell waits until another cell is running, and a cell
+running when the death happens stays in flight a moment longer, so that the death breaks the
+pool under it).
 """
 
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -57,9 +63,38 @@ def _rng(cell: Cell) -> np.random.Generator:
     return np.random.default_rng(int(hashlib.sha256(text.encode()).hexdigest()[:12], 16))
 
 
+def _wait_for(predicate, timeout: float = 30.0) -> bool:
+    """Poll ``predicate`` until it holds (True) or ``timeout`` s pass (False)."""
+    t_end = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > t_end:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def _maybe_die(cell: Cell) -> None:
+    sync = os.environ.get("PUMA_FAKE_SYNC")
+    folder = Path(sync) if sync else None
+    if cell.agent.name in os.environ.get("PUMA_FAKE_DIE", "").split(","):
+        if multiprocessing.parent_process() is None:
+            raise RuntimeError(f"fake death of {cell.agent.name} (would kill the main process)")
+        if folder is not None:
+            _wait_for(lambda: any(folder.glob("running-*")))
+            (folder / "dying").touch()
+        os._exit(3)
+    if folder is not None:
+        (folder / f"running-{os.getpid()}").touch()
+        if not (folder / "dying").exists() and _wait_for(
+            lambda: (folder / "dying").exists(), timeout=5.0
+        ):
+            time.sleep(1.0)  # in flight while the pool notices the death
+
+
 def fake_run_cell(cell: Cell) -> CellResult:
     """Deterministic stand-in for ``leaderboard.evaluate.run_cell``."""
     _CALLS["n"] += 1
+    _maybe_die(cell)
     stop = os.environ.get("PUMA_FAKE_INTERRUPT_AFTER")
     if stop and _CALLS["n"] >= int(stop):
         raise KeyboardInterrupt
@@ -122,5 +157,7 @@ def fake_evaluator(monkeypatch: pytest.MonkeyPatch) -> str:
     monkeypatch.delenv("PUMA_FAKE_CRASH", raising=False)
     monkeypatch.delenv("PUMA_FAKE_INTERRUPT_AFTER", raising=False)
     monkeypatch.delenv("PUMA_FAKE_SLEEP", raising=False)
+    monkeypatch.delenv("PUMA_FAKE_DIE", raising=False)
+    monkeypatch.delenv("PUMA_FAKE_SYNC", raising=False)
     _CALLS["n"] = 0
     return FAKE_EVALUATOR

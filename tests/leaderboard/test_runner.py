@@ -97,6 +97,31 @@ def test_crashing_cell_is_recorded_and_the_run_goes_on(
     assert again.n_run == 2 and again.n_failed == 0
 
 
+def test_a_dying_worker_fails_only_its_own_cell(
+    tmp_path: Path, fake_evaluator: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """F4: a cell whose evaluator kills its worker (os._exit) breaks the pool under the
+    sound cell running beside it; only the dying cell is recorded as failed, the sound
+    one (and every later cell) is re-run and recorded ok, once each."""
+    sync = tmp_path / "sync"
+    sync.mkdir()
+    monkeypatch.setenv("PUMA_FAKE_DIE", "computed_torque/none")
+    monkeypatch.setenv("PUMA_FAKE_SYNC", str(sync))
+    agents = _agents("computed_torque/none", "smc_mdi1/none", "casif1/none", "casif2/none")
+    cells = plan_cells(agents, SCENARIOS[:1], [0])
+    out = run_cells(cells, RunConfig(out_dir=tmp_path / "out", jobs=2, progress=False))
+    assert (sync / "dying").exists()  # the death happened (with a sound cell in flight)
+    df = pd.read_csv(tmp_path / "out" / runner.CSV_NAME, keep_default_na=False)
+    assert len(df) == len(cells) and df["key"].is_unique
+    by = df.set_index("agent")
+    assert by.loc["computed_torque/none", "status"] == "failed"
+    assert "worker process died" in by.loc["computed_torque/none", "error"]
+    sound = df[df["agent"] != "computed_torque/none"]
+    assert (sound["status"] == "ok").all(), sound[["agent", "status", "error"]]
+    assert (sound["error"] == "").all()
+    assert out.n_failed == 1 and out.n_run == len(cells)
+
+
 def test_resume_after_interruption_gives_the_same_csv(
     tmp_path: Path, fake_evaluator: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
