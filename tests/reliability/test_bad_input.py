@@ -565,12 +565,17 @@ REPS_BUG = (
     "not allowed'; reps=0: IndexError) with a traceback"
 )
 case("cli-reps-negative", CLI, "--reps -5", cli("--reps", "-5"), CLIError,
-     names=("rc=2", "--reps"))
-case("cli-reps-zero", CLI, "--reps 0", cli("--reps", "0"), CLIError, names=("rc=2", "--reps"))
+     names=("rc=2", "--reps"), fixed=REPS_BUG)
+case("cli-reps-zero", CLI, "--reps 0", cli("--reps", "0"), CLIError, names=("rc=2", "--reps"),
+     fixed=REPS_BUG)
 case("cli-evaluator", CLI, "--evaluator no_such_module:run", cli("--evaluator", "nope_xyz:run"),
-     CLIError, names=("rc=2", "--evaluator"))
+     CLIError, names=("rc=2", "--evaluator"),
+     fixed="leaderboard/__main__.py:prepare does not resolve --evaluator: every cell fails with "
+     "ModuleNotFoundError, the full report is written and the exit status is 0")
 case("cli-out-is-file", CLI, "--out <an existing file>", cli_out_is_file, CLIError,
-     names=("rc=2", "--out"))
+     names=("rc=2", "--out"),
+     fixed="leaderboard/__main__.py:prepare does not check --out: runner.run_cells' mkdir raises a "
+     "bare FileExistsError traceback out of main()")
 
 
 # ----------------------------------------------------------------------------- scenario files
@@ -647,36 +652,46 @@ case("scen-duplicate", SCEN, "two scenarios named 'thesis'",
      names=("rc=2", "duplicate scenario names"))
 case("scen-centre-str", SCEN, "obstacle_centre='abc'",
      scenario_file(thesis_scenario("obstacle_centre", "abc")), CLIError,
-     names=("rc=2", "obstacle_centre"))
+     names=("rc=2", "obstacle_centre"), fixed=SCENARIO_FIELD_BUG)
 case("scen-payload-str", SCEN, "payload='heavy'", scenario_file(thesis_scenario("payload", "heavy")),
-     CLIError, names=("rc=2", "payload"))
+     CLIError, names=("rc=2", "payload"), fixed=SCENARIO_FIELD_BUG)
 case("scen-not-a-list", SCEN, "scenarios=5", scenario_file(lambda d: d.update(scenarios=5)),
-     CLIError, names=("rc=2", "scenarios"))
+     CLIError, names=("rc=2", "scenarios"),
+     fixed="leaderboard/scenarios.py:load_scenarios iterates doc['scenarios'] unchecked: "
+     "scenarios=5 gives \"'int' object is not iterable\" without naming the field")
 case("scen-entry-not-object", SCEN, "scenarios=['thesis'] (found by fuzzing)",
-     scenario_file(lambda d: d.update(scenarios=["thesis"])), CLIError, names=("rc=2", "scenarios"))
+     scenario_file(lambda d: d.update(scenarios=["thesis"])), CLIError, names=("rc=2", "scenarios"),
+     fixed="leaderboard/cells.py:Scenario.from_dict calls data.get on each entry: a string or list "
+     "entry (or scenarios given as a string or object) raises AttributeError, which "
+     "leaderboard/scenarios.py:load_scenarios does not catch, so `python -m leaderboard` dies "
+     "with a traceback")
 case("scen-group", SCEN, "group='x'", scenario_file(thesis_scenario("group", "x")), CLIError,
-     names=("rc=2", "group", "nominal"))
+     names=("rc=2", "group", "nominal"),
+     fixed="leaderboard/cells.py:Scenario.__post_init__ does not check group against "
+     "scenarios.GROUPS ('nominal', 'eval'): an unknown group is silently accepted")
 case("scen-centre-mm", SCEN, "obstacle_centre in mm", scenario_file(
     thesis_scenario("obstacle_centre", [-250, -500, -400])), CLIError,
-    names=("rc=2", "obstacle_centre"))
+    names=("rc=2", "obstacle_centre"), fixed=SCENARIO_ENV_BUG)
 case("scen-centre-in-base", SCEN, "obstacle_centre=[0, 0, 0]",
      scenario_file(thesis_scenario("obstacle_centre", [0, 0, 0])), CLIError,
-     names=("rc=2", "obstacle_centre"))
+     names=("rc=2", "obstacle_centre"), fixed=SCENARIO_ENV_BUG)
 case("scen-centre-nan", SCEN, "obstacle_centre=[NaN, 0, 0]",
      scenario_file(thesis_scenario("obstacle_centre", [math.nan, 0, 0])), CLIError,
-     names=("rc=2", "obstacle_centre"))
+     names=("rc=2", "obstacle_centre"), fixed=SCENARIO_ENV_BUG)
 case("scen-tool-negative", SCEN, "tool_length=-1", scenario_file(thesis_scenario("tool_length", -1)),
-     CLIError, names=("rc=2", "tool_length"))
+     CLIError, names=("rc=2", "tool_length"), fixed=SCENARIO_ENV_BUG)
 case("scen-tool-mm", SCEN, "tool_length=56.25 (mm)",
-     scenario_file(thesis_scenario("tool_length", 56.25)), CLIError, names=("rc=2", "tool_length"))
+     scenario_file(thesis_scenario("tool_length", 56.25)), CLIError, names=("rc=2", "tool_length"),
+     fixed=SCENARIO_ENV_BUG)
 case("scen-radius-zero", SCEN, "obstacle_radius=0",
      scenario_file(thesis_scenario("obstacle_radius", 0)), CLIError,
-     names=("rc=2", "obstacle_radius"))
+     names=("rc=2", "obstacle_radius"), fixed=SCENARIO_ENV_BUG)
 case("scen-radius-mm", SCEN, "obstacle_radius=100 (mm)",
      scenario_file(thesis_scenario("obstacle_radius", 100)), CLIError,
-     names=("rc=2", "obstacle_radius"))
+     names=("rc=2", "obstacle_radius"), fixed=SCENARIO_ENV_BUG)
 case("scen-payload-unholdable", SCEN, "payload=900 (beyond the static torque limits)",
-     scenario_file(thesis_scenario("payload", 900)), CLIError, names=("rc=2", "payload"))
+     scenario_file(thesis_scenario("payload", 900)), CLIError, names=("rc=2", "payload"),
+     fixed=SCENARIO_ENV_BUG)
 
 
 # ----------------------------------------------------------------------------- gains
@@ -947,7 +962,11 @@ case("model-lb-action-shape", MODEL, "--agent <model with 3 actions>",
      lb_agent(lambda t: fake_sb3_zip(t, "a3.zip", N_OBS, 3)), AgentError,
      names=("a3.zip", "action shape (3,)", "(6,)"))
 case("model-lb-pickled-code", MODEL, "--agent <model.zip whose data holds pickled code>",
-     no_code_runs_leaderboard, expect=None)
+     no_code_runs_leaderboard, expect=None,
+     fixed="leaderboard/registry.py:validate_agent (full_load) and load_policy load user model files "
+     "with SB3's cls.load, which cloudpickle-loads every ':serialized:' entry of the zip's data: "
+     "`python -m leaderboard --agent x.zip` runs code embedded in x.zip (agents/loading.py:"
+     "load_agent is the safe loader)")
 case("model-missing", MODEL, "load_agent(<no such folder>)",
      safe_load(lambda t: t / "in" / "nowhere"), CheckpointError, names=("nowhere", "not found"))
 case("model-no-config", MODEL, "model.zip without config.json", safe_load(
@@ -1061,8 +1080,11 @@ def doc_table() -> str:
             status = f"**xfail {tag}**" if c.bug else f"ok (fixed {tag})"
         lines.append(f"| `{c.id}` | {c.surface} | {cell(c.given)} | {cell(expected)} | {status} |")
     open_bugs = {c.bug for c in CASES if c.bug}
-    lines += ["", "Open bugs of the table (each an `xfail(strict=True)` row):", ""]
-    lines += [f"* **{tag}** {cell(text)}" for text, tag in bugs.items() if text in open_bugs]
+    if open_bugs:
+        lines += ["", "Open bugs of the table (each an `xfail(strict=True)` row):", ""]
+        lines += [f"* **{tag}** {cell(text)}" for text, tag in bugs.items() if text in open_bugs]
+    else:
+        lines += ["", "Open bugs of the table: none (no row is xfail'd)."]
     lines += ["", "Fixed bugs of the table (the rows pass; the text is the bug as found):", ""]
     lines += [f"* **{tag}** {cell(text)}" for text, tag in bugs.items() if text not in open_bugs]
     return "\n".join(lines)

@@ -119,8 +119,9 @@ BATCHED_BITWISE_FIELDS = ("task_desired", "obstacle_centre", "phase", "payload")
 scenario and the reference (same draws, same formulas on scalars of the same value)."""
 BATCHED_OBS_ATOL = 1e-10
 """Absolute tolerance on the other observation entries (joint state, scaled task error and
-rate, distances, clearances). Measured over the first episode of env 0, 8 seeds: at most
-1.4e-13 (torque mode) and 4.7e-12 (self-motion mode, task_error_rate); 1e-10 leaves 20x."""
+rate, distances, clearances). Measured over the first episode of env 0, 13 seed and action
+streams: at most 1.4e-13 (torque mode) and 4.7e-12 (self-motion mode, task_error_rate); 1e-10
+leaves 20x (docs/RELIABILITY.md, section 3, D1)."""
 BATCHED_REWARD_ATOL = 1e-12
 """Absolute tolerance on the reward (measured: at most 2.1e-14)."""
 

@@ -492,15 +492,6 @@ def scenario_docs(draw: Any) -> dict:
     return doc
 
 
-def _known_scenario_bug(doc: dict) -> bool:
-    """scenarios (or one of its entries) an iterable non-object: Scenario.from_dict calls
-    data.get and raises AttributeError (table row scen-entry-not-object, xfail)."""
-    sc = doc.get("scenarios")
-    if isinstance(sc, (str, dict)):
-        return True
-    return isinstance(sc, list) and any(isinstance(d, (str, list)) for d in sc)
-
-
 @settings(deadline=None, max_examples=100, suppress_health_check=[HealthCheck.too_slow])
 @given(doc=scenario_docs())
 def test_scenario_files_load_or_raise_scenario_file_error(doc: dict, tmp_path_factory) -> None:  # noqa: ANN001
@@ -508,7 +499,6 @@ def test_scenario_files_load_or_raise_scenario_file_error(doc: dict, tmp_path_fa
 
     from leaderboard.scenarios import ScenarioFileError, load_scenarios
 
-    assume(not _known_scenario_bug(doc))
     path = tmp_path_factory.mktemp("scen") / "set.json"
     try:
         path.write_text(json.dumps(doc))
