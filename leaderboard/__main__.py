@@ -341,10 +341,18 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
     covered = {c.agent.name for c in cells}
     for a in agents:
         if a.name not in covered:
-            raise UsageError(
+            msg = (
                 f"agent {a.name!r} (task {a.task!r}) has no scenario of its task among "
                 f"{[s.name for s in scenarios]}"
             )
+            if args.agent:  # asked for by name: an error
+                raise UsageError(msg)
+            # the default agent set (e.g. a learned agent of another task variant): skipped
+            print(
+                f"note: {msg}; skipped (add its task's scenarios to evaluate it)", file=sys.stderr
+            )
+    if not cells:
+        raise UsageError(f"no cell to run: no agent accepts the scenarios {scen_sel!r}")
     check_cells_against_env(cells, ss.path)
     prov = provenance_base()
     prov.update(

@@ -202,7 +202,8 @@ class Scenario:
                 f"{where}: obstacle_centre must be 3 numbers (m, base frame), got {raw!r}"
             )
         centre = tuple(
-            _number(f"{where}: obstacle_centre[{i}]", v, "m (base frame)") for i, v in enumerate(raw)
+            _number(f"{where}: obstacle_centre[{i}]", v, "m (base frame)")
+            for i, v in enumerate(raw)
         )
         if not all(math.isfinite(v) for v in centre):
             raise ValueError(f"{where}: obstacle_centre must be 3 finite numbers (m), got {raw!r}")

@@ -8,6 +8,7 @@ the same loop: ``obs, info = env.reset(seed)``; ``action = policy.predict(obs)``
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
@@ -51,6 +52,25 @@ def run_episode(
     return recorder
 
 
+FAST = True
+"""Run the thesis control stacks on their compiled path (``ControlStack.fast``, numba: the
+same torques to rounding as the numpy path, tested in ``tests/fast``); about twice as fast.
+``PUMA_LEADERBOARD_FAST=0`` in the environment turns it off."""
+
+
+def _use_fast_path(stack: Any) -> None:
+    """Switch ``stack`` (a ``baselines`` ControlStack, or None) to its compiled path when it
+    has one; keep the numpy path if numba is missing or the stack has no kernel."""
+    if stack is None or not FAST or os.environ.get("PUMA_LEADERBOARD_FAST", "1") == "0":
+        return
+    if not hasattr(type(stack), "fast"):
+        return
+    try:
+        stack.fast = True
+    except (ImportError, ValueError):  # no numba, or a stack option without a kernel
+        pass
+
+
 def run_cell(cell: Cell) -> CellResult:
     """Evaluate ``cell`` (see :mod:`leaderboard.cells` for the contract)."""
     from leaderboard.registry import load_policy
@@ -69,8 +89,13 @@ def run_cell(cell: Cell) -> CellResult:
                 trajectory=base.trajectory,
                 control_dt=base.control_dt * base.action_repeat,
             )
+            _use_fast_path(getattr(policy, "stack", None))
         else:
             policy = load_policy(spec, seed=cell.seed)
+            if hasattr(policy, "check_env"):  # a learned agent: trained for this env's spaces?
+                policy.check_env(env)
+        # self-motion mode: the env runs the thesis control stack itself at every inner step
+        _use_fast_path(getattr(env.unwrapped, "_stack", None))
         t0 = time.perf_counter()
         recorder = run_episode(env, policy, cell.seed, QUICK_DURATION_S if cell.quick else None)
         row: dict[str, Any] = recorder.summary()

@@ -36,9 +36,9 @@ New built-in agents are added with :func:`register_agent`.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import fnmatch
-import contextlib
 import importlib
 import json
 import os

@@ -72,7 +72,6 @@ PINNED_SHA256 = "4eb8cfcba007dd2a86e49783a65fdf1dbb3fb557df75707a83fc02daeaf8db7
 """SHA-256 of the shipped ``scenarios.json`` content (see :func:`content_hash`)."""
 
 
-
 class ScenarioFileError(ValueError):
     """A scenario file that is missing, malformed, or whose hash does not match."""
 
