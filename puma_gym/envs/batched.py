@@ -223,6 +223,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._state_new = np.zeros((12, n))
         self._k = np.zeros(n, dtype=np.int64)
         self._tau_prev = np.zeros((6, n))
+        self._z_prev = np.zeros((6, n))  # last action's null-space input (self_motion_hold)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._centre = np.tile(tpl.nominal_obstacle_centre[:, None], (1, n))
         self._payload = np.full(n, tpl.nominal_payload)
@@ -370,6 +371,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._state[6:, idx] = 0.0
         self._k[idx] = 0
         self._tau_prev[:, idx] = 0.0
+        self._z_prev[:, idx] = 0.0
         if self._stack is not None:
             self._stack.reset(idx, self._payload[idx])
 
@@ -500,8 +502,14 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             np.maximum(tau_r, -_TL, out=tau_r)
             z = None
         else:
-            z = a * self._template.self_motion_scale
+            z = z_target = a * self._template.self_motion_scale
+            ramp = self._template.self_motion_hold == "first_order"
+            z_from = self._z_prev.copy()
+            self._z_prev[:] = z_target
+            self._z_prev[:, reset_now] = 0.0  # a reset env ignores this step's action
         for r in range(repeat):
+            if stack is not None and ramp:  # same expression as the single env: same bits
+                z = z_from + (z_target - z_from) * ((r + 1) / repeat)
             if r:
                 active &= (n_done == 0) | (k * dt < self._t_end)
                 if not active.any():

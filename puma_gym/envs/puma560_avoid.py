@@ -64,6 +64,9 @@ __all__ = [
 ACTION_MODES = ("torque", "self_motion")
 PLANTS = ("mujoco", "analytic")
 REFERENCE_MODES = ("thesis", "clik")
+SELF_MOTION_HOLDS = ("zero_order", "first_order")
+"""How the self-motion mode's null-space input moves between two actions (env kwarg
+``self_motion_hold``): held, or ramped linearly over the action's inner steps."""
 
 DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"tracking": 1.0, "effort": 0.1, "clearance": 1.0}
 """Weights of the reward terms (see the class docstring for the formula)."""
@@ -458,6 +461,7 @@ class Puma560AvoidEnv(gym.Env):
     | controller_params | None | extra kwargs of the base controller (self-motion mode only) |
     | avoidance_params | None | extra kwargs of the avoidance method (self-motion mode only) |
     | self_motion_scale | 0.5 | rad/s per unit action, in [0, 10] |
+    | self_motion_hold | "zero_order" | how the null-space input moves between actions: "zero_order" (held for the action_repeat inner steps) or "first_order" (ramps linearly from the previous action's input to this one over the inner steps, so the self-motion velocity is continuous and the joint accelerations it asks for are bounded by the change per step; the input is 0 before the first action) |
     | payload | None | weight (N) at the tool, in [0, 1000]; None: the thesis value for ``base_controller`` (310, 315 or 250 N) |
     | payload_range | None | (low, high) N: payload sampled uniformly per episode |
     | obstacle_centre | (-0.25, -0.5, -0.4) | m, base frame |
@@ -545,6 +549,7 @@ class Puma560AvoidEnv(gym.Env):
         controller_params: Mapping[str, Any] | None = None,
         avoidance_params: Mapping[str, Any] | None = None,
         self_motion_scale: float = 0.5,
+        self_motion_hold: str = "zero_order",
         payload: float | None = None,
         payload_range: tuple[float, float] | None = None,
         obstacle_centre: Any = tuple(params.OBSTACLE_CENTRE),
@@ -585,6 +590,12 @@ class Puma560AvoidEnv(gym.Env):
                         "baselines.make instead)"
                     )
         self.self_motion_scale = _check_range("self_motion_scale", self_motion_scale, 0.0, 10.0)
+        if self_motion_hold not in SELF_MOTION_HOLDS:
+            raise ValueError(
+                f"self_motion_hold must be one of {SELF_MOTION_HOLDS}, got {self_motion_hold!r}"
+            )
+        self.self_motion_hold = self_motion_hold
+        self._z_prev = np.zeros(6)
         if payload is None:
             payload = thesis_payload(self.base_controller_name)
         self.nominal_payload = _check_payload("payload", payload)
@@ -938,6 +949,7 @@ class Puma560AvoidEnv(gym.Env):
             self._stack.reset(self._q0)
         self._t = 0.0
         self._tau_prev = np.zeros(6)
+        self._z_prev = np.zeros(6)
         self._needs_reset = False
         self._data_fresh = False
         self._human_frame_t = -np.inf
@@ -997,15 +1009,24 @@ class Puma560AvoidEnv(gym.Env):
         tau = np.zeros(6)
         tau_cmd = np.zeros(6)
         self_motion = np.zeros(6)
-        z = a * self.self_motion_scale
-        moving = stack is not None and bool(np.any(z))
+        z = z_target = a * self.self_motion_scale
+        ramp = (
+            stack is not None
+            and self.self_motion_hold == "first_order"
+            and not np.array_equal(z_target, self._z_prev)
+        )
+        z_from = self._z_prev
+        self._z_prev = z_target.copy()
+        moving = stack is not None and (bool(np.any(z_target)) or (ramp and bool(np.any(z_from))))
         # thesis reference mode adds qs_dot to qd_d as given: project it here at every inner
         # step; the clik reference projects it itself (I - J+ J at its q_d)
         project_each_step = moving and self.reference_mode == "thesis"
         n_done = 0
-        for _ in range(self.action_repeat):
+        for r in range(self.action_repeat):
             if n_done and self._t >= t_end:
                 break
+            if ramp:
+                z = z_from + (z_target - z_from) * ((r + 1) / self.action_repeat)
             if stack is None:
                 tau_cmd = a * TORQUE_LIMITS
             else:

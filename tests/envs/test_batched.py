@@ -213,8 +213,11 @@ def test_other_tasks_and_action_repeat_match(task: str, repeat: int) -> None:
     assert ends >= n
 
 
-@pytest.mark.parametrize("task", ["thesis", "position"])
-def test_self_motion_rollouts_match_single_envs(task: str) -> None:
+@pytest.mark.parametrize(
+    ("task", "hold"),
+    [("thesis", "zero_order"), ("position", "zero_order"), ("position", "first_order")],
+)
+def test_self_motion_rollouts_match_single_envs(task: str, hold: str) -> None:
     """The RL residual's configuration (smc_mdi1, CLIK reference, no avoidance, action
     projected on the null space; "position" is the agents' training task, "thesis" their
     evaluation task), randomised scenarios, a 0.12 s trajectory so that episodes truncate
@@ -232,7 +235,7 @@ def test_self_motion_rollouts_match_single_envs(task: str) -> None:
     """
     n, steps = 3, 30
     kw = {"action_mode": "self_motion", "task": task, "trajectory": short_trajectory(0.12)}
-    kw.update(RANDOMISED)
+    kw.update(RANDOMISED, self_motion_hold=hold)
     ref = reference(n, **kw)
     env = BatchedPuma560AvoidEnv(n, **kw)
     assert env.action_repeat == 10
