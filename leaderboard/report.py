@@ -29,10 +29,11 @@ from puma_gym.robot.params import INFLUENCE_DISTANCE, TORQUE_LIMITS
 __all__ = ["Report", "build_report", "thesis_tables", "format_summary", "REGENERATE"]
 
 REGENERATE = (
-    "Regenerate with `make leaderboard` (= `python -m leaderboard`), which writes "
-    "`results/LEADERBOARD.md`, `results/index.html` and the figures; "
-    "`python -m leaderboard --publish` also refreshes this published copy "
-    "(`leaderboard/LEADERBOARD.md`)."
+    "Regenerate with `make leaderboard` (= `python -m leaderboard --scenarios thesis "
+    "--publish`: every agent on the thesis scenario, MuJoCo plant, about 1.5 min on 2 cores), "
+    "which writes `results/LEADERBOARD.md`, `results/index.html`, the figures and this "
+    "published copy (`leaderboard/LEADERBOARD.md`); `make leaderboard-full` "
+    "(= `python -m leaderboard`) runs the whole evaluation scenario set."
 )
 THESIS_SCENARIO = "thesis"
 AXIS_LABELS = {
@@ -381,6 +382,15 @@ def _score_figure(agg: pd.DataFrame) -> dict[str, bytes]:
 
 
 # ----------------------------------------------------------------------------- build
+def _repo_relative(path: Any) -> str:
+    """``path`` relative to the repository when it lies inside it (portable reports)."""
+    repo = Path(__file__).resolve().parent.parent
+    try:
+        return str(Path(str(path)).resolve().relative_to(repo))
+    except ValueError:
+        return str(path)
+
+
 def _header_lines(prov: dict[str, Any], n_rows: int) -> list[str]:
     git = prov.get("git") or {}
     commit = git.get("commit") or "unknown"
@@ -388,11 +398,13 @@ def _header_lines(prov: dict[str, Any], n_rows: int) -> list[str]:
     pkg = prov.get("package") or {}
     quick = " **quick smoke run (short episodes)**" if prov.get("quick") else ""
     when = prov.get("finished_utc") or prov.get("started_utc") or "?"
+    command = prov.get("command")
+    ran = f" Command: `{' '.join(str(c) for c in command)}`." if command else ""
     return [
         f"puma-gym {pkg.get('version', '?')}, commit `{commit[:12]}`{dirty};"
         f" env `{prov.get('env_id', '?')}`, plant `{prov.get('plant', '?')}`;{quick}",
         f"scenario set sha256 `{prov.get('scenario_sha256', '?')}`; {n_rows} cells;"
-        f" seeds {prov.get('seeds', '?')}; generated {when}.",
+        f" seeds {prov.get('seeds', '?')}; generated {when}.{ran}",
     ]
 
 
@@ -465,7 +477,7 @@ def build_report(
     sections.append(
         Section(
             "Scenarios",
-            text=f"Scenario file `{provenance.get('scenario_file', '?')}`, sha256 "
+            text=f"Scenario file `{_repo_relative(provenance.get('scenario_file', '?'))}`, sha256 "
             f"`{provenance.get('scenario_sha256', '?')}`.",
             table=scenario_table(provenance),
         )
