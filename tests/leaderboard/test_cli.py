@@ -274,3 +274,64 @@ def test_sigint_during_a_parallel_run_then_resume(tmp_path: Path, fake_evaluator
         return pd.read_csv(p / runner.CSV_NAME).drop(columns="wall_s").to_dict("records")
 
     assert len(rows(out)) == 11 and str(rows(out)) == str(rows(ref))
+
+
+def _scenario_file(d: Path, mutate) -> Path:
+    """The shipped scenario file with ``mutate`` applied and the hash recomputed (so only
+    the mutation is wrong)."""
+    doc = json.loads(sc.SCENARIO_FILE.read_text())
+    mutate(doc)
+    doc["sha256"] = sc.content_hash(doc)
+    p = d / "edited.json"
+    p.write_text(json.dumps(doc))
+    return p
+
+
+def _thesis(key: str, value):
+    return lambda doc: doc["scenarios"][0].__setitem__(key, value)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--reps", "0"], "--reps (bootstrap resamples) must be an integer >= 1"),
+        (["--reps", "-5"], "--reps"),
+        (["--evaluator", "nope_xyz:run"], "--evaluator nope_xyz:run: cannot import module"),
+        (["--evaluator", "leaderboard.evaluate:nope"], "has no 'nope'"),
+        (["--evaluator", "no_colon"], "--evaluator must be MODULE:FUNCTION"),
+        (_thesis("payload", "heavy"), "'thesis': payload must be a number"),
+        (_thesis("obstacle_centre", "abc"), "obstacle_centre must be 3 numbers"),
+        (_thesis("obstacle_centre", [float("nan"), 0, 0]), "obstacle_centre must be 3 finite"),
+        (_thesis("group", "x"), "group must be one of ['nominal', 'eval']"),
+        (_thesis("tool_length", 56.25), "tool_length must be a length in [0, 1] m"),
+        (_thesis("obstacle_radius", 100), "obstacle_radius must be a radius in [0.001, 1] m"),
+        (lambda doc: doc.update(scenarios=5), "'scenarios' must be a non-empty list"),
+        (lambda doc: doc.update(scenarios=["thesis"]), "scenarios[0]: a scenario must be a JSON"),
+        (
+            _thesis("obstacle_centre", [0, 0, 0]),
+            "'thesis' is not one the env accepts: obstacle_centre",
+        ),
+        (_thesis("payload", 900), "'thesis' is not one the env accepts: payload"),
+    ],
+)
+def test_bad_options_and_scenarios_are_refused_up_front(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv, message: str
+) -> None:
+    """B8-B15: refused by prepare (exit status 2, the field named), no cell run, no file."""
+    if callable(argv):
+        argv = ["--scenario-file", str(_scenario_file(tmp_path, argv))]
+    out = tmp_path / "results"
+    base = ["--quick", "--plant", "analytic", "--scenarios", "thesis", "--seeds", "0"]
+    rc = main([*base, "--agent", "smc_mdi1/none", "--jobs", "1", *argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err, err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_out_that_is_a_file_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "results.txt"
+    f.write_text("keep me")
+    for out in (f, f / "sub"):
+        rc = main(["--quick", "--agent", "smc_mdi1/none", "--jobs", "1", "--out", str(out)])
+        assert rc == 2 and "--out" in capsys.readouterr().err
+    assert f.read_text() == "keep me"
