@@ -680,6 +680,7 @@ class Puma560AvoidEnv(gym.Env):
         self._obs_size = self.observation_layout.size
         self._err_scale, self._err_rate_scale = _error_scales(self.task)
         self._task_index = _TASK_INDEX[self.task]
+        self._fast_measure = _make_fast_measure(self.trajectory, self.task, self.tool_length)
         self.observation_space = spaces.Box(
             -np.inf, np.inf, shape=(self.observation_layout.size,), dtype=np.float64
         )
@@ -827,7 +828,7 @@ class Puma560AvoidEnv(gym.Env):
     def _build_stack(self) -> Any:
         from baselines import make_stack  # lazy: keeps gym.make light in torque mode
 
-        return make_stack(
+        stack = make_stack(
             self.base_controller_name,
             avoidance=self.avoidance_name,
             task=self.task,
@@ -840,6 +841,11 @@ class Puma560AvoidEnv(gym.Env):
             avoidance_params=self.avoidance_params,
             **self.controller_params,
         )
+        try:  # the compiled stack (same torques to rounding as numpy: tests/fast)
+            stack.fast = True
+        except ImportError:  # numba is a core dependency; a broken install stays on numpy
+            pass
+        return stack
 
     def _start_configuration(self) -> NDArray[np.float64]:
         """Analytic IK of the trajectory's first pose on the chosen branch (rad)."""
@@ -1035,8 +1041,7 @@ class Puma560AvoidEnv(gym.Env):
                     extra = self_motion = stack.null_space_velocity(stack.reference.q_d, z)
                 elif moving:
                     extra = z  # the clik reference projects it at its own q_d, exactly
-                out = stack.step(self._t, plant.q, plant.qd, dt, extra_self_motion=extra)
-                tau_cmd = out.tau_cmd
+                tau_cmd = stack.torque(self._t, plant.q, plant.qd, dt, extra_self_motion=extra)
             if not math.isfinite(float(np.sum(tau_cmd))):
                 termination = "diverged"
                 tau = np.zeros(6)
@@ -1095,6 +1100,16 @@ class Puma560AvoidEnv(gym.Env):
     def _measure(
         self, q: NDArray[np.float64], qd: NDArray[np.float64], t: float, rate: bool
     ) -> dict[str, Any]:
+        """The quantities of one state: X_d, Xd_dot, task error (angles wrapped), D2, D3,
+        clearances; with ``rate`` also the task error rate ``Xd_dot - J(q) qd``.
+
+        The compiled :class:`puma_gym.fast.measure.FastMeasure` (one call, always with the
+        rate) when numba imports and the trajectory is a :class:`Trajectory`; else the
+        numpy functions (the tested ground truth; the two agree to rounding,
+        ``tests/envs/test_fast_measure.py``)."""
+        fm = self._fast_measure
+        if fm is not None:
+            return self._measure_fast(fm, q, qd, t)
         fr = frames(q, self.tool_length)
         X = task_coordinates_from_frames(fr, self.task)
         X_d6, Xd_dot6, _ = self.trajectory.sample(t)
@@ -1122,6 +1137,37 @@ class Puma560AvoidEnv(gym.Env):
         if rate:
             m = self._with_rate(m)
         return m
+
+    def _measure_fast(
+        self, fm: Any, q: NDArray[np.float64], qd: NDArray[np.float64], t: float
+    ) -> dict[str, Any]:
+        m_dim = fm.m
+        out = fm(q, qd, t, self.obstacle.centre, rate=True)
+        # the desired task values from the trajectory's own sampler, as the numpy path and
+        # the batched env's table: those observation fields stay bitwise equal across them
+        X_d6, Xd_dot6, _ = self.trajectory.sample(t)
+        idx = self._task_index
+        X_d, Xd_dot = X_d6[idx], Xd_dot6[idx]
+        e = X_d - out[0:m_dim]
+        if m_dim > 3:
+            e[3:] = wrap_angle(e[3:])
+        rate = out[20 : 20 + m_dim] + (Xd_dot - out[10 : 10 + m_dim])
+        D2, D3 = float(out[25]), float(out[26])
+        r = self.obstacle.radius
+        clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
+        return {
+            "q": q,
+            "qd": qd,
+            "t": t,
+            "X_d": X_d,
+            "Xd_dot": Xd_dot,
+            "task_error": e,
+            "D2": D2,
+            "D3": D3,
+            "clearance_links": clear,
+            "clearance": float(min(clear[2], clear[3])),
+            "task_error_rate": rate,
+        }
 
     def _with_rate(self, m: dict[str, Any]) -> dict[str, Any]:
         """Add ``task_error_rate`` (Xd_dot - J qd) to a measurement (observation only)."""
@@ -1369,6 +1415,18 @@ def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> 
         "obstacle_centre": obs[s["obstacle_centre"]] * POSITION_SCALE,
         "payload": float(obs[s["payload"]][0]) * PAYLOAD_SCALE,
     }
+
+
+def _make_fast_measure(trajectory: Any, task: str, tool_length: float) -> Any:
+    """The compiled measurement for this env, or None (numba missing, or a trajectory
+    object that is not a :class:`Trajectory`: the numpy path then measures)."""
+    if not isinstance(trajectory, Trajectory):
+        return None
+    try:
+        from puma_gym.fast.measure import FastMeasure
+    except ImportError:  # numba is a core dependency; a broken install falls back
+        return None
+    return FastMeasure(trajectory, task, tool_length)
 
 
 def start_configuration(

@@ -119,14 +119,13 @@ def test_non_finite_controller_torque_is_divergence(monkeypatch) -> None:
     env = make("Puma560AvoidSelfMotion-v0", plant="analytic", action_repeat=1)
     env.reset(seed=0)
     stack = env.unwrapped.stack
-    real = stack.step
+    real = stack.torque  # the env's inner loop reads only the commanded torque
 
-    def nan_step(*args, **kwargs):
-        out = real(*args, **kwargs)
-        out.tau_cmd = np.full(6, np.nan)
-        return out
+    def nan_torque(*args, **kwargs):
+        real(*args, **kwargs)
+        return np.full(6, np.nan)
 
-    monkeypatch.setattr(stack, "step", nan_step)
+    monkeypatch.setattr(stack, "torque", nan_torque)
     obs, _, term, _, info = env.step(ZERO)
     assert term and info["diverged"]
     assert np.all(np.isfinite(obs))
