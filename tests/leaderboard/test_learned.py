@@ -116,3 +116,42 @@ def test_default_set_skips_a_learned_agent_without_scenarios_of_its_task(
     )
     assert rc == 2 and "has no scenario of its task" in err
     assert not (tmp_path / "out").exists() and not (tmp_path / "out2").exists()
+
+
+class _OpensAFile:
+    """Unpickling this creates ``path``: proof that a loader ran code from the model file."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __reduce__(self):
+        return (open, (str(self.path), "w"))
+
+
+def test_code_pickled_in_a_model_file_never_runs(trained: Path, tmp_path: Path) -> None:
+    """B22: --agent x.zip is validated and loaded by agents.loading.load_agent, which reads
+    the zip's data as JSON and never decodes its ':serialized:' (cloudpickle) entries."""
+    import base64
+    import json
+    import pickle
+    import zipfile
+
+    marker = tmp_path / "PWNED"
+    folder = tmp_path / "evil"
+    folder.mkdir()
+    shutil.copy(trained / "config.json", folder / "config.json")
+    with zipfile.ZipFile(trained / "model.zip") as src:
+        members = {n: src.read(n) for n in src.namelist()}
+    data = json.loads(members["data"])
+    payload = base64.b64encode(pickle.dumps(_OpensAFile(marker))).decode()
+    for key in ("policy_class", "lr_schedule", "observation_space"):
+        data[key] = {**data[key], ":serialized:": payload}
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(folder / "model.zip", "w") as dst:
+        for name, raw in members.items():
+            dst.writestr(name, raw)
+    spec = registry.validate_agent(registry.resolve_agents([str(folder / "model.zip")])[0])
+    registry.load_policy(spec)
+    rc, rows, err = _run([*QUICK, "--agent", str(folder), "--out", str(tmp_path / "out")])
+    assert rc == 0 and rows[0]["status"] == "ok", (err, rows)
+    assert not marker.exists(), "loading the model file ran code pickled in it"
