@@ -21,15 +21,16 @@ redundant: &redundant
     log_std_init: -2.0
     ortho_init: false
   env_kwargs:
-    self_motion_scale: 1.0
+    self_motion_scale: 0.5
+    self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
     action_repeat: 40
   reward:
     w_clearance: 10.0
     clearance_margin: 0.25
     w_tracking: 0.5
-    tracking_ref: 1.0e-5
-    w_torque: 5.0
-    torque_threshold: 0.95
+    tracking_ref: 2.0e-4     # 0.2 mm: about what the thesis repulsive velocity costs
+    w_torque: 20.0
+    torque_threshold: 0.9
     w_joint_range: 1.0
     w_action: 0.01
     w_action_rate: 50.0

@@ -7,7 +7,7 @@
 # episodes, s), reward (agents.residual.RewardConfig), eval_freq / eval_scenarios
 # (periodic deterministic evaluation). Plain data (yaml.safe_load): nothing is evaluated.
 redundant: &redundant
-  n_timesteps: 160000      # 800 episodes of 8 s at 25 Hz
+  n_timesteps: 100000      # 500 episodes of 8 s at 25 Hz (the validation return peaks by then)
   n_envs: 32
   policy: MlpPolicy
   learning_rate: 3.0e-4
@@ -28,15 +28,16 @@ redundant: &redundant
     net_arch: [128, 128]
     log_std_init: -3.0
   env_kwargs:
-    self_motion_scale: 1.0
+    self_motion_scale: 0.5
+    self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
     action_repeat: 40      # 25 Hz policy, 1 kHz controller
   reward:
     w_clearance: 10.0
     clearance_margin: 0.25
     w_tracking: 0.5
-    tracking_ref: 1.0e-5
-    w_torque: 5.0
-    torque_threshold: 0.95
+    tracking_ref: 2.0e-4     # 0.2 mm: about what the thesis repulsive velocity costs
+    w_torque: 20.0
+    torque_threshold: 0.9
     w_joint_range: 1.0
     w_action: 0.01
     w_action_rate: 50.0
