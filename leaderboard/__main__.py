@@ -60,6 +60,11 @@ def _epilog() -> str:
         for a in agents:
             if a.kind != "baseline":
                 lines.append(f"  {a.name}: {a.description}")
+        if not any(a.kind == "sb3" for a in agents):
+            lines.append(
+                "  learned/<name>: each agents/checkpoints/<name>/ (model.zip + config.json); "
+                "none shipped yet"
+            )
     except Exception as exc:  # noqa: BLE001 - help must always print
         lines.append(f"  (cannot list agents: {exc})")
     lines.append("")
