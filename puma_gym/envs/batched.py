@@ -104,13 +104,23 @@ def _trajectory_table(trajectory: Trajectory, dt: float, task: str) -> tuple[Arr
     while k_end * dt < t_end:
         k_end += 1
     idx = single._TASK_INDEX[task]
-    xs, vs, acs = [], [], []
-    for k in range(k_end + 1):
-        x, v, a = trajectory.sample(k * dt)
-        xs.append(x[idx])
-        vs.append(v[idx])
-        acs.append(a[idx])
-    out = tuple(np.ascontiguousarray(np.array(z)) for z in (xs, vs, acs))
+    grid = None
+    if single._make_fast_measure(trajectory, task, 0.05) is not None:
+        # the single env then measures with the compiled sampler: the same bits here
+        from puma_gym.fast.measure import sample_grid
+
+        grid = sample_grid(trajectory, dt, k_end + 1)
+    if grid is not None:
+        ix = np.asarray(idx)
+        out = tuple(np.ascontiguousarray(grid[:, off + ix]) for off in (0, 6, 12))
+    else:
+        xs, vs, acs = [], [], []
+        for k in range(k_end + 1):
+            x, v, a = trajectory.sample(k * dt)
+            xs.append(x[idx])
+            vs.append(v[idx])
+            acs.append(a[idx])
+        out = tuple(np.ascontiguousarray(np.array(z)) for z in (xs, vs, acs))
     for a in out:
         a.setflags(write=False)
     return out[0], out[1], out[2], k_end

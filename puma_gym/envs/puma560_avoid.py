@@ -679,6 +679,20 @@ class Puma560AvoidEnv(gym.Env):
         self._slices = self.observation_layout.slices()
         self._obs_size = self.observation_layout.size
         self._err_scale, self._err_rate_scale = _error_scales(self.task)
+        # one divisor per observation entry, in the layout's order: _observation divides the
+        # raw values once (IEEE division per entry: the same bits as dividing block by block)
+        self._obs_divisor = np.concatenate(
+            [
+                np.full(6, Q_SCALE),
+                np.full(6, QD_SCALE),
+                self._err_scale,
+                self._err_rate_scale,
+                np.array([POSITION_SCALE] * 3 + [ANGLE_SCALE] * (m - 3)),
+                np.full(3, POSITION_SCALE),
+                np.full(4, DISTANCE_SCALE),
+                [self.trajectory.duration, PAYLOAD_SCALE],
+            ]
+        )
         self._task_index = _TASK_INDEX[self.task]
         self._fast_measure = _make_fast_measure(self.trajectory, self.task, self.tool_length)
         self.observation_space = spaces.Box(
@@ -1009,8 +1023,7 @@ class Puma560AvoidEnv(gym.Env):
         terms = dict.fromkeys(weights, 0.0)
         cost = 0.0
         termination: str | None = None
-        extrema = self._extrema_of(self._last, np.zeros(6), 0)
-        first = True
+        extrema: dict[str, Any] | None = None  # set at the first inner step
         measure = self._last
         tau = np.zeros(6)
         tau_cmd = np.zeros(6)
@@ -1058,18 +1071,16 @@ class Puma560AvoidEnv(gym.Env):
                 terms[k] += v
             if measure["clearance"] < COST_MARGIN:
                 cost = 1.0
-            if first:
+            if extrema is None:
                 extrema = self._extrema_of(measure, tau, 0)
-                first = False
             self._update_extrema(extrema, measure, tau)
             n_done += 1
             if measure["clearance"] < 0.0:
                 termination = "collision"
                 break
-            e = measure["task_error"]
-            if (
-                math.sqrt(float(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])) > MAX_POSITION_ERROR
-                or float(np.max(np.abs(e[3:]), initial=0.0)) > MAX_ANGLE_ERROR
+            e = measure["task_error"].tolist()
+            if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) > MAX_POSITION_ERROR or (
+                len(e) > 3 and max(map(abs, e[3:])) > MAX_ANGLE_ERROR
             ):
                 termination = "tracking"
                 break
@@ -1090,7 +1101,15 @@ class Puma560AvoidEnv(gym.Env):
         if terminated or truncated:
             self._needs_reset = True
         info = self._info(
-            measure, tau, tau_cmd, terms, cost, termination, clipped, self_motion, extrema
+            measure,
+            tau,
+            tau_cmd,
+            terms,
+            cost,
+            termination,
+            clipped,
+            self_motion,
+            extrema if extrema is not None else self._extrema_of(self._last, np.zeros(6), 0),
         )
         if self.render_mode == "human":
             self._render_human_throttled()
@@ -1143,15 +1162,8 @@ class Puma560AvoidEnv(gym.Env):
     ) -> dict[str, Any]:
         m_dim = fm.m
         out = fm(q, qd, t, self.obstacle.centre, rate=True)
-        # the desired task values from the trajectory's own sampler, as the numpy path and
-        # the batched env's table: those observation fields stay bitwise equal across them
-        X_d6, Xd_dot6, _ = self.trajectory.sample(t)
-        idx = self._task_index
-        X_d, Xd_dot = X_d6[idx], Xd_dot6[idx]
-        e = X_d - out[0:m_dim]
-        if m_dim > 3:
-            e[3:] = wrap_angle(e[3:])
-        rate = out[20 : 20 + m_dim] + (Xd_dot - out[10 : 10 + m_dim])
+        # X_d, Xd_dot come from the compiled sampler; the batched env's table uses the same
+        # one (puma_gym.fast.measure.sample_grid), so they stay bitwise equal across both
         D2, D3 = float(out[25]), float(out[26])
         r = self.obstacle.radius
         clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
@@ -1159,14 +1171,14 @@ class Puma560AvoidEnv(gym.Env):
             "q": q,
             "qd": qd,
             "t": t,
-            "X_d": X_d,
-            "Xd_dot": Xd_dot,
-            "task_error": e,
+            "X_d": out[5 : 5 + m_dim],
+            "Xd_dot": out[10 : 10 + m_dim],
+            "task_error": out[15 : 15 + m_dim],
             "D2": D2,
             "D3": D3,
             "clearance_links": clear,
             "clearance": float(min(clear[2], clear[3])),
-            "task_error_rate": rate,
+            "task_error_rate": out[20 : 20 + m_dim],
         }
 
     def _with_rate(self, m: dict[str, Any]) -> dict[str, Any]:
@@ -1178,11 +1190,11 @@ class Puma560AvoidEnv(gym.Env):
 
     def _reward_terms(self, m: dict[str, Any], tau: NDArray[np.float64]) -> dict[str, float]:
         w = self.reward_weights
-        e = m["task_error"]
-        e_pos = math.sqrt(float(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])) / POS_ERROR_SCALE
-        e_ang = float(np.linalg.norm(e[3:])) / ANGLE_ERROR_SCALE if e.shape[0] > 3 else 0.0
+        e = m["task_error"].tolist()  # Python floats: cheaper than numpy on 3-5 entries
+        e_pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) / POS_ERROR_SCALE
+        e_ang = math.sqrt(sum(v * v for v in e[3:])) / ANGLE_ERROR_SCALE if len(e) > 3 else 0.0
         u = tau / TORQUE_LIMITS
-        effort = float(u @ u) / 6.0
+        effort = float(u.dot(u)) / 6.0
         pen = 0.0
         for c in m["clearance_links"].values():
             x = 1.0 - c / CLEARANCE_MARGIN
@@ -1224,23 +1236,21 @@ class Puma560AvoidEnv(gym.Env):
         ex["inner_steps"] += 1
 
     def _observation(self, m: dict[str, Any]) -> NDArray[np.float64]:
-        s = self._slices
-        obs = np.empty(self._obs_size)
-        obs[s["q"]] = m["q"] / Q_SCALE
-        obs[s["qd"]] = m["qd"] / QD_SCALE
-        obs[s["task_error"]] = m["task_error"] / self._err_scale
-        obs[s["task_error_rate"]] = m["task_error_rate"] / self._err_rate_scale
-        desired = m["X_d"].copy()
-        desired[:3] /= POSITION_SCALE
-        desired[3:] /= ANGLE_SCALE
-        obs[s["task_desired"]] = desired
-        obs[s["obstacle_centre"]] = self.obstacle.centre / POSITION_SCALE
-        obs[s["distances"]] = (m["D2"] / DISTANCE_SCALE, m["D3"] / DISTANCE_SCALE)
+        """The scaled observation (layout: :class:`ObservationLayout`, scales: module
+        constants), as one division of the raw values by ``_obs_divisor``."""
         clear = m["clearance_links"]
-        obs[s["clearance"]] = (clear[2] / DISTANCE_SCALE, clear[3] / DISTANCE_SCALE)
-        obs[s["phase"]] = m["t"] / self.trajectory.duration
-        obs[s["payload"]] = self.payload / PAYLOAD_SCALE
-        return obs
+        raw = np.concatenate(
+            (
+                m["q"],
+                m["qd"],
+                m["task_error"],
+                m["task_error_rate"],
+                m["X_d"],
+                self.obstacle.centre,
+                (m["D2"], m["D3"], clear[2], clear[3], m["t"], self.payload),
+            )
+        )
+        return np.divide(raw, self._obs_divisor, out=raw)
 
     def decode_observation(self, obs: NDArray[np.float64]) -> dict[str, Any]:
         """Invert the observation scaling for the blocks a controller needs."""
@@ -1426,7 +1436,10 @@ def _make_fast_measure(trajectory: Any, task: str, tool_length: float) -> Any:
         from puma_gym.fast.measure import FastMeasure
     except ImportError:  # numba is a core dependency; a broken install falls back
         return None
-    return FastMeasure(trajectory, task, tool_length)
+    try:
+        return FastMeasure(trajectory, task, tool_length)
+    except ValueError:  # a Trajectory subclass: its own sample() is the truth
+        return None
 
 
 def start_configuration(

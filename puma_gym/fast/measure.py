@@ -24,7 +24,7 @@ from puma_gym.fast._kin import OK, TASK_IDS, TASK_M, fk, task_coordinates, task_
 from puma_gym.fast._kin import task_jacobian as _task_jacobian
 from puma_gym.fast.reference import _trajectory_arrays
 
-__all__ = ["FastMeasure"]
+__all__ = ["FastMeasure", "sample_grid"]
 
 
 @njit(cache=True)
@@ -64,6 +64,27 @@ def _measure(q, qd, t, task, m, l6, tb, tc, tse, dur, c, rate, out):
     out[25], _ = segment(o, 1, 2, c, n)
     out[26], _ = segment(o, 2, 3, c, n)
     return OK
+
+
+@njit(cache=True)
+def _sample_grid(tb, tc, tse, dur, dt, n, out):
+    buf = np.empty(18)
+    for k in range(n):
+        _ref.traj_sample(tb, tc, tse, dur, k * dt, buf)
+        for c in range(18):
+            out[k, c] = buf[c]
+
+
+def sample_grid(trajectory: Any, dt: float, n: int) -> np.ndarray | None:
+    """(n, 18) samples (x, v, a of the full pose) of ``trajectory`` at t = k dt, k < n,
+    with the same compiled sampler (same bits) as :class:`FastMeasure`; None if the
+    trajectory is not a plain :class:`~puma_gym.task.trajectory.Trajectory`."""
+    arrays = _trajectory_arrays(trajectory)
+    if arrays is None:
+        return None
+    out = np.empty((int(n), 18))
+    _sample_grid(*arrays, float(dt), int(n), out)
+    return out
 
 
 class FastMeasure:
