@@ -368,28 +368,12 @@ def _env_row(env: Any, actions: np.ndarray, s: Settings, inner: int) -> Row:
     return row
 
 
-def _patch_fast_measure(env: Any) -> None:
-    """Replace ``env._measure`` by one compiled call (the proposal to the env's owner)."""
-    from puma_gym.fast.measure import FastMeasure
-    from puma_gym.robot.params import LINK_CAPSULE_RADIUS
-
-    fm = FastMeasure(env.trajectory, env.task, env.tool_length)
-    m = fm.m
-    r2, r3 = float(LINK_CAPSULE_RADIUS[2]), float(LINK_CAPSULE_RADIUS[3])
-
-    def measure(q: np.ndarray, qd: np.ndarray, t: float, rate: bool) -> dict[str, Any]:
-        out = fm(q, qd, t, env.obstacle.centre, True)  # the rate is ~free here
-        r = env.obstacle.radius
-        d2, d3 = float(out[25]), float(out[26])
-        clear = {2: d2 - r2 - r, 3: d3 - r3 - r}
-        res = {
-            "q": q, "qd": qd, "t": t, "X_d": out[5:5 + m], "Xd_dot": out[10:10 + m],
-            "task_error": out[15:15 + m], "D2": d2, "D3": d3, "clearance_links": clear,
-            "clearance": min(clear[2], clear[3]), "task_error_rate": out[20:20 + m],
-        }
-        return res
-
-    env._measure = measure
+def _numpy_paths(env: Any) -> None:
+    """Put an env on its pure-numpy paths (the tested ground truth): numpy measurement and,
+    in self-motion mode, the numpy control stack."""
+    env._fast_measure = None
+    if env._stack is not None:
+        env._stack.fast = False
 
 
 def bench_env(t: Table, s: Settings) -> None:
@@ -399,57 +383,42 @@ def bench_env(t: Table, s: Settings) -> None:
 
     sec = "env.step (gym.make, MuJoCo plant, default rates; resets excluded)"
 
-    def torque_row() -> Row:
+    def torque_row(numpy_paths: bool) -> Row:
         env = gym.make("Puma560Avoid-v0")
+        if numpy_paths:
+            _numpy_paths(env.unwrapped)
         row = _env_row(env, _recorded_actions(), s, 1)
-        row.note = "torque mode, action_repeat 1: per env.step = per inner step"
+        row.note = "torque mode, action_repeat 1: per env.step = per inner step" + (
+            "; numpy measurement (reference)" if numpy_paths else "; default (compiled measurement)"
+        )
         return row
 
-    def self_motion_row(avoidance: str, fast: bool, measure: bool = False) -> Row:
+    def self_motion_row(avoidance: str, numpy_paths: bool) -> Row:
         env = gym.make("Puma560AvoidSelfMotion-v0", avoidance=avoidance)
-        if measure:
-            _patch_fast_measure(env.unwrapped)
+        if numpy_paths:
+            _numpy_paths(env.unwrapped)
         rep = int(env.unwrapped.action_repeat)
-        if fast:
-            st = env.unwrapped._stack
-            if not hasattr(st, "fast"):
-                raise RuntimeError("ControlStack has no fast path in this tree")
-            st.fast = True
         actions = np.zeros((1, 6))
         row = _env_row(env, actions, Settings(max(s.block // rep, 20), s.repeats, 5), rep)
         per_call = row.us * rep
         row.note = (
             f"self-motion mode, smc_mdi1/{avoidance}, clik ref, zero action; per inner step "
             f"(env.step = {rep} inner steps = {per_call:.0f} us)"
-            + ("; stack.fast set by the bench" if fast else "")
-            + ("; PROPOSAL: fast _measure patched in" if measure else "")
+            + ("; numpy stack and measurement (reference)" if numpy_paths
+               else "; default (compiled stack and measurement)")
         )
         return row
 
-    def torque_fast_measure_row() -> Row:
-        env = gym.make("Puma560Avoid-v0")
-        _patch_fast_measure(env.unwrapped)
-        row = _env_row(env, _recorded_actions(), s, 1)
-        row.note = (
-            "PROPOSAL: torque mode with env._measure replaced by puma_gym.fast.measure."
-            "FastMeasure (patched in by the bench, same numbers)"
-        )
-        return row
-
-    t.guarded(sec, "Puma560Avoid-v0 torque mode", torque_row)
-    t.guarded(sec, "Puma560Avoid-v0 torque mode, fast _measure", torque_fast_measure_row)
+    t.guarded(sec, "Puma560Avoid-v0 torque mode", lambda: torque_row(False))
+    t.guarded(sec, "Puma560Avoid-v0 torque mode, numpy paths", lambda: torque_row(True))
     for av in ("none", "repulsive_velocity"):
-        for fast in (False, True):
-            tag = "fast stack" if fast else "numpy stack"
-            t.guarded(
-                sec,
-                f"Puma560AvoidSelfMotion-v0 {av}, {tag}",
-                lambda a=av, f=fast: self_motion_row(a, f),
-            )
+        t.guarded(
+            sec, f"Puma560AvoidSelfMotion-v0 {av}", lambda a=av: self_motion_row(a, False)
+        )
         t.guarded(
             sec,
-            f"Puma560AvoidSelfMotion-v0 {av}, fast stack + fast _measure",
-            lambda a=av: self_motion_row(a, True, True),
+            f"Puma560AvoidSelfMotion-v0 {av}, numpy paths",
+            lambda a=av: self_motion_row(a, True),
         )
 
 
