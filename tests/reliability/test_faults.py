@@ -272,14 +272,6 @@ def test_a_dying_worker_is_recorded_as_failed_and_the_run_goes_on(tmp_path: Path
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,  # timing-dependent: the bug shows in about 6 runs out of 10 here
-    reason="leaderboard/runner.py:_run_pool charges a BrokenProcessPool to every cell in "
-    "flight: a sound cell running beside a dying one is retried with it and, after "
-    "MAX_ATTEMPTS, recorded as 'worker process died' although it never failed. Whether it "
-    "happens depends on when concurrent.futures notices the death, so the same command gives "
-    "different CSVs from run to run (not strict for that reason)",
-)
 def test_a_dying_worker_does_not_fail_the_cells_beside_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
