@@ -34,11 +34,13 @@ test: $(STAMP) sysdeps
 test-all: $(STAMP) sysdeps
 	$(PY) -m pytest -q
 
-# The main job: every agent on the thesis scenario (MuJoCo plant), tables, figures, web page
-# and the published copy leaderboard/LEADERBOARD.md. The full sweep over the evaluation
-# scenario set is `make leaderboard-full` (python -m leaderboard with its defaults).
+# The main job (plan "thesis", leaderboard/plans.py; MuJoCo plant): the 28 thesis baselines and
+# the trivial references on the thesis scenario, the shipped learned residual agents and their
+# references (zero/random self-motion, repulsive velocity) on the position-task scenario
+# thesis-position; tables, figures, web page and the published copy leaderboard/LEADERBOARD.md.
+# The full sweep over the evaluation scenario set is `make leaderboard-full`.
 leaderboard: $(STAMP)
-	$(PY) -m leaderboard --scenarios thesis --publish
+	$(PY) -m leaderboard --plan thesis --publish
 
 leaderboard-full: $(STAMP)
 	$(PY) -m leaderboard

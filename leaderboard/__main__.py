@@ -17,6 +17,7 @@ from typing import Any
 
 from leaderboard import runner
 from leaderboard.cells import ENV_ID, PLANTS, Cell
+from leaderboard.plans import DEFAULT_PLAN, PLANS, plan_agents
 from leaderboard.registry import AgentError, all_agents, resolve_agents, validate_agent
 from leaderboard.runner import (
     CSV_NAME,
@@ -69,6 +70,18 @@ def _epilog() -> str:
         lines.append(f"  (cannot list agents: {exc})")
     lines.append("")
     lines.append(
+        "plans (--plan NAME: each part pairs agents with the scenarios of their task; "
+        f"`make leaderboard` = --plan {DEFAULT_PLAN} --publish):"
+    )
+    for name, parts in PLANS.items():
+        lines.append(f"  {name}:")
+        for part in parts:
+            lines.append(
+                f"    {part.name:12s} scenarios {part.scenarios}: {part.description} "
+                f"({', '.join(part.agents) if len(part.agents) < 5 else str(len(part.agents)) + ' patterns'})"
+            )
+    lines.append("")
+    lines.append(
         "scenarios (--scenarios all | nominal | eval | names or patterns, comma-separated):"
     )
     try:
@@ -81,7 +94,8 @@ def _epilog() -> str:
     lines.append("")
     lines.append(
         "outputs in --out: leaderboard.csv (one row per cell), leaderboard.json (provenance), "
-        "summary.csv (per agent), LEADERBOARD.md, index.html, figures/*.png, traces/*.csv.gz"
+        "summary.csv (per agent), summary_self_motion.csv (self-motion agents on the position "
+        "task), LEADERBOARD.md, index.html, figures/*.png, traces/*.csv.gz"
     )
     return "\n".join(lines)
 
@@ -109,6 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--scenarios",
         metavar="SEL",
         help=f"scenario selection (default: {DEFAULT_SCENARIOS}; --quick: {QUICK_SCENARIOS})",
+    )
+    ap.add_argument(
+        "--plan",
+        choices=sorted(PLANS),
+        default=None,
+        help="a named evaluation plan instead of --scenarios: each part runs its agents on its "
+        f"scenarios (see below; `make leaderboard` uses {DEFAULT_PLAN!r}); --agent then "
+        "restricts the plan to those agents",
     )
     ap.add_argument(
         "--plant", choices=PLANTS, default="mujoco", help="plant backend of every scenario"
@@ -316,6 +338,71 @@ def check_cells_against_env(cells: list[Cell], scenario_file: str) -> None:
                 ) from None
 
 
+def _select(ss: Any, selection: str, plant: str) -> list[Any]:
+    try:
+        scenarios = select_scenarios(ss, selection)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    return [replace(s, plant=plant) for s in scenarios]
+
+
+def _check_coverage(
+    agents: list[Any], cells: list[Cell], scenario_names: list[str], asked: bool
+) -> None:
+    """An agent without a scenario of its task: an error if asked for by name (``asked``),
+    else (the default agent set) a note on stderr."""
+    covered = {c.agent.name for c in cells}
+    for a in agents:
+        if a.name not in covered:
+            msg = (
+                f"agent {a.name!r} (task {a.task!r}) has no scenario of its task among "
+                f"{scenario_names}"
+            )
+            if asked:
+                raise UsageError(msg)
+            print(
+                f"note: {msg}; skipped (add its task's scenarios to evaluate it)", file=sys.stderr
+            )
+
+
+def _plan_cells(
+    args: argparse.Namespace, ss: Any, seeds: list[int]
+) -> tuple[list[Cell], dict[str, Any]]:
+    """The cells of ``--plan``: each part's agents on the part's scenarios of their task."""
+    known = resolve_agents(None)
+    asked = {a.name for a in resolve_agents(args.agent)} if args.agent else None
+    cells: list[Cell] = []
+    parts = []
+    in_plan: set[str] = set()
+    for part in PLANS[args.plan]:
+        scenarios = _select(ss, part.scenarios, args.plant)
+        agents = plan_agents(part, known)
+        in_plan.update(a.name for a in agents)
+        if asked is not None:
+            agents = [a for a in agents if a.name in asked]
+        agents = [validate_agent(a) for a in agents]
+        part_cells = plan_cells(agents, scenarios, seeds, quick=args.quick)
+        _check_coverage(agents, part_cells, [s.name for s in scenarios], asked is not None)
+        cells += part_cells
+        parts.append(
+            {
+                "name": part.name,
+                "description": part.description,
+                "scenarios": part.scenarios,
+                "agents": sorted({c.agent.name for c in part_cells}),
+            }
+        )
+    if asked is not None and asked - in_plan:
+        raise UsageError(
+            f"--plan {args.plan} has no part for the agent(s) {sorted(asked - in_plan)}; "
+            "run them with --scenarios instead"
+        )
+    keys = [c.key for c in cells]
+    if len(set(keys)) != len(keys):
+        raise UsageError(f"plan {args.plan}: an agent is in two parts on the same scenario")
+    return cells, {"name": args.plan, "parts": parts}
+
+
 def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
     """Validate every input and plan the cells; raises before anything is written."""
     if args.jobs < 1:
@@ -333,29 +420,23 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
     if args.evaluator is not None:
         check_evaluator(args.evaluator)
     ss = load_scenarios(args.scenario_file)
-    scen_sel = args.scenarios or (QUICK_SCENARIOS if args.quick else DEFAULT_SCENARIOS)
-    try:
-        scenarios = select_scenarios(ss, scen_sel)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    scenarios = [replace(s, plant=args.plant) for s in scenarios]
-    agents = resolve_agents(args.agent)
-    agents = [validate_agent(a) for a in agents]
     seeds = parse_seeds(args.seeds or (QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
-    cells = plan_cells(agents, scenarios, seeds, quick=args.quick)
-    covered = {c.agent.name for c in cells}
-    for a in agents:
-        if a.name not in covered:
-            msg = (
-                f"agent {a.name!r} (task {a.task!r}) has no scenario of its task among "
-                f"{[s.name for s in scenarios]}"
+    plan_doc: dict[str, Any] | None = None
+    if args.plan is not None:
+        if args.scenarios:
+            raise UsageError(
+                f"--plan {args.plan} chooses the scenarios of each agent; drop --scenarios"
             )
-            if args.agent:  # asked for by name: an error
-                raise UsageError(msg)
-            # the default agent set (e.g. a learned agent of another task variant): skipped
-            print(
-                f"note: {msg}; skipped (add its task's scenarios to evaluate it)", file=sys.stderr
-            )
+        cells, plan_doc = _plan_cells(args, ss, seeds)
+        scen_sel = f"plan {args.plan}: " + "; ".join(
+            f"{p['name']}={p['scenarios']}" for p in plan_doc["parts"]
+        )
+    else:
+        scen_sel = args.scenarios or (QUICK_SCENARIOS if args.quick else DEFAULT_SCENARIOS)
+        scenarios = _select(ss, scen_sel, args.plant)
+        agents = [validate_agent(a) for a in resolve_agents(args.agent)]
+        cells = plan_cells(agents, scenarios, seeds, quick=args.quick)
+        _check_coverage(agents, cells, [s.name for s in scenarios], bool(args.agent))
     if not cells:
         raise UsageError(f"no cell to run: no agent accepts the scenarios {scen_sel!r}")
     check_cells_against_env(cells, ss.path)
@@ -368,6 +449,7 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
             "scenario_file": str(ss.path),
             "scenario_sha256": ss.sha256,
             "scenario_selection": scen_sel,
+            "plan": plan_doc,
             "seeds": seeds,
             "evaluator": args.evaluator or runner.DEFAULT_EVALUATOR,
             "command": [
@@ -388,14 +470,18 @@ def report(
     import pandas as pd
 
     from leaderboard.aggregate import aggregate
-    from leaderboard.report import build_report, write_report
+    from leaderboard.report import build_report, self_motion_rows, write_report
     from leaderboard.runner import atomic_write_text
 
     df = pd.read_csv(out_dir / CSV_NAME, keep_default_na=True)
     prov = json.loads((out_dir / JSON_NAME).read_text())
     agg = aggregate(df, reps=reps)
     atomic_write_text(out_dir / "summary.csv", agg.to_csv(index=False))
-    rep = build_report(df, agg, prov, out_dir, with_figures=with_figures)
+    sm = self_motion_rows(df)
+    agg_sm = aggregate(sm, reps=reps) if not sm.empty else None
+    if agg_sm is not None:
+        atomic_write_text(out_dir / "summary_self_motion.csv", agg_sm.to_csv(index=False))
+    rep = build_report(df, agg, prov, out_dir, with_figures=with_figures, agg_self_motion=agg_sm)
     written = write_report(rep, out_dir, publish_to=PUBLISHED if publish else None)
     return agg, written
 

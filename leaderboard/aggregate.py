@@ -261,6 +261,7 @@ def aggregate(df: pd.DataFrame, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> pd
                 "kind": g["kind"].iloc[0] if "kind" in g else "",
                 "controller": g["controller"].iloc[0],
                 "avoidance": g["avoidance"].iloc[0],
+                "tasks": ",".join(dict.fromkeys(g["task"].astype(str))) if "task" in g else "",
                 "n_cells": int(len(g)),
                 "n_scenarios": int(g["scenario"].nunique()),
                 "n_seeds": int(g["seed"].nunique()),

@@ -81,9 +81,10 @@ PLANTS: tuple[str, ...] = ("mujoco", "analytic")
 GROUPS: tuple[str, ...] = ("nominal", "eval")
 """Scenario groups: ``nominal`` (the deterministic thesis conditions), ``eval`` (the drawn set)."""
 
-AGENT_KINDS: tuple[str, ...] = ("baseline", "sb3", "trivial", "object")
+AGENT_KINDS: tuple[str, ...] = ("baseline", "sb3", "trivial", "reference", "object")
 """``baseline``: a thesis controller (+ avoidance) in torque mode; ``sb3``: a saved
 Stable-Baselines3 model; ``trivial``: zero or random self-motion on a base controller;
+``reference``: a thesis avoidance method in the self-motion env with a zero action;
 ``object``: a user policy object given as ``module:attribute``."""
 
 IDENTITY_COLUMNS: tuple[str, ...] = (
@@ -289,7 +290,7 @@ class AgentSpec:
     """
 
     name: str
-    kind: Literal["baseline", "sb3", "trivial", "object"]
+    kind: Literal["baseline", "sb3", "trivial", "reference", "object"]
     controller: str
     avoidance: str = "none"
     path: str | None = None

@@ -7,6 +7,13 @@ Built-in agents
 * ``trivial/zero_self_motion``: the self-motion env with a zero action on
   :data:`BEST_BASE_CONTROLLER` (no avoidance): what a residual agent must beat.
 * ``trivial/random_self_motion``: uniform random self-motion actions in [-1, 1] (stochastic).
+* ``reference/zero_self_motion``, ``reference/random_self_motion``,
+  ``reference/repulsive_velocity_self_motion``: the references of the learned residual
+  agents, in their env (``Puma560AvoidRedundant-v0``, position task) with their interface
+  kwargs (:func:`self_motion_interface`): the zero and the random self-motion action on
+  :data:`BEST_BASE_CONTROLLER`, and the thesis's repulsive-velocity avoidance in the base
+  controller's null space with a zero learned action (what a learned self-motion must beat
+  to be worth learning).
 * ``learned/<folder>`` (``kind="sb3"``): every shipped checkpoint
   ``agents/checkpoints/<folder>/`` with ``model.zip`` and ``config.json``. The model is
   loaded only when the agent is validated or evaluated.
@@ -66,6 +73,9 @@ __all__ = [
     "ZeroSelfMotionPolicy",
     "RandomSelfMotionPolicy",
     "expected_observation_size",
+    "SELF_MOTION_INTERFACE",
+    "self_motion_interface",
+    "self_motion_references",
 ]
 
 BEST_BASE_CONTROLLER = "smc_mdi1"
@@ -77,6 +87,17 @@ CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "agents" / "checkpoint
 """Where shipped learned agents live: one folder per agent with model.zip and config.json."""
 
 SELF_MOTION_ENV_ID = "Puma560AvoidSelfMotion-v0"
+REDUNDANT_ENV_ID = "Puma560AvoidRedundant-v0"
+
+SELF_MOTION_INTERFACE: dict[str, Any] = {
+    "reference_mode": "clik",
+    "self_motion_scale": 0.5,
+    "self_motion_hold": "first_order",
+    "action_repeat": 40,
+}
+"""Interface kwargs of the residual agents (``agents.residual.AGENT_ENV_DEFAULTS`` updated
+with the ``env_kwargs`` of ``agents/hyperparams/sac.yml``, preset ``redundant``; a test
+keeps the two equal): the references use them when no checkpoint is shipped."""
 
 
 class AgentError(ValueError):
@@ -209,9 +230,74 @@ def shipped_agents(checkpoint_dir: str | Path | None = None) -> list[AgentSpec]:
     return out
 
 
+def self_motion_interface(learned: list[AgentSpec]) -> tuple[dict[str, Any], str]:
+    """The interface env kwargs of the position-task references, and where they come from.
+
+    Those of the shipped position-task learned agents (``learned``) when they all agree;
+    the most common ones if they differ; :data:`SELF_MOTION_INTERFACE` (the agents'
+    training defaults) when none is shipped.
+    """
+    pos = [a for a in learned if a.task == "position" and a.action_mode == "self_motion"]
+    if not pos:
+        return dict(SELF_MOTION_INTERFACE), "the residual agents' training defaults"
+    counts: dict[str, int] = {}
+    for a in pos:
+        key = json.dumps(dict(a.env_kwargs), sort_keys=True, default=str)
+        counts[key] = counts.get(key, 0) + 1
+    best = max(counts, key=lambda k: counts[k])
+    src = "the shipped checkpoints' config.json"
+    if len(counts) > 1:
+        src += f" (the most common of {len(counts)} different interfaces)"
+    return json.loads(best), src
+
+
+def self_motion_references(learned: list[AgentSpec] | None = None) -> list[AgentSpec]:
+    """The references of the learned residual agents (``reference/*``): position task,
+    ``Puma560AvoidRedundant-v0``, base controller :data:`BEST_BASE_CONTROLLER`, the learned
+    agents' interface kwargs (:func:`self_motion_interface`)."""
+    interface, src = self_motion_interface(list(learned or []))
+    where = f"position task, learned agents' interface ({src})"
+    common = {
+        "controller": BEST_BASE_CONTROLLER,
+        "action_mode": "self_motion",
+        "task": "position",
+        "env_id": REDUNDANT_ENV_ID,
+        "env_kwargs": interface,
+    }
+    return [
+        AgentSpec(
+            name="reference/zero_self_motion",
+            kind="trivial",
+            avoidance="none",
+            description=f"zero self-motion action on {BEST_BASE_CONTROLLER}, {where}",
+            **common,
+        ),
+        AgentSpec(
+            name="reference/random_self_motion",
+            kind="trivial",
+            avoidance="none",
+            stochastic=True,
+            description=f"uniform random self-motion actions on {BEST_BASE_CONTROLLER}, {where}",
+            **common,
+        ),
+        AgentSpec(
+            name="reference/repulsive_velocity_self_motion",
+            kind="reference",
+            avoidance="repulsive_velocity",
+            description=f"thesis repulsive velocity on {BEST_BASE_CONTROLLER}, zero learned "
+            f"action, {where}",
+            **common,
+        ),
+    ]
+
+
 def all_agents(checkpoint_dir: str | Path | None = None) -> list[AgentSpec]:
-    """The default agent set: built-ins then shipped checkpoints."""
-    return builtin_agents() + shipped_agents(checkpoint_dir)
+    """The default agent set: built-ins, the learned agents' references, shipped checkpoints."""
+    learned = shipped_agents(checkpoint_dir)
+    builtin = builtin_agents()
+    names = {a.name for a in builtin}
+    refs = [a for a in self_motion_references(learned) if a.name not in names]
+    return builtin + refs + learned
 
 
 def _user_model_spec(token: str) -> AgentSpec:
@@ -541,7 +627,7 @@ def load_policy(spec: AgentSpec, seed: int | None = None, **baseline_params: Any
         import baselines
 
         return baselines.make(spec.controller, avoidance=spec.avoidance, **baseline_params)
-    if spec.kind == "trivial":
+    if spec.kind in ("trivial", "reference"):
         if spec.name.endswith("random_self_motion"):
             return RandomSelfMotionPolicy(seed)
         return ZeroSelfMotionPolicy()

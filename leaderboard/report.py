@@ -29,8 +29,10 @@ from puma_gym.robot.params import INFLUENCE_DISTANCE, TORQUE_LIMITS
 __all__ = ["Report", "build_report", "thesis_tables", "format_summary", "REGENERATE"]
 
 REGENERATE = (
-    "Regenerate with `make leaderboard` (= `python -m leaderboard --scenarios thesis "
-    "--publish`: every agent on the thesis scenario, MuJoCo plant, about 1.5 min on 2 cores), "
+    "Regenerate with `make leaderboard` (= `python -m leaderboard --plan thesis --publish`: "
+    "the thesis baselines and trivial references on the thesis scenario, the learned "
+    "residual agents and their references on the position-task scenario `thesis-position`, "
+    "MuJoCo plant, under 2 min on 2 cores), "
     "which writes `results/LEADERBOARD.md`, `results/index.html`, the figures and this "
     "published copy (`leaderboard/LEADERBOARD.md`); `make leaderboard-full` "
     "(= `python -m leaderboard`) runs the whole evaluation scenario set."
@@ -105,6 +107,7 @@ def ranking_table(agg: pd.DataFrame) -> pd.DataFrame:
                 "rank": int(r["rank"]),
                 "agent": r["agent"],
                 "kind": r["kind"],
+                "task": r.get("tasks", ""),
                 "score IQM [95% CI]": fmt_ci(r["score_iqm"], r["score_lo"], r["score_hi"]),
                 "max pos. error IQM (mm)": fmt_ci(
                     r["track_err_mm_iqm"], r["track_err_mm_lo"], r["track_err_mm_hi"], 3
@@ -123,11 +126,88 @@ def ranking_table(agg: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _reference_rows(df: pd.DataFrame) -> pd.DataFrame:
-    """Rows of the thesis scenario, one per agent (its first seed)."""
+SELF_MOTION_TASK = "position"
+SELF_MOTION_KINDS = ("sb3", "trivial", "reference", "object")
+
+
+def self_motion_rows(df: pd.DataFrame) -> pd.DataFrame:
+    """The rows of the self-motion agents (learned, references, user objects) on the
+    position-task scenarios: what the self-motion section aggregates."""
+    if df.empty or "task" not in df or "kind" not in df:
+        return df.iloc[0:0]
+    return df[(df["task"].astype(str) == SELF_MOTION_TASK) & df["kind"].isin(SELF_MOTION_KINDS)]
+
+
+def self_motion_table(agg: pd.DataFrame) -> pd.DataFrame:
+    """One row per self-motion agent on the position task: clearance, tracking, torque."""
+    rows = []
+    for _, r in agg.iterrows():
+        rows.append(
+            {
+                "rank": int(r["rank"]),
+                "agent": r["agent"],
+                "kind": r["kind"],
+                "avoidance": r["avoidance"],
+                "min clearance IQM (m)": fmt_ci(
+                    r["clearance_m_iqm"], r["clearance_m_lo"], r["clearance_m_hi"], 4
+                ),
+                "max pos. error IQM (mm)": fmt_ci(
+                    r["track_err_mm_iqm"], r["track_err_mm_lo"], r["track_err_mm_hi"], 4
+                ),
+                "max torque/limit IQM": fmt_ci(
+                    r["torque_ratio_iqm"], r["torque_ratio_lo"], r["torque_ratio_hi"], 3
+                ),
+                "score IQM [95% CI]": fmt_ci(r["score_iqm"], r["score_lo"], r["score_hi"]),
+                "cells": int(r["n_cells"]),
+                "failed": int(r["n_failed"]),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _self_motion_section(
+    agg_sm: pd.DataFrame | None, df: pd.DataFrame, provenance: dict[str, Any], figures: list[str]
+) -> Section:
+    sub = self_motion_rows(df)
+    scen = ", ".join(f"`{s}`" for s in dict.fromkeys(sub["scenario"].astype(str))) or "none"
+    interfaces = []
+    for name, a in (provenance.get("agents") or {}).items():
+        if name in set(sub["agent"].astype(str)):
+            kw = {k: v for k, v in (a.get("env_kwargs") or {}).items()}
+            text = ", ".join(f"{k}={v}" for k, v in sorted(kw.items()))
+            if text not in interfaces:
+                interfaces.append(text)
+    learned = sorted(str(a) for a in set(sub["agent"].astype(str)) if a.startswith("learned/"))
+    text = (
+        "The learned residual agents beside their references, on the position-task scenarios "
+        f"({scen}), aggregated over those cells only (IQM and 95% stratified-bootstrap CI, "
+        "as in the ranking): `reference/zero_self_motion` (the base controller "
+        "alone), `reference/random_self_motion` (uniform random self-motion, every seed) "
+        "and `reference/repulsive_velocity_self_motion` (the thesis's repulsive velocity in "
+        "the base controller's null space, zero learned action), all in the learned "
+        "agents' env (`Puma560AvoidRedundant-v0`, base controller `smc_mdi1`). Min "
+        "clearance: higher is better; max position error and max torque/limit: lower is "
+        "better; `failed`: cells that raised, collided, diverged or lost tracking (score 0). "
+        f"Env interface kwargs: {'; '.join(f'`{t}`' for t in interfaces) or '-'}. "
+        + (
+            f"Learned agents: {len(learned)}."
+            if learned
+            else "No learned agent shipped in this run (agents/checkpoints/ is empty)."
+        )
+    )
+    return Section(
+        "Self-motion agents on the position task: learned vs references",
+        text=text,
+        table=self_motion_table(agg_sm) if agg_sm is not None and not agg_sm.empty else None,
+        figures=figures,
+    )
+
+
+def _reference_rows(df: pd.DataFrame, scenario: str = THESIS_SCENARIO) -> pd.DataFrame:
+    """Rows of ``scenario`` (the thesis scenario), one per agent (its first seed)."""
     if df.empty or "scenario" not in df:
         return df.iloc[0:0]
-    sub = df[df["scenario"] == THESIS_SCENARIO].copy()
+    sub = df[df["scenario"] == scenario].copy()
     if sub.empty:
         return sub
     sub["_seed"] = pd.to_numeric(sub["seed"], errors="coerce")
@@ -227,9 +307,11 @@ def _load_traces(out_dir: Path, rel: Any) -> pd.DataFrame | None:
         return None
 
 
-def _trace_sets(df: pd.DataFrame, out_dir: Path) -> dict[str, pd.DataFrame]:
-    """Traces of the thesis scenario by agent (first seed)."""
-    ref = _reference_rows(df)
+def _trace_sets(
+    df: pd.DataFrame, out_dir: Path, scenario: str = THESIS_SCENARIO
+) -> dict[str, pd.DataFrame]:
+    """Traces of ``scenario`` (the thesis scenario) by agent (first seed)."""
+    ref = _reference_rows(df, scenario)
     out = {}
     for agent, r in ref.iterrows():
         tr = _load_traces(out_dir, r.get("traces"))
@@ -307,7 +389,12 @@ def _controller_figures(traces: dict[str, pd.DataFrame]) -> dict[str, bytes]:
     return figs
 
 
-def _self_motion_figure(df: pd.DataFrame, traces: dict[str, pd.DataFrame]) -> dict[str, bytes]:
+def _self_motion_figure(
+    df: pd.DataFrame,
+    traces: dict[str, pd.DataFrame],
+    scenario: str = THESIS_SCENARIO,
+    name: str = "distances_self_motion.png",
+) -> dict[str, bytes]:
     if df.empty:
         return {}
     kinds = df.drop_duplicates("agent").set_index("agent")["kind"].astype(str)
@@ -320,12 +407,12 @@ def _self_motion_figure(df: pd.DataFrame, traces: dict[str, pd.DataFrame]) -> di
     for ax, col in zip(axes, ("D2", "D3"), strict=True):
         _lines(ax, series, col)
         ax.axhline(float(INFLUENCE_DISTANCE[2]), color="k", ls=":", lw=0.8)
-        ax.set_title(f"{col}(t), self-motion agents")
+        ax.set_title(f"{col}(t), self-motion agents, {scenario}", fontsize=9)
         ax.set_xlabel("t (s)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6)
     fig.subplots_adjust(left=0.08, right=0.98, top=0.88, bottom=0.16, wspace=0.25)
-    return {"distances_self_motion.png": _png(fig)}
+    return {name: _png(fig)}
 
 
 def _pareto_figure(agg: pd.DataFrame) -> dict[str, bytes]:
@@ -414,26 +501,44 @@ def build_report(
     provenance: dict[str, Any],
     out_dir: Path,
     with_figures: bool = True,
+    agg_self_motion: pd.DataFrame | None = None,
 ) -> Report:
-    """Assemble the report (sections + figures) from the results."""
+    """Assemble the report (sections + figures) from the results; ``agg_self_motion``: the
+    aggregate of :func:`self_motion_rows` (the self-motion section, when it has rows)."""
     out_dir = Path(out_dir)
     figures: dict[str, bytes] = {}
     traces = _trace_sets(df, out_dir) if with_figures else {}
+    sm_rows = self_motion_rows(df)
+    sm_figures: list[str] = []
     if with_figures:
         figures.update(_score_figure(agg))
         figures.update(_pareto_figure(agg))
         figures.update(_controller_figures(traces))
         figures.update(_self_motion_figure(df, traces))
+        for scen in dict.fromkeys(sm_rows["scenario"].astype(str)):
+            if scen == THESIS_SCENARIO:
+                continue
+            name = f"distances_self_motion_{scen}.png"
+            figures.update(
+                _self_motion_figure(sm_rows, _trace_sets(sm_rows, out_dir, scen), scen, name)
+            )
+            if name in figures:
+                sm_figures.append(name)
     sections: list[Section] = []
     sections.append(
         Section(
             "Ranking",
-            text="One row per agent, best first (score defined below). `failed`: cells that "
-            "raised, collided, diverged or lost tracking.",
+            text="One row per agent, best first (score defined below), over every cell of "
+            "the agent; `task` the task variant(s) of its scenarios (agents of different "
+            "tasks face different tracking problems: compare the self-motion agents in "
+            "their own section below). `failed`: cells that raised, collided, diverged or "
+            "lost tracking.",
             table=ranking_table(agg) if not agg.empty else None,
             figures=[f for f in ("scores.png",) if f in figures],
         )
     )
+    if not sm_rows.empty:
+        sections.append(_self_motion_section(agg_self_motion, df, provenance, sm_figures))
     sections.append(Section("How the score and ranking are computed", text=SCORING_MARKDOWN))
     front = agg[agg["pareto"]]["agent"].tolist() if not agg.empty else []
     sections.append(

@@ -87,7 +87,7 @@ def test_parse_seeds() -> None:
 def test_quick_run_csv_has_the_required_columns_and_one_row_per_cell(quick_run: Path) -> None:
     df = pd.read_csv(quick_run / runner.CSV_NAME)
     assert set(REQUIRED_COLUMNS) <= set(df.columns)
-    agents = registry.all_agents()
+    agents = [a for a in registry.all_agents() if a.task in (None, "thesis")]
     expected = {
         f"{a.name}|{s}"
         for a in agents
