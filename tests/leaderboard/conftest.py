@@ -19,6 +19,8 @@ from __future__ import annotations
 import hashlib
 import multiprocessing
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -29,6 +31,7 @@ import pytest
 from leaderboard.cells import Cell, CellResult
 
 FAKE_EVALUATOR = "tests.leaderboard.conftest:fake_run_cell"
+REPO = Path(__file__).resolve().parents[2]
 
 _CALLS = {"n": 0}
 
@@ -161,3 +164,18 @@ def fake_evaluator(monkeypatch: pytest.MonkeyPatch) -> str:
     monkeypatch.delenv("PUMA_FAKE_SYNC", raising=False)
     _CALLS["n"] = 0
     return FAKE_EVALUATOR
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny SAC checkpoint of the redundant (position) task, as agents.train writes it."""
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path_factory.mktemp("train") / "run"
+    subprocess.run(
+        [
+            sys.executable, "-m", "agents.train", "--algo", "sac", "--task", "redundant",
+            "--timesteps", "200", "--eval-scenarios", "0", "--out", str(out), "--no-progress",
+        ],
+        cwd=REPO, check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    return out

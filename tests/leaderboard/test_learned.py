@@ -8,8 +8,6 @@ import contextlib
 import csv
 import io
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,26 +15,10 @@ import pytest
 from leaderboard import registry
 from leaderboard.__main__ import build_parser, main, prepare
 
-REPO = Path(__file__).resolve().parents[2]
 QUICK = [
     "--quick", "--plant", "analytic", "--scenarios", "thesis-position", "--seeds", "0",
     "--jobs", "1", "--no-figures", "--no-progress", "--reps", "10",
 ]  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny SAC checkpoint of the redundant (position) task, as agents.train writes it."""
-    pytest.importorskip("stable_baselines3")
-    out = tmp_path_factory.mktemp("train") / "run"
-    subprocess.run(
-        [
-            sys.executable, "-m", "agents.train", "--algo", "sac", "--task", "redundant",
-            "--timesteps", "200", "--eval-scenarios", "0", "--out", str(out), "--no-progress",
-        ],
-        cwd=REPO, check=True, capture_output=True, text=True,
-    )  # fmt: skip
-    return out
 
 
 @pytest.fixture
