@@ -305,8 +305,8 @@ def bench_inner(t: Table, s: Settings) -> None:
         loop = ClosedLoop(ctrl, av, mode=mode, fast=fast, lean=lean)
         row = time_blocks(loop.run, s)
         row.note = f"{mode} reference; repeats of {s.block} steps along the episode" + (
-            "; stack.torque(): the commanded torque only (no StackOutput/Reference objects)"
-            if lean else "; stack.step(...).tau_cmd, as the env does"
+            "; stack.torque(): the commanded torque only, as the env's self-motion mode calls it"
+            if lean else "; stack.step(...).tau_cmd (the full StackOutput, as a BaselinePolicy)"
         )
         return row
 
