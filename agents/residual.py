@@ -36,8 +36,11 @@ only). Per env step, from the inner-step extrema the env reports:
   97 % of the thesis torque limit (the base controller peaks at 96 % on joint 2 with the
   315 N payload), 1 per joint at the limit;
 * ``joint_range = -w_q * sum_j excess_j / 0.1 rad``, excess_j = how far q_j is outside the
-  nominal PUMA 560 joint range (``puma_gym.task.trajectory.NOMINAL_JOINT_LIMITS``): the env
-  does not enforce joint ranges, and a free wrist would otherwise spin past them;
+  nominal PUMA 560 joint range (``puma_gym.task.trajectory.NOMINAL_JOINT_LIMITS``) shrunk
+  by ``joint_margin`` (rad, default 0) at both ends: the env does not enforce joint ranges,
+  and a free wrist would otherwise spin past them; a margin starts the penalty before the
+  limit (the YAML files use 0.2 rad: without it the first penalty comes only past the
+  limit, and training seeds swung between returns of -50 and -800);
 * ``action = -w_a * mean(a^2) - w_da * mean((a - a_prev)^2)``: a pull toward the base
   controller and toward smooth self-motion (a jump of the null-space input is an
   unmodelled reference acceleration: the CLIK reference omits d(N z)/dt, and the tracking
@@ -145,6 +148,7 @@ class RewardConfig:
     w_torque: float = 1.0
     torque_threshold: float = 0.97  # fraction of the limit
     w_joint_range: float = 1.0
+    joint_margin: float = 0.0  # rad
     w_action: float = 0.01
     w_action_rate: float = 0.1
 
@@ -203,7 +207,7 @@ class ResidualReward(gym.Wrapper):
             1.0 - c.torque_threshold
         )
         q = np.asarray(info.get("q", np.zeros(6)), dtype=np.float64)
-        excess = joint_range_excess(q)
+        excess = joint_range_excess(q, c.joint_margin)
         if info.get("termination") == "diverged":
             e_pos = 1.0  # a non-finite state: the largest tracking penalty of the clip below
         return {
@@ -261,11 +265,12 @@ def make_env(
     return env
 
 
-def joint_range_excess(q: np.ndarray) -> float:
-    """Sum over joints of how far ``q`` (rad) is outside the nominal PUMA 560 ranges (rad)."""
+def joint_range_excess(q: np.ndarray, margin: float = 0.0) -> float:
+    """Sum over joints of how far ``q`` (rad) is outside the nominal PUMA 560 ranges (rad),
+    each shrunk by ``margin`` (rad) at both ends."""
     from puma_gym.task.trajectory import NOMINAL_JOINT_LIMITS
 
-    lo, hi = NOMINAL_JOINT_LIMITS[:, 0], NOMINAL_JOINT_LIMITS[:, 1]
+    lo, hi = NOMINAL_JOINT_LIMITS[:, 0] + margin, NOMINAL_JOINT_LIMITS[:, 1] - margin
     return float(np.sum(np.maximum(0.0, lo - q) + np.maximum(0.0, q - hi)))
 
 

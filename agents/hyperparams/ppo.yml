@@ -32,6 +32,7 @@ redundant: &redundant
     w_torque: 20.0
     torque_threshold: 0.9
     w_joint_range: 1.0
+    joint_margin: 0.2        # rad: the penalty starts 11 deg inside the joint range
     w_action: 0.01
     w_action_rate: 50.0
   eval_freq: 32000
