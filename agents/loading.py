@@ -350,6 +350,10 @@ def load_agent(path: str | Path, *, env: Any = None, task: str | None = None) ->
     obs_space = spaces.Box(-np.inf, np.inf, shape=obs_shape, dtype=np.float64)
     act_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
     kwargs = _policy_kwargs(algo, cfg.get("policy_kwargs") or {})
+    if "use_sde" not in kwargs and isinstance(data.get("use_sde"), bool):
+        # on-policy algorithms (PPO) pass use_sde to the policy outside policy_kwargs; the
+        # zip's data holds it as a plain JSON field (gSDE changes the log_std parameter's shape)
+        kwargs["use_sde"] = data["use_sde"]
     try:
         policy = policy_cls(obs_space, act_space, lambda _: 0.0, **kwargs)
         policy.load_state_dict(state, strict=True)
