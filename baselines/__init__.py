@@ -179,7 +179,7 @@ def make_stack(
         traj,
         task=task,
         tool_length=tool_length,
-        mode=reference_mode,
+        mode=reference_mode,  # type: ignore[arg-type]  # checked above (REFERENCE_MODES)
         branch=ik_branch,
         **dict(reference_params or {}),
     )
@@ -286,9 +286,9 @@ class BaselinePolicy:
         if not self._started:
             self.stack.reset(d["q"])
             self._started = True
-        self.stack.set_scenario(
-            Obstacle(d["obstacle_centre"], self.stack._obstacle.radius), d["payload"]
-        )
+        current = self.stack._obstacle
+        assert current is not None  # make_stack always sets the scenario's obstacle
+        self.stack.set_scenario(Obstacle(d["obstacle_centre"], current.radius), d["payload"])
         out = self.stack.step(d["t"], d["q"], d["qd"], self.control_dt)
         self.last_output = out
         action = np.clip(out.tau_cmd / TORQUE_LIMITS, -1.0, 1.0)

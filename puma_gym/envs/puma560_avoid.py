@@ -823,9 +823,9 @@ class Puma560AvoidEnv(gym.Env):
         z_near = float(np.clip(np.clip(c[2], *BASE_COLUMN_Z), lo[2], hi[2]))
         base = obstacle_placement_problem(np.array([nearest[0], nearest[1], z_near]), radius)
         if base is not None or lo[2] <= FLOOR_Z:
-            problem = base or f"puts the obstacle centre below the floor (z = {FLOOR_Z} m)"
+            why = base or f"puts the obstacle centre below the floor (z = {FLOOR_Z} m)"
             raise ValueError(
-                f"{name} {half.tolist()} around obstacle_centre {c.tolist()} {problem}"
+                f"{name} {half.tolist()} around obstacle_centre {c.tolist()} {why}"
             )
         for sx in (-1, 1):
             for sy in (-1, 1):

@@ -209,7 +209,8 @@ class SceneRenderer:
         """
         self._pose(q, obstacle)
         if self.human:
-            return self._render_human(t)
+            self._render_human(t)
+            return None
         mj = self._mj
         if self._context is None:
             self._gl = _gl_context(self.width, self.height)
