@@ -13,7 +13,8 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install --quiet --upgrade pip
 	# CPU build of torch first (offline wheel on this machine); never a CUDA build.
 	$(PY) -m pip install --quiet -c constraints.txt "torch==2.13.0"
-	$(PY) -m pip install --quiet -c constraints.txt -e ".[rl,stats,dev]"
+	# ray: the leaderboard's --executor ray is tested against a local Ray instance
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[rl,stats,dev,ray]"
 	# compile and cache the numba kernels once (about 25 s of CPU) instead of in every test
 	$(PY) -m puma_gym.fast
 	touch $(STAMP)
