@@ -160,9 +160,9 @@ class ControlStack:
         if model is None or not hasattr(model, "mass_matrix"):
             from puma_gym.robot.dynamics import ClosedFormModel
 
-            model = self.__dict__.setdefault(
-                "_fallback_model", ClosedFormModel(tool_length=self.tool_length)
-            )
+            model = self.__dict__.get("_fallback_model")
+            if model is None:
+                model = self._fallback_model = ClosedFormModel(tool_length=self.tool_length)
         return model
 
     def null_space_velocity(

@@ -430,8 +430,7 @@ def bench_vector(t: Table, s: Settings) -> None:
     sec = "Vector env, torque mode (aggregate inner steps per second)"
     actions = _recorded_actions()
 
-    def sync_row(n_envs: int) -> Row:
-        venv = gym.vector.SyncVectorEnv([make_env for _ in range(n_envs)])
+    def vector_row(venv: Any, n_envs: int, note: str) -> Row:
         venv.reset(seed=0)
         state = {"k": 0}
 
@@ -445,41 +444,23 @@ def bench_vector(t: Table, s: Settings) -> None:
         steps = max(20, s.block // n_envs)
         row = time_blocks(run, Settings(steps, max(3, s.repeats // 2), 5), steps_per_call=n_envs)
         row.rate = 1e6 / row.us
-        row.note = f"gymnasium.vector.SyncVectorEnv, N = {n_envs} (autoreset included)"
+        row.note = note
         venv.close()
         return row
+
+    def sync_row(n_envs: int) -> Row:
+        venv = gym.vector.SyncVectorEnv([make_env for _ in range(n_envs)])
+        note = f"gymnasium.vector.SyncVectorEnv, N = {n_envs} (autoreset included)"
+        return vector_row(venv, n_envs, note)
 
     for n in (1, 8, 64):
         t.guarded(sec, f"SyncVectorEnv N={n}", lambda n=n: sync_row(n))
 
-    def batched_row(n_envs: int) -> Row | None:
-        if importlib.util.find_spec("puma_gym.envs.batched") is None:
-            raise RuntimeError("puma_gym.envs.batched does not exist yet")
-        mod = importlib.import_module("puma_gym.envs.batched")
-        maker = None
-        for name in ("make_batched_env", "make_vector_env", "BatchedPuma560Avoid",
-                     "BatchedPuma560AvoidEnv", "Puma560AvoidVectorEnv"):
-            if hasattr(mod, name):
-                maker = getattr(mod, name)
-                break
-        if maker is None:
-            raise RuntimeError(f"no known constructor in puma_gym.envs.batched ({dir(mod)[:8]})")
-        venv = maker(num_envs=n_envs)
-        venv.reset(seed=0)
-        state = {"k": 0}
+    def batched_row(n_envs: int) -> Row:
+        from puma_gym.envs.batched import make_batched_env
 
-        def run(n: int) -> None:
-            k = state["k"]
-            for _ in range(n):
-                venv.step(np.tile(actions[k % len(actions)], (n_envs, 1)))
-                k += 1
-            state["k"] = k
-
-        steps = max(20, s.block // n_envs)
-        row = time_blocks(run, Settings(steps, max(3, s.repeats // 2), 5), steps_per_call=n_envs)
-        row.rate = 1e6 / row.us
-        row.note = f"puma_gym.envs.batched.{maker.__name__}, N = {n_envs}"
-        return row
+        note = f"puma_gym.envs.batched.make_batched_env, N = {n_envs}"
+        return vector_row(make_batched_env(num_envs=n_envs), n_envs, note)
 
     for n in (1, 8, 64):
         t.guarded(sec, f"batched env N={n}", lambda n=n: batched_row(n))

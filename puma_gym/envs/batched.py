@@ -104,12 +104,12 @@ def _trajectory_table(trajectory: Trajectory, dt: float, task: str) -> tuple[Arr
     while k_end * dt < t_end:
         k_end += 1
     idx = single._TASK_INDEX[task]
-    grid = None
-    if single._make_fast_measure(trajectory, task, 0.05) is not None:
-        # the single env then measures with the compiled sampler: the same bits here
+    try:  # the single env measures with the same compiled sampler: the same bits here
         from puma_gym.fast.measure import sample_grid
-
-        grid = sample_grid(trajectory, dt, k_end + 1)
+    except ImportError:  # no numba: the single env samples with numpy too
+        grid = None
+    else:
+        grid = sample_grid(trajectory, dt, k_end + 1)  # None unless a plain Trajectory
     if grid is not None:
         ix = np.asarray(idx)
         out = tuple(np.ascontiguousarray(grid[:, off + ix]) for off in (0, 6, 12))

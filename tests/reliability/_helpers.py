@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 import puma_gym  # noqa: F401  (registers the ids)
-from puma_gym.task.trajectory import Trajectory, thesis_trajectory
+from tests.envs._helpers import short_trajectory  # noqa: F401  (re-exported)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -25,26 +25,6 @@ RANDOMISED: dict[str, Any] = {
     "mismatch": 0.2,
 }
 """Opt-in randomisation: with it, the seed decides the obstacle, payload and plant factors."""
-
-
-def short_trajectory(duration: float = 0.2, dx: float = 0.005) -> Trajectory:
-    """The thesis start pose moved by ``dx`` m along x in ``duration`` s (minimum jerk).
-
-    Short and gentle: construction-time reachability and a whole episode cost milliseconds.
-    """
-    thesis = thesis_trajectory()
-    x0 = np.asarray(thesis.sample(0.0)[0], dtype=np.float64)
-    x1 = x0[:3] + np.array([dx, 0.0, 0.0])
-    return Trajectory(
-        duration,
-        [0.0, duration],
-        [x0[:3].tolist(), x1.tolist()],
-        alpha=([0.0], [float(x0[3])]),
-        beta=([0.0], [float(x0[4])]),
-        gamma=([0.0], [float(x0[5])]),
-        description="reliability tests: thesis start pose, 5 mm move",
-        ik_branch=thesis.ik_branch,
-    )
 
 
 SHORT = short_trajectory()
