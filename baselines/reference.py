@@ -49,12 +49,20 @@ value. Options:
 
     q_d(0) = IK(X_d(0));   q_d(t + h) = q_d + h qd_d + h^2 / 2 qdd_d   (2nd-order Taylor)
     qd_d   = J+ (Xd_dot + K e) + N qs_dot,   e = X_d - X(q_d)   (angles wrapped)
-    qdd_d  = J+ (r_dot - Jdot qd_d) + N Jdot^T (J J^T)^-1 r,   r = Xd_dot + K e,
-             r_dot = Xdd_d + K (Xd_dot - J qd_d)
+    qdd_d  = J+ (r_dot - Jdot qd_d) + N Jdot^T (J J^T)^-1 (r - J qs_dot) + N qs_ddot,
+             r = Xd_dot + K e,   r_dot = Xdd_d + K (Xd_dot - J qd_d)
 
-(the row-space part is exact since J qd_d = r; the null-space part drops d(qs_dot)/dt as
-above). ``clik_gain`` K (1/s, default 100: a 10 ms time constant, K h = 0.1 at 1 kHz)
-removes the integration drift and the second-order task drift of the self-motion.
+This ``qdd_d`` is the exact time derivative of ``qd_d`` (``tests/baselines/
+test_reference.py`` checks it against a central difference): the row-space part because
+J qd_d = r; ``N Jdot^T (J J^T)^-1 (r - J qs_dot)`` is ``d(J+)/dt r + d(N)/dt qs_dot``
+(``d(J+)/dt = N Jdot^T (J J^T)^-1 - J+ Jdot J+``, ``d(N)/dt = -d(J+)/dt J - J+ Jdot``, their
+``J+ Jdot`` parts folded into ``J+ Jdot qd_d``); ``N qs_ddot`` needs the input's derivative,
+which only the caller knows: ``qs_ddot`` (e.g. the slope of the env's ramped self-motion
+input), else it is taken as 0 (a held input). Without it a joint-space controller is fed
+an acceleration short by ``N qs_ddot`` and lags the reference in the wrist joints (the
+residual agent's tracking error, docs/notes/agents_results.md). ``clik_gain`` K (1/s,
+default 100: a 10 ms time constant, K h = 0.1 at 1 kHz) removes the integration drift and
+the second-order task drift of the self-motion.
 
 Time: :meth:`JointReferenceGenerator.reset` returns the reference at the trajectory's start
 (t = 0 s); each later :meth:`~JointReferenceGenerator.step` advances
@@ -351,12 +359,21 @@ class JointReferenceGenerator:
             return self._fast.rs[0:6].copy()
         return self._q.copy()
 
-    def step(self, t: float, dt: float, qs_dot: ArrayLike | None = None) -> Reference:
+    def step(
+        self,
+        t: float,
+        dt: float,
+        qs_dot: ArrayLike | None = None,
+        qs_ddot: ArrayLike | None = None,
+    ) -> Reference:
         """The reference at time ``t`` (s), advancing the state from the previous call.
 
         ``dt`` (s, > 0) is the control period (validated; the state advances over
         ``t - t_prev``). ``qs_dot`` (rad/s, (6,), optional): self-motion joint velocity,
         added to qd_d (thesis mode) or projected on the null space and integrated (clik).
+        ``qs_ddot`` (rad/s^2, (6,), optional, clik mode only): the time derivative of
+        ``qs_dot`` when the caller knows it (e.g. a ramped input); its projection
+        ``N qs_ddot`` is added to qdd_d, which is then the exact derivative of qd_d.
         """
         if not self._ready:
             raise RuntimeError("JointReferenceGenerator.step called before reset()")
@@ -365,6 +382,12 @@ class JointReferenceGenerator:
         if not (math.isfinite(t) and math.isfinite(step_dt) and step_dt > 0.0):
             raise ValueError(f"t must be finite and dt a positive period (s), got t={t}, dt={dt}")
         qs = None if qs_dot is None else as_joint_vector(qs_dot, "qs_dot")
+        qsd = None if qs_ddot is None else as_joint_vector(qs_ddot, "qs_ddot")
+        if qsd is not None and self.mode != "clik":
+            raise ValueError(
+                f"qs_ddot is used by mode='clik' only (this generator has mode={self.mode!r}); "
+                "the thesis mode adds qs_dot to qd_d without its derivative"
+            )
         if self._t is None:
             if abs(t) > 1e-12:
                 raise ValueError(f"the first step after reset must be at t = 0, got t = {t}")
@@ -376,7 +399,7 @@ class JointReferenceGenerator:
             h = max(h, 0.0)
         fk = self._fast
         if fk is not None:
-            fk.prepare(t, qs)
+            fk.prepare(t, qs, qsd)
             if fk.step(t, h) == 0:
                 self._t = t
                 x_d, xd_dot, xdd_d, q, qd, qdd = fk.outputs()
@@ -386,7 +409,7 @@ class JointReferenceGenerator:
         if self.mode == "thesis":
             ref = self._step_thesis(t, h, x_d, xd_dot, xdd_d, qs, traj_free)
         else:
-            ref = self._step_clik(t, h, x_d, xd_dot, xdd_d, qs)
+            ref = self._step_clik(t, h, x_d, xd_dot, xdd_d, qs, qsd)
         self._t = t
         return ref
 
@@ -440,7 +463,8 @@ class JointReferenceGenerator:
         return Reference(t, x_d, xd_dot, xdd_d, q.copy(), qd, qdd0.copy())
 
     def _step_clik(
-        self, t: float, h: float, x_d: Vec, xd_dot: Vec, xdd_d: Vec, qs: Vec | None
+        self, t: float, h: float, x_d: Vec, xd_dot: Vec, xdd_d: Vec, qs: Vec | None,
+        qs_ddot: Vec | None,
     ) -> Reference:
         if h > 0.0:
             self._q = self._q + h * self._qd + 0.5 * h * h * self._qdd
@@ -451,11 +475,16 @@ class JointReferenceGenerator:
         e = task_error(x_d, task_coordinates_from_frames(fr, self.task), self.task)
         r = xd_dot + self.clik_gain * e
         qd = jac.T @ np.linalg.solve(jjt, r)
+        r_null = r
         if qs is not None:
-            qd = qd + qs - jac.T @ np.linalg.solve(jjt, jac @ qs)
+            jqs = jac @ qs
+            qd = qd + qs - jac.T @ np.linalg.solve(jjt, jqs)
+            r_null = r - jqs  # d(N)/dt qs_dot: the null-space term sees r - J qs_dot
         st = task_state_from_frames(fr, qd, self.task)
         r_dot = xdd_d + self.clik_gain * (xd_dot - jac @ qd)
         qdd = jac.T @ np.linalg.solve(jjt, r_dot - st.Jdot_qd)
-        qdd = qdd + self._null_term(q, qd, jac, jjt, r)
+        qdd = qdd + self._null_term(q, qd, jac, jjt, r_null)
+        if qs_ddot is not None:
+            qdd = qdd + qs_ddot - jac.T @ np.linalg.solve(jjt, jac @ qs_ddot)
         self._qd, self._qdd = qd, qdd
         return Reference(t, x_d, xd_dot, xdd_d, q.copy(), qd.copy(), qdd.copy())

@@ -183,16 +183,29 @@ class ControlStack:
         qd: NDArray[np.float64],
         dt: float,
         extra_self_motion: NDArray[np.float64] | None = None,
+        extra_self_motion_rate: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
         """``step(...).tau_cmd`` (N m): the same control step, returning only the commanded
         torque. On the fast path it skips building the StackOutput and Reference objects
         (the hot path of an env's inner loop, which reads nothing else)."""
         kernel = self._kernel
         if kernel is not None and kernel.current():
-            tau = kernel.step(t, q, qd, dt, extra_self_motion, lean=True)
+            if extra_self_motion_rate is not None:
+                self._check_rate_mode()
+            tau = kernel.step(
+                t, q, qd, dt, extra_self_motion, lean=True, extra_rate=extra_self_motion_rate
+            )
             if tau is not None:
                 return tau
-        return self.step(t, q, qd, dt, extra_self_motion).tau_cmd
+        return self.step(t, q, qd, dt, extra_self_motion, extra_self_motion_rate).tau_cmd
+
+    def _check_rate_mode(self) -> None:
+        if self.reference.mode != "clik":
+            raise ValueError(
+                "extra_self_motion_rate needs a reference with mode='clik' (this stack's "
+                f"reference has mode={self.reference.mode!r}: the thesis mode adds the "
+                "self-motion to qd_d without its derivative)"
+            )
 
     def step(
         self,
@@ -201,12 +214,18 @@ class ControlStack:
         qd: NDArray[np.float64],
         dt: float,
         extra_self_motion: NDArray[np.float64] | None = None,
+        extra_self_motion_rate: NDArray[np.float64] | None = None,
     ) -> StackOutput:
         """One control step at time ``t`` (s) for the measured state (q, qd).
 
         ``extra_self_motion`` (rad/s, shape (6,), already in the null space) is added to the
         avoidance's self-motion velocity: the learned residual's channel.
+        ``extra_self_motion_rate`` (rad/s^2, shape (6,), clik reference only): its time
+        derivative when the caller knows it (a ramped input); the reference adds its
+        null-space projection to qdd_d (``JointReferenceGenerator.step``'s ``qs_ddot``).
         """
+        if extra_self_motion_rate is not None:
+            self._check_rate_mode()
         kernel = self._kernel
         if kernel is not None:
             if not kernel.current():
@@ -215,7 +234,7 @@ class ControlStack:
                 started = kernel.started
                 kernel = self._kernel = StackKernel(self)
                 kernel.started = started
-            out = kernel.step(t, q, qd, dt, extra_self_motion)
+            out = kernel.step(t, q, qd, dt, extra_self_motion, extra_rate=extra_self_motion_rate)
             if out is not None:
                 return out
             if kernel.started:  # the numpy path takes over this step
@@ -228,7 +247,9 @@ class ControlStack:
             )
         if extra_self_motion is not None:
             qs = qs + extra_self_motion
-        ref = self.reference.step(t, dt, qs_dot=qs if np.any(qs) else None)
+        ref = self.reference.step(
+            t, dt, qs_dot=qs if np.any(qs) else None, qs_ddot=extra_self_motion_rate
+        )
         self._q_ref = ref.q_d
         if kernel is not None:
             kernel.started = True

@@ -510,13 +510,15 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             cmd_r = a * _TL
             tau_r = np.minimum(cmd_r, _TL)
             np.maximum(tau_r, -_TL, out=tau_r)
-            z = None
+            z = z_rate = None
         else:
             z = z_target = a * self._template.self_motion_scale
             ramp = self._template.self_motion_hold == "first_order"
             z_from = self._z_prev.copy()
             self._z_prev[:] = z_target
             self._z_prev[:, reset_now] = 0.0  # a reset env ignores this step's action
+            # the ramp's slope (rad/s^2), fed to the reference's qdd_d (the single env's)
+            z_rate = (z_target - z_from) / (repeat * dt) if ramp else None
         for r in range(repeat):
             if stack is not None and ramp:  # same expression as the single env: same bits
                 z = z_from + (z_target - z_from) * ((r + 1) / repeat)
@@ -527,7 +529,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             all_active = not any_reset and (r == 0 or bool(active.all()))
             if stack is not None:
                 trig = self._kin.dyn_trig() if self._trig_valid else None
-                cmd_r = stack.step(k, k * dt, state, z, active, dt, trig)
+                cmd_r = stack.step(k, k * dt, state, z, active, dt, trig, z_rate)
                 tau_r = np.minimum(cmd_r, _TL)
                 np.maximum(tau_r, -_TL, out=tau_r)
                 if not np.isfinite(tau_r.sum()):

@@ -662,9 +662,10 @@ class BatchedStack:
     1. CLIK reference (``JointReferenceGenerator._step_clik``): q_d advanced by the
        2nd-order Taylor step over ``h = t - t_prev``, ``qd_d = J+ (Xd_dot + K e) +
        (I - J+ J) z`` (the action z enters unprojected, as in the single env's clik mode),
-       ``qdd_d = J+ (r_dot - Jdot qd_d) + N Jdot^T (J J^T)^-1 r`` (the last term is zero
-       for the thesis task; the single env takes ``Jdot^T y`` by a central difference of
-       J, this class from the exact twist recursion, which agrees to ~1e-10 relative);
+       ``qdd_d = J+ (r_dot - Jdot qd_d) + N Jdot^T (J J^T)^-1 (r - J z) + N z_dot`` (the
+       second term is zero for the thesis task; the single env takes ``Jdot^T y`` by a
+       central difference of J, this class from the exact twist recursion, which agrees to
+       ~1e-10 relative; ``z_dot``: the ramp's slope with ``self_motion_hold="first_order"``);
     2. SMC-MDI1 (``SlidingModeController.compute``): ``u = a0_ii v + H0 + K sw(S)`` on the
        nominal closed-form model with this episode's nominal payload.
 
@@ -850,10 +851,13 @@ class BatchedStack:
         active: NDArray[np.bool_],
         dt: float,
         trig: tuple[Arr, Arr] | None = None,
-    ) -> tuple[Arr, Arr]:
+        z_rate: Arr | None = None,
+    ) -> Arr:
         """tau_cmd (6, N) at steps ``k`` / times ``t`` (N,) for the measured ``state``
         (12, N) and actions ``z`` (6, N, rad/s, passed to the reference unprojected: it
-        projects them on the null space at its q_d); the reference advances for ``active``."""
+        projects them on the null space at its q_d); ``z_rate`` (6, N, rad/s^2, optional):
+        the time derivative of ``z`` (a ramped input), whose projection is added to qdd_d;
+        the reference advances for ``active``."""
         kin = self.kin
         qs = z  # the CLIK reference projects it at its own q_d
         with np.errstate(all="ignore"):
@@ -882,11 +886,14 @@ class BatchedStack:
             r_dot -= jdq
             qdd_new = np.einsum("jan,an->jn", pinv, r_dot)
             if self.task != "thesis":
-                # N Jdot^T (J J^T)^-1 r (JointReferenceGenerator._null_term)
-                y = np.einsum("abn,bn->an", minv, rr)
+                # N Jdot^T (J J^T)^-1 (r - J qs) (JointReferenceGenerator._null_term)
+                y = np.einsum("abn,bn->an", minv, rr - jq)
                 zt = np.einsum("jcn,cn->jn", jdcol, y)  # Jdot^T y (position rows)
                 qdd_new += zt
                 qdd_new -= np.einsum("jan,an->jn", pinv, np.einsum("ajn,jn->an", jac, zt))
+            if z_rate is not None:  # N z_dot
+                qdd_new += z_rate
+                qdd_new -= np.einsum("jan,an->jn", pinv, np.einsum("ajn,jn->an", jac, z_rate))
             # 2. SMC-MDI1 on the measured state
             q, qd = state[:6], state[6:]
             e_dot = qd_new - qd

@@ -461,7 +461,7 @@ class Puma560AvoidEnv(gym.Env):
     | controller_params | None | extra kwargs of the base controller (self-motion mode only) |
     | avoidance_params | None | extra kwargs of the avoidance method (self-motion mode only) |
     | self_motion_scale | 0.5 | rad/s per unit action, in [0, 10] |
-    | self_motion_hold | "zero_order" | how the null-space input moves between actions: "zero_order" (held for the action_repeat inner steps) or "first_order" (ramps linearly from the previous action's input to this one over the inner steps, so the self-motion velocity is continuous and the joint accelerations it asks for are bounded by the change per step; the input is 0 before the first action) |
+    | self_motion_hold | "zero_order" | how the null-space input moves between actions: "zero_order" (held for the action_repeat inner steps) or "first_order" (ramps linearly from the previous action's input to this one over the inner steps, so the self-motion velocity is continuous and the joint accelerations it asks for are bounded by the change per step; with the clik reference the ramp's slope is fed to qdd_d, so the base controller's acceleration feedforward is exact; the input is 0 before the first action) |
     | payload | None | weight (N) at the tool, in [0, 1000]; None: the thesis value for ``base_controller`` (310, 315 or 250 N) |
     | payload_range | None | (low, high) N: payload sampled uniformly per episode |
     | obstacle_centre | (-0.25, -0.5, -0.4) | m, base frame |
@@ -1036,6 +1036,12 @@ class Puma560AvoidEnv(gym.Env):
         )
         z_from = self._z_prev
         self._z_prev = z_target.copy()
+        # the ramp's slope (rad/s^2), fed to the clik reference's qdd_d (N z_dot)
+        z_rate = (
+            (z_target - z_from) / (self.action_repeat * dt)
+            if ramp and self.reference_mode == "clik"
+            else None
+        )
         moving = stack is not None and (bool(np.any(z_target)) or (ramp and bool(np.any(z_from))))
         # thesis reference mode adds qs_dot to qd_d as given: project it here at every inner
         # step; the clik reference projects it itself (I - J+ J at its q_d)
@@ -1054,7 +1060,10 @@ class Puma560AvoidEnv(gym.Env):
                     extra = self_motion = stack.null_space_velocity(stack.reference.q_d, z)
                 elif moving:
                     extra = z  # the clik reference projects it at its own q_d, exactly
-                tau_cmd = stack.torque(self._t, plant.q, plant.qd, dt, extra_self_motion=extra)
+                tau_cmd = stack.torque(
+                    self._t, plant.q, plant.qd, dt, extra_self_motion=extra,
+                    extra_self_motion_rate=z_rate,
+                )
             if not math.isfinite(float(np.sum(tau_cmd))):
                 termination = "diverged"
                 tau = np.zeros(6)

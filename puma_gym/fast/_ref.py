@@ -13,7 +13,8 @@ Packed arrays (built by :mod:`puma_gym.fast.reference`):
 * ``fl`` int64 flags: [use_sampler, has_free_in, has_qs]
 * ``buf`` float64 (64): in 0:6 x, 6:12 v, 12:18 a (samples, when not use_sampler), 18:21
   free_in, 21:27 qs; out 27:32 X_d, 32:37 Xd_dot, 37:42 Xdd_d, 42:48 q_d, 48:54 qd_d,
-  54:60 qdd_d
+  54:60 qdd_d; in 64:70 qs_ddot (clik mode: N qs_ddot is added to qdd_d; the caller writes
+  it before every step, zeros when it has none)
 """
 
 from __future__ import annotations
@@ -39,11 +40,12 @@ from puma_gym.fast._kin import (
 )
 
 _JDOT_FD_STEP = 1e-6
-BUF = 64
+BUF = 70
 O_X, O_V, O_A, O_FREE, O_QS = 0, 6, 12, 18, 21
 O_XD, O_XDD, O_XDDD, O_Q, O_QD, O_QDD = 27, 32, 37, 42, 48, 54
+O_QSD = 64
 STATE = 67
-WS = 330  # size of ref_core's workspace
+WS = 346  # size of ref_core's workspace
 O_JC = 36  # cache: task Jacobian (m x 6, row-major) at the state's q; rs[66] = 1 if valid
 
 
@@ -223,6 +225,9 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
     r = ws[314 : 314 + m]
     jq = ws[319 : 319 + m]
     tmp = ws[324:330]
+    rn = ws[330 : 330 + m]
+    jqd = ws[335 : 335 + m]
+    tmp2 = ws[340:346]
     if mode == 0:
         free_prev = rs[33]
         if h > 0.0:
@@ -318,6 +323,11 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             pinv_apply(J, L, m, jq, tmp)
             for j in range(6):
                 qd_out[j] = qd_out[j] + qs[j] - tmp[j]
+            for k in range(m):
+                rn[k] = r[k] - jq[k]  # d(N)/dt qs: the null-space term sees r - J qs
+        else:
+            for k in range(m):
+                rn[k] = r[k]
         st = task_state(fr, qd_out, task, X, Xdot, Jt, Jdq)
         if st != OK:
             return st
@@ -327,11 +337,25 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
                 s += J[k, j] * qd_out[j]
             rhs[k] = xdd_d[k] + rf[2 + k] * (xd_dot[k] - s) - Jdq[k]
         pinv_apply(J, L, m, rhs, qdd_out)
-        st = _null_term(q, qd_out, J, L, m, r, task, l6, nt)
+        st = _null_term(q, qd_out, J, L, m, rn, task, l6, nt)
         if st != OK:
             return st
         for j in range(6):
             qdd_out[j] = qdd_out[j] + nt[j]
+        has_qsd = False
+        for j in range(6):
+            if buf[O_QSD + j] != 0.0:
+                has_qsd = True
+        if has_qsd:  # N qs_ddot
+            qsd = buf[O_QSD:O_QSD + 6]
+            for k in range(m):
+                s = 0.0
+                for j in range(6):
+                    s += J[k, j] * qsd[j]
+                jqd[k] = s
+            pinv_apply(J, L, m, jqd, tmp2)
+            for j in range(6):
+                qdd_out[j] = qdd_out[j] + qsd[j] - tmp2[j]
         for j in range(6):
             rs[j] = q[j]
             rs[18 + j] = qd_out[j]

@@ -24,7 +24,18 @@ from puma_gym.fast._avoid import (
 )
 from puma_gym.fast._ctrl import ct_compute, smc_compute
 from puma_gym.fast._kin import OK, fk, jjt_chol, null_project, task_jacobian
-from puma_gym.fast._ref import O_JC, O_Q, O_QD, O_QDD, O_QS, O_XD, O_XDD, O_XDDD, ref_core
+from puma_gym.fast._ref import (
+    O_JC,
+    O_Q,
+    O_QD,
+    O_QDD,
+    O_QS,
+    O_QSD,
+    O_XD,
+    O_XDD,
+    O_XDDD,
+    ref_core,
+)
 
 OUT = 63
 
@@ -37,7 +48,9 @@ def stack_step(
     ak, ap, out,
 ):
     """sflags: [has_qref (use the reference's q as q_ref), has_extra, same_l6 (the stack's
-    tool length is the reference's: the cached J(q_d) may be used)]."""
+    tool length is the reference's: the cached J(q_d) may be used)]; ``extra`` (12,): the
+    extra self-motion velocity 0:6 (rad/s) and its time derivative 6:12 (rad/s^2, read
+    only by a clik reference), used when has_extra."""
     for j in range(OUT):
         out[j] = 0.0
     qs = out[18:24]
@@ -61,6 +74,10 @@ def stack_step(
     if sflags[1] != 0:
         for j in range(6):
             qs[j] = qs[j] + extra[j]
+            buf[O_QSD + j] = extra[6 + j]
+    else:
+        for j in range(6):
+            buf[O_QSD + j] = 0.0
     any_qs = False
     for j in range(6):
         buf[O_QS + j] = qs[j]

@@ -100,8 +100,11 @@ class ReferenceKernel:
         self.owned = False
 
     # --- step -----------------------------------------------------------------------
-    def prepare(self, t: float, qs: np.ndarray | None) -> None:
-        """Fill the inputs of one step (samples when the trajectory is not compiled, qs)."""
+    def prepare(
+        self, t: float, qs: np.ndarray | None, qs_ddot: np.ndarray | None = None
+    ) -> None:
+        """Fill the inputs of one step (samples when the trajectory is not compiled, qs,
+        qs_ddot)."""
         if not self.owned:
             self.pack()
         buf, fl = self.buf, self.fl
@@ -119,6 +122,10 @@ class ReferenceKernel:
         else:
             fl[2] = 1
             buf[21:27] = qs
+        if qs_ddot is None:
+            buf[_ref.O_QSD : _ref.O_QSD + 6] = 0.0
+        else:
+            buf[_ref.O_QSD : _ref.O_QSD + 6] = qs_ddot
 
     def step(self, t: float, h: float) -> int:
         return int(

@@ -26,7 +26,7 @@ from puma_gym.fast.pieces import (
 
 __all__ = ["StackKernel"]
 
-_NO_EXTRA = np.zeros(6)
+_NO_EXTRA = np.zeros(12)
 
 
 class StackKernel:
@@ -67,6 +67,14 @@ class StackKernel:
         ff[55:75] = ap.ap
         self.ii, self.ff = ii, ff
         self.sflags = ii[0:3]
+        self._extra = np.zeros(12)  # the kernel's extra input (velocity 0:6, rate 6:12)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # pickle copies views as separate arrays: re-point the flag views at ``ii`` (the
+        # kernel reads the flags there; step() and the reference's prepare() write them)
+        self.__dict__.update(state)
+        self.sflags = self.ii[0:3]
+        self.rk.fl = self.ii[12:15]
 
     def current(self) -> bool:
         s = self.stack
@@ -91,10 +99,11 @@ class StackKernel:
 
     def step(
         self, t: float, q: np.ndarray, qd: np.ndarray, dt: float, extra: np.ndarray | None,
-        lean: bool = False,
+        lean: bool = False, extra_rate: np.ndarray | None = None,
     ) -> Any:
         """One control step; returns a StackOutput (``lean``: only tau_cmd), or None to ask
-        for the numpy path."""
+        for the numpy path. ``extra`` (rad/s) and ``extra_rate`` (rad/s^2): the extra
+        self-motion velocity and its derivative (ControlStack.step)."""
         gen = self.reference
         ctrl = self.controller
         ck = self.cpack.kind
@@ -122,10 +131,19 @@ class StackKernel:
         ex = _NO_EXTRA
         ak = self.apack.kind
         py_velocity = ak < 0 and self.avoidance.kind == "velocity"
-        if extra is not None:
-            ex = np.asarray(extra, dtype=np.float64)
-            if ex.shape != (6,):
-                return None
+        if extra is not None or extra_rate is not None:
+            ex = self._extra
+            ex[:] = 0.0
+            if extra is not None:
+                v_ex = np.asarray(extra, dtype=np.float64)
+                if v_ex.shape != (6,):
+                    return None
+                ex[0:6] = v_ex
+            if extra_rate is not None:
+                v_rate = np.asarray(extra_rate, dtype=np.float64)
+                if v_rate.shape != (6,):
+                    return None
+                ex[6:12] = v_rate
         if py_velocity:
             from puma_gym.robot.kinematics import task_jacobian
 
@@ -134,8 +152,13 @@ class StackKernel:
             v = np.asarray(
                 self.avoidance.velocity(q_ref, task_jacobian(q_ref, st_.task, st_.tool_length))
             )
-            ex = v if extra is None else v + ex
-        sf[1] = 0 if (extra is None and not py_velocity) else 1
+            if ex is _NO_EXTRA:
+                ex = self._extra
+                ex[6:12] = 0.0
+                ex[0:6] = v
+            else:
+                ex[0:6] += v
+        sf[1] = 0 if ex is _NO_EXTRA else 1
         rk = self.rk
         if not rk.owned:
             rk.pack()

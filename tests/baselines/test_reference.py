@@ -261,6 +261,39 @@ def test_clik_accumulates_self_motion_and_keeps_the_task(task: str) -> None:
     assert err < 1e-5
 
 
+@pytest.mark.parametrize("moving", [False, True], ids=["held", "moving"])
+def test_clik_acceleration_is_the_derivative_with_self_motion(moving: bool) -> None:
+    """CLIK with a self-motion input: qdd_d = d qd_d / dt (central difference), on the
+    position task (3-D null space), with qs_dot held (A) or moving (A sin(w t), whose
+    derivative is given as qs_ddot).
+
+    Measured: 2.6e-4 (held) and 2.8e-4 rad/s^2 (moving), the truncation of the central
+    difference (as in the test above; peak qdd 4.4 rad/s^2); bound 2e-3. The terms matter:
+    without d(N)/dt qs_dot (the null-space term fed r instead of r - J qs_dot) the held case
+    is off by 0.14 rad/s^2; without qs_ddot the moving case by 1.7 rad/s^2.
+    """
+    amp = np.array([0.3, -0.4, 0.2, 0.5, -0.3, 0.4])
+    w = 4.0
+    residual = {}
+    for given in (True, False):
+        gen = JointReferenceGenerator(
+            SyntheticTaskTrajectory(task="position"), "position", mode="clik"
+        )
+        gen.reset(Q_TEST)
+        refs = []
+        for k in range(501):
+            t = k * DT
+            qs = amp * np.sin(w * t) if moving else amp
+            qsd = amp * w * np.cos(w * t) if moving else np.zeros(6)
+            refs.append(gen.step(t, DT, qs_dot=qs, qs_ddot=qsd if given else None))
+        qd, qdd = stacked(refs, "qd_d"), stacked(refs, "qdd_d")
+        assert np.max(np.abs(qdd)) > 1.0
+        residual[given] = np.max(np.abs((qd[2:] - qd[:-2]) / (2 * DT) - qdd[1:-1]))
+    assert residual[True] < 2e-3
+    if moving:  # without qs_ddot, N qs_ddot is missing
+        assert residual[False] > 0.5
+
+
 def test_thesis_task_null_space_term_vanishes() -> None:
     """The skipped term N Jdot^T (J J^T)^-1 Xd_dot is zero for the thesis task (J's 6th
     column is identically zero): checked with the general finite-difference path."""
@@ -312,6 +345,14 @@ def test_errors() -> None:
     bad = JointReferenceGenerator(SyntheticTaskTrajectory(task="position"), task="thesis")
     with pytest.raises(ValueError, match="X_d"):
         bad.reset(Q_TEST)
+    with pytest.raises(ValueError, match="qs_ddot"):
+        gen.step(0.02, DT, qs_ddot=np.zeros(6))  # thesis mode: no derivative input
+    clik = JointReferenceGenerator(traj, mode="clik")
+    clik.reset(Q_TEST)
+    with pytest.raises(ValueError, match="qs_ddot"):
+        clik.step(0.0, DT, qs_ddot=np.zeros(5))
+    with pytest.raises(ValueError, match="qs_ddot"):
+        clik.step(0.0, DT, qs_ddot=np.full(6, np.nan))
     # repeating a time recomputes without advancing
     ref_a = gen.step(0.02, DT)
     ref_b = gen.step(0.02, DT, qs_dot=np.full(6, 0.1))

@@ -53,3 +53,42 @@ def test_zero_action_after_a_move_ramps_down():
     assert np.array_equal(env.unwrapped._z_prev, np.zeros(6))
     # the ramp to zero ends at zero input: no self-motion reported at the end of the step
     np.testing.assert_allclose(info["self_motion"], 0.0, atol=0.0)
+
+
+def _max_position_error_mm(hold: str, moving: bool, n_actions: int = 50) -> float:
+    """Largest inner-step tool position error (mm) over the first 2 s (MuJoCo plant) with
+    a smooth self-motion input: each joint's action a 1 Hz sine, amplitude 1 (0.5 rad/s)."""
+    env = gym.make(
+        "Puma560AvoidRedundant-v0",
+        plant="mujoco",
+        reference_mode="clik",
+        self_motion_scale=0.5,
+        action_repeat=40,
+        self_motion_hold=hold,
+    )
+    env.reset(seed=0)
+    worst = 0.0
+    for k in range(n_actions):
+        a = np.sin(2.0 * np.pi * k / 25.0 + np.arange(6)) if moving else np.zeros(6)
+        *_, info = env.step(a)
+        worst = max(worst, float(np.max(np.abs(info["inner_max_abs_task_error"][:3]))))
+    return 1e3 * worst
+
+
+def test_ramped_self_motion_leaves_the_tracking_to_the_base_controller():
+    """With the ramp's slope fed to the reference (N z_dot in qdd_d) the joint-space
+    controller is given the self-motion's exact acceleration, so the self-motion barely
+    shows in the tool position error.
+
+    Measured (MuJoCo, first 2 s): base controller without self-motion 0.00021 mm; the sine
+    input ramped 0.0009 mm (what is left: SMC-MDI1's diagonal inertia model does not cancel
+    the coupling torques of the self-motion's accelerations); held (zero order, a velocity
+    step every 40 ms) 0.20 mm; ramped without the slope fed forward (before this feed) 0.18
+    mm. Bounds: ramped < 0.005 mm (5x margin, 40x below the held input), held > 0.05 mm.
+    """
+    base = _max_position_error_mm("first_order", moving=False)
+    ramped = _max_position_error_mm("first_order", moving=True)
+    held = _max_position_error_mm("zero_order", moving=True)
+    assert base < 0.001
+    assert ramped < 0.005
+    assert held > 0.05

@@ -165,7 +165,8 @@ def test_reference_generator_equals_numpy(mode, task):
     times = np.concatenate([np.arange(1, 150) * DT, 3.0 + np.arange(150) * DT])
     for k, t in enumerate(times):
         qs = rng.normal(size=6) * 0.2 if k % 3 == 0 else None
-        ra, rb = a.step(t, DT, qs), b.step(t, DT, qs)
+        qsd = rng.normal(size=6) * 2.0 if mode == "clik" and k % 2 == 0 else None
+        ra, rb = a.step(t, DT, qs, qsd), b.step(t, DT, qs, qsd)
         # CLIK: qdd_d contains K (Xd_dot - J qd_d) with J qd_d containing K e: the rounding
         # of the task error (eps |X| ~ 1e-16 m) reaches qdd_d times K^2 = 1e4 (1/s^2)
         atol = 1e-12 + (100.0**2 * 1e-14 + 1e-10 * float(np.max(np.abs(ra.qd_d)))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -23,14 +25,15 @@ def _obstacle_near_arm(q):
     return Obstacle(0.5 * (o[3] + o[4]) + np.array([0.0, 0.0, -0.30]), 0.1)
 
 
-def _compare(a, b, steps, rng, extra=False, t0=0.0):
+def _compare(a, b, steps, rng, extra=False, t0=0.0, rate=False):
     for k in range(steps):
         t = t0 + k * DT
         q = b.reference.q_d + rng.normal(size=6) * 2e-3
         qd = rng.normal(size=6) * 0.05
         z = rng.normal(size=6) * 0.1 if extra and k % 2 else None
-        oa = a.step(t, q, qd, DT, extra_self_motion=z)
-        ob = b.step(t, q, qd, DT, extra_self_motion=z)
+        zr = rng.normal(size=6) * 2.0 if rate and k % 3 else None
+        oa = a.step(t, q, qd, DT, extra_self_motion=z, extra_self_motion_rate=zr)
+        ob = b.step(t, q, qd, DT, extra_self_motion=z, extra_self_motion_rate=zr)
         for f in ("tau_cmd", "tau_task", "tau_avoid", "qs_dot"):
             # qs_dot: a null-space projection of xi grad h (|grad h| up to ~1e2 here), whose
             # row-space residue is rounding noise of that size (1e-13 rad/s)
@@ -125,3 +128,53 @@ def test_torque_and_null_space_velocity(mode):
         assert close(a.controller.last_S, b.controller.last_S)
     assert close(a.controller.theta, b.controller.theta)
     assert close(a.torque(30 * DT, q, qd, DT), b.step(30 * DT, q, qd, DT).tau_cmd)
+
+
+@pytest.mark.parametrize("controller", ["smc_mdi1", "computed_torque"])
+@pytest.mark.parametrize("avoidance", ["none", "repulsive_velocity"])
+def test_clik_stack_with_self_motion_rate_equals_numpy(controller, avoidance):
+    """The extra self-motion's rate (a clik reference's N qs_ddot) on the compiled path."""
+    rng = np.random.default_rng(8)
+    kw = dict(reference_mode="clik", task="position")
+    q0 = make_stack(controller, avoidance, **kw).reference.reset().q_d
+    ob = _obstacle_near_arm(q0)
+    a = make_stack(controller, avoidance, obstacle=ob, **kw)
+    b = make_stack(controller, avoidance, obstacle=ob, **kw)
+    b.fast = True
+    a.reset(q0)
+    b.reset(q0)
+    _compare(a, b, 30, rng, extra=True, rate=True)
+    z, zr = rng.normal(size=6) * 0.1, rng.normal(size=6)
+    ta = a.step(30 * DT, q0, np.zeros(6), DT, extra_self_motion=z, extra_self_motion_rate=zr)
+    tb = b.torque(30 * DT, q0, np.zeros(6), DT, extra_self_motion=z, extra_self_motion_rate=zr)
+    assert close(ta.tau_cmd, tb, atol=1e-10)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_self_motion_rate_needs_a_clik_reference(fast):
+    stack = make_stack("smc_mdi1", "none")  # thesis reference mode
+    stack.fast = fast
+    q0 = stack.reference.reset().q_d
+    stack.reset(q0)
+    with pytest.raises(ValueError, match="extra_self_motion_rate.*clik"):
+        stack.torque(0.0, q0, np.zeros(6), DT, np.zeros(6), extra_self_motion_rate=np.ones(6))
+    with pytest.raises(ValueError, match="extra_self_motion_rate.*clik"):
+        stack.step(0.0, q0, np.zeros(6), DT, extra_self_motion_rate=np.ones(6))
+
+
+def test_pickled_kernel_keeps_its_flag_views():
+    """The kernel reads its flags from the packed ``ii`` array, which step() and the
+    reference's prepare() write through views; a pickled stack must keep those views."""
+    stack = make_stack("smc_mdi1", "repulsive_velocity", reference_mode="clik")
+    stack.fast = True
+    q0 = stack.reference.reset().q_d
+    stack.reset(q0)
+    stack.torque(0.0, q0, np.zeros(6), DT)
+    clone = pickle.loads(pickle.dumps(stack))
+    k = clone._kernel
+    assert np.shares_memory(k.sflags, k.ii) and np.shares_memory(k.rk.fl, k.ii)
+    for s in (stack, clone):
+        for i in range(1, 20):
+            tau = s.torque(i * DT, q0, np.zeros(6), DT, np.full(6, 0.05), np.full(6, 0.5))
+        s.last = tau
+    assert np.array_equal(stack.last, clone.last)
