@@ -28,7 +28,7 @@ from baselines.base import Controller, Reference
 from baselines.reference import JointReferenceGenerator
 from puma_gym.avoidance.base import AvoidanceMethod
 from puma_gym.robot.ik import null_space_projector
-from puma_gym.robot.kinematics import task_jacobian
+from puma_gym.robot.kinematics import as_joint_vector, task_jacobian
 
 __all__ = [
     "AVOIDANCE_PROJECTIONS",
@@ -224,8 +224,13 @@ class ControlStack:
         derivative when the caller knows it (a ramped input); the reference adds its
         null-space projection to qdd_d (``JointReferenceGenerator.step``'s ``qs_ddot``).
         """
+        if extra_self_motion is not None:
+            extra_self_motion = as_joint_vector(extra_self_motion, "extra_self_motion")
         if extra_self_motion_rate is not None:
             self._check_rate_mode()
+            extra_self_motion_rate = as_joint_vector(
+                extra_self_motion_rate, "extra_self_motion_rate"
+            )
         kernel = self._kernel
         if kernel is not None:
             if not kernel.current():

@@ -134,16 +134,10 @@ class StackKernel:
         if extra is not None or extra_rate is not None:
             ex = self._extra
             ex[:] = 0.0
-            if extra is not None:
-                v_ex = np.asarray(extra, dtype=np.float64)
-                if v_ex.shape != (6,):
-                    return None
-                ex[0:6] = v_ex
+            if extra is not None:  # (6,) finite, else a ValueError naming it
+                ex[0:6] = _joint(extra, "extra_self_motion")
             if extra_rate is not None:
-                v_rate = np.asarray(extra_rate, dtype=np.float64)
-                if v_rate.shape != (6,):
-                    return None
-                ex[6:12] = v_rate
+                ex[6:12] = _joint(extra_rate, "extra_self_motion_rate")
         if py_velocity:
             from puma_gym.robot.kinematics import task_jacobian
 

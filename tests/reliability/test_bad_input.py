@@ -1016,6 +1016,55 @@ case("model-predict-nan", MODEL, "agent.predict(NaN observation)", agent_predict
      "deep inside torch.distributions ('Expected parameter loc ... to satisfy the constraint Real()')")
 
 
+# ----------------------------------------------------------------------------- control stack
+STACK = "control stack"
+
+
+def stack_step(fast: bool = True, reference_mode: str = "clik", **extra: Any) -> Callable[[Path], Any]:
+    """One ControlStack.step at t = 0 with the given extra self-motion arguments."""
+
+    def run(_tmp: Path) -> Any:
+        import baselines
+
+        stack = baselines.make_stack("smc_mdi1", reference_mode=reference_mode, trajectory=SHORT)
+        stack.fast = fast
+        q0 = stack.reference.reset().q_d
+        stack.reset(q0)
+        return stack.torque(0.0, q0, np.zeros(6), 1e-3, **extra)
+
+    return run
+
+
+def reference_step_thesis_with_rate(_tmp: Path) -> Any:
+    from baselines.reference import JointReferenceGenerator
+
+    gen = JointReferenceGenerator(SHORT)
+    gen.reset()
+    return gen.step(0.0, 1e-3, qs_ddot=np.zeros(6))
+
+
+STACK_EXTRA_BUG = (
+    "baselines/stack.py:ControlStack.step/torque did not check extra_self_motion: a NaN went "
+    "through the compiled path into NaN torques, and a wrong shape raised numpy's broadcast "
+    "error without naming the argument"
+)
+case("stack-extra-nan", STACK, "torque(..., extra_self_motion=[nan] * 6)",
+     stack_step(extra_self_motion=np.full(6, np.nan)), names=("extra_self_motion", "finite"),
+     fixed=STACK_EXTRA_BUG)
+case("stack-extra-shape", STACK, "torque(..., extra_self_motion=zeros(5)), numpy path",
+     stack_step(fast=False, extra_self_motion=np.zeros(5)), names=("extra_self_motion", "(6,)"),
+     fixed=STACK_EXTRA_BUG)
+case("stack-rate-nan", STACK, "torque(..., extra_self_motion_rate=[nan] * 6)",
+     stack_step(extra_self_motion_rate=np.full(6, np.nan)),
+     names=("extra_self_motion_rate", "finite"))
+case("stack-rate-shape", STACK, "torque(..., extra_self_motion_rate=zeros(5))",
+     stack_step(extra_self_motion_rate=np.zeros(5)), names=("extra_self_motion_rate", "(6,)"))
+case("stack-rate-thesis-mode", STACK, "extra_self_motion_rate with reference_mode='thesis'",
+     stack_step(reference_mode="thesis", extra_self_motion_rate=np.zeros(6)),
+     names=("extra_self_motion_rate", "clik"))
+case("reference-rate-thesis-mode", STACK, "JointReferenceGenerator(mode='thesis').step(qs_ddot=...)",
+     reference_step_thesis_with_rate, names=("qs_ddot", "clik"))
+
 # =========================================================================================
 # The tests
 # =========================================================================================
