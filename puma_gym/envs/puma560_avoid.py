@@ -461,7 +461,7 @@ class Puma560AvoidEnv(gym.Env):
     | controller_params | None | extra kwargs of the base controller (self-motion mode only) |
     | avoidance_params | None | extra kwargs of the avoidance method (self-motion mode only) |
     | self_motion_scale | 0.5 | rad/s per unit action, in [0, 10] |
-    | self_motion_hold | "zero_order" | how the null-space input moves between actions: "zero_order" (held for the action_repeat inner steps) or "first_order" (ramps linearly from the previous action's input to this one over the inner steps, so the self-motion velocity is continuous and the joint accelerations it asks for are bounded by the change per step; with the clik reference the ramp's slope is fed to qdd_d, so the base controller's acceleration feedforward is exact; the input is 0 before the first action) |
+    | self_motion_hold | "zero_order" | how the null-space input moves between actions: "zero_order" (held for the action_repeat inner steps) or "first_order" (ramps linearly from the previous action's input to this one over the inner steps, so the self-motion velocity is continuous and the joint accelerations it asks for are bounded by the change per step; with the clik reference the ramp's slope is fed to qdd_d, so the base controller's acceleration feedforward is exact for this input (a velocity-type avoidance's own rate is still taken as 0); the input is 0 before the first action) |
     | payload | None | weight (N) at the tool, in [0, 1000]; None: the thesis value for ``base_controller`` (310, 315 or 250 N) |
     | payload_range | None | (low, high) N: payload sampled uniformly per episode |
     | obstacle_centre | (-0.25, -0.5, -0.4) | m, base frame |

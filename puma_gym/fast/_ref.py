@@ -11,7 +11,7 @@ Packed arrays (built by :mod:`puma_gym.fast.reference`):
 * trajectory: ``tb`` breaks (nb,), ``tc`` coefficients (nb, 6, 6), ``tse`` (2, 3, 6) the
   start and end (x, v, a) held outside [0, duration]
 * ``fl`` int64 flags: [use_sampler, has_free_in, has_qs]
-* ``buf`` float64 (64): in 0:6 x, 6:12 v, 12:18 a (samples, when not use_sampler), 18:21
+* ``buf`` float64 (70): in 0:6 x, 6:12 v, 12:18 a (samples, when not use_sampler), 18:21
   free_in, 21:27 qs; out 27:32 X_d, 32:37 Xd_dot, 37:42 Xdd_d, 42:48 q_d, 48:54 qd_d,
   54:60 qdd_d; in 64:70 qs_ddot (clik mode: N qs_ddot is added to qdd_d; the caller writes
   it before every step, zeros when it has none)

@@ -75,6 +75,8 @@ class StackKernel:
         self.__dict__.update(state)
         self.sflags = self.ii[0:3]
         self.rk.fl = self.ii[12:15]
+        if "_extra" not in state:  # pickled by a version without the rate input
+            self._extra = np.zeros(12)
 
     def current(self) -> bool:
         s = self.stack

@@ -178,3 +178,26 @@ def test_pickled_kernel_keeps_its_flag_views():
             tau = s.torque(i * DT, q0, np.zeros(6), DT, np.full(6, 0.05), np.full(6, 0.5))
         s.last = tau
     assert np.array_equal(stack.last, clone.last)
+
+
+def test_kernel_pickled_by_an_older_version_is_upgraded():
+    """A kernel pickled before the qs_ddot slot (64-entry buffer, no ``_extra``) loads with
+    the current buffer size instead of letting the compiled step write past its end."""
+    from puma_gym.fast import _ref
+
+    stack = make_stack("smc_mdi1", "none", reference_mode="clik", task="position")
+    stack.fast = True
+    q0 = stack.reference.reset().q_d
+    stack.reset(q0)
+    stack.torque(0.0, q0, np.zeros(6), DT)
+    current = pickle.loads(pickle.dumps(stack))
+    k = stack._kernel
+    k.rk.buf = k.rk.buf[:64].copy()  # the layout of the previous version
+    del k._extra
+    old = pickle.loads(pickle.dumps(stack))
+    assert old._kernel.rk.buf.shape == (_ref.BUF,)
+    for s in (current, old):
+        for i in range(1, 10):
+            tau = s.torque(i * DT, q0, np.zeros(6), DT, np.full(6, 0.05), np.full(6, 0.5))
+        s.last = tau
+    assert np.array_equal(current.last, old.last)
