@@ -99,6 +99,11 @@ class Report:
 
 
 # ----------------------------------------------------------------------------- tables
+def _ci(row: Any, metric: str, digits: int = 3) -> str:
+    """``fmt_ci`` of an aggregated row's ``<metric>_iqm`` / ``_lo`` / ``_hi`` columns."""
+    return fmt_ci(row[f"{metric}_iqm"], row[f"{metric}_lo"], row[f"{metric}_hi"], digits)
+
+
 def ranking_table(agg: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for _, r in agg.iterrows():
@@ -108,16 +113,10 @@ def ranking_table(agg: pd.DataFrame) -> pd.DataFrame:
                 "agent": r["agent"],
                 "kind": r["kind"],
                 "task": r.get("tasks", ""),
-                "score IQM [95% CI]": fmt_ci(r["score_iqm"], r["score_lo"], r["score_hi"]),
-                "max pos. error IQM (mm)": fmt_ci(
-                    r["track_err_mm_iqm"], r["track_err_mm_lo"], r["track_err_mm_hi"], 3
-                ),
-                "min clearance IQM (m)": fmt_ci(
-                    r["clearance_m_iqm"], r["clearance_m_lo"], r["clearance_m_hi"], 3
-                ),
-                "max torque/limit IQM": fmt_ci(
-                    r["torque_ratio_iqm"], r["torque_ratio_lo"], r["torque_ratio_hi"], 2
-                ),
+                "score IQM [95% CI]": _ci(r, "score"),
+                "max pos. error IQM (mm)": _ci(r, "track_err_mm", 3),
+                "min clearance IQM (m)": _ci(r, "clearance_m", 3),
+                "max torque/limit IQM": _ci(r, "torque_ratio", 2),
                 "cells": int(r["n_cells"]),
                 "failed": int(r["n_failed"]),
                 "Pareto": "yes" if bool(r["pareto"]) else "",
@@ -148,16 +147,10 @@ def self_motion_table(agg: pd.DataFrame) -> pd.DataFrame:
                 "agent": r["agent"],
                 "kind": r["kind"],
                 "avoidance": r["avoidance"],
-                "min clearance IQM (m)": fmt_ci(
-                    r["clearance_m_iqm"], r["clearance_m_lo"], r["clearance_m_hi"], 4
-                ),
-                "max pos. error IQM (mm)": fmt_ci(
-                    r["track_err_mm_iqm"], r["track_err_mm_lo"], r["track_err_mm_hi"], 4
-                ),
-                "max torque/limit IQM": fmt_ci(
-                    r["torque_ratio_iqm"], r["torque_ratio_lo"], r["torque_ratio_hi"], 3
-                ),
-                "score IQM [95% CI]": fmt_ci(r["score_iqm"], r["score_lo"], r["score_hi"]),
+                "min clearance IQM (m)": _ci(r, "clearance_m", 4),
+                "max pos. error IQM (mm)": _ci(r, "track_err_mm", 4),
+                "max torque/limit IQM": _ci(r, "torque_ratio", 3),
+                "score IQM [95% CI]": _ci(r, "score"),
                 "cells": int(r["n_cells"]),
                 "failed": int(r["n_failed"]),
             }

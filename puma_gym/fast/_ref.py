@@ -31,6 +31,7 @@ from puma_gym.fast._kin import (
     fk,
     ik_continuous,
     jjt_chol,
+    null_project,
     pinv_apply,
     task_coordinates,
     task_error,
@@ -45,7 +46,7 @@ O_X, O_V, O_A, O_FREE, O_QS = 0, 6, 12, 18, 21
 O_XD, O_XDD, O_XDDD, O_Q, O_QD, O_QDD = 27, 32, 37, 42, 48, 54
 O_QSD = 64
 STATE = 67
-WS = 346  # size of ref_core's workspace
+WS = 341  # size of ref_core's workspace
 O_JC = 36  # cache: task Jacobian (m x 6, row-major) at the state's q; rs[66] = 1 if valid
 
 
@@ -226,8 +227,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
     jq = ws[319 : 319 + m]
     tmp = ws[324:330]
     rn = ws[330 : 330 + m]
-    jqd = ws[335 : 335 + m]
-    tmp2 = ws[340:346]
+    nqsd = ws[335:341]
     if mode == 0:
         free_prev = rs[33]
         if h > 0.0:
@@ -347,15 +347,9 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             if buf[O_QSD + j] != 0.0:
                 has_qsd = True
         if has_qsd:  # N qs_ddot
-            qsd = buf[O_QSD:O_QSD + 6]
-            for k in range(m):
-                s = 0.0
-                for j in range(6):
-                    s += J[k, j] * qsd[j]
-                jqd[k] = s
-            pinv_apply(J, L, m, jqd, tmp2)
+            null_project(J, L, m, buf[O_QSD:O_QSD + 6], nqsd)
             for j in range(6):
-                qdd_out[j] = qdd_out[j] + qsd[j] - tmp2[j]
+                qdd_out[j] = qdd_out[j] + nqsd[j]
         for j in range(6):
             rs[j] = q[j]
             rs[18 + j] = qd_out[j]

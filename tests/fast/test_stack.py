@@ -162,22 +162,31 @@ def test_self_motion_rate_needs_a_clik_reference(fast):
         stack.step(0.0, q0, np.zeros(6), DT, extra_self_motion_rate=np.ones(6))
 
 
-def test_pickled_kernel_keeps_its_flag_views():
-    """The kernel reads its flags from the packed ``ii`` array, which step() and the
-    reference's prepare() write through views; a pickled stack must keep those views."""
-    stack = make_stack("smc_mdi1", "repulsive_velocity", reference_mode="clik")
+def _started_fast_stack(avoidance, **kw):
+    """A compiled clik stack after its first step, and its start configuration."""
+    stack = make_stack("smc_mdi1", avoidance, reference_mode="clik", **kw)
     stack.fast = True
     q0 = stack.reference.reset().q_d
     stack.reset(q0)
     stack.torque(0.0, q0, np.zeros(6), DT)
+    return stack, q0
+
+
+def _last_torque(stack, q0, steps):
+    """The torque after ``steps`` more steps with a fixed extra self-motion and rate."""
+    for i in range(1, steps + 1):
+        tau = stack.torque(i * DT, q0, np.zeros(6), DT, np.full(6, 0.05), np.full(6, 0.5))
+    return tau
+
+
+def test_pickled_kernel_keeps_its_flag_views():
+    """The kernel reads its flags from the packed ``ii`` array, which step() and the
+    reference's prepare() write through views; a pickled stack must keep those views."""
+    stack, q0 = _started_fast_stack("repulsive_velocity")
     clone = pickle.loads(pickle.dumps(stack))
     k = clone._kernel
     assert np.shares_memory(k.sflags, k.ii) and np.shares_memory(k.rk.fl, k.ii)
-    for s in (stack, clone):
-        for i in range(1, 20):
-            tau = s.torque(i * DT, q0, np.zeros(6), DT, np.full(6, 0.05), np.full(6, 0.5))
-        s.last = tau
-    assert np.array_equal(stack.last, clone.last)
+    assert np.array_equal(_last_torque(stack, q0, 19), _last_torque(clone, q0, 19))
 
 
 def test_kernel_pickled_by_an_older_version_is_upgraded():
@@ -185,19 +194,11 @@ def test_kernel_pickled_by_an_older_version_is_upgraded():
     the current buffer size instead of letting the compiled step write past its end."""
     from puma_gym.fast import _ref
 
-    stack = make_stack("smc_mdi1", "none", reference_mode="clik", task="position")
-    stack.fast = True
-    q0 = stack.reference.reset().q_d
-    stack.reset(q0)
-    stack.torque(0.0, q0, np.zeros(6), DT)
+    stack, q0 = _started_fast_stack("none", task="position")
     current = pickle.loads(pickle.dumps(stack))
     k = stack._kernel
     k.rk.buf = k.rk.buf[:64].copy()  # the layout of the previous version
     del k._extra
     old = pickle.loads(pickle.dumps(stack))
     assert old._kernel.rk.buf.shape == (_ref.BUF,)
-    for s in (current, old):
-        for i in range(1, 10):
-            tau = s.torque(i * DT, q0, np.zeros(6), DT, np.full(6, 0.05), np.full(6, 0.5))
-        s.last = tau
-    assert np.array_equal(current.last, old.last)
+    assert np.array_equal(_last_torque(current, q0, 9), _last_torque(old, q0, 9))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import multiprocessing
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -179,3 +180,18 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
         cwd=REPO, check=True, capture_output=True, text=True,
     )  # fmt: skip
     return out
+
+
+@pytest.fixture
+def checkpoints(trained: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """``agents/checkpoints/`` with one shipped agent ``sac_tiny`` (model.zip + config.json)
+    and a folder without a model (``not_an_agent``, which discovery must ignore)."""
+    from leaderboard import registry
+
+    root = tmp_path / "checkpoints"
+    (root / "sac_tiny").mkdir(parents=True)
+    for name in ("model.zip", "config.json"):
+        shutil.copy(trained / name, root / "sac_tiny" / name)
+    (root / "not_an_agent").mkdir()
+    monkeypatch.setattr(registry, "CHECKPOINT_DIR", root)
+    return root

@@ -21,18 +21,6 @@ QUICK = [
 ]  # fmt: skip
 
 
-@pytest.fixture
-def checkpoints(trained: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """``agents/checkpoints/`` with one shipped agent ``sac_tiny`` (model.zip + config.json)."""
-    root = tmp_path / "checkpoints"
-    (root / "sac_tiny").mkdir(parents=True)
-    for name in ("model.zip", "config.json"):
-        shutil.copy(trained / name, root / "sac_tiny" / name)
-    (root / "not_an_agent").mkdir()  # no model.zip: ignored
-    monkeypatch.setattr(registry, "CHECKPOINT_DIR", root)
-    return root
-
-
 def _run(argv: list[str]) -> tuple[int, list[dict[str, str]], str]:
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):

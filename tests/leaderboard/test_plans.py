@@ -30,16 +30,6 @@ QUICK += ["--reps", "10", "--no-figures"]
 
 
 @pytest.fixture
-def checkpoints(trained: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    root = tmp_path / "checkpoints"
-    (root / "sac_tiny").mkdir(parents=True)
-    for name in ("model.zip", "config.json"):
-        shutil.copy(trained / name, root / "sac_tiny" / name)
-    monkeypatch.setattr(registry, "CHECKPOINT_DIR", root)
-    return root
-
-
-@pytest.fixture
 def no_checkpoints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(registry, "CHECKPOINT_DIR", tmp_path / "none")
 
