@@ -20,13 +20,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.base import Controller
-from baselines.casif import CONTROLLERS as _CASIF
-from baselines.computed_torque import CONTROLLERS as _CT
-from baselines.reference import MODES as REFERENCE_MODES
-from baselines.reference import JointReferenceGenerator
-from baselines.smc import CONTROLLERS as _SMC
-from baselines.stack import ControlStack
+from puma_gym.control.base import Controller
+from puma_gym.control.casif import CONTROLLERS as _CASIF
+from puma_gym.control.computed_torque import CONTROLLERS as _CT
+from puma_gym.control.reference import MODES as REFERENCE_MODES
+from puma_gym.control.reference import JointReferenceGenerator
+from puma_gym.control.smc import CONTROLLERS as _SMC
+from puma_gym.control.stack import ControlStack
 from puma_gym.avoidance import AVOIDANCE_METHODS, make_avoidance
 from puma_gym.plant.base import validate_dt, validate_payload
 from puma_gym.robot.dynamics import ClosedFormModel

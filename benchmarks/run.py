@@ -228,7 +228,7 @@ def bench_plant(t: Table, s: Settings) -> None:
 
 def bench_pieces(t: Table, s: Settings) -> None:
     from baselines import make_controller
-    from baselines.reference import JointReferenceGenerator
+    from puma_gym.control.reference import JointReferenceGenerator
     from puma_gym.avoidance import make_avoidance
     from puma_gym.robot.kinematics import task_jacobian
     from puma_gym.task.trajectory import thesis_trajectory

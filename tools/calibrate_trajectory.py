@@ -522,8 +522,8 @@ def report(traj: Trajectory, branch: str | None = None, dt: float = 0.01) -> Met
 def simulate_computed_torque(traj: Trajectory, backend: str = "analytic") -> dict[str, Any]:
     """Run the thesis's computed-torque test (Kp = 20000, 310 N, 1 kHz, thesis mode) on
     ``traj`` and return max task errors (mm, deg) and max |tau| (N m, requested torques)."""
-    from baselines.computed_torque import ComputedTorque
-    from baselines.reference import JointReferenceGenerator
+    from puma_gym.control.computed_torque import ComputedTorque
+    from puma_gym.control.reference import JointReferenceGenerator
     from puma_gym.plant import make_plant
     from puma_gym.robot.kinematics import task_coordinates, task_error
 

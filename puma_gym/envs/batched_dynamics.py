@@ -674,7 +674,7 @@ class BatchedStack:
     """
 
     def __init__(self, n: int, template: object) -> None:
-        from baselines.smc import SMC_MDI1
+        from puma_gym.control.smc import SMC_MDI1
         from puma_gym.robot.dynamics import ClosedFormModel
 
         stack = template.stack  # type: ignore[attr-defined]

@@ -30,7 +30,7 @@ def main() -> int:
                                                1e-3)
         fa = fast_avoidance(st.avoidance)
         fa.torque(q)
-    from baselines.reference import JointReferenceGenerator
+    from puma_gym.control.reference import JointReferenceGenerator
 
     for mode in ("thesis", "clik"):
         for task in ("thesis", "position"):

@@ -54,8 +54,8 @@ class ControllerPack:
     """Kernel id and packed parameters of one controller (``kind == CTRL_NONE``: numpy)."""
 
     def __init__(self, ctrl: Any) -> None:
-        from baselines.computed_torque import ComputedTorque
-        from baselines.smc import SlidingModeController, _AdaptiveSlidingMode
+        from puma_gym.control.computed_torque import ComputedTorque
+        from puma_gym.control.smc import SlidingModeController, _AdaptiveSlidingMode
 
         self.ctrl = ctrl
         self.model = getattr(ctrl, "model", None)
@@ -214,7 +214,7 @@ class FastController:
         self.ctrl.reset()
 
     def compute(self, q: ArrayLike, qd: ArrayLike, ref: Any, dt: float) -> Vec:
-        from baselines.smc import _check_dt
+        from puma_gym.control.smc import _check_dt
         from puma_gym.robot.kinematics import as_joint_vector
 
         c = self.ctrl

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import Reference
-from baselines.stack import StackOutput
+from puma_gym.control.base import Reference
+from puma_gym.control.stack import StackOutput
 from puma_gym.fast import _stack
 from puma_gym.fast._kin import TASK_IDS, TASK_M
 from puma_gym.fast.pieces import (

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import baselines
-from baselines.stack import AVOIDANCE_PROJECTIONS, dynamic_null_space_torque
+from puma_gym.control.stack import AVOIDANCE_PROJECTIONS, dynamic_null_space_torque
 from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.kinematics import task_jacobian
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from baselines.base import Reference, switch
-from baselines.casif import (
+from puma_gym.control.base import Reference, switch
+from puma_gym.control.casif import (
     CASIF1,
     CASIF2,
     CONTROLLERS,

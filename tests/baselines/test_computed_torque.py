@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.base import Reference
-from baselines.computed_torque import CONTROLLERS, ComputedTorque
+from puma_gym.control.base import Reference
+from puma_gym.control.computed_torque import CONTROLLERS, ComputedTorque
 from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.kinematics import task_state
 from tests.baselines.test_reference import DT, Q_TEST, closed_loop, reconstructed_trajectory

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.fuzzy import MEMBERSHIP_SHAPES, FuzzySystem
+from puma_gym.control.fuzzy import MEMBERSHIP_SHAPES, FuzzySystem
 
 LOWER = np.array([[q - 0.5, -0.5] for q in (0.3, -1.0, 0.8, 0.2, 0.8, 0.1)])
 UPPER = np.array([[q + 0.5, 0.5] for q in (0.3, -1.0, 0.8, 0.2, 0.8, 0.1)])

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from baselines.base import Controller, Reference
-from baselines.reference import JointReferenceGenerator, free_coordinates, ik_continuous
+from puma_gym.control.base import Controller, Reference
+from puma_gym.control.reference import JointReferenceGenerator, free_coordinates, ik_continuous
 from puma_gym.robot.ik import branch_of, ik_nearest
 from puma_gym.robot.kinematics import (
     frames,

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.base import Reference
-from baselines.smc import (
+from puma_gym.control.base import Reference
+from puma_gym.control.smc import (
     CONTROLLERS,
     REGRESSORS,
     SMC_MDD1,

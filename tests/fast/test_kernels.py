@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("numba")
 
-from baselines.reference import ik_continuous as np_ik_continuous  # noqa: E402
+from puma_gym.control.reference import ik_continuous as np_ik_continuous  # noqa: E402
 from puma_gym.fast import _kin  # noqa: E402
 from puma_gym.robot import ik, kinematics  # noqa: E402
 from puma_gym.task.trajectory import thesis_trajectory  # noqa: E402

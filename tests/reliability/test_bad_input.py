@@ -1036,7 +1036,7 @@ def stack_step(fast: bool = True, reference_mode: str = "clik", **extra: Any) ->
 
 
 def reference_step_thesis_with_rate(_tmp: Path) -> Any:
-    from baselines.reference import JointReferenceGenerator
+    from puma_gym.control.reference import JointReferenceGenerator
 
     gen = JointReferenceGenerator(SHORT)
     gen.reset()

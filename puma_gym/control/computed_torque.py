@@ -31,8 +31,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from baselines.base import Controller, Reference, gain_vector
-from baselines.smc import nominal_model
+from puma_gym.control.base import Controller, Reference, gain_vector
+from puma_gym.control.smc import nominal_model
 from puma_gym.robot.dynamics import DynamicsModel
 from puma_gym.robot.kinematics import (
     as_joint_vector,

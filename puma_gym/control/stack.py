@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.base import Controller, Reference
-from baselines.reference import JointReferenceGenerator
+from puma_gym.control.base import Controller, Reference
+from puma_gym.control.reference import JointReferenceGenerator
 from puma_gym.avoidance.base import AvoidanceMethod
 from puma_gym.robot.ik import null_space_projector
 from puma_gym.robot.kinematics import as_joint_vector, task_jacobian

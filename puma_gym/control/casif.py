@@ -54,8 +54,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from baselines.base import SWITCHING_FUNCTIONS, Controller, Reference, gain_vector, switch
-from baselines.fuzzy import MEMBERSHIP_SHAPES, FuzzySystem
+from puma_gym.control.base import SWITCHING_FUNCTIONS, Controller, Reference, gain_vector, switch
+from puma_gym.control.fuzzy import MEMBERSHIP_SHAPES, FuzzySystem
 from puma_gym.robot.params import MOTOR_INERTIA, N_JOINTS, TORQUE_LIMITS, thesis_parameters
 
 __all__ = [

@@ -79,7 +79,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from baselines.base import Reference
+from puma_gym.control.base import Reference
 from puma_gym.robot.ik import IKBranch, branch_of, ik_nearest, ik_pose, ik_task, task_pose
 from puma_gym.robot.kinematics import (
     as_joint_vector,

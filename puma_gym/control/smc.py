@@ -60,7 +60,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from baselines.base import SWITCHING_FUNCTIONS, Controller, Reference, gain_vector, switch
+from puma_gym.control.base import SWITCHING_FUNCTIONS, Controller, Reference, gain_vector, switch
 from puma_gym.robot.dynamics import ClosedFormModel, DynamicsModel
 from puma_gym.robot.kinematics import as_joint_vector
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, PAYLOAD_N, thesis_parameters
