@@ -5,35 +5,37 @@ with ``reset(seed=None)`` and an SB3-compatible ``predict(observation, state=Non
 episode_start=None, deterministic=True)`` that drives ``Puma560Avoid-v0`` in its
 ``"torque"`` action mode through the same ``env.step`` loop as a learned agent.
 
-Controllers: ``computed_torque``, ``smc_mdi1``, ``smc_mdi2``, ``smc_mdd1``, ``smc_mdd2``,
-``casif1``, ``casif2``. Avoidance: ``none``, ``repulsive_forces``, ``repulsive_torques``,
-``repulsive_velocity``. The same :class:`~baselines.stack.ControlStack` serves as the env's
-``base_controller`` in its ``"self_motion"`` action mode (:func:`make_stack`).
+Controllers: :data:`CONTROLLER_NAMES` (``computed_torque``, ``smc_mdi1``, ``smc_mdi2``,
+``smc_mdd1``, ``smc_mdd2``, ``casif1``, ``casif2``); avoidance: :data:`AVOIDANCE_NAMES`
+(``none``, ``repulsive_forces``, ``repulsive_torques``, ``repulsive_velocity``). Both lists
+are the core registries' (:mod:`puma_gym.control`), re-exported here with the factories
+:func:`make_controller` and :func:`make_stack`. The policy runs a
+:class:`~puma_gym.control.stack.ControlStack` on its compiled backend by default
+(``backend="numpy"`` selects the readable numpy reference); the same stack serves as the
+env's ``base_controller`` in its ``"self_motion"`` action mode.
 """
 
 from __future__ import annotations
 
-import difflib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from puma_gym.control.base import Controller
-from puma_gym.control.casif import CONTROLLERS as _CASIF
-from puma_gym.control.computed_torque import CONTROLLERS as _CT
-from puma_gym.control.reference import MODES as REFERENCE_MODES
-from puma_gym.control.reference import JointReferenceGenerator
-from puma_gym.control.smc import CONTROLLERS as _SMC
-from puma_gym.control.stack import ControlStack
-from puma_gym.avoidance import AVOIDANCE_METHODS, make_avoidance
-from puma_gym.plant.base import validate_dt, validate_payload
-from puma_gym.robot.dynamics import ClosedFormModel
-from puma_gym.robot.ik import IKBranch
+from puma_gym.control import (
+    AVOIDANCE_NAMES,
+    CONTROLLER_NAMES,
+    as_trajectory,
+    check_name,
+    make_controller,
+    make_stack,
+)
+from puma_gym.envs.puma560_avoid import decode_observation
+from puma_gym.plant.base import validate_dt
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, TORQUE_LIMITS
 from puma_gym.task.obstacle import Obstacle
-from puma_gym.task.trajectory import Trajectory, load_trajectory, thesis_trajectory
+from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "CONTROLLER_NAMES",
@@ -44,166 +46,6 @@ __all__ = [
     "make_stack",
 ]
 
-_REGISTRY: dict[str, type[Controller]] = {**_CT, **_SMC, **_CASIF}
-CONTROLLER_NAMES: tuple[str, ...] = (
-    "computed_torque",
-    "smc_mdi1",
-    "smc_mdi2",
-    "smc_mdd1",
-    "smc_mdd2",
-    "casif1",
-    "casif2",
-)
-"""Controller names, in thesis order."""
-assert set(CONTROLLER_NAMES) == set(_REGISTRY), "controller registries and names disagree"
-
-AVOIDANCE_NAMES: tuple[str, ...] = tuple(AVOIDANCE_METHODS)
-"""Avoidance method names, in thesis order (``none`` first)."""
-
-_MODEL_BASED = {"computed_torque", "smc_mdi1", "smc_mdi2", "smc_mdd1", "smc_mdd2"}
-
-
-def _check_name(name: str, allowed: tuple[str, ...], what: str) -> str:
-    if not isinstance(name, str) or name not in allowed:
-        close = difflib.get_close_matches(str(name), allowed, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(f"unknown {what} {name!r}{hint}; allowed: {', '.join(allowed)}")
-    return name
-
-
-def make_controller(
-    name: str,
-    task: str = "thesis",
-    tool_length: float = DEFAULT_TOOL_LENGTH,
-    payload: float | None = None,
-    **params: Any,
-) -> Controller:
-    """Build controller ``name`` with its thesis gains, overridden by ``params``.
-
-    ``payload`` (N) is the nominal payload known to model-based laws (None: the thesis
-    test's value; else in [0, 1000] N). Model-free laws (CASIF) ignore the model, and so the
-    payload, by design. Unknown parameters, and a payload outside [0, 1000] N, raise
-    ValueError naming them.
-    """
-    _check_name(name, CONTROLLER_NAMES, "controller")
-    if payload is not None:
-        payload = validate_payload(payload)  # N, in [0, 1000]; names payload
-    cls = _REGISTRY[name]
-    kwargs = dict(params)
-    if name == "computed_torque":
-        kwargs.update(task=task, tool_length=tool_length, nominal_payload=payload)
-    elif name in _MODEL_BASED:
-        kwargs.update(tool_length=tool_length, nominal_payload=payload)
-    try:
-        return cls(**kwargs)
-    except TypeError as exc:  # an unknown keyword: say which and what is allowed
-        import inspect
-
-        allowed = sorted(
-            p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "kwargs")
-        )
-        raise ValueError(f"{name}: {exc}; allowed parameters: {allowed}") from None
-
-
-def _set_nominal_payload(controller: Controller, payload: float) -> None:
-    model = getattr(controller, "model", None)
-    # the payload decoded from an observation carries rounding: rebuild only on a real change
-    if isinstance(model, ClosedFormModel) and abs(model.payload - payload) > 1e-6:
-        controller.model = ClosedFormModel(  # type: ignore[attr-defined]
-            payload=payload,
-            tool_length=model.tool_length,
-            friction=model.friction,
-            wrist_friction=model.wrist_friction,
-        )
-
-
-class _Stack(ControlStack):
-    """A ControlStack that can be re-targeted to an episode's obstacle and payload."""
-
-    def __init__(
-        self, *args: Any, avoidance_name: str, avoidance_params: dict[str, Any], **kw: Any
-    ):
-        super().__init__(*args, **kw)
-        self._avoidance_name = avoidance_name
-        self._avoidance_params = avoidance_params
-        self._obstacle: Obstacle | None = None
-
-    def set_scenario(self, obstacle: Obstacle, payload: float) -> None:
-        """Use this episode's obstacle (known, as in the thesis) and nominal payload."""
-        if self._obstacle is None or (
-            not np.array_equal(obstacle.centre, self._obstacle.centre)
-            or obstacle.radius != self._obstacle.radius
-        ):
-            self.avoidance = make_avoidance(
-                self._avoidance_name, obstacle, self.tool_length, **self._avoidance_params
-            )
-            self._obstacle = obstacle
-        _set_nominal_payload(self.controller, payload)
-
-
-def make_stack(
-    controller: str,
-    avoidance: str = "none",
-    *,
-    task: str = "thesis",
-    tool_length: float = DEFAULT_TOOL_LENGTH,
-    trajectory: Trajectory | str | Path | None = None,
-    payload: float | None = None,
-    obstacle: Obstacle | None = None,
-    reference_mode: str = "thesis",
-    ik_branch: Any = None,
-    avoidance_params: dict[str, Any] | None = None,
-    reference_params: dict[str, Any] | None = None,
-    avoidance_projection: str = "none",
-    **controller_params: Any,
-) -> _Stack:
-    """Reference generator + controller + avoidance for one scenario (see ControlStack)."""
-    _check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
-    if not isinstance(reference_mode, str) or reference_mode not in REFERENCE_MODES:
-        raise ValueError(
-            f"reference_mode must be one of {list(REFERENCE_MODES)}, got {reference_mode!r}"
-        )
-    if ik_branch is not None:
-        try:
-            ik_branch = IKBranch.coerce(ik_branch)
-        except ValueError as exc:
-            raise ValueError(f"ik_branch: {exc}") from None
-    traj = _trajectory(trajectory)
-    ctrl = make_controller(
-        controller, task=task, tool_length=tool_length, payload=payload, **controller_params
-    )
-    obstacle = obstacle if obstacle is not None else Obstacle()
-    av_params = dict(avoidance_params or {})
-    av = make_avoidance(avoidance, obstacle, tool_length, **av_params)
-    ref = JointReferenceGenerator(
-        traj,
-        task=task,
-        tool_length=tool_length,
-        mode=reference_mode,  # type: ignore[arg-type]  # checked above (REFERENCE_MODES)
-        branch=ik_branch,
-        **dict(reference_params or {}),
-    )
-    stack = _Stack(
-        ctrl,
-        av,
-        ref,
-        task,
-        tool_length,
-        avoidance_projection=avoidance_projection,
-        avoidance_name=avoidance,
-        avoidance_params=av_params,
-    )
-    stack._obstacle = obstacle
-    return stack
-
-
-def _trajectory(trajectory: Trajectory | str | Path | None) -> Trajectory:
-    if trajectory is None:
-        return thesis_trajectory()
-    if isinstance(trajectory, (str, Path)):
-        return load_trajectory(trajectory)
-    return trajectory
-
 
 class BaselinePolicy:
     """A thesis controller + avoidance method as an SB3-style policy for the torque mode.
@@ -212,6 +54,9 @@ class BaselinePolicy:
     see ``Puma560AvoidEnv``'s observation table), runs its :class:`ControlStack` and returns
     the torque normalised by the torque limits (saturated to [-1, 1], as the env would).
     Construct it with the same task, tool length, trajectory and control period as the env.
+    ``params`` go to :func:`~puma_gym.control.make_stack` (controller gains,
+    ``avoidance_params``, ``avoidance_projection``, ``backend="compiled"`` (default) or
+    ``"numpy"``, ...).
     """
 
     def __init__(
@@ -232,7 +77,7 @@ class BaselinePolicy:
         self.name = f"{controller}/{avoidance}"
         self.task = task
         self.control_dt = validate_dt(control_dt, "control_dt")  # s, in (0, 0.1]
-        self.trajectory = _trajectory(trajectory)
+        self.trajectory = as_trajectory(trajectory)
         self.stack = make_stack(
             controller,
             avoidance,
@@ -243,8 +88,6 @@ class BaselinePolicy:
             ik_branch=ik_branch,
             **params,
         )
-        from puma_gym.envs.puma560_avoid import decode_observation
-
         self._decode = decode_observation
         self._ready = False
         self._started = False
@@ -297,6 +140,6 @@ class BaselinePolicy:
 
 def make(name: str, avoidance: str = "none", **params: Any) -> BaselinePolicy:
     """The reference policy ``name`` x ``avoidance`` (see the module docstring)."""
-    _check_name(name, CONTROLLER_NAMES, "controller")
-    _check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
+    check_name(name, CONTROLLER_NAMES, "controller")
+    check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
     return BaselinePolicy(name, avoidance, **params)

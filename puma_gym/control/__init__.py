@@ -1,2 +1,221 @@
-"""The thesis's control layer: joint reference, computed torque, SMC and CASIF laws, fuzzy
-system, and the control stack that wires them to an avoidance method."""
+"""The thesis's control layer: joint reference, computed torque, the SMC and CASIF laws, the
+fuzzy system, and the control stack that wires them to an avoidance method.
+
+One module per family (:mod:`~puma_gym.control.reference`,
+:mod:`~puma_gym.control.computed_torque`, :mod:`~puma_gym.control.smc`,
+:mod:`~puma_gym.control.casif`, :mod:`~puma_gym.control.fuzzy`,
+:mod:`~puma_gym.control.stack`), pure numpy: the readable reference. The compiled kernel of
+the same laws is :mod:`puma_gym.fast`, the default backend of :class:`ControlStack`.
+
+This package owns the controller registry (:data:`CONTROLLERS`, names -> classes, and
+:data:`CONTROLLER_NAMES` in thesis order) and the factories :func:`make_controller` and
+:func:`make_stack`. The avoidance names are :data:`puma_gym.avoidance.AVOIDANCE_METHODS`'s
+(:data:`AVOIDANCE_NAMES`), the task names :data:`puma_gym.robot.kinematics.TASKS`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from puma_gym.avoidance import AVOIDANCE_METHODS, make_avoidance
+from puma_gym.control.base import Controller
+from puma_gym.control.casif import CONTROLLERS as _CASIF
+from puma_gym.control.computed_torque import CONTROLLERS as _CT
+from puma_gym.control.reference import MODES as REFERENCE_MODES
+from puma_gym.control.reference import JointReferenceGenerator
+from puma_gym.control.smc import CONTROLLERS as _SMC
+from puma_gym.control.stack import BACKENDS, ControlStack, validate_backend
+from puma_gym.plant.base import validate_payload
+from puma_gym.robot.dynamics import ClosedFormModel
+from puma_gym.robot.ik import IKBranch
+from puma_gym.robot.params import DEFAULT_TOOL_LENGTH
+from puma_gym.task.obstacle import Obstacle
+from puma_gym.task.trajectory import Trajectory, load_trajectory, thesis_trajectory
+
+__all__ = [
+    "AVOIDANCE_NAMES",
+    "BACKENDS",
+    "CONTROLLERS",
+    "CONTROLLER_NAMES",
+    "REFERENCE_MODES",
+    "ControlStack",
+    "check_name",
+    "make_controller",
+    "make_stack",
+    "as_trajectory",
+]
+
+CONTROLLERS: dict[str, type[Controller]] = {**_CT, **_SMC, **_CASIF}
+"""Controller classes by name (each family module declares its own ``CONTROLLERS``)."""
+
+CONTROLLER_NAMES: tuple[str, ...] = (
+    "computed_torque",
+    "smc_mdi1",
+    "smc_mdi2",
+    "smc_mdd1",
+    "smc_mdd2",
+    "casif1",
+    "casif2",
+)
+"""Controller names, in thesis order."""
+assert set(CONTROLLER_NAMES) == set(CONTROLLERS), "controller registries and names disagree"
+
+AVOIDANCE_NAMES: tuple[str, ...] = tuple(AVOIDANCE_METHODS)
+"""Avoidance method names, in thesis order (``none`` first)."""
+
+_MODEL_BASED = {"computed_torque", "smc_mdi1", "smc_mdi2", "smc_mdd1", "smc_mdd2"}
+
+
+def check_name(name: str, allowed: tuple[str, ...], what: str) -> str:
+    if not isinstance(name, str) or name not in allowed:
+        close = difflib.get_close_matches(str(name), allowed, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"unknown {what} {name!r}{hint}; allowed: {', '.join(allowed)}")
+    return name
+
+
+def make_controller(
+    name: str,
+    task: str = "thesis",
+    tool_length: float = DEFAULT_TOOL_LENGTH,
+    payload: float | None = None,
+    **params: Any,
+) -> Controller:
+    """Build controller ``name`` with its thesis gains, overridden by ``params``.
+
+    ``payload`` (N) is the nominal payload known to model-based laws (None: the thesis
+    test's value; else in [0, 1000] N). Model-free laws (CASIF) ignore the model, and so the
+    payload, by design. Unknown parameters, and a payload outside [0, 1000] N, raise
+    ValueError naming them.
+    """
+    check_name(name, CONTROLLER_NAMES, "controller")
+    if payload is not None:
+        payload = validate_payload(payload)  # N, in [0, 1000]; names payload
+    cls = CONTROLLERS[name]
+    kwargs = dict(params)
+    if name == "computed_torque":
+        kwargs.update(task=task, tool_length=tool_length, nominal_payload=payload)
+    elif name in _MODEL_BASED:
+        kwargs.update(tool_length=tool_length, nominal_payload=payload)
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # an unknown keyword: say which and what is allowed
+        allowed = sorted(
+            p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "kwargs")
+        )
+        raise ValueError(f"{name}: {exc}; allowed parameters: {allowed}") from None
+
+
+def _set_nominal_payload(controller: Controller, payload: float) -> None:
+    model = getattr(controller, "model", None)
+    # the payload decoded from an observation carries rounding: rebuild only on a real change
+    if isinstance(model, ClosedFormModel) and abs(model.payload - payload) > 1e-6:
+        controller.model = ClosedFormModel(  # type: ignore[attr-defined]
+            payload=payload,
+            tool_length=model.tool_length,
+            friction=model.friction,
+            wrist_friction=model.wrist_friction,
+        )
+
+
+class _Stack(ControlStack):
+    """A ControlStack that can be re-targeted to an episode's obstacle and payload."""
+
+    def __init__(
+        self, *args: Any, avoidance_name: str, avoidance_params: dict[str, Any], **kw: Any
+    ):
+        super().__init__(*args, **kw)
+        self._avoidance_name = avoidance_name
+        self._avoidance_params = avoidance_params
+        self._obstacle: Obstacle | None = None
+
+    def set_scenario(self, obstacle: Obstacle, payload: float) -> None:
+        """Use this episode's obstacle (known, as in the thesis) and nominal payload."""
+        if self._obstacle is None or (
+            not np.array_equal(obstacle.centre, self._obstacle.centre)
+            or obstacle.radius != self._obstacle.radius
+        ):
+            self.avoidance = make_avoidance(
+                self._avoidance_name, obstacle, self.tool_length, **self._avoidance_params
+            )
+            self._obstacle = obstacle
+        _set_nominal_payload(self.controller, payload)
+
+
+def make_stack(
+    controller: str,
+    avoidance: str = "none",
+    *,
+    task: str = "thesis",
+    tool_length: float = DEFAULT_TOOL_LENGTH,
+    trajectory: Trajectory | str | Path | None = None,
+    payload: float | None = None,
+    obstacle: Obstacle | None = None,
+    reference_mode: str = "thesis",
+    ik_branch: Any = None,
+    avoidance_params: dict[str, Any] | None = None,
+    reference_params: dict[str, Any] | None = None,
+    avoidance_projection: str = "none",
+    backend: str = "compiled",
+    **controller_params: Any,
+) -> _Stack:
+    """Reference generator + controller + avoidance for one scenario (see ControlStack).
+
+    ``backend``: ``"compiled"`` (default, the numba kernel of :mod:`puma_gym.fast.stack`) or
+    ``"numpy"`` (the readable reference); the same torques to rounding (``tests/fast``).
+    """
+    validate_backend(backend)
+    check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
+    if not isinstance(reference_mode, str) or reference_mode not in REFERENCE_MODES:
+        raise ValueError(
+            f"reference_mode must be one of {list(REFERENCE_MODES)}, got {reference_mode!r}"
+        )
+    if ik_branch is not None:
+        try:
+            ik_branch = IKBranch.coerce(ik_branch)
+        except ValueError as exc:
+            raise ValueError(f"ik_branch: {exc}") from None
+    traj = as_trajectory(trajectory)
+    ctrl = make_controller(
+        controller, task=task, tool_length=tool_length, payload=payload, **controller_params
+    )
+    obstacle = obstacle if obstacle is not None else Obstacle()
+    av_params = dict(avoidance_params or {})
+    av = make_avoidance(avoidance, obstacle, tool_length, **av_params)
+    ref = JointReferenceGenerator(
+        traj,
+        task=task,
+        tool_length=tool_length,
+        mode=reference_mode,  # type: ignore[arg-type]  # checked above (REFERENCE_MODES)
+        branch=ik_branch,
+        **dict(reference_params or {}),
+    )
+    stack = _Stack(
+        ctrl,
+        av,
+        ref,
+        task,
+        tool_length,
+        avoidance_projection=avoidance_projection,
+        backend=backend,
+        avoidance_name=avoidance,
+        avoidance_params=av_params,
+    )
+    stack._obstacle = obstacle
+    return stack
+
+
+def as_trajectory(trajectory: Trajectory | str | Path | None) -> Trajectory:
+    """``trajectory`` as a Trajectory: None is the thesis's, a path is loaded (and checked)."""
+    if trajectory is None:
+        return thesis_trajectory()
+    if isinstance(trajectory, (str, Path)):
+        return load_trajectory(trajectory)
+    return trajectory
+
+

@@ -18,7 +18,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from puma_gym.robot.params import is_real_number
 
-__all__ = ["Reference", "Controller", "gain_vector", "SWITCHING_FUNCTIONS", "switch"]
+__all__ = [
+    "Reference",
+    "StackOutput",
+    "Controller",
+    "gain_vector",
+    "SWITCHING_FUNCTIONS",
+    "switch",
+]
 
 
 @dataclass
@@ -27,7 +34,7 @@ class Reference:
 
     Task quantities have the task's dimension m (m, rad; see kinematics.TASKS); joint
     quantities have shape (6,) (rad, rad/s, rad/s^2) and come from
-    :class:`baselines.reference.JointReferenceGenerator`.
+    :class:`puma_gym.control.reference.JointReferenceGenerator`.
     """
 
     t: float
@@ -37,6 +44,17 @@ class Reference:
     q_d: NDArray[np.float64]
     qd_d: NDArray[np.float64]
     qdd_d: NDArray[np.float64]
+
+
+@dataclass
+class StackOutput:
+    """One control step's result: commanded torque and its parts (N m), the reference."""
+
+    tau_cmd: NDArray[np.float64]
+    tau_task: NDArray[np.float64]
+    tau_avoid: NDArray[np.float64]
+    qs_dot: NDArray[np.float64]
+    reference: Reference
 
 
 class Controller(ABC):

@@ -18,13 +18,14 @@ acceleration (``J A^-1 N^T tau = 0``) and cannot disturb the tool. The thesis's 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from puma_gym.control.base import Controller, Reference
+# StackOutput lives in base so that the compiled path (puma_gym.fast.stack) builds one
+# without importing this module back (no import cycle)
+from puma_gym.control.base import Controller, StackOutput
 from puma_gym.control.reference import JointReferenceGenerator
 from puma_gym.avoidance.base import AvoidanceMethod
 from puma_gym.robot.ik import null_space_projector
@@ -32,9 +33,11 @@ from puma_gym.robot.kinematics import as_joint_vector, task_jacobian
 
 __all__ = [
     "AVOIDANCE_PROJECTIONS",
+    "BACKENDS",
     "ControlStack",
     "StackOutput",
     "dynamic_null_space_torque",
+    "validate_backend",
 ]
 
 AVOIDANCE_PROJECTIONS: tuple[str, ...] = ("none", "dynamic")
@@ -60,19 +63,26 @@ def dynamic_null_space_torque(
     return tau - jac.T @ f
 
 
-@dataclass
-class StackOutput:
-    """One control step's result: commanded torque and its parts (N m), the reference."""
+BACKENDS: tuple[str, ...] = ("compiled", "numpy")
+"""Allowed ``backend`` values: the compiled kernel (:mod:`puma_gym.fast.stack`, numba, the
+default) and the readable numpy reference (this module and the laws it calls)."""
 
-    tau_cmd: NDArray[np.float64]
-    tau_task: NDArray[np.float64]
-    tau_avoid: NDArray[np.float64]
-    qs_dot: NDArray[np.float64]
-    reference: Reference
+
+def validate_backend(value: Any) -> str:
+    """``value`` if it is one of :data:`BACKENDS`, else a ValueError naming ``backend``."""
+    if not isinstance(value, str) or value not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {value!r}")
+    return value
 
 
 class ControlStack:
-    """Reference generator + controller + avoidance, stepped at the control rate."""
+    """Reference generator + controller + avoidance, stepped at the control rate.
+
+    ``backend="compiled"`` (the default) runs each step as one compiled call
+    (:mod:`puma_gym.fast.stack`); ``backend="numpy"`` runs the readable numpy reference. The
+    two give the same torques to rounding (``tests/fast/test_stack.py``, and whole rollouts in
+    ``tests/envs/test_fast_measure.py``).
+    """
 
     def __init__(
         self,
@@ -81,7 +91,8 @@ class ControlStack:
         reference: JointReferenceGenerator,
         task: str,
         tool_length: float,
-        fast: bool = False,
+        *,
+        backend: str = "compiled",
         avoidance_projection: str = "none",
     ) -> None:
         self._kernel: Any = None
@@ -92,38 +103,46 @@ class ControlStack:
         self.task = task
         self.tool_length = tool_length
         self._q_ref: NDArray[np.float64] | None = None
-        self.fast = fast
+        self.backend = backend
 
     @property
-    def fast(self) -> bool:
-        """Run :meth:`step` on the compiled path (:mod:`puma_gym.fast.stack`, numba).
+    def backend(self) -> str:
+        """``"compiled"``: :meth:`step` runs on the compiled path (:mod:`puma_gym.fast.stack`,
+        numba); ``"numpy"``: on the readable numpy reference.
 
-        One compiled call per control step for reference + controller + avoidance, with
-        the same torques to rounding as the numpy path (the tested ground truth,
-        ``tests/fast``). Pieces without a kernel keep their numpy code; a replaced
-        controller, model, avoidance or reference object is picked up at the next step;
-        parameters changed in place on those objects are not (toggle ``fast`` to rebuild).
-        Setting it also sets ``reference.fast``.
+        The compiled path makes one kernel call per control step for reference + controller
+        + avoidance, with the numpy path's torques to rounding (the tested ground truth,
+        ``tests/fast``). Pieces without a kernel (CASIF, a custom model or avoidance, the
+        ``"dynamic"`` avoidance projection) run their numpy code around the kernel; a
+        replaced controller, model, avoidance or reference object is picked up at the next
+        step; parameters changed in place on those objects are not (set ``backend`` again
+        to rebuild). Setting it also sets ``reference.fast``. Switching mid-episode hands
+        the reference state over.
         """
-        return self._kernel is not None
+        return "compiled" if self._kernel is not None else "numpy"
 
-    @fast.setter
-    def fast(self, value: bool) -> None:
-        if value and self._avoidance_projection != "none":
-            raise ValueError(
-                "fast=True has no compiled avoidance_projection; use "
-                "avoidance_projection='none' or fast=False"
-            )
-        if value and self._kernel is None:
+    @backend.setter
+    def backend(self, value: str) -> None:
+        value = validate_backend(value)
+        if value == "compiled" and self._kernel is None:
             from puma_gym.fast.stack import StackKernel
 
             self._kernel = StackKernel(self)
             self._kernel.started = self._q_ref is not None  # mid-episode: q_ref is the last q_d
-        elif not value and self._kernel is not None:
+        elif value == "numpy" and self._kernel is not None:
             if self._kernel.started:
                 self._q_ref = self.reference.q_d
             self._kernel = None
             self.reference.fast = False
+
+    @property
+    def fast(self) -> bool:
+        """``backend == "compiled"`` (setting True/False selects "compiled"/"numpy")."""
+        return self._kernel is not None
+
+    @fast.setter
+    def fast(self, value: bool) -> None:
+        self.backend = "compiled" if value else "numpy"
 
     def reset(self, q0: NDArray[np.float64] | None = None) -> None:
         """Start a new episode: the reference at the trajectory start (q0 picks the IK branch)."""
@@ -137,7 +156,8 @@ class ControlStack:
     def avoidance_projection(self) -> str:
         """How method 1-2 torques are added: ``"none"`` (thesis: as they are) or
         ``"dynamic"`` (through the dynamically consistent null-space projector, the issue-4
-        repair). Numpy path only: ``fast`` and ``"dynamic"`` exclude each other."""
+        repair). The projection has no kernel: on the compiled backend it runs in numpy on
+        the kernel's avoidance torque."""
         return self._avoidance_projection
 
     @avoidance_projection.setter
@@ -146,12 +166,18 @@ class ControlStack:
             raise ValueError(
                 f"avoidance_projection must be one of {AVOIDANCE_PROJECTIONS}, got {value!r}"
             )
-        if value != "none" and self._kernel is not None:
-            raise ValueError(
-                "fast=True has no compiled avoidance_projection; use "
-                "avoidance_projection='none' or fast=False"
-            )
         self._avoidance_projection = value
+
+    def _projects(self) -> bool:
+        return self._avoidance_projection == "dynamic" and self.avoidance.kind == "torque"
+
+    def _project(self, q: NDArray[np.float64], tau_avoid: NDArray[np.float64]) -> Any:
+        """The avoidance torque through the dynamically consistent null-space projector."""
+        return dynamic_null_space_torque(
+            tau_avoid,
+            task_jacobian(q, self.task, self.tool_length),
+            self._projection_model().mass_matrix(q),
+        )
 
     def _projection_model(self) -> Any:
         """The nominal model whose A(q) weights the projection: the controller's, if it has
@@ -186,10 +212,10 @@ class ControlStack:
         extra_self_motion_rate: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
         """``step(...).tau_cmd`` (N m): the same control step, returning only the commanded
-        torque. On the fast path it skips building the StackOutput and Reference objects
+        torque. On the compiled path it skips building the StackOutput and Reference objects
         (the hot path of an env's inner loop, which reads nothing else)."""
         kernel = self._kernel
-        if kernel is not None and kernel.current():
+        if kernel is not None and kernel.current() and not self._projects():
             if extra_self_motion_rate is not None:
                 self._check_rate_mode()
             tau = kernel.step(
@@ -241,6 +267,11 @@ class ControlStack:
                 kernel.started = started
             out = kernel.step(t, q, qd, dt, extra_self_motion, extra_rate=extra_self_motion_rate)
             if out is not None:
+                if self._projects():  # no kernel for the projection: numpy around it
+                    tau_avoid = self._project(q, out.tau_avoid)
+                    out = StackOutput(
+                        out.tau_task + tau_avoid, out.tau_task, tau_avoid, out.qs_dot, out.reference
+                    )
                 return out
             if kernel.started:  # the numpy path takes over this step
                 self._q_ref = self.reference.q_d
@@ -260,12 +291,8 @@ class ControlStack:
             kernel.started = True
         tau_task = self.controller.compute(q, qd, ref, dt)
         tau_avoid = self.avoidance.torque(q, qd) if self.avoidance.kind == "torque" else np.zeros(6)
-        if self.avoidance_projection == "dynamic" and self.avoidance.kind == "torque":
-            tau_avoid = dynamic_null_space_torque(
-                tau_avoid,
-                task_jacobian(q, self.task, self.tool_length),
-                self._projection_model().mass_matrix(q),
-            )
+        if self._projects():
+            tau_avoid = self._project(q, tau_avoid)
         return StackOutput(
             tau_cmd=tau_task + tau_avoid,
             tau_task=tau_task,

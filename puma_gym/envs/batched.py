@@ -6,7 +6,8 @@ computed for all N at once (:mod:`puma_gym.envs.batched_dynamics`), so the per-e
 an inner step falls well below the single env's. :class:`BatchedSB3VecEnv` adapts it to
 Stable-Baselines3::
 
-    from puma_gym.envs.batched import BatchedPuma560AvoidEnv, BatchedSB3VecEnv
+    from puma_gym.envs.batched import BatchedPuma560AvoidEnv
+    from puma_gym.envs.batched_sb3 import BatchedSB3VecEnv
     envs = BatchedPuma560AvoidEnv(64, mismatch=0.2, payload_range=(250, 315))
     obs, info = envs.reset(seed=0)                    # (64, 36); env i seeded with 0 + i
     obs, reward, terminated, truncated, info = envs.step(actions)   # actions (64, 6)
@@ -248,7 +249,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._slices = {k: (v.start, v.stop) for k, v in s.items()}
         self._stack: Any = None
         if self.action_mode == "self_motion":
-            self._stack = BatchedStack(n, tpl)
+            self._stack = BatchedStack(n, tpl, _trajectory_table)
         # measurement of the current state (filled by _measure)
         self._meas: dict[str, Arr] = {}
 
@@ -1043,14 +1044,3 @@ def _merge_info(
 def make_batched_env(num_envs: int = 64, **kwargs: Any) -> BatchedPuma560AvoidEnv:
     """``BatchedPuma560AvoidEnv(num_envs, **kwargs)`` (the vector entry point)."""
     return BatchedPuma560AvoidEnv(num_envs, **kwargs)
-
-
-def __getattr__(name: str) -> Any:
-    # The SB3 adapter lives in batched_sb3 (it imports stable_baselines3, hence torch), so
-    # that importing this module, like ``import puma_gym``, never imports torch.
-    if name == "BatchedSB3VecEnv":
-        from puma_gym.envs.batched_sb3 import BatchedSB3VecEnv
-
-        return BatchedSB3VecEnv
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-

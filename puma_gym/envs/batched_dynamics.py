@@ -30,6 +30,8 @@ Units: rad, rad/s, rad/s^2, N m, m, N (as the scalar modules).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -673,7 +675,7 @@ class BatchedStack:
     single env's stack (``template.stack``), which validated them.
     """
 
-    def __init__(self, n: int, template: object) -> None:
+    def __init__(self, n: int, template: object, trajectory_table: Any) -> None:
         from puma_gym.control.smc import SMC_MDI1
         from puma_gym.robot.dynamics import ClosedFormModel
 
@@ -715,9 +717,8 @@ class BatchedStack:
         self._qdd_init = np.array(ref._qdd, dtype=np.float64)
         traj = template.trajectory  # type: ignore[attr-defined]
         dt = template.control_dt  # type: ignore[attr-defined]
-        from puma_gym.envs.batched import _trajectory_table
-
-        self._xd, self._xdd, self._xddd, _ = _trajectory_table(traj, dt, self.task)
+        # batched._trajectory_table, passed in (this module does not import batched back)
+        self._xd, self._xdd, self._xddd, _ = trajectory_table(traj, dt, self.task)
         self.q = np.tile(self._q_init[:, None], (1, n))
         self.qd = np.tile(self._qd_init[:, None], (1, n))
         self.qdd = np.tile(self._qdd_init[:, None], (1, n))

@@ -840,7 +840,7 @@ class Puma560AvoidEnv(gym.Env):
 
     # ------------------------------------------------------------------ construction
     def _build_stack(self) -> Any:
-        from baselines import make_stack  # lazy: keeps gym.make light in torque mode
+        from puma_gym.control import make_stack  # lazy: keeps gym.make light in torque mode
 
         stack = make_stack(
             self.base_controller_name,

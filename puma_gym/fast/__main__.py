@@ -13,15 +13,14 @@ import numpy as np
 
 def main() -> int:
     t0 = time.perf_counter()
-    from baselines import make_stack
+    from puma_gym.control import make_stack
     from puma_gym.fast import fast_avoidance, fast_controller
     from puma_gym.fast.measure import FastMeasure
     from puma_gym.task.trajectory import thesis_trajectory
 
     for ctrl, av in (("smc_mdi2", "repulsive_velocity"), ("computed_torque", "repulsive_torques"),
                      ("smc_mdd1", "repulsive_forces")):
-        st = make_stack(ctrl, av)
-        st.fast = True
+        st = make_stack(ctrl, av)  # compiled backend (the default)
         st.reset()
         q = st.reference.q_d
         for k in range(3):

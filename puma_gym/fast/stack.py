@@ -1,6 +1,6 @@
-"""Compiled path of :class:`baselines.stack.ControlStack` (``fast=True``): one kernel call per
-control step for the avoidance velocity, the joint reference, the controller and the
-avoidance torque. Pieces without a compiled kernel (CASIF, a custom model or avoidance
+"""Compiled path of :class:`puma_gym.control.stack.ControlStack` (``backend="compiled"``, the
+default): one kernel call per control step for the avoidance velocity, the joint reference,
+the controller and the avoidance torque. Pieces without a compiled kernel (CASIF, a custom model or avoidance
 subclass) run their numpy code around the kernel; any error a kernel reports is re-run on
 the numpy path, which raises it (or, if it succeeds, is used).
 """
@@ -12,8 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from puma_gym.control.base import Reference
-from puma_gym.control.stack import StackOutput
+from puma_gym.control.base import Reference, StackOutput
 from puma_gym.fast import _stack
 from puma_gym.fast._kin import TASK_IDS, TASK_M
 from puma_gym.fast.pieces import (

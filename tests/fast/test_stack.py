@@ -1,4 +1,4 @@
-"""ControlStack(fast=True) gives the numpy stack's torques to rounding, every combination."""
+"""The compiled ControlStack gives the numpy stack's torques to rounding, every combination."""
 
 from __future__ import annotations
 
@@ -53,10 +53,10 @@ def test_stack_equals_numpy(controller, avoidance):
     a = make_stack(controller, avoidance)
     q0 = a.reference.reset().q_d
     ob = _obstacle_near_arm(q0)
-    a = make_stack(controller, avoidance, obstacle=ob)
-    b = make_stack(controller, avoidance, obstacle=ob)
-    b.fast = True
-    assert b.fast and b.reference.fast
+    a = make_stack(controller, avoidance, obstacle=ob, backend="numpy")
+    b = make_stack(controller, avoidance, obstacle=ob)  # the default backend: compiled
+    assert a.backend == "numpy" and not a.reference.fast
+    assert b.backend == "compiled" and b.fast and b.reference.fast
     a.reset(q0)
     b.reset(q0)
     _compare(a, b, 25, rng, extra=True)
@@ -70,7 +70,9 @@ def test_thesis_stack_active_avoidance_and_switching(mode):
     a = make_stack("smc_mdi1", "repulsive_velocity", reference_mode=mode)
     q0 = a.reference.reset().q_d
     ob = _obstacle_near_arm(q0)
-    a = make_stack("smc_mdi1", "repulsive_velocity", reference_mode=mode, obstacle=ob)
+    a = make_stack(
+        "smc_mdi1", "repulsive_velocity", reference_mode=mode, obstacle=ob, backend="numpy"
+    )
     b = make_stack("smc_mdi1", "repulsive_velocity", reference_mode=mode, obstacle=ob)
     b.fast = True
     a.reset(q0)
@@ -111,7 +113,9 @@ def test_torque_and_null_space_velocity(mode):
     a = make_stack("smc_mdi2", "repulsive_velocity", reference_mode=mode)
     q0 = a.reference.reset().q_d
     ob = _obstacle_near_arm(q0)
-    a = make_stack("smc_mdi2", "repulsive_velocity", reference_mode=mode, obstacle=ob)
+    a = make_stack(
+        "smc_mdi2", "repulsive_velocity", reference_mode=mode, obstacle=ob, backend="numpy"
+    )
     b = make_stack("smc_mdi2", "repulsive_velocity", reference_mode=mode, obstacle=ob)
     b.fast = True
     a.reset(q0)
@@ -138,7 +142,7 @@ def test_clik_stack_with_self_motion_rate_equals_numpy(controller, avoidance):
     kw = dict(reference_mode="clik", task="position")
     q0 = make_stack(controller, avoidance, **kw).reference.reset().q_d
     ob = _obstacle_near_arm(q0)
-    a = make_stack(controller, avoidance, obstacle=ob, **kw)
+    a = make_stack(controller, avoidance, obstacle=ob, **kw, backend="numpy")
     b = make_stack(controller, avoidance, obstacle=ob, **kw)
     b.fast = True
     a.reset(q0)

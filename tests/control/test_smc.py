@@ -21,7 +21,7 @@ from puma_gym.control.smc import (
 )
 from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.params import TORQUE_LIMITS, thesis_parameters
-from tests.baselines.test_reference import DT, Q_TEST, closed_loop, reconstructed_trajectory
+from tests.control.test_reference import DT, Q_TEST, closed_loop, reconstructed_trajectory
 
 QD = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.05])
 QDD = np.array([0.5, -0.4, 0.8, 1.0, -0.6, 0.2])

@@ -50,7 +50,7 @@ def test_projection_matches_kkt_and_causes_no_task_acceleration(task):
         np.testing.assert_allclose(dynamic_null_space_torque(out, jac, mass), out, atol=1e-9)
 
 
-def test_projection_option_is_validated_and_excludes_the_fast_path():
+def test_projection_option_is_validated():
     assert AVOIDANCE_PROJECTIONS == ("none", "dynamic")
     with pytest.raises(ValueError, match="avoidance_projection"):
         baselines.make("computed_torque", "repulsive_forces", avoidance_projection="null")
@@ -58,8 +58,41 @@ def test_projection_option_is_validated_and_excludes_the_fast_path():
         "computed_torque", "repulsive_forces", avoidance_projection="dynamic"
     )
     assert policy.stack.avoidance_projection == "dynamic"
-    with pytest.raises(ValueError, match="avoidance_projection"):
-        policy.stack.fast = True
+    assert policy.stack.backend == "compiled"  # the projection runs in numpy around the kernel
+
+
+@pytest.mark.parametrize("avoidance", ["repulsive_forces", "repulsive_torques"])
+def test_projected_stack_compiled_equals_numpy(avoidance):
+    """The projection has no kernel: on the compiled backend it projects the kernel's
+    avoidance torque, and gives the numpy backend's torques to rounding."""
+    from puma_gym.envs.puma560_avoid import start_configuration
+    from puma_gym.robot.kinematics import joint_origins
+    from puma_gym.task.obstacle import Obstacle
+
+    q0 = start_configuration(baselines.make_stack("smc_mdi1").reference.trajectory,
+                             DEFAULT_TOOL_LENGTH)
+    o = joint_origins(q0, DEFAULT_TOOL_LENGTH)  # an obstacle in the links' influence zone
+    # the position task: a 3-D null space, so the projected torque is not near zero
+    kw = dict(avoidance_projection="dynamic", payload=200.0, task="position",
+              obstacle=Obstacle(0.5 * (o[3] + o[4]) + np.array([0.0, 0.0, -0.30]), 0.1))
+    a = baselines.make_stack("smc_mdi1", avoidance, backend="numpy", **kw)
+    b = baselines.make_stack("smc_mdi1", avoidance, **kw)
+    a.reset(q0)
+    b.reset(q0)
+    rng = np.random.default_rng(3)
+    for k in range(20):
+        q = q0 + rng.normal(size=6) * 1e-2
+        qd = rng.normal(size=6) * 0.05
+        oa, ob = a.step(k * 1e-3, q, qd, 1e-3), b.step(k * 1e-3, q, qd, 1e-3)
+        tb = b.torque((k + 0.5) * 1e-3, q, qd, 1e-3) if k % 2 else None
+        ta = a.torque((k + 0.5) * 1e-3, q, qd, 1e-3) if k % 2 else None
+        # the stacks agree to 1e-12 N m without the projection (tests/fast/test_stack.py);
+        # the projection's solves with A(q) (cond ~ 1e3) scale that rounding up
+        for f in ("tau_cmd", "tau_task", "tau_avoid"):
+            np.testing.assert_allclose(getattr(oa, f), getattr(ob, f), rtol=0, atol=1e-9)
+        if ta is not None:
+            np.testing.assert_allclose(ta, tb, rtol=0, atol=1e-9)
+    assert np.any(np.abs(oa.tau_avoid) > 1e-3)  # the avoidance is active: a real comparison
 
 
 def test_projected_torque_in_the_stack_equals_the_formula():

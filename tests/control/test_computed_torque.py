@@ -9,7 +9,7 @@ from puma_gym.control.base import Reference
 from puma_gym.control.computed_torque import CONTROLLERS, ComputedTorque
 from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.kinematics import task_state
-from tests.baselines.test_reference import DT, Q_TEST, closed_loop, reconstructed_trajectory
+from tests.control.test_reference import DT, Q_TEST, closed_loop, reconstructed_trajectory
 
 QD = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.05])
 
