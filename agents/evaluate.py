@@ -1,31 +1,27 @@
-"""``python -m agents.evaluate MODEL``: the leaderboard's metrics table for a trained agent.
+"""``python -m agents.evaluate MODEL``: the residual agents' evaluation set and acceptance.
 
 Usage::
 
-    python -m agents.evaluate agents/checkpoints/sac_redundant_s0            # leaderboard table
-    python -m agents.evaluate runs/sac_redundant_s0_* --scenarios agents --references
+    python -m agents.evaluate runs/sac_redundant_s0_* --references
     python -m agents.evaluate runs/sac_redundant_s*/ --acceptance --json results.json
 
 ``MODEL`` is a checkpoint folder (``model.zip`` + ``config.json``) or its ``model.zip``; it is
 loaded with :func:`agents.loading.load_agent` (no unpickling).
 
-Scenario sets (``--scenarios``):
-
-* ``leaderboard`` (default): the leaderboard's scenarios of the agent's task variant
-  (``leaderboard/scenarios.json``), each env built exactly as a leaderboard cell builds it
-  (``Cell.env_kwargs()``: the agent's interface kwargs, then the scenario's), seed 0; the
-  table has the leaderboard's metric columns (``leaderboard.cells.METRIC_COLUMNS``) and its
-  cell score (``leaderboard.aggregate.row_scores``).
-* ``agents``: :func:`eval_scenarios`, the residual agents' evaluation set: ``--n-scenarios``
-  obstacle offsets and payloads drawn once from the training ranges
-  (``agents.residual.TRAIN_RANDOMISATION``) with :data:`EVAL_SEED`, no model mismatch.
-  Training never sees these exact scenarios (its draws come from the training seed).
+Scenario set (``--scenarios agents``, the only one here): :func:`eval_scenarios`, the
+residual agents' evaluation set: ``--n-scenarios`` obstacle offsets and payloads drawn once
+from the training ranges (``agents.residual.TRAIN_RANDOMISATION``) with :data:`EVAL_SEED`,
+no model mismatch. Training never sees these exact scenarios (its draws come from the
+training seed). The leaderboard's metrics table of an agent on the leaderboard's scenarios
+is the leaderboard's: ``python -m leaderboard.evaluate MODEL`` (``agents`` does not import
+``leaderboard``; docs/DESIGN.md, "Layers").
 
 ``--references`` adds the same base controller with zero self-motion (``zero_self_motion``)
 and with the thesis's repulsive velocity (``repulsive_velocity``, method 3), in the same
 self-motion env. ``--acceptance`` runs every MODEL (one per training seed) and both
 references on the ``agents`` set and prints the acceptance statistics
-(:func:`acceptance_stats`).
+(:func:`acceptance_stats`). Every episode runs through :func:`puma_gym.rollout.run_episode`
+(:func:`episode_row`).
 """
 
 from __future__ import annotations
@@ -44,6 +40,8 @@ import numpy as np
 
 from agents.residual import TASK_PRESETS, TRAIN_RANDOMISATION, agent_env_kwargs, joint_range_excess
 from puma_gym.robot import params
+from puma_gym.rollout import run_episode
+from puma_gym.stats import stratified_bootstrap
 
 __all__ = [
     "EvalScenario",
@@ -51,11 +49,14 @@ __all__ = [
     "VALIDATION_SEED",
     "REFERENCES",
     "eval_scenarios",
-    "run_episode",
+    "episode_row",
     "evaluate_policy",
     "reference_rows",
     "evaluate_policy_batched",
-    "leaderboard_rows",
+    "derived_metrics",
+    "json_default",
+    "print_table",
+    "trajectory_hash",
     "acceptance_stats",
     "ZeroPolicy",
     "main",
@@ -122,50 +123,52 @@ class ZeroPolicy:
         return np.zeros(np.shape(obs)[:-1] + (6,), dtype=np.float32), state
 
 
-def _derived(summary: dict[str, float]) -> dict[str, float]:
+def derived_metrics(summary: dict[str, float]) -> dict[str, float]:
+    """``summary`` plus ``max_pos_err_mm`` (max over x, y, z) and ``max_tau_ratio`` (max over
+    joints of tau_max / limit)."""
     out = dict(summary)
     out["max_pos_err_mm"] = float(max(summary[f"max_e_{a}_mm"] for a in "xyz"))
     out["max_tau_ratio"] = float(max(summary[f"max_tau_{j}_ratio"] for j in range(1, 7)))
     return out
 
 
-def run_episode(
-    policy: Any,
+def episode_row(
     env: Any,
+    policy: Any,
     *,
     seed: int = 0,
     options: Mapping[str, Any] | None = None,
     deterministic: bool = True,
 ) -> dict[str, float]:
-    """One full episode of ``policy`` on ``env``; the ``EpisodeRecorder`` summary plus
-    ``max_pos_err_mm``, ``max_tau_ratio``, ``env_steps``, ``inner_steps``, ``wall_s``."""
-    from puma_gym.metrics import EpisodeRecorder
+    """One full episode of ``policy`` on ``env`` (:func:`puma_gym.rollout.run_episode`): the
+    ``EpisodeRecorder`` summary plus ``max_pos_err_mm``, ``max_tau_ratio``, ``env_steps``,
+    ``inner_steps``, ``joint_range_excess_rad``, ``return`` and ``wall_s``."""
+    excess = [0.0]
 
-    u = env.unwrapped
-    rec = EpisodeRecorder(task=u.task)
-    t0 = time.perf_counter()
-    obs, info = env.reset(seed=seed, options=dict(options or {}))
-    rec.add(info)
-    steps = inner = 0
-    excess = 0.0
-    total = 0.0
-    while True:
-        action, _ = policy.predict(obs, deterministic=deterministic)
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += float(reward)
-        rec.add(info)
-        excess = max(excess, joint_range_excess(info["q"]))
-        steps += 1
-        inner += int(info.get("inner_steps", 1))
-        if terminated or truncated:
-            break
-    out = _derived(rec.summary())
-    out["env_steps"] = float(steps)
-    out["inner_steps"] = float(inner)
-    out["joint_range_excess_rad"] = excess
-    out["return"] = total
-    out["wall_s"] = time.perf_counter() - t0
+    def track_excess(info: dict[str, Any]) -> None:
+        excess[0] = max(excess[0], joint_range_excess(info["q"]))
+
+    ep = run_episode(
+        env, policy, seed, options=options, deterministic=deterministic, on_step=track_excess
+    )
+    out = derived_metrics(ep.recorder.summary())
+    out["env_steps"] = float(ep.env_steps)
+    out["inner_steps"] = float(ep.inner_steps)
+    out["joint_range_excess_rad"] = excess[0]
+    out["return"] = ep.episode_return
+    out["wall_s"] = ep.wall_s
     return out
+
+
+def trajectory_hash() -> str:
+    """SHA-256 (16 hex digits) of the thesis trajectory file the env uses."""
+    import hashlib
+    from importlib import resources
+
+    from puma_gym.task.trajectory import THESIS_TRAJECTORY_FILE
+
+    data = resources.files("puma_gym.data").joinpath(THESIS_TRAJECTORY_FILE).read_bytes()
+    return hashlib.sha256(data).hexdigest()[:16]
 
 
 def _make_env(env_id: str, env_kwargs: Mapping[str, Any]) -> Any:
@@ -201,7 +204,7 @@ def evaluate_policy(
     rows = []
     try:
         for sc in scenarios:
-            row = run_episode(policy, env, seed=seed, options=sc.options())
+            row = episode_row(env, policy, seed=seed, options=sc.options())
             row.update(
                 scenario=sc.name,
                 payload_N=sc.payload,
@@ -281,7 +284,7 @@ def evaluate_policy_batched(
     wall = time.perf_counter() - t0
     rows = []
     for i, sc in enumerate(scenarios):
-        row = _derived(recs[i].summary())
+        row = derived_metrics(recs[i].summary())
         row.update(
             env_steps=float(steps[i]),
             joint_range_excess_rad=float(excess[i]),
@@ -378,79 +381,7 @@ def evaluate_agent(
     return rows
 
 
-# ------------------------------------------------------------------------ leaderboard
-def _agent_spec(agent: Any) -> Any:
-    from leaderboard.cells import AgentSpec
-
-    kw = dict(agent.env_kwargs)
-    for key in ("action_mode", "base_controller", "avoidance", "task"):
-        kw.pop(key, None)
-    return AgentSpec(
-        name=f"user:{agent.path.parent.name}",
-        kind="sb3",
-        controller=agent.base_controller,
-        avoidance=agent.avoidance,
-        path=str(agent.path),
-        action_mode=agent.action_mode,
-        task=agent.task,
-        algo=agent.algo,
-        env_id=agent.env_id or TASK_PRESETS["redundant"].env_id,
-        env_kwargs=kw,
-    )
-
-
-def leaderboard_rows(
-    agent: Any,
-    *,
-    plant: str = "mujoco",
-    seed: int = 0,
-    task: str | None = None,
-    reference: str | None = None,
-) -> list[dict[str, Any]]:
-    """The agent on the leaderboard's scenarios of its task (``task`` overrides it, for an
-    agent evaluated on another variant of the same observation size), one row per scenario:
-    each env built as the leaderboard's cell builds it and run by the leaderboard's own
-    episode loop (``leaderboard.evaluate.run_episode``), the agent loaded safely.
-    ``reference`` (a :data:`REFERENCES` name): the agent's base controller and interface
-    with zero action and that avoidance instead of the agent."""
-    from dataclasses import replace
-
-    from leaderboard.cells import Cell
-    from leaderboard.scenarios import load_scenarios
-
-    try:
-        from leaderboard.evaluate import run_episode as lb_episode
-    except ImportError:  # pragma: no cover - older leaderboard without evaluate.py
-        lb_episode = None
-    spec = _agent_spec(agent)
-    if task is not None:
-        spec = replace(spec, task=task)
-    policy: Any = agent
-    if reference is not None:
-        spec = replace(spec, name=reference, kind="trivial", **REFERENCES[reference])
-        policy = ZeroPolicy()
-    rows = []
-    for sc in load_scenarios().scenarios:
-        sc = replace(sc, plant=plant)
-        if not spec.accepts(sc):
-            continue
-        cell = Cell(spec, sc, seed)
-        env = _make_env(cell.env_id, cell.env_kwargs())
-        try:
-            agent.check_env(env)
-            if lb_episode is not None:  # the leaderboard's own episode loop
-                row = _derived(lb_episode(env, policy, seed).summary())
-            else:
-                row = run_episode(policy, env, seed=seed)
-        finally:
-            env.close()
-        row.update(cell.identity())
-        row["status"] = "ok"
-        rows.append(row)
-    return rows
-
-
-def _print_table(rows: list[dict[str, Any]], columns: Sequence[str], file: Any = None) -> None:
+def print_table(rows: list[dict[str, Any]], columns: Sequence[str], file: Any = None) -> None:
     file = file or sys.stdout
     header = ["agent", "scenario", *columns]
     cells = [
@@ -489,53 +420,14 @@ def _fmt(v: Any) -> str:
 def _bootstrap_mean_ci(
     matrix: np.ndarray, reps: int = 2000, seed: int = 0
 ) -> tuple[float, float, float, str]:
-    """Mean of ``matrix`` (runs x scenarios) and its 95 % CI.
-
-    rliable's stratified bootstrap (runs resampled within each scenario, and scenarios
-    resampled) when rliable imports; otherwise ``scipy.stats.bootstrap`` (percentile) on the
-    per-run means (or the per-scenario values for a single run). Returns (point, lo, hi,
-    method)."""
+    """Mean of ``matrix`` (runs x scenarios) and its 95 % CI: rliable's stratified bootstrap
+    (:func:`puma_gym.stats.stratified_bootstrap`: runs resampled within each scenario, and
+    scenarios resampled). Returns (point, lo, hi, method)."""
     x = np.asarray(matrix, dtype=np.float64)
     point = float(np.mean(x))
-    try:
-        from leaderboard.aggregate import load_rliable
-
-        library = load_rliable()
-        state = np.random.get_state()  # noqa: NPY002 - rliable 1.2 draws from the global RNG
-        np.random.seed(seed)  # noqa: NPY002
-        try:
-            _, ci = library.get_interval_estimates(
-                {"a": x},
-                lambda m: np.array([np.mean(m)]),
-                reps=reps,
-                confidence_interval_size=0.95,
-                random_state=np.random.RandomState(seed),
-                task_bootstrap=x.shape[1] > 1,
-            )
-        finally:
-            np.random.set_state(state)  # noqa: NPY002
-        lo, hi = (float(v) for v in np.asarray(ci["a"]).ravel()[:2])
-        return point, lo, hi, "rliable stratified bootstrap"
-    except Exception:  # noqa: BLE001 - fall back to scipy
-        from scipy.stats import bootstrap
-
-        sample = x.mean(axis=1) if x.shape[0] > 1 else x.ravel()
-        if sample.size < 2 or np.all(sample == sample[0]):
-            return point, point, point, "scipy bootstrap (degenerate)"
-        res = bootstrap(
-            (sample,),
-            np.mean,
-            n_resamples=reps,
-            confidence_level=0.95,
-            method="percentile",
-            random_state=seed,
-        )
-        return (
-            point,
-            float(res.confidence_interval.low),
-            float(res.confidence_interval.high),
-            "scipy.stats.bootstrap",
-        )
+    _, ci = stratified_bootstrap(x, lambda m: np.array([np.mean(m)]), reps=reps, seed=seed)
+    lo, hi = (float(v) for v in np.asarray(ci).ravel()[:2])
+    return point, lo, hi, "rliable stratified bootstrap"
 
 
 def _matrix(rows_by_run: Sequence[Sequence[Mapping[str, Any]]], key: str) -> np.ndarray:
@@ -658,9 +550,6 @@ def format_acceptance(stats: Mapping[str, Any]) -> str:
 
 
 # -------------------------------------------------------------------------------- CLI
-LEADERBOARD_COLUMNS_EXTRA = ("score",)
-
-
 def _progress_printer(enabled: bool, total: int, label: str) -> Callable[[str], None] | None:
     if not enabled:
         return None
@@ -676,11 +565,18 @@ def _progress_printer(enabled: bool, total: int, label: str) -> Callable[[str], 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m agents.evaluate",
-        description="Evaluate residual self-motion agents: the leaderboard's metrics table, "
-        "the agents' evaluation set with references, or the multi-seed acceptance statistics.",
+        description="Evaluate residual self-motion agents: the agents' evaluation set with "
+        "references, or the multi-seed acceptance statistics (the leaderboard's metrics table "
+        "of an agent: python -m leaderboard.evaluate MODEL).",
     )
     ap.add_argument("models", nargs="+", metavar="MODEL", help="checkpoint folder or its model.zip")
-    ap.add_argument("--scenarios", choices=("leaderboard", "agents"), default="leaderboard")
+    ap.add_argument(
+        "--scenarios",
+        choices=("agents",),
+        default="agents",
+        help="the agents' evaluation set (the leaderboard's scenarios: python -m "
+        "leaderboard.evaluate MODEL)",
+    )
     ap.add_argument(
         "--n-scenarios", type=int, default=20, metavar="N", help="size of the agents set"
     )
@@ -715,95 +611,65 @@ def main(argv: list[str] | None = None) -> int:
     except CheckpointError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from agents.train import _trajectory_hash
-
     out: dict[str, Any] = {
         "models": [str(a.path) for a in agents],
         "plant": args.plant,
-        "trajectory_sha256": _trajectory_hash(),
+        "trajectory_sha256": trajectory_hash(),
         "command": ["python", "-m", "agents.evaluate", *(sys.argv[1:] if argv is None else argv)],
     }
     progress = not args.no_progress
-    if args.scenarios == "leaderboard" and not args.acceptance:
-        import pandas as pd
-
-        from leaderboard.aggregate import row_scores
-        from leaderboard.cells import METRIC_COLUMNS
-
-        rows = []
-        for agent in agents:
-            task = TASK_PRESETS[args.task].task if args.task else None
-            try:
-                rows.extend(leaderboard_rows(agent, plant=args.plant, seed=args.seed, task=task))
-                if args.references and agent is agents[0]:
-                    for ref in REFERENCES:
-                        rows.extend(
-                            leaderboard_rows(
-                                agent, plant=args.plant, seed=args.seed, task=task, reference=ref
-                            )
-                        )
-            except CheckpointError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
-        if rows:
-            scores = row_scores(pd.DataFrame(rows))
-            for r, s in zip(rows, scores["score"], strict=True):
-                r["score"] = float(s)
-        _print_table(rows, [*METRIC_COLUMNS, "score"])
-        out["rows"] = rows
-    else:
-        n = args.n_scenarios
-        scenarios = eval_scenarios(n)
-        runs = []
-        for agent in agents:
-            try:
-                runs.append(
-                    evaluate_agent(
-                        agent,
-                        scenarios,
-                        plant=args.plant,
-                        task=args.task,
-                        seed=args.seed,
-                        progress=_progress_printer(progress, n, agent.path.parent.name),
-                    )
+    n = args.n_scenarios
+    scenarios = eval_scenarios(n)
+    runs = []
+    for agent in agents:
+        try:
+            runs.append(
+                evaluate_agent(
+                    agent,
+                    scenarios,
+                    plant=args.plant,
+                    task=args.task,
+                    seed=args.seed,
+                    progress=_progress_printer(progress, n, agent.path.parent.name),
                 )
-            except CheckpointError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
-        refs: dict[str, list[dict[str, Any]]] = {}
-        if args.references or args.acceptance:
-            preset_name = args.task or _preset_of(agents[0])
-            refs = reference_rows(
-                preset_name,
-                scenarios,
-                plant=args.plant,
-                env_kwargs=dict(agents[0].env_kwargs),
-                progress=_progress_printer(progress, n, "references"),
             )
-            for name, rows in refs.items():
-                for r in rows:
-                    r["agent"] = name
-        cols = [
-            "min_clearance_m",
-            "min_D2_m",
-            "min_D3_m",
-            "max_pos_err_mm",
-            "max_tau_ratio",
-            "saturation_count",
-            "collided",
-        ]
-        all_rows = [r for run in runs for r in run] + [r for rows in refs.values() for r in rows]
-        _print_table(all_rows, cols)
-        out["runs"] = runs
-        out["references"] = refs
-        if args.acceptance:
-            stats = acceptance_stats(runs, refs)
-            print()
-            print(format_acceptance(stats))
-            out["acceptance"] = stats
+        except CheckpointError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    refs: dict[str, list[dict[str, Any]]] = {}
+    if args.references or args.acceptance:
+        preset_name = args.task or _preset_of(agents[0])
+        refs = reference_rows(
+            preset_name,
+            scenarios,
+            plant=args.plant,
+            env_kwargs=dict(agents[0].env_kwargs),
+            progress=_progress_printer(progress, n, "references"),
+        )
+        for name, rows in refs.items():
+            for r in rows:
+                r["agent"] = name
+    cols = [
+        "min_clearance_m",
+        "min_D2_m",
+        "min_D3_m",
+        "max_pos_err_mm",
+        "max_tau_ratio",
+        "saturation_count",
+        "collided",
+    ]
+    all_rows = [r for run in runs for r in run] + [r for rows in refs.values() for r in rows]
+    print_table(all_rows, cols)
+    out["runs"] = runs
+    out["references"] = refs
+    if args.acceptance:
+        stats = acceptance_stats(runs, refs)
+        print()
+        print(format_acceptance(stats))
+        out["acceptance"] = stats
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=1, default=_json_default))
+        args.json.write_text(json.dumps(out, indent=1, default=json_default))
         print(f"wrote {args.json}", file=sys.stderr)
     return 0
 
@@ -818,7 +684,8 @@ def _preset_of(agent: Any) -> str:
     return "redundant"
 
 
-def _json_default(v: Any) -> Any:
+def json_default(v: Any) -> Any:
+    """JSON encoding of numpy scalars and arrays (else their str)."""
     if isinstance(v, np.integer | np.floating):
         return v.item()
     if isinstance(v, np.ndarray):

@@ -44,6 +44,14 @@ from typing import Any
 import numpy as np
 import yaml
 
+from agents.evaluate import (
+    VALIDATION_SEED,
+    _batched_supported,
+    eval_scenarios,
+    evaluate_policy,
+    evaluate_policy_batched,
+    trajectory_hash,
+)
 from agents.residual import (
     TASK_PRESETS,
     TRAIN_RANDOMISATION,
@@ -162,17 +170,6 @@ def _effective_policy_kwargs(model: Any, given: dict[str, Any]) -> dict[str, Any
     return out
 
 
-def _trajectory_hash() -> str:
-    """SHA-256 (16 hex digits) of the thesis trajectory file the env uses."""
-    import hashlib
-    from importlib import resources
-
-    from puma_gym.task.trajectory import THESIS_TRAJECTORY_FILE
-
-    data = resources.files("puma_gym.data").joinpath(THESIS_TRAJECTORY_FILE).read_bytes()
-    return hashlib.sha256(data).hexdigest()[:16]
-
-
 def _git(*args: str) -> str | None:
     try:
         res = subprocess.run(
@@ -217,8 +214,6 @@ class _EvalCallback:
                 self.reward = reward
                 self.save_path = save_path
                 self.best: dict[str, Any] | None = None
-                from agents.evaluate import VALIDATION_SEED, eval_scenarios
-
                 self.task = task
                 self.plant = plant
                 self.env_kwargs = env_kwargs
@@ -229,12 +224,6 @@ class _EvalCallback:
                 self._next = 0
 
             def evaluate(self) -> None:
-                from agents.evaluate import (
-                    _batched_supported,
-                    evaluate_policy,
-                    evaluate_policy_batched,
-                )
-
                 if not self.scenarios:
                     return
                 preset = TASK_PRESETS[self.task]
@@ -431,7 +420,7 @@ def train(
         },
         "train_episode_s": episode_s,
         "n_envs": n_envs,
-        "trajectory_sha256": _trajectory_hash(),
+        "trajectory_sha256": trajectory_hash(),
         "stochastic": False,
         "description": f"{algo.upper()} residual self-motion on {preset.env_id} ({preset.description}), seed {seed}",
         "observation_shape": obs_shape,

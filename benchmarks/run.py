@@ -46,12 +46,9 @@ def _q0() -> np.ndarray:
 def _stack(controller: str, avoidance: str, mode: str, fast: bool) -> Any:
     from baselines import make_stack
 
-    st = make_stack(controller, avoidance, reference_mode=mode)
-    if fast:
-        if not hasattr(st, "fast"):
-            raise RuntimeError("ControlStack has no fast path in this tree")
-        st.fast = True
-    return st
+    return make_stack(
+        controller, avoidance, reference_mode=mode, backend="compiled" if fast else "numpy"
+    )
 
 
 class ClosedLoop:
@@ -228,8 +225,8 @@ def bench_plant(t: Table, s: Settings) -> None:
 
 def bench_pieces(t: Table, s: Settings) -> None:
     from baselines import make_controller
-    from puma_gym.control.reference import JointReferenceGenerator
     from puma_gym.avoidance import make_avoidance
+    from puma_gym.control.reference import JointReferenceGenerator
     from puma_gym.robot.kinematics import task_jacobian
     from puma_gym.task.trajectory import thesis_trajectory
 

@@ -31,20 +31,18 @@ torque ratio IQM: lower).
 from __future__ import annotations
 
 import math
-import warnings
-from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from puma_gym.robot.params import TORQUE_LIMITS
+from puma_gym.stats import stratified_bootstrap
 
 __all__ = [
     "SCORE_WEIGHTS",
     "TRACK_REFERENCE",
     "CLEARANCE_REFERENCE_M",
     "SCORING_MARKDOWN",
-    "load_rliable",
     "iqm",
     "row_scores",
     "aggregate",
@@ -75,28 +73,6 @@ scenarios x seeds; the 95% confidence interval is rliable's stratified bootstrap
 (2000 resamples, seeds resampled within scenarios and scenarios resampled). The other
 IQM columns use the same bootstrap. **Pareto**: not dominated on (max position error IQM
 lower, min clearance IQM higher, max torque ratio IQM lower)."""
-
-
-_RLIABLE: Any = None
-
-
-def load_rliable() -> Any:
-    """Import ``rliable.library`` (lazily; once).
-
-    rliable imports ``arch``; arch 7.x does not import under pandas 3, which is why the
-    project pins ``pandas<3`` (pyproject.toml, constraints.txt).
-    """
-    global _RLIABLE
-    if _RLIABLE is not None:
-        return _RLIABLE
-    try:
-        from rliable import library
-    except ImportError as exc:
-        raise RuntimeError(
-            f"the leaderboard aggregation needs rliable: pip install 'puma-gym[stats]' ({exc})"
-        ) from None
-    _RLIABLE = library
-    return library
 
 
 def iqm(values: np.ndarray) -> float:
@@ -210,30 +186,14 @@ def _bootstrap(
     call, stacked along the trailing axis: each agent's resamples are then the same index
     draws, which leaves every agent's own (marginal) interval unchanged and is much faster.
     """
-    library = load_rliable()
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     groups: dict[tuple[int, int], list[str]] = {}
     for name, x in matrices.items():
         groups.setdefault(x.shape[:2], []).append(name)
     n_ch = len(CHANNELS)
-    for shape, names in groups.items():
+    for names in groups.values():
         stacked = np.concatenate([matrices[n] for n in names], axis=2)
-        # rliable 1.2's StratifiedBootstrap draws its indices from numpy's global RNG (it
-        # ignores random_state), so seed that, and restore it afterwards.
-        global_state = np.random.get_state()  # noqa: NPY002
-        np.random.seed(seed)  # noqa: NPY002
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            point, interval = library.get_interval_estimates(
-                {"group": stacked},
-                _iqm_columns,
-                reps=int(reps),
-                confidence_interval_size=0.95,
-                random_state=np.random.RandomState(seed),
-                task_bootstrap=shape[1] > 1,
-            )
-        np.random.set_state(global_state)  # noqa: NPY002
-        pt, ci = np.asarray(point["group"]), np.asarray(interval["group"])
+        pt, ci = stratified_bootstrap(stacked, _iqm_columns, reps=reps, seed=seed)
         for k, name in enumerate(names):
             sl = slice(k * n_ch, (k + 1) * n_ch)
             out[name] = (pt[sl], ci[:, sl])

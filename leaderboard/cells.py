@@ -27,9 +27,14 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
+import numpy as np
 import pandas as pd
 
+from puma_gym.control import AVOIDANCE_NAMES, CONTROLLER_NAMES
+from puma_gym.metrics import ERROR_COLUMNS, TORQUE_COLUMNS
+from puma_gym.plant import BACKENDS as PLANT_BACKENDS
 from puma_gym.robot import params
+from puma_gym.robot.kinematics import TASKS as KINEMATIC_TASKS
 
 __all__ = [
     "AgentSpec",
@@ -53,30 +58,19 @@ __all__ = [
 ENV_ID = "Puma560Avoid-v0"
 """Environment id every cell is built from (all options are passed as explicit kwargs)."""
 
-CONTROLLERS: tuple[str, ...] = (
-    "computed_torque",
-    "smc_mdi1",
-    "smc_mdi2",
-    "smc_mdd1",
-    "smc_mdd2",
-    "casif1",
-    "casif2",
-)
-"""The thesis controllers, in the thesis's order (chapters 2, 4, 5)."""
+CONTROLLERS: tuple[str, ...] = CONTROLLER_NAMES
+"""The thesis controllers, in the thesis's order (chapters 2, 4, 5): the core registry's
+(:data:`puma_gym.control.CONTROLLER_NAMES`)."""
 
-AVOIDANCE_METHODS: tuple[str, ...] = (
-    "none",
-    "repulsive_forces",
-    "repulsive_torques",
-    "repulsive_velocity",
-)
-"""The thesis avoidance settings (chapter 3), ``none`` first."""
+AVOIDANCE_METHODS: tuple[str, ...] = AVOIDANCE_NAMES
+"""The thesis avoidance settings (chapter 3), ``none`` first: the core registry's
+(:data:`puma_gym.avoidance.AVOIDANCE_METHODS`)."""
 
-TASKS: tuple[str, ...] = ("thesis", "vertical_free", "position")
-"""Task variants (``puma_gym.robot.kinematics.TASKS``)."""
+TASKS: tuple[str, ...] = KINEMATIC_TASKS
+"""Task variants (:data:`puma_gym.robot.kinematics.TASKS`)."""
 
-PLANTS: tuple[str, ...] = ("mujoco", "analytic")
-"""Plant backends (``puma_gym.plant.make_plant``)."""
+PLANTS: tuple[str, ...] = PLANT_BACKENDS
+"""Plant backends (:data:`puma_gym.plant.BACKENDS`, ``puma_gym.plant.make_plant``)."""
 
 GROUPS: tuple[str, ...] = ("nominal", "eval")
 """Scenario groups: ``nominal`` (the deterministic thesis conditions), ``eval`` (the drawn set)."""
@@ -106,12 +100,8 @@ IDENTITY_COLUMNS: tuple[str, ...] = (
 """Columns the runner writes from the cell itself (never from ``run_cell``'s row)."""
 
 METRIC_COLUMNS: tuple[str, ...] = (
-    "max_e_x_mm",
-    "max_e_y_mm",
-    "max_e_z_mm",
-    "max_e_alpha_deg",
-    "max_e_beta_deg",
-    *(f"max_tau_{j}" for j in range(1, 7)),
+    *ERROR_COLUMNS,
+    *TORQUE_COLUMNS,
     "min_D2_m",
     "min_D3_m",
     "min_clearance_m",
@@ -148,13 +138,8 @@ def thesis_payload(controller: str) -> float:
 def _number(name: str, value: Any, unit: str) -> float:
     """``value`` as a float, or a ValueError naming the field (no bools, no strings)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        try:
-            import numpy as np
-
-            if isinstance(value, (np.integer, np.floating)) and not isinstance(value, np.bool_):
-                return float(value)
-        except ImportError:  # pragma: no cover
-            pass
+        if isinstance(value, (np.integer, np.floating)) and not isinstance(value, np.bool_):
+            return float(value)
         raise ValueError(f"{name} must be a number ({unit}), got {value!r}")
     return float(value)
 

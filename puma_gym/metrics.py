@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
 
+from puma_gym.robot.kinematics import TASKS
 from puma_gym.robot.params import INFLUENCE_DISTANCE, TORQUE_LIMITS
 
 __all__ = ["EpisodeRecorder", "TASK_AXES", "ERROR_COLUMNS", "TORQUE_COLUMNS", "summarize_episode"]
@@ -40,6 +40,7 @@ TASK_AXES: dict[str, tuple[str, ...]] = {
     "position": ("x", "y", "z"),
 }
 """Names of the task-error components of each task, in ``info["task_error"]`` order."""
+assert tuple(TASK_AXES) == TASKS, "TASK_AXES must cover kinematics.TASKS, in order"
 
 ERROR_COLUMNS = ("max_e_x_mm", "max_e_y_mm", "max_e_z_mm", "max_e_alpha_deg", "max_e_beta_deg")
 TORQUE_COLUMNS = tuple(f"max_tau_{j}" for j in range(1, 7))
@@ -157,8 +158,3 @@ def summarize_episode(
     out["diverged"] = float(term == "diverged")
     out["tracking_failed"] = float(term == "tracking")
     return out
-
-
-def max_errors_table(metrics: dict[str, float]) -> NDArray[np.float64]:
-    """The five thesis error columns (mm, mm, mm, deg, deg) as an array."""
-    return np.array([metrics[c] for c in ERROR_COLUMNS])

@@ -4,7 +4,7 @@
 
 For every controller x torque-based avoidance method (``repulsive_forces``,
 ``repulsive_torques``) it runs the thesis scenario exactly as ``python -m leaderboard.thesis``
-does (same env kwargs, same ``leaderboard.evaluate.run_episode`` loop, same metrics from
+does (same env kwargs, same ``puma_gym.rollout.run_episode`` loop, same metrics from
 ``info``) twice: with the thesis's reading (avoidance torque added as it is,
 ``avoidance_projection="none"``) and with the repair (the torque projected through the
 dynamically consistent null-space projector of the task, ``"dynamic"``,
@@ -27,10 +27,11 @@ import pandas as pd
 
 import baselines
 import puma_gym  # noqa: F401  (registers the env ids)
-from leaderboard.evaluate import QUICK_DURATION_S, run_episode
+from leaderboard.evaluate import QUICK_DURATION_S
 from leaderboard.runner import atomic_write_text
 from leaderboard.thesis import thesis_cells
 from puma_gym.robot.params import TORQUE_LIMITS
+from puma_gym.rollout import run_episode
 
 TORQUE_METHODS = ("repulsive_forces", "repulsive_torques")
 PROJECTIONS = ("none", "dynamic")
@@ -54,9 +55,10 @@ def run(plant: str, quick: bool, task: str = "thesis") -> list[dict[str, Any]]:
                 trajectory=base.trajectory,
                 control_dt=base.control_dt * base.action_repeat,
                 avoidance_projection=projection,
+                backend="numpy",  # the study's published figures are the numpy path's
             )
             t0 = time.perf_counter()
-            rec = run_episode(env, policy, 0, QUICK_DURATION_S if quick else None)
+            rec = run_episode(env, policy, 0, max_time=QUICK_DURATION_S if quick else None).recorder
             env.close()
             s = rec.summary()
             rows.append(

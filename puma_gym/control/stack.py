@@ -23,11 +23,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from puma_gym.avoidance.base import AvoidanceMethod
+
 # StackOutput lives in base so that the compiled path (puma_gym.fast.stack) builds one
 # without importing this module back (no import cycle)
 from puma_gym.control.base import Controller, StackOutput
 from puma_gym.control.reference import JointReferenceGenerator
-from puma_gym.avoidance.base import AvoidanceMethod
 from puma_gym.robot.ik import null_space_projector
 from puma_gym.robot.kinematics import as_joint_vector, task_jacobian
 

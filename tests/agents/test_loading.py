@@ -205,13 +205,13 @@ def test_shipped_checkpoint_runs_one_episode(folder: Path) -> None:
     import gymnasium as gym
 
     import puma_gym  # noqa: F401
-    from agents.evaluate import run_episode
+    from agents.evaluate import episode_row
 
     agent = load_agent(folder)
     kw = dict(agent.env_kwargs)
     env = gym.make(agent.env_id, plant="mujoco", **kw)
     agent.check_env(env)
-    row = run_episode(agent, env, seed=0)
+    row = episode_row(env, agent, seed=0)
     env.close()
     assert row["env_steps"] > 0
     assert row["diverged"] == 0.0

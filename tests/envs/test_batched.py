@@ -29,8 +29,8 @@ from gymnasium.vector import AutoresetMode
 import baselines
 from puma_gym.envs import puma560_avoid as single_env
 from puma_gym.envs.batched import BatchedPuma560AvoidEnv
-from puma_gym.envs.batched_sb3 import BatchedSB3VecEnv
 from puma_gym.envs.batched_dynamics import BatchedDynamics, BatchedKinematics
+from puma_gym.envs.batched_sb3 import BatchedSB3VecEnv
 from puma_gym.envs.puma560_avoid import Puma560AvoidEnv
 from puma_gym.plant.analytic_plant import AnalyticPlant
 from puma_gym.plant.base import PlantDiverged

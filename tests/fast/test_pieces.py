@@ -8,10 +8,10 @@ import pytest
 pytest.importorskip("numba")
 
 from baselines import make_controller  # noqa: E402
+from puma_gym.avoidance import make_avoidance  # noqa: E402
 from puma_gym.control.base import Reference  # noqa: E402
 from puma_gym.control.reference import JointReferenceGenerator  # noqa: E402
 from puma_gym.control.smc import SMC_MDD2, SMC_MDI1, SMC_MDI2  # noqa: E402
-from puma_gym.avoidance import make_avoidance  # noqa: E402
 from puma_gym.fast import controller_supported, fast_avoidance, fast_controller  # noqa: E402
 from puma_gym.robot import kinematics  # noqa: E402
 from puma_gym.robot.dynamics import ClosedFormModel  # noqa: E402

@@ -8,6 +8,7 @@ import pytest
 
 from leaderboard import aggregate as ag
 from puma_gym.robot.params import TORQUE_LIMITS
+from puma_gym.stats import load_rliable
 
 
 def _row(**kw):
@@ -56,7 +57,7 @@ def test_score_formula() -> None:
 
 
 def test_iqm_matches_rliable() -> None:
-    ag.load_rliable()
+    load_rliable()
     from rliable import metrics
 
     x = np.random.default_rng(0).uniform(size=(3, 11))

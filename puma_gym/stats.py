@@ -1,0 +1,75 @@
+"""The one bootstrap confidence interval of the project: rliable's stratified bootstrap.
+
+Used by the leaderboard's per-agent aggregates (``leaderboard.aggregate``) and by the
+agents' acceptance statistics (``agents.evaluate.acceptance_stats``). rliable is the
+``stats`` extra (``pip install 'puma-gym[stats]'``); without it :func:`load_rliable` raises
+a RuntimeError saying so (there is no fallback to another bootstrap).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+__all__ = ["load_rliable", "stratified_bootstrap"]
+
+_RLIABLE: Any = None
+
+
+def load_rliable() -> Any:
+    """Import ``rliable.library`` (lazily; once), or raise a RuntimeError naming the extra.
+
+    rliable imports ``arch``; arch 7.x does not import under pandas 3, which is why the
+    project pins ``pandas<3`` (pyproject.toml, constraints.txt).
+    """
+    global _RLIABLE
+    if _RLIABLE is not None:
+        return _RLIABLE
+    try:
+        from rliable import library
+    except ImportError as exc:
+        raise RuntimeError(
+            f"bootstrap confidence intervals need rliable: pip install 'puma-gym[stats]' ({exc})"
+        ) from None
+    _RLIABLE = library
+    return library
+
+
+def stratified_bootstrap(
+    scores: np.ndarray,
+    statistic: Callable[[np.ndarray], np.ndarray],
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Point estimate and ``confidence`` interval of ``statistic(scores)``.
+
+    ``scores`` is (runs, tasks[, ...]) as rliable's ``get_interval_estimates`` takes it:
+    runs are resampled within each task and, with more than one task, the tasks themselves
+    are resampled (``task_bootstrap``). Returns ``(point, interval)``, ``interval[0]`` the
+    lower and ``interval[1]`` the upper bound of each statistic entry. Reproducible for a
+    given ``seed``: rliable 1.2's StratifiedBootstrap draws its indices from numpy's global
+    RNG (it ignores ``random_state``), so that is seeded here and restored afterwards.
+    """
+    library = load_rliable()
+    x = np.asarray(scores, dtype=np.float64)
+    global_state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            point, interval = library.get_interval_estimates(
+                {"x": x},
+                statistic,
+                reps=int(reps),
+                confidence_interval_size=confidence,
+                random_state=np.random.RandomState(seed),
+                task_bootstrap=x.shape[1] > 1,
+            )
+    finally:
+        np.random.set_state(global_state)  # noqa: NPY002
+    return np.asarray(point["x"]), np.asarray(interval["x"])
