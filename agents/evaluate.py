@@ -123,10 +123,10 @@ class ZeroPolicy:
         return np.zeros(np.shape(obs)[:-1] + (6,), dtype=np.float32), state
 
 
-def derived_metrics(summary: dict[str, float]) -> dict[str, float]:
+def derived_metrics(summary: dict[str, float]) -> dict[str, Any]:
     """``summary`` plus ``max_pos_err_mm`` (max over x, y, z) and ``max_tau_ratio`` (max over
     joints of tau_max / limit)."""
-    out = dict(summary)
+    out: dict[str, Any] = dict(summary)
     out["max_pos_err_mm"] = float(max(summary[f"max_e_{a}_mm"] for a in "xyz"))
     out["max_tau_ratio"] = float(max(summary[f"max_tau_{j}_ratio"] for j in range(1, 7)))
     return out
@@ -139,7 +139,7 @@ def episode_row(
     seed: int = 0,
     options: Mapping[str, Any] | None = None,
     deterministic: bool = True,
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """One full episode of ``policy`` on ``env`` (:func:`puma_gym.rollout.run_episode`): the
     ``EpisodeRecorder`` summary plus ``max_pos_err_mm``, ``max_tau_ratio``, ``env_steps``,
     ``inner_steps``, ``joint_range_excess_rad``, ``return`` and ``wall_s``."""
@@ -268,7 +268,7 @@ def evaluate_policy_batched(
         actions, _ = policy.predict(obs, deterministic=True)
         actions = np.broadcast_to(np.asarray(actions, dtype=np.float64), (n, 6))
         obs, _, term, trunc, info = env.step(actions)
-        for i in np.flatnonzero(running):
+        for i in np.flatnonzero(running).tolist():
             row_i = _row(info, i)
             if scorer is not None:
                 scorer._a_prev = a_prev[i]

@@ -55,7 +55,7 @@ def run_cell(cell: Cell) -> CellResult:
     try:
         spec = cell.agent
         if spec.kind == "baseline":
-            base = env.unwrapped
+            base: Any = env.unwrapped  # Puma560AvoidEnv
             policy = load_policy(
                 spec,
                 seed=cell.seed,
