@@ -8,7 +8,7 @@ does (same env kwargs, same ``puma_gym.rollout.run_episode`` loop, same metrics 
 ``info``) twice: with the thesis's reading (avoidance torque added as it is,
 ``avoidance_projection="none"``) and with the repair (the torque projected through the
 dynamically consistent null-space projector of the task, ``"dynamic"``,
-:func:`baselines.stack.dynamic_null_space_torque`). It writes
+:func:`puma_gym.control.stack.dynamic_null_space_torque`). It writes
 ``results/avoidance_projection/avoidance_projection.csv`` and prints a Markdown table
 (``--markdown FILE`` also writes it). Nothing is tuned: every controller and avoidance
 method keeps its documented defaults; only the projection differs between the two rows.

@@ -8,7 +8,7 @@ learned on line by the adaptive terms.
 
 Notation (SI; i = joint): ``e = q_d - q`` (rad), ``e_dot = qd_d - qd`` (rad/s), sliding
 variable ``S = e_dot + lam e`` (rad/s) (4.1, Remark 4.1), fuzzy regressor
-``W_i = W_i(q_i, qd_i)`` (5.5-5.7, :mod:`baselines.fuzzy`), torques in N m.
+``W_i = W_i(q_i, qd_i)`` (5.5-5.7, :mod:`puma_gym.control.fuzzy`), torques in N m.
 
 CASIF1 (Proposition 5.1, eqs. 5.10-5.12), built on the inverse model (2.4)::
 
@@ -27,7 +27,7 @@ feedback explicitly.
 
 Discrete-time implementation (decisions, numbers in docs/notes/controller_decisions_casif.md):
 
-* ``sign`` is implemented by :func:`baselines.base.switch` (``"sign"``, ``"sat"`` or
+* ``sign`` is implemented by :func:`puma_gym.control.base.switch` (``"sign"``, ``"sat"`` or
   ``"tanh"``), default ``"sat"`` with a boundary layer ``phi_i`` (rad/s) calibrated by one
   stated criterion, never per table cell: at its bound ``d_max_i`` the switching term's
   slope ``d_max_i / phi_i`` adds ``kappa`` (default 0.5) to the discrete loop gain
@@ -293,7 +293,7 @@ class CasifBase(Controller):
         return s, fz.regressor(self._x)
 
     def _switch(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The discrete sign(S): :func:`baselines.base.switch` (inlined for "sat")."""
+        """The discrete sign(S): :func:`puma_gym.control.base.switch` (inlined for "sat")."""
         if self.switching == "sat":
             # Same as switch(s, "sat", phi) = clip(s / phi, -1, 1), without np.clip's overhead.
             return np.minimum(np.maximum(s / self.phi, -1.0), 1.0)

@@ -1,4 +1,4 @@
-"""Compiled path of :class:`baselines.reference.JointReferenceGenerator` (``fast=True``).
+"""Compiled path of :class:`puma_gym.control.reference.JointReferenceGenerator` (``fast=True``).
 
 The generator keeps its numpy state (``_q``, ``_qd0``, ...) as the ground truth between
 modes; in fast mode the state lives in one packed array (:data:`puma_gym.fast._ref.STATE`

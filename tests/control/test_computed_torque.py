@@ -1,4 +1,4 @@
-"""Task-space computed torque (baselines/computed_torque.py), the thesis's chapter-2 baseline."""
+"""Task-space computed torque (puma_gym/control/computed_torque.py), the thesis chapter-2 law."""
 
 from __future__ import annotations
 

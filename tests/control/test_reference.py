@@ -1,4 +1,4 @@
-"""Joint reference generator (baselines/reference.py): thesis mode (Remark 4.1) and CLIK.
+"""Joint reference generator (puma_gym/control/reference.py): thesis mode (Remark 4.1) and CLIK.
 
 The tests use a synthetic smooth task trajectory ``X_d(t) = X0 + a (1 - cos w t)`` around a
 non-singular configuration (``Q_TEST``, exported for the controller tests), so they do not

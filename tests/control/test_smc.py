@@ -1,4 +1,4 @@
-"""Sliding-mode controllers of chapter 4 (baselines/smc.py): laws, signs, tracking, bounds.
+"""Sliding-mode controllers of chapter 4 (puma_gym/control/smc.py): laws, signs, tracking, bounds.
 
 Closed-loop runs: 0.5 s of the synthetic trajectory of ``test_reference`` on the
 AnalyticPlant (dt = 1 ms, thesis friction, 315 N payload known to the nominal model).
