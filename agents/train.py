@@ -34,7 +34,6 @@ import json
 import os
 import platform
 import shlex
-import subprocess
 import sys
 import time
 from datetime import datetime
@@ -54,6 +53,7 @@ from agents.residual import (
     residual_is_zero,
     zero_init_residual,
 )
+from puma_gym import provenance
 
 __all__ = ["ALGOS", "HYPERPARAMS_DIR", "load_hyperparams", "train", "main"]
 
@@ -173,26 +173,14 @@ def _trajectory_hash() -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def _git(*args: str) -> str | None:
-    try:
-        res = subprocess.run(
-            ["git", *args], cwd=REPO_ROOT, capture_output=True, text=True, timeout=10, check=True
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return res.stdout.strip()
-
-
 def _versions() -> dict[str, str | None]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for dist in ("puma-gym", "stable-baselines3", "torch", "gymnasium", "mujoco", "numpy"):
-        try:
-            out[dist] = version(dist)
-        except PackageNotFoundError:
-            out[dist] = None
-    return out
+    """Python and the versions of the libraries a trained model depends on."""
+    return {
+        "python": platform.python_version(),
+        **provenance.versions(
+            ("puma-gym", "stable-baselines3", "torch", "gymnasium", "mujoco", "numpy")
+        ),
+    }
 
 
 class _EvalCallback:
@@ -418,7 +406,7 @@ def train(
     preset = TASK_PRESETS[task]
     obs_shape = list(env.observation_space.shape or ())
     act_shape = list(env.action_space.shape or ())
-    status = _git("status", "--porcelain")
+    git = provenance.git_state(REPO_ROOT)
     cfg = {
         "format": CONFIG_FORMAT,
         "algo": algo.upper(),
@@ -451,14 +439,14 @@ def train(
         "selected_timesteps": selected,
         "selection": "model.zip: the periodic evaluation with the highest mean training-reward "
         "return on the validation scenarios (last_model.zip: the final weights)",
-        "git_commit": _git("rev-parse", "HEAD"),
-        "git_dirty": bool(status) if status is not None else None,
+        "git_commit": git["commit"],
+        "git_dirty": git["dirty"],
         "versions": _versions(),
         "torch_threads": int(threads),
         "host": {"machine": platform.machine(), "cpus": os.cpu_count()},
         "command": command
         if command is not None
-        else ["python", "-m", "agents.train", *sys.argv[1:]],
+        else provenance.command_line("agents.train", sys.argv[1:]),
         "tensorboard": tb,
     }
     (out_dir / "config.json").write_text(json.dumps(cfg, indent=2) + "\n")
@@ -511,7 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    command = ["python", "-m", "agents.train", *(sys.argv[1:] if argv is None else argv)]
+    command = provenance.command_line("agents.train", sys.argv[1:] if argv is None else argv)
     try:
         overrides = _parse_overrides(args.hp)
         out = train(

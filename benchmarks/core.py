@@ -9,7 +9,8 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import metadata
+
+from puma_gym import provenance
 
 __all__ = ["Row", "Table", "time_blocks", "time_calls", "machine_lines", "Settings"]
 
@@ -147,13 +148,6 @@ def time_calls(run: Callable[[int], float], s: Settings, steps_per_call: int = 1
     return _row(run, s, steps_per_call)
 
 
-def _version(name: str) -> str:
-    try:
-        return metadata.version(name)
-    except metadata.PackageNotFoundError:
-        return "not installed"
-
-
 def _cpu_model() -> str:
     try:
         with open("/proc/cpuinfo") as f:
@@ -175,10 +169,13 @@ def machine_lines() -> list[str]:
         cpus = len(os.sched_getaffinity(0))
     except AttributeError:
         cpus = os.cpu_count() or 0
-    pkgs = ("numpy", "mujoco", "gymnasium", "numba", "llvmlite", "puma-gym")
+    pkgs = provenance.versions(("numpy", "mujoco", "gymnasium", "numba", "llvmlite", "puma-gym"))
+    git = provenance.git_state()
+    dirty = {True: " (dirty tree)", False: "", None: ""}[git["dirty"]]
     return [
         f"machine: {_cpu_model()}, {cpus} CPUs usable, {platform.system()} "
         f"{platform.release()}, {load} at start",
         f"python {platform.python_version()} ({platform.python_implementation()}); "
-        + ", ".join(f"{p} {_version(p)}" for p in pkgs),
+        + ", ".join(f"{p} {v or 'not installed'}" for p, v in pkgs.items()),
+        f"git commit {git['commit'] or 'unknown'}{dirty}",
     ]

@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from leaderboard import runner
+from leaderboard import lock, runner
 from leaderboard.cells import ENV_ID, PLANTS, Cell
 from leaderboard.plans import DEFAULT_PLAN, PLANS, plan_agents
 from leaderboard.registry import AgentError, all_agents, resolve_agents, validate_agent
@@ -30,6 +30,7 @@ from leaderboard.runner import (
     run_cells,
 )
 from leaderboard.scenarios import ScenarioFileError, load_scenarios, select_scenarios
+from puma_gym import provenance
 
 PUBLISHED = Path(__file__).with_name("LEADERBOARD.md")
 DEFAULT_SEEDS = "0,1,2"
@@ -452,12 +453,9 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
             "plan": plan_doc,
             "seeds": seeds,
             "evaluator": args.evaluator or runner.DEFAULT_EVALUATOR,
-            "command": [
-                "python",
-                "-m",
-                "leaderboard",
-                *(sys.argv[1:] if args.argv is None else args.argv),
-            ],
+            "command": provenance.command_line(
+                "leaderboard", sys.argv[1:] if args.argv is None else args.argv
+            ),
         }
     )
     return cells, prov, ss
@@ -474,7 +472,7 @@ def report(
     from leaderboard.runner import atomic_write_text
 
     df = pd.read_csv(out_dir / CSV_NAME, keep_default_na=True)
-    prov = json.loads((out_dir / JSON_NAME).read_text())
+    prov = runner.read_json(out_dir / JSON_NAME)
     agg = aggregate(df, reps=reps)
     atomic_write_text(out_dir / "summary.csv", agg.to_csv(index=False))
     sm = self_motion_rows(df)
@@ -524,6 +522,33 @@ def main(argv: list[str] | None = None) -> int:
         provenance=prov,
     )
     try:
+        held = lock.acquire(args.out, prov["command"])
+    except lock.FolderLocked as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"error: cannot lock the results folder {args.out}: {exc}", file=sys.stderr)
+        return 2
+    with held:
+        if held.took_over is not None:
+            print(
+                f"note: taking over the stale lock of an earlier run that ended without "
+                f"releasing it ({lock.describe(held.took_over)})",
+                file=sys.stderr,
+            )
+        return _run_and_report(args, cfg, cells, reps, ss, t0)
+
+
+def _run_and_report(
+    args: argparse.Namespace,
+    cfg: RunConfig,
+    cells: list[Cell],
+    reps: int,
+    ss: Any,
+    t0: float,
+) -> int:
+    """Run the cells and write the report (the caller holds the folder's lock)."""
+    try:
         outcome = run_cells(cells, cfg)
     except ResumeError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -535,10 +560,22 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
-    except RuntimeError as exc:
+    except (RuntimeError, OSError) as exc:  # WriteError (disk full, read-only), Ray
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    agg, written = report(args.out, reps, args.publish, with_figures=not args.no_figures)
+    try:
+        agg, written = report(args.out, reps, args.publish, with_figures=not args.no_figures)
+    except (RuntimeError, OSError, ResumeError) as exc:
+        reason = f"report: {exc}"
+        try:
+            runner.mark_failed(args.out, reason)
+        except (RuntimeError, OSError, ResumeError) as exc2:
+            print(
+                f"warning: cannot record the failure in {args.out / JSON_NAME}: {exc2}",
+                file=sys.stderr,
+            )
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     from leaderboard.report import format_summary
 
     print(format_summary(agg))

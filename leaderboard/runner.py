@@ -20,15 +20,18 @@
 from __future__ import annotations
 
 import csv
+import ctypes
+import errno
 import importlib
 import io
 import json
 import multiprocessing
 import os
-import platform
 import re
-import subprocess
+import signal
+import stat
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -36,13 +39,13 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from hashlib import sha1
-from importlib import metadata
+from hashlib import sha1, sha256
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+import puma_gym
 from leaderboard.cells import (
     IDENTITY_COLUMNS,
     META_COLUMNS,
@@ -52,6 +55,7 @@ from leaderboard.cells import (
     CellResult,
     Scenario,
 )
+from puma_gym import provenance
 
 __all__ = [
     "DEFAULT_EVALUATOR",
@@ -79,6 +83,17 @@ JSON_NAME = "leaderboard.json"
 TRACES_DIR = "traces"
 FORMAT = "puma-gym-leaderboard/1"
 MAX_ATTEMPTS = 2  # per cell, when its worker process dies
+CHECKSUM_COLUMN = "row_sha256"
+"""Last CSV column: SHA-256 of the row's other values and of its trace file
+(:func:`row_checksum`); ``--resume`` keeps a row only if it matches."""
+MAX_CSV_BYTES = 256 * 1024 * 1024
+"""Largest ``leaderboard.csv`` read back (a full plan is about 100 KB)."""
+MAX_JSON_BYTES = 64 * 1024 * 1024
+"""Largest ``leaderboard.json`` read back."""
+MAX_TRACE_BYTES = 64 * 1024 * 1024
+"""Largest trace file hashed on ``--resume`` (one is at most ~1 MB: MAX_TRACE_ROWS rows)."""
+WATCHDOG_INTERVAL_S = 0.5
+"""How often a pool worker checks that the leaderboard process is still its parent."""
 
 
 class ResumeError(ValueError):
@@ -115,28 +130,65 @@ def plan_cells(
 
 
 # ----------------------------------------------------------------------------- atomic files
+class WriteError(RuntimeError):
+    """A file of the results folder cannot be written (disk full, read-only, a folder in
+    the way); the message names the file. The CLI reports it as ``error: ...``, status 2."""
+
+    def __init__(self, path: Path, action: str, exc: OSError) -> None:
+        reason = exc.strerror or str(exc)
+        super().__init__(f"cannot {action} {path}: {reason} (errno {exc.errno})")
+        self.path = path
+
+
 def _tmp_path(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and ``os.replace``."""
+    """Write ``data`` to ``path`` via a temporary file and ``os.replace``: ``path`` holds
+    either its old content or the new one, never a part. Raises :class:`WriteError` naming
+    ``path`` (the temporary file removed) when the file system refuses."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _tmp_path(path)
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        raise WriteError(path, "write", exc) from None
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        _unlink_quietly(tmp)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
+    """:func:`atomic_write_bytes` of ``text`` in UTF-8."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _unlink_quietly(path: Path) -> None:
+    try:
+        path.unlink(missing_ok=True)
+    except OSError:  # a read-only folder: nothing was created there either
+        pass
+
+
+def _write_in_place(path: Path, data: bytes) -> None:
+    """Overwrite the regular file ``path`` in place (not atomic): the last resort for the
+    provenance file when the disk is too full for a temporary copy (overwriting reuses the
+    file's own blocks)."""
+    try:
+        if not path.is_file() or path.is_symlink():
+            raise FileNotFoundError(errno.ENOENT, "no regular file to overwrite", str(path))
+        with open(path, "r+b") as fh:
+            fh.write(data)
+            fh.truncate()
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise WriteError(path, "write", exc) from None
 
 
 # ----------------------------------------------------------------------------- canonical rows
@@ -178,11 +230,25 @@ def _canonical(row: dict[str, Any]) -> dict[str, str]:
 
 def _columns(rows: Iterable[dict[str, str]]) -> list[str]:
     fixed = [*IDENTITY_COLUMNS, *METRIC_COLUMNS]
-    meta = list(META_COLUMNS)
+    meta = [*META_COLUMNS, CHECKSUM_COLUMN]
     extra: set[str] = set()
     for r in rows:
         extra.update(k for k in r if k not in fixed and k not in meta)
     return fixed + sorted(extra) + meta
+
+
+_UNCHECKED = frozenset({CHECKSUM_COLUMN, "wall_s"})
+
+
+def row_checksum(row: dict[str, str], traces_sha256: str | None) -> str:
+    """SHA-256 (hex) of a canonical row's non-empty values and of the SHA-256 of its trace
+    file (``None``: no trace file). Left out: the checksum column itself, ``wall_s`` (wall
+    clock, not a result: a resumed CSV stays identical to an uninterrupted one but for
+    ``wall_s``) and empty values (the CSV gives a row the empty value of every column that
+    only other rows have)."""
+    items = sorted((k, v) for k, v in row.items() if k not in _UNCHECKED and v != "")
+    doc = json.dumps({"row": items, "traces_sha256": traces_sha256 or ""}, separators=(",", ":"))
+    return sha256(doc.encode("utf-8")).hexdigest()
 
 
 def _csv_text(rows: list[dict[str, str]]) -> str:
@@ -198,6 +264,7 @@ def _csv_text(rows: list[dict[str, str]]) -> str:
 def read_rows(path: str | Path) -> list[dict[str, str]]:
     """The rows of a leaderboard CSV as canonical strings (raises :class:`ResumeError`)."""
     path = Path(path)
+    _check_readable(path, MAX_CSV_BYTES, ResumeError)
     try:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
@@ -213,6 +280,32 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
         if None in r or any(v is None for v in r.values()):
             raise ResumeError(f"existing results {path} have a malformed row: {r.get('key')}")
     return rows
+
+
+def _check_readable(path: Path, max_bytes: int, error: type[Exception]) -> None:
+    """``path`` must be a regular file of at most ``max_bytes`` (no FIFO, device or
+    unbounded file is opened); raises ``error`` naming it."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise error(f"cannot read {path}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"cannot read {path}: not a regular file")
+    if st.st_size > max_bytes:
+        raise error(f"cannot read {path}: {st.st_size} bytes, more than the {max_bytes} allowed")
+
+
+def read_json(path: str | Path, error: type[Exception] = ResumeError) -> dict[str, Any]:
+    """The provenance document ``path`` (size-bounded; raises ``error`` naming it)."""
+    path = Path(path)
+    _check_readable(path, MAX_JSON_BYTES, error)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise error(f"provenance file {path} is unreadable: {exc}") from None
+    if not isinstance(doc, dict):
+        raise error(f"provenance file {path} is not a JSON object")
+    return doc
 
 
 # ----------------------------------------------------------------------------- worker side
@@ -273,64 +366,14 @@ def _failed_row(cell: Cell, error: str) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- provenance
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", *args],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip()
-
-
-def _version(dist: str) -> str | None:
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return None
-
-
 def provenance_base() -> dict[str, Any]:
     """Version, git commit, libraries and machine: the parts of the provenance that do not
-    depend on the run."""
-    commit = _git("rev-parse", "HEAD")
-    status = _git("status", "--porcelain", "--untracked-files=no")
-    try:
-        import puma_gym
-
-        version = puma_gym.__version__
-    except ImportError:  # pragma: no cover
-        version = _version("puma-gym")
+    depend on the run (from :mod:`puma_gym.provenance`, which writes nothing)."""
     return {
-        "package": {"name": "puma-gym", "version": version},
-        "git": {"commit": commit, "dirty": bool(status) if status is not None else None},
-        "libraries": {
-            d: _version(d)
-            for d in (
-                "numpy",
-                "mujoco",
-                "gymnasium",
-                "pandas",
-                "rliable",
-                "stable_baselines3",
-                "torch",
-                "ray",
-                "matplotlib",
-            )
-        },
-        "machine": {
-            "hostname": platform.node(),
-            "platform": platform.platform(),
-            "machine": platform.machine(),
-            "processor": platform.processor(),
-            "cpu_count": os.cpu_count(),
-            "python": platform.python_version(),
-        },
+        "package": {"name": "puma-gym", "version": puma_gym.__version__},
+        "git": provenance.git_state(),
+        "libraries": provenance.versions(provenance.DEFAULT_LIBRARIES),
+        "machine": provenance.machine(),
     }
 
 
@@ -370,15 +413,33 @@ class _Store:
     def add(
         self, row: dict[str, Any], traces: pd.DataFrame | None, save_traces: bool
     ) -> dict[str, str]:
+        """Record ``row`` (and its traces): the trace file first, then the whole CSV. If the
+        CSV cannot be written, the row is forgotten and its new trace file removed, so the
+        folder never holds a trace file that no row references."""
         row = dict(row)
         row["traces"] = ""
+        trace_path: Path | None = None
+        trace_sha: str | None = None
         if save_traces and traces is not None and len(traces):
             name = _safe_name(str(row["key"]))
-            _write_traces(self.traces / name, traces)
+            trace_path = self.traces / name
+            trace_sha = _write_traces(trace_path, traces)
             row["traces"] = f"{TRACES_DIR}/{name}"
         canon = _canonical(row)
-        self.rows[canon["key"]] = canon
-        self.write_csv()
+        canon[CHECKSUM_COLUMN] = row_checksum(canon, trace_sha)
+        key = canon["key"]
+        before = self.rows.get(key)
+        self.rows[key] = canon
+        try:
+            self.write_csv()
+        except BaseException:
+            if before is None:
+                del self.rows[key]
+            else:
+                self.rows[key] = before
+            if trace_path is not None and (before is None or not before.get("traces")):
+                _unlink_quietly(trace_path)
+            raise
         return canon
 
     def write_csv(self) -> None:
@@ -399,11 +460,14 @@ def _downsample(df: pd.DataFrame) -> pd.DataFrame:
     return df.iloc[idx].reset_index(drop=True)
 
 
-def _write_traces(path: Path, traces: pd.DataFrame) -> None:
+def _write_traces(path: Path, traces: pd.DataFrame) -> str:
+    """Write the (downsampled) traces as gzip CSV; returns the file's SHA-256 (hex)."""
     df = _downsample(traces)
     buf = io.BytesIO()
     df.to_csv(buf, index=False, float_format="%.7g", compression={"method": "gzip", "mtime": 0})
-    atomic_write_bytes(path, buf.getvalue())
+    data = buf.getvalue()
+    atomic_write_bytes(path, data)
+    return sha256(data).hexdigest()
 
 
 # ----------------------------------------------------------------------------- run
@@ -446,17 +510,12 @@ class RunOutcome:
     interrupted: bool = False
 
 
-def _check_resumable(cfg: RunConfig, store: _Store) -> None:
+def _check_resumable(cfg: RunConfig, store: _Store, cells: list[Cell]) -> None:
     if not store.csv.exists():
         return
     if not store.json.exists():
         raise ResumeError(f"cannot resume: {store.csv} has no provenance file {store.json}")
-    try:
-        prev = json.loads(store.json.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ResumeError(
-            f"cannot resume: provenance file {store.json} is unreadable: {exc}"
-        ) from None
+    prev = read_json(store.json)
     want = cfg.provenance.get("scenario_sha256")
     have = prev.get("scenario_sha256")
     if want and have and want != have:
@@ -470,25 +529,113 @@ def _check_resumable(cfg: RunConfig, store: _Store) -> None:
                 f"cannot resume: results in {cfg.out_dir} have {key}={prev[key]!r}, this run "
                 f"{key}={cfg.provenance[key]!r} ({what}); use another --out or run without --resume"
             )
-    store.load(read_rows(store.csv))
+    rows = read_rows(store.csv)
+    verify_kept_rows(rows, cells, prev, store.out)
+    store.load(rows)
     cfg.provenance["_previous"] = prev
 
 
+def verify_kept_rows(
+    rows: list[dict[str, str]], cells: list[Cell], prev: dict[str, Any], out_dir: Path
+) -> None:
+    """Check every row ``--resume`` would keep; raises :class:`ResumeError` naming the first
+    bad row (decided: refuse, never recompute silently; the message says how to proceed).
+
+    A row is kept only if (1) its key is a cell of this run's plan, or of an earlier run of
+    this folder recorded in ``leaderboard.json`` (``cells``: a run on a subset of agents
+    merges into the folder), (2) its identity columns are those of that cell (agent,
+    scenario, seed, ... for a planned cell; the agent of the key otherwise), (3) its trace
+    file, if it names one, is the cell's own file under ``traces/`` and (4) its
+    :data:`CHECKSUM_COLUMN` matches its values and the trace file's bytes. So a hand-added
+    row (``evil/agent``), a hand-edited value or trace, and rows of a CSV copied from
+    elsewhere are refused. (A forger who also edits ``leaderboard.json`` and recomputes the
+    checksum is not stopped: the checksum has no secret; it guards against accidents and
+    casual edits, not against someone who can write the folder.)"""
+    csv_path = out_dir / CSV_NAME
+    plan = {c.key: c for c in cells}
+    recorded = prev.get("cells") if isinstance(prev.get("cells"), dict) else {}
+    hint = "remove the row from the CSV, or run without --resume to recompute everything"
+    seen: set[str] = set()
+    for line, r in enumerate(rows, start=2):  # line 1 is the header
+        key = r.get("key", "")
+        where = f"cannot resume: {csv_path} line {line} (key {key!r})"
+        if key in seen:
+            raise ResumeError(f"{where}: the key appears twice; {hint}")
+        seen.add(key)
+        cell = plan.get(key)
+        if cell is not None:
+            ident = _canonical(cell.identity())
+            for col, want in ident.items():
+                if r.get(col, "") != want:
+                    raise ResumeError(
+                        f"{where}: {col}={r.get(col, '')!r}, but the planned cell has "
+                        f"{col}={want!r}; {hint}"
+                    )
+        elif key not in recorded:
+            raise ResumeError(
+                f"{where}: agent {r.get('agent', '')!r} on scenario {r.get('scenario', '')!r} "
+                f"is a cell neither of this plan nor of the runs recorded in "
+                f"{out_dir / JSON_NAME}; {hint}"
+            )
+        elif r.get("agent", "") != key.split("|", 1)[0]:
+            raise ResumeError(f"{where}: agent {r.get('agent', '')!r} is not the key's; {hint}")
+        digest = r.get(CHECKSUM_COLUMN, "")
+        if not digest:
+            raise ResumeError(
+                f"{where}: the row has no {CHECKSUM_COLUMN} (written by hand or by an older "
+                f"version); {hint}"
+            )
+        trace_sha = None
+        if r.get("traces"):
+            expected = f"{TRACES_DIR}/{_safe_name(key)}"
+            if r["traces"] != expected:
+                raise ResumeError(
+                    f"{where}: traces={r['traces']!r} is not the cell's trace file {expected!r}; "
+                    f"{hint}"
+                )
+            trace_file = out_dir / expected
+            if trace_file.is_symlink():
+                raise ResumeError(f"{where}: its trace file {trace_file} is a symlink; {hint}")
+            _check_readable(trace_file, MAX_TRACE_BYTES, ResumeError)
+            try:
+                trace_sha = sha256(trace_file.read_bytes()).hexdigest()
+            except OSError as exc:
+                raise ResumeError(
+                    f"{where}: cannot read its trace file {trace_file}: {exc}"
+                ) from None
+        if row_checksum(r, trace_sha) != digest:
+            what = "its values or its trace file" if trace_sha else "its values"
+            raise ResumeError(
+                f"{where}: {what} do not match its {CHECKSUM_COLUMN} (edited after the run?); "
+                f"{hint}"
+            )
+
+
 def _clean_outputs(out: Path) -> None:
-    for name in (CSV_NAME, JSON_NAME):
-        if (out / name).exists():
-            (out / name).unlink()
+    paths = [out / CSV_NAME, out / JSON_NAME]
     traces = out / TRACES_DIR
-    if traces.is_dir():
-        for p in traces.glob("*.csv.gz"):
-            p.unlink()
+    if traces.is_dir() and not traces.is_symlink():
+        paths += sorted(traces.glob("*.csv.gz"))
+    for path in paths:
+        if path.exists() or path.is_symlink():
+            try:
+                path.unlink()
+            except OSError as exc:
+                raise WriteError(path, "remove the previous", exc) from None
 
 
 def _merge_provenance(
-    cfg: RunConfig, cells: list[Cell], status: str, t_start: float, counts: dict[str, int]
+    cfg: RunConfig,
+    cells: list[Cell],
+    status: str,
+    t_start: float,
+    counts: dict[str, int],
+    error: str | None = None,
 ) -> dict[str, Any]:
     prev = cfg.provenance.get("_previous") or {}
     doc: dict[str, Any] = {"format": FORMAT, "status": status}
+    if error is not None:
+        doc["error"] = error
     doc.update({k: v for k, v in cfg.provenance.items() if not k.startswith("_")})
     agents = dict(prev.get("agents", {}))
     scenarios = dict(prev.get("scenarios", {}))
@@ -520,6 +667,7 @@ def _merge_provenance(
             "status": status,
             "command": doc.get("command"),
             "counts": counts,
+            **({"error": error} if error is not None else {}),
         }
     )
     doc["runs"] = runs
@@ -532,7 +680,11 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
 
     Writes ``<out>/leaderboard.csv`` after every cell, ``<out>/leaderboard.json`` (the
     provenance) at the start and at the end, traces under ``<out>/traces/``. On
-    ``KeyboardInterrupt`` the files stay consistent and the interrupt is re-raised.
+    ``KeyboardInterrupt`` the files stay consistent and the interrupt is re-raised. Any
+    other error (e.g. :class:`WriteError`: disk full, read-only folder) is re-raised after
+    ``leaderboard.json`` is set to ``status: failed`` with the reason (``error``); the CSV
+    then holds the cells recorded before it, each with its trace file. The caller holds
+    the folder's lock (:mod:`leaderboard.lock`; ``python -m leaderboard`` takes it).
     """
     t_start = time.perf_counter()
     if "package" not in cfg.provenance:
@@ -541,10 +693,7 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
     order = {c.key: i for i, c in enumerate(cells)}
     store = _Store(cfg.out_dir, order)
     if cfg.resume:
-        _check_resumable(cfg, store)
-    cfg.out_dir.mkdir(parents=True, exist_ok=True)
-    if not cfg.resume:
-        _clean_outputs(cfg.out_dir)
+        _check_resumable(cfg, store, cells)
 
     def done(key: str) -> bool:
         r = store.rows.get(key)
@@ -552,10 +701,6 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
 
     todo = [c for c in cells if not done(c.key)]
     counts = {"planned": len(cells), "skipped": len(cells) - len(todo), "run": 0, "failed": 0}
-    atomic_write_text(
-        store.json,
-        json.dumps(_merge_provenance(cfg, cells, "running", t_start, counts), indent=2) + "\n",
-    )
 
     def record(row: dict[str, Any], traces: pd.DataFrame | None, cell: Cell) -> None:
         canon = store.add(row, traces, _keep(cfg, cell))
@@ -566,9 +711,18 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
             bar.set_postfix_str(f"failed={counts['failed']} last={cell.agent.name}", refresh=False)
             bar.update(1)
 
-    bar = _progress_bar(len(todo), cfg.progress, counts["skipped"])
+    bar = None
     interrupted = False
+    failure: str | None = None
     try:
+        try:
+            cfg.out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise WriteError(cfg.out_dir, "create the results folder", exc) from None
+        if not cfg.resume:
+            _clean_outputs(cfg.out_dir)
+        write_provenance(store.json, _merge_provenance(cfg, cells, "running", t_start, counts))
+        bar = _progress_bar(len(todo), cfg.progress, counts["skipped"])
         if not todo:
             pass
         elif cfg.executor == "ray":
@@ -579,19 +733,25 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
                 record(row, traces, cell)
         else:
             _run_pool(todo, cfg, record)
+        if store.rows:
+            store.write_csv()  # this run's cells first (a resume merges earlier ones after)
     except KeyboardInterrupt:
         interrupted = True
+        raise
+    except BaseException as exc:
+        failure = str(exc) if isinstance(exc, WriteError) else f"{type(exc).__name__}: {exc}"
         raise
     finally:
         if bar is not None:
             bar.close()
-        status = "interrupted" if interrupted else "complete"
-        if store.rows:
-            store.write_csv()
-        atomic_write_text(
-            store.json,
-            json.dumps(_merge_provenance(cfg, cells, status, t_start, counts), indent=2) + "\n",
-        )
+        status = "interrupted" if interrupted else "failed" if failure else "complete"
+        doc = _merge_provenance(cfg, cells, status, t_start, counts, error=failure)
+        try:
+            write_provenance(store.json, doc)
+        except WriteError as exc:
+            if failure is None and not interrupted:
+                raise
+            print(f"warning: {exc}; it may still say status 'running'", file=sys.stderr)
     return RunOutcome(
         rows=store.all_rows(),
         n_planned=len(cells),
@@ -601,6 +761,34 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
         wall_s=time.perf_counter() - t_start,
         interrupted=interrupted,
     )
+
+
+def write_provenance(path: Path, doc: dict[str, Any]) -> None:
+    """Write the provenance document atomically; when the file system refuses (a full
+    disk has no room for the temporary copy), overwrite the existing file in place."""
+    data = (json.dumps(doc, indent=2) + "\n").encode("utf-8")
+    try:
+        atomic_write_bytes(path, data)
+    except WriteError as first:
+        try:
+            _write_in_place(path, data)
+        except WriteError:
+            raise first from None
+
+
+def mark_failed(out_dir: Path, reason: str) -> None:
+    """Set ``<out_dir>/leaderboard.json`` (and its last ``runs`` entry) to ``status:
+    failed`` with ``error: reason`` (a step after the cells failed, e.g. the report).
+    Raises :class:`ResumeError` if the file is unreadable, :class:`WriteError`."""
+    path = Path(out_dir) / JSON_NAME
+    doc = read_json(path, error=ResumeError)
+    doc["status"] = "failed"
+    doc["error"] = reason
+    runs = doc.get("runs")
+    if isinstance(runs, list) and runs and isinstance(runs[-1], dict):
+        runs[-1]["status"] = "failed"
+        runs[-1]["error"] = reason
+    write_provenance(path, doc)
 
 
 def _keep(cfg: RunConfig, cell: Cell) -> bool:
@@ -616,6 +804,54 @@ def _progress_bar(total: int, enabled: bool, skipped: int) -> Any:
     desc = "cells" if not skipped else f"cells ({skipped} resumed)"
     return tqdm(
         total=total, desc=desc, unit="cell", dynamic_ncols=True, smoothing=0.05, file=sys.stderr
+    )
+
+
+# ----------------------------------------------------------------------------- worker lifetime
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def set_parent_death_signal(sig: int = signal.SIGKILL) -> bool:
+    """Ask Linux to send ``sig`` to this process when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); False where that is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def start_parent_watchdog(parent_pid: int, interval_s: float = WATCHDOG_INTERVAL_S) -> None:
+    """Exit this process (``os._exit``) as soon as ``parent_pid`` is no longer its parent
+    (an orphan is re-parented to init or a subreaper): a daemon thread polling
+    ``os.getppid()`` every ``interval_s`` seconds, the portable fallback of
+    :func:`set_parent_death_signal`."""
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(70)  # EX_SOFTWARE: the leaderboard that owned this worker is gone
+            time.sleep(interval_s)
+
+    threading.Thread(target=watch, name="puma-gym-parent-watchdog", daemon=True).start()
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Pool-worker initializer: the worker dies with the leaderboard process (issue 18 R7:
+    a ``kill -9`` of the leaderboard left its ~270 MB workers, and through them the
+    multiprocessing resource tracker, running). ``PR_SET_PDEATHSIG`` kills it at once on
+    Linux; the watchdog thread covers other systems and the moment before ``prctl``."""
+    set_parent_death_signal()
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(70)
+    start_parent_watchdog(parent_pid)
+
+
+def _pool(ctx: Any, workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
     )
 
 
@@ -680,7 +916,7 @@ def _run_shared(
     """Run cells popped from ``queue`` on one shared pool, at most ``cfg.jobs`` in flight,
     until the queue is empty (returns ``[]``) or the pool breaks (returns the cells that
     were in flight and lost; the ones not yet submitted stay in ``queue``)."""
-    ex = ProcessPoolExecutor(max_workers=min(cfg.jobs, len(queue)), mp_context=ctx)
+    ex = _pool(ctx, min(cfg.jobs, len(queue)))
     in_flight: dict[Any, Cell] = {}
     lost: list[Cell] = []
     try:
@@ -707,7 +943,7 @@ def _run_shared(
                     if not _collect(fut, cell, record):
                         lost.append(cell)
                 break
-    except KeyboardInterrupt:
+    except BaseException:  # an interrupt, or record() failing (disk full): stop the workers
         ex.shutdown(wait=False, cancel_futures=True)
         _terminate_workers(ex)
         raise
@@ -725,7 +961,7 @@ def _run_isolated(
 ) -> list[Cell]:
     """Run each cell in a one-worker pool of its own (all at once); returns the cells whose
     own worker died."""
-    pools = [ProcessPoolExecutor(max_workers=1, mp_context=ctx) for _ in cells]
+    pools = [_pool(ctx, 1) for _ in cells]
     died: list[Cell] = []
     try:
         futures = {
@@ -738,7 +974,7 @@ def _run_isolated(
             for fut in finished:
                 if not _collect(fut, futures[fut], record):
                     died.append(futures[fut])
-    except KeyboardInterrupt:
+    except BaseException:
         for ex in pools:
             ex.shutdown(wait=False, cancel_futures=True)
             _terminate_workers(ex)
@@ -795,7 +1031,7 @@ def _run_ray(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> N
                 except Exception as exc:  # noqa: BLE001 - a lost worker, a Ray error
                     row, traces = _failed_row(cell, f"ray: {type(exc).__name__}: {exc}"), None
                 record(row, traces, cell)
-    except KeyboardInterrupt:
+    except BaseException:
         for ref in pending:
             ray.cancel(ref, force=True)
         raise
