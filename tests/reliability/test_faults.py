@@ -18,9 +18,15 @@ import contextlib
 import csv
 import io
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -249,8 +255,9 @@ def test_crashing_cells_are_recorded_as_failed_and_the_run_goes_on(tmp_path: Pat
     by = {r["agent"].split(":")[-1]: r for r in rows}
     assert set(by) == set(agents)
     assert by["CrashingPolicy"]["status"] == "failed"
-    assert "ZeroDivisionError: reliability test: the policy crashed on purpose" in (
-        by["CrashingPolicy"]["error"]
+    assert (
+        "ZeroDivisionError: reliability test: the policy crashed on purpose"
+        in (by["CrashingPolicy"]["error"])
     )
     assert by["NaNPolicy"]["status"] == "failed"
     assert "action must be finite" in by["NaNPolicy"]["error"]
@@ -279,9 +286,209 @@ def test_a_dying_worker_does_not_fail_the_cells_beside_it(
     sync.mkdir()
     monkeypatch.setenv("PUMA_REL_SYNC", str(sync))  # the sound cell is in flight at the death
     rc, rows, _ = _leaderboard(
-        tmp_path, "--jobs", "2", "--agent", AGENTS + "DyingPolicy", "--agent", AGENTS + "SlowZeroPolicy"
+        tmp_path,
+        "--jobs",
+        "2",
+        "--agent",
+        AGENTS + "DyingPolicy",
+        "--agent",
+        AGENTS + "SlowZeroPolicy",
     )
     by = {r["agent"].split(":")[-1]: r for r in rows}
     assert by["DyingPolicy"]["status"] == "failed"
     log = (sync / "log.txt").read_text() if (sync / "log.txt").exists() else ""
     assert by["SlowZeroPolicy"]["status"] == "ok", (by["SlowZeroPolicy"]["error"], log)
+
+
+# ----------------------------------------------------------------------------- process lifetime
+REPO = Path(__file__).resolve().parents[2]
+
+
+def sleeping_cell(cell: object) -> None:
+    """Evaluator of the kill test: marks its worker as mid-cell (``running-<pid>`` in
+    ``$PUMA_REL_SLEEP_DIR``), then sleeps until the test kills the run."""
+    (Path(os.environ["PUMA_REL_SLEEP_DIR"]) / f"running-{os.getpid()}").touch()
+    time.sleep(300)
+    raise RuntimeError("unreachable: the test kills the leaderboard first")
+
+
+def _gone(p: Any) -> bool:  # psutil.Process
+    import psutil
+
+    try:
+        return p.status() == psutil.STATUS_ZOMBIE  # dead, not yet reaped by init
+    except psutil.NoSuchProcess:
+        return True
+
+
+def _wait_gone(procs: list[Any], timeout: float) -> list[Any]:
+    t_end = time.monotonic() + timeout
+    alive = [p for p in procs if not _gone(p)]
+    while alive and time.monotonic() < t_end:
+        time.sleep(0.1)
+        alive = [p for p in alive if not _gone(p)]
+    return alive
+
+
+def test_kill_9_of_the_leaderboard_leaves_no_worker_alive(tmp_path: Path) -> None:
+    """Issue 18 R7: ``kill -9`` of ``python -m leaderboard --jobs 2`` while both pool workers
+    are mid-cell. Before the fix both workers (~270 MB each) and the multiprocessing
+    resource tracker ran on; now every descendant is gone within seconds (the workers by
+    ``PR_SET_PDEATHSIG``, the tracker once no worker holds its pipe)."""
+    psutil = pytest.importorskip("psutil")
+    sync = tmp_path / "sync"
+    sync.mkdir()
+    env = dict(os.environ, PYTHONPATH=str(REPO), PUMA_REL_SLEEP_DIR=str(sync))
+    proc = subprocess.Popen(
+        [
+            sys.executable, "-m", "leaderboard", "--quick", "--plant", "analytic", "--scenarios",
+            "thesis", "--seeds", "0", "--jobs", "2", "--no-figures", "--no-progress",
+            "--evaluator", "tests.reliability.test_faults:sleeping_cell", "--agent",
+            "smc_mdi1/none", "--agent", "casif1/none", "--out", str(tmp_path / "out"),
+        ],
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    family: list[Any] = []
+    try:
+        t_end = time.monotonic() + 300
+        while len(list(sync.glob("running-*"))) < 2:
+            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+            assert time.monotonic() < t_end, "the workers never started their cells"
+            time.sleep(0.1)
+        family = psutil.Process(proc.pid).children(recursive=True)
+        workers = {int(p.name.split("-")[1]) for p in sync.glob("running-*")}
+        assert workers <= {p.pid for p in family}
+        assert len(family) >= 3, [p.cmdline() for p in family]  # 2 workers + resource tracker
+        proc.kill()
+        proc.wait(timeout=30)
+        alive = _wait_gone(family, timeout=10.0)
+        assert not alive, [(p.pid, p.cmdline()) for p in alive]
+    finally:
+        proc.kill()
+        for p in family:
+            with contextlib.suppress(Exception):
+                p.kill()
+
+
+_INTERMEDIATE = (
+    "import subprocess, sys, time\n"
+    "code = ('import os, time\\n'\n"
+    "        'from leaderboard.runner import start_parent_watchdog\\n'\n"
+    "        'start_parent_watchdog(os.getppid(), 0.1)\\n'\n"
+    "        'print(os.getpid(), flush=True)\\n'\n"
+    "        'time.sleep(120)\\n')\n"
+    "subprocess.Popen([sys.executable, '-c', code])\n"
+    "time.sleep(120)\n"
+)
+
+
+def test_the_parent_watchdog_alone_ends_an_orphaned_worker(tmp_path: Path) -> None:
+    """The fallback of PR_SET_PDEATHSIG (non-Linux systems): a process running only
+    :func:`leaderboard.runner.start_parent_watchdog` exits once its parent is killed."""
+    psutil = pytest.importorskip("psutil")
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    mid = subprocess.Popen(
+        [sys.executable, "-c", _INTERMEDIATE], cwd=REPO, env=env, stdout=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+    child = None
+    try:
+        assert mid.stdout is not None
+        child = psutil.Process(int(mid.stdout.readline()))
+        assert child.ppid() == mid.pid
+        mid.kill()
+        mid.wait(timeout=30)
+        assert not _wait_gone([child], timeout=5.0), "the orphan outlived the watchdog"
+    finally:
+        mid.kill()
+        if child is not None:
+            with contextlib.suppress(Exception):
+                child.kill()
+
+
+# ----------------------------------------------------------------------------- Ray under faults
+def ray_fault_cell(cell: Any) -> Any:
+    """The leaderboard tests' fake evaluation, with fault injection for the Ray test: the
+    first attempt of the cell of agent ``$PUMA_REL_RAY_DIE_ONCE`` and every attempt of
+    ``$PUMA_REL_RAY_DIE_ALWAYS`` kill their own Ray worker (SIGKILL) mid-cell. Attempts are
+    counted in ``$PUMA_REL_RAY_DIR`` (``attempt-<agent>-<pid>``)."""
+    from tests.leaderboard.conftest import fake_run_cell
+
+    folder = Path(os.environ["PUMA_REL_RAY_DIR"])
+    name = cell.agent.name
+    (folder / f"attempt-{name.replace('/', '_')}-{os.getpid()}").touch()
+    die = name == os.environ.get("PUMA_REL_RAY_DIE_ALWAYS")
+    if name == os.environ.get("PUMA_REL_RAY_DIE_ONCE"):
+        try:
+            os.close(os.open(folder / "died-once", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            die = True
+        except FileExistsError:
+            pass
+    if die:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return fake_run_cell(cell)
+
+
+def _csv_rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        out = list(csv.DictReader(fh))
+    for r in out:
+        r.pop("wall_s")
+    return out
+
+
+@pytest.mark.slow
+def test_ray_run_with_a_worker_killed_mid_cell(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 18, under load: Ray workers killed (SIGKILL) mid-cell. A cell whose worker dies
+    once is retried by Ray (``max_retries``) and the run gives the undisturbed run's CSV;
+    a cell whose worker dies on every attempt is reported failed and nothing else is lost."""
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'puma-gym[ray]')")
+    import logging
+
+    from leaderboard import registry
+    from leaderboard.cells import Scenario
+    from leaderboard.runner import MAX_ATTEMPTS, RunConfig, plan_cells, run_cells
+    from tests.leaderboard.conftest import FAKE_EVALUATOR
+
+    for name in ("CRASH", "INTERRUPT_AFTER", "SLEEP", "DIE", "SYNC"):
+        monkeypatch.delenv(f"PUMA_FAKE_{name}", raising=False)
+    agents = registry.resolve_agents(["smc_mdi1/none", "casif1/none", "trivial/random_self_motion"])
+    cells = plan_cells(agents, [Scenario(name="thesis", group="nominal")], [0, 1])
+    run_cells(cells, RunConfig(out_dir=tmp_path / "ref", evaluator=FAKE_EVALUATOR, progress=False))
+    faults = tmp_path / "faults"
+    faults.mkdir()
+    monkeypatch.setenv("PUMA_REL_RAY_DIR", str(faults))  # before ray.init: workers inherit
+    monkeypatch.setenv("PUMA_REL_RAY_DIE_ONCE", "smc_mdi1/none")
+    monkeypatch.setenv("PUMA_REL_RAY_DIE_ALWAYS", "casif1/none")
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    monkeypatch.setenv("PYTHONPATH", str(REPO))
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+    try:
+        fault = "tests.reliability.test_faults:ray_fault_cell"
+        t0 = time.perf_counter()
+        cfg = RunConfig(
+            out_dir=tmp_path / "ray", jobs=2, executor="ray", evaluator=fault, progress=False
+        )
+        out = run_cells(cells, cfg)
+        wall = time.perf_counter() - t0
+    finally:
+        ray.shutdown()
+
+    def attempts(agent: str) -> int:
+        return len(list(faults.glob(f"attempt-{agent.replace('/', '_')}-*")))
+
+    assert (faults / "died-once").exists()
+    assert attempts("smc_mdi1/none") == 2  # killed once, retried once
+    assert attempts("casif1/none") == MAX_ATTEMPTS  # killed on every attempt
+    assert out.n_run == len(cells) == 4 and out.n_failed == 1  # nothing lost
+    got = {r["key"]: r for r in _csv_rows(tmp_path / "ray" / "leaderboard.csv")}
+    ref = {r["key"]: r for r in _csv_rows(tmp_path / "ref" / "leaderboard.csv")}
+    assert set(got) == set(ref)
+    for key, row in got.items():
+        if row["agent"] == "casif1/none":
+            assert row["status"] == "failed" and row["error"].startswith("ray: "), row["error"]
+        else:
+            assert row == ref[key]  # the retried cell too: the undisturbed run's values
+    print(f"\nray run with 3 worker kills: {len(cells)} cells, {wall:.1f} s")
