@@ -96,7 +96,8 @@ def _epilog() -> str:
     lines.append(
         "outputs in --out: leaderboard.csv (one row per cell), leaderboard.json (provenance), "
         "summary.csv (per agent), summary_self_motion.csv (self-motion agents on the position "
-        "task), LEADERBOARD.md, index.html, figures/*.png, traces/*.csv.gz"
+        "task), LEADERBOARD.md, index.html, figures/*.png, traces/*.csv.gz; .leaderboard.lock "
+        "while a run writes (one run per folder: a second one exits with status 2)"
     )
     return "\n".join(lines)
 
@@ -172,7 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--resume",
         action="store_true",
-        help="keep the cells already in DIR/leaderboard.csv, run the rest",
+        help="keep the cells already in DIR/leaderboard.csv, run the rest (every kept row "
+        "is verified: a cell of the plan or of a recorded run, its checksum and trace file)",
     )
     ap.add_argument(
         "--retry-failed", action="store_true", help="with --resume, run failed cells again"

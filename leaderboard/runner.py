@@ -15,6 +15,14 @@
   byte-identical to an uninterrupted one except for ``wall_s``.
 * Traces (per-step D2, D3, errors, torques) are saved per cell as gzip CSV under
   ``traces/``, at most :data:`MAX_TRACE_ROWS` rows (uniform stride, last row kept).
+* Each row carries :data:`CHECKSUM_COLUMN` (its values and its trace file's bytes); a
+  resumed row must belong to the plan (or to a run recorded in ``leaderboard.json``) and
+  match it, else :class:`ResumeError` names the row (:func:`verify_kept_rows`).
+* A file the file system refuses (disk full, read-only, a folder in the way) raises
+  :class:`WriteError` naming it: the CSV keeps its last complete version, the new trace of
+  an unrecorded cell is removed, ``leaderboard.json`` says ``status: failed`` and why.
+* Pool workers die with the process that started them (``PR_SET_PDEATHSIG`` and a
+  watchdog thread, :func:`_worker_init`). One writer per folder: :mod:`leaderboard.lock`.
 """
 
 from __future__ import annotations
