@@ -33,6 +33,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -167,24 +168,42 @@ def test_a_second_writer_exits_2_naming_the_first_and_a_killed_ones_lock_is_take
     assert_consistent(out)  # the lock file is gone after the run
 
 
+def gated_cell(cell: Any) -> Any:
+    """Evaluator of the concurrency test: the fake evaluation, once
+    ``$PUMA_REL_GATE/release`` exists (so the first run is mid-cells for as long as the
+    test needs, however loaded the machine)."""
+    from tests.leaderboard.conftest import fake_run_cell
+
+    release = Path(os.environ["PUMA_REL_GATE"]) / "release"
+    t_end = time.monotonic() + 300
+    while not release.exists() and time.monotonic() < t_end:
+        time.sleep(0.05)
+    return fake_run_cell(cell)
+
+
 def test_two_concurrent_leaderboard_runs_on_one_folder(tmp_path: Path) -> None:
     """The issue's reproduction: two ``python -m leaderboard --out C`` seconds apart. The
     second exits 2 naming the first; the first completes with its own rows only."""
     out = tmp_path / "out"
-    env = dict(os.environ, PYTHONPATH=str(REPO), PUMA_FAKE_SLEEP="4")
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    env = dict(os.environ, PYTHONPATH=str(REPO), PUMA_REL_GATE=str(gate))
+    argv = [*BASE, "--out", str(out), "--agent", "smc_mdi1/*"]
+    argv[argv.index(FAKE_EVALUATOR)] = "tests.reliability.test_results_folder:gated_cell"
     first = subprocess.Popen(
-        [sys.executable, "-m", "leaderboard", *BASE, "--out", str(out), "--agent", "smc_mdi1/*"],
+        [sys.executable, "-m", "leaderboard", *argv],
         cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
         lock_file = out / lock.LOCK_NAME
-        t_end = time.monotonic() + 180
+        t_end = time.monotonic() + 300
         while not (lock_file.is_file() and lock_file.read_text().strip()):
             assert first.poll() is None and time.monotonic() < t_end, first.stderr
             time.sleep(0.1)
         rc, _, err = run(out, "--agent", "casif1/*")
-        assert first.poll() is None, "the first run ended before the second tried (too fast)"
+        assert first.poll() is None
         assert rc == 2 and f"pid {first.pid} on host {socket.gethostname()}" in err, err
+        (gate / "release").touch()
         _, first_err = first.communicate(timeout=300)
     finally:
         first.kill()
@@ -370,6 +389,19 @@ def test_a_full_disk_injected_at_the_fourth_cell(
     assert [r["agent"] for r in rows(out)] == [f"smc_mdi1/{a}" for a in
                                                ("none", "repulsive_forces", "repulsive_torques")]  # fmt: skip
     assert_failed_doc(out, "No space left on device")
+    assert_consistent(out)
+
+
+def test_a_report_file_that_cannot_be_written_marks_the_run_failed(tmp_path: Path) -> None:
+    """The cells are recorded (status complete), then the report fails: leaderboard.json
+    is set back to failed with the reason, exit 2 naming the file."""
+    out = tmp_path / "out"
+    (out / "LEADERBOARD.md").mkdir(parents=True)
+    rc, _, err = run(out, *TWO)
+    assert rc == 2 and "Traceback" not in err
+    assert f"error: cannot write {out / 'LEADERBOARD.md'}: Is a directory" in err, err
+    assert len(rows(out)) == 2  # the cells are kept
+    assert_failed_doc(out, "report: cannot write", "LEADERBOARD.md")
     assert_consistent(out)
 
 
