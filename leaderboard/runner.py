@@ -80,6 +80,13 @@ __all__ = [
     "atomic_write_text",
     "atomic_write_bytes",
     "provenance_base",
+    "CHECKSUM_COLUMN",
+    "WriteError",
+    "row_checksum",
+    "verify_kept_rows",
+    "read_json",
+    "write_provenance",
+    "mark_failed",
 ]
 
 DEFAULT_EVALUATOR = "leaderboard.evaluate:run_cell"

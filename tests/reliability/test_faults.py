@@ -359,10 +359,12 @@ def test_kill_9_of_the_leaderboard_leaves_no_worker_alive(tmp_path: Path) -> Non
         workers = {int(p.name.split("-")[1]) for p in sync.glob("running-*")}
         assert workers <= {p.pid for p in family}
         assert len(family) >= 3, [p.cmdline() for p in family]  # 2 workers + resource tracker
+        t_kill = time.monotonic()
         proc.kill()
         proc.wait(timeout=30)
         alive = _wait_gone(family, timeout=10.0)
         assert not alive, [(p.pid, p.cmdline()) for p in alive]
+        print(f"\n{len(family)} descendants gone {time.monotonic() - t_kill:.2f} s after kill -9")
     finally:
         proc.kill()
         for p in family:
