@@ -568,7 +568,8 @@ def verify_kept_rows(
     casual edits, not against someone who can write the folder.)"""
     csv_path = out_dir / CSV_NAME
     plan = {c.key: c for c in cells}
-    recorded = prev.get("cells") if isinstance(prev.get("cells"), dict) else {}
+    cells_doc = prev.get("cells")
+    recorded: dict[str, Any] = cells_doc if isinstance(cells_doc, dict) else {}
     hint = "remove the row from the CSV, or run without --resume to recompute everything"
     seen: set[str] = set()
     for line, r in enumerate(rows, start=2):  # line 1 is the header
