@@ -706,15 +706,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The CLI. Every refused input (a model file, its config, an env kwarg or space it asks
+    for, an unwritable ``--json``) ends with ``error: ...`` on stderr and exit status 2,
+    never a traceback."""
     args = build_parser().parse_args(argv)
-    from agents.loading import CheckpointError, load_agent
+    from gymnasium import error as gym_error
 
     try:
-        torch_threads()
-        agents = [load_agent(m) for m in args.models]
-    except CheckpointError as exc:
+        return _run(args, argv)
+    except (ValueError, gym_error.Error, OSError) as exc:  # CheckpointError is a ValueError
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _run(args: argparse.Namespace, argv: list[str] | None) -> int:
+    from agents.loading import load_agent
+
+    torch_threads()
+    agents = [load_agent(m) for m in args.models]
     from agents.train import _trajectory_hash
 
     out: dict[str, Any] = {
@@ -733,18 +742,14 @@ def main(argv: list[str] | None = None) -> int:
         rows = []
         for agent in agents:
             task = TASK_PRESETS[args.task].task if args.task else None
-            try:
-                rows.extend(leaderboard_rows(agent, plant=args.plant, seed=args.seed, task=task))
-                if args.references and agent is agents[0]:
-                    for ref in REFERENCES:
-                        rows.extend(
-                            leaderboard_rows(
-                                agent, plant=args.plant, seed=args.seed, task=task, reference=ref
-                            )
+            rows.extend(leaderboard_rows(agent, plant=args.plant, seed=args.seed, task=task))
+            if args.references and agent is agents[0]:
+                for ref in REFERENCES:
+                    rows.extend(
+                        leaderboard_rows(
+                            agent, plant=args.plant, seed=args.seed, task=task, reference=ref
                         )
-            except CheckpointError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
+                    )
         if rows:
             scores = row_scores(pd.DataFrame(rows))
             for r, s in zip(rows, scores["score"], strict=True):
@@ -756,20 +761,16 @@ def main(argv: list[str] | None = None) -> int:
         scenarios = eval_scenarios(n)
         runs = []
         for agent in agents:
-            try:
-                runs.append(
-                    evaluate_agent(
-                        agent,
-                        scenarios,
-                        plant=args.plant,
-                        task=args.task,
-                        seed=args.seed,
-                        progress=_progress_printer(progress, n, agent.path.parent.name),
-                    )
+            runs.append(
+                evaluate_agent(
+                    agent,
+                    scenarios,
+                    plant=args.plant,
+                    task=args.task,
+                    seed=args.seed,
+                    progress=_progress_printer(progress, n, agent.path.parent.name),
                 )
-            except CheckpointError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
+            )
         refs: dict[str, list[dict[str, Any]]] = {}
         if args.references or args.acceptance:
             preset_name = args.task or _preset_of(agents[0])

@@ -43,16 +43,11 @@ New built-in agents are added with :func:`register_agent`.
 
 from __future__ import annotations
 
-import contextlib
 import difflib
 import fnmatch
 import importlib
 import json
 import os
-import shutil
-import tempfile
-import zipfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -160,17 +155,28 @@ def builtin_agents() -> list[AgentSpec]:
     return list(_REGISTRY.values())
 
 
-def _read_config(folder: Path) -> dict[str, Any]:
-    cfg_path = folder / "config.json"
-    if not cfg_path.exists():
-        return {}
+def _loading() -> Any:
+    """``agents.loading``: the checks and bounded readers of checkpoint files (numpy only;
+    torch is imported when a model is loaded)."""
     try:
-        cfg = json.loads(cfg_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise AgentError(f"agent config {cfg_path} is not valid JSON: {exc}") from None
-    if not isinstance(cfg, dict):
-        raise AgentError(f"agent config {cfg_path} must be a JSON object")
-    return cfg
+        from agents import loading
+    except ImportError as exc:  # pragma: no cover - agents/ ships with the leaderboard
+        raise AgentError(f"reading agent model files needs the agents package ({exc})") from None
+    return loading
+
+
+def _read_config(folder: Path) -> dict[str, Any]:
+    """``folder/config.json`` read and checked as ``agents.loading.read_config`` does (a
+    regular file inside the folder, size-capped, allow-listed fields), or ``{}`` if there
+    is none (a plain ``model.save`` zip)."""
+    cfg_path = folder / "config.json"
+    if not os.path.lexists(cfg_path):
+        return {}
+    loading = _loading()
+    try:
+        return loading.read_config(folder)
+    except loading.CheckpointError as exc:
+        raise AgentError(str(exc).replace("checkpoint config", "agent config", 1)) from None
 
 
 def _spec_from_config(name: str, model: Path, cfg: dict[str, Any], description: str) -> AgentSpec:
@@ -199,7 +205,7 @@ def _spec_from_config(name: str, model: Path, cfg: dict[str, Any], description: 
             controller=str(controller),
             avoidance=str(avoidance),
             path=str(model),
-            stochastic=bool(cfg.get("stochastic", False)),
+            stochastic=cfg.get("stochastic", False),
             action_mode=str(action_mode),
             task=task,
             algo=cfg.get("algo"),
@@ -219,7 +225,7 @@ def shipped_agents(checkpoint_dir: str | Path | None = None) -> list[AgentSpec]:
     out = []
     for folder in sorted(p for p in root.iterdir() if p.is_dir()):
         model = folder / "model.zip"
-        if not model.exists():
+        if not os.path.lexists(model):
             continue
         cfg = _read_config(folder)
         out.append(
@@ -301,22 +307,31 @@ def all_agents(checkpoint_dir: str | Path | None = None) -> list[AgentSpec]:
 
 
 def _user_model_spec(token: str) -> AgentSpec:
-    model = Path(token)
-    if not model.exists():
+    """The spec of a user's model file (or folder holding ``model.zip``). The path is made
+    absolute but not resolved: a ``config.json`` is looked for beside the name the user
+    gave, and a folder's ``model.zip`` may not point outside the folder."""
+    model = Path(os.path.abspath(token))
+    if not os.path.lexists(model):
         raise AgentError(f"agent model file {token} not found")
     if model.is_dir():
-        model = model / "model.zip"
-        if not model.exists():
+        folder, model = model, model / "model.zip"
+        if not os.path.lexists(model):
             raise AgentError(f"agent folder {token} has no model.zip")
+        real, real_folder = Path(os.path.realpath(model)), Path(os.path.realpath(folder))
+        if real_folder not in real.parents:
+            raise AgentError(
+                f"agent model file {model} resolves to {real}, outside its folder {token} (a "
+                "symlink?): only regular files inside the folder are read"
+            )
     try:
-        rel = os.path.relpath(model.resolve(), Path.cwd())
+        rel = os.path.relpath(model, Path.cwd())
     except ValueError:
-        rel = str(model.resolve())
+        rel = str(model)
     if rel.startswith(".."):
-        rel = str(model.resolve())
+        rel = str(model)
     name = "user:" + (rel[:-4] if rel.endswith(".zip") else rel)
     cfg = _read_config(model.parent)
-    return _spec_from_config(name, model.resolve(), cfg, f"user model {token}")
+    return _spec_from_config(name, model, cfg, f"user model {token}")
 
 
 def _object_spec(token: str) -> AgentSpec:
@@ -422,29 +437,26 @@ def expected_observation_size(task: str) -> int:
 
 
 def _zip_metadata(path: Path) -> dict[str, Any]:
-    try:
-        with zipfile.ZipFile(path) as zf:
-            data = json.loads(zf.read("data"))
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
-        raise AgentError(
-            f"agent model file {path} is not a readable Stable-Baselines3 model (corrupt?): {exc}"
-        ) from None
-    if not isinstance(data, dict):
-        raise AgentError(f"agent model file {path} is not a readable Stable-Baselines3 model")
-    return data
+    """The plain-JSON ``data`` member of the SB3 zip ``path`` (never unpickled), read by
+    ``agents.loading.read_model_data``: the member inflated as a stream and refused past
+    ``MAX_DATA_BYTES`` (a 1.5 MB zip whose ``data`` inflates to 1 GB costs a few MB)."""
+    loading = _loading()
+
+    def error(msg: str) -> AgentError:
+        return AgentError(
+            f"agent model file {path} is not a readable Stable-Baselines3 model (corrupt?): {msg}"
+        )
+
+    return loading.read_model_data(path, error=error)
 
 
-def _space_shape(data: dict[str, Any], key: str) -> tuple[int, ...] | None:
+def _space_shape(data: dict[str, Any], key: str, path: Path) -> tuple[int, ...] | None:
+    """The ``_shape`` of space ``key`` (``agents.loading.space_shape``: bounded, integers),
+    ``None`` if the data has no such space."""
     space = data.get(key)
     if not isinstance(space, dict) or "_shape" not in space:
         return None
-    raw = space["_shape"]
-    try:
-        values = json.loads(raw) if isinstance(raw, str) else raw
-        return tuple(int(v) for v in values)
-    except (TypeError, ValueError, json.JSONDecodeError):
-        text = str(raw).strip("()[] ")
-        return tuple(int(v) for v in text.split(",") if v.strip())
+    return _loading().space_shape(data, key, f"agent model file {path}", error=AgentError)
 
 
 def _detect_algo(data: dict[str, Any]) -> str:
@@ -469,15 +481,13 @@ def _plain_policy_kwargs(data: dict[str, Any]) -> dict[str, Any] | None:
     return pk
 
 
-@contextlib.contextmanager
-def _checkpoint_folder(model: Path, algo: str, task: str | None) -> Iterator[Path]:
-    """A folder ``agents.loading.load_agent`` can read for ``model``: its own folder when a
-    ``config.json`` lies beside it (as ``agents.train`` writes it), else a temporary folder
-    with a link to the model and a ``config.json`` made from the zip's plain-JSON metadata
-    (algorithm, ``policy_kwargs``): a plain ``model.save`` zip from elsewhere."""
-    if (model.parent / "config.json").is_file():
-        yield model
-        return
+def _model_config(model: Path, algo: str, task: str | None) -> dict[str, Any] | None:
+    """The config ``agents.loading.load_agent`` loads ``model`` with: ``None`` (it reads the
+    ``config.json`` beside the model, as ``agents.train`` writes it), else one made from
+    the zip's plain-JSON metadata (algorithm, ``policy_kwargs``): a plain ``model.save``
+    zip from elsewhere."""
+    if os.path.lexists(model.parent / "config.json"):
+        return None
     data = _zip_metadata(model)
     pk = _plain_policy_kwargs(data)
     if pk is None:
@@ -487,37 +497,23 @@ def _checkpoint_folder(model: Path, algo: str, task: str | None) -> Iterator[Pat
             'it with {"algo": "...", "policy_kwargs": {"net_arch": [...], "activation_fn": '
             '"ReLU"}} (see agents/README.md)'
         )
-    cfg = {"algo": algo, "policy_kwargs": pk, "env_kwargs": {"task": task} if task else {}}
-    with tempfile.TemporaryDirectory(prefix="puma_lb_model_") as tmp:
-        folder = Path(tmp)
-        try:
-            (folder / "model.zip").symlink_to(model.resolve())
-        except OSError:
-            shutil.copyfile(model, folder / "model.zip")
-        (folder / "config.json").write_text(json.dumps(cfg))
-        yield folder / "model.zip"
+    return {"algo": algo, "policy_kwargs": pk, "env_kwargs": {"task": task} if task else {}}
 
 
 def _safe_load(model: Path, algo: str, task: str | None) -> Any:
     """Load ``model`` with ``agents.loading.load_agent`` (no unpickling: the network is
     rebuilt from JSON and the weights read as plain tensors); :class:`AgentError` if not."""
+    loading = _loading()
+    config = _model_config(model, algo, task)
     try:
-        from agents.loading import CheckpointError, load_agent
+        return loading.load_agent(model, task=task, config=config)
+    except loading.CheckpointError as exc:
+        raise AgentError(f"agent model file {model} cannot be loaded: {exc}") from None
     except ImportError as exc:
         raise AgentError(
-            f"loading agent model {model} needs the agents package and torch/stable-baselines3: "
+            f"loading agent model {model} needs torch and stable-baselines3: "
             f"pip install 'puma-gym[rl]' ({exc})"
         ) from None
-    with _checkpoint_folder(model, algo, task) as path:
-        try:
-            return load_agent(path, task=task)
-        except CheckpointError as exc:
-            raise AgentError(f"agent model file {model} cannot be loaded: {exc}") from None
-        except ImportError as exc:
-            raise AgentError(
-                f"loading agent model {model} needs torch and stable-baselines3: "
-                f"pip install 'puma-gym[rl]' ({exc})"
-            ) from None
 
 
 def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
@@ -543,11 +539,11 @@ def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
     if spec.kind != "sb3":
         return spec
     path = Path(str(spec.path))
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise AgentError(f"agent {spec.name!r}: model file {path} not found")
     data = _zip_metadata(path)
-    obs_shape = _space_shape(data, "observation_space")
-    act_shape = _space_shape(data, "action_space")
+    obs_shape = _space_shape(data, "observation_space", path)
+    act_shape = _space_shape(data, "action_space", path)
     sizes = {t: expected_observation_size(t) for t in TASKS}
     task = spec.task
     if obs_shape is None or len(obs_shape) != 1:

@@ -42,9 +42,11 @@ import numpy as np
 
 from leaderboard.cells import GROUPS, TASKS, Scenario
 from puma_gym.robot import params
+from puma_gym.userfiles import read_user_json
 
 __all__ = [
     "SCENARIO_FILE",
+    "MAX_FILE_BYTES",
     "GENERATION_SEED",
     "N_PER_TASK",
     "RANGES",
@@ -67,6 +69,10 @@ RANGES: dict[str, Any] = {
     "mismatch": [0.0, 0.2],
 }
 """Documented ranges of the evaluation set (see the module docstring)."""
+
+MAX_FILE_BYTES = 4 * 1024 * 1024
+"""Largest scenario file read (bytes), checked before it is read (``puma_gym.userfiles``;
+the shipped file is under 5 KB)."""
 
 PINNED_SHA256 = "4eb8cfcba007dd2a86e49783a65fdf1dbb3fb557df75707a83fc02daeaf8db74"
 """SHA-256 of the shipped ``scenarios.json`` content (see :func:`content_hash`)."""
@@ -191,19 +197,16 @@ def load_scenarios(
 ) -> ScenarioSet:
     """Load and verify a scenario file (default: the shipped ``leaderboard/scenarios.json``).
 
-    Raises :class:`ScenarioFileError`, naming the file, if it is missing or malformed, if its
+    Raises :class:`ScenarioFileError`, naming the file, if it is missing, not a regular file,
+    larger than :data:`MAX_FILE_BYTES`, not UTF-8 JSON (nested at most
+    ``puma_gym.userfiles.MAX_JSON_DEPTH`` deep) or malformed, if its
     content does not match its embedded hash, or (shipped file, or ``expected_sha256`` given)
     if its hash is not the expected one.
     """
     p = Path(path) if path is not None else SCENARIO_FILE
     if expected_sha256 is None and p.resolve() == SCENARIO_FILE.resolve():
         expected_sha256 = PINNED_SHA256
-    try:
-        doc = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ScenarioFileError(f"scenario file {p} not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ScenarioFileError(f"scenario file {p} is not valid JSON: {exc}") from None
+    doc = read_user_json(p, what="scenario file", max_bytes=MAX_FILE_BYTES, error=ScenarioFileError)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT or "scenarios" not in doc:
         raise ScenarioFileError(f"scenario file {p} is not a {FORMAT} document")
     actual = content_hash(doc)

@@ -84,6 +84,7 @@ from puma_gym.robot.params import (
     TORQUE_LIMITS,
     validate_tool_length,
 )
+from puma_gym.userfiles import read_user_json
 
 __all__ = [
     "FORMAT",
@@ -92,6 +93,7 @@ __all__ = [
     "MAX_KNOTS",
     "MAX_DURATION",
     "MIN_KNOT_SPACING",
+    "MAX_FILE_BYTES",
     "THESIS_TRAJECTORY_FILE",
     "WRIST_MARGIN",
     "ELBOW_MARGIN",
@@ -128,6 +130,9 @@ MIN_KNOT_SPACING: Final[float] = 1.0e-6
 knot interval to the fifth power; knots closer than this make it overflow (1e-70 s
 apart: division by zero and NaN samples). 1 us is a thousandth of the default 1 ms
 control step."""
+MAX_FILE_BYTES: Final[int] = 4 * 1024 * 1024
+"""Largest trajectory file read (bytes), checked before it is read (``puma_gym.userfiles``):
+:data:`MAX_KNOTS` knots of all six coordinates, written with ``indent``, take under 1 MB."""
 THESIS_TRAJECTORY_FILE: Final[str] = "thesis_trajectory.json"
 """Name of the reconstructed thesis trajectory in package ``puma_gym.data``."""
 
@@ -764,20 +769,12 @@ def trajectory_from_dict(spec: Mapping[str, Any]) -> Trajectory:
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
-    """Load a trajectory file (JSON, module docstring). ValueError names the bad field."""
+    """Load a trajectory file (JSON, module docstring). ValueError names the file and the
+    bad field. The file must be a regular file of at most :data:`MAX_FILE_BYTES` bytes,
+    UTF-8 JSON nested at most ``puma_gym.userfiles.MAX_JSON_DEPTH`` deep (a FIFO, a device
+    such as ``/dev/zero`` or a huge file is refused before it is read)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ValueError(f"cannot read trajectory file {str(p)!r}: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ValueError(
-            f"trajectory file {str(p)!r} is not UTF-8 text (JSON): byte {exc.start}: {exc.reason}"
-        ) from None
-    try:
-        spec = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"trajectory file {str(p)!r} is not valid JSON: {exc}") from None
+    spec = read_user_json(p, what="trajectory file", max_bytes=MAX_FILE_BYTES, error=ValueError)
     try:
         return trajectory_from_dict(spec)
     except ValueError as exc:
