@@ -722,8 +722,8 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: argparse.Namespace, argv: list[str] | None) -> int:
     from agents.loading import load_agent
 
+    agents = [load_agent(m) for m in args.models]  # refusals come before torch is imported
     torch_threads()
-    agents = [load_agent(m) for m in args.models]
     from agents.train import _trajectory_hash
 
     out: dict[str, Any] = {

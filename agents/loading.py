@@ -575,6 +575,23 @@ def _expected_shapes(
     return None
 
 
+def _check_trajectory_file(cfg: Mapping[str, Any], model_path: Path) -> None:
+    """A trajectory file the config names (``env_kwargs.trajectory``) is read now, bounded
+    (``puma_gym.task.trajectory.load_trajectory``): a bad one is refused before torch is
+    imported instead of when the env is made."""
+    traj = (cfg.get("env_kwargs") or {}).get("trajectory")
+    if traj is None:
+        return
+    from puma_gym.task.trajectory import load_trajectory
+
+    try:
+        load_trajectory(traj)
+    except ValueError as exc:
+        raise CheckpointError(
+            f"checkpoint {model_path}: config.json env_kwargs.trajectory cannot be used: {exc}"
+        ) from None
+
+
 def load_agent(
     path: str | Path,
     *,
@@ -609,6 +626,7 @@ def load_agent(
             f"checkpoint {model_path}: algo {cfg.get('algo')!r} is not one the safe loader "
             f"rebuilds ({sorted(POLICY_CLASSES)})"
         )
+    _check_trajectory_file(cfg, model_path)
     with open_user_zip(
         model_path, what=what, max_bytes=MAX_MODEL_BYTES, within=folder, error=CheckpointError
     ) as zf:
@@ -673,7 +691,7 @@ def load_agent(
     n_params = policy_parameter_count(algo, raw_kwargs, math.prod(obs_shape), act_shape[0])
     if n_params > MAX_POLICY_PARAMETERS:
         raise CheckpointError(
-            f"checkpoint {model_path}: policy_kwargs {raw_kwargs!r:.120} ask for a network "
+            f"checkpoint {model_path}: config.json policy_kwargs {raw_kwargs!r:.120} ask for a network "
             f"of {n_params:.3g} parameters for observation shape {obs_shape}, above the limit "
             f"of {MAX_POLICY_PARAMETERS:.3g} (MAX_POLICY_PARAMETERS); it is not built"
         )

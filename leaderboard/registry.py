@@ -516,6 +516,23 @@ def _safe_load(model: Path, algo: str, task: str | None) -> Any:
         ) from None
 
 
+def _check_trajectory_file(spec: AgentSpec) -> None:
+    """A trajectory file named by the agent's config (``env_kwargs.trajectory``) is read
+    now (bounded: ``puma_gym.task.trajectory.load_trajectory``), so a bad one is refused
+    before any cell runs instead of failing every cell in a worker."""
+    traj = spec.env_kwargs.get("trajectory")
+    if traj is None:
+        return
+    from puma_gym.task.trajectory import load_trajectory
+
+    try:
+        load_trajectory(traj)
+    except (ValueError, TypeError) as exc:
+        raise AgentError(
+            f"agent {spec.name!r}: config.json env_kwargs.trajectory cannot be used: {exc}"
+        ) from None
+
+
 def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
     """Check that ``spec`` can be evaluated; return it completed (task, algo).
 
@@ -567,6 +584,7 @@ def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
     if act_shape != (6,):
         raise AgentError(f"agent model file {path} has action shape {act_shape}; the env's is (6,)")
     algo = spec.algo or _detect_algo(data)
+    _check_trajectory_file(spec)
     if full_load:
         agent = _safe_load(path, algo, task)
         if agent.observation_shape != obs_shape:

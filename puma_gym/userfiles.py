@@ -362,12 +362,12 @@ def read_zip_member(
             data = _read_capped(member, max_bytes)  # type: ignore[arg-type]
     except MemoryError:  # pragma: no cover - never disguise this one
         raise
-    except RuntimeError as exc:  # zipfile: "File ... is encrypted, password required"
-        raise error(f"{label} cannot be read: {exc} (encrypted members are not read)") from None
     except NotImplementedError as exc:  # an unknown compression method (e.g. 99, AES)
         raise error(
             f"{label} cannot be read: {exc} (allowed: stored, deflate, bzip2, lzma)"
         ) from None
+    except RuntimeError as exc:  # zipfile: "File ... is encrypted, password required"
+        raise error(f"{label} cannot be read: {exc} (encrypted members are not read)") from None
     except Exception as exc:  # noqa: BLE001 - BadZipFile (bad CRC), zlib.error, EOFError, ...
         raise error(f"{label} is corrupt: {type(exc).__name__}: {exc}") from None
     if data is None:

@@ -220,3 +220,62 @@ def test_shipped_checkpoint_runs_one_episode(folder: Path) -> None:
     assert size < 5e6, f"{folder.name}/model.zip is {size / 1e6:.1f} MB"
     cfg = json.loads((folder / "config.json").read_text())
     assert cfg["command"][:3] == ["python", "-m", "agents.train"]
+
+
+@pytest.mark.parametrize(
+    ("algo", "policy_kwargs"),
+    [
+        ("SAC", {"net_arch": [16, 8]}),
+        ("SAC", {"net_arch": {"pi": [12], "qf": [20, 4]}, "n_critics": 3}),
+        ("SAC", {"net_arch": []}),
+        ("PPO", {"net_arch": [16, 8]}),
+        ("PPO", {"net_arch": {"pi": [12], "vf": [20, 4]}}),
+        ("PPO", {"net_arch": [16], "use_sde": True}),
+    ],
+)
+def test_parameter_count_matches_the_built_network(algo: str, policy_kwargs: dict) -> None:
+    """The count the loader bounds before building a network is the built network's own
+    (SB3 builds it; its parameters() counted, SAC's target critics included)."""
+    import importlib
+
+    from gymnasium import spaces
+
+    from agents.loading import POLICY_CLASSES, policy_parameter_count
+
+    n_obs, n_act = 30, 6
+    module, cls = POLICY_CLASSES[algo]
+    policy = getattr(importlib.import_module(module), cls)(
+        spaces.Box(-np.inf, np.inf, (n_obs,), np.float64),
+        spaces.Box(-1.0, 1.0, (n_act,), np.float32),
+        lambda _: 0.0,
+        **policy_kwargs,
+    )
+    built = sum(p.numel() for p in policy.state_dict().values())
+    assert policy_parameter_count(algo, policy_kwargs, n_obs, n_act) == built
+
+
+def test_a_network_above_the_cap_is_refused_before_it_is_built(
+    tiny_checkpoint: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """net_arch [40000, 40000] would be 1.6e9 parameters (6 GB): refused, never built."""
+    import stable_baselines3.sac.policies as sac_policies
+
+    ck = _copy(tiny_checkpoint, tmp_path / "c")
+    cfg = json.loads((ck / "config.json").read_text())
+    cfg["policy_kwargs"]["net_arch"] = [40000, 40000]
+    (ck / "config.json").write_text(json.dumps(cfg))
+
+    def never(*a: object, **k: object) -> None:
+        raise AssertionError("the policy was built")
+
+    monkeypatch.setattr(sac_policies.SACPolicy, "__init__", never)
+    with pytest.raises(CheckpointError, match="MAX_POLICY_PARAMETERS"):
+        load_agent(ck)
+
+
+def test_a_config_given_in_memory_is_checked_like_a_file(tiny_checkpoint: Path) -> None:
+    cfg = json.loads((tiny_checkpoint / "config.json").read_text())
+    agent = load_agent(tiny_checkpoint / "model.zip", config=cfg, task="position")
+    assert agent.observation_shape == (30,)
+    with pytest.raises(CheckpointError, match="stochastic must be a JSON boolean"):
+        load_agent(tiny_checkpoint / "model.zip", config={**cfg, "stochastic": "false"})

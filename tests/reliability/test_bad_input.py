@@ -1065,6 +1065,349 @@ case("stack-rate-thesis-mode", STACK, "extra_self_motion_rate with reference_mod
 case("reference-rate-thesis-mode", STACK, "JointReferenceGenerator(mode='thesis').step(qs_ddot=...)",
      reference_step_thesis_with_rate, names=("qs_ddot", "clik"))
 
+# ----------------------------------------------------------------------------- files read from users
+FILES = "files read from users"
+ZIP_BOMB_LB = (
+    "leaderboard/registry.py:_zip_metadata reads the whole 'data' member (zf.read) before any "
+    "size check: a 1 MB model.zip whose data inflates to 1 GB took 2.1 GB of memory before the "
+    "refusal (the 64 MB guard of agents/loading.py was skipped on the leaderboard path)"
+)
+CONFIG_READ_BUG = (
+    "agents/loading.py:read_config and leaderboard/registry.py:_read_config read config.json "
+    "whole (read_text after exists()/is_file()): a config.json symlinked to /dev/zero grew "
+    "past 3 GB in 4 s, a FIFO hung the reader, a 4 GB sparse file was read whole"
+)
+TRAJ_READ_BUG = (
+    "puma_gym/task/trajectory.py:load_trajectory reads the file whole (read_text) and lets "
+    "json.loads' RecursionError out: env_kwargs.trajectory '/dev/zero' in a checkpoint's "
+    "config.json (leaderboard and agents.evaluate) grew past 3 GB, a FIFO hung"
+)
+SCEN_READ_BUG = (
+    "leaderboard/scenarios.py:load_scenarios reads the scenario file whole (read_text): "
+    "--scenario-file /dev/zero grew without bound, and a document nested 200,000 deep raised "
+    "RecursionError out of main()"
+)
+NET_ARCH_BUG = (
+    "agents/loading.py:load_agent builds the network from policy_kwargs before any bound: "
+    "net_arch [40000, 40000] in a 1 KB config.json allocated > 3 GB before the weights were "
+    "checked"
+)
+SPACE_SIZE_BUG = (
+    "agents/loading.py:load_agent builds spaces.Box from the zip's observation_space._shape "
+    "unbounded: [1000000000] allocated > 3 GB (low/high arrays) in load_agent without task= "
+    "and in agents.evaluate"
+)
+ENV_ID_BUG = (
+    "config.json env_id was not checked against puma_gym.ENV_IDS: 'this:Foo-v0' reached "
+    "gym.make, which imports the module 'this' (the Zen of Python is printed) before failing"
+)
+ZIP_TRACEBACK_BUG = (
+    "agents/loading.py:_read_member and leaderboard/registry.py:_zip_metadata let zipfile's "
+    "own errors out as tracebacks: a bad CRC (BadZipFile), corrupt deflate data (zlib.error), "
+    "an encrypted member (RuntimeError), compression method 99 (NotImplementedError); a JSON "
+    "config nested 200,000 deep raised RecursionError"
+)
+CONFIG_TYPE_BUG = (
+    "agents/loading.py:load_agent and leaderboard/registry.py:_spec_from_config/_space_shape "
+    "do not check the types of config fields: \"observation_shape\": 30 and \"env_kwargs\": "
+    "[1, 2] raise TypeError, _shape \"abc\" and a non-UTF-8 config.json (registry) give "
+    "messages that do not name the file"
+)
+EVALUATE_BUG = (
+    "agents/evaluate.py:main catches only CheckpointError: an env kwarg of the checkpoint "
+    "the env refuses (gymnasium's or the env's ValueError) ends in a traceback, exit 1"
+)
+STOCHASTIC_BUG = (
+    "leaderboard/registry.py:_spec_from_config and agents/loading.py:load_agent read "
+    "\"stochastic\": \"false\" as True (bool('false'))"
+)
+
+_ZERO_MB = b"\0" * (1 << 20)
+
+
+@functools.cache
+def deflated_zeros(mib: int) -> tuple[bytes, int]:
+    """A raw deflate stream of ``mib`` MiB of zeros, built from one compressed MiB (after a
+    full flush, each MiB compresses to the same bytes: 1 KB each), and its CRC-32."""
+    import zlib
+
+    c = zlib.compressobj(9, zlib.DEFLATED, -15)
+    block = c.compress(_ZERO_MB) + c.flush(zlib.Z_FULL_FLUSH)
+    stream = block * mib + c.flush(zlib.Z_FINISH)
+    crc = 0
+    for _ in range(mib):
+        crc = zlib.crc32(_ZERO_MB, crc)
+    return stream, crc
+
+
+def raw_zip(entries: list[dict[str, Any]]) -> bytes:
+    """A zip archive written byte by byte, so its headers can lie: each entry has ``name``
+    and ``payload`` (the stored bytes) and optionally ``method`` (0), ``crc`` (of the
+    payload), ``size`` (the uncompressed size its headers declare) and ``flags``."""
+    import struct
+    import zlib
+
+    out, central = bytearray(), bytearray()
+    for e in entries:
+        name, payload = e["name"].encode(), e["payload"]
+        method, flags = e.get("method", 0), e.get("flags", 0)
+        crc = e.get("crc", zlib.crc32(payload))
+        size = e.get("size", len(payload))
+        offset = len(out)
+        out += struct.pack("<4s5H3L2H", b"PK\x03\x04", 20, flags, method, 0, 0x21, crc,
+                           len(payload), size, len(name), 0) + name + payload
+        central += struct.pack("<4s6H3L5H2L", b"PK\x01\x02", 20, 20, flags, method, 0, 0x21,
+                               crc, len(payload), size, len(name), 0, 0, 0, 0, 0, offset) + name
+    n = len(entries)
+    end = struct.pack("<4s4H2LH", b"PK\x05\x06", 0, 0, n, n, len(central), len(out), 0)
+    return bytes(out + central + end)
+
+
+def with_data(**entry: Any) -> Callable[[Path], Path]:
+    """A checkpoint folder whose model.zip has a hand-made 'data' member (``entry``: the
+    :func:`raw_zip` fields; default the real data, stored) and the real weights."""
+
+    def build(tmp: Path) -> Path:
+        m = members()
+        data = {"name": "data", "payload": m["data"], **entry}
+        zbytes = raw_zip([data, {"name": "policy.pth", "payload": m["policy.pth"]}])
+        return write_ckpt(tmp, f"zip_{abs(hash(repr(sorted(entry))))}", zip_bytes=zbytes)
+
+    return build
+
+
+def zip_bomb(lying: bool = False) -> Callable[[Path], Path]:
+    """model.zip (1 MB) whose 'data' inflates to 1 GiB of zeros; ``lying``: its headers
+    say 1000 bytes."""
+
+    def build(tmp: Path) -> Path:
+        stream, crc = deflated_zeros(1024)
+        size = 1000 if lying else 1024 << 20
+        return with_data(payload=stream, method=8, crc=crc, size=size)(tmp)
+
+    return build
+
+
+def many_members(tmp: Path) -> Path:
+    entries = [{"name": f"m{i}", "payload": b""} for i in range(300)]
+    m = members()
+    entries += [{"name": "data", "payload": m["data"]}, {"name": "policy.pth", "payload": m["policy.pth"]}]
+    return write_ckpt(tmp, "many", zip_bytes=raw_zip(entries))
+
+
+def ckpt_config(name: str, **changes: Any) -> Callable[[Path], Path]:
+    """The checkpoint with its config.json updated by ``changes``."""
+
+    def build(tmp: Path) -> Path:
+        cfg = json.loads((checkpoint() / "config.json").read_text())
+        cfg.update(changes)
+        return write_ckpt(tmp, name, config=cfg)
+
+    return build
+
+
+def ckpt_config_file(name: str, make_file: Callable[[Path], None]) -> Callable[[Path], Path]:
+    """The checkpoint whose config.json is made by ``make_file(path)`` (a link, FIFO, ...)."""
+
+    def build(tmp: Path) -> Path:
+        folder = write_ckpt(tmp, name)
+        (folder / "config.json").unlink()
+        make_file(folder / "config.json")
+        return folder
+
+    return build
+
+
+def ckpt_data(name: str, space: str, shape: Any) -> Callable[[Path], Path]:
+    """The checkpoint whose zip's data has ``space``'s _shape set to ``shape``."""
+
+    def build(tmp: Path) -> Path:
+        m = members()
+        data = json.loads(m["data"])
+        data[space]["_shape"] = shape
+        return write_ckpt(tmp, name, zip_members={**m, "data": json.dumps(data).encode()})
+
+    return build
+
+
+def lb_folder(build: Callable[[Path], Path]) -> Callable[[Path], Any]:
+    """``--agent <folder>/model.zip`` through the registry (resolve + validate, full load)."""
+    return lb_agent(lambda t: build(t) / "model.zip")
+
+
+def link_to(target: str) -> Callable[[Path], None]:
+    return lambda p: p.symlink_to(target)
+
+
+def sparse_file(p: Path) -> None:
+    with open(p, "wb") as f:
+        f.truncate(4 << 30)  # 4 GiB, no block on disk
+
+
+def deep_json(p: Path) -> None:
+    p.write_text("[" * 200_000 + "]" * 200_000)
+
+
+def fifo(p: Path) -> None:
+    import os
+    import threading
+    import time
+
+    os.mkfifo(p)
+
+    def unblock() -> None:  # if a reader blocks on the FIFO, give it EOF after 10 s
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            time.sleep(0.5)
+        with contextlib.suppress(OSError):
+            os.close(os.open(p, os.O_WRONLY | os.O_NONBLOCK))
+
+    threading.Thread(target=unblock, daemon=True).start()
+
+
+def not_imported(module: str, run: Callable[[Path], Any]) -> Callable[[Path], Any]:
+    """``run``, then check that ``module`` was not imported by it."""
+    import sys
+
+    def wrapped(tmp: Path) -> Any:
+        assert module not in sys.modules
+        try:
+            return run(tmp)
+        finally:
+            assert module not in sys.modules, f"{module} was imported"
+
+    return wrapped
+
+
+def traj_special(make_file: Callable[[Path], None]) -> Callable[[Path], Any]:
+    def run(tmp: Path) -> Any:
+        p = inputs(tmp) / "special.json"
+        make_file(p)
+        return make(trajectory=str(p))
+
+    return run
+
+
+def scen_special(make_file: Callable[[Path], None]) -> Callable[[Path], None]:
+    def run(tmp: Path) -> None:
+        p = inputs(tmp) / "special.json"
+        make_file(p)
+        run_cli(tmp, ["--scenario-file", str(p)])
+
+    return run
+
+
+def run_evaluate(tmp: Path, argv: list[str]) -> None:
+    """``python -m agents.evaluate`` in-process; :class:`CLIError` with the exit status and
+    stderr if it refuses."""
+    from agents.evaluate import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main([*argv, "--no-progress", "--plant", "analytic"])
+    if rc != 0:
+        raise CLIError(f"rc={rc}: {err.getvalue()}")
+
+
+def evaluate_on(build: Callable[[Path], Path]) -> Callable[[Path], None]:
+    return lambda tmp: run_evaluate(tmp, [str(build(tmp))])
+
+
+DEV_ZERO = "/dev/zero"
+case("file-lb-zip-bomb", FILES, "--agent <1 MB model.zip whose data inflates to 1 GiB>",
+     lb_folder(zip_bomb()), AgentError, names=("model.zip", "'data'", "4194304 byte limit"),
+     fixed=ZIP_BOMB_LB)
+case("file-zip-bomb", FILES, "load_agent(<1 MB model.zip whose data inflates to 1 GiB>)",
+     safe_load(zip_bomb()), CheckpointError, names=("model.zip", "'data'", "byte limit"))
+case("file-zip-bomb-lying", FILES, "--agent <the zip bomb, its headers say 1000 bytes>",
+     lb_folder(zip_bomb(lying=True)), AgentError, names=("model.zip", "'data'", "corrupt"))
+case("file-zip-bad-crc", FILES, "'data' with a wrong CRC-32",
+     safe_load(with_data(crc=1234)), CheckpointError,
+     names=("model.zip", "'data'", "corrupt", "CRC"), fixed=ZIP_TRACEBACK_BUG)
+case("file-zip-bad-deflate", FILES, "'data' deflated, its bytes garbage",
+     safe_load(with_data(method=8, payload=b"\xff" * 64, size=1000)), CheckpointError,
+     names=("model.zip", "'data'", "corrupt"), fixed=ZIP_TRACEBACK_BUG)
+case("file-zip-encrypted", FILES, "'data' flagged encrypted",
+     lb_folder(with_data(flags=1)), AgentError, names=("model.zip", "'data'", "encrypted"),
+     fixed=ZIP_TRACEBACK_BUG)
+case("file-zip-method-99", FILES, "'data' with compression method 99 (AES)",
+     safe_load(with_data(method=99)), CheckpointError,
+     names=("model.zip", "'data'", "compression method", "deflate"), fixed=ZIP_TRACEBACK_BUG)
+case("file-zip-many-members", FILES, "model.zip with 302 members",
+     safe_load(many_members), CheckpointError, names=("model.zip", "302 members", "256"))
+case("file-config-dev-zero", FILES, "config.json a symlink to /dev/zero",
+     safe_load(ckpt_config_file("zero", link_to(DEV_ZERO))), CheckpointError,
+     names=("config.json", "/dev/zero", "outside its folder"), fixed=CONFIG_READ_BUG)
+case("file-lb-config-dev-zero", FILES, "--agent <folder whose config.json links to /dev/zero>",
+     lb_folder(ckpt_config_file("zero", link_to(DEV_ZERO))), AgentError,
+     names=("config.json", "/dev/zero", "outside its folder"), fixed=CONFIG_READ_BUG)
+case("file-lb-config-fifo", FILES, "--agent <folder whose config.json is a FIFO>",
+     lb_folder(ckpt_config_file("fifo", fifo)), AgentError,
+     names=("config.json", "FIFO", "regular file"), fixed=CONFIG_READ_BUG)
+case("file-config-sparse", FILES, "config.json a 4 GiB sparse file",
+     safe_load(ckpt_config_file("sparse", sparse_file)), CheckpointError,
+     names=("config.json", "4294967296 bytes", "1048576 byte limit"), fixed=CONFIG_READ_BUG)
+case("file-config-deep", FILES, "config.json nested 200,000 deep",
+     lb_folder(ckpt_config_file("deep", deep_json)), AgentError,
+     names=("config.json", "nested 200000 deep", "limit of 64"), fixed=ZIP_TRACEBACK_BUG)
+case("file-lb-config-not-utf8", FILES, "--agent <folder whose config.json is not UTF-8>",
+     lb_folder(ckpt_config_file("utf8", lambda p: p.write_bytes(b"\xff\xfe{}"))), AgentError,
+     names=("config.json", "UTF-8"), fixed=CONFIG_TYPE_BUG)
+case("file-lb-config-env-id", FILES, "config.json env_id='this:Foo-v0'",
+     not_imported("this", lb_folder(ckpt_config("envid", env_id="this:Foo-v0"))), AgentError,
+     names=("config.json", "env_id 'this:Foo-v0'", "Puma560AvoidSelfMotion-v0"), fixed=ENV_ID_BUG)
+case("file-config-env-id", FILES, "load_agent, config.json env_id='this:Foo-v0'",
+     not_imported("this", safe_load(ckpt_config("envid", env_id="this:Foo-v0"))),
+     CheckpointError, names=("config.json", "env_id 'this:Foo-v0'"), fixed=ENV_ID_BUG)
+case("file-lb-config-env-kwargs-list", FILES, "config.json env_kwargs=[1, 2]",
+     lb_folder(ckpt_config("ekw", env_kwargs=[1, 2])), AgentError,
+     names=("config.json", "env_kwargs must be a JSON object"), fixed=CONFIG_TYPE_BUG)
+case("file-config-env-kwargs-key", FILES, "config.json env_kwargs={'render_mode': 'human'}",
+     safe_load(ckpt_config("ekk", env_kwargs={"render_mode": "human"})), CheckpointError,
+     names=("config.json", "'render_mode'", "allowed"))
+case("file-config-obs-shape-int", FILES, "config.json observation_shape=30",
+     safe_load(ckpt_config("oshape", observation_shape=30)), CheckpointError,
+     names=("config.json", "observation_shape must be a list"), fixed=CONFIG_TYPE_BUG)
+case("file-data-shape-huge", FILES, "load_agent (no task), observation_space._shape=[1e9]",
+     safe_load(ckpt_data("hugeobs", "observation_space", [1_000_000_000])), CheckpointError,
+     names=("model.zip", "observation_space._shape", "65536"), fixed=SPACE_SIZE_BUG)
+case("file-lb-data-shape-str", FILES, "--agent <model whose observation_space._shape='abc'>",
+     lb_folder(ckpt_data("abcobs", "observation_space", "abc")), AgentError,
+     names=("model.zip", "observation_space._shape", "'abc'"), fixed=CONFIG_TYPE_BUG)
+case("file-config-net-arch-huge", FILES, "config.json policy_kwargs.net_arch=[40000, 40000]",
+     safe_load(ckpt_config("bignet", policy_kwargs={"net_arch": [40000, 40000]})),
+     CheckpointError, names=("config.json", "parameters", "MAX_POLICY_PARAMETERS"),
+     fixed=NET_ARCH_BUG)
+case("file-config-net-arch-str", FILES, "config.json policy_kwargs.net_arch=['128']",
+     safe_load(ckpt_config("strnet", policy_kwargs={"net_arch": ["128"]})), CheckpointError,
+     names=("config.json", "net_arch", "positive integers"))
+case("file-lb-config-stochastic-str", FILES, "config.json stochastic='false'",
+     lb_folder(ckpt_config("stoch", stochastic="false")), AgentError,
+     names=("config.json", "stochastic must be a JSON boolean"), fixed=STOCHASTIC_BUG)
+case("file-traj-dev-zero", FILES, "trajectory='/dev/zero'", env_kw(trajectory=DEV_ZERO),
+     names=("trajectory file", "/dev/zero", "character device"), fixed=TRAJ_READ_BUG)
+case("file-traj-fifo", FILES, "trajectory=<a FIFO>", traj_special(fifo),
+     names=("trajectory file", "special.json", "FIFO"), fixed=TRAJ_READ_BUG)
+case("file-traj-deep", FILES, "trajectory=<JSON nested 200,000 deep>", traj_special(deep_json),
+     names=("trajectory file", "special.json", "nested 200000 deep"), fixed=TRAJ_READ_BUG)
+case("file-lb-config-trajectory", FILES, "--agent <config.json env_kwargs.trajectory='/dev/zero'>",
+     lb_folder(ckpt_config("trajzero", env_kwargs={"task": "thesis", "trajectory": DEV_ZERO})),
+     AgentError, names=("config.json", "trajectory file", "/dev/zero", "character device"),
+     fixed=TRAJ_READ_BUG)
+case("file-scen-dev-zero", FILES, "--scenario-file /dev/zero", cli("--scenario-file", DEV_ZERO),
+     CLIError, names=("rc=2", "scenario file", "/dev/zero", "character device"),
+     fixed=SCEN_READ_BUG)
+case("file-scen-deep", FILES, "--scenario-file <JSON nested 200,000 deep>",
+     scen_special(deep_json), CLIError, names=("rc=2", "scenario file", "nested 200000 deep"),
+     fixed=SCEN_READ_BUG)
+case("file-evaluate-env-kwarg", FILES, "agents.evaluate <config.json env_kwargs "
+     "self_motion_scale=-1>", evaluate_on(ckpt_config(
+         "smscale", env_kwargs={"task": "thesis", "self_motion_scale": -1})), CLIError,
+     names=("rc=2", "error: ", "self_motion_scale"), fixed=EVALUATE_BUG)
+case("file-evaluate-config-dev-zero", FILES, "agents.evaluate <folder whose config.json links to "
+     "/dev/zero>", evaluate_on(ckpt_config_file("zero", link_to(DEV_ZERO))), CLIError,
+     names=("rc=2", "error: ", "config.json", "outside its folder"), fixed=CONFIG_READ_BUG)
+
 # =========================================================================================
 # The tests
 # =========================================================================================
@@ -1137,3 +1480,111 @@ def doc_table() -> str:
     lines += ["", "Fixed bugs of the table (the rows pass; the text is the bug as found):", ""]
     lines += [f"* **{tag}** {cell(text)}" for text, tag in bugs.items() if text not in open_bugs]
     return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- hostile files, from outside
+PEAK_RSS_LIMIT_MB = 600
+"""Peak resident memory allowed for a CLI refusing a hostile file (the issue's bound is 1 GB;
+the refusals measured 150-400 MB, mostly the interpreter, numpy, gymnasium and torch)."""
+_MEASURE = (
+    "import re, resource, runpy, sys\n"
+    "module = sys.argv.pop(1)\n"
+    "try:\n"
+    "    runpy.run_module(module, run_name='__main__', alter_sys=True)\n"
+    "finally:\n"
+    "    try:  # this process image's own high-water mark (ru_maxrss keeps the parent's\n"
+    "        # across fork + exec on Linux)\n"
+    "        status = open('/proc/self/status').read()\n"
+    "        peak = int(re.search(r'VmHWM:\\s+(\\d+)', status).group(1)) // 1024\n"
+    "    except OSError:\n"
+    "        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024\n"
+    "    sys.stderr.write(f'\\nPEAK_RSS_MB {peak}\\n')\n"
+)
+
+
+def _hostile_folder(tmp: Path, kind: str) -> Path:
+    if kind == "zip-bomb":
+        return zip_bomb()(tmp)
+    if kind == "config-dev-zero":
+        return ckpt_config_file("zero", link_to(DEV_ZERO))(tmp)
+    assert kind == "trajectory-dev-zero"
+    return ckpt_config("trajzero", env_kwargs={"task": "thesis", "trajectory": DEV_ZERO})(tmp)
+
+
+HOSTILE_CLI = [
+    ("leaderboard", "zip-bomb", ("model.zip", "'data'", "byte limit")),
+    ("leaderboard", "config-dev-zero", ("config.json", "/dev/zero")),
+    ("leaderboard", "trajectory-dev-zero", ("trajectory file", "/dev/zero")),
+    ("agents.evaluate", "zip-bomb", ("model.zip", "'data'", "byte limit")),
+    ("agents.evaluate", "config-dev-zero", ("config.json", "/dev/zero")),
+    ("agents.evaluate", "trajectory-dev-zero", ("trajectory file", "/dev/zero")),
+]
+
+
+@pytest.mark.parametrize(
+    ("module", "kind", "names"),
+    [
+        pytest.param(*row, id=f"{row[0]}-{row[1]}",
+                     marks=[pytest.mark.slow] if row[1] == "config-dev-zero" else [])
+        for row in HOSTILE_CLI
+    ],
+)
+def test_hostile_file_from_the_cli(module: str, kind: str, names: tuple[str, ...],
+                                   tmp_path: Path) -> None:
+    """The CLI, in a fresh process, refuses a hostile model folder with ``error: ...`` and
+    exit status 2, no traceback, within 60 s and with bounded peak memory (issue 18: R1,
+    R2). Four of the six run in the default suite, the two config ones are marked slow
+    (the in-process rows check them too)."""
+    import os
+    import subprocess
+    import sys
+
+    folder = _hostile_folder(tmp_path, kind)
+    if module == "leaderboard":
+        argv = [*QUICK, "--agent", str(folder / "model.zip"), "--out", str(tmp_path / "out")]
+    else:
+        argv = [str(folder), "--plant", "analytic", "--no-progress"]
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl"}
+    proc = subprocess.run([sys.executable, "-c", _MEASURE, module, *argv], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=60)
+    err = proc.stderr
+    assert proc.returncode == 2, err[-3000:]
+    assert "error: " in err and "Traceback" not in err, err[-3000:]
+    for piece in names:
+        assert piece in err, f"{piece!r} not in {err[-2000:]}"
+    peak = int(re.search(r"PEAK_RSS_MB (\d+)", err).group(1))  # type: ignore[union-attr]
+    assert peak < PEAK_RSS_LIMIT_MB, f"peak RSS {peak} MB"
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_json_depth_is_the_parsed_documents_depth() -> None:
+    """The linear pre-parse depth scan agrees with the depth of the parsed document
+    (counted recursively on the Python objects) on random documents whose strings hold
+    brackets, quotes and escapes."""
+    from puma_gym.userfiles import json_depth
+
+    def depth(obj: Any) -> int:
+        if isinstance(obj, dict):
+            return 1 + max((depth(v) for v in obj.values()), default=0)
+        if isinstance(obj, list):
+            return 1 + max((depth(v) for v in obj), default=0)
+        return 0
+
+    rng = np.random.default_rng(18)
+    pieces = ["[", "]", "{", "}", '"', "\\", "a", "\\\"", "[[", "\n"]
+
+    def doc(level: int) -> Any:
+        kind = rng.integers(0, 4 if level < 12 else 1)
+        if kind == 0:
+            return "".join(rng.choice(pieces, size=rng.integers(0, 6)))
+        if kind == 1:
+            return [doc(level + 1) for _ in range(rng.integers(0, 3))]
+        if kind == 2:
+            return {f"k{i}]": doc(level + 1) for i in range(rng.integers(0, 3))}
+        return float(rng.normal())
+
+    for _ in range(300):
+        obj = doc(0)
+        text = json.dumps(obj, indent=int(rng.integers(0, 2)) or None)
+        assert json_depth(text) == depth(obj), text
+    assert json_depth('"' + '\\"' * 1000) == 0  # an unclosed string: no bracket counted
