@@ -129,7 +129,7 @@ def open_user_file(
     try:
         st = os.stat(real)
     except FileNotFoundError:
-        raise error(f"{what} {shown} not found (No such file or directory)") from None
+        raise error(f"cannot read {what} {shown}: not found (No such file or directory)") from None
     except OSError as exc:
         raise error(f"cannot read {what} {shown}: {exc.strerror or exc}") from None
     if not stat.S_ISREG(st.st_mode):
