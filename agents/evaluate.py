@@ -602,15 +602,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The CLI. Every refused input (a model file, its config, an env kwarg or space it asks
+    for, an unwritable ``--json``) ends with ``error: ...`` on stderr and exit status 2,
+    never a traceback."""
     args = build_parser().parse_args(argv)
-    from agents.loading import CheckpointError, load_agent
+    from gymnasium import error as gym_error
 
     try:
-        torch_threads()
-        agents = [load_agent(m) for m in args.models]
-    except CheckpointError as exc:
+        return _run(args, argv)
+    except (ValueError, gym_error.Error, OSError) as exc:  # CheckpointError is a ValueError
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _run(args: argparse.Namespace, argv: list[str] | None) -> int:
+    from agents.loading import load_agent
+
+    agents = [load_agent(m) for m in args.models]  # refusals come before torch is imported
+    torch_threads()
     out: dict[str, Any] = {
         "models": [str(a.path) for a in agents],
         "plant": args.plant,
@@ -622,20 +631,16 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = eval_scenarios(n)
     runs = []
     for agent in agents:
-        try:
-            runs.append(
-                evaluate_agent(
-                    agent,
-                    scenarios,
-                    plant=args.plant,
-                    task=args.task,
-                    seed=args.seed,
-                    progress=_progress_printer(progress, n, agent.path.parent.name),
-                )
+        runs.append(
+            evaluate_agent(
+                agent,
+                scenarios,
+                plant=args.plant,
+                task=args.task,
+                seed=args.seed,
+                progress=_progress_printer(progress, n, agent.path.parent.name),
             )
-        except CheckpointError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        )
     refs: dict[str, list[dict[str, Any]]] = {}
     if args.references or args.acceptance:
         preset_name = args.task or _preset_of(agents[0])
