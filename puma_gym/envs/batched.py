@@ -78,6 +78,9 @@ from puma_gym.envs.batched_dynamics import (
     BatchedStack,
     wrap_angle,
 )
+from puma_gym.envs.config import EnvConfig
+from puma_gym.envs.observation import ObservationLayout, error_scales
+from puma_gym.envs.scenario import ScenarioSampler
 from puma_gym.robot.kinematics import EULER_SINGULARITY_TOL, EulerSingularityError
 from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
 from puma_gym.task.trajectory import Trajectory
@@ -91,8 +94,6 @@ _SAT = _TL - 1e-12
 _TERMINATIONS = (None, "collision", "diverged", "tracking")
 _COLLISION, _DIVERGED, _TRACKING = 1, 2, 3
 _EULER_ROWS = {"thesis": (0, 1), "vertical_free": (1, 2), "position": ()}
-# the single env's info has "obstacle_radius" since the radius became randomisable
-_INFO_RADIUS = "obstacle_radius" in single._RESET_OPTIONS
 
 
 @lru_cache(maxsize=8)
@@ -139,8 +140,9 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         full_info: build the full info dict (the single env's keys as arrays, with masks).
             ``False`` returns only ``final_obs`` / ``final_info`` (SAME_STEP) and saves
             about a third of the step time at N = 64.
-        **kwargs: the keyword arguments of ``Puma560AvoidEnv`` (validated by it);
-            ``plant`` defaults to (and must be) ``"analytic"``.
+        **kwargs: the keyword arguments of ``Puma560AvoidEnv`` (validated by
+            :class:`~puma_gym.envs.config.EnvConfig`, as the single env's), or
+            ``config=EnvConfig(...)``; ``plant`` defaults to (and must be) ``"analytic"``.
 
     Observations are ``(N, 21 + 3 m)`` float64, actions ``(N, 6)`` in [-1, 1] (float32
     space; any real dtype accepted, as the single env). ``reset(seed=int)`` seeds env i
@@ -165,21 +167,27 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         if mode is AutoresetMode.DISABLED:
             raise NotImplementedError("autoreset_mode DISABLED is not supported")
         kwargs.setdefault("plant", "analytic")
-        if kwargs["plant"] != "analytic":
+        if isinstance(kwargs.get("config"), EnvConfig):
+            if len(kwargs) > 1:
+                raise ValueError("pass an EnvConfig or keyword arguments, not both")
+            cfg = kwargs["config"]
+        else:
+            cfg = EnvConfig.from_kwargs("BatchedPuma560AvoidEnv", **kwargs)
+        if cfg.plant != "analytic":
             raise NotImplementedError("BatchedPuma560AvoidEnv runs the analytic plant only")
-        if kwargs.get("render_mode") is not None:
+        if cfg.render_mode is not None:
             raise NotImplementedError("BatchedPuma560AvoidEnv does not render")
-        tpl = single.make_env(**kwargs)  # every argument validated as the single env does
-        self._template = tpl
-        if tpl.action_mode == "self_motion":
-            if tpl.task not in ("thesis", "position"):
+        self.config = cfg
+        self._scenario = ScenarioSampler(cfg)
+        if cfg.action_mode == "self_motion":
+            if cfg.task not in ("thesis", "position"):
                 raise NotImplementedError(
-                    f"self_motion mode is batched for task 'thesis' or 'position', got {tpl.task!r}"
+                    f"self_motion mode is batched for task 'thesis' or 'position', got {cfg.task!r}"
                 )
             unsupported = {
-                "base_controller": (tpl.base_controller_name, "smc_mdi1"),
-                "reference_mode": (tpl.reference_mode, "clik"),
-                "avoidance": (tpl.avoidance_name, "none"),
+                "base_controller": (cfg.base_controller, "smc_mdi1"),
+                "reference_mode": (cfg.reference_mode, "clik"),
+                "avoidance": (cfg.avoidance, "none"),
             }
             for name, (got, want) in unsupported.items():
                 if got != want:
@@ -195,33 +203,35 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self.spec = None
         self.closed = False
 
-        # ---- configuration (from the validated template)
-        self.task = tpl.task
+        # ---- configuration
+        self.task = cfg.task
         self.m = m = single.task_dim(self.task)
-        self.tool_length = tpl.tool_length
-        self.action_mode = tpl.action_mode
-        self.dt = tpl.control_dt
-        self.action_repeat = tpl.action_repeat
-        self.trajectory = tpl.trajectory
-        self.duration = tpl.trajectory.duration
-        self.reward_weights = dict(tpl.reward_weights)
-        self.observation_layout = tpl.observation_layout
-        self._q0 = np.array(tpl._q0, dtype=np.float64)
+        self.tool_length = cfg.tool_length
+        self.action_mode = cfg.action_mode
+        self.dt = cfg.control_dt
+        self.action_repeat = cfg.action_repeat
+        self.trajectory = cfg.trajectory
+        self.duration = cfg.trajectory.duration
+        self.reward_weights = dict(cfg.reward_weights)
+        self.observation_layout = ObservationLayout(m)
+        self._q0 = np.array(cfg.q0, dtype=np.float64)
         self._t_end = self.duration - 0.5 * self.dt
         self._xd_tab, self._xdd_tab, self._xddd_tab, self._k_end = _trajectory_table(
             self.trajectory, self.dt, self.task
         )
         self._euler_rows = _EULER_ROWS[self.task]
-        err, rate = single._error_scales(self.task)
+        err, rate = error_scales(self.task)
         self._err_scale = err[:, None]
         self._rate_scale = rate[:, None]
         self._desired_scale = np.array(
             [single.POSITION_SCALE] * 3 + [single.ANGLE_SCALE] * (m - 3)
         )[:, None]
 
-        # ---- spaces
-        self.single_observation_space = tpl.observation_space
-        self.single_action_space = tpl.action_space
+        # ---- spaces (those of the single env)
+        self.single_observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(self.observation_layout.size,), dtype=np.float64
+        )
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
 
@@ -235,11 +245,10 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._tau_prev = np.zeros((6, n))
         self._z_prev = np.zeros((6, n))  # last action's null-space input (self_motion_hold)
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._centre = np.tile(tpl.nominal_obstacle_centre[:, None], (1, n))
-        self._payload = np.full(n, tpl.nominal_payload)
+        self._centre = np.tile(cfg.obstacle_centre[:, None], (1, n))
+        self._payload = np.full(n, cfg.payload)
         self._mismatch = np.ones((3, n))  # mass, friction, payload
-        self._radius = np.full(n, float(tpl.obstacle_radius))
-        self._info_radius = _INFO_RADIUS
+        self._radius = np.full(n, float(cfg.obstacle_radius))
         self._capsule = np.array([LINK_CAPSULE_RADIUS[2], LINK_CAPSULE_RADIUS[3]])[:, None]
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
@@ -248,7 +257,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._slices = {k: (v.start, v.stop) for k, v in s.items()}
         self._stack: Any = None
         if self.action_mode == "self_motion":
-            self._stack = BatchedStack(n, tpl)
+            self._stack = BatchedStack(n, _StackSource(cfg))
         # measurement of the current state (filled by _measure)
         self._meas: dict[str, Arr] = {}
 
@@ -274,72 +283,9 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self, rng: np.random.Generator, options: Mapping[str, Any]
     ) -> tuple[Arr, float, dict[str, float], float]:
         """Obstacle centre, nominal payload, mismatch factors and obstacle radius of one
-        episode, drawn in the order and with the checks of ``Puma560AvoidEnv.reset``."""
-        tpl = self._template
-        offset_range = tpl.obstacle_offset_range
-        offset_name = "obstacle_offset_range"
-        if "obstacle_offset_range" in options:
-            offset_name = "options['obstacle_offset_range']"
-            offset_range = single._check_offset_range(offset_name, options["obstacle_offset_range"])
-        centre = tpl.nominal_obstacle_centre.copy()
-        if offset_range is not None:
-            centre = centre + rng.uniform(-offset_range, offset_range)
-        if "obstacle_centre" in options:
-            centre = single._check_vec3("options['obstacle_centre']", options["obstacle_centre"])
-        payload_range = tpl.payload_range
-        if "payload_range" in options:
-            payload_range = single._check_payload_range(
-                "options['payload_range']", options["payload_range"]
-            )
-        payload = tpl.nominal_payload
-        if payload_range is not None:
-            payload = float(rng.uniform(*payload_range))
-        if "payload" in options:
-            payload = single._check_payload("options['payload']", options["payload"])
-        r = tpl.mismatch_range
-        given: Mapping[str, Any] = {}
-        if "mismatch" in options:
-            value = options["mismatch"]
-            if isinstance(value, Mapping):
-                given = value
-                bad = [k for k in given if k not in single._MISMATCH_KEYS]
-                if bad:
-                    raise ValueError(
-                        f"options['mismatch'] has unknown keys {bad}; "
-                        f"allowed: {list(single._MISMATCH_KEYS)}"
-                    )
-            else:
-                r = single._check_range("options['mismatch']", value, 0.0, 0.5)
-        mismatch = dict.fromkeys(single._MISMATCH_KEYS, 1.0)
-        if r > 0.0:
-            mismatch = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k in single._MISMATCH_KEYS}
-        for k, v in given.items():
-            mismatch[k] = single._check_range(f"options['mismatch'][{k!r}]", v, 0.1, 10.0)
-        # obstacle radius (drawn last)
-        radius_range = getattr(tpl, "obstacle_radius_range", None)
-        if "obstacle_radius_range" in options:
-            radius_range = single._check_radius_range(
-                "options['obstacle_radius_range']", options["obstacle_radius_range"]
-            )
-        radius = tpl.obstacle_radius
-        if radius_range is not None:
-            radius = float(rng.uniform(*radius_range))
-        if "obstacle_radius" in options:
-            radius = single._check_range(
-                "options['obstacle_radius']", options["obstacle_radius"], 1e-3, 1.0
-            )
-        problem = single.obstacle_placement_problem(centre, radius, tpl._q0, tpl.tool_length)
-        if problem is not None:
-            if "obstacle_centre" in options:
-                name = "options['obstacle_centre']"
-            elif "obstacle_radius" in options:
-                name = "options['obstacle_radius']: with the obstacle centre"
-            elif offset_range is not None:
-                name = f"{offset_name}: the sampled obstacle centre"
-            else:
-                name = "obstacle_radius_range: the sampled radius, with the obstacle centre"
-            raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
-        return centre, payload, mismatch, radius
+        episode: the single env's draws and checks (:class:`ScenarioSampler`)."""
+        sc = self._scenario.draw(rng, options)
+        return sc.centre, sc.payload, sc.mismatch, sc.radius
 
     def _reset_envs(
         self,
@@ -348,14 +294,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         options: Mapping[str, Any] | None = None,
     ) -> None:
         """Draw the scenarios of the envs in ``mask`` and put them at the start state."""
-        options = {} if options is None else options
-        if not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict or None, got {options!r}")
-        unknown = [k for k in options if k not in single._RESET_OPTIONS]
-        if unknown:
-            raise ValueError(
-                f"reset options has unknown keys {unknown}; allowed: {list(single._RESET_OPTIONS)}"
-            )
+        options = self._scenario.check_options(options)
         idx = np.flatnonzero(mask)
         drawn = []
         for i in idx.tolist():
@@ -512,8 +451,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             np.maximum(tau_r, -_TL, out=tau_r)
             z = z_rate = None
         else:
-            z = z_target = a * self._template.self_motion_scale
-            ramp = self._template.self_motion_hold == "first_order"
+            z = z_target = a * self.config.self_motion_scale
+            ramp = self.config.self_motion_hold == "first_order"
             z_from = self._z_prev.copy()
             self._z_prev[:] = z_target
             self._z_prev[:, reset_now] = 0.0  # a reset env ignores this step's action
@@ -993,15 +932,14 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             "obstacle_centre": self._centre.T.copy(),
             "mujoco_warnings": {},
         }
-        if self._info_radius:
-            info["obstacle_radius"] = self._radius.copy()
+        info["obstacle_radius"] = self._radius.copy()
         info.update(extrema)
         for key in list(info):
             info[f"_{key}"] = ones
         return info
 
     def close_extras(self, **kwargs: Any) -> None:
-        self._template.close()
+        pass  # no renderer, no simulator resources
 
 
 def _mask_info(info: dict[str, Any], mask: NDArray[np.bool_]) -> dict[str, Any]:
@@ -1038,6 +976,18 @@ def _merge_info(
             v[mask] = reset_info[key][mask]
             out[key] = v
     return out
+
+
+class _StackSource:
+    """What :class:`BatchedStack` reads of a single env: the config's control stack, tool
+    length (m), start configuration (rad), trajectory and control step (s)."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        self.stack = single.build_stack(cfg)
+        self.tool_length = cfg.tool_length
+        self._q0 = cfg.q0
+        self.trajectory = cfg.trajectory
+        self.control_dt = cfg.control_dt
 
 
 def make_batched_env(num_envs: int = 64, **kwargs: Any) -> BatchedPuma560AvoidEnv:

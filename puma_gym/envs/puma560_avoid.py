@@ -1,21 +1,18 @@
 """``Puma560Avoid-v0``: PUMA 560 task tracking with fixed-obstacle avoidance.
 
-The environment is thin glue: a plant (:mod:`puma_gym.plant`), the reference trajectory
-(:mod:`puma_gym.task.trajectory`), the obstacle and its distances
+The environment is thin glue: its configuration (:mod:`puma_gym.envs.config`), the
+scenario draws (:mod:`puma_gym.envs.scenario`), the observation layout
+(:mod:`puma_gym.envs.observation`), a plant (:mod:`puma_gym.plant`), the reference
+trajectory (:mod:`puma_gym.task.trajectory`), the obstacle and its distances
 (:mod:`puma_gym.task.obstacle`) and, in self-motion mode, a thesis control stack
 (:mod:`baselines.stack`). See :class:`Puma560AvoidEnv` for the documentation page.
 """
 
 from __future__ import annotations
 
-import difflib
-import inspect
 import math
+import textwrap
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass
-from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -23,65 +20,80 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from puma_gym.envs.config import (
+    ACTION_MODES,
+    CONTROLLERS,
+    DEFAULT_REWARD_WEIGHTS,
+    PLANTS,
+    REFERENCE_MODES,
+    SELF_MOTION_HOLDS,
+    EnvConfig,
+    UnknownKeywordError,
+    thesis_payload,
+)
+from puma_gym.envs.observation import (
+    ANGLE_ERROR_SCALE,
+    ANGLE_SCALE,
+    DISTANCE_SCALE,
+    PAYLOAD_SCALE,
+    POS_ERROR_SCALE,
+    POSITION_SCALE,
+    Q_SCALE,
+    QD_SCALE,
+    ObservationLayout,
+    decode_observation,
+    observation_divisor,
+)
+from puma_gym.envs.observation import TASK_INDEX as _TASK_INDEX
+from puma_gym.envs.observation import error_scales as _error_scales
+from puma_gym.envs.scenario import (
+    BASE_COLUMN_RADIUS,
+    BASE_COLUMN_Z,
+    FLOOR_Z,
+    REACHABILITY_DT,
+    ScenarioSampler,
+    max_holdable_payload,
+    obstacle_placement_problem,
+    start_configuration,
+)
+from puma_gym.envs.scenario import MISMATCH_KEYS as _MISMATCH_KEYS
+from puma_gym.envs.scenario import RESET_OPTIONS as _RESET_OPTIONS
 from puma_gym.plant import make_plant
-from puma_gym.plant.base import Plant, PlantDiverged, validate_dt, validate_payload
-from puma_gym.robot import params
-from puma_gym.robot.ik import IKBranch, ik_pose
+from puma_gym.plant.base import Plant, PlantDiverged
 from puma_gym.robot.kinematics import (
-    TASKS,
-    euler_to_rotation,
     frames,
     task_coordinates_from_frames,
     task_dim,
     task_jacobian_from_frames,
     wrap_angle,
 )
-from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS, validate_tool_length
-from puma_gym.task.obstacle import Obstacle, capsule_clearance, link_distances
-from puma_gym.task.trajectory import (
-    ReachabilityReport,
-    Trajectory,
-    check_reachable,
-    joint_path,
-    load_trajectory,
-    thesis_trajectory,
-)
+from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
+from puma_gym.task.obstacle import Obstacle, link_distances
+from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "Puma560AvoidEnv",
     "make_env",
+    "EnvConfig",
+    "UnknownKeywordError",
     "ACTION_MODES",
     "PLANTS",
     "REFERENCE_MODES",
+    "SELF_MOTION_HOLDS",
     "CONTROLLERS",
     "DEFAULT_REWARD_WEIGHTS",
     "ObservationLayout",
     "decode_observation",
+    "obstacle_placement_problem",
     "start_configuration",
     "thesis_payload",
 ]
-
-ACTION_MODES = ("torque", "self_motion")
-PLANTS = ("mujoco", "analytic")
-REFERENCE_MODES = ("thesis", "clik")
-SELF_MOTION_HOLDS = ("zero_order", "first_order")
-"""How the self-motion mode's null-space input moves between two actions (env kwarg
-``self_motion_hold``): held, or ramped linearly over the action's inner steps."""
-
-DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"tracking": 1.0, "effort": 0.1, "clearance": 1.0}
-"""Weights of the reward terms (see the class docstring for the formula)."""
-
-# Observation scales: each block is divided by its scale so that typical values are O(1).
-Q_SCALE = np.pi  # rad
-QD_SCALE = 2.0  # rad/s, PUMA joint speeds are at most ~2-4 rad/s
-POS_ERROR_SCALE = 1.0e-3  # m: errors are reported in mm
-ANGLE_ERROR_SCALE = 1.0e-2  # rad (~0.57 deg)
-POS_ERROR_RATE_SCALE = 1.0e-2  # m/s
-ANGLE_ERROR_RATE_SCALE = 1.0e-1  # rad/s
-POSITION_SCALE = 1.0  # m, desired positions and the obstacle centre
-ANGLE_SCALE = np.pi  # rad, desired angles
-DISTANCE_SCALE = 0.4  # m, D2, D3 (= the thesis influence distance D0) and clearances
-PAYLOAD_SCALE = 300.0  # N
+# re-exported for the callers that read them from the env module
+_REEXPORTED = (
+    ANGLE_ERROR_SCALE, ANGLE_SCALE, DISTANCE_SCALE, PAYLOAD_SCALE, POSITION_SCALE, QD_SCALE,
+    Q_SCALE, BASE_COLUMN_RADIUS, BASE_COLUMN_Z, FLOOR_Z, REACHABILITY_DT, _TASK_INDEX,
+    _error_scales, _MISMATCH_KEYS, _RESET_OPTIONS,
+)  # fmt: skip
 
 CLEARANCE_MARGIN = 0.10
 """Clearance (m) below which the clearance reward term becomes negative."""
@@ -93,265 +105,8 @@ MAX_ANGLE_ERROR = 0.5
 """Tracking bound (rad): an orientation error beyond it terminates the episode."""
 DIVERGENCE_PENALTY = 100.0
 """Tracking-term penalty (times ``w_tracking``) of a step that ends in divergence."""
-
-BASE_COLUMN_RADIUS = 0.2
-"""Radius (m) about joint axis 1 of the region swept by the pedestal, trunk and shoulder."""
-BASE_COLUMN_Z = (-0.66, 0.25)
-"""Vertical extent (m, base frame) of that region: floor to above the shoulder housing."""
-FLOOR_Z = -0.66
-"""Floor height (m, base frame; ``scene.xml``)."""
-REACHABILITY_DT = 0.02
-"""Sampling period (s) of the construction-time reachability check of the trajectory."""
 HUMAN_RENDER_FPS = 50.0
 """Frames per second of simulated time shown by ``render_mode="human"``."""
-
-_THESIS_PAYLOAD_BY_CONTROLLER = {
-    "computed_torque": params.PAYLOAD_N["computed_torque"],
-    "smc_mdi1": params.PAYLOAD_N["smc"],
-    "smc_mdi2": params.PAYLOAD_N["smc"],
-    "smc_mdd1": params.PAYLOAD_N["smc"],
-    "smc_mdd2": params.PAYLOAD_N["smc"],
-    "casif1": params.PAYLOAD_N["casif"],
-    "casif2": params.PAYLOAD_N["casif"],
-}
-CONTROLLERS: tuple[str, ...] = tuple(_THESIS_PAYLOAD_BY_CONTROLLER)
-"""Names accepted by ``base_controller`` (the thesis controllers, ``baselines.CONTROLLER_NAMES``)."""
-
-_RESET_OPTIONS = (
-    "obstacle_centre",
-    "obstacle_offset_range",
-    "obstacle_radius",
-    "obstacle_radius_range",
-    "payload",
-    "payload_range",
-    "mismatch",
-)
-_MISMATCH_KEYS = ("mass", "friction", "payload")
-
-
-def thesis_payload(controller: str) -> float:
-    """The thesis's payload weight (N) for the test of ``controller``."""
-    try:
-        return _THESIS_PAYLOAD_BY_CONTROLLER[controller]
-    except (KeyError, TypeError):
-        raise ValueError(
-            f"controller must be one of {sorted(_THESIS_PAYLOAD_BY_CONTROLLER)}, got {controller!r}"
-        ) from None
-
-
-@dataclass(frozen=True)
-class ObservationLayout:
-    """Index ranges of the observation blocks for a task of dimension ``m``."""
-
-    m: int
-
-    @property
-    def blocks(self) -> list[tuple[str, int]]:
-        m = self.m
-        return [
-            ("q", 6),
-            ("qd", 6),
-            ("task_error", m),
-            ("task_error_rate", m),
-            ("task_desired", m),
-            ("obstacle_centre", 3),
-            ("distances", 2),
-            ("clearance", 2),
-            ("phase", 1),
-            ("payload", 1),
-        ]
-
-    @property
-    def size(self) -> int:
-        return sum(n for _, n in self.blocks)
-
-    def slices(self) -> dict[str, slice]:
-        out, i = {}, 0
-        for name, n in self.blocks:
-            out[name] = slice(i, i + n)
-            i += n
-        return out
-
-
-def _error_scales(task: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    m = task_dim(task)
-    err = np.array([POS_ERROR_SCALE] * 3 + [ANGLE_ERROR_SCALE] * (m - 3))
-    rate = np.array([POS_ERROR_RATE_SCALE] * 3 + [ANGLE_ERROR_RATE_SCALE] * (m - 3))
-    return err, rate
-
-
-# ---------------------------------------------------------------------------- validators
-def _suggest(value: Any, allowed: tuple[str, ...]) -> str:
-    close = difflib.get_close_matches(str(value), allowed, n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-def _check_range(name: str, value: Any, low: float, high: float) -> float:
-    msg = f"{name} must be a number in [{low}, {high}], got {value!r}"
-    if isinstance(value, (bool, np.bool_)):
-        raise ValueError(msg)
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(msg) from None
-    if not math.isfinite(x) or x < low or x > high:
-        raise ValueError(msg)
-    return x
-
-
-def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value not in allowed:
-        raise ValueError(
-            f"{name} must be one of {list(allowed)}, got {value!r}{_suggest(value, allowed)}"
-        )
-    return value
-
-
-def _check_vec3(name: str, value: Any) -> NDArray[np.float64]:
-    msg = f"{name} must be 3 finite numbers (m, base frame), got {value!r}"
-    if value is None or isinstance(value, (str, bytes)):
-        raise ValueError(msg)
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(msg) from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(msg)
-    return arr
-
-
-def _check_offset_range(name: str, value: Any) -> NDArray[np.float64] | None:
-    if value is None:
-        return None
-    arr = _check_vec3(name, value)
-    if np.any(arr < 0.0) or np.any(arr > 1.0):
-        raise ValueError(f"{name} must be 3 half-widths in [0, 1] m, got {value!r}")
-    return arr
-
-
-def _check_payload_range(name: str, value: Any) -> tuple[float, float] | None:
-    if value is None:
-        return None
-    try:
-        low, high = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be (low, high) in newtons, got {value!r}") from None
-    for v in (low, high):
-        if not math.isfinite(v) or v < 0.0 or v > 1000.0:
-            raise ValueError(f"{name} must be (low, high) within [0, 1000] N, got {value!r}")
-    if low > high:
-        raise ValueError(f"{name} must have low <= high, got {value!r}")
-    return (low, high)
-
-
-def _check_radius_range(name: str, value: Any) -> tuple[float, float] | None:
-    if value is None:
-        return None
-    try:
-        low, high = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be (low, high) in metres, got {value!r}") from None
-    for v in (low, high):
-        if not math.isfinite(v) or v < 1e-3 or v > 1.0:
-            raise ValueError(f"{name} must be (low, high) within [0.001, 1] m, got {value!r}")
-    if low > high:
-        raise ValueError(f"{name} must have low <= high, got {value!r}")
-    return (low, high)
-
-
-def _check_payload(name: str, value: Any) -> float:
-    """The payload weight (N) in [0, 1000] N; ValueError naming ``name`` (no bool, no str)."""
-    return validate_payload(value, name)
-
-
-def _check_mapping(name: str, value: Any) -> dict[str, Any]:
-    if value is None:
-        return {}
-    if not isinstance(value, Mapping):
-        raise ValueError(f"{name} must be a dict of keyword arguments or None, got {value!r}")
-    return dict(value)
-
-
-AVOIDANCE_NAMES = ("none", "repulsive_forces", "repulsive_torques", "repulsive_velocity")
-"""The thesis avoidance settings (``puma_gym.avoidance.AVOIDANCE_METHODS``)."""
-
-
-def _avoidance_names() -> tuple[str, ...]:
-    """The registered avoidance methods (the thesis's four if the registry is unavailable)."""
-    try:
-        from puma_gym.avoidance import AVOIDANCE_METHODS
-    except ImportError:
-        return AVOIDANCE_NAMES
-    return tuple(AVOIDANCE_METHODS)
-
-
-@lru_cache(maxsize=64)
-def _reachability(
-    trajectory: Trajectory, tool_length: float, branch: str, payload: float
-) -> ReachabilityReport:
-    """``check_reachable`` without the torque check (cached: about 0.5 s for 8 s)."""
-    return check_reachable(
-        trajectory,
-        tool_length,
-        payload=payload,
-        branch=branch,
-        dt=REACHABILITY_DT,
-        torque_limits=None,
-    )
-
-
-@lru_cache(maxsize=64)
-def _static_torque_profile(
-    trajectory: Trajectory, tool_length: float, branch: str
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Along the trajectory's joint path (sampled every :data:`REACHABILITY_DT` s, as the
-    reachability check): the gravity torque G (n, 6) in N m and the holding torque of a
-    1 N payload B (n, 6) in N m/N. A payload of ``w`` N needs the static torque
-    ``|G + w B|``, which is linear in ``w`` (``dynamics.payload_torque``)."""
-    from puma_gym.robot.dynamics import gravity_torque, payload_torque
-
-    n = int(round(trajectory.duration / REACHABILITY_DT))
-    ts = np.linspace(0.0, trajectory.duration, n + 1)
-    path = joint_path(trajectory, tool_length, branch, ts)
-    g = np.array([gravity_torque(q) for q in path.q])
-    b = np.array([payload_torque(q, 1.0, tool_length) for q in path.q])
-    for arr in (g, b):
-        arr.setflags(write=False)
-    return g, b
-
-
-def obstacle_placement_problem(
-    centre: NDArray[np.float64],
-    radius: float,
-    q0: NDArray[np.float64] | None = None,
-    tool_length: float = params.DEFAULT_TOOL_LENGTH,
-) -> str | None:
-    """Why a spherical obstacle (centre m, radius m) cannot be placed there, or None.
-
-    Rejected: a sphere reaching into the region swept by the robot base (a vertical column
-    of :data:`BASE_COLUMN_RADIUS` about axis 1, :data:`BASE_COLUMN_Z`), a centre below the
-    floor, and (given ``q0``) a sphere that already intersects link 2 or 3 at ``q0``.
-    """
-    radial = math.hypot(float(centre[0]), float(centre[1]))
-    z = float(centre[2])
-    dr = max(0.0, radial - BASE_COLUMN_RADIUS)
-    dz = max(0.0, BASE_COLUMN_Z[0] - z, z - BASE_COLUMN_Z[1])
-    if math.hypot(dr, dz) < radius:
-        return (
-            f"puts the obstacle (radius {radius} m) inside the robot base (the column of "
-            f"radius {BASE_COLUMN_RADIUS} m about axis 1, z in {list(BASE_COLUMN_Z)} m)"
-        )
-    if z <= FLOOR_Z:
-        return f"puts the obstacle centre below the floor (z = {FLOOR_Z} m)"
-    if q0 is not None:
-        clear = capsule_clearance(q0, Obstacle(centre, radius), tool_length=tool_length)
-        for link, c in clear.items():
-            if c < 0.0:
-                return (
-                    f"makes the obstacle (radius {radius} m) intersect link {link} at the "
-                    f"start configuration (clearance {c:.3f} m)"
-                )
-    return None
 
 
 class Puma560AvoidEnv(gym.Env):
@@ -442,40 +197,31 @@ class Puma560AvoidEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make("Puma560Avoid-v0", **kwargs)``; an unknown keyword raises ``ValueError``
-    with a suggestion, and every value is validated at construction (the error names the
-    parameter). The trajectory is checked to be reachable (no singularity within the
-    margins of :func:`puma_gym.task.trajectory.check_reachable`, no IK branch jump) with a
-    static holding torque within the limits for the largest payload; the obstacle must not
-    reach into the robot base or touch links 2-3 at the start configuration.
+    ``gym.make("Puma560Avoid-v0", **kwargs)``, ``Puma560AvoidEnv(**kwargs)`` or
+    ``Puma560AvoidEnv(config)`` with an :class:`~puma_gym.envs.config.EnvConfig` (the
+    keywords below are its fields; the table is generated from them). An unknown keyword
+    raises :class:`~puma_gym.envs.config.UnknownKeywordError`, both a ``ValueError`` and a
+    ``TypeError`` ("got an unexpected keyword argument 'x'", with a suggestion), and every
+    value is validated at construction (the error names the parameter). The trajectory is
+    checked to be reachable (no singularity within the margins of
+    :func:`puma_gym.task.trajectory.check_reachable`, no IK branch jump) with a static
+    holding torque within the limits for the largest payload; the obstacle must not reach
+    into the robot base or touch links 2-3 at the start configuration, and every obstacle
+    centre (given, or the whole box of its random offsets) must lie in the workspace, the
+    cube |x|, |y|, |z| <= 2 m about the base origin (the arm reaches about 0.9 m from its
+    shoulder; the bound keeps every distance and observation finite).
 
-    | kwarg | default | meaning |
-    |---|---|---|
-    | plant | "mujoco" | "mujoco" or "analytic" (closed-form model, RK4) |
-    | task | "thesis" | "thesis", "vertical_free", "position" (see kinematics.TASKS) |
-    | tool_length | 0.05625 | l6 (m), tool point on z6 |
-    | action_mode | "torque" | "torque" or "self_motion" |
-    | base_controller | "smc_mdi1" | controller of the self-motion mode (one of ``CONTROLLERS``); also sets the default payload |
-    | avoidance | "none" | avoidance method of the self-motion mode's stack ("none", "repulsive_forces", "repulsive_torques", "repulsive_velocity"); must be "none" in torque mode |
-    | reference_mode | "clik" | joint reference of the stack: "thesis" (IK, self-motion pulled back) or "clik" (self-motion accumulates) |
-    | controller_params | None | extra kwargs of the base controller (self-motion mode only) |
-    | avoidance_params | None | extra kwargs of the avoidance method (self-motion mode only) |
-    | self_motion_scale | 0.5 | rad/s per unit action, in [0, 10] |
-    | self_motion_hold | "zero_order" | how the null-space input moves between actions: "zero_order" (held for the action_repeat inner steps) or "first_order" (ramps linearly from the previous action's input to this one over the inner steps, so the self-motion velocity is continuous and the joint accelerations it asks for are bounded by the change per step; with the clik reference the ramp's slope is fed to qdd_d, so the base controller's acceleration feedforward is exact for this input (a velocity-type avoidance's own rate is still taken as 0); the input is 0 before the first action) |
-    | payload | None | weight (N) at the tool, in [0, 1000]; None: the thesis value for ``base_controller`` (310, 315 or 250 N) |
-    | payload_range | None | (low, high) N: payload sampled uniformly per episode |
-    | obstacle_centre | (-0.25, -0.5, -0.4) | m, base frame |
-    | obstacle_radius | 0.1 | m, in [0.001, 1] |
-    | obstacle_offset_range | None | half-widths (m, each in [0, 1]) of a uniform offset of the centre per episode |
-    | obstacle_radius_range | None | (low, high) m within [0.001, 1]: radius sampled uniformly per episode |
-    | mismatch | 0.0 | relative plant-vs-model mismatch r in [0, 0.5]: mass/inertia, friction and payload factors of the plant sampled in [1-r, 1+r] per episode (the controller keeps the nominal model) |
-    | control_dt | 0.001 | inner control and plant step (s), in (0, 0.1] |
-    | action_repeat | None | inner steps per env.step, in [1, 1000]; None: 1 (torque), 10 (self_motion) |
-    | trajectory | None | None (thesis), a path to a trajectory JSON, or a Trajectory |
-    | ik_branch | None | IK branch of the start configuration (e.g. "ldn"); None: the trajectory's |
-    | reward_weights | see DEFAULT_REWARD_WEIGHTS | dict with keys in tracking, effort, clearance (>= 0) |
-    | render_mode | None | "rgb_array" or "human" (needs a display) |
-    | width, height | 640, 480 | rendered frame size (px) |
+    The registered ids set ``spec.max_episode_steps`` to their default horizon (8 s at
+    1 ms: 8000 env steps in torque mode, 800 with ``action_repeat=10``); the env truncates
+    there itself, so the ``TimeLimit`` wrapper never ends an episode earlier. With keywords
+    that lengthen the episode (a longer trajectory, a smaller ``control_dt`` or
+    ``action_repeat``) pass ``gym.make(..., max_episode_steps=N)`` with N >= the new
+    horizon, ``env.unwrapped.horizon``. The registered ids run without gymnasium's
+    ``PassiveEnvChecker`` (gymnasium 1.4's checker breaks for good when the first
+    ``reset`` is refused, e.g. for a bad option; every id passes ``check_env`` in the
+    test suite instead).
+
+    {KEYWORD_TABLE}
 
     ``reset(seed=..., options=...)`` options (this episode only; unknown keys raise
     ``ValueError``): ``obstacle_centre`` (m, explicit), ``obstacle_offset_range``
@@ -519,7 +265,12 @@ class Puma560AvoidEnv(gym.Env):
 
     ## Attributes
 
-    ``env.unwrapped``: ``plant`` (the :class:`~puma_gym.plant.base.Plant`), ``stack`` (the
+    ``env.unwrapped``: ``config`` (the :class:`~puma_gym.envs.config.EnvConfig`; its
+    fields are also attributes, with ``plant_name``, ``base_controller_name``,
+    ``avoidance_name``, ``nominal_payload``, ``nominal_obstacle_centre`` and
+    ``mismatch_range`` for plant, base_controller, avoidance, payload, obstacle_centre and
+    mismatch), ``horizon`` (env steps of a full episode), ``plant`` (the
+    :class:`~puma_gym.plant.base.Plant`), ``stack`` (the
     self-motion mode's :class:`~baselines.stack.ControlStack`, else None), ``trajectory``,
     ``obstacle`` (this episode's), ``payload``, ``mismatch``, ``reachability`` (the
     :class:`~puma_gym.task.trajectory.ReachabilityReport` of the construction check),
@@ -537,162 +288,55 @@ class Puma560AvoidEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 1000}
 
-    def __init__(
-        self,
-        plant: str = "mujoco",
-        task: str = "thesis",
-        tool_length: float = params.DEFAULT_TOOL_LENGTH,
-        action_mode: str = "torque",
-        base_controller: str = "smc_mdi1",
-        avoidance: str = "none",
-        reference_mode: str = "clik",
-        controller_params: Mapping[str, Any] | None = None,
-        avoidance_params: Mapping[str, Any] | None = None,
-        self_motion_scale: float = 0.5,
-        self_motion_hold: str = "zero_order",
-        payload: float | None = None,
-        payload_range: tuple[float, float] | None = None,
-        obstacle_centre: Any = tuple(params.OBSTACLE_CENTRE),
-        obstacle_radius: float = params.OBSTACLE_RADIUS,
-        obstacle_offset_range: Any = None,
-        obstacle_radius_range: tuple[float, float] | None = None,
-        mismatch: float = 0.0,
-        control_dt: float = 1.0e-3,
-        action_repeat: int | None = None,
-        trajectory: str | Path | Trajectory | None = None,
-        ik_branch: Any = None,
-        reward_weights: Mapping[str, float] | None = None,
-        render_mode: str | None = None,
-        width: int = 640,
-        height: int = 480,
-    ) -> None:
+    def __init__(self, config: EnvConfig | None = None, /, **kwargs: Any) -> None:
         super().__init__()
-        # ---- scalar and choice arguments
-        self.plant_name = _check_choice("plant", plant, PLANTS)
-        self.task = _check_choice("task", task, TASKS)
-        self.tool_length = validate_tool_length(tool_length)  # its message names tool_length
-        self.action_mode = _check_choice("action_mode", action_mode, ACTION_MODES)
-        self.base_controller_name = _check_choice("base_controller", base_controller, CONTROLLERS)
-        self.avoidance_name = _check_choice("avoidance", avoidance, _avoidance_names())
-        self.reference_mode = _check_choice("reference_mode", reference_mode, REFERENCE_MODES)
-        self.controller_params = _check_mapping("controller_params", controller_params)
-        self.avoidance_params = _check_mapping("avoidance_params", avoidance_params)
-        if self.action_mode == "torque":
-            for name, given in (
-                ("avoidance", self.avoidance_name != "none"),
-                ("controller_params", bool(self.controller_params)),
-                ("avoidance_params", bool(self.avoidance_params)),
-            ):
-                if given:
-                    raise ValueError(
-                        f"{name} configures the control stack of action_mode='self_motion'; "
-                        "in action_mode='torque' the agent is the controller (pass it to "
-                        "baselines.make instead)"
-                    )
-        self.self_motion_scale = _check_range("self_motion_scale", self_motion_scale, 0.0, 10.0)
-        if self_motion_hold not in SELF_MOTION_HOLDS:
+        if config is None:
+            config = EnvConfig.from_kwargs("Puma560AvoidEnv", **kwargs)
+        elif not isinstance(config, EnvConfig) or kwargs:
             raise ValueError(
-                f"self_motion_hold must be one of {SELF_MOTION_HOLDS}, got {self_motion_hold!r}"
+                "Puma560AvoidEnv takes an EnvConfig or keyword arguments, not both; "
+                f"got {type(config).__name__} and {sorted(kwargs)}"
             )
-        self.self_motion_hold = self_motion_hold
-        self._z_prev = np.zeros(6)
-        if payload is None:
-            payload = thesis_payload(self.base_controller_name)
-        self.nominal_payload = _check_payload("payload", payload)
-        self.payload_range = _check_payload_range("payload_range", payload_range)
-        self.nominal_obstacle_centre = _check_vec3("obstacle_centre", obstacle_centre)
-        self.obstacle_radius = _check_range("obstacle_radius", obstacle_radius, 1e-3, 1.0)
-        self.obstacle_radius_range = _check_radius_range(
-            "obstacle_radius_range", obstacle_radius_range
-        )
-        self.obstacle_offset_range = _check_offset_range(
-            "obstacle_offset_range", obstacle_offset_range
-        )
-        self.mismatch_range = _check_range("mismatch", mismatch, 0.0, 0.5)
-        self.control_dt = validate_dt(control_dt, "control_dt")
-        if action_repeat is None:
-            action_repeat = 1 if self.action_mode == "torque" else 10
-        if (
-            isinstance(action_repeat, (bool, np.bool_))
-            or not isinstance(action_repeat, (int, np.integer))
-            or not 1 <= int(action_repeat) <= 1000
-        ):
-            raise ValueError(
-                f"action_repeat must be an integer in [1, 1000], got {action_repeat!r}"
-            )
-        self.action_repeat = int(action_repeat)
-        self.reward_weights = self._check_reward_weights(reward_weights)
-        if render_mode is not None and render_mode not in type(self).metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {type(self).metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
-        from puma_gym.envs.rendering import display_available
-
-        has_display = display_available()
-        if render_mode == "human" and not has_display:
-            raise ValueError(
-                "render_mode='human' needs a display (DISPLAY is not set); use "
-                "render_mode='rgb_array' (offscreen, MUJOCO_GL=egl) instead"
-            )
-        self.render_mode = render_mode
-        for name, value in (("width", width), ("height", height)):
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-                raise ValueError(f"{name} must be an integer number of pixels, got {value!r}")
-        self.width = int(_check_range("width", width, 16, 4096))
-        self.height = int(_check_range("height", height, 16, 4096))
+        cfg = self.config = config
+        # ---- the configuration, as the attributes the env has always had
+        self.plant_name = cfg.plant
+        self.task = cfg.task
+        self.tool_length = cfg.tool_length
+        self.action_mode = cfg.action_mode
+        self.base_controller_name = cfg.base_controller
+        self.avoidance_name = cfg.avoidance
+        self.reference_mode = cfg.reference_mode
+        self.controller_params = dict(cfg.controller_params)
+        self.avoidance_params = dict(cfg.avoidance_params)
+        self.self_motion_scale = cfg.self_motion_scale
+        self.self_motion_hold = cfg.self_motion_hold
+        self.nominal_payload = cfg.payload
+        self.payload_range = cfg.payload_range
+        self.nominal_obstacle_centre = cfg.obstacle_centre
+        self.obstacle_radius = cfg.obstacle_radius
+        self.obstacle_radius_range = cfg.obstacle_radius_range
+        self.obstacle_offset_range = cfg.obstacle_offset_range
+        self.mismatch_range = cfg.mismatch
+        self.control_dt = cfg.control_dt
+        self.action_repeat = cfg.action_repeat
+        self.reward_weights = dict(cfg.reward_weights)
+        self.render_mode = cfg.render_mode
+        self.width, self.height = cfg.width, cfg.height
+        self.trajectory = cfg.trajectory
+        self.ik_branch = cfg.ik_branch
+        self.reachability = cfg.reachability
+        self._q0 = cfg.q0
+        self._scenario = ScenarioSampler(cfg)
         # this instance's modes (human only where a window can open) and its real-time rate
         self.metadata = {
             **type(self).metadata,
-            "render_modes": ["rgb_array", "human"] if has_display else ["rgb_array"],
+            "render_modes": ["rgb_array", "human"] if cfg.has_display else ["rgb_array"],
             "render_fps": max(1, round(1.0 / (self.control_dt * self.action_repeat))),
         }
 
-        # ---- trajectory: loadable, reachable, static torque within the limits
-        self.trajectory = self._load_trajectory(trajectory)
-        if ik_branch is None:
-            branch = IKBranch.coerce(self.trajectory.ik_branch or IKBranch())
-        else:
-            try:
-                branch = IKBranch.coerce(ik_branch)
-            except ValueError as exc:
-                raise ValueError(f"ik_branch: {exc}") from None
-        self.ik_branch = branch
-        self.reachability = self._check_trajectory()
-        self._q0 = self._start_configuration()
-
-        # ---- obstacle placement (nominal, and the corners of its randomisation box), with
-        # the largest radius it can have (both checks are monotone in the radius)
-        r_max = max(self.obstacle_radius, (self.obstacle_radius_range or (0.0, 0.0))[1])
-        name = (
-            "obstacle_centre"
-            if r_max == self.obstacle_radius
-            else ("obstacle_centre (with obstacle_radius_range)")
-        )
-        self._check_obstacle(self.nominal_obstacle_centre, r_max, name)
-        if self.obstacle_offset_range is not None:
-            self._check_offset_box(self.obstacle_offset_range, r_max, "obstacle_offset_range")
-
         # ---- spaces
-        m = task_dim(self.task)
-        self.observation_layout = ObservationLayout(m)
-        self._slices = self.observation_layout.slices()
-        self._obs_size = self.observation_layout.size
-        self._err_scale, self._err_rate_scale = _error_scales(self.task)
-        # one divisor per observation entry, in the layout's order: _observation divides the
-        # raw values once (IEEE division per entry: the same bits as dividing block by block)
-        self._obs_divisor = np.concatenate(
-            [
-                np.full(6, Q_SCALE),
-                np.full(6, QD_SCALE),
-                self._err_scale,
-                self._err_rate_scale,
-                np.array([POSITION_SCALE] * 3 + [ANGLE_SCALE] * (m - 3)),
-                np.full(3, POSITION_SCALE),
-                np.full(4, DISTANCE_SCALE),
-                [self.trajectory.duration, PAYLOAD_SCALE],
-            ]
-        )
+        self.observation_layout = ObservationLayout(task_dim(self.task))
+        self._obs_divisor = observation_divisor(self.task, self.trajectory.duration)
         self._task_index = _TASK_INDEX[self.task]
         self._fast_measure = _make_fast_measure(self.trajectory, self.task, self.tool_length)
         self.observation_space = spaces.Box(
@@ -709,7 +353,7 @@ class Puma560AvoidEnv(gym.Env):
         )
         self._stack: Any = None
         if self.action_mode == "self_motion":
-            self._stack = self._build_stack()
+            self._stack = build_stack(cfg)
 
         # ---- per-episode state
         self.obstacle = Obstacle(self.nominal_obstacle_centre, self.obstacle_radius)
@@ -720,240 +364,39 @@ class Puma560AvoidEnv(gym.Env):
         self._data_fresh = False
         self._t = 0.0
         self._tau_prev = np.zeros(6)
+        self._z_prev = np.zeros(6)
         self._last: dict[str, Any] = {}
         self._human_frame_t = -np.inf
         self._human_wall = 0.0
 
-    # ------------------------------------------------------------------ validation
-    @staticmethod
-    def _check_reward_weights(value: Mapping[str, float] | None) -> dict[str, float]:
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        if value is None:
-            return weights
-        if not isinstance(value, Mapping):
-            raise ValueError(f"reward_weights must be a dict, got {value!r}")
-        allowed = tuple(DEFAULT_REWARD_WEIGHTS)
-        for key, w in dict(value).items():
-            if key not in DEFAULT_REWARD_WEIGHTS:
-                raise ValueError(
-                    f"reward_weights has unknown key {key!r}{_suggest(key, allowed)}; "
-                    f"allowed: {sorted(allowed)}"
-                )
-            weights[key] = _check_range(f"reward_weights[{key!r}]", w, 0.0, 1.0e6)
-        return weights
-
-    @staticmethod
-    def _load_trajectory(trajectory: str | Path | Trajectory | None) -> Trajectory:
-        if trajectory is None:
-            return thesis_trajectory()
-        if isinstance(trajectory, Trajectory):
-            return trajectory
-        if isinstance(trajectory, (str, Path)):
-            try:
-                return load_trajectory(trajectory)
-            except (OSError, ValueError) as exc:
-                raise ValueError(f"trajectory: {exc}") from None
-        raise ValueError(
-            f"trajectory must be None, a path to a trajectory JSON file or a Trajectory, got {trajectory!r}"
-        )
-
-    def _payload_bound(self) -> float:
-        high = self.payload_range[1] if self.payload_range is not None else 0.0
-        return max(self.nominal_payload, high)
-
-    def _check_trajectory(self) -> ReachabilityReport:
-        """Reject an unreachable trajectory (naming ``trajectory``) or a payload it cannot hold."""
-        payload = self._payload_bound()
-        try:
-            report = _reachability(self.trajectory, self.tool_length, self.ik_branch.code, payload)
-        except ValueError as exc:
-            reason = str(exc).splitlines()[0].rstrip(":")
-            raise ValueError(
-                f"trajectory is not reachable with tool_length={self.tool_length} m on IK "
-                f"branch {self.ik_branch.code!r}: {reason}"
-            ) from None
-        tau = np.asarray(report.max_static_torque)
-        if np.any(tau > TORQUE_LIMITS):
-            j = int(np.argmax(tau / TORQUE_LIMITS))
-            name = "payload_range" if payload > self.nominal_payload else "payload"
-            raise ValueError(
-                f"{name}: holding {payload} N along the trajectory needs a static torque of "
-                f"{tau[j]:.1f} N m on joint {j + 1}, beyond its limit {TORQUE_LIMITS[j]} N m "
-                f"(trajectory, tool_length={self.tool_length} m)"
-            )
-        return report
+    @property
+    def horizon(self) -> int:
+        """Env steps of an episode that runs to its truncation (the trajectory's duration)."""
+        dt = self.control_dt
+        t_end = self.trajectory.duration - 0.5 * dt
+        k_end = max(int(t_end / dt) - 2, 0)
+        while k_end * dt < t_end:
+            k_end += 1
+        return max(1, math.ceil(k_end / self.action_repeat))
 
     def _check_holdable(self, payload: float, name: str) -> None:
-        """Raise ValueError naming ``name`` if holding ``payload`` N along the trajectory
-        needs a static torque beyond :data:`TORQUE_LIMITS` (N m), the check ``__init__``
-        makes for ``payload`` and ``payload_range``. The static torque is convex in the
-        payload, so checking the largest payload of a range checks the whole range (the
-        arm alone, 0 N, holds every reachable trajectory)."""
-        g, b = _static_torque_profile(self.trajectory, self.tool_length, self.ik_branch.code)
-        tau = np.max(np.abs(g + payload * b), axis=0)
-        if np.any(tau > TORQUE_LIMITS):
-            j = int(np.argmax(tau / TORQUE_LIMITS))
-            raise ValueError(
-                f"{name}: holding {payload} N along the trajectory needs a static torque of "
-                f"{tau[j]:.1f} N m on joint {j + 1}, beyond its limit {TORQUE_LIMITS[j]} N m "
-                f"(trajectory, tool_length={self.tool_length} m; the largest payload it "
-                f"holds is {math.floor(self.max_holdable_payload() * 10) / 10} N)"
-            )
+        """ValueError naming ``name`` if ``payload`` N cannot be held along the trajectory."""
+        self._scenario.check_holdable(payload, name)
 
     def max_holdable_payload(self) -> float:
-        """The largest payload (N, at most 1000) whose static torque ``|G + w B|`` stays
-        within :data:`TORQUE_LIMITS` along the trajectory's joint path (sampled every
-        :data:`REACHABILITY_DT` s); every payload in [0, it] is holdable (convexity)."""
-        g, b = _static_torque_profile(self.trajectory, self.tool_length, self.ik_branch.code)
-        lim = np.broadcast_to(TORQUE_LIMITS, g.shape)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            upper = np.where(b > 0.0, (lim - g) / b, np.where(b < 0.0, (-lim - g) / b, np.inf))
-        return float(min(1000.0, max(0.0, float(np.min(upper)))))
-
-    def _check_obstacle(self, centre: NDArray[np.float64], radius: float, name: str) -> None:
-        problem = obstacle_placement_problem(centre, radius, self._q0, self.tool_length)
-        if problem is not None:
-            raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
-
-    def _check_offset_box(self, half: NDArray[np.float64], radius: float, name: str) -> None:
-        """The base check on the whole box (exact), the start-posture check at its corners."""
-        c = self.nominal_obstacle_centre
-        lo, hi = c - half, c + half
-        nearest = np.clip(0.0, lo, hi)  # the box point nearest to axis 1, in x and y
-        z_near = float(np.clip(np.clip(c[2], *BASE_COLUMN_Z), lo[2], hi[2]))
-        base = obstacle_placement_problem(np.array([nearest[0], nearest[1], z_near]), radius)
-        if base is not None or lo[2] <= FLOOR_Z:
-            why = base or f"puts the obstacle centre below the floor (z = {FLOOR_Z} m)"
-            raise ValueError(
-                f"{name} {half.tolist()} around obstacle_centre {c.tolist()} {why}"
-            )
-        for sx in (-1, 1):
-            for sy in (-1, 1):
-                for sz in (-1, 1):
-                    corner = c + half * np.array([sx, sy, sz])
-                    problem = obstacle_placement_problem(corner, radius, self._q0, self.tool_length)
-                    if problem is not None:
-                        raise ValueError(
-                            f"{name} {half.tolist()}: the corner {np.round(corner, 6).tolist()} "
-                            f"{problem}"
-                        )
-
-    # ------------------------------------------------------------------ construction
-    def _build_stack(self) -> Any:
-        from baselines import make_stack  # lazy: keeps gym.make light in torque mode
-
-        stack = make_stack(
-            self.base_controller_name,
-            avoidance=self.avoidance_name,
-            task=self.task,
-            tool_length=self.tool_length,
-            trajectory=self.trajectory,
-            payload=self.nominal_payload,
-            obstacle=Obstacle(self.nominal_obstacle_centre, self.obstacle_radius),
-            reference_mode=self.reference_mode,
-            ik_branch=self.ik_branch,
-            avoidance_params=self.avoidance_params,
-            **self.controller_params,
-        )
-        try:  # the compiled stack (same torques to rounding as numpy: tests/fast)
-            stack.fast = True
-        except ImportError:  # numba is a core dependency; a broken install stays on numpy
-            pass
-        return stack
-
-    def _start_configuration(self) -> NDArray[np.float64]:
-        """Analytic IK of the trajectory's first pose on the chosen branch (rad)."""
-        try:
-            return start_configuration(self.trajectory, self.tool_length, self.ik_branch)
-        except ValueError as exc:
-            raise ValueError(f"trajectory: its first pose is not reachable: {exc}") from None
+        """The largest payload (N, at most 1000) the arm holds along the trajectory's joint
+        path within :data:`TORQUE_LIMITS`; every payload in [0, it] is holdable."""
+        return max_holdable_payload(self.trajectory, self.tool_length, self.ik_branch.code)
 
     # ------------------------------------------------------------------ gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         super().reset(seed=seed)
-        if options is None:
-            options = {}
-        if not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict or None, got {options!r}")
-        unknown = [k for k in options if k not in _RESET_OPTIONS]
-        if unknown:
-            hint = _suggest(unknown[0], _RESET_OPTIONS)
-            raise ValueError(
-                f"reset options has unknown keys {unknown}{hint}; allowed: {list(_RESET_OPTIONS)}"
-            )
-        rng = self.np_random
-        # ---- obstacle (known to the controller, as in the thesis)
-        offset_range = self.obstacle_offset_range
-        offset_name = "obstacle_offset_range"
-        if "obstacle_offset_range" in options:
-            offset_name = "options['obstacle_offset_range']"
-            offset_range = _check_offset_range(offset_name, options["obstacle_offset_range"])
-        centre = self.nominal_obstacle_centre.copy()
-        if offset_range is not None:
-            centre = centre + rng.uniform(-offset_range, offset_range)
-        if "obstacle_centre" in options:
-            centre = _check_vec3("options['obstacle_centre']", options["obstacle_centre"])
-        # ---- payload (nominal, known to the controller)
-        payload_range = self.payload_range
-        if "payload_range" in options:
-            payload_range = _check_payload_range(
-                "options['payload_range']", options["payload_range"]
-            )
-            if payload_range is not None:
-                self._check_holdable(payload_range[1], "options['payload_range']")
-        payload = self.nominal_payload
-        if payload_range is not None:
-            payload = float(rng.uniform(*payload_range))
-        if "payload" in options:
-            payload = _check_payload("options['payload']", options["payload"])
-            self._check_holdable(payload, "options['payload']")
-        # ---- plant-vs-model mismatch (unknown to the controller)
-        r = self.mismatch_range
-        given: Mapping[str, Any] = {}
-        if "mismatch" in options:
-            value = options["mismatch"]
-            if isinstance(value, Mapping):
-                given = value
-                bad = [k for k in given if k not in _MISMATCH_KEYS]
-                if bad:
-                    raise ValueError(
-                        f"options['mismatch'] has unknown keys {bad}; allowed: {list(_MISMATCH_KEYS)}"
-                    )
-            else:
-                r = _check_range("options['mismatch']", value, 0.0, 0.5)
-        mismatch = dict.fromkeys(_MISMATCH_KEYS, 1.0)
-        if r > 0.0:
-            mismatch = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k in _MISMATCH_KEYS}
-        for k, v in given.items():
-            mismatch[k] = _check_range(f"options['mismatch'][{k!r}]", v, 0.1, 10.0)
-        # ---- obstacle radius (drawn last: the draws above keep their order without it)
-        radius_range = self.obstacle_radius_range
-        if "obstacle_radius_range" in options:
-            radius_range = _check_radius_range(
-                "options['obstacle_radius_range']", options["obstacle_radius_range"]
-            )
-        radius = self.obstacle_radius
-        if radius_range is not None:
-            radius = float(rng.uniform(*radius_range))
-        if "obstacle_radius" in options:
-            radius = _check_range(
-                "options['obstacle_radius']", options["obstacle_radius"], 1e-3, 1.0
-            )
-        # ---- the episode's obstacle must be placeable
-        problem = obstacle_placement_problem(centre, radius, self._q0, self.tool_length)
-        if problem is not None:
-            if "obstacle_centre" in options:
-                name = "options['obstacle_centre']"
-            elif "obstacle_radius" in options:
-                name = "options['obstacle_radius']: with the obstacle centre"
-            elif offset_range is not None:
-                name = f"{offset_name}: the sampled obstacle centre"
-            else:
-                name = "obstacle_radius_range: the sampled radius, with the obstacle centre"
-            raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
-
+        # every option checked and every draw made before the env changes: a refused reset
+        # changes only the generator (reseeded / advanced), the env stays usable
+        sc = self._scenario.draw(self.np_random, options)
+        centre, radius, payload, mismatch = sc.centre, sc.radius, sc.payload, sc.mismatch
         # ---- apply
         self.obstacle = Obstacle(centre, radius)
         self.payload = payload
@@ -961,8 +404,8 @@ class Puma560AvoidEnv(gym.Env):
         plant = self._plant
         plant.set_mismatch(mass_scale=mismatch["mass"], friction_scale=mismatch["friction"])
         plant.payload = min(payload * mismatch["payload"], 1000.0)
-        if hasattr(plant, "set_obstacle"):
-            plant.set_obstacle(centre, radius)
+        if self.plant_name == "mujoco":  # the scene shows (and collides with) the obstacle
+            plant.set_obstacle(centre, radius)  # type: ignore[attr-defined]
         plant.reset(self._q0, np.zeros(6))
         if self._stack is not None:
             self._stack.set_scenario(obstacle=self.obstacle, payload=payload)
@@ -992,7 +435,12 @@ class Puma560AvoidEnv(gym.Env):
 
     @staticmethod
     def _check_action(action: Any) -> tuple[NDArray[np.float64], bool]:
-        if type(action) is np.ndarray and action.shape == (6,) and action.dtype.kind == "f":
+        if (
+            type(action) is np.ndarray
+            and action.shape == (6,)
+            and action.dtype.kind == "f"
+            and action.dtype.itemsize <= 8  # (a longdouble may overflow float64)
+        ):
             arr = action.astype(np.float64)  # fast path: a float array (the usual case)
             lo, hi = arr.min(), arr.max()
             if -1.0 <= lo and hi <= 1.0:  # also proves finiteness (NaN fails comparisons)
@@ -1002,7 +450,8 @@ class Puma560AvoidEnv(gym.Env):
             raise ValueError(f"action must have shape (6,), got shape {arr.shape}")
         if arr.dtype.kind not in "fiu":
             raise ValueError(f"action must be real numbers (float or int), got dtype {arr.dtype}")
-        arr = arr.astype(np.float64)
+        with np.errstate(over="ignore"):  # beyond float64 becomes inf, refused below
+            arr = arr.astype(np.float64)
         if not np.all(np.isfinite(arr)):  # (a sum would overflow for huge finite entries)
             raise ValueError(f"action must be finite, got {arr.tolist()}")
         clipped = bool(np.any(np.abs(arr) > 1.0))
@@ -1061,7 +510,11 @@ class Puma560AvoidEnv(gym.Env):
                 elif moving:
                     extra = z  # the clik reference projects it at its own q_d, exactly
                 tau_cmd = stack.torque(
-                    self._t, plant.q, plant.qd, dt, extra_self_motion=extra,
+                    self._t,
+                    plant.q,
+                    plant.qd,
+                    dt,
+                    extra_self_motion=extra,
                     extra_self_motion_rate=z_rate,
                 )
             if not math.isfinite(float(np.sum(tau_cmd))):
@@ -1309,9 +762,10 @@ class Puma560AvoidEnv(gym.Env):
 
     def _mujoco_warnings(self) -> dict[str, int]:
         """The MuJoCo plant's warning counts since reset ({} when none, or another plant)."""
-        data = getattr(self._plant, "data", None)
-        if data is None or not data.warning.number.any():  # cheap test of the counters
+        if self.plant_name != "mujoco":
             return {}
+        if not self._plant.data.warning.number.any():  # type: ignore[attr-defined]
+            return {}  # (a cheap test of the counters)
         return self._plant.warnings()  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ MuJoCo access
@@ -1390,13 +844,38 @@ class Puma560AvoidEnv(gym.Env):
         _rebind_plant_views(self._plant)
 
 
+def build_stack(cfg: EnvConfig) -> Any:
+    """The self-motion mode's control stack of ``cfg`` (its base controller, avoidance and
+    reference on the nominal scenario), on the compiled path."""
+    from baselines import make_stack  # lazy: keeps gym.make light in torque mode
+
+    stack = make_stack(
+        cfg.base_controller,
+        avoidance=cfg.avoidance,
+        task=cfg.task,
+        tool_length=cfg.tool_length,
+        trajectory=cfg.trajectory,
+        payload=cfg.payload,
+        obstacle=Obstacle(cfg.obstacle_centre, cfg.obstacle_radius),
+        reference_mode=cfg.reference_mode,
+        ik_branch=cfg.ik_branch,
+        avoidance_params=cfg.avoidance_params,
+        **cfg.controller_params,
+    )
+    try:  # the compiled stack (same torques to rounding as numpy: tests/fast)
+        stack.fast = True
+    except ImportError:  # numba is a core dependency; a broken install stays on numpy
+        pass
+    return stack
+
+
 def _rebind_plant_views(plant: Plant) -> None:
     """Re-point a MuJoCo plant's cached views at its (unpickled) ``MjData`` buffers.
 
     ``MujocoPlant`` caches numpy views of ``data.qpos`` etc.; pickle copies them as separate
     arrays, so an unpickled plant would step a state that nothing reads. No-op otherwise.
     """
-    data = getattr(plant, "data", None)
+    data = getattr(plant, "data", None)  # the analytic plant has no MjData
     if data is None:
         return
     for attr, field in (
@@ -1405,35 +884,7 @@ def _rebind_plant_views(plant: Plant) -> None:
         ("_ctrl", "ctrl"),
         ("_qfrc_applied", "qfrc_applied"),
     ):
-        if hasattr(plant, attr):
-            setattr(plant, attr, getattr(data, field))
-
-
-_TASK_INDEX: dict[str, list[int]] = {
-    "thesis": [0, 1, 2, 3, 4],
-    "vertical_free": [0, 1, 2, 4, 5],
-    "position": [0, 1, 2],
-}
-"""Which of the trajectory's (x, y, z, alpha, beta, gamma) each task tracks."""
-
-
-def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> dict[str, Any]:
-    """Joint state (rad, rad/s), time (s), obstacle centre (m) and nominal payload (N) from
-    an observation of a ``task`` env whose trajectory lasts ``duration`` seconds."""
-    obs = np.asarray(obs, dtype=np.float64)
-    layout = ObservationLayout(task_dim(task))
-    if obs.shape != (layout.size,):
-        raise ValueError(
-            f"observation must have shape ({layout.size},) for task {task!r}, got {obs.shape}"
-        )
-    s = layout.slices()
-    return {
-        "q": obs[s["q"]] * Q_SCALE,
-        "qd": obs[s["qd"]] * QD_SCALE,
-        "t": float(obs[s["phase"]][0]) * duration,
-        "obstacle_centre": obs[s["obstacle_centre"]] * POSITION_SCALE,
-        "payload": float(obs[s["payload"]][0]) * PAYLOAD_SCALE,
-    }
+        setattr(plant, attr, getattr(data, field))
 
 
 def _make_fast_measure(trajectory: Any, task: str, tool_length: float) -> Any:
@@ -1451,31 +902,15 @@ def _make_fast_measure(trajectory: Any, task: str, tool_length: float) -> Any:
         return None
 
 
-def start_configuration(
-    trajectory: Trajectory, tool_length: float, branch: Any = None
-) -> NDArray[np.float64]:
-    """Joint angles (rad) placing the tool on the trajectory's first pose (x, y, z, ZYZ
-    angles), by analytic IK on ``branch`` (default: the trajectory's ``ik_branch``)."""
-    X0 = trajectory.sample(0.0)[0]
-    T = np.eye(4)
-    T[:3, :3] = euler_to_rotation(X0[3], X0[4], X0[5])
-    T[:3, 3] = X0[:3]
-    if branch is None:
-        branch = trajectory.ik_branch or IKBranch()
-    return ik_pose(T, tool_length, IKBranch.coerce(branch))
+_ENV_PARAMETERS = EnvConfig.keywords()
 
-
-_ENV_PARAMETERS = tuple(
-    p for p in inspect.signature(Puma560AvoidEnv.__init__).parameters if p != "self"
-)
+if Puma560AvoidEnv.__doc__:  # (None under python -OO) the table generated from EnvConfig
+    Puma560AvoidEnv.__doc__ = Puma560AvoidEnv.__doc__.replace(
+        "{KEYWORD_TABLE}", textwrap.indent(EnvConfig.keyword_table(), "    ").lstrip()
+    )
 
 
 def make_env(**kwargs: Any) -> Puma560AvoidEnv:
-    """Entry point of the registered ids: rejects unknown keywords with a suggestion."""
-    for key in kwargs:
-        if key not in _ENV_PARAMETERS:
-            raise ValueError(
-                f"Puma560Avoid-v0 got an unknown keyword argument {key!r}"
-                f"{_suggest(key, _ENV_PARAMETERS)}; allowed: {list(_ENV_PARAMETERS)}"
-            )
-    return Puma560AvoidEnv(**kwargs)
+    """Entry point of the registered ids. An unknown keyword raises
+    :class:`~puma_gym.envs.config.UnknownKeywordError` (``gym.make`` appends the id used)."""
+    return Puma560AvoidEnv(EnvConfig.from_kwargs("Puma560AvoidEnv", **kwargs))

@@ -21,7 +21,8 @@ def test_unknown_kwarg_is_rejected_with_a_suggestion() -> None:
         gym.make("Puma560Avoid-v0", obstacle_radus=0.2)
     with pytest.raises(ValueError, match=r"did you mean 'action_repeat'"):
         make_env(action_repat=2)
-    with pytest.raises(ValueError, match="unknown keyword argument 'zzz'"):
+    # the standard wording (TypeError too: clients retry without their optional keywords)
+    with pytest.raises(ValueError, match="unexpected keyword argument 'zzz'"):
         make_env(zzz=1)
 
 

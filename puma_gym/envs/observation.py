@@ -1,0 +1,124 @@
+"""The observation of ``Puma560Avoid-v0``: its blocks, their scales and the decoder.
+
+One home for the layout (which block sits where), the scale each block is divided by, and
+the inverse a controller needs (:func:`decode_observation`); the single env, the batched
+env, the baselines and the leaderboard all read it from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from puma_gym.robot.kinematics import task_dim
+
+__all__ = [
+    "ObservationLayout",
+    "decode_observation",
+    "observation_divisor",
+    "error_scales",
+    "TASK_INDEX",
+]
+
+# Observation scales: each block is divided by its scale so that typical values are O(1).
+Q_SCALE = np.pi  # rad
+QD_SCALE = 2.0  # rad/s, PUMA joint speeds are at most ~2-4 rad/s
+POS_ERROR_SCALE = 1.0e-3  # m: errors are reported in mm
+ANGLE_ERROR_SCALE = 1.0e-2  # rad (~0.57 deg)
+POS_ERROR_RATE_SCALE = 1.0e-2  # m/s
+ANGLE_ERROR_RATE_SCALE = 1.0e-1  # rad/s
+POSITION_SCALE = 1.0  # m, desired positions and the obstacle centre
+ANGLE_SCALE = np.pi  # rad, desired angles
+DISTANCE_SCALE = 0.4  # m, D2, D3 (= the thesis influence distance D0) and clearances
+PAYLOAD_SCALE = 300.0  # N
+
+TASK_INDEX: dict[str, list[int]] = {
+    "thesis": [0, 1, 2, 3, 4],
+    "vertical_free": [0, 1, 2, 4, 5],
+    "position": [0, 1, 2],
+}
+"""Which of the trajectory's (x, y, z, alpha, beta, gamma) each task tracks."""
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Index ranges of the observation blocks for a task of dimension ``m``."""
+
+    m: int
+
+    @property
+    def blocks(self) -> list[tuple[str, int]]:
+        m = self.m
+        return [
+            ("q", 6),
+            ("qd", 6),
+            ("task_error", m),
+            ("task_error_rate", m),
+            ("task_desired", m),
+            ("obstacle_centre", 3),
+            ("distances", 2),
+            ("clearance", 2),
+            ("phase", 1),
+            ("payload", 1),
+        ]
+
+    @property
+    def size(self) -> int:
+        return sum(n for _, n in self.blocks)
+
+    def slices(self) -> dict[str, slice]:
+        out, i = {}, 0
+        for name, n in self.blocks:
+            out[name] = slice(i, i + n)
+            i += n
+        return out
+
+
+def error_scales(task: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The divisors of the task error (m, rad) and of its rate (m/s, rad/s) for ``task``."""
+    m = task_dim(task)
+    err = np.array([POS_ERROR_SCALE] * 3 + [ANGLE_ERROR_SCALE] * (m - 3))
+    rate = np.array([POS_ERROR_RATE_SCALE] * 3 + [ANGLE_ERROR_RATE_SCALE] * (m - 3))
+    return err, rate
+
+
+def observation_divisor(task: str, duration: float) -> NDArray[np.float64]:
+    """One divisor per observation entry, in the layout's order (the phase block is t over
+    the trajectory's ``duration`` in s): the env divides the raw values once (IEEE division
+    per entry gives the same bits as dividing block by block)."""
+    m = task_dim(task)
+    err, rate = error_scales(task)
+    return np.concatenate(
+        [
+            np.full(6, Q_SCALE),
+            np.full(6, QD_SCALE),
+            err,
+            rate,
+            np.array([POSITION_SCALE] * 3 + [ANGLE_SCALE] * (m - 3)),
+            np.full(3, POSITION_SCALE),
+            np.full(4, DISTANCE_SCALE),
+            [duration, PAYLOAD_SCALE],
+        ]
+    )
+
+
+def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> dict[str, Any]:
+    """Joint state (rad, rad/s), time (s), obstacle centre (m) and nominal payload (N) from
+    an observation of a ``task`` env whose trajectory lasts ``duration`` seconds."""
+    obs = np.asarray(obs, dtype=np.float64)
+    layout = ObservationLayout(task_dim(task))
+    if obs.shape != (layout.size,):
+        raise ValueError(
+            f"observation must have shape ({layout.size},) for task {task!r}, got {obs.shape}"
+        )
+    s = layout.slices()
+    return {
+        "q": obs[s["q"]] * Q_SCALE,
+        "qd": obs[s["qd"]] * QD_SCALE,
+        "t": float(obs[s["phase"]][0]) * duration,
+        "obstacle_centre": obs[s["obstacle_centre"]] * POSITION_SCALE,
+        "payload": float(obs[s["payload"]][0]) * PAYLOAD_SCALE,
+    }
