@@ -24,6 +24,11 @@ _VARIANTS: dict[str, dict[str, Any]] = {
 ENV_IDS: tuple[str, ...] = tuple(_VARIANTS)
 """Every registered environment id (tests iterate over these)."""
 
+_HORIZON = {"torque": 8000, "self_motion": 800}
+"""Env steps of a default episode: the thesis trajectory's 8 s at control_dt = 1 ms, with
+action_repeat 1 (torque) or 10 (self_motion); the env truncates there itself, so the
+TimeLimit that ``max_episode_steps`` adds never ends an episode earlier (tested)."""
+
 for _env_id, _kwargs in _VARIANTS.items():
     if _env_id not in gym.registry:
         gym.register(
@@ -32,7 +37,11 @@ for _env_id, _kwargs in _VARIANTS.items():
             # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point"): batched
             vector_entry_point="puma_gym.envs.batched:make_batched_env",
             kwargs=_kwargs,
-            max_episode_steps=None,
+            max_episode_steps=_HORIZON[_kwargs.get("action_mode", "torque")],
+            # gymnasium 1.4's PassiveEnvChecker marks its first reset as checked before the
+            # env runs it: after a refused first reset (a bad option) every step raises
+            # TypeError. Every id passes gymnasium's check_env in the tests instead.
+            disable_env_checker=True,
         )
 
 __all__ = ["ENV_IDS", "__version__"]

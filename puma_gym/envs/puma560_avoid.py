@@ -20,6 +20,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from puma_gym.envs import measure as _measure_module
+from puma_gym.envs import observation as _observation_module
+from puma_gym.envs import scenario as _scenario_module
 from puma_gym.envs.config import (
     ACTION_MODES,
     CONTROLLERS,
@@ -31,45 +34,26 @@ from puma_gym.envs.config import (
     UnknownKeywordError,
     thesis_payload,
 )
-from puma_gym.envs.observation import (
-    ANGLE_ERROR_SCALE,
-    ANGLE_SCALE,
-    DISTANCE_SCALE,
-    PAYLOAD_SCALE,
-    POS_ERROR_SCALE,
-    POSITION_SCALE,
-    Q_SCALE,
-    QD_SCALE,
-    ObservationLayout,
-    decode_observation,
-    observation_divisor,
+from puma_gym.envs.measure import (
+    extrema_of,
+    make_fast_measure,
+    measure,
+    reward_terms,
+    update_extrema,
+    with_rate,
 )
-from puma_gym.envs.observation import TASK_INDEX as _TASK_INDEX
-from puma_gym.envs.observation import error_scales as _error_scales
+from puma_gym.envs.observation import ObservationLayout, decode_observation, observation_divisor
 from puma_gym.envs.scenario import (
-    BASE_COLUMN_RADIUS,
-    BASE_COLUMN_Z,
-    FLOOR_Z,
-    REACHABILITY_DT,
     ScenarioSampler,
     max_holdable_payload,
     obstacle_placement_problem,
     start_configuration,
 )
-from puma_gym.envs.scenario import MISMATCH_KEYS as _MISMATCH_KEYS
-from puma_gym.envs.scenario import RESET_OPTIONS as _RESET_OPTIONS
 from puma_gym.plant import make_plant
 from puma_gym.plant.base import Plant, PlantDiverged
-from puma_gym.robot.kinematics import (
-    frames,
-    task_coordinates_from_frames,
-    task_dim,
-    task_jacobian_from_frames,
-    wrap_angle,
-)
-from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
-from puma_gym.task.obstacle import Obstacle, link_distances
-from puma_gym.task.trajectory import Trajectory
+from puma_gym.robot.kinematics import task_dim
+from puma_gym.robot.params import TORQUE_LIMITS
+from puma_gym.task.obstacle import Obstacle
 
 __all__ = [
     "Puma560AvoidEnv",
@@ -88,15 +72,7 @@ __all__ = [
     "start_configuration",
     "thesis_payload",
 ]
-# re-exported for the callers that read them from the env module
-_REEXPORTED = (
-    ANGLE_ERROR_SCALE, ANGLE_SCALE, DISTANCE_SCALE, PAYLOAD_SCALE, POSITION_SCALE, QD_SCALE,
-    Q_SCALE, BASE_COLUMN_RADIUS, BASE_COLUMN_Z, FLOOR_Z, REACHABILITY_DT, _TASK_INDEX,
-    _error_scales, _MISMATCH_KEYS, _RESET_OPTIONS,
-)  # fmt: skip
 
-CLEARANCE_MARGIN = 0.10
-"""Clearance (m) below which the clearance reward term becomes negative."""
 COST_MARGIN = 0.05
 """Clearance (m) below which ``info["cost"]`` is 1 (a safety-gymnasium style cost)."""
 MAX_POSITION_ERROR = 0.05
@@ -198,28 +174,22 @@ class Puma560AvoidEnv(gym.Env):
     ## Arguments
 
     ``gym.make("Puma560Avoid-v0", **kwargs)``, ``Puma560AvoidEnv(**kwargs)`` or
-    ``Puma560AvoidEnv(config)`` with an :class:`~puma_gym.envs.config.EnvConfig` (the
-    keywords below are its fields; the table is generated from them). An unknown keyword
-    raises :class:`~puma_gym.envs.config.UnknownKeywordError`, both a ``ValueError`` and a
-    ``TypeError`` ("got an unexpected keyword argument 'x'", with a suggestion), and every
-    value is validated at construction (the error names the parameter). The trajectory is
-    checked to be reachable (no singularity within the margins of
-    :func:`puma_gym.task.trajectory.check_reachable`, no IK branch jump) with a static
-    holding torque within the limits for the largest payload; the obstacle must not reach
-    into the robot base or touch links 2-3 at the start configuration, and every obstacle
-    centre (given, or the whole box of its random offsets) must lie in the workspace, the
-    cube |x|, |y|, |z| <= 2 m about the base origin (the arm reaches about 0.9 m from its
-    shoulder; the bound keeps every distance and observation finite).
-
-    The registered ids set ``spec.max_episode_steps`` to their default horizon (8 s at
-    1 ms: 8000 env steps in torque mode, 800 with ``action_repeat=10``); the env truncates
-    there itself, so the ``TimeLimit`` wrapper never ends an episode earlier. With keywords
-    that lengthen the episode (a longer trajectory, a smaller ``control_dt`` or
-    ``action_repeat``) pass ``gym.make(..., max_episode_steps=N)`` with N >= the new
-    horizon, ``env.unwrapped.horizon``. The registered ids run without gymnasium's
-    ``PassiveEnvChecker`` (gymnasium 1.4's checker breaks for good when the first
-    ``reset`` is refused, e.g. for a bad option; every id passes ``check_env`` in the
-    test suite instead).
+    ``Puma560AvoidEnv(config)``: the keywords are the fields of
+    :class:`~puma_gym.envs.config.EnvConfig` (this table is generated from them). An
+    unknown keyword raises ``UnknownKeywordError`` (a ``ValueError`` and a ``TypeError``:
+    "got an unexpected keyword argument 'x'", with a suggestion); every value is validated
+    at construction (the error names the parameter). The trajectory must be reachable (no
+    singularity within the margins of :func:`puma_gym.task.trajectory.check_reachable`, no
+    IK branch jump) with a static holding torque within the limits for the largest
+    payload; the obstacle must not reach into the robot base or touch links 2-3 at the
+    start configuration, and its centre (or the whole box of its offsets) must lie in the
+    workspace, |x|, |y|, |z| <= 2 m in the base frame (the arm reaches about 0.9 m from its
+    shoulder; the bound keeps every distance finite). The registered ids set
+    ``spec.max_episode_steps`` to their default horizon (8000 env steps in torque mode,
+    800 in self-motion mode), where the env truncates itself; keywords that lengthen the
+    episode need ``gym.make(..., max_episode_steps=env.unwrapped.horizon)``. They run
+    without gymnasium's ``PassiveEnvChecker``, which in gymnasium 1.4 breaks for good
+    after a refused first ``reset`` (every id passes ``check_env`` in the tests instead).
 
     {KEYWORD_TABLE}
 
@@ -337,8 +307,7 @@ class Puma560AvoidEnv(gym.Env):
         # ---- spaces
         self.observation_layout = ObservationLayout(task_dim(self.task))
         self._obs_divisor = observation_divisor(self.task, self.trajectory.duration)
-        self._task_index = _TASK_INDEX[self.task]
-        self._fast_measure = _make_fast_measure(self.trajectory, self.task, self.tool_length)
+        self._fast_measure = make_fast_measure(self.trajectory, self.task, self.tool_length)
         self.observation_space = spaces.Box(
             -np.inf, np.inf, shape=(self.observation_layout.size,), dtype=np.float64
         )
@@ -358,7 +327,7 @@ class Puma560AvoidEnv(gym.Env):
         # ---- per-episode state
         self.obstacle = Obstacle(self.nominal_obstacle_centre, self.obstacle_radius)
         self.payload = self.nominal_payload
-        self.mismatch: dict[str, float] = dict.fromkeys(_MISMATCH_KEYS, 1.0)
+        self.mismatch: dict[str, float] = dict.fromkeys(_scenario_module.MISMATCH_KEYS, 1.0)
         self._renderer: Any = None
         self._needs_reset = True
         self._data_fresh = False
@@ -427,7 +396,7 @@ class Puma560AvoidEnv(gym.Env):
             termination=None,
             clipped=False,
             self_motion=np.zeros(6),
-            extrema=self._extrema_of(measure, np.zeros(6), 0),
+            extrema=extrema_of(measure, np.zeros(6), 0),
         )
         if self.render_mode == "human":
             self._render_human_throttled()
@@ -529,13 +498,14 @@ class Puma560AvoidEnv(gym.Env):
                 break
             self._t = plant.t
             measure = self._measure(plant.q, plant.qd, self._t, rate=False)
-            for k, v in self._reward_terms(measure, tau).items():
+            for k, v in reward_terms(measure, tau, weights).items():
                 terms[k] += v
             if measure["clearance"] < COST_MARGIN:
                 cost = 1.0
             if extrema is None:
-                extrema = self._extrema_of(measure, tau, 0)
-            self._update_extrema(extrema, measure, tau)
+                extrema = extrema_of(measure, tau, 0)
+            update_extrema(extrema, measure, tau, self._tau_prev)
+            self._tau_prev = tau
             n_done += 1
             if measure["clearance"] < 0.0:
                 termination = "collision"
@@ -555,7 +525,7 @@ class Puma560AvoidEnv(gym.Env):
         reward = float(sum(terms.values()))
         if moving and not project_each_step:  # for info: the projection at the end of the step
             self_motion = stack.null_space_velocity(stack.reference.q_d, z)
-        measure = self._with_rate(measure)
+        measure = with_rate(measure, self.task)
         self._last = measure
         self._data_fresh = False
         terminated = termination is not None
@@ -571,7 +541,7 @@ class Puma560AvoidEnv(gym.Env):
             termination,
             clipped,
             self_motion,
-            extrema if extrema is not None else self._extrema_of(self._last, np.zeros(6), 0),
+            extrema if extrema is not None else extrema_of(self._last, np.zeros(6), 0),
         )
         if self.render_mode == "human":
             self._render_human_throttled()
@@ -581,121 +551,12 @@ class Puma560AvoidEnv(gym.Env):
     def _measure(
         self, q: NDArray[np.float64], qd: NDArray[np.float64], t: float, rate: bool
     ) -> dict[str, Any]:
-        """The quantities of one state: X_d, Xd_dot, task error (angles wrapped), D2, D3,
-        clearances; with ``rate`` also the task error rate ``Xd_dot - J(q) qd``.
-
-        The compiled :class:`puma_gym.fast.measure.FastMeasure` (one call, always with the
-        rate) when numba imports and the trajectory is a :class:`Trajectory`; else the
-        numpy functions (the tested ground truth; the two agree to rounding,
-        ``tests/envs/test_fast_measure.py``)."""
-        fm = self._fast_measure
-        if fm is not None:
-            return self._measure_fast(fm, q, qd, t)
-        fr = frames(q, self.tool_length)
-        X = task_coordinates_from_frames(fr, self.task)
-        X_d6, Xd_dot6, _ = self.trajectory.sample(t)
-        idx = self._task_index
-        X_d = X_d6[idx]
-        e = X_d - X
-        if e.shape[0] > 3:
-            e[3:] = wrap_angle(e[3:])
-        D2, D3 = link_distances(q, self.obstacle, self.tool_length)
-        r = self.obstacle.radius
-        clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
-        m = {
-            "q": q,
-            "qd": qd,
-            "t": t,
-            "X_d": X_d,
-            "Xd_dot": Xd_dot6[idx],
-            "task_error": e,
-            "D2": float(D2),
-            "D3": float(D3),
-            "clearance_links": clear,
-            "clearance": float(min(clear[2], clear[3])),
-            "_frames": fr,
-        }
-        if rate:
-            m = self._with_rate(m)
-        return m
-
-    def _measure_fast(
-        self, fm: Any, q: NDArray[np.float64], qd: NDArray[np.float64], t: float
-    ) -> dict[str, Any]:
-        m_dim = fm.m
-        out = fm(q, qd, t, self.obstacle.centre, rate=True)
-        # X_d, Xd_dot come from the compiled sampler; the batched env's table uses the same
-        # one (puma_gym.fast.measure.sample_grid), so they stay bitwise equal across both
-        D2, D3 = float(out[25]), float(out[26])
-        r = self.obstacle.radius
-        clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
-        return {
-            "q": q,
-            "qd": qd,
-            "t": t,
-            "X_d": out[5 : 5 + m_dim],
-            "Xd_dot": out[10 : 10 + m_dim],
-            "task_error": out[15 : 15 + m_dim],
-            "D2": D2,
-            "D3": D3,
-            "clearance_links": clear,
-            "clearance": float(min(clear[2], clear[3])),
-            "task_error_rate": out[20 : 20 + m_dim],
-        }
-
-    def _with_rate(self, m: dict[str, Any]) -> dict[str, Any]:
-        """Add ``task_error_rate`` (Xd_dot - J qd) to a measurement (observation only)."""
-        if "task_error_rate" not in m:
-            jac = task_jacobian_from_frames(m["_frames"], self.task)
-            m["task_error_rate"] = m["Xd_dot"] - jac @ m["qd"]
-        return m
-
-    def _reward_terms(self, m: dict[str, Any], tau: NDArray[np.float64]) -> dict[str, float]:
-        w = self.reward_weights
-        e = m["task_error"].tolist()  # Python floats: cheaper than numpy on 3-5 entries
-        e_pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) / POS_ERROR_SCALE
-        e_ang = math.sqrt(sum(v * v for v in e[3:])) / ANGLE_ERROR_SCALE if len(e) > 3 else 0.0
-        u = tau / TORQUE_LIMITS
-        effort = float(u.dot(u)) / 6.0
-        pen = 0.0
-        for c in m["clearance_links"].values():
-            x = 1.0 - c / CLEARANCE_MARGIN
-            if x > 0.0:
-                pen += x * x
-        return {
-            "tracking": -w["tracking"] * (e_pos + e_ang) / 10.0,
-            "effort": -w["effort"] * effort,
-            "clearance": -w["clearance"] * pen,
-        }
-
-    @staticmethod
-    def _extrema_of(m: dict[str, Any], tau: NDArray[np.float64], steps: int) -> dict[str, Any]:
-        """Extrema initialised at one measurement (``steps`` inner steps counted)."""
-        return {
-            "inner_max_abs_tau": np.abs(tau),
-            "inner_max_abs_task_error": np.abs(m["task_error"]),
-            "inner_min_D2": m["D2"],
-            "inner_min_D3": m["D3"],
-            "inner_min_clearance": m["clearance"],
-            "inner_abs_dtau_sum": np.zeros(6),
-            "inner_steps": steps,
-        }
-
-    def _update_extrema(
-        self, ex: dict[str, Any], m: dict[str, Any], tau: NDArray[np.float64]
-    ) -> None:
-        np.maximum(ex["inner_max_abs_tau"], np.abs(tau), out=ex["inner_max_abs_tau"])
-        np.maximum(
-            ex["inner_max_abs_task_error"],
-            np.abs(m["task_error"]),
-            out=ex["inner_max_abs_task_error"],
-        )
-        ex["inner_min_D2"] = min(ex["inner_min_D2"], m["D2"])
-        ex["inner_min_D3"] = min(ex["inner_min_D3"], m["D3"])
-        ex["inner_min_clearance"] = min(ex["inner_min_clearance"], m["clearance"])
-        ex["inner_abs_dtau_sum"] += np.abs(tau - self._tau_prev)
-        self._tau_prev = tau
-        ex["inner_steps"] += 1
+        """:func:`~puma_gym.envs.measure.measure` of this state: compiled, or the numpy
+        reference when ``_fast_measure`` is None (the tests set it so to compare)."""
+        return measure(
+            self._fast_measure, self.trajectory, self.task, self.tool_length, self.obstacle,
+            q, qd, t, rate,
+        )  # fmt: skip
 
     def _observation(self, m: dict[str, Any]) -> NDArray[np.float64]:
         """The scaled observation (layout: :class:`ObservationLayout`, scales: module
@@ -887,21 +748,6 @@ def _rebind_plant_views(plant: Plant) -> None:
         setattr(plant, attr, getattr(data, field))
 
 
-def _make_fast_measure(trajectory: Any, task: str, tool_length: float) -> Any:
-    """The compiled measurement for this env, or None (numba missing, or a trajectory
-    object that is not a :class:`Trajectory`: the numpy path then measures)."""
-    if not isinstance(trajectory, Trajectory):
-        return None
-    try:
-        from puma_gym.fast.measure import FastMeasure
-    except ImportError:  # numba is a core dependency; a broken install falls back
-        return None
-    try:
-        return FastMeasure(trajectory, task, tool_length)
-    except ValueError:  # a Trajectory subclass: its own sample() is the truth
-        return None
-
-
 _ENV_PARAMETERS = EnvConfig.keywords()
 
 if Puma560AvoidEnv.__doc__:  # (None under python -OO) the table generated from EnvConfig
@@ -914,3 +760,16 @@ def make_env(**kwargs: Any) -> Puma560AvoidEnv:
     """Entry point of the registered ids. An unknown keyword raises
     :class:`~puma_gym.envs.config.UnknownKeywordError` (``gym.make`` appends the id used)."""
     return Puma560AvoidEnv(EnvConfig.from_kwargs("Puma560AvoidEnv", **kwargs))
+
+
+_MOVED = {"_TASK_INDEX": "TASK_INDEX", "_error_scales": "error_scales"}
+_MOVED.update(_MISMATCH_KEYS="MISMATCH_KEYS", _RESET_OPTIONS="RESET_OPTIONS")
+
+
+def __getattr__(name: str) -> Any:
+    # the observation scales, scenario bounds and reward constants live in the modules of
+    # their own job; callers that read them here (the batched env) still find them
+    for module in (_observation_module, _scenario_module, _measure_module):
+        if hasattr(module, _MOVED.get(name, name)):
+            return getattr(module, _MOVED.get(name, name))
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,183 @@
+"""What the env measures at one state, the reward terms and the inner-step extrema.
+
+:func:`measure` gives the desired task coordinates and rate, the task error (angles
+wrapped), the thesis distances D2, D3 and the capsule clearances of links 2-3, from the
+compiled :class:`puma_gym.fast.measure.FastMeasure` or, as the readable reference, from
+the numpy functions (the two agree to rounding: ``tests/envs/test_fast_measure.py``).
+:func:`reward_terms` and the extrema helpers turn measurements into the env's reward and
+``info["inner_*"]`` entries.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from puma_gym.envs.observation import ANGLE_ERROR_SCALE, POS_ERROR_SCALE, TASK_INDEX
+from puma_gym.robot.kinematics import (
+    frames,
+    task_coordinates_from_frames,
+    task_jacobian_from_frames,
+    wrap_angle,
+)
+from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
+from puma_gym.task.obstacle import Obstacle, link_distances
+from puma_gym.task.trajectory import Trajectory
+
+__all__ = ["measure", "with_rate", "make_fast_measure", "reward_terms", "CLEARANCE_MARGIN"]
+
+CLEARANCE_MARGIN = 0.10
+"""Clearance (m) below which the clearance reward term becomes negative."""
+
+
+def make_fast_measure(trajectory: Any, task: str, tool_length: float) -> Any:
+    """The compiled measurement for this env, or None (a trajectory object that is not a
+    :class:`Trajectory`: the numpy path then measures)."""
+    if not isinstance(trajectory, Trajectory):
+        return None
+    from puma_gym.fast.measure import FastMeasure  # lazy: compiles numba kernels on use
+
+    try:
+        return FastMeasure(trajectory, task, tool_length)
+    except ValueError:  # a Trajectory subclass: its own sample() is the truth
+        return None
+
+
+def measure(
+    fm: Any,
+    trajectory: Trajectory,
+    task: str,
+    tool_length: float,
+    obstacle: Obstacle,
+    q: NDArray[np.float64],
+    qd: NDArray[np.float64],
+    t: float,
+    rate: bool,
+) -> dict[str, Any]:
+    """The quantities of state (q rad, qd rad/s, t s) with ``obstacle``: X_d, Xd_dot, task
+    error (angles wrapped), D2, D3 (m), clearances (m); with ``rate`` also the task error
+    rate ``Xd_dot - J(q) qd``.
+
+    With the compiled ``fm`` (:func:`make_fast_measure`; one call, always with the rate)
+    when it is not None; else the numpy functions (the tested ground truth)."""
+    if fm is not None:
+        return _measure_fast(fm, obstacle, q, qd, t)
+    fr = frames(q, tool_length)
+    X = task_coordinates_from_frames(fr, task)
+    X_d6, Xd_dot6, _ = trajectory.sample(t)
+    idx = TASK_INDEX[task]
+    X_d = X_d6[idx]
+    e = X_d - X
+    if e.shape[0] > 3:
+        e[3:] = wrap_angle(e[3:])
+    D2, D3 = link_distances(q, obstacle, tool_length)
+    r = obstacle.radius
+    clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
+    m = {
+        "q": q,
+        "qd": qd,
+        "t": t,
+        "X_d": X_d,
+        "Xd_dot": Xd_dot6[idx],
+        "task_error": e,
+        "D2": float(D2),
+        "D3": float(D3),
+        "clearance_links": clear,
+        "clearance": float(min(clear[2], clear[3])),
+        "_frames": fr,
+    }
+    if rate:
+        m = with_rate(m, task)
+    return m
+
+
+def _measure_fast(
+    fm: Any, obstacle: Obstacle, q: NDArray[np.float64], qd: NDArray[np.float64], t: float
+) -> dict[str, Any]:
+    m_dim = fm.m
+    out = fm(q, qd, t, obstacle.centre, rate=True)
+    # X_d, Xd_dot come from the compiled sampler; the batched env's table uses the same
+    # one (puma_gym.fast.measure.sample_grid), so they stay bitwise equal across both
+    D2, D3 = float(out[25]), float(out[26])
+    r = obstacle.radius
+    clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
+    return {
+        "q": q,
+        "qd": qd,
+        "t": t,
+        "X_d": out[5 : 5 + m_dim],
+        "Xd_dot": out[10 : 10 + m_dim],
+        "task_error": out[15 : 15 + m_dim],
+        "D2": D2,
+        "D3": D3,
+        "clearance_links": clear,
+        "clearance": float(min(clear[2], clear[3])),
+        "task_error_rate": out[20 : 20 + m_dim],
+    }
+
+
+def with_rate(m: dict[str, Any], task: str) -> dict[str, Any]:
+    """Add ``task_error_rate`` (Xd_dot - J qd) to a measurement of ``task`` (for the
+    observation only; the compiled measurement has it already)."""
+    if "task_error_rate" not in m:
+        jac = task_jacobian_from_frames(m["_frames"], task)
+        m["task_error_rate"] = m["Xd_dot"] - jac @ m["qd"]
+    return m
+
+
+def reward_terms(
+    m: dict[str, Any], tau: NDArray[np.float64], w: dict[str, float]
+) -> dict[str, float]:
+    """The reward terms of one inner step (the env docstring's formulas) with weights ``w``."""
+    e = m["task_error"].tolist()  # Python floats: cheaper than numpy on 3-5 entries
+    e_pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) / POS_ERROR_SCALE
+    e_ang = math.sqrt(sum(v * v for v in e[3:])) / ANGLE_ERROR_SCALE if len(e) > 3 else 0.0
+    u = tau / TORQUE_LIMITS
+    effort = float(u.dot(u)) / 6.0
+    pen = 0.0
+    for c in m["clearance_links"].values():
+        x = 1.0 - c / CLEARANCE_MARGIN
+        if x > 0.0:
+            pen += x * x
+    return {
+        "tracking": -w["tracking"] * (e_pos + e_ang) / 10.0,
+        "effort": -w["effort"] * effort,
+        "clearance": -w["clearance"] * pen,
+    }
+
+
+def extrema_of(m: dict[str, Any], tau: NDArray[np.float64], steps: int) -> dict[str, Any]:
+    """Extrema initialised at one measurement (``steps`` inner steps counted)."""
+    return {
+        "inner_max_abs_tau": np.abs(tau),
+        "inner_max_abs_task_error": np.abs(m["task_error"]),
+        "inner_min_D2": m["D2"],
+        "inner_min_D3": m["D3"],
+        "inner_min_clearance": m["clearance"],
+        "inner_abs_dtau_sum": np.zeros(6),
+        "inner_steps": steps,
+    }
+
+
+def update_extrema(
+    ex: dict[str, Any],
+    m: dict[str, Any],
+    tau: NDArray[np.float64],
+    tau_prev: NDArray[np.float64],
+) -> None:
+    """Fold one inner step (measurement ``m``, torque ``tau`` N m after ``tau_prev``) into
+    the extrema ``ex``."""
+    np.maximum(ex["inner_max_abs_tau"], np.abs(tau), out=ex["inner_max_abs_tau"])
+    np.maximum(
+        ex["inner_max_abs_task_error"],
+        np.abs(m["task_error"]),
+        out=ex["inner_max_abs_task_error"],
+    )
+    ex["inner_min_D2"] = min(ex["inner_min_D2"], m["D2"])
+    ex["inner_min_D3"] = min(ex["inner_min_D3"], m["D3"])
+    ex["inner_min_clearance"] = min(ex["inner_min_clearance"], m["clearance"])
+    ex["inner_abs_dtau_sum"] += np.abs(tau - tau_prev)
+    ex["inner_steps"] += 1
