@@ -243,7 +243,7 @@ class BaselinePolicy:
             ik_branch=ik_branch,
             **params,
         )
-        from puma_gym.envs.puma560_avoid import decode_observation
+        from puma_gym.envs.observation import decode_observation
 
         self._decode = decode_observation
         self._ready = False

@@ -413,7 +413,7 @@ def resolve_agents(
 def expected_observation_size(task: str) -> int:
     """Observation length of the env for ``task`` (24 + 3 m, m the task dimension)."""
     try:
-        from puma_gym.envs.puma560_avoid import ObservationLayout
+        from puma_gym.envs.observation import ObservationLayout
         from puma_gym.robot.kinematics import task_dim
 
         return int(ObservationLayout(task_dim(task)).size)

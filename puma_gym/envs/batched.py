@@ -1003,4 +1003,3 @@ def __getattr__(name: str) -> Any:
 
         return BatchedSB3VecEnv
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-

@@ -247,6 +247,7 @@ class EnvConfig:
         "centre of the obstacle sphere, base frame",
         "m",
         f"each coordinate in [-{sc.WORKSPACE_HALF_WIDTH:g}, {sc.WORKSPACE_HALF_WIDTH:g}]",
+        shown=str(tuple(float(x) for x in params.OBSTACLE_CENTRE)),
     )
     obstacle_radius: float = _kw(
         params.OBSTACLE_RADIUS, "radius of the obstacle sphere", "m", sc.OBSTACLE_RADIUS_BOUNDS
@@ -284,9 +285,11 @@ class EnvConfig:
     )
     reward_weights: Any = _kw(
         None,
-        "weights of the reward terms; None: DEFAULT_REWARD_WEIGHTS",
+        "weights of the reward terms (missing keys keep their default)",
         "",
-        "keys in tracking, effort, clearance; each in [0, 1e+06]",
+        f"keys in {', '.join(DEFAULT_REWARD_WEIGHTS)}; each in "
+        f"[{REWARD_WEIGHT_BOUNDS[0]:g}, {REWARD_WEIGHT_BOUNDS[1]:g}]",
+        shown=str(DEFAULT_REWARD_WEIGHTS).replace("'", '"'),
     )
     render_mode: Any = _kw(None, "rgb_array or human (needs a display)", allowed=RENDER_MODES)
     width: int = _kw(640, "rendered frame width", "px", FRAME_SIZE_BOUNDS)
@@ -433,6 +436,17 @@ class EnvConfig:
                 f"(trajectory, tool_length={self.tool_length} m)"
             )
         return report
+
+    @property
+    def horizon(self) -> int:
+        """Env steps of an episode that runs to its truncation: the first inner step k with
+        k control_dt >= duration - control_dt / 2, in steps of ``action_repeat``."""
+        dt = self.control_dt
+        t_end = self.trajectory.duration - 0.5 * dt
+        k_end = max(int(t_end / dt) - 2, 0)
+        while k_end * dt < t_end:
+            k_end += 1
+        return max(1, math.ceil(k_end / self.action_repeat))
 
     # ------------------------------------------------------------------ constructors
     @classmethod

@@ -5,7 +5,7 @@ wrapped), the thesis distances D2, D3 and the capsule clearances of links 2-3, f
 compiled :class:`puma_gym.fast.measure.FastMeasure` or, as the readable reference, from
 the numpy functions (the two agree to rounding: ``tests/envs/test_fast_measure.py``).
 :func:`reward_terms` and the extrema helpers turn measurements into the env's reward and
-``info["inner_*"]`` entries.
+``info["inner_*"]`` entries, :func:`step_info` assembles the ``info`` dict.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from puma_gym.envs.observation import ANGLE_ERROR_SCALE, POS_ERROR_SCALE, TASK_INDEX
+from puma_gym.envs.scenario import Scenario
 from puma_gym.robot.kinematics import (
     frames,
     task_coordinates_from_frames,
@@ -27,7 +28,16 @@ from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
 from puma_gym.task.obstacle import Obstacle, link_distances
 from puma_gym.task.trajectory import Trajectory
 
-__all__ = ["measure", "with_rate", "make_fast_measure", "reward_terms", "CLEARANCE_MARGIN"]
+__all__ = [
+    "measure",
+    "with_rate",
+    "make_fast_measure",
+    "reward_terms",
+    "extrema_of",
+    "update_extrema",
+    "step_info",
+    "CLEARANCE_MARGIN",
+]
 
 CLEARANCE_MARGIN = 0.10
 """Clearance (m) below which the clearance reward term becomes negative."""
@@ -181,3 +191,51 @@ def update_extrema(
     ex["inner_min_clearance"] = min(ex["inner_min_clearance"], m["clearance"])
     ex["inner_abs_dtau_sum"] += np.abs(tau - tau_prev)
     ex["inner_steps"] += 1
+
+
+def step_info(
+    m: dict[str, Any],
+    tau: NDArray[np.float64],
+    tau_cmd: NDArray[np.float64],
+    terms: dict[str, float],
+    cost: float,
+    termination: str | None,
+    clipped: bool,
+    self_motion: NDArray[np.float64],
+    extrema: dict[str, Any],
+    *,
+    scenario: Scenario,
+    mujoco_warnings: dict[str, int],
+) -> dict[str, Any]:
+    """The env's ``info`` (the keys of its docstring) after a reset or step: measurement
+    ``m``, applied and commanded torque (N m), reward terms, cost, termination, whether the
+    action was clipped, the self-motion velocity (rad/s), the inner-step extrema and the
+    episode's scenario. Every array is a copy (the caller may keep it)."""
+    tau = np.array(tau, dtype=np.float64)
+    info = {
+        "q": m["q"].copy(),
+        "qd": m["qd"].copy(),
+        "tau": tau,
+        "tau_cmd": np.array(tau_cmd, dtype=np.float64),
+        "task_error": m["task_error"].copy(),
+        "D2": m["D2"],
+        "D3": m["D3"],
+        "clearance": m["clearance"],
+        "clearance_links": dict(m["clearance_links"]),
+        "cost": cost,
+        "t": m["t"],
+        "reward_terms": dict(terms),
+        "termination": termination,
+        "diverged": termination == "diverged",
+        "action_clipped": clipped,
+        "saturated": np.abs(tau) >= TORQUE_LIMITS - 1e-12,
+        "self_motion": np.array(self_motion, dtype=np.float64),
+        "mismatch": dict(scenario.mismatch),
+        "payload": scenario.payload,
+        "obstacle_centre": scenario.centre.copy(),
+        "obstacle_radius": scenario.radius,
+        "mujoco_warnings": mujoco_warnings,
+    }
+    for k, v in extrema.items():
+        info[k] = v.copy() if isinstance(v, np.ndarray) else v
+    return info

@@ -21,6 +21,7 @@ __all__ = [
     "observation_divisor",
     "error_scales",
     "TASK_INDEX",
+    "observation_table",
 ]
 
 # Observation scales: each block is divided by its scale so that typical values are O(1).
@@ -75,6 +76,41 @@ class ObservationLayout:
             out[name] = slice(i, i + n)
             i += n
         return out
+
+
+def _s(x: float) -> str:
+    return "pi" if x == np.pi else f"{x:g}"
+
+
+_BLOCK_DOC = {
+    "q": ("joint angles (rad)", _s(Q_SCALE)),
+    "qd": ("joint velocities (rad/s)", _s(QD_SCALE)),
+    "task_error": (
+        "X_d - X: position (m), angles (rad)",
+        f"{_s(POS_ERROR_SCALE)} m, {_s(ANGLE_ERROR_SCALE)} rad",
+    ),
+    "task_error_rate": (
+        "Xd_dot - J qd",
+        f"{_s(POS_ERROR_RATE_SCALE)} m/s, {_s(ANGLE_ERROR_RATE_SCALE)} rad/s",
+    ),
+    "task_desired": ("X_d", f"{_s(POSITION_SCALE)} m, {_s(ANGLE_SCALE)} rad"),
+    "obstacle_centre": ("base frame (m)", _s(POSITION_SCALE)),
+    "distances": ("thesis D2, D3 (m)", _s(DISTANCE_SCALE)),
+    "clearance": ("capsule-sphere clearance of links 2, 3 (m)", _s(DISTANCE_SCALE)),
+    "phase": ("t / duration", "1"),
+    "payload": ("nominal payload weight (N)", _s(PAYLOAD_SCALE)),
+}
+"""Content and scale of each block, for :func:`observation_table`."""
+
+
+def observation_table() -> str:
+    """The Markdown table of the blocks (the env docstring's), from the scales above."""
+    lines = ["| block | size | content | scale (divided by) |", "|---|---|---|---|"]
+    layout = ObservationLayout(0)  # sizes that depend on the task dimension print as m
+    for name, n in layout.blocks:
+        content, scale = _BLOCK_DOC[name]
+        lines.append(f"| {name} | {n if n else 'm'} | {content} | {scale} |")
+    return "\n".join(lines)
 
 
 def error_scales(task: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -39,11 +39,18 @@ from puma_gym.envs.measure import (
     make_fast_measure,
     measure,
     reward_terms,
+    step_info,
     update_extrema,
     with_rate,
 )
-from puma_gym.envs.observation import ObservationLayout, decode_observation, observation_divisor
+from puma_gym.envs.observation import (
+    ObservationLayout,
+    decode_observation,
+    observation_divisor,
+    observation_table,
+)
 from puma_gym.envs.scenario import (
+    Scenario,
     ScenarioSampler,
     max_holdable_payload,
     obstacle_placement_problem,
@@ -123,18 +130,7 @@ class Puma560AvoidEnv(gym.Env):
     ``Box(-inf, inf, (N,), float64)``, N = 21 + 3 m (m = task dimension: 5 for
     ``"thesis"``/``"vertical_free"``, 3 for ``"position"``), blocks in this order:
 
-    | block | size | content | scale (divided by) |
-    |---|---|---|---|
-    | q | 6 | joint angles (rad) | pi |
-    | qd | 6 | joint velocities (rad/s) | 2 |
-    | task_error | m | X_d - X: position (m), angles (rad) | 1e-3 m, 1e-2 rad |
-    | task_error_rate | m | Xd_dot - J qd | 1e-2 m/s, 0.1 rad/s |
-    | task_desired | m | X_d | 1 m, pi rad |
-    | obstacle_centre | 3 | base frame (m) | 1 |
-    | distances | 2 | thesis D2, D3 (m) | 0.4 |
-    | clearance | 2 | capsule-sphere clearance of links 2, 3 (m) | 0.4 |
-    | phase | 1 | t / duration | 1 |
-    | payload | 1 | nominal payload weight (N) | 300 |
+    {OBSERVATION_TABLE}
 
     ``env.unwrapped.observation_layout.slices()`` gives the index ranges and
     :func:`decode_observation` inverts the scaling.
@@ -236,10 +232,9 @@ class Puma560AvoidEnv(gym.Env):
     ## Attributes
 
     ``env.unwrapped``: ``config`` (the :class:`~puma_gym.envs.config.EnvConfig`; its
-    fields are also attributes, with ``plant_name``, ``base_controller_name``,
-    ``avoidance_name``, ``nominal_payload``, ``nominal_obstacle_centre`` and
-    ``mismatch_range`` for plant, base_controller, avoidance, payload, obstacle_centre and
-    mismatch), ``horizon`` (env steps of a full episode), ``plant`` (the
+    fields the env uses are also attributes, with ``plant_name``, ``nominal_payload``,
+    ``nominal_obstacle_centre`` and ``mismatch_range`` for plant, payload, obstacle_centre
+    and mismatch), ``horizon`` (env steps of a full episode), ``plant`` (the
     :class:`~puma_gym.plant.base.Plant`), ``stack`` (the
     self-motion mode's :class:`~baselines.stack.ControlStack`, else None), ``trajectory``,
     ``obstacle`` (this episode's), ``payload``, ``mismatch``, ``reachability`` (the
@@ -273,18 +268,13 @@ class Puma560AvoidEnv(gym.Env):
         self.task = cfg.task
         self.tool_length = cfg.tool_length
         self.action_mode = cfg.action_mode
-        self.base_controller_name = cfg.base_controller
-        self.avoidance_name = cfg.avoidance
         self.reference_mode = cfg.reference_mode
-        self.controller_params = dict(cfg.controller_params)
-        self.avoidance_params = dict(cfg.avoidance_params)
         self.self_motion_scale = cfg.self_motion_scale
         self.self_motion_hold = cfg.self_motion_hold
         self.nominal_payload = cfg.payload
         self.payload_range = cfg.payload_range
         self.nominal_obstacle_centre = cfg.obstacle_centre
         self.obstacle_radius = cfg.obstacle_radius
-        self.obstacle_radius_range = cfg.obstacle_radius_range
         self.obstacle_offset_range = cfg.obstacle_offset_range
         self.mismatch_range = cfg.mismatch
         self.control_dt = cfg.control_dt
@@ -340,17 +330,8 @@ class Puma560AvoidEnv(gym.Env):
 
     @property
     def horizon(self) -> int:
-        """Env steps of an episode that runs to its truncation (the trajectory's duration)."""
-        dt = self.control_dt
-        t_end = self.trajectory.duration - 0.5 * dt
-        k_end = max(int(t_end / dt) - 2, 0)
-        while k_end * dt < t_end:
-            k_end += 1
-        return max(1, math.ceil(k_end / self.action_repeat))
-
-    def _check_holdable(self, payload: float, name: str) -> None:
-        """ValueError naming ``name`` if ``payload`` N cannot be held along the trajectory."""
-        self._scenario.check_holdable(payload, name)
+        """Env steps of an episode that runs to its truncation (:attr:`EnvConfig.horizon`)."""
+        return self.config.horizon
 
     def max_holdable_payload(self) -> float:
         """The largest payload (N, at most 1000) the arm holds along the trajectory's joint
@@ -579,47 +560,11 @@ class Puma560AvoidEnv(gym.Env):
         """Invert the observation scaling for the blocks a controller needs."""
         return decode_observation(obs, self.task, self.trajectory.duration)
 
-    def _info(
-        self,
-        m: dict[str, Any],
-        tau: NDArray[np.float64],
-        tau_cmd: NDArray[np.float64],
-        terms: dict[str, float],
-        cost: float,
-        termination: str | None,
-        clipped: bool,
-        self_motion: NDArray[np.float64],
-        extrema: dict[str, Any],
-    ) -> dict[str, Any]:
+    def _info(self, m: dict[str, Any], *args: Any, **kwargs: Any) -> dict[str, Any]:
+        """:func:`~puma_gym.envs.measure.step_info` of measurement ``m`` in this episode."""
+        sc = Scenario(self.obstacle.centre, self.payload, self.mismatch, self.obstacle.radius)
         warnings = self._mujoco_warnings()
-        tau = np.array(tau, dtype=np.float64)
-        info = {
-            "q": m["q"].copy(),
-            "qd": m["qd"].copy(),
-            "tau": tau,
-            "tau_cmd": np.array(tau_cmd, dtype=np.float64),
-            "task_error": m["task_error"].copy(),
-            "D2": m["D2"],
-            "D3": m["D3"],
-            "clearance": m["clearance"],
-            "clearance_links": dict(m["clearance_links"]),
-            "cost": cost,
-            "t": m["t"],
-            "reward_terms": dict(terms),
-            "termination": termination,
-            "diverged": termination == "diverged",
-            "action_clipped": clipped,
-            "saturated": np.abs(tau) >= TORQUE_LIMITS - 1e-12,
-            "self_motion": np.array(self_motion, dtype=np.float64),
-            "mismatch": dict(self.mismatch),
-            "payload": self.payload,
-            "obstacle_centre": self.obstacle.centre.copy(),
-            "obstacle_radius": self.obstacle.radius,
-            "mujoco_warnings": warnings,
-        }
-        for k, v in extrema.items():
-            info[k] = v.copy() if isinstance(v, np.ndarray) else v
-        return info
+        return step_info(m, *args, **kwargs, scenario=sc, mujoco_warnings=warnings)
 
     def _mujoco_warnings(self) -> dict[str, int]:
         """The MuJoCo plant's warning counts since reset ({} when none, or another plant)."""
@@ -698,11 +643,7 @@ class Puma560AvoidEnv(gym.Env):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None  # OpenGL contexts and viewer windows are process-local
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        _rebind_plant_views(self._plant)
+        return state  # (a MuJoCo plant re-points its views at its MjData when unpickled)
 
 
 def build_stack(cfg: EnvConfig) -> Any:
@@ -730,30 +671,16 @@ def build_stack(cfg: EnvConfig) -> Any:
     return stack
 
 
-def _rebind_plant_views(plant: Plant) -> None:
-    """Re-point a MuJoCo plant's cached views at its (unpickled) ``MjData`` buffers.
-
-    ``MujocoPlant`` caches numpy views of ``data.qpos`` etc.; pickle copies them as separate
-    arrays, so an unpickled plant would step a state that nothing reads. No-op otherwise.
-    """
-    data = getattr(plant, "data", None)  # the analytic plant has no MjData
-    if data is None:
-        return
-    for attr, field in (
-        ("_qpos", "qpos"),
-        ("_qvel", "qvel"),
-        ("_ctrl", "ctrl"),
-        ("_qfrc_applied", "qfrc_applied"),
-    ):
-        setattr(plant, attr, getattr(data, field))
-
-
 _ENV_PARAMETERS = EnvConfig.keywords()
 
 if Puma560AvoidEnv.__doc__:  # (None under python -OO) the table generated from EnvConfig
-    Puma560AvoidEnv.__doc__ = Puma560AvoidEnv.__doc__.replace(
-        "{KEYWORD_TABLE}", textwrap.indent(EnvConfig.keyword_table(), "    ").lstrip()
-    )
+    for _key, _table in (
+        ("{KEYWORD_TABLE}", EnvConfig.keyword_table()),
+        ("{OBSERVATION_TABLE}", observation_table()),
+    ):
+        Puma560AvoidEnv.__doc__ = Puma560AvoidEnv.__doc__.replace(
+            _key, textwrap.indent(_table, "    ").lstrip()
+        )
 
 
 def make_env(**kwargs: Any) -> Puma560AvoidEnv:
