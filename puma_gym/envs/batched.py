@@ -166,12 +166,12 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         mode = AutoresetMode(autoreset_mode)
         if mode is AutoresetMode.DISABLED:
             raise NotImplementedError("autoreset_mode DISABLED is not supported")
-        kwargs.setdefault("plant", "analytic")
         if isinstance(kwargs.get("config"), EnvConfig):
             if len(kwargs) > 1:
                 raise ValueError("pass an EnvConfig or keyword arguments, not both")
             cfg = kwargs["config"]
         else:
+            kwargs.setdefault("plant", "analytic")
             cfg = EnvConfig.from_kwargs("BatchedPuma560AvoidEnv", **kwargs)
         if cfg.plant != "analytic":
             raise NotImplementedError("BatchedPuma560AvoidEnv runs the analytic plant only")
