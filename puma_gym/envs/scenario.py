@@ -382,7 +382,8 @@ class ScenarioSampler:
         cfg = self.config
         check_holdable(cfg.trajectory, cfg.tool_length, cfg.ik_branch.code, payload, name)
 
-    def draw(self, rng: np.random.Generator, options: Mapping[str, Any]) -> Scenario:
+    def draw(self, rng: np.random.Generator, options: Any) -> Scenario:
+        """The scenario of one episode (``options``: the reset options, a dict or None)."""
         cfg = self.config
         options = self.check_options(options)
         # ---- obstacle centre (known to the controller, as in the thesis)
