@@ -990,9 +990,25 @@ class _StackSource:
         self.control_dt = cfg.control_dt
 
 
-def make_batched_env(num_envs: int = 64, **kwargs: Any) -> BatchedPuma560AvoidEnv:
-    """``BatchedPuma560AvoidEnv(num_envs, **kwargs)`` (the vector entry point)."""
-    return BatchedPuma560AvoidEnv(num_envs, **kwargs)
+def make_batched_env(
+    num_envs: int = 64, max_episode_steps: int | None = None, **kwargs: Any
+) -> BatchedPuma560AvoidEnv:
+    """``BatchedPuma560AvoidEnv(num_envs, **kwargs)`` (the vector entry point).
+
+    ``gym.make_vec`` passes the spec's ``max_episode_steps`` (the default horizon): each env
+    truncates at its horizon itself, so a limit at or beyond it changes nothing; a shorter
+    one is not implemented (it would need a per-env step counter)."""
+    env = BatchedPuma560AvoidEnv(num_envs, **kwargs)
+    horizon = env.config.horizon
+    if max_episode_steps is not None and not (
+        isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= horizon
+    ):
+        env.close()
+        raise NotImplementedError(
+            f"max_episode_steps={max_episode_steps!r}: the batched env truncates at its "
+            f"horizon, {horizon} env steps; a shorter limit is not supported"
+        )
+    return env
 
 
 def __getattr__(name: str) -> Any:

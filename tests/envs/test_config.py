@@ -225,3 +225,14 @@ def test_the_time_limit_does_not_change_a_default_episode() -> None:
             break
     assert len(truncs) == env.spec.max_episode_steps and truncs[-1] and not any(truncs[:-1])
     assert env.unwrapped._needs_reset  # the env itself truncated at that step
+
+
+def test_make_vec_passes_the_spec_limit_to_the_batched_env() -> None:
+    """gym.make_vec hands the vector entry point spec.max_episode_steps: accepted at the
+    horizon (where every env truncates anyway), refused below it."""
+    venv = gym.make_vec("Puma560AvoidSelfMotion-v0", num_envs=2, trajectory=SHORT)
+    assert venv.unwrapped.spec.kwargs["max_episode_steps"] == 800
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (2, 36)
+    with pytest.raises(NotImplementedError, match="max_episode_steps"):
+        gym.make_vec("Puma560Avoid-v0", num_envs=2, trajectory=SHORT, max_episode_steps=1)
