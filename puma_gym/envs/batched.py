@@ -79,7 +79,7 @@ from puma_gym.envs.batched_dynamics import (
     wrap_angle,
 )
 from puma_gym.envs.config import EnvConfig
-from puma_gym.envs.observation import ObservationLayout, error_scales
+from puma_gym.envs.observation import ObservationLayout, env_spaces, error_scales
 from puma_gym.envs.scenario import ScenarioSampler
 from puma_gym.robot.kinematics import EULER_SINGULARITY_TOL, EulerSingularityError
 from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
@@ -228,10 +228,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         )[:, None]
 
         # ---- spaces (those of the single env)
-        self.single_observation_space = gym.spaces.Box(
-            -np.inf, np.inf, shape=(self.observation_layout.size,), dtype=np.float64
-        )
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self.single_observation_space, self.single_action_space = env_spaces(self.task)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
 

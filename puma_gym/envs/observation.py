@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from numpy.typing import NDArray
 
 from puma_gym.robot.kinematics import task_dim
@@ -22,6 +23,7 @@ __all__ = [
     "error_scales",
     "TASK_INDEX",
     "observation_table",
+    "env_spaces",
 ]
 
 # Observation scales: each block is divided by its scale so that typical values are O(1).
@@ -139,6 +141,14 @@ def observation_divisor(task: str, duration: float) -> NDArray[np.float64]:
             [duration, PAYLOAD_SCALE],
         ]
     )
+
+
+def env_spaces(task: str) -> tuple[spaces.Box, spaces.Box]:
+    """The single env's observation space (the layout of ``task``, float64, unbounded) and
+    action space (6 entries in [-1, 1], float32); the batched env batches these."""
+    size = ObservationLayout(task_dim(task)).size
+    obs = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
+    return obs, spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
 
 def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> dict[str, Any]:

@@ -17,7 +17,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from numpy.typing import NDArray
 
 from puma_gym.envs import measure as _measure_module
@@ -46,6 +45,7 @@ from puma_gym.envs.measure import (
 from puma_gym.envs.observation import (
     ObservationLayout,
     decode_observation,
+    env_spaces,
     observation_divisor,
     observation_table,
 )
@@ -298,10 +298,7 @@ class Puma560AvoidEnv(gym.Env):
         self.observation_layout = ObservationLayout(task_dim(self.task))
         self._obs_divisor = observation_divisor(self.task, self.trajectory.duration)
         self._fast_measure = make_fast_measure(self.trajectory, self.task, self.tool_length)
-        self.observation_space = spaces.Box(
-            -np.inf, np.inf, shape=(self.observation_layout.size,), dtype=np.float64
-        )
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self.observation_space, self.action_space = env_spaces(self.task)
 
         # ---- plant and control stack
         self._plant: Plant = make_plant(
