@@ -179,7 +179,7 @@ class Puma560AvoidEnv(gym.Env):
     IK branch jump) with a static holding torque within the limits for the largest
     payload; the obstacle must not reach into the robot base or touch links 2-3 at the
     start configuration, and its centre (or the whole box of its offsets) must lie in the
-    workspace, |x|, |y|, |z| <= 2 m in the base frame (the arm reaches about 0.9 m from its
+    workspace, |x|, |y|, |z| <= 3 m in the base frame (the arm reaches about 0.9 m from its
     shoulder; the bound keeps every distance finite). The registered ids set
     ``spec.max_episode_steps`` to their default horizon (8000 env steps in torque mode,
     800 in self-motion mode), where the env truncates itself; keywords that lengthen the

@@ -52,8 +52,8 @@ MISMATCH_BOUNDS = (0.0, 0.5)
 """Relative plant-vs-model mismatch r: the factors are drawn in [1 - r, 1 + r]."""
 MISMATCH_FACTOR_BOUNDS = (0.1, 10.0)
 """An explicit mismatch factor (``reset(options={"mismatch": {...}})``)."""
-WORKSPACE_HALF_WIDTH = 2.0
-"""Every obstacle centre lies in the cube |x|, |y|, |z| <= 2 m about the base origin (base
+WORKSPACE_HALF_WIDTH = 3.0
+"""Every obstacle centre lies in the cube |x|, |y|, |z| <= 3 m about the base origin (base
 frame). The arm reaches about 0.9 m from the shoulder, so a sphere (radius <= 1 m) centred
 farther away never comes near it; the bound keeps every distance, and so the observation,
 finite (a centre at 1e155 m made D2, D3 and the clearances inf)."""

@@ -117,7 +117,7 @@ def finite_or_refused() -> None:
     env = make()
     env.reset(seed=0)
     accepted = 0
-    for r in (0.5, 1.0, 1.9, 2.0, 2.1, 3.0, 1e3, 1e155, 1e300):
+    for r in (0.5, 1.0, 2.0, 2.9, 3.0, 3.1, 1e3, 1e155, 1e300):
         for direction in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0.6, 0.8, 0)):
             centre = [r * d for d in direction]
             try:
@@ -135,7 +135,7 @@ R10 = (
     "obstacle centres were unbounded: obstacle_centre=(1e155, 0, 0) or reset(options="
     "{'obstacle_centre': [1e300, 0, 0]}) was accepted and D2, D3, the clearances and their "
     "observation blocks were inf (puma_gym/envs/scenario.py:obstacle_placement_problem now "
-    "refuses a centre outside the workspace cube |x|, |y|, |z| <= 2 m)"
+    "refuses a centre outside the workspace cube |x|, |y|, |z| <= 3 m)"
 )
 row(
     52,
@@ -158,8 +158,8 @@ row(
 row(
     54,
     "env2-offset-box-outside",
-    "obstacle_centre=(1.5, 0, -0.2), obstacle_offset_range=(0.6, 0, 0)",
-    lambda: make(obstacle_centre=(1.5, 0, -0.2), obstacle_offset_range=(0.6, 0, 0)),
+    "obstacle_centre=(2.5, 0, -0.2), obstacle_offset_range=(0.6, 0, 0)",
+    lambda: make(obstacle_centre=(2.5, 0, -0.2), obstacle_offset_range=(0.6, 0, 0)),
     ValueError,
     ("obstacle_offset_range", "workspace"),
     R10,
