@@ -163,14 +163,17 @@ def _resolve_paths(path: str | Path) -> tuple[Path, Path, Path | None]:
 
 
 def config_env_keys() -> tuple[str, ...]:
-    """The ``env_kwargs`` keys a checkpoint config may set: the env's parameters (the
-    signature of ``Puma560AvoidEnv.__init__``) but the rendering ones."""
-    import inspect
+    """The ``env_kwargs`` keys a checkpoint config may set: the env's keywords (the fields of
+    :class:`~puma_gym.envs.config.EnvConfig`) but the rendering ones."""
+    import dataclasses
 
-    from puma_gym.envs.puma560_avoid import Puma560AvoidEnv
+    from puma_gym.envs.config import EnvConfig
 
-    params = inspect.signature(Puma560AvoidEnv.__init__).parameters
-    return tuple(k for k in params if k not in ("self", *_NOT_FROM_CONFIG))
+    return tuple(
+        f.name
+        for f in dataclasses.fields(EnvConfig)
+        if f.init and f.name not in _NOT_FROM_CONFIG
+    )
 
 
 def _is_int(v: Any) -> bool:

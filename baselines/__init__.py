@@ -88,6 +88,11 @@ class BaselinePolicy:
             ik_branch=ik_branch,
             **params,
         )
+<<<<<<< HEAD
+=======
+        from puma_gym.envs.observation import decode_observation
+
+>>>>>>> config
         self._decode = decode_observation
         self._ready = False
         self._started = False
