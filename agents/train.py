@@ -5,8 +5,9 @@ Usage::
     python -m agents.train --algo sac --task redundant --timesteps 40000 --seed 0
     python -m agents.train --algo ppo --task redundant --seed 1 --hp learning_rate=1e-4
 
-Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (entry = the task preset,
-rl-baselines3-zoo style), overridden by ``--hp KEY=VALUE`` (VALUE parsed as YAML).
+Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (rl-baselines3-zoo's format,
+entry = the task preset's env id; :func:`load_hyperparams`), overridden by ``--hp KEY=VALUE``
+(VALUE parsed as YAML).
 The actor's output layer is zeroed before training (:func:`agents.residual.zero_init_residual`):
 the deterministic policy starts exactly at the base controller (checked, and recorded in
 the config as ``zero_init_checked``).
@@ -78,21 +79,97 @@ class ConfigError(ValueError):
     """Bad hyperparameters or command-line input."""
 
 
+REWARD_WRAPPER = "agents.residual.ResidualReward"
+TRAIN_SECTION = "agents.train"
+_TRAIN_SECTION_KEYS = {"eval_freq", "eval_scenarios", "train_episode_s"}
+MAX_HYPERPARAMS_BYTES = 1 << 20
+
+
 def load_hyperparams(algo: str, task: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The ``task`` entry of ``agents/hyperparams/<algo>.yml`` (or of ``path``)."""
+    """The hyperparameters of preset ``task`` in ``agents/hyperparams/<algo>.yml`` (or ``path``).
+
+    The file is in rl-baselines3-zoo's format, keyed by env id (``TASK_PRESETS[task].env_id``),
+    so ``rl_zoo3.train --conf-file`` uses it as it is. Returned in agents.train's form: the
+    entry's ``env_wrapper`` (only :data:`REWARD_WRAPPER`) becomes ``reward`` (its
+    ``config``), the training randomisation is taken out of ``env_kwargs`` (it must equal
+    :data:`agents.residual.TRAIN_RANDOMISATION`, which :func:`train` applies), and the
+    ``agents.train`` section's entry for the env id (``eval_freq``, ``eval_scenarios``,
+    ``train_episode_s``) is merged in.
+    """
     if algo not in ALGOS:
         raise ConfigError(f"--algo must be one of {ALGOS}, got {algo!r}")
+    if task not in TASK_PRESETS:
+        raise ConfigError(f"--task must be one of {sorted(TASK_PRESETS)}, got {task!r}")
+    env_id = TASK_PRESETS[task].env_id
     file = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
     try:
+        size = file.stat().st_size
+        if size > MAX_HYPERPARAMS_BYTES:
+            raise ConfigError(f"{file} is {size} bytes; a hyperparameter file is at most 1 MiB")
         doc = yaml.safe_load(file.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f"cannot read hyperparameters {file}: {exc}") from None
-    if not isinstance(doc, dict) or task not in doc:
-        raise ConfigError(f"{file} has no entry for task {task!r} (entries: {sorted(doc or {})})")
-    hp = doc[task]
+    if not isinstance(doc, dict) or env_id not in doc:
+        raise ConfigError(
+            f"{file} has no entry for env id {env_id!r} (task preset {task!r}); "
+            f"entries: {sorted(k for k in (doc or {}) if k != TRAIN_SECTION)}"
+        )
+    hp = doc[env_id]
     if not isinstance(hp, dict):
-        raise ConfigError(f"{file}: entry {task!r} must be a mapping")
-    return dict(hp)
+        raise ConfigError(f"{file}: entry {env_id!r} must be a mapping")
+    hp = dict(hp)
+    if "reward" in hp:
+        raise ConfigError(
+            f"{file}: entry {env_id!r}: the reward goes in env_wrapper "
+            f"(- {REWARD_WRAPPER}: {{config: {{...}}}}), not in a 'reward' key"
+        )
+    hp["reward"] = _reward_from_wrapper(hp.pop("env_wrapper", None), f"{file}: {env_id}")
+    env_kwargs = dict(hp.get("env_kwargs") or {})
+    for key, value in TRAIN_RANDOMISATION.items():
+        if key in env_kwargs and _as_list(env_kwargs.pop(key)) != _as_list(value):
+            raise ConfigError(
+                f"{file}: {env_id} env_kwargs {key} must be the training randomisation "
+                f"{list(value)} (agents.residual.TRAIN_RANDOMISATION), or be left out"
+            )
+    hp["env_kwargs"] = env_kwargs
+    section = doc.get(TRAIN_SECTION) or {}
+    extra = section.get(env_id) or {} if isinstance(section, dict) else None
+    if not isinstance(extra, dict):
+        raise ConfigError(f"{file}: {TRAIN_SECTION} must map env ids to mappings")
+    unknown = set(extra) - _TRAIN_SECTION_KEYS
+    if unknown:
+        raise ConfigError(
+            f"{file}: {TRAIN_SECTION}.{env_id} has unknown keys {sorted(unknown)}; "
+            f"allowed: {sorted(_TRAIN_SECTION_KEYS)}"
+        )
+    hp.update(extra)
+    return hp
+
+
+def _as_list(value: Any) -> Any:
+    return [float(v) for v in value] if isinstance(value, list | tuple) else value
+
+
+def _reward_from_wrapper(raw: Any, where: str) -> dict[str, Any] | None:
+    """The ResidualReward ``config`` of an rl_zoo3 ``env_wrapper`` entry (None: no entry)."""
+    if raw is None:
+        return None
+    items = raw if isinstance(raw, list) else [raw]
+    if len(items) != 1:
+        raise ConfigError(f"{where}: env_wrapper must be the single wrapper {REWARD_WRAPPER}")
+    item = items[0]
+    name, kwargs = (
+        next(iter(item.items())) if isinstance(item, dict) and len(item) == 1 else (item, {})
+    )
+    if name != REWARD_WRAPPER:
+        raise ConfigError(f"{where}: env_wrapper must be {REWARD_WRAPPER}, got {item!r}")
+    kwargs = dict(kwargs or {})
+    if set(kwargs) - {"config"}:
+        raise ConfigError(f"{where}: {REWARD_WRAPPER} takes only 'config', got {sorted(kwargs)}")
+    config = kwargs.get("config")
+    if config is not None and not isinstance(config, dict):
+        raise ConfigError(f"{where}: {REWARD_WRAPPER} config must be a mapping")
+    return config
 
 
 def _parse_overrides(items: list[str] | None) -> dict[str, Any]:

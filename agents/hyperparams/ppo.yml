@@ -1,6 +1,11 @@
-# PPO hyperparameters of the residual self-motion agents, one entry per task preset
-# (same keys as sac.yml; see agents/README.md). Plain data (yaml.safe_load).
-redundant: &redundant
+# PPO hyperparameters of the residual self-motion agents, one entry per env id, in
+# rl-baselines3-zoo's format (same layout as sac.yml, whose header describes the keys).
+# Used as they are by both
+#   python -m agents.train --algo ppo --task redundant
+#   python -m rl_zoo3.train --algo ppo --env Puma560AvoidRedundant-v0 --gym-packages puma_gym \
+#       --conf-file agents/hyperparams/ppo.yml
+# Plain data (yaml.safe_load in agents.train).
+Puma560AvoidRedundant-v0: &redundant
   n_timesteps: 320000      # 1600 episodes of 8 s at 25 Hz
   n_envs: 32
   policy: MlpPolicy
@@ -21,22 +26,36 @@ redundant: &redundant
     log_std_init: -2.0
     ortho_init: false
   env_kwargs:
+    base_controller: smc_mdi1
+    avoidance: none
+    reference_mode: clik
     self_motion_scale: 0.5
     self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
     action_repeat: 40
-  reward:
-    w_clearance: 10.0
-    clearance_margin: 0.25
-    w_tracking: 0.5
-    tracking_ref: 2.0e-4     # 0.2 mm: about what the thesis repulsive velocity costs
-    w_torque: 20.0
-    torque_threshold: 0.9
-    w_joint_range: 1.0
-    joint_margin: 0.2        # rad: the penalty starts 11 deg inside the joint range
-    w_action: 0.01
-    w_action_rate: 50.0
-  eval_freq: 32000
-  eval_scenarios: 4
-thesis:
+    # the training randomisation (agents.residual.TRAIN_RANDOMISATION; agents.train checks
+    # these equal it and applies it unless --no-randomise)
+    obstacle_offset_range: [0.05, 0.05, 0.05]
+    payload_range: [150.0, 315.0]
+  env_wrapper:
+    - agents.residual.ResidualReward:
+        config:
+          w_clearance: 10.0
+          clearance_margin: 0.25
+          w_tracking: 0.5
+          tracking_ref: 2.0e-4     # 0.2 mm: about what the thesis repulsive velocity costs
+          w_torque: 20.0
+          torque_threshold: 0.9
+          w_joint_range: 1.0
+          joint_margin: 0.2        # rad: the penalty starts 11 deg inside the joint range
+          w_action: 0.01
+          w_action_rate: 50.0
+Puma560AvoidSelfMotion-v0:
   <<: *redundant
   n_timesteps: 64000
+# agents.train's periodic evaluation (rl_zoo3 reads only the env-id entries above and has
+# its own --eval-freq / --eval-episodes)
+agents.train:
+  Puma560AvoidRedundant-v0: &eval
+    eval_freq: 32000
+    eval_scenarios: 4
+  Puma560AvoidSelfMotion-v0: *eval

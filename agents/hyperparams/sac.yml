@@ -1,12 +1,20 @@
-# SAC hyperparameters of the residual self-motion agents, one entry per task preset
-# (agents.residual.TASK_PRESETS), as rl-baselines3-zoo's hyperparams/<algo>.yml.
-# Keys: n_timesteps (default budget, env steps summed over the n_envs envs), n_envs
-# (> 1: the batched env, analytic plant), policy, any SAC(...) argument, policy_kwargs
-# (plain YAML; activation_fn by torch.nn name), env_kwargs (agent interface kwargs of the
-# env, saved in the checkpoint), train_episode_s (single env only: truncate training
-# episodes, s), reward (agents.residual.RewardConfig), eval_freq / eval_scenarios
-# (periodic deterministic evaluation). Plain data (yaml.safe_load): nothing is evaluated.
-redundant: &redundant
+# SAC hyperparameters of the residual self-motion agents, one entry per env id, in
+# rl-baselines3-zoo's format (its hyperparams/<algo>.yml), used as they are by both
+#   python -m agents.train --algo sac --task redundant
+#   python -m rl_zoo3.train --algo sac --env Puma560AvoidRedundant-v0 --gym-packages puma_gym \
+#       --conf-file agents/hyperparams/sac.yml
+# Keys of an entry: n_timesteps (default budget, env steps summed over the n_envs envs),
+# n_envs (agents.train: > 1 trains on the batched env, analytic plant; rl_zoo3: n_envs copies
+# of the env in a DummyVecEnv, the env's default plant), policy, any SAC(...) argument,
+# policy_kwargs (plain YAML; agents.train maps activation_fn by torch.nn name), env_kwargs
+# (the agent's interface kwargs of the env, saved in the checkpoint's config.json, plus the
+# training randomisation, which agents.train checks and applies separately), env_wrapper
+# (the training reward agents.residual.ResidualReward and its RewardConfig, the only wrapper
+# agents.train accepts). agents.train reads further settings of its own from the top-level
+# "agents.train" mapping (eval_freq / eval_scenarios: periodic deterministic evaluation;
+# train_episode_s: single env only, truncate training episodes, s), which rl_zoo3 ignores.
+# Plain data (yaml.safe_load in agents.train): nothing is evaluated.
+Puma560AvoidRedundant-v0: &redundant
   n_timesteps: 100000      # 500 episodes of 8 s at 25 Hz (the validation return peaks by then)
   n_envs: 32
   policy: MlpPolicy
@@ -28,24 +36,38 @@ redundant: &redundant
     net_arch: [128, 128]
     log_std_init: -3.0
   env_kwargs:
+    base_controller: smc_mdi1
+    avoidance: none
+    reference_mode: clik
     self_motion_scale: 0.5
     self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
     action_repeat: 40      # 25 Hz policy, 1 kHz controller
-  reward:
-    w_clearance: 10.0
-    clearance_margin: 0.25
-    w_tracking: 0.5
-    tracking_ref: 2.0e-4     # 0.2 mm: about what the thesis repulsive velocity costs
-    w_torque: 20.0
-    torque_threshold: 0.9
-    w_joint_range: 1.0
-    joint_margin: 0.2        # rad: the penalty starts 11 deg inside the joint range
-    w_action: 0.01
-    w_action_rate: 50.0
-  eval_freq: 20000
-  eval_scenarios: 4
+    # the training randomisation (agents.residual.TRAIN_RANDOMISATION; agents.train checks
+    # these equal it and applies it unless --no-randomise)
+    obstacle_offset_range: [0.05, 0.05, 0.05]
+    payload_range: [150.0, 315.0]
+  env_wrapper:
+    - agents.residual.ResidualReward:
+        config:
+          w_clearance: 10.0
+          clearance_margin: 0.25
+          w_tracking: 0.5
+          tracking_ref: 2.0e-4     # 0.2 mm: about what the thesis repulsive velocity costs
+          w_torque: 20.0
+          torque_threshold: 0.9
+          w_joint_range: 1.0
+          joint_margin: 0.2        # rad: the penalty starts 11 deg inside the joint range
+          w_action: 0.01
+          w_action_rate: 50.0
 # The thesis task: the null space is joint 6 alone, which moves neither the tool point nor
 # links 2-3; trained with the same settings to show what the residual can(not) do there.
-thesis:
+Puma560AvoidSelfMotion-v0:
   <<: *redundant
   n_timesteps: 40000
+# agents.train's periodic evaluation (rl_zoo3 reads only the env-id entries above and has
+# its own --eval-freq / --eval-episodes)
+agents.train:
+  Puma560AvoidRedundant-v0: &eval
+    eval_freq: 20000
+    eval_scenarios: 4
+  Puma560AvoidSelfMotion-v0: *eval

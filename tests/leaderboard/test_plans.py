@@ -13,7 +13,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-import yaml
 
 from leaderboard import registry
 from leaderboard.__main__ import build_parser, main, prepare
@@ -44,10 +43,11 @@ def test_interface_defaults_are_the_training_defaults() -> None:
     """The references' fallback interface = agents' AGENT_ENV_DEFAULTS + the hyperparameter
     files' env_kwargs (redundant preset), minus what the registry sets itself."""
     from agents.residual import AGENT_ENV_DEFAULTS
+    from agents.train import load_hyperparams
 
     for algo in ("sac", "ppo"):
-        hp = yaml.safe_load((REPO / "agents" / "hyperparams" / f"{algo}.yml").read_text())
-        kw = {**AGENT_ENV_DEFAULTS, **hp["redundant"]["env_kwargs"]}
+        hp = load_hyperparams(algo, "redundant")  # the file's entry as agents.train reads it
+        kw = {**AGENT_ENV_DEFAULTS, **hp["env_kwargs"]}
         for key in ("action_mode", "base_controller", "avoidance", "task"):
             kw.pop(key, None)
         assert kw == registry.SELF_MOTION_INTERFACE, algo
