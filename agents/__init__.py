@@ -4,7 +4,8 @@
 * :mod:`agents.evaluate`: ``python -m agents.evaluate MODEL`` (the leaderboard's metrics table)
 * :mod:`agents.residual`: task presets, the training reward, zero-initialised residual
 * :mod:`agents.loading`: :func:`~agents.loading.load_agent`, checkpoint loading without unpickling
-* ``agents/hyperparams/{sac,ppo}.yml``: hyperparameters per task preset
+* :mod:`agents.sweep`: ``python -m agents.sweep --algos sac,ppo --seeds 0-4 --out DIR`` (local or Ray)
+* ``agents/hyperparams/{sac,ppo}.yml``: hyperparameters per env id (rl-baselines3-zoo format)
 * ``agents/checkpoints/<name>/``: shipped models (``model.zip`` + ``config.json``)
 
 Importing this package imports neither torch nor Stable-Baselines3 (the leaderboard imports
