@@ -13,8 +13,9 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install --quiet --upgrade pip
 	# CPU build of torch first (offline wheel on this machine); never a CUDA build.
 	$(PY) -m pip install --quiet -c constraints.txt "torch==2.13.0"
-	# ray: the leaderboard's --executor ray is tested against a local Ray instance
-	$(PY) -m pip install --quiet -c constraints.txt -e ".[rl,stats,dev,ray]"
+	# ray: the leaderboard's and agents.sweep's --executor ray are tested against a local Ray
+	# instance; clients: rl_zoo3 and torchrl, the third-party clients tests/clients runs
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[rl,stats,dev,ray,clients]"
 	# compile and cache the numba kernels once (about 25 s of CPU) instead of in every test
 	$(PY) -m puma_gym.fast
 	touch $(STAMP)
