@@ -70,6 +70,9 @@ __all__ = [
     "link_ellipsoid",
     "ellipsoid_pair_critical_points",
     "thesis_ellipsoid_semi_axes",
+    "MAX_OBSTACLE_SPEED",
+    "OBSTACLE_PATH_KINDS",
+    "MovingObstacle",
 ]
 
 AVOIDANCE_LINKS: tuple[int, int] = (2, 3)
@@ -867,3 +870,168 @@ def thesis_ellipsoid_semi_axes(
     rb = math.sqrt(height * ra)
     rc = math.sqrt(width * rb)
     return ra, rb, rc
+
+
+# --------------------------------------------------------------------------------------
+# Moving obstacle (issue 14): the sphere on a smooth, known path
+# --------------------------------------------------------------------------------------
+
+MAX_OBSTACLE_SPEED: float = 0.3
+"""Largest speed (m/s) of a :class:`MovingObstacle` path (issue 14: up to 0.3 m/s)."""
+
+OBSTACLE_PATH_KINDS: tuple[str, ...] = ("linear", "periodic")
+"""Kinds of :class:`MovingObstacle` path (see its docstring)."""
+
+
+def _finite_float(value: object, name: str, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class MovingObstacle:
+    """A sphere of ``radius`` (m) whose centre moves on a smooth known path (m, base frame).
+
+    * ``kind="linear"``: from ``start`` to ``end`` between ``t0`` and ``t1`` (s) with the
+      minimum-jerk profile s(u) = 10u^3 - 15u^4 + 6u^5, u = (t - t0) / (t1 - t0), at rest
+      at ``start`` before t0 and at ``end`` after t1 (C2 in time: velocity and acceleration
+      are continuous, zero at both ends). Peak speed 1.875 |end - start| / (t1 - t0).
+    * ``kind="periodic"``: ``centre(t) = start + amplitude * sin(2 pi t / period + phase)``
+      (per axis, ``amplitude`` a 3-vector in m, ``period`` s, ``phase`` rad). Peak speed
+      2 pi |amplitude| / period.
+
+    The peak speed must not exceed :data:`MAX_OBSTACLE_SPEED`. :meth:`at` gives the
+    :class:`Obstacle` at time t, so every distance of this module follows the motion.
+    """
+
+    kind: str
+    start: NDArray[np.float64]
+    radius: float
+    end: NDArray[np.float64] | None = None
+    t0: float = 0.0
+    t1: float = 0.0
+    amplitude: NDArray[np.float64] | None = None
+    period: float = 0.0
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBSTACLE_PATH_KINDS:
+            raise ValueError(
+                f"obstacle path kind must be one of {list(OBSTACLE_PATH_KINDS)}, got {self.kind!r}"
+            )
+        set_ = object.__setattr__
+        set_(self, "start", _frozen_vec3(self.start, "obstacle path start"))
+        set_(self, "radius", Obstacle(self.start, self.radius).radius)  # validates it
+        if self.kind == "linear":
+            if self.end is None:
+                raise ValueError("a linear obstacle path needs end (m, base frame)")
+            set_(self, "end", _frozen_vec3(self.end, "obstacle path end"))
+            t0 = _finite_float(self.t0, "obstacle path t0", "a finite time (s)")
+            t1 = _finite_float(self.t1, "obstacle path t1", "a finite time (s)")
+            if not t1 > t0:
+                raise ValueError(f"obstacle path needs t1 > t0 (s), got t0={t0}, t1={t1}")
+            set_(self, "t0", t0)
+            set_(self, "t1", t1)
+            if self.amplitude is not None:
+                raise ValueError("amplitude belongs to a periodic obstacle path, not a linear one")
+        else:
+            if self.amplitude is None:
+                raise ValueError("a periodic obstacle path needs amplitude (3 numbers, m)")
+            set_(self, "amplitude", _frozen_vec3(self.amplitude, "obstacle path amplitude"))
+            period = _finite_float(self.period, "obstacle path period", "a positive time (s)")
+            if period <= 0.0:
+                raise ValueError(f"obstacle path period must be a positive time (s), got {period}")
+            set_(self, "period", period)
+            set_(self, "phase", _finite_float(self.phase, "obstacle path phase", "an angle (rad)"))
+            if self.end is not None:
+                raise ValueError("end belongs to a linear obstacle path, not a periodic one")
+        if self.max_speed > MAX_OBSTACLE_SPEED + 1e-12:
+            raise ValueError(
+                f"obstacle path peak speed {self.max_speed:.4g} m/s exceeds "
+                f"{MAX_OBSTACLE_SPEED} m/s"
+            )
+
+    @property
+    def max_speed(self) -> float:
+        """Peak speed of the centre (m/s), closed form (see the class docstring)."""
+        if self.kind == "linear":
+            assert self.end is not None
+            return 1.875 * float(np.linalg.norm(self.end - self.start)) / (self.t1 - self.t0)
+        assert self.amplitude is not None
+        return 2.0 * math.pi * float(np.linalg.norm(self.amplitude)) / self.period
+
+    def _check_t(self, t: float) -> float:
+        return _finite_float(t, "t", "a finite time (s)")
+
+    def position(self, t: float) -> NDArray[np.float64]:
+        """Centre (m, base frame) at time t (s)."""
+        t = self._check_t(t)
+        if self.kind == "linear":
+            assert self.end is not None
+            u = min(max((t - self.t0) / (self.t1 - self.t0), 0.0), 1.0)
+            s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+            return self.start + s * (self.end - self.start)
+        assert self.amplitude is not None
+        w = 2.0 * math.pi / self.period
+        return self.start + self.amplitude * math.sin(w * t + self.phase)
+
+    def velocity(self, t: float) -> NDArray[np.float64]:
+        """Centre velocity (m/s, base frame) at time t (s): the exact derivative."""
+        t = self._check_t(t)
+        if self.kind == "linear":
+            assert self.end is not None
+            h = self.t1 - self.t0
+            u = (t - self.t0) / h
+            if u <= 0.0 or u >= 1.0:
+                return np.zeros(3)
+            ds = 30.0 * u * u * (1.0 - u) ** 2 / h
+            return ds * (self.end - self.start)
+        assert self.amplitude is not None
+        w = 2.0 * math.pi / self.period
+        return self.amplitude * (w * math.cos(w * t + self.phase))
+
+    def at(self, t: float) -> Obstacle:
+        """The fixed :class:`Obstacle` the sphere is at time t (s)."""
+        return Obstacle(self.position(t), self.radius)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready description (:meth:`from_dict` inverts it)."""
+        d: dict[str, object] = {"kind": self.kind, "start": self.start.tolist(), "radius": self.radius}
+        if self.kind == "linear":
+            assert self.end is not None
+            d.update(end=self.end.tolist(), t0=self.t0, t1=self.t1)
+        else:
+            assert self.amplitude is not None
+            d.update(amplitude=self.amplitude.tolist(), period=self.period, phase=self.phase)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: object) -> MovingObstacle:
+        """From :meth:`to_dict`'s form; unknown or missing keys raise ValueError naming them."""
+        if not isinstance(data, dict):
+            raise ValueError(f"an obstacle path must be a JSON object, got {data!r:.60}")
+        kind = data.get("kind")
+        allowed = {"kind", "start", "radius"} | (
+            {"end", "t0", "t1"} if kind == "linear" else {"amplitude", "period", "phase"}
+        )
+        unknown = set(data) - allowed
+        if kind in OBSTACLE_PATH_KINDS and unknown:
+            raise ValueError(f"obstacle path ({kind}) has unknown keys {sorted(unknown)}")
+        needed = {"kind", "start", "radius"} | (
+            {"end", "t0", "t1"} if kind == "linear" else {"amplitude", "period"}
+        )
+        missing = needed - set(data)
+        if kind in OBSTACLE_PATH_KINDS and missing:
+            raise ValueError(f"obstacle path ({kind}) is missing keys {sorted(missing)}")
+        return cls(**data)  # type: ignore[arg-type]
+
+
+def _frozen_vec3(x: object, name: str) -> NDArray[np.float64]:
+    v = _vec3(x, name)  # type: ignore[arg-type]
+    v = np.array(v, dtype=np.float64)
+    v.setflags(write=False)
+    return v
