@@ -1,0 +1,186 @@
+"""``reference/planned_self_motion``: replay of the planner's proof for blocking scenarios.
+
+The shipped plan file (``leaderboard/planned/planned_self_motion.json``, written by
+``python -m leaderboard.tiers``) holds, for each blocking scenario of a redundant task, the
+coefficients of the planned self-motion (:mod:`leaderboard.planner`). The policy
+recognises the scenario from its first observation (the obstacle-centre block and the
+task dimension), rebuilds the planned joint path from the coefficients and drives the
+self-motion env (``Puma560AvoidRedundant-v0`` defaults: base controller ``smc_mdi1``, no
+avoidance, clik reference, ``self_motion_scale`` 0.5) with the null-space input of
+:func:`leaderboard.planner.null_space_input`. On a scenario without a plan it raises
+(a reference agent that silently did nothing would rank as the base controller).
+
+Loadable as an ``object`` agent: ``leaderboard.planned:PlannedSelfMotionPolicy``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from leaderboard import planner
+from puma_gym.robot.kinematics import task_dim
+
+__all__ = [
+    "PLAN_FILE",
+    "PLAN_FORMAT",
+    "MAX_PLAN_FILE_BYTES",
+    "PlanEntry",
+    "PlanFileError",
+    "load_plans",
+    "plans_document",
+    "PlannedSelfMotionPolicy",
+]
+
+PLAN_FILE = Path(__file__).with_name("planned") / "planned_self_motion.json"
+PLAN_FORMAT = "puma-gym-planned-self-motion/1"
+MAX_PLAN_FILE_BYTES = 2_000_000
+"""A plan file larger than this (bytes) is refused before it is read."""
+
+_MATCH_TOL = 1e-6  # m: obstacle centre of the observation vs the plan's (both from the file)
+
+
+class PlanFileError(ValueError):
+    """A plan file that is missing, too large, malformed or whose hash does not match."""
+
+
+@dataclass(frozen=True)
+class PlanEntry:
+    """One scenario's plan: task, obstacle (m), tool length (m), coefficients (rad)."""
+
+    scenario: str
+    task: str
+    obstacle_centre: tuple[float, float, float]
+    obstacle_radius: float
+    tool_length: float
+    coef: NDArray[np.float64]
+    record: dict[str, Any]
+
+    def path(self) -> NDArray[np.float64]:
+        """The planned joint path q* (n, 6) rad at the env-step instants."""
+        nominal = planner.nominal_run(self.task, self.tool_length)
+        return planner.planned_path(nominal, self.coef)
+
+
+def _hash(doc: dict[str, Any]) -> str:
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def plans_document(entries: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The plan-file document (with its ``sha256``) of ``entries`` (name -> record)."""
+    doc: dict[str, Any] = {
+        "format": PLAN_FORMAT,
+        "description": "Planned self-motion of the blocking scenarios (leaderboard/planner.py); "
+        "replayed by leaderboard.planned:PlannedSelfMotionPolicy.",
+        "basis": {
+            "offset_axes": {k: list(v) for k, v in planner.OFFSET_AXES.items()},
+            "n_control_points": planner.N_COEF,
+            "fixed_zero_control_points": 2,
+            "spline": "clamped cubic B-spline on [0, duration], uniform interior knots",
+            "feedback_gain_per_s": planner.FEEDBACK_GAIN,
+            "base_controller": planner.BASE_CONTROLLER,
+        },
+        "plans": entries,
+    }
+    doc["sha256"] = _hash(doc)
+    return doc
+
+
+def load_plans(path: str | Path | None = None) -> dict[str, PlanEntry]:
+    """Read and verify a plan file (default: the shipped one); name -> :class:`PlanEntry`."""
+    p = Path(path) if path is not None else PLAN_FILE
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise PlanFileError(f"plan file {p} not found") from None
+    if size > MAX_PLAN_FILE_BYTES:
+        raise PlanFileError(f"plan file {p} has {size} bytes, more than {MAX_PLAN_FILE_BYTES}")
+    try:
+        doc = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PlanFileError(f"plan file {p} is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT:
+        raise PlanFileError(f"plan file {p} is not a {PLAN_FORMAT} document")
+    if doc.get("sha256") != _hash(doc):
+        raise PlanFileError(f"plan file {p}: its content does not match its sha256")
+    out = {}
+    for name, rec in doc.get("plans", {}).items():
+        where = f"plan file {p}: plan {name!r}"
+        try:
+            task = rec["task"]
+            axes = planner.OFFSET_AXES[task]
+            coef = np.asarray(rec["coef"], dtype=np.float64)
+            if coef.shape != (len(axes), planner.N_COEF - 2) or not np.all(np.isfinite(coef)):
+                raise ValueError(f"coef must be {len(axes)} x {planner.N_COEF - 2} finite numbers")
+            centre = tuple(float(v) for v in rec["obstacle_centre"])
+            if len(centre) != 3:
+                raise ValueError("obstacle_centre must be 3 numbers (m)")
+            entry = PlanEntry(
+                name, task, centre, float(rec["obstacle_radius"]),  # type: ignore[arg-type]
+                float(rec["tool_length"]), coef, dict(rec),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PlanFileError(f"{where}: {exc!s}") from None
+        out[name] = entry
+    return out
+
+
+class PlannedSelfMotionPolicy:
+    """Replays the shipped plan of the scenario it is run on (see the module docstring).
+
+    ``predict(obs, ...) -> (action, None)``; the action is the null-space input divided by
+    ``self_motion_scale`` (0.5 rad/s), clipped to [-1, 1].
+    """
+
+    def __init__(self, plan_file: str | Path | None = None) -> None:
+        self.plans = load_plans(plan_file)
+        self._path: NDArray[np.float64] | None = None
+        self._entry: PlanEntry | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the scenario: the next observation selects the plan again."""
+        self._path = None
+        self._entry = None
+
+    def _select(self, obs: NDArray[np.float64]) -> PlanEntry:
+        size = obs.shape[0]
+        hits = []
+        for e in self.plans.values():
+            m = task_dim(e.task)
+            if size != 21 + 3 * m:
+                continue
+            centre = obs[12 + 3 * m : 15 + 3 * m]  # the obstacle-centre block, 1 m scale
+            if np.max(np.abs(centre - np.asarray(e.obstacle_centre))) < _MATCH_TOL:
+                hits.append(e)
+        if len(hits) != 1:
+            raise ValueError(
+                f"no unique plan for this observation (obstacle centre block, {size} entries): "
+                f"{len(hits)} plans match; the planned reference only runs on the blocking "
+                "scenarios of the plan file"
+            )
+        return hits[0]
+
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[NDArray[np.float32], None]:
+        from puma_gym.envs.puma560_avoid import decode_observation
+
+        obs = np.asarray(obs, dtype=np.float64)
+        if self._entry is None or (episode_start is not None and bool(np.any(episode_start))):
+            self._entry = self._select(obs)
+            self._path = self._entry.path()
+        e, path = self._entry, self._path
+        assert path is not None
+        dec = decode_observation(obs, e.task, planner.STEP_DT * (len(path) - 1))
+        k = int(round(float(dec["t"]) / planner.STEP_DT))
+        z = planner.null_space_input(path, k, dec["q"], e.task, e.tool_length)
+        a = np.clip(z / planner.SELF_MOTION_SCALE, -1.0, 1.0)
+        return a.astype(np.float32), None

@@ -1,0 +1,725 @@
+"""Scenario tiers (issue 14): a seeded, stated generator of a versioned, hashed scenario set.
+
+``python -m leaderboard.tiers --out leaderboard/scenarios_v2.json`` writes the set (format
+``puma-gym-scenarios/2``) and the plan file of its blocking proofs
+(``leaderboard/planned/planned_self_motion.json``), and prints the generation report
+(counts per tier, dropped candidates and why). ``python -m leaderboard.tiers --check FILE``
+verifies a file. Both exit 2 on bad input, naming the scenario and the field, and write
+nothing. The version-1 set (``leaderboard/scenarios.json``, :mod:`leaderboard.scenarios`)
+is untouched and still loads.
+
+Tiers (docs/SCENARIOS.md states each generator and its parameters):
+
+* ``nominal``: the thesis scenario and its task variants, exactly as in version 1;
+* ``near``: the obstacle at the thesis centre plus a uniform offset (version 1's +-5 cm),
+  kept if along the base controller's nominal run the obstacle is inside the influence
+  zone (thesis distance D < D0 = 0.4 m) and no capsule comes within
+  :data:`NEAR_MIN_CLEARANCE` of it (no collision without avoidance);
+* ``blocking``: the obstacle placed on the region swept by links 2-3 along the base
+  controller's nominal run (see :func:`_blocking_candidate`), so that without avoidance
+  the arm collides; for the redundant tasks each scenario carries a proof of solvability
+  (a planned self-motion verified in the dynamic closed loop, :mod:`leaderboard.planner`);
+  candidates without a proof are dropped and counted;
+* ``mismatch``: version 1's payload and model-mismatch ranges (obstacle as ``near``).
+
+``random_trajectory`` and ``moving_obstacle`` are reserved tier names: the loader accepts
+and validates their fields (``trajectory``: an embedded ``puma_gym.trajectory`` document,
+checked reachable on its IK branch; ``obstacle_path``: a
+:class:`puma_gym.task.obstacle.MovingObstacle`), the generator does not draw them yet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from leaderboard import planner
+from leaderboard.cells import TASKS, Scenario
+from leaderboard.scenarios import RANGES as V1_RANGES
+from leaderboard.scenarios import _nominal_scenarios, content_hash
+from puma_gym.robot import params
+
+__all__ = [
+    "FORMAT",
+    "TIERS",
+    "GENERATED_TIERS",
+    "REDUNDANT_TASKS",
+    "DEFAULT_OUT",
+    "MAX_FILE_BYTES",
+    "GENERATOR",
+    "TierScenario",
+    "TierSet",
+    "TierFileError",
+    "generate",
+    "load_tier_set",
+    "main",
+]
+
+FORMAT = "puma-gym-scenarios/2"
+TIERS: tuple[str, ...] = (
+    "nominal", "near", "blocking", "random_trajectory", "mismatch", "moving_obstacle",
+)
+"""Every tier name a version-2 file may use."""
+
+GENERATED_TIERS: tuple[str, ...] = ("nominal", "near", "blocking", "mismatch")
+"""The tiers :func:`generate` draws (the others are validated when present)."""
+
+REDUNDANT_TASKS: tuple[str, ...] = tuple(planner.OFFSET_AXES)
+"""Tasks with a self-motion that moves links 2-3: their blocking scenarios need a proof."""
+
+DEFAULT_OUT = Path(__file__).with_name("scenarios_v2.json")
+MAX_FILE_BYTES = 2_000_000
+"""A scenario file larger than this (bytes) is refused before it is read."""
+
+NEAR_MIN_CLEARANCE = 0.02
+"""A ``near`` scenario keeps every capsule at least this far (m) from the obstacle along the
+nominal run (margin over the base controller's tracking error, < 1 mm)."""
+
+INFLUENCE_DISTANCE = 0.4
+"""The thesis influence distance D0 (m): ``near`` needs min(D2, D3) < D0 on the run."""
+
+GENERATOR: dict[str, Any] = {
+    "seed": 14,
+    "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10},
+    "near": {"obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"])},
+    "mismatch": {
+        "obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"]),
+        "payload_N": list(V1_RANGES["payload_N"]),
+        "mismatch": list(V1_RANGES["mismatch"]),
+    },
+    "blocking": {
+        "radius_m": params.OBSTACLE_RADIUS,
+        "penetration_m": [0.01, 0.03],
+        "time_s": [0.5, 7.5],
+        "links": [3],
+        "link_fraction": [0.5, 0.95],
+        "start_clearance_min_m": 0.03,
+        "tool_path_margin_m": 0.03,
+        "max_draws_per_task": 4000,
+        "max_placements_per_task": 30,
+        "planner_evaluations": 500,
+    },
+}
+"""The stated, seeded generation procedure (docs/SCENARIOS.md)."""
+
+
+class TierFileError(ValueError):
+    """A version-2 scenario file that is missing, too large, malformed, or whose content
+    fails a check; the message names the file, the scenario and the field."""
+
+
+# --------------------------------------------------------------------------------------
+# The scenario record
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TierScenario:
+    """One version-2 scenario: the version-1 fields plus its tier and tier data.
+
+    ``blocking``: the placement (link, time s, link fraction, penetration m, nominal-run
+    minimum clearance m); ``proof``: the blocking proof (plan name in the plan file and the
+    verification numbers), required for the blocking tier of a redundant task;
+    ``trajectory``: None (thesis) or an embedded trajectory document; ``obstacle_path``:
+    None (fixed sphere) or a MovingObstacle description.
+    """
+
+    name: str
+    tier: str
+    task: str = "thesis"
+    plant: str = "mujoco"
+    obstacle_centre: tuple[float, float, float] = tuple(float(v) for v in params.OBSTACLE_CENTRE)  # type: ignore[assignment]
+    payload: float | None = None
+    mismatch: float = 0.0
+    tool_length: float = params.DEFAULT_TOOL_LENGTH
+    obstacle_radius: float = params.OBSTACLE_RADIUS
+    description: str = ""
+    trajectory: dict[str, Any] | None = field(default=None, hash=False)
+    obstacle_path: dict[str, Any] | None = field(default=None, hash=False)
+    blocking: dict[str, Any] | None = field(default=None, hash=False)
+    proof: dict[str, Any] | None = field(default=None, hash=False)
+
+    def to_scenario(self) -> Scenario:
+        """The leaderboard's :class:`~leaderboard.cells.Scenario` of the common fields
+        (group ``nominal`` for the nominal tier, else ``eval``)."""
+        return Scenario(
+            name=self.name, task=self.task, plant=self.plant,
+            obstacle_centre=self.obstacle_centre, payload=self.payload,
+            mismatch=self.mismatch, tool_length=self.tool_length,
+            obstacle_radius=self.obstacle_radius,
+            group="nominal" if self.tier == "nominal" else "eval",
+            description=self.description,
+        )
+
+    def env_kwargs(self, controller: str) -> dict[str, Any]:
+        """``gym.make`` kwargs of the scenario (the trajectory embedded if it has one)."""
+        kw = self.to_scenario().env_kwargs(controller)
+        if self.trajectory is not None:
+            from puma_gym.task.trajectory import trajectory_from_dict
+
+            kw["trajectory"] = trajectory_from_dict(self.trajectory)
+        return kw
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["obstacle_centre"] = list(self.obstacle_centre)
+        return {k: v for k, v in d.items() if v is not None or k == "payload"}
+
+
+_FIELDS = tuple(TierScenario.__dataclass_fields__)
+
+
+def _scenario_from_dict(data: Any, index: int, plans: dict[str, Any] | None) -> TierScenario:
+    """Validate one entry; ValueError('scenario NAME: field F: ...') on any problem."""
+    if not isinstance(data, dict):
+        raise ValueError(f"scenarios[{index}]: must be a JSON object, got {data!r:.60}")
+    name = data.get("name", f"scenarios[{index}]")
+    where = f"scenario {name!r}"
+    unknown = sorted(set(data) - set(_FIELDS))
+    if unknown:
+        raise ValueError(f"{where}: unknown fields {unknown} (allowed: {list(_FIELDS)})")
+    tier = data.get("tier")
+    if not isinstance(tier, str) or tier not in TIERS:
+        raise ValueError(f"{where}: field 'tier' must be one of {list(TIERS)}, got {tier!r}")
+    common = {k: v for k, v in data.items() if k in Scenario.__dataclass_fields__}
+    common["group"] = "nominal" if tier == "nominal" else "eval"
+    try:
+        base = Scenario.from_dict(common)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}".replace(f"{where}: {where}", where)) from None
+    for key in ("trajectory", "obstacle_path", "blocking", "proof"):
+        val = data.get(key)
+        if val is not None and not isinstance(val, dict):
+            raise ValueError(f"{where}: field {key!r} must be a JSON object or absent, got {val!r:.60}")
+    scen = TierScenario(
+        name=base.name, tier=tier, task=base.task, plant=base.plant,
+        obstacle_centre=base.obstacle_centre, payload=base.payload, mismatch=base.mismatch,
+        tool_length=base.tool_length, obstacle_radius=base.obstacle_radius,
+        description=base.description, trajectory=data.get("trajectory"),
+        obstacle_path=data.get("obstacle_path"), blocking=data.get("blocking"),
+        proof=data.get("proof"),
+    )
+    _check_geometry(scen, where)
+    _check_tier_fields(scen, where, plans)
+    return scen
+
+
+def _check_geometry(scen: TierScenario, where: str) -> None:
+    """Trajectory reachable on its branch; obstacle (at t = 0) clear of the base, the floor
+    and links 2-3 at the start configuration; the obstacle path valid."""
+    from puma_gym.envs.puma560_avoid import obstacle_placement_problem, start_configuration
+    from puma_gym.task.obstacle import MovingObstacle
+    from puma_gym.task.trajectory import check_reachable, thesis_trajectory, trajectory_from_dict
+
+    if scen.trajectory is None:
+        traj = thesis_trajectory()
+    else:
+        try:
+            traj = trajectory_from_dict(scen.trajectory)
+        except (TypeError, ValueError, KeyError) as exc:
+            raise ValueError(f"{where}: field 'trajectory' is malformed: {exc}") from None
+        try:
+            report = check_reachable(traj, scen.tool_length, payload=scen.payload or 315.0)
+        except ValueError as exc:
+            raise ValueError(f"{where}: field 'trajectory' is unreachable: {exc}") from None
+        if not getattr(report, "ok", True):
+            raise ValueError(f"{where}: field 'trajectory' is unreachable: {report}")
+    try:
+        q0 = start_configuration(traj, scen.tool_length)
+    except ValueError as exc:
+        raise ValueError(f"{where}: field 'trajectory': its start is unreachable: {exc}") from None
+    centre = np.asarray(scen.obstacle_centre)
+    field_name = "obstacle_centre"
+    if scen.obstacle_path is not None:
+        try:
+            path = MovingObstacle.from_dict(scen.obstacle_path)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: field 'obstacle_path' is malformed: {exc}") from None
+        if not np.allclose(path.position(0.0), centre, atol=1e-9) or not math.isclose(
+            path.radius, scen.obstacle_radius
+        ):
+            raise ValueError(
+                f"{where}: field 'obstacle_path' must start at obstacle_centre "
+                f"{list(scen.obstacle_centre)} with obstacle_radius {scen.obstacle_radius}"
+            )
+        field_name = "obstacle_path"
+    problem = obstacle_placement_problem(centre, scen.obstacle_radius, q0, scen.tool_length)
+    if problem is not None:
+        raise ValueError(f"{where}: field {field_name!r}: the obstacle at t = 0 {problem}")
+
+
+def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | None) -> None:
+    if scen.tier == "random_trajectory" and scen.trajectory is None:
+        raise ValueError(f"{where}: tier 'random_trajectory' needs the field 'trajectory'")
+    if scen.tier == "moving_obstacle" and scen.obstacle_path is None:
+        raise ValueError(f"{where}: tier 'moving_obstacle' needs the field 'obstacle_path'")
+    if scen.tier == "nominal" and (scen.payload is not None or scen.mismatch or scen.trajectory):
+        raise ValueError(f"{where}: field 'tier' 'nominal' is the thesis scenario: payload "
+                         "null, mismatch 0, no trajectory")
+    if scen.tier != "blocking":
+        for key in ("blocking", "proof"):
+            if getattr(scen, key) is not None:
+                raise ValueError(f"{where}: field {key!r} belongs to the blocking tier only")
+        return
+    if scen.blocking is None:
+        raise ValueError(f"{where}: tier 'blocking' needs the field 'blocking' (its placement)")
+    pen = scen.blocking.get("nominal_min_clearance_m")
+    if isinstance(pen, bool) or not isinstance(pen, (int, float)) or not pen < 0.0:
+        raise ValueError(
+            f"{where}: field 'blocking': nominal_min_clearance_m must be a negative number "
+            f"(m; the base run collides), got {pen!r}"
+        )
+    if scen.task in REDUNDANT_TASKS:
+        if scen.proof is None:
+            raise ValueError(
+                f"{where}: field 'proof' is required for a blocking scenario of the redundant "
+                f"task {scen.task!r} (the planned self-motion that solves it)"
+            )
+        plan = scen.proof.get("plan")
+        if plans is not None and plan not in plans:
+            raise ValueError(f"{where}: field 'proof': plan {plan!r} is not in the plan file")
+        if plans is not None:
+            rec = plans[plan]
+            if rec.get("task") != scen.task or not np.allclose(
+                rec.get("obstacle_centre", [np.nan] * 3), scen.obstacle_centre, atol=1e-9
+            ):
+                raise ValueError(
+                    f"{where}: field 'proof': plan {plan!r} is for another task or obstacle"
+                )
+
+
+# --------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TierSet:
+    """A loaded, verified version-2 scenario set."""
+
+    scenarios: tuple[TierScenario, ...]
+    sha256: str
+    path: str
+    plan_file: str | None
+
+    def tier(self, name: str) -> list[TierScenario]:
+        return [s for s in self.scenarios if s.tier == name]
+
+    def by_name(self, name: str) -> TierScenario:
+        for s in self.scenarios:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+
+def _read_json(p: Path, what: str) -> Any:
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise TierFileError(f"{what} {p} not found") from None
+    except OSError as exc:
+        raise TierFileError(f"{what} {p} cannot be read: {exc}") from None
+    if size > MAX_FILE_BYTES:
+        raise TierFileError(f"{what} {p} has {size} bytes, more than the {MAX_FILE_BYTES} allowed")
+    try:
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        return json.loads(raw.decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise TierFileError(f"{what} {p} is not valid JSON: {exc}") from None
+
+
+def load_tier_set(path: str | Path | None = None, check_plans: bool = True) -> TierSet:
+    """Load and verify a version-2 scenario file (default: ``leaderboard/scenarios_v2.json``).
+
+    Checks: size bound, format, the embedded content hash, and every scenario (tier and its
+    fields, trajectory reachable, obstacle clear of the arm at the start, blocking proofs
+    present in the plan file the document names, whose hash must match). Raises
+    :class:`TierFileError` naming the file, the scenario and the field.
+    """
+    p = Path(path) if path is not None else DEFAULT_OUT
+    doc = _read_json(p, "scenario file")
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise TierFileError(f"scenario file {p} is not a {FORMAT} document")
+    actual = content_hash(doc)
+    if doc.get("sha256") != actual:
+        raise TierFileError(
+            f"scenario file {p}: its content hash {actual} does not match the hash it records "
+            f"({doc.get('sha256')}); regenerate it with `python -m leaderboard.tiers`"
+        )
+    plans = None
+    plan_path = None
+    ref = doc.get("plan_file")
+    if check_plans and ref is not None:
+        if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
+            raise TierFileError(f"scenario file {p}: field 'plan_file' must be {{path, sha256}}")
+        plan_path = (p.parent / ref["path"]).resolve()
+        pdoc = _read_json(plan_path, "plan file")
+        if not isinstance(pdoc, dict) or content_hash(pdoc) != ref.get("sha256"):
+            raise TierFileError(
+                f"scenario file {p}: field 'plan_file': {plan_path} does not have the recorded "
+                f"sha256 {ref.get('sha256')}"
+            )
+        plans = pdoc.get("plans", {})
+    entries = doc.get("scenarios")
+    if not isinstance(entries, list) or not entries:
+        raise TierFileError(f"scenario file {p}: 'scenarios' must be a non-empty list")
+    out = []
+    for i, entry in enumerate(entries):
+        try:
+            out.append(_scenario_from_dict(entry, i, plans))
+        except ValueError as exc:
+            raise TierFileError(f"scenario file {p}: {exc}") from None
+    names = [s.name for s in out]
+    dup = sorted(n for n, c in Counter(names).items() if c > 1)
+    if dup:
+        raise TierFileError(f"scenario file {p}: duplicate scenario names {dup}")
+    return TierSet(tuple(out), actual, str(p), None if plan_path is None else str(plan_path))
+
+
+# --------------------------------------------------------------------------------------
+# Generation
+# --------------------------------------------------------------------------------------
+
+
+def _run_geometry(task: str, tool_length: float) -> dict[str, np.ndarray]:
+    """Nominal run (base controller, zero self-motion) and its link / tool points."""
+    nom = planner.nominal_run(task, tool_length)
+    o2, o3, o4 = planner._link_points(np.asarray(nom.q_d))
+    return {"q": np.asarray(nom.q_d), "t": np.asarray(nom.t), "o2": o2, "o3": o3, "o4": o4,
+            "tool": np.asarray(nom.tool[:, :3, 3])}
+
+
+def _thesis_distance_min(run: dict[str, np.ndarray], centre: np.ndarray) -> float:
+    d2 = planner._segment_distance(run["o2"], run["o3"], np.broadcast_to(centre, run["o2"].shape))
+    d3 = planner._segment_distance(run["o3"], run["o4"], np.broadcast_to(centre, run["o3"].shape))
+    return float(min(d2.min(), d3.min()))
+
+
+def _offset_candidate(rng: np.random.Generator, half: list[float]) -> tuple[float, ...]:
+    centre = np.asarray(params.OBSTACLE_CENTRE) + rng.uniform(-np.asarray(half), np.asarray(half))
+    return tuple(round(float(v), 3) for v in centre)
+
+
+def _near_problem(run: dict[str, np.ndarray], centre: tuple[float, ...], radius: float) -> str | None:
+    c = np.asarray(centre)
+    clear = float(planner.link_clearances(run["q"], c, radius).min())
+    if clear < NEAR_MIN_CLEARANCE:
+        return f"clearance {clear:.3f} m < {NEAR_MIN_CLEARANCE} m on the nominal run"
+    dmin = _thesis_distance_min(run, c)
+    if dmin >= INFLUENCE_DISTANCE:
+        return f"outside the influence zone (min D {dmin:.3f} m >= D0 {INFLUENCE_DISTANCE} m)"
+    return None
+
+
+def _blocking_candidate(
+    rng: np.random.Generator, run: dict[str, np.ndarray], cfg: dict[str, Any], tool_length: float
+) -> tuple[dict[str, Any] | None, str | None]:
+    """Draw one blocking placement: a time t_s, a link (2 or 3), a point at fraction lam of
+    the link's axis segment at t_s, a direction perpendicular to the link, and a
+    penetration p; the sphere centre is put at (capsule radius + sphere radius - p) from the
+    point along that direction. Returns (placement, None) or (None, why it was rejected)."""
+    from puma_gym.envs.puma560_avoid import obstacle_placement_problem
+
+    radius = float(cfg["radius_m"])
+    t_s = float(rng.uniform(*cfg["time_s"]))
+    link = int(rng.choice(cfg["links"]))
+    lam = float(rng.uniform(*cfg["link_fraction"]))
+    pen = float(rng.uniform(*cfg["penetration_m"]))
+    u = rng.standard_normal(3)
+    k = int(round(t_s / planner.STEP_DT))
+    a, b = (run["o2"][k], run["o3"][k]) if link == 2 else (run["o3"][k], run["o4"][k])
+    axis = (b - a) / np.linalg.norm(b - a)
+    u = u - (u @ axis) * axis
+    u /= np.linalg.norm(u)
+    dist = params.LINK_CAPSULE_RADIUS[link] + radius - pen
+    centre = tuple(round(float(v), 4) for v in a + lam * (b - a) + dist * u)
+    c = np.asarray(centre)
+    problem = obstacle_placement_problem(c, radius, run["q"][0], tool_length)
+    if problem is not None:
+        return None, "base/floor" if "base" in problem or "floor" in problem else "start"
+    start = float(planner.link_clearances(run["q"][:1], c, radius).min())
+    if start < cfg["start_clearance_min_m"]:
+        return None, "start"
+    tool_gap = float(np.linalg.norm(run["tool"] - c, axis=1).min()) - radius
+    if tool_gap < cfg["tool_path_margin_m"]:
+        return None, "tool path"
+    clear = float(planner.link_clearances(run["q"], c, radius).min())
+    if clear < -float(cfg["penetration_m"][1]):
+        return None, "deeper"
+    return {
+        "link": link, "time_s": round(t_s, 2), "link_fraction": round(lam, 3),
+        "penetration_m": round(pen, 4), "nominal_min_clearance_m": round(clear, 4),
+        "radius": radius, "centre": centre,
+    }, None
+
+
+_DROP_REASONS = {
+    "base/floor": "the sphere reaches into the robot base or below the floor",
+    "start": "the sphere is within 3 cm of links 2-3 at t = 0 (start_clearance_min_m)",
+    "tool path": "the sphere comes within 3 cm of the tool path (it would enclose the task)",
+    "deeper": "the sphere penetrates deeper than 3 cm elsewhere on the nominal run",
+    "no plan": "the planner found no self-motion (kinematic clearance >= target, speed, "
+    "acceleration and wrist limits)",
+    "verification": "the planned self-motion failed the dynamic closed-loop verification",
+    "no collision": "the base controller without avoidance did not collide in the env",
+}
+
+
+def _zero_action_run(kw: dict[str, Any]) -> tuple[str | None, float]:
+    """(termination, min clearance m) of the base controller with a zero self-motion input."""
+
+    class _Zero:
+        def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
+            return np.zeros(6, np.float32), None
+
+    v = planner.verify_plan(kw, _Zero())
+    return v.termination, v.min_clearance
+
+
+def _collides(scen: TierScenario) -> bool:
+    """Whether the base controller without avoidance collides on ``scen`` (env run)."""
+    term, _ = _zero_action_run(_self_motion_kwargs(scen))
+    return term == "collision"
+
+
+def _self_motion_kwargs(scen: TierScenario) -> dict[str, Any]:
+    kw = scen.env_kwargs(planner.BASE_CONTROLLER)
+    kw.update(action_mode="self_motion", base_controller=planner.BASE_CONTROLLER)
+    return kw
+
+
+def generate(
+    seed: int = GENERATOR["seed"],
+    n_per_task: dict[str, int] | None = None,
+    tasks: tuple[str, ...] = TASKS,
+    log: Any = None,
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """Draw the set: (scenario document without plan_file/sha256, plan records, report)."""
+    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
+
+    counts = dict(GENERATOR["n_per_task"] if n_per_task is None else n_per_task)
+    rng = np.random.default_rng(seed)
+    tool = params.DEFAULT_TOOL_LENGTH
+    radius = params.OBSTACLE_RADIUS
+    scen: list[TierScenario] = []
+    report: dict[str, Any] = {"counts": {}, "dropped": {}, "seconds": {}}
+    say = log or (lambda *_: None)
+    for s in _nominal_scenarios():
+        if s.task in tasks:
+            d = s.to_dict()
+            d.pop("group")
+            scen.append(TierScenario(tier="nominal", **d))
+    runs = {task: _run_geometry(task, tool) for task in tasks}
+    for tier in ("near", "mismatch"):
+        t0 = time.perf_counter()
+        cfg = GENERATOR[tier]
+        for task in tasks:
+            got, tries = 0, 0
+            while got < counts[tier] and tries < 20 * counts[tier]:
+                tries += 1
+                centre = _offset_candidate(rng, cfg["obstacle_offset_m"])
+                payload = mism = None
+                if tier == "mismatch":
+                    payload = float(round(rng.uniform(*cfg["payload_N"])))
+                    mism = round(float(rng.uniform(*cfg["mismatch"])), 2)
+                why = _near_problem(runs[task], centre, radius)
+                if why is not None:
+                    key = f"{tier}/{task}: {why.split(' (')[0].split(' ')[0]}"
+                    report["dropped"][key] = report["dropped"].get(key, 0) + 1
+                    continue
+                got += 1
+                desc = f"{task} task, obstacle {list(centre)} m"
+                if tier == "mismatch":
+                    desc += f", payload {payload:.0f} N, mismatch +-{100 * mism:.0f}%"
+                scen.append(TierScenario(
+                    name=f"{tier}-{task}-{got:02d}", tier=tier, task=task,
+                    obstacle_centre=centre, payload=payload, mismatch=mism or 0.0,  # type: ignore[arg-type]
+                    description=desc,
+                ))
+            report["counts"][f"{tier}/{task}"] = got
+        report["seconds"][tier] = round(time.perf_counter() - t0, 1)
+    # ---- blocking
+    cfg = GENERATOR["blocking"]
+    plans: dict[str, dict[str, Any]] = {}
+    for task in tasks:
+        t0 = time.perf_counter()
+        got, tries, draws = 0, 0, 0
+        drops: Counter[str] = Counter()
+        while (
+            got < counts["blocking"]
+            and tries < cfg["max_placements_per_task"]
+            and draws < cfg["max_draws_per_task"]
+        ):
+            draws += 1
+            placement, why = _blocking_candidate(rng, runs[task], cfg, tool)
+            if placement is None:
+                drops[str(why)] += 1
+                continue
+            tries += 1  # a geometrically valid placement: the env and the planner judge it
+            name = f"blocking-{task}-{got + 1:02d}"
+            centre = placement.pop("centre")
+            placement.pop("radius")
+            cand = TierScenario(
+                name=name, tier="blocking", task=task, obstacle_centre=centre,
+                obstacle_radius=radius, blocking=placement,
+                description=f"{task} task, obstacle on link {placement['link']}'s path at "
+                f"t = {placement['time_s']} s, {100 * placement['penetration_m']:.1f} cm deep",
+            )
+            if task not in REDUNDANT_TASKS and not _collides(cand):
+                drops["no collision"] += 1
+                continue
+            if task in REDUNDANT_TASKS:
+                res = planner.plan_self_motion(
+                    task, centre, radius, tool, seed=int(rng.integers(2**31)),
+                    max_evaluations=int(cfg["planner_evaluations"]),
+                )
+                if not res.found:
+                    drops["no plan"] += 1
+                    say(f"  {task} candidate {tries}: no plan (best {res.min_clearance:.4f} m)")
+                    continue
+                if not _collides(cand):
+                    drops["no collision"] += 1
+                    continue
+                rec = {
+                    "task": task, "obstacle_centre": list(centre), "obstacle_radius": radius,
+                    "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
+                    "planned_min_clearance_m": round(res.min_clearance, 5),
+                    "planned_max_speed_rad_s": round(res.max_speed, 4),
+                    "evaluations": res.evaluations,
+                }
+                with tempfile.TemporaryDirectory() as tmp:
+                    one = Path(tmp) / "plan.json"
+                    one.write_text(json.dumps(plans_document({name: rec})))
+                    ver = planner.verify_plan(_self_motion_kwargs(cand), PlannedSelfMotionPolicy(one))
+                if not ver.ok:
+                    drops["verification"] += 1
+                    say(f"  {task} candidate {tries}: verification failed {ver.to_dict()}")
+                    continue
+                rec["verification"] = ver.to_dict()
+                plans[name] = rec
+                cand = TierScenario(**{**asdict(cand), "proof": {
+                    "plan": name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
+                    "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
+                    "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
+                    "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
+                }})
+            got += 1
+            scen.append(cand)
+            say(f"  {name}: accepted ({tries} placements, {draws} draws)")
+        report["counts"][f"blocking/{task}"] = got
+        report["seconds"][f"blocking/{task}"] = round(time.perf_counter() - t0, 1)
+        report["dropped"].update({f"blocking/{task}: {k}": v for k, v in sorted(drops.items())})
+        report.setdefault("draws", {})[f"blocking/{task}"] = draws
+        report.setdefault("placements", {})[f"blocking/{task}"] = tries
+    report["drop_reasons"] = {k: v for k, v in _DROP_REASONS.items()}
+    doc = {
+        "format": FORMAT,
+        "description": "puma-gym scenario tiers (issue 14); see leaderboard/tiers.py and "
+        "docs/SCENARIOS.md",
+        "generator": {**GENERATOR, "seed": int(seed), "n_per_task": counts,
+                      "tasks": list(tasks), "planner": {
+                          "target_clearance_m": planner.TARGET_CLEARANCE,
+                          "speed_limit_rad_s": planner.SPEED_LIMIT,
+                          "accel_limit_rad_s2": planner.ACCEL_LIMIT,
+                          "task_bound": planner.TASK_BOUND,
+                      }},
+        "tiers": list(TIERS),
+        "scenarios": [s.to_dict() for s in scen],
+    }
+    return doc, plans, report
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would differ from a normal written file
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m leaderboard.tiers",
+        description="Generate (--out) or verify (--check) a version-2 scenario set.",
+    )
+    ap.add_argument("--out", type=Path, help="scenario file to write (e.g. leaderboard/scenarios_v2.json)")
+    ap.add_argument("--plans", type=Path, default=None,
+                    help="plan file to write (default: planned/planned_self_motion.json beside --out)")
+    ap.add_argument("--seed", type=int, default=GENERATOR["seed"])
+    ap.add_argument("--n", type=int, default=None, help="scenarios per tier and task (default: "
+                    f"{GENERATOR['n_per_task']})")
+    ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated task variants")
+    ap.add_argument("--check", type=Path, help="verify this scenario file and print its tiers")
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if (args.out is None) == (args.check is None):
+        print("error: give exactly one of --out FILE or --check FILE", file=sys.stderr)
+        return 2
+    if args.check is not None:
+        try:
+            ts = load_tier_set(args.check)
+        except TierFileError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"{ts.path}: sha256 {ts.sha256}, {len(ts.scenarios)} scenarios")
+        for tier, n in Counter(s.tier for s in ts.scenarios).items():
+            print(f"  {tier:18s} {n}")
+        return 0
+    tasks = tuple(t.strip() for t in args.tasks.split(",") if t.strip())
+    bad = [t for t in tasks if t not in TASKS]
+    if bad or not tasks:
+        print(f"error: --tasks must name task variants in {list(TASKS)}, got {args.tasks!r}",
+              file=sys.stderr)
+        return 2
+    if args.seed < 0:
+        print(f"error: --seed must be >= 0, got {args.seed}", file=sys.stderr)
+        return 2
+    if args.n is not None and not 1 <= args.n <= 100:
+        print(f"error: --n must be in [1, 100], got {args.n}", file=sys.stderr)
+        return 2
+    if args.out.exists() and args.out.is_dir():
+        print(f"error: --out {args.out} is a directory", file=sys.stderr)
+        return 2
+    counts = None if args.n is None else dict.fromkeys(GENERATOR["n_per_task"], args.n)
+    from leaderboard.planned import plans_document
+
+    t0 = time.perf_counter()
+    doc, plans, report = generate(args.seed, counts, tasks, log=print)
+    plan_path = args.plans or args.out.parent / "planned" / "planned_self_motion.json"
+    pdoc = plans_document(plans)
+    doc["plan_file"] = {
+        "path": os.path.relpath(plan_path.resolve(), args.out.resolve().parent),
+        "sha256": pdoc["sha256"],
+    }
+    seconds = report.pop("seconds")  # wall times vary: printed, not part of the hashed set
+    doc["report"] = report
+    doc["sha256"] = content_hash(doc)
+    _atomic_write(plan_path, json.dumps(pdoc, indent=1) + "\n")
+    _atomic_write(args.out, json.dumps(doc, indent=1) + "\n")
+    print(json.dumps({**report, "seconds": seconds}, indent=1))
+    print(f"wrote {args.out} (sha256 {doc['sha256']}) and {plan_path} in "
+          f"{time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

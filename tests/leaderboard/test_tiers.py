@@ -1,0 +1,311 @@
+"""Scenario tiers (issue 14): the version-2 file's bad-input refusals, the planner's
+geometry against independent computations, and the blocking tier's collisions.
+
+Bad input: each malformed / unreachable / start-intersecting field gives an error naming
+the scenario and the field; the CLI exits 2 and writes nothing.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from leaderboard import planner, tiers
+from leaderboard.scenarios import content_hash
+from puma_gym.robot import params
+
+SHIPPED = tiers.DEFAULT_OUT
+
+
+def _doc(scenarios: list[dict]) -> dict:
+    doc = {"format": tiers.FORMAT, "description": "test", "scenarios": scenarios}
+    doc["sha256"] = content_hash(doc)
+    return doc
+
+
+NEAR = {"name": "near-x", "tier": "near", "task": "position",
+        "obstacle_centre": [-0.25, -0.5, -0.4], "payload": None}
+
+
+def _write(tmp_path: Path, scenarios: list[dict], raw: str | None = None) -> Path:
+    p = tmp_path / "set.json"
+    p.write_text(raw if raw is not None else json.dumps(_doc(scenarios)))
+    return p
+
+
+def test_a_valid_minimal_file_loads(tmp_path: Path) -> None:
+    ts = tiers.load_tier_set(_write(tmp_path, [NEAR]))
+    assert [s.name for s in ts.scenarios] == ["near-x"]
+    assert ts.scenarios[0].to_scenario().group == "eval"
+
+
+# a small sphere just outside the shoulder O2 at the start configuration: clear of the
+# base column (its radial distance 0.256 m > 0.2 + 0.03 m), inside link 2's capsule
+def _on_link2_at_start() -> list[float]:
+    q0 = planner.nominal_run("position").q_d[0]
+    o2 = planner._link_points(q0[None])[0][0]
+    return [round(float(v), 4) for v in 1.05 * o2]
+
+
+TRAJ_OUT_OF_REACH = {
+    "format": "puma_gym.trajectory", "format_version": 1,
+    "units": {"time": "s", "position": "m", "angle": "rad"}, "duration": 8.0,
+    "position": {"t": [0.0, 8.0], "xyz": [[0.216, -0.15, 0.0715], [1.5, 0.0, 0.0]]},
+    "alpha": {"t": [0.0, 8.0], "value": [1.1633, 0.2731]},
+    "beta": {"t": [0.0, 8.0], "value": [0.7077, 1.0136]},
+    "gamma": {"t": [0.0, 8.0], "value": [-2.98, -2.83]},
+}
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"tier": "blockng"}, "'tier' must be one of"),
+        ({"tier": None}, "'tier' must be one of"),
+        ({"task": "pos"}, "task must be one of"),
+        ({"obstacle_centre": [0.0, 0.0]}, "obstacle_centre must be 3 numbers"),
+        ({"obstacle_centre": [0.0, 0.0, 0.0]}, "field 'obstacle_centre': the obstacle at t = 0 "
+         "puts the obstacle"),
+        ({"obstacle_centre": "START"}, "field 'obstacle_centre': the obstacle at t = 0 makes the "
+         "obstacle"),
+        ({"colour": "red"}, "unknown fields ['colour']"),
+        ({"trajectory": [1, 2]}, "field 'trajectory' must be a JSON object"),
+        ({"trajectory": {"format": "puma_gym.trajectory"}}, "field 'trajectory' is malformed"),
+        ({"trajectory": TRAJ_OUT_OF_REACH}, "field 'trajectory'"),
+        ({"obstacle_path": {"kind": "linear", "start": [-0.25, -0.5, -0.4], "radius": 0.1,
+                            "end": [-0.25, -0.5, 0.6], "t0": 0.0, "t1": 1.0}},
+         "field 'obstacle_path' is malformed: obstacle path peak speed"),
+        ({"obstacle_path": {"kind": "periodic", "start": [-0.2, -0.5, -0.4], "radius": 0.1,
+                            "amplitude": [0.1, 0, 0], "period": 8.0}},
+         "field 'obstacle_path' must start at obstacle_centre"),
+        ({"tier": "moving_obstacle"}, "tier 'moving_obstacle' needs the field 'obstacle_path'"),
+        ({"tier": "random_trajectory"}, "tier 'random_trajectory' needs the field 'trajectory'"),
+        ({"tier": "blocking"}, "tier 'blocking' needs the field 'blocking'"),
+        ({"tier": "blocking", "blocking": {"nominal_min_clearance_m": 0.05}},
+         "field 'blocking': nominal_min_clearance_m must be a negative number"),
+        ({"tier": "blocking", "blocking": {"nominal_min_clearance_m": -0.02}},
+         "field 'proof' is required"),
+        ({"proof": {"plan": "x"}}, "field 'proof' belongs to the blocking tier only"),
+        ({"tier": "nominal", "mismatch": 0.1}, "field 'tier' 'nominal' is the thesis scenario"),
+    ],
+)
+def test_bad_scenario_field_is_refused_naming_scenario_and_field(
+    tmp_path: Path, change: dict, field: str
+) -> None:
+    entry = {**NEAR, **copy.deepcopy(change)}
+    if entry.get("obstacle_centre") == "START":
+        entry["obstacle_centre"] = _on_link2_at_start()
+        entry["obstacle_radius"] = 0.03
+    p = _write(tmp_path, [entry])
+    with pytest.raises(tiers.TierFileError) as err:
+        tiers.load_tier_set(p)
+    msg = str(err.value)
+    assert "scenario 'near-x'" in msg and str(p) in msg
+    assert field in msg, msg
+
+
+def test_unreachable_trajectory_names_the_field(tmp_path: Path) -> None:
+    p = _write(tmp_path, [{**NEAR, "trajectory": TRAJ_OUT_OF_REACH}])
+    with pytest.raises(tiers.TierFileError, match="scenario 'near-x': field 'trajectory'.*unreach"):
+        tiers.load_tier_set(p)
+
+
+@pytest.mark.parametrize(
+    ("raw", "needle"),
+    [
+        ("{not json", "is not valid JSON"),
+        (json.dumps({"format": "puma-gym-scenarios/1", "scenarios": []}), "is not a puma-gym"),
+        (json.dumps({"format": tiers.FORMAT, "scenarios": [NEAR], "sha256": "0" * 64}),
+         "does not match the hash"),
+        (json.dumps(_doc([])), "non-empty list"),
+        (json.dumps(_doc([NEAR, NEAR])), "duplicate scenario names ['near-x']"),
+    ],
+)
+def test_bad_file_is_refused(tmp_path: Path, raw: str, needle: str) -> None:
+    with pytest.raises(tiers.TierFileError) as err:
+        tiers.load_tier_set(_write(tmp_path, [], raw=raw))
+    assert needle in str(err.value)
+
+
+def test_oversized_file_is_refused_before_reading(tmp_path: Path) -> None:
+    p = tmp_path / "big.json"
+    p.write_bytes(b" " * (tiers.MAX_FILE_BYTES + 1))
+    with pytest.raises(tiers.TierFileError, match="more than the"):
+        tiers.load_tier_set(p)
+
+
+def test_cli_check_exits_2_and_names_the_field(tmp_path: Path, capsys) -> None:
+    p = _write(tmp_path, [{**NEAR, "tier": "blockng"}])
+    before = sorted(tmp_path.iterdir())
+    assert tiers.main(["--check", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "scenario 'near-x'" in err and "'tier'" in err
+    assert sorted(tmp_path.iterdir()) == before  # nothing written
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--out", "X", "--tasks", "thesis,pos"], ["--out", "X", "--seed", "-1"],
+     ["--out", "X", "--n", "0"], [], ["--out", "X", "--check", "Y"], ["--bogus"]],
+)
+def test_cli_bad_arguments_exit_2_and_write_nothing(tmp_path: Path, argv: list[str]) -> None:
+    argv = [str(tmp_path / a) if a in ("X", "Y") else a for a in argv]
+    assert tiers.main(argv) == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------------------
+# Planner geometry against independent computations
+# ---------------------------------------------------------------------------------------
+
+
+def test_vectorised_clearance_matches_capsule_clearance() -> None:
+    from puma_gym.task.obstacle import Obstacle, capsule_clearance
+
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-np.pi, np.pi, (50, 6))
+    c = rng.uniform(-0.6, 0.6, (50, 3))
+    got = np.array([planner.link_clearances(q[i : i + 1], c[i], 0.08)[0] for i in range(50)])
+    ref = np.array([list(capsule_clearance(q[i], Obstacle(c[i], 0.08)).values()) for i in range(50)])
+    assert np.allclose(got, ref, atol=1e-12)  # same closed form: rounding only
+
+
+def test_vectorised_ik_matches_ik_pose_and_realises_the_task() -> None:
+    from puma_gym.robot.ik import branch_of, ik_pose
+    from puma_gym.robot.kinematics import tool_pose
+
+    nom = planner.nominal_run("position")
+    coef = np.full((2, planner.N_COEF - 2), 0.3)
+    q = planner.planned_path(nom, coef)
+    rot, _ = planner._offset_rotations("position", coef, len(nom.t), float(nom.t[-1]))
+    b = branch_of(nom.q_d[0])
+    for k in range(0, len(q), 40):
+        target = nom.tool[k].copy()
+        target[:3, :3] = rot[k] @ target[:3, :3]
+        dq = (ik_pose(target, nom.tool_length, b) - q[k] + np.pi) % (2 * np.pi) - np.pi
+        assert np.max(np.abs(dq)) < 1e-9
+        # the planned path keeps the tool point of the nominal run (task-exact): forward
+        # kinematics, an independent computation, to 1e-12 m
+        assert np.allclose(tool_pose(q[k], nom.tool_length)[:3, 3], nom.tool[k][:3, 3], atol=1e-12)
+    assert np.allclose(q[0], nom.q_d[0], atol=1e-12)  # starts at the start configuration
+
+
+def test_nominal_run_is_the_env_run() -> None:
+    """The planner's nominal run is the arm's motion in the env with a zero input: the
+    measured q follows it to 1e-5 rad (measured 3.6e-7 rad over the whole episode: the base
+    controller's tracking error; a different reference would differ by 1e-3 rad or more)."""
+    import gymnasium as gym
+
+    import puma_gym  # noqa: F401
+
+    nom = planner.nominal_run("position")
+    env = gym.make("Puma560AvoidRedundant-v0")
+    env.reset(seed=0)
+    for k in range(1, 201):
+        _, _, term, trunc, info = env.step(np.zeros(6, np.float32))
+        assert np.allclose(info["q"], nom.q_d[k], atol=1e-5), k
+    env.close()
+
+
+# ---------------------------------------------------------------------------------------
+# The shipped set
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def shipped() -> tiers.TierSet:
+    if not SHIPPED.exists():
+        pytest.fail(f"{SHIPPED} is not shipped")
+    return tiers.load_tier_set(SHIPPED)
+
+
+def test_shipped_set_loads_and_keeps_the_thesis_scenario(shipped: tiers.TierSet) -> None:
+    from leaderboard.scenarios import load_scenarios
+
+    v1 = load_scenarios()  # the version-1 set still loads
+    thesis_v1 = v1.by_name("thesis")
+    assert shipped.by_name("thesis").to_scenario() == thesis_v1
+    counts = {t: len(shipped.tier(t)) for t in tiers.GENERATED_TIERS}
+    assert counts["near"] >= 10 and counts["mismatch"] >= 10 and counts["nominal"] == 3
+
+
+def test_shipped_blocking_redundant_scenarios_have_verified_proofs(shipped: tiers.TierSet) -> None:
+    from leaderboard.planned import load_plans
+
+    plans = load_plans(shipped.plan_file)
+    for s in shipped.tier("blocking"):
+        assert s.blocking is not None and s.blocking["nominal_min_clearance_m"] < 0
+        if s.task in tiers.REDUNDANT_TASKS:
+            assert s.proof is not None
+            rec = plans[s.proof["plan"]].record
+            assert rec["verification"]["ok"] and rec["verification"]["min_clearance_m"] > 0
+
+
+def _run_zero(s: tiers.TierScenario) -> str | None:
+    term, _ = tiers._zero_action_run(tiers._self_motion_kwargs(s))
+    return term
+
+
+def test_a_few_blocking_scenarios_collide_without_avoidance(shipped: tiers.TierSet) -> None:
+    """Independent check: the base controller smc_mdi1, zero self-motion, through the env."""
+    by_task: dict[str, tiers.TierScenario] = {}
+    for s in shipped.tier("blocking"):
+        by_task.setdefault(s.task, s)
+    assert by_task
+    for s in by_task.values():
+        assert _run_zero(s) == "collision", s.name
+
+
+@pytest.mark.slow
+def test_every_blocking_scenario_collides_without_avoidance(shipped: tiers.TierSet) -> None:
+    for s in shipped.tier("blocking"):
+        assert _run_zero(s) == "collision", s.name
+
+
+@pytest.mark.slow
+def test_planned_reference_solves_every_redundant_blocking_scenario(shipped: tiers.TierSet) -> None:
+    from leaderboard.planned import PlannedSelfMotionPolicy
+
+    pol = PlannedSelfMotionPolicy(shipped.plan_file)
+    for s in shipped.tier("blocking"):
+        if s.task in tiers.REDUNDANT_TASKS:
+            v = planner.verify_plan(tiers._self_motion_kwargs(s), pol)
+            assert v.ok, (s.name, v)
+
+
+def test_planned_policy_refuses_a_scenario_without_plan(shipped: tiers.TierSet) -> None:
+    from leaderboard.planned import PlannedSelfMotionPolicy
+
+    pol = PlannedSelfMotionPolicy(shipped.plan_file)
+    obs = np.zeros(30)
+    obs[21:24] = params.OBSTACLE_CENTRE  # obstacle block of the position task (m = 3)
+    with pytest.raises(ValueError, match="no unique plan"):
+        pol.predict(obs)
+
+
+def _generate_small(out_dir: Path) -> dict:
+    out = out_dir / "set.json"
+    assert tiers.main(["--out", str(out), "--n", "1", "--tasks", "thesis"]) == 0
+    return json.loads(out.read_text())
+
+
+def test_cli_generates_a_loadable_set(tmp_path: Path) -> None:
+    """A small generation (1 scenario per tier, thesis task: no planner) end to end."""
+    doc = _generate_small(tmp_path)
+    ts = tiers.load_tier_set(tmp_path / "set.json")
+    assert {s.tier for s in ts.scenarios} == {"nominal", "near", "mismatch", "blocking"}
+    assert doc["report"]["counts"] == {
+        "near/thesis": 1, "mismatch/thesis": 1, "blocking/thesis": 1,
+    }
+    assert (tmp_path / "planned" / "planned_self_motion.json").exists()
+
+
+@pytest.mark.slow
+def test_generation_is_seeded(tmp_path: Path) -> None:
+    a = _generate_small(tmp_path / "a")
+    b = _generate_small(tmp_path / "b")
+    assert a["scenarios"] == b["scenarios"] and a["sha256"] == b["sha256"]
