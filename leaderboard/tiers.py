@@ -641,6 +641,37 @@ def generate(
     return doc, plans, report
 
 
+THESIS_METHODS: tuple[str, ...] = (
+    "none", "repulsive_forces", "repulsive_torques", "repulsive_velocity",
+)
+
+
+def thesis_blocking_trade(ts: TierSet) -> list[dict[str, Any]]:
+    """The thesis avoidance methods on the thesis task's blocking scenarios: one row per
+    (scenario, method) with the env's termination, its time (s), the minimum clearance (m)
+    and the max tool position error (m, per axis). Self-motion env, base ``smc_mdi1``,
+    the method in the stack, zero action (docs/SCENARIOS.md, "tool error for clearance")."""
+
+    class _Zero:
+        def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
+            return np.zeros(6, np.float32), None
+
+    rows = []
+    for s in ts.tier("blocking"):
+        if s.task != "thesis":
+            continue
+        for method in THESIS_METHODS:
+            kw = _self_motion_kwargs(s)
+            kw["avoidance"] = method
+            v = planner.verify_plan(kw, _Zero())
+            rows.append({
+                "scenario": s.name, "avoidance": method, "termination": v.termination,
+                "t_end_s": v.t_end, "min_clearance_m": v.min_clearance,
+                "max_position_error_m": v.max_position_error,
+            })
+    return rows
+
+
 def _atomic_write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -667,6 +698,8 @@ def main(argv: list[str] | None = None) -> int:
                     f"{GENERATOR['n_per_task']})")
     ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated task variants")
     ap.add_argument("--check", type=Path, help="verify this scenario file and print its tiers")
+    ap.add_argument("--thesis-trade", action="store_true",
+                    help="with --check: run the thesis methods on the thesis task's blocking tier")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:
@@ -683,6 +716,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{ts.path}: sha256 {ts.sha256}, {len(ts.scenarios)} scenarios")
         for tier, n in Counter(s.tier for s in ts.scenarios).items():
             print(f"  {tier:18s} {n}")
+        if args.thesis_trade:
+            for r in thesis_blocking_trade(ts):
+                print(f"  {r['scenario']:20s} {r['avoidance']:19s} {r['termination'] or 'ok':9s} "
+                      f"t {r['t_end_s']:.2f} s  clearance {1000 * r['min_clearance_m']:7.1f} mm  "
+                      f"max error {1000 * r['max_position_error_m']:5.1f} mm")
         return 0
     tasks = tuple(t.strip() for t in args.tasks.split(",") if t.strip())
     bad = [t for t in tasks if t not in TASKS]
