@@ -266,6 +266,15 @@ def test_every_blocking_scenario_collides_without_avoidance(shipped: tiers.TierS
         assert _run_zero(s) == "collision", s.name
 
 
+def test_planned_reference_solves_one_blocking_scenario(shipped: tiers.TierSet) -> None:
+    """The replay of one shipped proof through the env: collision-free, task-exact."""
+    from leaderboard.planned import PlannedSelfMotionPolicy
+
+    s = next(s for s in shipped.tier("blocking") if s.task == "position")
+    v = planner.verify_plan(tiers._self_motion_kwargs(s), PlannedSelfMotionPolicy(shipped.plan_file))
+    assert v.ok and v.termination is None and v.min_clearance > 0.0, v
+
+
 @pytest.mark.slow
 def test_planned_reference_solves_every_redundant_blocking_scenario(shipped: tiers.TierSet) -> None:
     from leaderboard.planned import PlannedSelfMotionPolicy
