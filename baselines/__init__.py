@@ -31,7 +31,7 @@ from puma_gym.control import (
     make_controller,
     make_stack,
 )
-from puma_gym.envs.puma560_avoid import decode_observation
+from puma_gym.envs.observation import decode_observation
 from puma_gym.plant.base import validate_dt
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, TORQUE_LIMITS
 from puma_gym.task.obstacle import Obstacle
@@ -88,11 +88,6 @@ class BaselinePolicy:
             ik_branch=ik_branch,
             **params,
         )
-<<<<<<< HEAD
-=======
-        from puma_gym.envs.observation import decode_observation
-
->>>>>>> config
         self._decode = decode_observation
         self._ready = False
         self._started = False
