@@ -238,4 +238,10 @@ def step_info(
     }
     for k, v in extrema.items():
         info[k] = v.copy() if isinstance(v, np.ndarray) else v
+    # Scalars as numpy float64 (a subclass of float, so JSON and arithmetic are unchanged):
+    # readers that ask every info value for its ``.dtype`` (TorchRL's default_info_dict_reader)
+    # can then read them.
+    for k, v in info.items():
+        if type(v) is float:
+            info[k] = np.float64(v)
     return info

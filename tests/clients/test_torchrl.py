@@ -1,12 +1,12 @@
 """TorchRL: ``GymWrapper`` / ``GymEnv`` + ``check_env_specs`` (the ``clients`` extra).
 
-Two known gaps are marked ``xfail(strict=True)``, so each turns into a failure (to be
-unmarked) when the env-side fix lands:
+What used to fail, now tested as working:
 
 * ``GymEnv(id)`` passes ``frameskip=`` and relies on the standard ``TypeError`` for an
-  unknown keyword to retry without it; the env raises ``ValueError``;
-* ``default_info_dict_reader`` reads ``value.dtype`` of every info value it is asked for;
-  the env's scalar infos (``clearance``, ``inner_min_clearance``, ...) are Python floats.
+  unknown keyword to retry without it (the env's ``UnknownKeywordError`` is both a
+  ``TypeError`` and a ``ValueError``);
+* ``default_info_dict_reader`` reads ``value.dtype`` of every info value it is asked for:
+  the env's scalar infos are numpy float64 (a subclass of float).
 """
 
 from __future__ import annotations
@@ -38,21 +38,11 @@ def test_gym_wrapper_specs(env_id: str) -> None:
     assert td["action"].shape == (3, 6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="the env refuses TorchRL's frameskip= probe with ValueError, not TypeError",
-)
 def test_gym_env_by_id() -> None:
     env = GymEnv("Puma560Avoid-v0")
     check_env_specs(env)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AttributeError,
-    reason="scalar info values are Python floats: TorchRL's reader needs .dtype (np.float64)",
-)
 def test_info_dict_reader_reads_the_clearance() -> None:
     keys = ["clearance", "inner_min_clearance"]
     env = GymWrapper(gym.make("Puma560Avoid-v0"))
