@@ -71,14 +71,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
 from puma_gym.envs import puma560_avoid as single
-from puma_gym.envs.batched_dynamics import (
-    DIVERGENCE_BOUND,
-    BatchedDynamics,
-    BatchedKinematics,
-    BatchedStack,
-    wrap_angle,
-)
-from puma_gym.robot.kinematics import EULER_SINGULARITY_TOL, EulerSingularityError
+from puma_gym.fast._batch import COLLISION, DIVERGED, TRACKING
+from puma_gym.fast.batch import REC_LAYOUT, BatchConfig, BatchKernel, BatchKernelError
+from puma_gym.fast.measure import MEASURE_LAYOUT
+from puma_gym.plant.base import Plant
+from puma_gym.robot.kinematics import EulerSingularityError
 from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
 from puma_gym.task.trajectory import Trajectory
 
@@ -86,13 +83,14 @@ __all__ = ["BatchedPuma560AvoidEnv", "make_batched_env"]  # BatchedSB3VecEnv: ba
 
 Arr = NDArray[np.float64]
 
-_TL = np.asarray(TORQUE_LIMITS, dtype=np.float64)[:, None]  # (6, 1)
+_TL = np.asarray(TORQUE_LIMITS, dtype=np.float64)  # (6,)
 _SAT = _TL - 1e-12
-_TERMINATIONS = (None, "collision", "diverged", "tracking")
-_COLLISION, _DIVERGED, _TRACKING = 1, 2, 3
-_EULER_ROWS = {"thesis": (0, 1), "vertical_free": (1, 2), "position": ()}
-# the single env's info has "obstacle_radius" since the radius became randomisable
-_INFO_RADIUS = "obstacle_radius" in single._RESET_OPTIONS
+_TERMINATIONS = np.array([None, None, None, None], dtype=object)
+_TERMINATIONS[[COLLISION, DIVERGED, TRACKING]] = ["collision", "diverged", "tracking"]
+DIVERGENCE_BOUND = Plant.DIVERGENCE_BOUND
+"""Joint states (rad, rad/s) at or beyond this magnitude count as divergence (as the plants)."""
+_M = MEASURE_LAYOUT.at
+_REC = REC_LAYOUT
 
 
 @lru_cache(maxsize=8)
@@ -197,7 +195,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
 
         # ---- configuration (from the validated template)
         self.task = tpl.task
-        self.m = m = single.task_dim(self.task)
+        self.m = single.task_dim(self.task)
         self.tool_length = tpl.tool_length
         self.action_mode = tpl.action_mode
         self.dt = tpl.control_dt
@@ -211,46 +209,72 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._xd_tab, self._xdd_tab, self._xddd_tab, self._k_end = _trajectory_table(
             self.trajectory, self.dt, self.task
         )
-        self._euler_rows = _EULER_ROWS[self.task]
-        err, rate = single._error_scales(self.task)
-        self._err_scale = err[:, None]
-        self._rate_scale = rate[:, None]
-        self._desired_scale = np.array(
-            [single.POSITION_SCALE] * 3 + [single.ANGLE_SCALE] * (m - 3)
-        )[:, None]
-
         # ---- spaces
         self.single_observation_space = tpl.observation_space
         self.single_action_space = tpl.action_space
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
 
-        # ---- batched model and state
-        self._dyn = BatchedDynamics(n, self.tool_length, friction=True)
-        self._kin = BatchedKinematics(n, self.tool_length)
-        self._trig_valid = False  # kin.sin/cos are those of the current state
-        self._state = np.zeros((12, n))
-        self._state_new = np.zeros((12, n))
-        self._k = np.zeros(n, dtype=np.int64)
-        self._tau_prev = np.zeros((6, n))
-        self._z_prev = np.zeros((6, n))  # last action's null-space input (self_motion_hold)
+        # ---- the compiled N-env step and its buffers (puma_gym.fast.batch)
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._centre = np.tile(tpl.nominal_obstacle_centre[:, None], (1, n))
+        self._centre = np.tile(tpl.nominal_obstacle_centre, (n, 1))
         self._payload = np.full(n, tpl.nominal_payload)
-        self._mismatch = np.ones((3, n))  # mass, friction, payload
+        self._mismatch = np.ones((n, 3))  # mass, friction, payload
         self._radius = np.full(n, float(tpl.obstacle_radius))
-        self._info_radius = _INFO_RADIUS
-        self._capsule = np.array([LINK_CAPSULE_RADIUS[2], LINK_CAPSULE_RADIUS[3]])[:, None]
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
-        self._obs_buf = np.empty((self.observation_layout.size, n))
-        s = self.observation_layout.slices()
-        self._slices = {k: (v.start, v.stop) for k, v in s.items()}
-        self._stack: Any = None
-        if self.action_mode == "self_motion":
-            self._stack = BatchedStack(n, tpl)
-        # measurement of the current state (filled by _measure)
-        self._meas: dict[str, Arr] = {}
+        self._kernel = BatchKernel(n, self._kernel_config(tpl))
+
+    def _kernel_config(self, tpl: Any) -> BatchConfig:
+        """The compiled step's configuration, read from the validated template env."""
+        layout = self.observation_layout
+        m = self.m
+        err, rate = single._error_scales(self.task)
+        desired = np.array([single.POSITION_SCALE] * 3 + [single.ANGLE_SCALE] * (m - 3))
+        scales = {
+            "q": single.Q_SCALE, "qd": single.QD_SCALE, "task_error": err,
+            "task_error_rate": rate, "task_desired": desired,
+            "obstacle_centre": single.POSITION_SCALE, "distances": single.DISTANCE_SCALE,
+            "clearance": single.DISTANCE_SCALE, "phase": self.duration,
+            "payload": single.PAYLOAD_SCALE,
+        }
+        div = np.empty(layout.size)
+        order = list(layout.slices().items())
+        if [k for k, _ in order] != list(scales):  # the kernel writes the blocks in this order
+            raise NotImplementedError(f"unexpected observation layout {[k for k, _ in order]}")
+        for key, sl in order:
+            div[sl] = scales[key]
+        plant = tpl.plant
+        w = self.reward_weights
+        return BatchConfig(
+            task=self.task,
+            tool_length=float(self.tool_length),
+            control_dt=float(self.dt),
+            action_repeat=int(self.action_repeat),
+            t_end=float(self._t_end),
+            xd_tab=self._xd_tab,
+            xdd_tab=self._xdd_tab,
+            obs_divisor=div,
+            reward_weights=(float(w["tracking"]), float(w["effort"]), float(w["clearance"])),
+            torque_limits=_TL,
+            capsule_radii=(float(LINK_CAPSULE_RADIUS[2]), float(LINK_CAPSULE_RADIUS[3])),
+            q0=self._q0,
+            pos_error_scale=single.POS_ERROR_SCALE,
+            angle_error_scale=single.ANGLE_ERROR_SCALE,
+            clearance_margin=single.CLEARANCE_MARGIN,
+            cost_margin=single.COST_MARGIN,
+            max_position_error=single.MAX_POSITION_ERROR,
+            max_angle_error=single.MAX_ANGLE_ERROR,
+            divergence_penalty=single.DIVERGENCE_PENALTY,
+            divergence_bound=float(DIVERGENCE_BOUND),
+            substeps=int(getattr(plant, "substeps", 1)),
+            friction=bool(plant.friction),
+            wrist_friction=bool(getattr(plant.model, "wrist_friction", False)),
+            action_mode=self.action_mode,
+            self_motion_scale=float(tpl.self_motion_scale),
+            ramp=tpl.self_motion_hold == "first_order",
+            stack=tpl.stack if self.action_mode == "self_motion" else None,
+        )
 
     # ------------------------------------------------------------------ properties
     @property
@@ -260,7 +284,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
     @property
     def t(self) -> Arr:
         """Simulated time of each env (s), ``steps * control_dt``."""
-        return np.asarray(self._k * self.dt, dtype=np.float64)
+        return np.asarray(self._kernel.k * self.dt, dtype=np.float64)
 
     # ------------------------------------------------------------------ scenario
     def _rng(self, i: int) -> np.random.Generator:
@@ -363,27 +387,17 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             if seed_i is not None:
                 self._rngs[i], _ = seeding.np_random(int(seed_i))
             drawn.append(self._draw_scenario(self._rng(i), options))
+        kern = self._kernel
         for i, (centre, payload, mismatch, radius) in zip(idx.tolist(), drawn, strict=True):
-            self._centre[:, i] = centre
+            ms = (mismatch["mass"], mismatch["friction"], mismatch["payload"])
+            self._centre[i] = centre
             self._radius[i] = radius
             self._payload[i] = payload
-            self._mismatch[:, i] = (mismatch["mass"], mismatch["friction"], mismatch["payload"])
-        ms = self._mismatch[:, idx]
-        self._dyn.set_params(
-            idx,
-            inertia_scale=ms[0],
-            gravity_scale=ms[0],
-            friction_scale=ms[1],
-            payload=np.minimum(self._payload[idx] * ms[2], 1000.0),
-        )
-        self._trig_valid = False
-        self._state[:6, idx] = self._q0[:, None]
-        self._state[6:, idx] = 0.0
-        self._k[idx] = 0
-        self._tau_prev[:, idx] = 0.0
-        self._z_prev[:, idx] = 0.0
-        if self._stack is not None:
-            self._stack.reset(idx, self._payload[idx])
+            self._mismatch[i] = ms
+            kern.set_scenario(
+                i, centre, radius, payload, ms[0], ms[1], min(payload * ms[2], 1000.0)
+            )
+        kern.reset_envs(idx)
 
     # ------------------------------------------------------------------ gym API
     def reset(
@@ -417,21 +431,11 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._reset_envs(mask, seeds, options)
         self._autoreset[mask] = False
         self._needs_reset = False
-        self._measure(rate=True)
-        obs = self._observation()
-        zeros6 = np.zeros((6, n))
+        self._observe(mask)
+        obs = self._kernel.obs.copy()
         info: dict[str, Any] = {}
         if self.full_info:
-            info = self._info(
-                tau=zeros6,
-                tau_cmd=zeros6,
-                terms=np.zeros((3, n)),
-                cost=(self._meas["clearance"] < single.COST_MARGIN).astype(np.float64),
-                code=np.zeros(n, dtype=np.int8),
-                clipped=np.zeros(n, dtype=bool),
-                self_motion=zeros6,
-                extrema=self._extrema_empty(),
-            )
+            info = self._reset_info()
             if not mask.all():  # only the envs reset report an info (as SyncVectorEnv)
                 info = _mask_info(info, mask)
         return obs, info
@@ -444,16 +448,21 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         if self._needs_reset:
             raise RuntimeError("BatchedPuma560AvoidEnv: call reset() before set_state()")
         n = self.num_envs
-        qa = np.asarray(q, dtype=np.float64).reshape(n, 6).T
-        qda = np.asarray(qd, dtype=np.float64).reshape(n, 6).T
+        qa = np.asarray(q, dtype=np.float64).reshape(n, 6)
+        qda = np.asarray(qd, dtype=np.float64).reshape(n, 6)
         if not (np.all(np.isfinite(qa)) and np.all(np.isfinite(qda))):
             raise ValueError("q and qd must be finite")
         sel = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        self._state[:6, sel] = qa[:, sel]
-        self._state[6:, sel] = qda[:, sel]
-        self._trig_valid = False
-        self._measure(rate=True)
-        return self._observation()
+        self._kernel.state[sel, :6] = qa[sel]
+        self._kernel.state[sel, 6:] = qda[sel]
+        self._observe(sel)
+        return self._kernel.obs.copy()
+
+    def _observe(self, sel: NDArray[np.bool_]) -> None:
+        try:
+            self._kernel.observe(sel)
+        except BatchKernelError as exc:  # the single env raises this from its measurement
+            raise EulerSingularityError(str(exc)) from None
 
     def _check_actions(self, actions: Any) -> tuple[Arr, NDArray[np.bool_]]:
         arr = np.asarray(actions)
@@ -462,14 +471,14 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({n}, 6), got shape {arr.shape}")
         if arr.dtype.kind not in "fiu":
             raise ValueError(f"actions must be real numbers (float or int), got dtype {arr.dtype}")
-        a = arr.T.astype(np.float64)  # (6, N)
+        a = np.array(arr, dtype=np.float64, order="C")  # (N, 6), a copy
         if -1.0 <= a.min() and a.max() <= 1.0:  # the usual case; also proves finiteness
             return a, np.zeros(n, dtype=bool)
-        fin = np.isfinite(a).all(axis=0)
+        fin = np.isfinite(a).all(axis=1)
         if not fin.all():
             bad = np.flatnonzero(~fin)
             raise ValueError(f"actions must be finite (envs {bad.tolist()})")
-        clipped = np.asarray((np.abs(a) > 1.0).any(axis=0), dtype=bool)
+        clipped = np.asarray((np.abs(a) > 1.0).any(axis=1), dtype=bool)
         np.clip(a, -1.0, 1.0, out=a)
         return a, clipped
 
@@ -479,158 +488,29 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         if self._needs_reset:
             raise RuntimeError("BatchedPuma560AvoidEnv: call reset() before step()")
         a, clipped = self._check_actions(actions)
-        n = self.num_envs
-        dt = self.dt
         reset_now = self._autoreset
         any_reset = bool(reset_now.any())
         if any_reset:
             reset_now = reset_now.copy()
             self._reset_envs(reset_now)
             clipped &= ~reset_now
-        if self._stack is None and self.action_repeat == 1:
-            return self._step_torque_once(a, clipped, reset_now, any_reset)
-        active = ~reset_now
-        state, new = self._state, self._state_new
-        k = self._k
-        tau_prev = self._tau_prev
-        stack = self._stack
-        repeat = self.action_repeat
-        terms = np.zeros((3, n))
-        cost = np.zeros(n, dtype=bool)
-        code = np.zeros(n, dtype=np.int8)
-        n_done = np.zeros(n, dtype=np.int64)
-        tau = np.zeros((6, n))
-        tau_cmd = np.zeros((6, n))
-        self_motion = np.zeros((6, n))
-        ex_tau = np.zeros((6, n))
-        ex_err = np.zeros((self.m, n))
-        ex_d = np.full((3, n), np.inf)  # D2, D3, clearance
-        ex_dtau = np.zeros((6, n))
-        if stack is None:
-            cmd_r = a * _TL
-            tau_r = np.minimum(cmd_r, _TL)
-            np.maximum(tau_r, -_TL, out=tau_r)
-            z = z_rate = None
-        else:
-            z = z_target = a * self._template.self_motion_scale
-            ramp = self._template.self_motion_hold == "first_order"
-            z_from = self._z_prev.copy()
-            self._z_prev[:] = z_target
-            self._z_prev[:, reset_now] = 0.0  # a reset env ignores this step's action
-            # the ramp's slope (rad/s^2), fed to the reference's qdd_d (the single env's)
-            z_rate = (z_target - z_from) / (repeat * dt) if ramp else None
-        for r in range(repeat):
-            if stack is not None and ramp:  # same expression as the single env: same bits
-                z = z_from + (z_target - z_from) * ((r + 1) / repeat)
-            if r:
-                active &= (n_done == 0) | (k * dt < self._t_end)
-                if not active.any():
-                    break
-            all_active = not any_reset and (r == 0 or bool(active.all()))
-            if stack is not None:
-                trig = self._kin.dyn_trig() if self._trig_valid else None
-                cmd_r = stack.step(k, k * dt, state, z, active, dt, trig, z_rate)
-                tau_r = np.minimum(cmd_r, _TL)
-                np.maximum(tau_r, -_TL, out=tau_r)
-                if not np.isfinite(tau_r.sum()):
-                    finite = np.isfinite(cmd_r).all(axis=0)
-                    bad = active & ~finite
-                    code[bad] = _DIVERGED
-                    tau_r[:, ~finite] = 0.0
-                    tau[:, bad] = 0.0
-                    tau_cmd[:, bad] = cmd_r[:, bad]
-                    active &= finite
-                    all_active = False
-            if all_active:
-                tau_cmd[:] = cmd_r
-                tau[:] = tau_r
-            else:
-                tau_cmd[:, active] = cmd_r[:, active]
-                tau[:, active] = tau_r[:, active]
-            trig = self._kin.dyn_trig() if self._trig_valid else None
-            with np.errstate(all="ignore"):
-                self._dyn.rk4(state, tau_r, dt, new, trig)
-                ok_all = bool(np.abs(new).max() < DIVERGENCE_BOUND)
-            if ok_all and all_active:
-                stepped = active
-                div = None
-                state[:] = new
-            else:
-                with np.errstate(invalid="ignore"):
-                    ok = (np.abs(new) < DIVERGENCE_BOUND).all(axis=0)
-                stepped = active & ok
-                div = active & ~ok
-                np.copyto(state, new, where=stepped)
-                all_active = False
-            self._trig_valid = False
-            k += stepped
-            self._measure(rate=False)
-            mm = self._meas
-            st = self._reward_terms(tau_r)
-            abs_tau = np.abs(tau_r)
-            dtau = np.abs(tau_r - tau_prev)
-            low = mm["clearance"] < single.COST_MARGIN
-            if all_active:
-                terms += st
-                cost |= low
-                np.maximum(ex_tau, abs_tau, out=ex_tau)
-                np.maximum(ex_err, np.abs(mm["task_error"]), out=ex_err)
-                np.minimum(ex_d, mm["dc"][0:3], out=ex_d)
-                ex_dtau += dtau
-                tau_prev[:] = tau_r
-            else:
-                terms += np.where(stepped, st, 0.0)
-                cost |= stepped & low
-                np.maximum(ex_tau, np.where(stepped, abs_tau, 0.0), out=ex_tau)
-                np.maximum(ex_err, np.where(stepped, np.abs(mm["task_error"]), 0.0), out=ex_err)
-                np.minimum(ex_d, np.where(stepped, mm["dc"][0:3], np.inf), out=ex_d)
-                ex_dtau += np.where(stepped, dtau, 0.0)
-                np.copyto(tau_prev, tau_r, where=stepped)
-            n_done += stepped
-            if div is not None:
-                code[div] = _DIVERGED
-            coll = mm["clearance"] < 0.0
-            track = mm["pos_err"] > single.MAX_POSITION_ERROR
-            if self.m > 3:
-                track |= np.abs(mm["task_error"][3:]).max(axis=0) > single.MAX_ANGLE_ERROR
-            ended = coll | track
-            if ended.any():
-                coll &= stepped
-                track &= stepped & ~coll
-                code[coll] = _COLLISION
-                code[track] = _TRACKING
-                active &= ~(coll | track)
-            if div is not None:
-                active &= ~div
-            if repeat > 1 and not active.any():
-                break
-        if stack is not None:
-            # info: the null-space projection of the action at the final q_d (zero for a
-            # zero action and for the envs reset this step)
-            moving = np.any(z != 0.0, axis=0) & ~reset_now
-            if moving.any():
-                np.copyto(self_motion, stack.null_space_velocity(z), where=moving)
-        # per-step averages; divergence penalty
-        terms /= np.maximum(n_done, 1)
-        diverged = code == _DIVERGED
-        if diverged.any():
-            terms[:, diverged] = 0.0
-            terms[0, diverged] = -self.reward_weights["tracking"] * single.DIVERGENCE_PENALTY
-        reward = terms[0] + terms[1]
-        reward += terms[2]
-        self._measure(rate=True, kinematics_done=True)
+        kern = self._kernel
+        try:
+            kern.step(a, reset_now)
+        except BatchKernelError as exc:
+            if "rate" in str(exc):
+                raise EulerSingularityError(str(exc)) from None
+            raise
+        rec = kern.rec.copy()  # one copy per step: every info array is a view of it
+        obs = kern.obs.copy()
+        at = _REC.at
+        reward = rec[:, at.REWARD].copy()
+        code = rec[:, at.CODE].astype(np.int8)
         terminated = code != 0
-        truncated = ~terminated & (k * dt >= self._t_end)
-        obs = self._observation()
+        truncated = ~terminated & (kern.k * self.dt >= self._t_end)
         info: dict[str, Any] = {}
         if self.full_info:
-            extrema = self._extrema_final(ex_tau, ex_err, ex_d, ex_dtau, n_done.copy())
-            cost_f = cost.astype(np.float64)
-            if any_reset:  # the envs reset this step report their reset info (SyncVectorEnv)
-                cost_f[reset_now] = self._meas["clearance"][reset_now] < single.COST_MARGIN
-            info = self._info(tau, tau_cmd, terms, cost_f, code, clipped, self_motion, extrema)
-        if any_reset:
-            reward[reset_now] = 0.0
+            info = self._info(rec, code, clipped)
         return self._finish(obs, reward, terminated, truncated, info)
 
     def _finish(
@@ -650,8 +530,9 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 final_obs[i] = obs[i]
             final_info = _mask_info(info, done) if self.full_info else {}
             self._reset_envs(done)
-            self._measure(rate=True)
-            obs = self._observation()
+            self._observe(done)
+            obs = obs.copy()
+            obs[done] = self._kernel.obs[done]
             if self.full_info:
                 info = _merge_info(info, self._reset_info(), done)
             info["final_obs"] = final_obs
@@ -663,339 +544,84 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             self._autoreset = done
         return obs, reward, terminated, truncated, info
 
-    def _step_torque_once(
-        self,
-        a: Arr,
-        clipped: NDArray[np.bool_],
-        reset_now: NDArray[np.bool_],
-        any_reset: bool,
-    ) -> tuple[Arr, Arr, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
-        """``step`` for torque actions with one inner step (the default torque mode)."""
-        n = self.num_envs
-        dt = self.dt
-        state, new = self._state, self._state_new
-        k = self._k
-        tau_cmd = a * _TL
-        tau = np.minimum(tau_cmd, _TL)
-        np.maximum(tau, -_TL, out=tau)
-        if any_reset:
-            tau_cmd[:, reset_now] = 0.0
-            tau[:, reset_now] = 0.0
-        trig = self._kin.dyn_trig() if self._trig_valid else None
-        with np.errstate(all="ignore"):
-            self._dyn.rk4(state, tau, dt, new, trig)
-            ok_all = bool(np.abs(new).max() < DIVERGENCE_BOUND)
-        div = None
-        if ok_all and not any_reset:
-            stepped = None
-            state[:] = new
-            k += 1
-        else:
-            with np.errstate(invalid="ignore"):
-                ok = (np.abs(new) < DIVERGENCE_BOUND).all(axis=0)
-            stepped = ~reset_now & ok
-            div = ~reset_now & ~ok
-            np.copyto(state, new, where=stepped)
-            k += stepped
-        self._trig_valid = False
-        self._measure(rate=False)
-        mm = self._meas
-        terms = self._reward_terms(tau)
-        code = np.zeros(n, dtype=np.int8)
-        cost = mm["clearance"] < single.COST_MARGIN
-        coll = mm["clearance"] < 0.0
-        track = mm["pos_err"] > single.MAX_POSITION_ERROR
-        if self.m > 3:
-            track |= np.abs(mm["task_error"][3:]).max(axis=0) > single.MAX_ANGLE_ERROR
-        if stepped is not None:
-            terms[:, ~stepped] = 0.0
-            cost &= stepped
-            coll &= stepped
-            track &= stepped
-        if coll.any() or track.any():
-            code[track] = _TRACKING
-            code[coll] = _COLLISION
-        if div is not None and div.any():
-            code[div] = _DIVERGED
-            terms[:, div] = 0.0
-            terms[0, div] = -self.reward_weights["tracking"] * single.DIVERGENCE_PENALTY
-        reward = terms[0] + terms[1]
-        reward += terms[2]
-        self._measure(rate=True, kinematics_done=True)
-        terminated = code != 0
-        truncated = k * dt >= self._t_end
-        truncated &= ~terminated
-        obs = self._observation()
-        tau_prev = self._tau_prev
-        info: dict[str, Any] = {}
-        if self.full_info:
-            abs_tau = np.abs(tau)
-            dtau = np.abs(tau - tau_prev)
-            if stepped is not None:
-                abs_tau[:, ~stepped] = 0.0
-                dtau[:, ~stepped] = 0.0
-                steps = stepped.astype(np.int64)
-            else:
-                steps = np.ones(n, dtype=np.int64)
-            dc = mm["dc"]
-            extrema = {
-                "inner_max_abs_tau": abs_tau.T,
-                "inner_max_abs_task_error": np.abs(mm["task_error"]).T,
-                "inner_min_D2": dc[0].copy(),
-                "inner_min_D3": dc[1].copy(),
-                "inner_min_clearance": dc[2].copy(),
-                "inner_abs_dtau_sum": dtau.T,
-                "inner_steps": steps,
-            }
-            cost_f = cost.astype(np.float64)
-            if any_reset:  # the envs reset this step report their reset info (SyncVectorEnv)
-                cost_f[reset_now] = mm["clearance"][reset_now] < single.COST_MARGIN
-            info = self._info(tau, tau_cmd, terms, cost_f, code, clipped, np.zeros((6, n)), extrema)
-        if stepped is None:
-            tau_prev[:] = tau
-        else:
-            np.copyto(tau_prev, tau, where=stepped)
-        if any_reset:
-            reward[reset_now] = 0.0
-        return self._finish(obs, reward, terminated, truncated, info)
-
-    def _reset_info(self) -> dict[str, Any]:
-        n = self.num_envs
-        zeros6 = np.zeros((6, n))
-        return self._info(
-            tau=zeros6,
-            tau_cmd=zeros6,
-            terms=np.zeros((3, n)),
-            cost=(self._meas["clearance"] < single.COST_MARGIN).astype(np.float64),
-            code=np.zeros(n, dtype=np.int8),
-            clipped=np.zeros(n, dtype=bool),
-            self_motion=zeros6,
-            extrema=self._extrema_empty(),
-        )
-
-    # ------------------------------------------------------------------ measurements
-    def _measure(self, rate: bool, kinematics_done: bool = False) -> None:
-        """Task error, distances, clearances (and the error rate) of the current state."""
-        state = self._state
-        kin = self._kin
-        mm = self._meas
-        n = self.num_envs
-        if not kinematics_done:
-            kin.forward(state[:6])
-            self._trig_valid = True
-            x_d = self._xd_tab.take(self._k, axis=0).T  # (m, N)
-            m = self.m
-            e = np.empty((m, n))
-            np.subtract(x_d[:3], kin.p, out=e[:3])
-            if m > 3:
-                alpha, beta, gamma = kin.euler()
-                angles = (alpha, beta, gamma)
-                r0, r1 = self._euler_rows
-                np.subtract(x_d[3], angles[r0], out=e[3])
-                np.subtract(x_d[4], angles[r1], out=e[4])
-                e[3:] = wrap_angle(e[3:])
-                mm["alpha"], mm["beta"] = alpha, beta
-            mm["x_d"] = x_d
-            mm["task_error"] = e
-            sq = e[:3] * e[:3]
-            pos = sq[0] + sq[1]
-            pos += sq[2]
-            mm["pos_err"] = np.sqrt(pos)
-            # thesis segment distances of links 2 (O2 -> O3) and 3 (O3 -> O4)
-            o = kin.o
-            a = o[1:3]
-            seg = o[2:4] - a
-            v = a - self._centre
-            ss = seg * seg
-            den = ss[:, 0] + ss[:, 1]
-            den += ss[:, 2]
-            ss = v * seg
-            num = ss[:, 0] + ss[:, 1]
-            num += ss[:, 2]
-            np.negative(num, out=num)
-            if den.min() > 0.0:
-                num /= den
-            else:
-                num = np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)
-            np.clip(num, 0.0, 1.0, out=num)
-            seg *= num[:, None]
-            seg += v  # N_i - centre
-            seg *= seg
-            dc = np.empty((5, n))  # D2, D3, min clearance, clearance of links 2, 3
-            d = dc[0:2]
-            np.add(seg[:, 0], seg[:, 1], out=d)
-            d += seg[:, 2]
-            np.sqrt(d, out=d)
-            clear = dc[3:5]
-            np.subtract(d, self._capsule, out=clear)
-            clear -= self._radius
-            np.minimum(clear[0], clear[1], out=dc[2])
-            mm["dc"] = dc
-            mm["clearance_links"] = clear
-            mm["clearance"] = dc[2]
-        if rate:
-            v_t, omega = kin.tool_twist(state[6:])
-            xdot = self._xdd_tab.take(self._k, axis=0).T
-            er = np.empty((self.m, n))
-            np.subtract(xdot[:3], v_t, out=er[:3])
-            if self.m > 3:
-                # Euler rates E^-1 omega (kinematics.euler_rate_matrix_inverse rows)
-                ab = np.empty((2, n))
-                ab[0], ab[1] = mm["alpha"], mm["beta"]
-                cs, sn = np.cos(ab), np.sin(ab)
-                ca, cb, sa, sb = cs[0], cs[1], sn[0], sn[1]
-                if float(np.abs(sb).min()) < EULER_SINGULARITY_TOL:
-                    raise EulerSingularityError("sin(beta) = 0: the Euler-rate matrix is singular")
-                u = ca * omega[0]
-                u += sa * omega[1]  # omega . (Ca, Sa, 0)
-                rates = {}
-                if 0 in self._euler_rows:
-                    rates[0] = omega[2] - u * (cb / sb)  # alpha_dot
-                if 1 in self._euler_rows:
-                    rates[1] = ca * omega[1] - sa * omega[0]  # beta_dot
-                if 2 in self._euler_rows:
-                    rates[2] = u / sb  # gamma_dot
-                r0, r1 = self._euler_rows
-                np.subtract(xdot[3], rates[r0], out=er[3])
-                np.subtract(xdot[4], rates[r1], out=er[4])
-            mm["task_error_rate"] = er
-
-    def _reward_terms(self, tau: Arr) -> Arr:
-        """(3, N): tracking, effort, clearance terms of one inner step."""
-        w = self.reward_weights
-        mm = self._meas
-        out = np.empty((3, self.num_envs))
-        e = mm["task_error"]
-        track = mm["pos_err"] / single.POS_ERROR_SCALE
-        if self.m > 3:
-            sa = e[3:] * e[3:]
-            ang = np.sqrt(sa.sum(axis=0))
-            ang /= single.ANGLE_ERROR_SCALE
-            track += ang
-        np.multiply(track, -w["tracking"], out=out[0])
-        out[0] /= 10.0
-        u = tau / _TL
-        u *= u
-        np.sum(u, axis=0, out=out[1])
-        out[1] /= 6.0
-        out[1] *= -w["effort"]
-        x = mm["clearance_links"] / -single.CLEARANCE_MARGIN
-        x += 1.0
-        np.maximum(x, 0.0, out=x)
-        x *= x
-        np.add(x[0], x[1], out=out[2])
-        out[2] *= -w["clearance"]
-        return out
-
-    def _observation(self) -> Arr:
-        mm = self._meas
-        o = self._obs_buf
-        s = self._slices
-        state = self._state
-        np.divide(state[:6], single.Q_SCALE, out=o[slice(*s["q"])])
-        np.divide(state[6:], single.QD_SCALE, out=o[slice(*s["qd"])])
-        np.divide(mm["task_error"], self._err_scale, out=o[slice(*s["task_error"])])
-        np.divide(mm["task_error_rate"], self._rate_scale, out=o[slice(*s["task_error_rate"])])
-        np.divide(mm["x_d"], self._desired_scale, out=o[slice(*s["task_desired"])])
-        np.divide(self._centre, single.POSITION_SCALE, out=o[slice(*s["obstacle_centre"])])
-        np.divide(mm["dc"][0:2], single.DISTANCE_SCALE, out=o[slice(*s["distances"])])
-        np.divide(mm["clearance_links"], single.DISTANCE_SCALE, out=o[slice(*s["clearance"])])
-        np.divide(self._k * self.dt, self.duration, out=o[s["phase"][0]])
-        np.divide(self._payload, single.PAYLOAD_SCALE, out=o[s["payload"][0]])
-        return o.T.copy()
-
     # ------------------------------------------------------------------ info
-    def _extrema_empty(self) -> dict[str, Any]:
-        mm = self._meas
+    def _reset_info(self) -> dict[str, Any]:
+        """The info of envs at their reset state (the single env's reset info)."""
+        rec = self._kernel.rec.copy()
+        at = _REC.at
+        m = self.m
+        for name in ("TAU", "TAU_CMD", "TERMS", "CODE", "N_DONE", "EX_TAU", "EX_DTAU",
+                     "SELF_MOTION"):
+            _REC.view(rec, name)[:] = 0.0
+        meas = _REC.view(rec, "MEAS")
+        rec[:, at.EX_ERR : at.EX_ERR + m] = np.abs(meas[:, _M.E : _M.E + m])
+        rec[:, at.EX_D] = meas[:, _M.D2]
+        rec[:, at.EX_D + 1] = meas[:, _M.D3]
+        rec[:, at.EX_D + 2] = rec[:, at.CLEARANCE]
+        rec[:, at.COST] = rec[:, at.CLEARANCE] < single.COST_MARGIN
         n = self.num_envs
-        dc = mm["dc"]
-        return {
-            "inner_max_abs_tau": np.zeros((n, 6)),
-            "inner_max_abs_task_error": np.abs(mm["task_error"]).T,
-            "inner_min_D2": dc[0].copy(),
-            "inner_min_D3": dc[1].copy(),
-            "inner_min_clearance": dc[2].copy(),
-            "inner_abs_dtau_sum": np.zeros((n, 6)),
-            "inner_steps": np.zeros(n, dtype=np.int64),
-        }
-
-    def _extrema_final(
-        self, ex_tau: Arr, ex_err: Arr, ex_d: Arr, ex_dtau: Arr, ex_steps: NDArray[np.int64]
-    ) -> dict[str, Any]:
-        none = ex_steps == 0
-        if none.any():  # no inner step completed: the extrema of the current measurement
-            mm = self._meas
-            ex_err[:, none] = np.abs(mm["task_error"][:, none])
-            ex_d[:, none] = mm["dc"][0:3][:, none]
-        return {
-            "inner_max_abs_tau": ex_tau.T,
-            "inner_max_abs_task_error": ex_err.T,
-            "inner_min_D2": ex_d[0],
-            "inner_min_D3": ex_d[1],
-            "inner_min_clearance": ex_d[2],
-            "inner_abs_dtau_sum": ex_dtau.T,
-            "inner_steps": ex_steps,
-        }
+        return self._info(rec, np.zeros(n, dtype=np.int8), np.zeros(n, dtype=bool))
 
     def _info(
-        self,
-        tau: Arr,
-        tau_cmd: Arr,
-        terms: Arr,
-        cost: Arr,
-        code: NDArray[np.int8],
-        clipped: NDArray[np.bool_],
-        self_motion: Arr,
-        extrema: dict[str, Any],
+        self, rec: Arr, code: NDArray[np.int8], clipped: NDArray[np.bool_]
     ) -> dict[str, Any]:
-        """The single env's info keys as (N, ...) arrays with gymnasium's ``_key`` masks."""
+        """The single env's info keys as (N, ...) arrays (views of ``rec``, this step's copy
+        of the kernel's record) with gymnasium's ``_key`` masks."""
         n = self.num_envs
-        mm = self._meas
+        m = self.m
+        at = _REC.at
         ones = np.ones(n, dtype=bool)
-        state = self._state
-        term = np.array(_TERMINATIONS, dtype=object)[code]
-        clear = mm["clearance_links"]
-        # arrays computed afresh for this step are returned as (transposed) views
+        kern = self._kernel
+        meas = _REC.view(rec, "MEAS")
+        tau = _REC.view(rec, "TAU")
+        clear = _REC.view(rec, "CLEAR")
+        terms = _REC.view(rec, "TERMS")
+        ex_d = _REC.view(rec, "EX_D")
         info: dict[str, Any] = {
-            "q": state[:6].T.copy(),
-            "qd": state[6:].T.copy(),
-            "tau": tau.T,
-            "tau_cmd": tau_cmd.T,
-            "task_error": mm["task_error"].T,
-            "D2": mm["dc"][0],
-            "D3": mm["dc"][1],
-            "clearance": mm["dc"][2],
-            "clearance_links": {2: clear[0], 3: clear[1], "_2": ones, "_3": ones},
-            "cost": cost,
-            "t": self._k * self.dt,
+            "q": kern.state[:, :6].copy(),
+            "qd": kern.state[:, 6:].copy(),
+            "tau": tau,
+            "tau_cmd": _REC.view(rec, "TAU_CMD"),
+            "task_error": meas[:, _M.E : _M.E + m],
+            "D2": meas[:, _M.D2],
+            "D3": meas[:, _M.D3],
+            "clearance": rec[:, at.CLEARANCE],
+            "clearance_links": {2: clear[:, 0], 3: clear[:, 1], "_2": ones, "_3": ones},
+            "cost": rec[:, at.COST],
+            "t": kern.k * self.dt,
             "reward_terms": {
-                "tracking": terms[0],
-                "effort": terms[1],
-                "clearance": terms[2],
+                "tracking": terms[:, 0],
+                "effort": terms[:, 1],
+                "clearance": terms[:, 2],
                 "_tracking": ones,
                 "_effort": ones,
                 "_clearance": ones,
             },
-            "termination": term,
-            "diverged": code == _DIVERGED,
+            "termination": _TERMINATIONS[code],
+            "diverged": code == DIVERGED,
             "action_clipped": clipped,
-            "saturated": (np.abs(tau) >= _SAT).T,
-            "self_motion": self_motion.T,
+            "saturated": np.abs(tau) >= _SAT,
+            "self_motion": _REC.view(rec, "SELF_MOTION"),
             "mismatch": {
-                "mass": self._mismatch[0].copy(),
-                "friction": self._mismatch[1].copy(),
-                "payload": self._mismatch[2].copy(),
+                "mass": self._mismatch[:, 0].copy(),
+                "friction": self._mismatch[:, 1].copy(),
+                "payload": self._mismatch[:, 2].copy(),
                 "_mass": ones,
                 "_friction": ones,
                 "_payload": ones,
             },
             "payload": self._payload.copy(),
-            "obstacle_centre": self._centre.T.copy(),
+            "obstacle_centre": self._centre.copy(),
+            "obstacle_radius": self._radius.copy(),
             "mujoco_warnings": {},
+            "inner_max_abs_tau": _REC.view(rec, "EX_TAU"),
+            "inner_max_abs_task_error": rec[:, at.EX_ERR : at.EX_ERR + m],
+            "inner_min_D2": ex_d[:, 0],
+            "inner_min_D3": ex_d[:, 1],
+            "inner_min_clearance": ex_d[:, 2],
+            "inner_abs_dtau_sum": _REC.view(rec, "EX_DTAU"),
+            "inner_steps": rec[:, at.N_DONE].astype(np.int64),
         }
-        if self._info_radius:
-            info["obstacle_radius"] = self._radius.copy()
-        info.update(extrema)
         for key in list(info):
             info[f"_{key}"] = ones
         return info

@@ -27,7 +27,16 @@ from puma_gym.fast._kin import (
     task_error,
     task_state,
 )
-from puma_gym.robot.dynamics import _A2, _A3, _D4, _FC_NEG, _FC_POS, _FV_NEG, _FV_POS
+from puma_gym.robot.dynamics import (
+    _A2,
+    _A3,
+    _D4,
+    _FC_NEG,
+    _FC_POS,
+    _FV_NEG,
+    _FV_POS,
+    ANNEX4,
+)
 
 FC_POS = np.array(_FC_POS, dtype=np.float64)
 FV_POS = np.array(_FV_POS, dtype=np.float64)
@@ -41,7 +50,10 @@ _FRICTION_REGRESSOR_VELOCITY = 0.01
 
 @njit(cache=True)
 def mass_and_bias(q, qd, mp, a, bias):
-    """dynamics._mass_and_bias: the 11 A entries (scaled) into a, bias (6,) into bias."""
+    """dynamics._mass_and_bias: the 11 A entries (scaled) into a, bias (6,) into bias.
+
+    The coefficients are read from :data:`puma_gym.robot.dynamics.ANNEX4` (a global tuple:
+    numba freezes it into the compiled code), the numpy model's table."""
     ks = mp[0]
     gs = mp[1]
     fs = mp[2]
@@ -61,33 +73,35 @@ def mass_and_bias(q, qd, mp, a, bias):
     c4 = math.cos(q[3])
     s5 = math.sin(q[4])
     c5 = math.cos(q[4])
-    a[0] = ks * (2.57 + 1.38 * c2 * c2 + 0.30 * s23 * s23 + 0.744 * c2 * s23)
-    a[1] = ks * (0.69 * s2 - 0.134 * c23 + 0.0238 * c2)
-    a[2] = ks * (-0.134 * c23 - 0.00397 * s23)
-    a[3] = ks * (6.79 + 0.744 * s3)
-    a[4] = ks * (0.333 + 0.372 * s3 - 0.011 * c3)
-    a[5] = ks * 1.16
-    a[6] = ks * (-0.00125 * s4 * s5)
-    a[7] = ks * (0.00125 * c4 * c5)
-    a[8] = ks * 0.2
-    a[9] = ks * 0.18
-    a[10] = ks * 0.19
+    k = ANNEX4
+    a[0] = ks * (k.a11_1 + k.a11_c2c2 * c2 * c2 + k.a11_s23s23 * s23 * s23
+                 + k.a11_c2s23 * c2 * s23)
+    a[1] = ks * (k.a12_s2 * s2 + k.a12_c23 * c23 + k.a12_c2 * c2)
+    a[2] = ks * (k.a13_c23 * c23 + k.a13_s23 * s23)
+    a[3] = ks * (k.a22_1 + k.a22_s3 * s3)
+    a[4] = ks * (k.a23_1 + k.a23_s3 * s3 + k.a23_c3 * c3)
+    a[5] = ks * k.a33_1
+    a[6] = ks * (k.a34_s4s5 * s4 * s5)
+    a[7] = ks * (k.a35_c4c5 * c4 * c5)
+    a[8] = ks * k.a44_1
+    a[9] = ks * k.a55_1
+    a[10] = ks * k.a66_1
     v1 = qd[0]
     v2 = qd[1]
     v3 = qd[2]
     v4 = qd[3]
     v5 = qd[4]
-    t = 0.60 * s23 * c23
-    d11_2 = -2.76 * s2 * c2 + t + 0.744 * (c2 * c23 - s2 * s23)
-    d11_3 = t + 0.744 * c2 * c23
-    d12_2 = 0.69 * c2 + 0.134 * s23 - 0.0238 * s2
-    d12_3 = 0.134 * s23
-    d13 = 0.134 * s23 - 0.00397 * c23
-    d22_3 = 0.744 * c3
-    d23_3 = 0.372 * c3 + 0.011 * s3
-    d34_4 = -0.00125 * c4 * s5
-    d3x = -0.00125 * s4 * c5
-    d35_5 = -0.00125 * c4 * s5
+    t = 2.0 * k.a11_s23s23 * s23 * c23
+    d11_2 = -2.0 * k.a11_c2c2 * s2 * c2 + t + k.a11_c2s23 * (c2 * c23 - s2 * s23)
+    d11_3 = t + k.a11_c2s23 * c2 * c23
+    d12_2 = k.a12_s2 * c2 - k.a12_c23 * s23 - k.a12_c2 * s2
+    d12_3 = -k.a12_c23 * s23
+    d13 = -k.a13_c23 * s23 + k.a13_s23 * c23
+    d22_3 = k.a22_s3 * c3
+    d23_3 = k.a23_s3 * c3 - k.a23_c3 * s3
+    d34_4 = k.a34_s4s5 * c4 * s5
+    d3x = k.a34_s4s5 * s4 * c5
+    d35_5 = -k.a35_c4c5 * c4 * s5
     ad11 = d11_2 * v2 + d11_3 * v3
     ad12 = d12_2 * v2 + d12_3 * v3
     ad13 = d13 * (v2 + v3)
@@ -109,10 +123,10 @@ def mass_and_bias(q, qd, mp, a, bias):
     )
     cq4 = ad34 * v3 - (d34_4 * v3 * v4 + d3x * v3 * v5)
     cq5 = ad35 * v3 - (d3x * v3 * v4 + d35_5 * v3 * v5)
-    g2 = gs * (-37.2 * c2 - 8.4 * s23 + 1.02 * s2)
-    g3 = gs * (-8.4 * s23 + 0.25 * c23)
-    g4 = gs * (0.028 * s23 * s4 * s5)
-    g5 = gs * (-0.028 * (c23 * s5 + s23 * c4 * c5))
+    g2 = gs * (k.g2_c2 * c2 + k.g2_s23 * s23 + k.g2_s2 * s2)
+    g3 = gs * (k.g3_s23 * s23 + k.g3_c23 * c23)
+    g4 = gs * (k.g4_s23s4s5 * s23 * s4 * s5)
+    g5 = gs * (k.g5_wrist * (c23 * s5 + s23 * c4 * c5))
     if w != 0.0:
         wl = w * l6
         common = -A3 * c23 - D4 * s23 - l6 * (c23 * c4 * s5 + s23 * c5)

@@ -1,8 +1,10 @@
 """The fused compiled control step: avoidance velocity + reference + controller + avoidance torque.
 
-``out`` (float64, 63): tau_cmd 0:6, tau_task 6:12, tau_avoid 12:18, qs_dot 18:24, S 24:30,
-and the reference outputs (buf[27:60]) at 30:63: X_d 30:35, Xd_dot 35:40, Xdd_d 40:45,
-q_d 45:51, qd_d 51:57, qdd_d 57:63.
+``out`` (float64, layout :data:`OUT_LAYOUT`): tau_cmd, tau_task, tau_avoid, qs_dot, S, and
+the reference outputs (``buf[27:60]``): X_d, Xd_dot, Xdd_d (5 slots each, m used), q_d,
+qd_d, qdd_d. The packed parameters of :func:`stack_step_packed` follow :data:`II_LAYOUT`
+(int64) and :data:`FF_LAYOUT` (float64); :mod:`puma_gym.fast.stack` and
+:mod:`puma_gym.fast.batch` fill them by the same names.
 Status: 0 ok; 10 + code: the avoidance velocity failed (nothing committed); 20 + code: the
 reference failed (nothing committed); 30 + code: the controller failed (the reference
 step *is* committed, its outputs are in ``buf``). ``ck`` 0 (or ``ak`` < 0) means that piece
@@ -36,8 +38,29 @@ from puma_gym.fast._ref import (
     O_XDDD,
     ref_core,
 )
+from puma_gym.fast.layout import Layout
 
-OUT = 63
+OUT_LAYOUT = Layout("Out", [
+    ("TAU_CMD", 6), ("TAU_TASK", 6), ("TAU_AVOID", 6), ("QS_DOT", 6), ("S", 6),
+    ("X_D", 5), ("XD_DOT", 5), ("XDD_D", 5), ("Q_D", 6), ("QD_D", 6), ("QDD_D", 6),
+])
+O = OUT_LAYOUT.at
+OUT = OUT_LAYOUT.size
+II_LAYOUT = Layout("II", [
+    ("SFLAGS", 3),  # has_qref (started), has_extra, same_l6
+    ("STASK", 1), ("SM", 1),  # the stack's task id and its dimension m
+    ("CK", 1), ("AK", 1),  # controller kind (pieces.CTRL_*), avoidance kind (_avoid.KIND_*)
+    ("RI", 5), ("FL", 3),  # the reference's ints and flags (_ref)
+    ("CI", 8),  # the controller's ints (_ctrl)
+])
+II = II_LAYOUT.at
+FF_LAYOUT = Layout("FF", [
+    ("CT_L6", 1),  # computed torque's tool length (m)
+    ("RF", 7),  # the reference's floats (_ref)
+    ("CP", 40), ("MP", 7),  # the controller's gains and nominal model (_ctrl)
+    ("AP", 20),  # the avoidance's parameters (_avoid)
+])
+FF = FF_LAYOUT.at
 
 
 @njit(cache=True)
@@ -53,7 +76,7 @@ def stack_step(
     only by a clik reference), used when has_extra."""
     for j in range(OUT):
         out[j] = 0.0
-    qs = out[18:24]
+    qs = out[O.QS_DOT:O.QS_DOT + 6]
     if ak == KIND_VELOCITY:
         qref = rs[0:6] if sflags[0] != 0 else q
         J = np.empty((sm, 6))
@@ -87,14 +110,14 @@ def stack_step(
     st = ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf)
     if st != OK:
         return 20 + st
-    for j in range(33):
-        out[30 + j] = buf[27 + j]
-    tau = out[6:12]
+    for j in range(O.SIZE - O.X_D):
+        out[O.X_D + j] = buf[O_XD + j]
+    tau = out[O.TAU_TASK:O.TAU_TASK + 6]
     m = ri[3]
     if ck == 1:
         st = smc_compute(
             q, qd, buf[O_Q:O_Q + 6], buf[O_QD:O_QD + 6], buf[O_QDD:O_QDD + 6], dt,
-            cp, ci, mp, theta, tau, out[24:30],
+            cp, ci, mp, theta, tau, out[O.S:O.S + 6],
         )
         if st != OK:
             return 30 + st
@@ -105,28 +128,25 @@ def stack_step(
         )
         if st != OK:
             return 30 + st
-    tav = out[12:18]
+    tav = out[O.TAU_AVOID:O.TAU_AVOID + 6]
     if ak == KIND_FORCES:
         forces_torque(q, ap, tav)
     elif ak == KIND_TORQUES:
         torques_torque(q, ap, tav)
     for j in range(6):
-        out[j] = tau[j] + tav[j]
+        out[O.TAU_CMD + j] = tau[j] + tav[j]
     return OK
 
 
 @njit(cache=True)
 def stack_step_packed(t, h, dt, q, qd, extra, ii, ff, rs, buf, theta, tb, tc, tse, out):
-    """:func:`stack_step` with its small parameter arrays packed (fewer arguments to box).
-
-    ii (int64): sflags 0:3, stask 3, sm 4, ck 5, ak 6, ri 7:12, fl 12:15, ci 15:23;
-    ff (float64): ct_l6 0, rf 1:8, cp 8:48, mp 48:55, ap 55:75.
-    """
+    """:func:`stack_step` with its small parameter arrays packed (fewer arguments to box):
+    ``ii`` int64 of :data:`II_LAYOUT`, ``ff`` float64 of :data:`FF_LAYOUT`."""
     return stack_step(
-        t, h, q, qd, dt, ii[0:3], extra, ii[3], ii[4],
-        ii[7:12], ff[1:8], rs, tb, tc, tse, ii[12:15], buf,
-        ii[5], ff[8:48], ii[15:23], ff[48:55], theta, ff[0],
-        ii[6], ff[55:75], out,
+        t, h, q, qd, dt, ii[II.SFLAGS:II.SFLAGS + 3], extra, ii[II.STASK], ii[II.SM],
+        ii[II.RI:II.RI + 5], ff[FF.RF:FF.RF + 7], rs, tb, tc, tse, ii[II.FL:II.FL + 3], buf,
+        ii[II.CK], ff[FF.CP:FF.CP + 40], ii[II.CI:II.CI + 8], ff[FF.MP:FF.MP + 7], theta,
+        ff[FF.CT_L6], ii[II.AK], ff[FF.AP:FF.AP + 20], out,
     )
 
 

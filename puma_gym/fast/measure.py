@@ -22,31 +22,37 @@ from puma_gym.fast import _ref
 from puma_gym.fast._avoid import arm_geometry, segment
 from puma_gym.fast._kin import OK, TASK_IDS, TASK_M, fk, task_coordinates, task_error
 from puma_gym.fast._kin import task_jacobian as _task_jacobian
+from puma_gym.fast.layout import Layout
 from puma_gym.fast.reference import _trajectory_arrays
 
-__all__ = ["FastMeasure", "sample_grid"]
+__all__ = ["MEASURE_LAYOUT", "FastMeasure", "measure_core", "sample_grid"]
+
+
+MEASURE_LAYOUT = Layout("Meas", [
+    ("X", 5), ("X_D", 5), ("XD_DOT", 5),  # task coordinates, desired, desired rate (m used)
+    ("E", 5), ("E_RATE", 5),  # task error (angles wrapped) and its rate Xd_dot - J qd
+    ("D2", 1), ("D3", 1),  # thesis distances of links 2, 3 to the obstacle centre (m)
+])
+"""Output of :func:`measure_core` (and of :class:`FastMeasure`)."""
+M = MEASURE_LAYOUT.at
 
 
 @njit(cache=True)
-def _measure(q, qd, t, task, m, l6, tb, tc, tse, dur, c, rate, out):
-    """out: X 0:m, X_d 5:5+m, Xd_dot 10:10+m, e 15:15+m, e_rate 20:20+m, D2 25, D3 26."""
+def measure_core(q, qd, xd, xd_dot, task, m, l6, c, rate, out):
+    """The measurement of one state for the desired ``xd``, ``xd_dot`` (task coordinates,
+    m entries) into ``out`` (:data:`MEASURE_LAYOUT`); the rate only with ``rate``; status."""
     fr = np.empty((8, 4, 4))
     fk(q, l6, fr)
     x = np.empty(m)
     task_coordinates(fr, task, x)
-    buf = np.empty(18)
-    _ref.traj_sample(tb, tc, tse, dur, t, buf)
-    xd = np.empty(m)
     for k in range(m):
-        p = k + 1 if (task == 1 and k >= 3) else k
-        xd[k] = buf[p]
-        out[k] = x[k]
-        out[5 + k] = xd[k]
-        out[10 + k] = buf[6 + p]
+        out[M.X + k] = x[k]
+        out[M.X_D + k] = xd[k]
+        out[M.XD_DOT + k] = xd_dot[k]
     e = np.empty(m)
     task_error(xd, x, m, e)
     for k in range(m):
-        out[15 + k] = e[k]
+        out[M.E + k] = e[k]
     if rate:
         J = np.empty((m, 6))
         st = _task_jacobian(fr, task, J)
@@ -56,14 +62,28 @@ def _measure(q, qd, t, task, m, l6, tb, tc, tse, dur, c, rate, out):
             s = 0.0
             for j in range(6):
                 s += J[k, j] * qd[j]
-            out[20 + k] = out[10 + k] - s
+            out[M.E_RATE + k] = xd_dot[k] - s
     o = np.empty((4, 3))
     z = np.empty((3, 3))
     arm_geometry(q, o, z)
     n = np.empty(3)
-    out[25], _ = segment(o, 1, 2, c, n)
-    out[26], _ = segment(o, 2, 3, c, n)
+    out[M.D2], _ = segment(o, 1, 2, c, n)
+    out[M.D3], _ = segment(o, 2, 3, c, n)
     return OK
+
+
+@njit(cache=True)
+def _measure(q, qd, t, task, m, l6, tb, tc, tse, dur, c, rate, out):
+    """:func:`measure_core` with the desired pose sampled from the trajectory at t."""
+    buf = np.empty(18)
+    _ref.traj_sample(tb, tc, tse, dur, t, buf)
+    xd = np.empty(m)
+    xd_dot = np.empty(m)
+    for k in range(m):
+        p = k + 1 if (task == 1 and k >= 3) else k
+        xd[k] = buf[p]
+        xd_dot[k] = buf[6 + p]
+    return measure_core(q, qd, xd, xd_dot, task, m, l6, c, rate, out)
 
 
 @njit(cache=True)
@@ -94,8 +114,9 @@ class FastMeasure:
     """
 
     layout = {
-        "X": slice(0, 5), "X_d": slice(5, 10), "Xd_dot": slice(10, 15),
-        "task_error": slice(15, 20), "task_error_rate": slice(20, 25), "D2": 25, "D3": 26,
+        "X": MEASURE_LAYOUT.slice("X"), "X_d": MEASURE_LAYOUT.slice("X_D"),
+        "Xd_dot": MEASURE_LAYOUT.slice("XD_DOT"), "task_error": MEASURE_LAYOUT.slice("E"),
+        "task_error_rate": MEASURE_LAYOUT.slice("E_RATE"), "D2": int(M.D2), "D3": int(M.D3),
     }
 
     def __init__(self, trajectory: Any, task: str, tool_length: float) -> None:
@@ -106,7 +127,7 @@ class FastMeasure:
         self.task = TASK_IDS[task]
         self.m = int(TASK_M[self.task])
         self.l6 = float(tool_length)
-        self._out = np.zeros(27)
+        self._out = MEASURE_LAYOUT.zeros()
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, t: float, centre: np.ndarray,
                  rate: bool = True) -> np.ndarray:

@@ -73,16 +73,6 @@ class ReferenceKernel:
         self.n_free = n_free
         self.owned = False  # True when rs holds the generator's latest state
 
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        # a kernel pickled by an older version may have a shorter input/output buffer (64
-        # before the qs_ddot slot): the compiled step would read and write past its end
-        self.__dict__.update(state)
-        if self.buf.shape != (_ref.BUF,):
-            buf = np.zeros(_ref.BUF)
-            n = min(self.buf.size, _ref.BUF)
-            buf[:n] = self.buf.ravel()[:n]
-            self.buf = buf
-
     # --- state transfer -------------------------------------------------------------
     def pack(self) -> None:
         g, rs = self.gen, self.rs

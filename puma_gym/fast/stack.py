@@ -49,34 +49,18 @@ class StackKernel:
         self.started = False
         # packed small arrays (see _stack.stack_step_packed); the writable ones are views
         rk, cp, ap = self.rk, self.cpack, self.apack
-        assert rk.ri.shape == (5,) and rk.fl.shape == (3,) and rk.rf.shape == (7,)
-        assert cp.cp.shape == (40,) and cp.ci.shape == (8,) and cp.mp.shape == (7,)
-        assert ap.ap.shape == (20,)
-        ii = np.zeros(23, dtype=np.int64)
-        ii[2] = 1 if float(stack.tool_length) == float(self.reference.tool_length) else 0
-        ii[3], ii[4], ii[5], ii[6] = self.stask, self.sm, cp.kind, ap.kind
-        ii[7:12] = rk.ri
-        ii[12:15] = rk.fl
-        ii[15:23] = cp.ci
-        rk.fl = ii[12:15]  # prepare() and the kernel write the flags here
-        ff = np.zeros(75)
-        ff[0] = self.ct_l6
-        ff[1:8] = rk.rf
-        ff[8:48] = cp.cp
-        ff[48:55] = cp.mp
-        ff[55:75] = ap.ap
+        ii, ff = pack_stack(stack, rk, cp, ap, self.stask, self.sm, self.ct_l6)
+        rk.fl = _stack.II_LAYOUT.view(ii, "FL")  # prepare() and the kernel write the flags here
         self.ii, self.ff = ii, ff
-        self.sflags = ii[0:3]
+        self.sflags = _stack.II_LAYOUT.view(ii, "SFLAGS")
         self._extra = np.zeros(12)  # the kernel's extra input (velocity 0:6, rate 6:12)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # pickle copies views as separate arrays: re-point the flag views at ``ii`` (the
         # kernel reads the flags there; step() and the reference's prepare() write them)
         self.__dict__.update(state)
-        self.sflags = self.ii[0:3]
-        self.rk.fl = self.ii[12:15]
-        if "_extra" not in state:  # pickled by a version without the rate input
-            self._extra = np.zeros(12)
+        self.sflags = _stack.II_LAYOUT.view(self.ii, "SFLAGS")
+        self.rk.fl = _stack.II_LAYOUT.view(self.ii, "FL")
 
     def current(self) -> bool:
         s = self.stack
@@ -170,21 +154,23 @@ class StackKernel:
             return None
         gen._t = t
         self.started = True
+        O = _stack.O  # noqa: N806 (the output layout's offsets)
         if lean and st == 0 and ck != CTRL_NONE and ak >= 0:
-            r = out[0:30].copy()
+            r = out[0 : O.X_D].copy()
             if ck == CTRL_SMC:
-                ctrl.last_S = r[24:30]
-            return r[0:6]
+                ctrl.last_S = r[O.S : O.S + 6]
+            return r[O.TAU_CMD : O.TAU_CMD + 6]
         r = out.copy()  # one copy; every result below is a view of it
         m = self.rm
         ref = Reference(
-            t, r[30 : 30 + m], r[35 : 35 + m], r[40 : 40 + m], r[45:51], r[51:57], r[57:63]
+            t, r[O.X_D : O.X_D + m], r[O.XD_DOT : O.XD_DOT + m], r[O.XDD_D : O.XDD_D + m],
+            r[O.Q_D : O.Q_D + 6], r[O.QD_D : O.QD_D + 6], r[O.QDD_D : O.QDD_D + 6],
         )
         if st != 0 or ck == CTRL_NONE or ak < 0:
             if st != 0 or ck == CTRL_NONE:
                 tau_task = np.asarray(ctrl.compute(qv, qdv, ref, dt), dtype=np.float64)
             else:
-                tau_task = r[6:12]
+                tau_task = r[O.TAU_TASK : O.TAU_TASK + 6]
             if ak < 0:
                 av = self.avoidance
                 tau_avoid = (
@@ -192,15 +178,36 @@ class StackKernel:
                     if av.kind == "torque" else np.zeros(6)
                 )
             else:
-                tau_avoid = r[12:18]
+                tau_avoid = r[O.TAU_AVOID : O.TAU_AVOID + 6]
             tau_cmd = tau_task + tau_avoid
         else:
-            tau_cmd, tau_task, tau_avoid = r[0:6], r[6:12], r[12:18]
+            tau_cmd = r[O.TAU_CMD : O.TAU_CMD + 6]
+            tau_task = r[O.TAU_TASK : O.TAU_TASK + 6]
+            tau_avoid = r[O.TAU_AVOID : O.TAU_AVOID + 6]
         if ck == CTRL_SMC and st == 0:
-            ctrl.last_S = r[24:30]
+            ctrl.last_S = r[O.S : O.S + 6]
         if lean:
             return tau_cmd
-        return StackOutput(tau_cmd, tau_task, tau_avoid, r[18:24], ref)
+        return StackOutput(tau_cmd, tau_task, tau_avoid, r[O.QS_DOT : O.QS_DOT + 6], ref)
+
+
+def pack_stack(
+    stack: Any, rk: Any, cp: ControllerPack, ap: AvoidancePack, stask: int, sm: int, ct_l6: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The int64 (``_stack.II_LAYOUT``) and float64 (``_stack.FF_LAYOUT``) parameter packs
+    of one stack: its reference kernel ``rk``, controller and avoidance packs."""
+    il, fl = _stack.II_LAYOUT, _stack.FF_LAYOUT
+    ii = il.zeros(np.int64)
+    same_l6 = float(stack.tool_length) == float(stack.reference.tool_length)
+    il.view(ii, "SFLAGS")[2] = 1 if same_l6 else 0
+    ii[il.at.STASK], ii[il.at.SM], ii[il.at.CK], ii[il.at.AK] = stask, sm, cp.kind, ap.kind
+    for name, value in (("RI", rk.ri), ("FL", rk.fl), ("CI", cp.ci)):
+        il.view(ii, name)[:] = value  # a wrong-sized piece raises here (broadcast error)
+    ff = fl.zeros()
+    ff[fl.at.CT_L6] = ct_l6
+    for name, value in (("RF", rk.rf), ("CP", cp.cp), ("MP", cp.mp), ("AP", ap.ap)):
+        fl.view(ff, name)[:] = value
+    return ii, ff
 
 
 def _joint(x: Any, name: str) -> np.ndarray:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,6 +53,8 @@ from puma_gym.robot.params import (
 )
 
 __all__ = [
+    "ANNEX4",
+    "Annex4",
     "WRIST_FRICTION_COULOMB_POS",
     "WRIST_FRICTION_COULOMB_NEG",
     "WRIST_FRICTION_VISCOUS",
@@ -93,6 +95,59 @@ WRIST_FRICTION_VISCOUS: tuple[float, float, float] = (
 )
 """Joint-side viscous friction of joints 4-6 (N m s/rad), about (0.41, 0.43, 0.22)."""
 
+
+class Annex4(NamedTuple):
+    """The coefficients of the thesis's Annex 4 closed-form model (Armstrong, Khatib & Burdick
+    1986), signed as they enter the sums. Field ``aij_<monomial>`` multiplies that monomial
+    of sines/cosines in the inertia entry a_ij (kg m^2; ``_1`` is the constant term);
+    ``gi_<monomial>`` in the gravity term g_i (N m). The partial derivatives of A (Coriolis
+    terms) are formed from the same fields. The one table of these numbers: the numpy model
+    below and the compiled kernels (:mod:`puma_gym.fast._ctrl`) both read :data:`ANNEX4`.
+    """
+
+    a11_1: float
+    a11_c2c2: float
+    a11_s23s23: float
+    a11_c2s23: float
+    a12_s2: float
+    a12_c23: float
+    a12_c2: float
+    a13_c23: float
+    a13_s23: float
+    a22_1: float
+    a22_s3: float
+    a23_1: float
+    a23_s3: float
+    a23_c3: float
+    a33_1: float
+    a34_s4s5: float
+    a35_c4c5: float
+    a44_1: float
+    a55_1: float
+    a66_1: float
+    g2_c2: float
+    g2_s23: float
+    g2_s2: float
+    g3_s23: float
+    g3_c23: float
+    g4_s23s4s5: float
+    g5_wrist: float  # multiplies (C23 S5 + S23 C4 C5)
+
+
+ANNEX4 = Annex4(
+    a11_1=2.57, a11_c2c2=1.38, a11_s23s23=0.30, a11_c2s23=0.744,
+    a12_s2=0.69, a12_c23=-0.134, a12_c2=0.0238,
+    a13_c23=-0.134, a13_s23=-0.00397,
+    a22_1=6.79, a22_s3=0.744,
+    a23_1=0.333, a23_s3=0.372, a23_c3=-0.011,
+    a33_1=1.16, a34_s4s5=-0.00125, a35_c4c5=0.00125,
+    a44_1=0.2, a55_1=0.18, a66_1=0.19,
+    g2_c2=-37.2, g2_s23=-8.4, g2_s2=1.02,
+    g3_s23=-8.4, g3_c23=0.25,
+    g4_s23s4s5=0.028, g5_wrist=-0.028,
+)
+"""Annex 4 coefficients (see :class:`Annex4`)."""
+
 _FC_POS = tuple(float(v) for v in FRICTION_COULOMB_POS[:3]) + WRIST_FRICTION_COULOMB_POS
 _FV_POS = tuple(float(v) for v in FRICTION_VISCOUS_POS[:3]) + WRIST_FRICTION_VISCOUS
 _FC_NEG = tuple(float(v) for v in FRICTION_COULOMB_NEG[:3]) + WRIST_FRICTION_COULOMB_NEG
@@ -111,10 +166,10 @@ Vec = NDArray[np.float64]
 # =========================================================================================
 # scalar cores (Python floats in, Python floats out; no validation)
 #
-# The Annex 4 coefficients appear in three places for speed (one trig evaluation per
-# call): _mass_entries, _mass_derivative_entries and the fused _mass_and_bias used by the
-# plant. tests/robot/test_dynamics.py cross-checks every copy (finite differences of A,
-# Lagrangian Coriolis from A alone, fused vs separate paths), so edit them together.
+# The Annex 4 sums are written in three places for speed (one trig evaluation per call):
+# _mass_entries, _mass_derivative_entries and the fused _mass_and_bias used by the plant;
+# all read the coefficients from ANNEX4. tests/robot/test_dynamics.py cross-checks them
+# (finite differences of A, Lagrangian Coriolis from A alone, fused vs separate paths).
 # =========================================================================================
 def _mass_entries(q: FloatSeq) -> tuple[float, ...]:
     """(a11, a12, a13, a22, a23, a33, a34, a35, a44, a55, a66), kg m^2 (Annex 4)."""
@@ -130,18 +185,19 @@ def _mass_entries(q: FloatSeq) -> tuple[float, ...]:
     c4 = math.cos(q[3])
     s5 = math.sin(q[4])
     c5 = math.cos(q[4])
+    k = ANNEX4
     return (
-        2.57 + 1.38 * c2 * c2 + 0.30 * s23 * s23 + 0.744 * c2 * s23,
-        0.69 * s2 - 0.134 * c23 + 0.0238 * c2,
-        -0.134 * c23 - 0.00397 * s23,
-        6.79 + 0.744 * s3,
-        0.333 + 0.372 * s3 - 0.011 * c3,
-        1.16,
-        -0.00125 * s4 * s5,
-        0.00125 * c4 * c5,
-        0.2,
-        0.18,
-        0.19,
+        k.a11_1 + k.a11_c2c2 * c2 * c2 + k.a11_s23s23 * s23 * s23 + k.a11_c2s23 * c2 * s23,
+        k.a12_s2 * s2 + k.a12_c23 * c23 + k.a12_c2 * c2,
+        k.a13_c23 * c23 + k.a13_s23 * s23,
+        k.a22_1 + k.a22_s3 * s3,
+        k.a23_1 + k.a23_s3 * s3 + k.a23_c3 * c3,
+        k.a33_1,
+        k.a34_s4s5 * s4 * s5,
+        k.a35_c4c5 * c4 * c5,
+        k.a44_1,
+        k.a55_1,
+        k.a66_1,
     )
 
 
@@ -163,20 +219,21 @@ def _mass_derivative_entries(q: FloatSeq) -> tuple[float, ...]:
     c4 = math.cos(q[3])
     s5 = math.sin(q[4])
     c5 = math.cos(q[4])
-    t = 0.60 * s23 * c23
-    d13 = 0.134 * s23 - 0.00397 * c23
+    k = ANNEX4
+    t = 2.0 * k.a11_s23s23 * s23 * c23
+    d13 = -k.a13_c23 * s23 + k.a13_s23 * c23
     return (
-        -2.76 * s2 * c2 + t + 0.744 * (c2 * c23 - s2 * s23),
-        t + 0.744 * c2 * c23,
-        0.69 * c2 + 0.134 * s23 - 0.0238 * s2,
-        0.134 * s23,
+        -2.0 * k.a11_c2c2 * s2 * c2 + t + k.a11_c2s23 * (c2 * c23 - s2 * s23),
+        t + k.a11_c2s23 * c2 * c23,
+        k.a12_s2 * c2 - k.a12_c23 * s23 - k.a12_c2 * s2,
+        -k.a12_c23 * s23,
         d13,
-        0.744 * c3,
-        0.372 * c3 + 0.011 * s3,
-        -0.00125 * c4 * s5,
-        -0.00125 * s4 * c5,
-        -0.00125 * s4 * c5,
-        -0.00125 * c4 * s5,
+        k.a22_s3 * c3,
+        k.a23_s3 * c3 - k.a23_c3 * s3,
+        k.a34_s4s5 * c4 * s5,
+        k.a34_s4s5 * s4 * c5,
+        -k.a35_c4c5 * s4 * c5,
+        -k.a35_c4c5 * c4 * s5,
     )
 
 
@@ -232,35 +289,36 @@ def _mass_and_bias(q: FloatSeq, qd: FloatSeq, p: _Params) -> tuple[tuple[float, 
     s5 = math.sin(q[4])
     c5 = math.cos(q[4])
     ks = p.ks
+    k = ANNEX4
 
     # --- inertia (Annex 4) ---
     a = (
-        ks * (2.57 + 1.38 * c2 * c2 + 0.30 * s23 * s23 + 0.744 * c2 * s23),
-        ks * (0.69 * s2 - 0.134 * c23 + 0.0238 * c2),
-        ks * (-0.134 * c23 - 0.00397 * s23),
-        ks * (6.79 + 0.744 * s3),
-        ks * (0.333 + 0.372 * s3 - 0.011 * c3),
-        ks * 1.16,
-        ks * (-0.00125 * s4 * s5),
-        ks * (0.00125 * c4 * c5),
-        ks * 0.2,
-        ks * 0.18,
-        ks * 0.19,
+        ks * (k.a11_1 + k.a11_c2c2 * c2 * c2 + k.a11_s23s23 * s23 * s23 + k.a11_c2s23 * c2 * s23),
+        ks * (k.a12_s2 * s2 + k.a12_c23 * c23 + k.a12_c2 * c2),
+        ks * (k.a13_c23 * c23 + k.a13_s23 * s23),
+        ks * (k.a22_1 + k.a22_s3 * s3),
+        ks * (k.a23_1 + k.a23_s3 * s3 + k.a23_c3 * c3),
+        ks * k.a33_1,
+        ks * (k.a34_s4s5 * s4 * s5),
+        ks * (k.a35_c4c5 * c4 * c5),
+        ks * k.a44_1,
+        ks * k.a55_1,
+        ks * k.a66_1,
     )
 
     # --- Coriolis/centrifugal C qd = Adot qd - 1/2 [qd^T (dA/dq_i) qd]_i ---
     v1, v2, v3, v4, v5 = qd[0], qd[1], qd[2], qd[3], qd[4]
-    t = 0.60 * s23 * c23
-    d11_2 = -2.76 * s2 * c2 + t + 0.744 * (c2 * c23 - s2 * s23)
-    d11_3 = t + 0.744 * c2 * c23
-    d12_2 = 0.69 * c2 + 0.134 * s23 - 0.0238 * s2
-    d12_3 = 0.134 * s23
-    d13 = 0.134 * s23 - 0.00397 * c23
-    d22_3 = 0.744 * c3
-    d23_3 = 0.372 * c3 + 0.011 * s3
-    d34_4 = -0.00125 * c4 * s5
-    d3x = -0.00125 * s4 * c5  # = da34/dq5 = da35/dq4
-    d35_5 = -0.00125 * c4 * s5
+    t = 2.0 * k.a11_s23s23 * s23 * c23
+    d11_2 = -2.0 * k.a11_c2c2 * s2 * c2 + t + k.a11_c2s23 * (c2 * c23 - s2 * s23)
+    d11_3 = t + k.a11_c2s23 * c2 * c23
+    d12_2 = k.a12_s2 * c2 - k.a12_c23 * s23 - k.a12_c2 * s2
+    d12_3 = -k.a12_c23 * s23
+    d13 = -k.a13_c23 * s23 + k.a13_s23 * c23
+    d22_3 = k.a22_s3 * c3
+    d23_3 = k.a23_s3 * c3 - k.a23_c3 * s3
+    d34_4 = k.a34_s4s5 * c4 * s5
+    d3x = k.a34_s4s5 * s4 * c5  # = da34/dq5 = da35/dq4
+    d35_5 = -k.a35_c4c5 * c4 * s5
     ad11 = d11_2 * v2 + d11_3 * v3
     ad12 = d12_2 * v2 + d12_3 * v3
     ad13 = d13 * (v2 + v3)
@@ -285,10 +343,10 @@ def _mass_and_bias(q: FloatSeq, qd: FloatSeq, p: _Params) -> tuple[tuple[float, 
 
     # --- gravity (Annex 4) + payload holding torque W dz_T/dq ---
     gs = p.gs
-    g2 = gs * (-37.2 * c2 - 8.4 * s23 + 1.02 * s2)
-    g3 = gs * (-8.4 * s23 + 0.25 * c23)
-    g4 = gs * (0.028 * s23 * s4 * s5)
-    g5 = gs * (-0.028 * (c23 * s5 + s23 * c4 * c5))
+    g2 = gs * (k.g2_c2 * c2 + k.g2_s23 * s23 + k.g2_s2 * s2)
+    g3 = gs * (k.g3_s23 * s23 + k.g3_c23 * c23)
+    g4 = gs * (k.g4_s23s4s5 * s23 * s4 * s5)
+    g5 = gs * (k.g5_wrist * (c23 * s5 + s23 * c4 * c5))
     w = p.weight
     if w != 0.0:
         l6 = p.l6

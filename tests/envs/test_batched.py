@@ -29,13 +29,12 @@ from gymnasium.vector import AutoresetMode
 import baselines
 from puma_gym.envs import puma560_avoid as single_env
 from puma_gym.envs.batched import BatchedPuma560AvoidEnv, BatchedSB3VecEnv
-from puma_gym.envs.batched_dynamics import BatchedDynamics, BatchedKinematics
 from puma_gym.envs.puma560_avoid import Puma560AvoidEnv
+from puma_gym.fast.batch import ENV_LAYOUT
 from puma_gym.plant.analytic_plant import AnalyticPlant
 from puma_gym.plant.base import PlantDiverged
-from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.ik import branch_of
-from puma_gym.robot.kinematics import euler_zyz, frames, joint_origins, task_jacobian
+from puma_gym.robot.kinematics import euler_zyz, frames, joint_origins
 from puma_gym.robot.params import LINK_CAPSULE_RADIUS, OBSTACLE_RADIUS
 from puma_gym.task.trajectory import Trajectory
 from tests.envs._helpers import short_trajectory
@@ -94,63 +93,6 @@ def assert_step(batched: Any, ref: Any, t: int, atol_torque: float = ATOL) -> No
     for name, a, d in zip(("obs", "reward", "terminated", "truncated"), batched, ref, strict=False):
         assert_same(a, d, f"step {t} {name}")
     assert_same(batched[4], ref[4], f"step {t} info", atol_torque)
-
-
-# ------------------------------------------------------------------ batched pieces
-def test_dynamics_and_rk4_match_the_scalar_model() -> None:
-    rng = np.random.default_rng(0)
-    n = 16
-    q = rng.uniform(-3, 3, (6, n))
-    qd = rng.uniform(-2, 2, (6, n))
-    qd[0, :3] = 0.0  # friction is exactly 0 at qd == 0
-    tau = rng.uniform(-50, 50, (6, n))
-    ks, fs, w = rng.uniform(0.5, 1.5, n), rng.uniform(0.5, 1.5, n), rng.uniform(0, 400, n)
-    dyn = BatchedDynamics(n, 0.05625)
-    dyn.set_params(slice(None), ks, ks, fs, w)
-    mass = dyn.mass_matrix(q)
-    bias = dyn.bias(q, qd)
-    qdd = dyn.forward_dynamics(q, qd, tau)
-    state = np.vstack([q, qd])
-    out = np.empty_like(state)
-    dyn.rk4(state, tau, 1e-3, out)
-    for i in range(n):
-        model = ClosedFormModel(
-            payload=w[i], inertia_scale=ks[i], gravity_scale=ks[i], friction_scale=fs[i]
-        )
-        a, b = model.mass_matrix_and_bias(q[:, i], qd[:, i])
-        np.testing.assert_allclose(mass[:, :, i], a, rtol=1e-14, atol=1e-14)
-        np.testing.assert_allclose(bias[:, i], b, rtol=1e-13, atol=1e-12)
-        np.testing.assert_allclose(
-            qdd[:, i], model.forward_dynamics(q[:, i], qd[:, i], tau[:, i]), rtol=1e-12, atol=1e-11
-        )
-        plant = AnalyticPlant(payload=w[i])
-        plant.set_mismatch(ks[i], fs[i])
-        plant.reset(q[:, i], qd[:, i])
-        plant.step(tau[:, i])
-        np.testing.assert_allclose(out[:6, i], plant.q, rtol=1e-14, atol=1e-14)
-        np.testing.assert_allclose(out[6:, i], plant.qd, rtol=1e-13, atol=1e-13)
-
-
-def test_kinematics_match_frames_euler_and_jacobian() -> None:
-    rng = np.random.default_rng(1)
-    n = 12
-    q = rng.uniform(-3, 3, (6, n))
-    qd = rng.uniform(-2, 2, (6, n))
-    kin = BatchedKinematics(n, 0.05625)
-    kin.forward(q)
-    alpha, beta, gamma = kin.euler()
-    v, omega = kin.tool_twist(qd)
-    for i in range(n):
-        fr = frames(q[:, i])
-        np.testing.assert_allclose(kin.p[:, i], fr[7, :3, 3], atol=1e-15)
-        np.testing.assert_allclose(kin.z[:, :, i], fr[1:7, :3, 2], atol=1e-15)
-        np.testing.assert_allclose(kin.o[:, :, i], fr[1:7, :3, 3], atol=1e-15)
-        np.testing.assert_allclose(
-            [alpha[i], beta[i], gamma[i]], euler_zyz(fr[7]), rtol=1e-13, atol=1e-13
-        )
-        jac = task_jacobian(q[:, i], "position")
-        np.testing.assert_allclose(v[:, i], jac @ qd[:, i], atol=1e-14)
-        np.testing.assert_allclose(omega[:, i], fr[1:7, :3, 2].T @ qd[:, i], atol=1e-14)
 
 
 # ------------------------------------------------------------------ rollouts
@@ -290,8 +232,10 @@ def _obstacle_by_link3(q0: np.ndarray, gap: float) -> tuple[np.ndarray, float]:
 
 def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch) -> None:
     """env 0 drives link 3 into the obstacle ("collision"), env 1's plant diverges at its
-    4th step (fault injected into both implementations: "diverged", penalty, last finite
-    state), env 2 falls ("tracking"); then every env autoresets and goes on."""
+    4th step (fault injected into both implementations: the single plant raises, the
+    batched plant's model gets a NaN inertia scale; "diverged", penalty, last finite
+    state), env 2 falls ("tracking"); then every env autoresets (which restores the
+    batched env's plant parameters) and goes on."""
     n = 3
     kw = {"trajectory": _held_pose_trajectory(0.3), "payload": 0.0}
     probe = Puma560AvoidEnv(plant="analytic", **kw)
@@ -303,7 +247,7 @@ def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch
     assert_same(env.reset(seed=1, options=options), ref.reset(seed=1, options=options))
 
     # fault injection: the 4th plant step of env 1 diverges
-    calls = {"single": 0, "batched": 0}
+    calls = {"single": 0}
     plant = ref.envs[1].unwrapped.plant
     real_step = plant.step
 
@@ -315,22 +259,14 @@ def test_collision_tracking_and_divergence_match(monkeypatch: pytest.MonkeyPatch
         real_step(tau)
 
     monkeypatch.setattr(plant, "step", faulty_step)
-    real_rk4 = env._dyn.rk4
-
-    def faulty_rk4(state, tau, h, out, trig=None):  # type: ignore[no-untyped-def]
-        real_rk4(state, tau, h, out, trig)
-        calls["batched"] += 1
-        if calls["batched"] == 4:
-            out[7, 1] = math.nan
-        return out
-
-    monkeypatch.setattr(env._dyn, "rk4", faulty_rk4)
     push = np.zeros((n, 6))
     push[0, 0] = sign  # joint 1 towards the obstacle
     push[1, 1] = 0.3
     push[2, 2] = 1.0  # joint 3 away from the obstacle: "tracking"
     seen: set[str] = set()
     for t in range(70):
+        if t == 3:  # batched: a NaN inertia scale makes env 1's RK4 fail (A(q) not SPD)
+            env._kernel.envp[1, ENV_LAYOUT.at.PLANT] = math.nan
         out_r = ref.step(push)
         out_b = env.step(push)
         assert_step(out_b, out_r, t)

@@ -187,18 +187,3 @@ def test_pickled_kernel_keeps_its_flag_views():
     k = clone._kernel
     assert np.shares_memory(k.sflags, k.ii) and np.shares_memory(k.rk.fl, k.ii)
     assert np.array_equal(_last_torque(stack, q0, 19), _last_torque(clone, q0, 19))
-
-
-def test_kernel_pickled_by_an_older_version_is_upgraded():
-    """A kernel pickled before the qs_ddot slot (64-entry buffer, no ``_extra``) loads with
-    the current buffer size instead of letting the compiled step write past its end."""
-    from puma_gym.fast import _ref
-
-    stack, q0 = _started_fast_stack("none", task="position")
-    current = pickle.loads(pickle.dumps(stack))
-    k = stack._kernel
-    k.rk.buf = k.rk.buf[:64].copy()  # the layout of the previous version
-    del k._extra
-    old = pickle.loads(pickle.dumps(stack))
-    assert old._kernel.rk.buf.shape == (_ref.BUF,)
-    assert np.array_equal(_last_torque(current, q0, 9), _last_torque(old, q0, 9))

@@ -1,0 +1,395 @@
+"""One compiled env step for N analytic-plant environments (``numba.prange`` over envs).
+
+Per env and inner step, the same sequence as ``Puma560AvoidEnv.step`` on the analytic
+plant: the command (torque mode: ``a * torque_limits``; self-motion mode: the fused control
+stack :func:`puma_gym.fast._stack.stack_step_packed` with the action as extra self-motion),
+clipping, the plant's RK4 (:func:`rk4`: the closed-form model of
+:func:`puma_gym.fast._ctrl.mass_and_bias`, solved by :func:`~puma_gym.fast._ctrl.mass_solve`),
+divergence, the measurement (:func:`puma_gym.fast.measure.measure_core`: task error, D2,
+D3; capsule clearances), the reward terms, the cost, the inner-step extrema and the
+collision / tracking terminations; after the inner steps, the averaged reward, the
+divergence penalty, the measurement with the error rate and the scaled observation.
+
+Buffers (all named by a :class:`~puma_gym.fast.layout.Layout`; env i is row i):
+
+* ``icfg`` int64 :data:`ICFG_LAYOUT`, ``cfg`` float64 :data:`CFG_LAYOUT`: the shared
+  configuration; ``div`` (obs,): the observation divisors; ``xd_tab``, ``xdd_tab``
+  (K, m): X_d and Xd_dot at t = k dt (the env's trajectory table);
+* per env: ``state`` (N, 12) q, qd; ``k`` (N,) step counter; ``tau_prev``, ``z_prev``
+  (N, 6); ``envp`` (N, :data:`ENV_LAYOUT`) obstacle, payload and the plant's model
+  parameters; the stack packs ``ii`` (N, ``_stack.II_LAYOUT``), ``ff`` (N,
+  ``_stack.FF_LAYOUT``), the reference state ``rs`` (N, ``_ref.STATE``) and buffer
+  ``buf`` (N, ``_ref.BUF``), ``sst`` (N, 2): [started, t_prev (s)];
+* out: ``rec`` (N, :data:`REC_LAYOUT`) and ``obs`` (N, obs).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from puma_gym.fast import _stack
+from puma_gym.fast._ctrl import mass_and_bias, mass_solve
+from puma_gym.fast._kin import OK
+from puma_gym.fast.layout import Layout
+from puma_gym.fast.measure import MEASURE_LAYOUT, measure_core
+
+__all__ = ["CFG_LAYOUT", "ENV_LAYOUT", "ICFG_LAYOUT", "REC_LAYOUT", "batch_step", "batch_observe"]
+
+MODE_TORQUE = 0
+MODE_SELF_MOTION = 1
+COLLISION, DIVERGED, TRACKING = 1, 2, 3  # termination codes (0: none)
+ERR_STACK = 100  # rec STATUS = ERR_STACK + the stack's status: the stack step failed
+ERR_RATE = 200  # rec STATUS = ERR_RATE + status: the task Jacobian of the error rate failed
+
+ICFG_LAYOUT = Layout("ICfg", [
+    ("MODE", 1), ("REPEAT", 1), ("TASK", 1), ("M", 1), ("SUBSTEPS", 1),
+    ("RAMP", 1),  # self-motion hold "first_order": the action is ramped over the step
+    ("K_LAST", 1),  # the last row of the trajectory tables
+])
+CFG_LAYOUT = Layout("Cfg", [
+    ("DT", 1), ("T_END", 1),  # control step (s); truncation at k dt >= T_END
+    ("W", 3),  # reward weights: tracking, effort, clearance
+    ("SM_SCALE", 1), ("STACK_L6", 1), ("L6", 1),  # rad/s per action unit; tool lengths (m)
+    ("POS_ERR_SCALE", 1), ("ANG_ERR_SCALE", 1), ("CLEAR_MARGIN", 1), ("COST_MARGIN", 1),
+    ("MAX_POS_ERR", 1), ("MAX_ANG_ERR", 1), ("DIV_PENALTY", 1), ("DIV_BOUND", 1),
+    ("TL", 6),  # torque limits (N m)
+    ("CAPSULE", 2),  # capsule radii of links 2, 3 (m)
+])
+ENV_LAYOUT = Layout("Env", [
+    ("CENTRE", 3), ("RADIUS", 1),  # this episode's obstacle (m)
+    ("PAYLOAD", 1),  # nominal payload (N), observed
+    ("PLANT", 7),  # the plant's model parameters (_ctrl mp: ks, gs, fs, friction, wrist, weight, l6)
+])
+REC_LAYOUT = Layout("Rec", [
+    ("TAU", 6), ("TAU_CMD", 6), ("TERMS", 3), ("REWARD", 1), ("COST", 1), ("CODE", 1),
+    ("N_DONE", 1),  # inner steps completed
+    ("EX_TAU", 6), ("EX_ERR", 5), ("EX_D", 3), ("EX_DTAU", 6),  # inner-step extrema
+    ("SELF_MOTION", 6),  # (I - J+ J) z at the final q_d (self-motion mode)
+    ("MEAS", MEASURE_LAYOUT.size),  # measurement of the current state
+    ("CLEAR", 2), ("CLEARANCE", 1), ("POS_ERR", 1),
+    ("STATUS", 1),  # 0, or ERR_STACK / ERR_RATE + a kernel status
+])
+IC = ICFG_LAYOUT.at
+C = CFG_LAYOUT.at
+E = ENV_LAYOUT.at
+R = REC_LAYOUT.at
+M = MEASURE_LAYOUT.at
+II = _stack.II
+SO = _stack.O
+
+
+@njit(cache=True)
+def rk4(x, tau, h, substeps, mp, out):
+    """``substeps`` classical RK4 steps of size h of the closed-form model ``mp`` (state x =
+    (q, qd), torque held), as ``AnalyticPlant._rk4`` (same expressions); False if A(q) was not
+    positive definite at a stage (the plant's arithmetic failure: divergence)."""
+    a = np.empty(11)
+    bias = np.empty(6)
+    b = np.empty(6)
+    k1 = np.empty(6)
+    k2 = np.empty(6)
+    k3 = np.empty(6)
+    k4 = np.empty(6)
+    q = np.empty(6)
+    v = np.empty(6)
+    qs = np.empty(6)
+    vs = np.empty(6)
+    v2 = np.empty(6)
+    v3 = np.empty(6)
+    v4 = np.empty(6)
+    for j in range(6):
+        q[j] = x[j]
+        v[j] = x[6 + j]
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(substeps):
+        mass_and_bias(q, v, mp, a, bias)
+        for j in range(6):
+            b[j] = tau[j] - bias[j]
+        if not mass_solve(a, b, k1):
+            return False
+        for j in range(6):
+            qs[j] = q[j] + hh * v[j]
+            v2[j] = v[j] + hh * k1[j]
+        mass_and_bias(qs, v2, mp, a, bias)
+        for j in range(6):
+            b[j] = tau[j] - bias[j]
+        if not mass_solve(a, b, k2):
+            return False
+        for j in range(6):
+            qs[j] = q[j] + hh * v2[j]
+            v3[j] = v[j] + hh * k2[j]
+        mass_and_bias(qs, v3, mp, a, bias)
+        for j in range(6):
+            b[j] = tau[j] - bias[j]
+        if not mass_solve(a, b, k3):
+            return False
+        for j in range(6):
+            qs[j] = q[j] + h * v3[j]
+            v4[j] = v[j] + h * k3[j]
+        mass_and_bias(qs, v4, mp, a, bias)
+        for j in range(6):
+            b[j] = tau[j] - bias[j]
+        if not mass_solve(a, b, k4):
+            return False
+        for j in range(6):
+            qn = q[j] + h6 * (v[j] + 2.0 * (v2[j] + v3[j]) + v4[j])
+            vs[j] = v[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+            q[j] = qn
+        for j in range(6):
+            v[j] = vs[j]
+    for j in range(6):
+        out[j] = q[j]
+        out[6 + j] = v[j]
+    return True
+
+
+@njit(cache=True)
+def _measure_env(icfg, cfg, xd_tab, xdd_tab, x, k, envp, rate, rec):
+    """Measurement of state x at step k into rec (MEAS, CLEAR, CLEARANCE, POS_ERR); status."""
+    m = icfg[IC.M]
+    row = min(k, icfg[IC.K_LAST])
+    meas = rec[R.MEAS:R.MEAS + M.SIZE]
+    st = measure_core(
+        x[0:6], x[6:12], xd_tab[row], xdd_tab[row], icfg[IC.TASK], m, cfg[C.L6],
+        envp[E.CENTRE:E.CENTRE + 3], rate, meas,
+    )
+    r = envp[E.RADIUS]
+    c2 = meas[M.D2] - cfg[C.CAPSULE] - r
+    c3 = meas[M.D3] - cfg[C.CAPSULE + 1] - r
+    rec[R.CLEAR] = c2
+    rec[R.CLEAR + 1] = c3
+    rec[R.CLEARANCE] = min(c2, c3)
+    e0 = meas[M.E]
+    e1 = meas[M.E + 1]
+    e2 = meas[M.E + 2]
+    rec[R.POS_ERR] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    return st
+
+
+@njit(cache=True)
+def _observe_env(icfg, cfg, div, x, k, envp, rec, obs):
+    """The scaled observation of env (q, qd, e, e_rate, X_d, centre, D2, D3, clearances,
+    t, payload) / div, from rec's measurement (the single env's order)."""
+    m = icfg[IC.M]
+    p = 0
+    for j in range(12):
+        obs[p] = x[j] / div[p]
+        p += 1
+    for off in (R.MEAS + M.E, R.MEAS + M.E_RATE, R.MEAS + M.X_D):
+        for j in range(m):
+            obs[p] = rec[off + j] / div[p]
+            p += 1
+    for j in range(3):
+        obs[p] = envp[E.CENTRE + j] / div[p]
+        p += 1
+    last = (rec[R.MEAS + M.D2], rec[R.MEAS + M.D3], rec[R.CLEAR], rec[R.CLEAR + 1],
+            k * cfg[C.DT], envp[E.PAYLOAD])
+    for v in last:
+        obs[p] = v / div[p]
+        p += 1
+
+
+@njit(cache=True)
+def _reward_terms(icfg, cfg, rec, tau, terms):
+    """Tracking, effort and clearance terms of one inner step (the single env's formulas)."""
+    m = icfg[IC.M]
+    e_pos = rec[R.POS_ERR] / cfg[C.POS_ERR_SCALE]
+    e_ang = 0.0
+    if m > 3:
+        s = 0.0
+        for j in range(3, m):
+            v = rec[R.MEAS + M.E + j]
+            s += v * v
+        e_ang = math.sqrt(s) / cfg[C.ANG_ERR_SCALE]
+    effort = 0.0
+    for j in range(6):
+        u = tau[j] / cfg[C.TL + j]
+        effort += u * u
+    pen = 0.0
+    for j in range(2):
+        y = 1.0 - rec[R.CLEAR + j] / cfg[C.CLEAR_MARGIN]
+        if y > 0.0:
+            pen += y * y
+    terms[0] = -cfg[C.W] * (e_pos + e_ang) / 10.0
+    terms[1] = -cfg[C.W + 1] * (effort / 6.0)
+    terms[2] = -cfg[C.W + 2] * pen
+
+
+@njit(cache=True)
+def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev, z_prev,
+              envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+    """One env step of env i (see the module docstring)."""
+    r = rec[i]
+    for j in range(R.SIZE):
+        r[j] = 0.0
+    for j in range(3):
+        r[R.EX_D + j] = np.inf
+    x = state[i]
+    m = icfg[IC.M]
+    dt = cfg[C.DT]
+    t_end = cfg[C.T_END]
+    repeat = icfg[IC.REPEAT]
+    sm_mode = icfg[IC.MODE] == MODE_SELF_MOTION
+    tl = cfg[C.TL:C.TL + 6]
+    code = 0
+    n_done = 0
+    if not skip[i]:
+        a = actions[i]
+        cmd = np.empty(6)
+        tau = np.empty(6)
+        z = np.empty(6)
+        z_target = np.empty(6)
+        z_from = np.empty(6)
+        ex = np.zeros(12)
+        out = np.empty(_stack.OUT)
+        new = np.empty(12)
+        terms = np.empty(3)
+        if sm_mode:
+            for j in range(6):
+                z_target[j] = a[j] * cfg[C.SM_SCALE]
+                z[j] = z_target[j]
+                z_from[j] = z_prev[i, j]
+                z_prev[i, j] = z_target[j]
+                if icfg[IC.RAMP] != 0:  # the ramp's slope (rad/s^2): N z_dot in qdd_d
+                    ex[6 + j] = (z_target[j] - z_from[j]) / (repeat * dt)
+        for rr in range(repeat):
+            if n_done > 0 and kk[i] * dt >= t_end:
+                break
+            if sm_mode:
+                if icfg[IC.RAMP] != 0:
+                    for j in range(6):
+                        z[j] = z_from[j] + (z_target[j] - z_from[j]) * ((rr + 1) / repeat)
+                for j in range(6):
+                    ex[j] = z[j]
+                t = kk[i] * dt
+                h = t - sst[i, 1] if sst[i, 0] != 0.0 else 0.0
+                if h < 0.0:
+                    h = 0.0
+                ii[i, II.SFLAGS] = 1 if sst[i, 0] != 0.0 else 0
+                ii[i, II.SFLAGS + 1] = 1
+                st = _stack.stack_step_packed(
+                    t, h, dt, x[0:6], x[6:12], ex, ii[i], ff[i], rs[i], buf[i], theta,
+                    tb, tc, tse, out,
+                )
+                if st != OK:
+                    r[R.STATUS] = ERR_STACK + st
+                    break
+                sst[i, 0] = 1.0
+                sst[i, 1] = t
+                fin = 0.0
+                for j in range(6):
+                    cmd[j] = out[SO.TAU_CMD + j]
+                    fin += cmd[j]
+            else:
+                for j in range(6):
+                    cmd[j] = a[j] * tl[j]
+                fin = 0.0
+            for j in range(6):
+                tau[j] = min(max(cmd[j], -tl[j]), tl[j])
+                r[R.TAU_CMD + j] = cmd[j]
+            if not math.isfinite(fin):  # a non-finite command: diverged, no torque applied
+                code = DIVERGED
+                for j in range(6):
+                    r[R.TAU + j] = 0.0
+                break
+            for j in range(6):
+                r[R.TAU + j] = tau[j]
+            ok = rk4(x, tau, dt / icfg[IC.SUBSTEPS], icfg[IC.SUBSTEPS],
+                     envp[i, E.PLANT:E.PLANT + 7], new)
+            if ok:
+                bound = cfg[C.DIV_BOUND]
+                for j in range(12):
+                    if not abs(new[j]) < bound:  # also False for NaN
+                        ok = False
+            if not ok:
+                code = DIVERGED
+                break
+            for j in range(12):
+                x[j] = new[j]
+            kk[i] += 1
+            _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], False, r)
+            _reward_terms(icfg, cfg, r, tau, terms)
+            for j in range(3):
+                r[R.TERMS + j] += terms[j]
+            if r[R.CLEARANCE] < cfg[C.COST_MARGIN]:
+                r[R.COST] = 1.0
+            for j in range(6):
+                r[R.EX_TAU + j] = max(r[R.EX_TAU + j], abs(tau[j]))
+                r[R.EX_DTAU + j] += abs(tau[j] - tau_prev[i, j])
+                tau_prev[i, j] = tau[j]
+            for j in range(m):
+                r[R.EX_ERR + j] = max(r[R.EX_ERR + j], abs(r[R.MEAS + M.E + j]))
+            r[R.EX_D] = min(r[R.EX_D], r[R.MEAS + M.D2])
+            r[R.EX_D + 1] = min(r[R.EX_D + 1], r[R.MEAS + M.D3])
+            r[R.EX_D + 2] = min(r[R.EX_D + 2], r[R.CLEARANCE])
+            n_done += 1
+            if r[R.CLEARANCE] < 0.0:
+                code = COLLISION
+                break
+            track = r[R.POS_ERR] > cfg[C.MAX_POS_ERR]
+            for j in range(3, m):
+                if abs(r[R.MEAS + M.E + j]) > cfg[C.MAX_ANG_ERR]:
+                    track = True
+            if track:
+                code = TRACKING
+                break
+        if sm_mode and r[R.STATUS] == 0.0:
+            moving = False
+            for j in range(6):
+                if z[j] != 0.0:
+                    moving = True
+            if moving:  # info: the projection of the action at the final q_d
+                st = _stack.null_space_velocity(
+                    rs[i, 0:6], cfg[C.STACK_L6], ii[i, II.STASK], ii[i, II.SM], z,
+                    r[R.SELF_MOTION:R.SELF_MOTION + 6],
+                )
+                if st != OK:
+                    r[R.STATUS] = ERR_STACK + st
+        if n_done > 0:
+            for j in range(3):
+                r[R.TERMS + j] /= n_done
+        if code == DIVERGED:  # a fixed, finite penalty: the state is not trustworthy
+            r[R.TERMS] = -cfg[C.W] * cfg[C.DIV_PENALTY]
+            r[R.TERMS + 1] = 0.0
+            r[R.TERMS + 2] = 0.0
+        r[R.REWARD] = r[R.TERMS] + r[R.TERMS + 1] + r[R.TERMS + 2]
+    r[R.CODE] = code
+    r[R.N_DONE] = n_done
+    st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], True, r)
+    if st != OK and r[R.STATUS] == 0.0:
+        r[R.STATUS] = ERR_RATE + st
+    if n_done == 0:  # no inner step: the extrema of the current measurement
+        for j in range(m):
+            r[R.EX_ERR + j] = abs(r[R.MEAS + M.E + j])
+        r[R.EX_D] = r[R.MEAS + M.D2]
+        r[R.EX_D + 1] = r[R.MEAS + M.D3]
+        r[R.EX_D + 2] = r[R.CLEARANCE]
+    if skip[i]:  # reset this step: the reset's cost
+        r[R.COST] = 1.0 if r[R.CLEARANCE] < cfg[C.COST_MARGIN] else 0.0
+    _observe_env(icfg, cfg, div, x, kk[i], envp[i], r, obs[i])
+
+
+@njit(cache=True, parallel=True)
+def batch_step(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev, z_prev,
+               envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+    """One env step of every env (``skip[i]``: env i was reset for this step and only
+    reports its observation); see the module docstring for the buffers."""
+    for i in prange(state.shape[0]):
+        _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
+                  z_prev, envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
+
+
+@njit(cache=True)
+def batch_observe(icfg, cfg, div, xd_tab, xdd_tab, sel, state, kk, envp, rec, obs):
+    """The measurement (with the rate) and observation of the envs in ``sel`` (after a
+    reset or ``set_state``); rec's step fields are left as they are except STATUS."""
+    for i in range(state.shape[0]):
+        if sel[i]:
+            r = rec[i]
+            st = _measure_env(icfg, cfg, xd_tab, xdd_tab, state[i], kk[i], envp[i], True, r)
+            r[R.STATUS] = 0.0 if st == OK else ERR_RATE + st
+            _observe_env(icfg, cfg, div, state[i], kk[i], envp[i], r, obs[i])

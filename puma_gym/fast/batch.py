@@ -1,0 +1,284 @@
+"""Python side of the compiled N-env step (:mod:`puma_gym.fast._batch`): :class:`BatchKernel`.
+
+``BatchKernel`` owns the per-env buffers (state, clock, scenario, control-stack packs) and
+steps all N environments of the analytic plant with one compiled call. It knows nothing of
+Gymnasium: the env classes validate their arguments, draw the scenarios, build the info
+dicts and hand the kernel plain numbers. :class:`puma_gym.envs.batched.BatchedPuma560AvoidEnv`
+runs on it (N >= 1); the single env is N = 1 of the same kernel.
+
+Usage (what an env does)::
+
+    kern = BatchKernel(n, config)                     # config: BatchConfig
+    kern.set_scenario(i, centre, radius, payload, plant_params)   # per env, at reset
+    kern.reset_envs(mask, stack=template_stack)       # q0, clock 0, reference reset
+    kern.observe(mask)                                # observation rows of those envs
+    kern.step(actions, skip)                          # actions (N, 6) in [-1, 1]
+    kern.rec, kern.obs                                # per-env record (REC_LAYOUT), obs
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from puma_gym.fast import _batch, _ref, _stack
+from puma_gym.fast._batch import CFG_LAYOUT, ENV_LAYOUT, ICFG_LAYOUT, REC_LAYOUT
+from puma_gym.fast._kin import TASK_IDS, TASK_M
+
+__all__ = ["BatchConfig", "BatchKernel", "REC_LAYOUT", "ENV_LAYOUT"]
+
+Arr = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """What the compiled step needs to know about the envs (all already validated).
+
+    Units: s, m, rad, N m, N. ``xd_tab`` / ``xdd_tab``: X_d and Xd_dot of the task at
+    t = k dt (rows k = 0..K-1; the truncation step is at most K - 1). ``obs_divisor``: the
+    single env's observation scales in its order (q, qd, e, e_rate, X_d, centre, D2, D3,
+    clearances, t, payload). ``stack``: the control stack of the self-motion mode (a
+    ``ControlStack`` already built for this configuration), None in torque mode.
+    """
+
+    task: str
+    tool_length: float
+    control_dt: float
+    action_repeat: int
+    t_end: float
+    xd_tab: Arr
+    xdd_tab: Arr
+    obs_divisor: Arr
+    reward_weights: tuple[float, float, float]
+    torque_limits: Arr
+    capsule_radii: tuple[float, float]
+    q0: Arr
+    pos_error_scale: float
+    angle_error_scale: float
+    clearance_margin: float
+    cost_margin: float
+    max_position_error: float
+    max_angle_error: float
+    divergence_penalty: float
+    divergence_bound: float
+    substeps: int = 1
+    friction: bool = True
+    wrist_friction: bool = False
+    action_mode: str = "torque"
+    self_motion_scale: float = 0.0
+    ramp: bool = False
+    stack: Any = None
+
+
+class BatchKernelError(RuntimeError):
+    """A compiled piece failed for some env (singular task Jacobian, Euler singularity)."""
+
+
+class BatchKernel:
+    """Buffers and compiled step of N analytic-plant envs (see the module docstring)."""
+
+    def __init__(self, n: int, config: BatchConfig) -> None:
+        n = int(n)
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        cfg = config
+        self.n = n
+        self.config = cfg
+        task = TASK_IDS[cfg.task]
+        m = int(TASK_M[task])
+        self.m = m
+        if cfg.xd_tab.shape[1] != m or cfg.xdd_tab.shape != cfg.xd_tab.shape:
+            raise ValueError(f"xd_tab, xdd_tab must be (K, {m}), got {cfg.xd_tab.shape}")
+        ic = ICFG_LAYOUT.zeros(np.int64)
+        at = ICFG_LAYOUT.at
+        sm = cfg.action_mode == "self_motion"
+        ic[at.MODE] = _batch.MODE_SELF_MOTION if sm else _batch.MODE_TORQUE
+        ic[at.REPEAT] = int(cfg.action_repeat)
+        ic[at.TASK] = task
+        ic[at.M] = m
+        ic[at.SUBSTEPS] = int(cfg.substeps)
+        ic[at.RAMP] = 1 if (sm and cfg.ramp) else 0
+        ic[at.K_LAST] = cfg.xd_tab.shape[0] - 1
+        fc = CFG_LAYOUT.zeros()
+        c = CFG_LAYOUT.at
+        fc[c.DT] = cfg.control_dt
+        fc[c.T_END] = cfg.t_end
+        CFG_LAYOUT.view(fc, "W")[:] = cfg.reward_weights
+        fc[c.SM_SCALE] = cfg.self_motion_scale
+        fc[c.L6] = cfg.tool_length
+        fc[c.STACK_L6] = float(cfg.stack.tool_length) if sm else cfg.tool_length
+        fc[c.POS_ERR_SCALE] = cfg.pos_error_scale
+        fc[c.ANG_ERR_SCALE] = cfg.angle_error_scale
+        fc[c.CLEAR_MARGIN] = cfg.clearance_margin
+        fc[c.COST_MARGIN] = cfg.cost_margin
+        fc[c.MAX_POS_ERR] = cfg.max_position_error
+        fc[c.MAX_ANG_ERR] = cfg.max_angle_error
+        fc[c.DIV_PENALTY] = cfg.divergence_penalty
+        fc[c.DIV_BOUND] = cfg.divergence_bound
+        CFG_LAYOUT.view(fc, "TL")[:] = cfg.torque_limits
+        CFG_LAYOUT.view(fc, "CAPSULE")[:] = cfg.capsule_radii
+        self.icfg, self.cfg = ic, fc
+        self.div = np.ascontiguousarray(cfg.obs_divisor, dtype=np.float64)
+        if self.div.shape != (21 + 3 * m,):
+            raise ValueError(f"obs_divisor must have shape ({21 + 3 * m},), got {self.div.shape}")
+        self.xd_tab = np.ascontiguousarray(cfg.xd_tab, dtype=np.float64)
+        self.xdd_tab = np.ascontiguousarray(cfg.xdd_tab, dtype=np.float64)
+        self.q0 = np.array(cfg.q0, dtype=np.float64)
+        # per-env buffers
+        self.state = np.zeros((n, 12))
+        self.k = np.zeros(n, dtype=np.int64)
+        self.tau_prev = np.zeros((n, 6))
+        self.z_prev = np.zeros((n, 6))
+        self.envp = np.zeros((n, ENV_LAYOUT.size))
+        self.rec = np.zeros((n, REC_LAYOUT.size))
+        self.obs = np.zeros((n, self.div.size))
+        self._theta = np.zeros((6, 5))  # the (non-adaptive) controller's unused parameters
+        self._stack_template: Any = None
+        if sm:
+            self._init_stack(cfg.stack)
+        else:
+            self.ii = np.zeros((n, _stack.II_LAYOUT.size), dtype=np.int64)
+            self.ff = np.zeros((n, _stack.FF_LAYOUT.size))
+            self.rs = np.zeros((n, _ref.STATE))
+            self.buf = np.zeros((n, _ref.BUF))
+            self.tb, self.tc, self.tse = np.zeros(1), np.zeros((1, 6, 6)), np.zeros((2, 3, 6))
+        self.sst = np.zeros((n, 2))
+        for i in range(n):
+            self.set_scenario(i, np.zeros(3), 0.1, 0.0, 1.0, 1.0, 0.0)
+
+    # ------------------------------------------------------------------ control stack
+    def _init_stack(self, stack: Any) -> None:
+        """Packs of the self-motion mode's stack; the reference's episode start is the same
+        for every episode (q0 is fixed), so it is computed once here."""
+        from puma_gym.fast.pieces import CTRL_NONE, AvoidancePack, ControllerPack
+        from puma_gym.fast.stack import StackKernel
+
+        sk = StackKernel(stack)
+        if sk.cpack.kind == CTRL_NONE or sk.apack.kind < 0:
+            raise NotImplementedError(
+                f"the batched self-motion mode needs a compiled controller and avoidance, got "
+                f"{type(stack.controller).__name__} / {type(stack.avoidance).__name__}"
+            )
+        if sk.cpack.ci[3] != 0:
+            raise NotImplementedError("the batched self-motion mode runs non-adaptive laws only")
+        if not sk.rk.use_sampler:
+            raise NotImplementedError(
+                "the batched self-motion mode needs a puma_gym.task.trajectory.Trajectory"
+            )
+        stack.reset(self.q0)
+        rk = stack.reference._fast
+        if not rk.owned:
+            rk.pack()
+        self._stack_template = stack
+        self._rk = rk
+        self._pack_types = (ControllerPack, AvoidancePack)
+        self._stask, self._sm, self._ct_l6 = sk.stask, sk.sm, sk.ct_l6
+        n = self.n
+        ii0, ff0 = _stack_packs(stack, rk, sk.cpack, sk.apack, sk.stask, sk.sm, sk.ct_l6)
+        self._rs0, self._buf0, self._ii0 = rk.rs.copy(), rk.buf.copy(), ii0
+        self.ii = np.tile(ii0, (n, 1))
+        self.ff = np.tile(ff0, (n, 1))
+        self.rs = np.tile(self._rs0, (n, 1))
+        self.buf = np.tile(self._buf0, (n, 1))
+        self.tb, self.tc, self.tse = rk.tb, rk.tc, rk.tse
+
+    def _load_stack(self, i: int, centre: Arr, radius: float, payload: float) -> None:
+        """Env i's stack packs for its scenario (the avoidance's obstacle and the nominal
+        payload, as ``stack.set_scenario``) and the reference at the episode start."""
+        from puma_gym.task.obstacle import Obstacle
+
+        stack = self._stack_template
+        stack.set_scenario(obstacle=Obstacle(centre, radius), payload=payload)
+        cpack_t, apack_t = self._pack_types
+        cp, ap = cpack_t(stack.controller), apack_t(stack.avoidance)
+        ii, ff = _stack_packs(stack, self._rk, cp, ap, self._stask, self._sm, self._ct_l6)
+        ii[_stack.II_LAYOUT.slice("FL")] = self._ii0[_stack.II_LAYOUT.slice("FL")]
+        self.ii[i] = ii
+        self.ff[i] = ff
+        self.rs[i] = self._rs0
+        self.buf[i] = self._buf0
+        self.sst[i] = 0.0
+
+    # ------------------------------------------------------------------ episodes
+    def set_scenario(
+        self, i: int, centre: Any, radius: float, payload: float,
+        mass_scale: float, friction_scale: float, plant_payload: float,
+    ) -> None:
+        """Env i's obstacle (m), nominal payload (N, observed and given to the stack) and
+        its plant: inertia and gravity x ``mass_scale``, friction x ``friction_scale``,
+        ``plant_payload`` (N) at the tool (``AnalyticPlant.set_mismatch`` / ``payload``)."""
+        e = self.envp[i]
+        ENV_LAYOUT.view(e, "CENTRE")[:] = centre
+        e[ENV_LAYOUT.at.RADIUS] = radius
+        e[ENV_LAYOUT.at.PAYLOAD] = payload
+        cfg = self.config
+        ENV_LAYOUT.view(e, "PLANT")[:] = (
+            mass_scale, mass_scale, friction_scale, 1.0 if cfg.friction else 0.0,
+            1.0 if cfg.wrist_friction else 0.0, plant_payload, cfg.tool_length,
+        )
+        if self._stack_template is not None and self.icfg[ICFG_LAYOUT.at.MODE] != 0:
+            self._load_stack(i, np.array(centre, dtype=np.float64), float(radius), float(payload))
+
+    def reset_envs(self, idx: Sequence[int] | NDArray[np.intp]) -> None:
+        """Put envs ``idx`` at the start state (q0 at rest, clock 0; their stacks were
+        reset by :meth:`set_scenario`)."""
+        self.state[idx, :6] = self.q0
+        self.state[idx, 6:] = 0.0
+        self.k[idx] = 0
+        self.tau_prev[idx] = 0.0
+        self.z_prev[idx] = 0.0
+
+    def set_state(self, q: Arr, qd: Arr, sel: NDArray[np.bool_]) -> None:
+        """Joint state (N, 6) q (rad), qd (rad/s) of the envs in ``sel`` (clock kept)."""
+        self.state[sel, :6] = q[sel]
+        self.state[sel, 6:] = qd[sel]
+        self.observe(sel)
+
+    def observe(self, sel: NDArray[np.bool_]) -> None:
+        """Measure (with the error rate) and observe the envs in ``sel``."""
+        _batch.batch_observe(
+            self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab,
+            np.ascontiguousarray(sel, dtype=np.bool_), self.state, self.k, self.envp,
+            self.rec, self.obs,
+        )
+        self._check()
+
+    def step(self, actions: Arr, skip: NDArray[np.bool_]) -> None:
+        """One env step of every env: ``actions`` (N, 6) float64 in [-1, 1]; ``skip`` (N,)
+        the envs reset for this step (they ignore their action). Results in
+        :attr:`rec` (REC_LAYOUT rows) and :attr:`obs`."""
+        _batch.batch_step(
+            self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, skip,
+            self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.ii, self.ff,
+            self.rs, self.buf, self.sst, self.tb, self.tc, self.tse, self._theta,
+            self.rec, self.obs,
+        )
+        self._check()
+
+    def _check(self) -> None:
+        status = self.rec[:, REC_LAYOUT.at.STATUS]
+        if status.any():
+            bad = np.flatnonzero(status)
+            code = int(status[bad[0]])
+            what = (
+                "the control stack's compiled step (reference, controller or null-space "
+                "projection)" if code < _batch.ERR_RATE
+                else "the task error rate (Euler-rate matrix singular: sin(beta) = 0)"
+            )
+            raise BatchKernelError(f"envs {bad.tolist()}: {what} failed (status {code})")
+
+    def field(self, name: str) -> Arr:
+        """The (N, width) view of one :data:`REC_LAYOUT` field of :attr:`rec`."""
+        return REC_LAYOUT.view(self.rec, name)
+
+
+def _stack_packs(
+    stack: Any, rk: Any, cp: Any, ap: Any, stask: int, sm: int, ct_l6: float
+) -> tuple[np.ndarray, np.ndarray]:
+    from puma_gym.fast.stack import pack_stack
+
+    return pack_stack(stack, rk, cp, ap, stask, sm, ct_l6)
