@@ -91,6 +91,12 @@ DIVERGENCE_BOUND = Plant.DIVERGENCE_BOUND
 """Joint states (rad, rad/s) at or beyond this magnitude count as divergence (as the plants)."""
 _M = MEASURE_LAYOUT.at
 _REC = REC_LAYOUT
+# plain-int offsets for the per-step Python code (IntEnum lookups cost ~0.2 us each)
+_REC_SLICES = {k: REC_LAYOUT.slice(k) for k in REC_LAYOUT.widths}
+_M_E, _M_D2, _M_D3 = (MEASURE_LAYOUT.offset[k] for k in ("E", "D2", "D3"))
+_R_CLEARANCE, _R_COST, _R_N_DONE, _R_REWARD, _R_CODE = (
+    REC_LAYOUT.offset[k] for k in ("CLEARANCE", "COST", "N_DONE", "REWARD", "CODE")
+)
 
 
 @lru_cache(maxsize=8)
@@ -224,6 +230,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
         self._kernel = BatchKernel(n, self._kernel_config(tpl))
+        self._mask_keys: tuple[str, ...] | None = None
 
     def _kernel_config(self, tpl: Any) -> BatchConfig:
         """The compiled step's configuration, read from the validated template env."""
@@ -503,9 +510,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             raise
         rec = kern.rec.copy()  # one copy per step: every info array is a view of it
         obs = kern.obs.copy()
-        at = _REC.at
-        reward = rec[:, at.REWARD].copy()
-        code = rec[:, at.CODE].astype(np.int8)
+        reward = rec[:, _R_REWARD].copy()
+        code = rec[:, _R_CODE].astype(np.int8)
         terminated = code != 0
         truncated = ~terminated & (kern.k * self.dt >= self._t_end)
         info: dict[str, Any] = {}
@@ -569,25 +575,27 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         of the kernel's record) with gymnasium's ``_key`` masks."""
         n = self.num_envs
         m = self.m
-        at = _REC.at
         ones = np.ones(n, dtype=bool)
         kern = self._kernel
-        meas = _REC.view(rec, "MEAS")
-        tau = _REC.view(rec, "TAU")
-        clear = _REC.view(rec, "CLEAR")
-        terms = _REC.view(rec, "TERMS")
-        ex_d = _REC.view(rec, "EX_D")
+        sl = _REC_SLICES
+        meas = rec[:, sl["MEAS"]]
+        tau = rec[:, sl["TAU"]]
+        clear = rec[:, sl["CLEAR"]]
+        terms = rec[:, sl["TERMS"]]
+        ex_d = rec[:, sl["EX_D"]]
+        ex_err = rec[:, sl["EX_ERR"]]
+        state = kern.state.copy()
         info: dict[str, Any] = {
-            "q": kern.state[:, :6].copy(),
-            "qd": kern.state[:, 6:].copy(),
+            "q": state[:, :6],
+            "qd": state[:, 6:],
             "tau": tau,
-            "tau_cmd": _REC.view(rec, "TAU_CMD"),
-            "task_error": meas[:, _M.E : _M.E + m],
-            "D2": meas[:, _M.D2],
-            "D3": meas[:, _M.D3],
-            "clearance": rec[:, at.CLEARANCE],
+            "tau_cmd": rec[:, sl["TAU_CMD"]],
+            "task_error": meas[:, _M_E : _M_E + m],
+            "D2": meas[:, _M_D2],
+            "D3": meas[:, _M_D3],
+            "clearance": rec[:, _R_CLEARANCE],
             "clearance_links": {2: clear[:, 0], 3: clear[:, 1], "_2": ones, "_3": ones},
-            "cost": rec[:, at.COST],
+            "cost": rec[:, _R_COST],
             "t": kern.k * self.dt,
             "reward_terms": {
                 "tracking": terms[:, 0],
@@ -601,7 +609,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             "diverged": code == DIVERGED,
             "action_clipped": clipped,
             "saturated": np.abs(tau) >= _SAT,
-            "self_motion": _REC.view(rec, "SELF_MOTION"),
+            "self_motion": rec[:, sl["SELF_MOTION"]],
             "mismatch": {
                 "mass": self._mismatch[:, 0].copy(),
                 "friction": self._mismatch[:, 1].copy(),
@@ -614,16 +622,19 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             "obstacle_centre": self._centre.copy(),
             "obstacle_radius": self._radius.copy(),
             "mujoco_warnings": {},
-            "inner_max_abs_tau": _REC.view(rec, "EX_TAU"),
-            "inner_max_abs_task_error": rec[:, at.EX_ERR : at.EX_ERR + m],
+            "inner_max_abs_tau": rec[:, sl["EX_TAU"]],
+            "inner_max_abs_task_error": ex_err[:, :m],
             "inner_min_D2": ex_d[:, 0],
             "inner_min_D3": ex_d[:, 1],
             "inner_min_clearance": ex_d[:, 2],
-            "inner_abs_dtau_sum": _REC.view(rec, "EX_DTAU"),
-            "inner_steps": rec[:, at.N_DONE].astype(np.int64),
+            "inner_abs_dtau_sum": rec[:, sl["EX_DTAU"]],
+            "inner_steps": rec[:, _R_N_DONE].astype(np.int64),
         }
-        for key in list(info):
-            info[f"_{key}"] = ones
+        keys = self._mask_keys
+        if keys is None:  # the "_key" masks of gymnasium's vector info, one per key
+            keys = self._mask_keys = tuple(f"_{k}" for k in info)
+        for key in keys:
+            info[key] = ones
         return info
 
     def close_extras(self, **kwargs: Any) -> None:

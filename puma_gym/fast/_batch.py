@@ -86,20 +86,21 @@ def rk4(x, tau, h, substeps, mp, out):
     """``substeps`` classical RK4 steps of size h of the closed-form model ``mp`` (state x =
     (q, qd), torque held), as ``AnalyticPlant._rk4`` (same expressions); False if A(q) was not
     positive definite at a stage (the plant's arithmetic failure: divergence)."""
-    a = np.empty(11)
-    bias = np.empty(6)
-    b = np.empty(6)
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    q = np.empty(6)
-    v = np.empty(6)
-    qs = np.empty(6)
-    vs = np.empty(6)
-    v2 = np.empty(6)
-    v3 = np.empty(6)
-    v4 = np.empty(6)
+    w = np.empty(11 + 13 * 6)  # one allocation for every temporary (views below)
+    a = w[0:11]
+    bias = w[11:17]
+    b = w[17:23]
+    k1 = w[23:29]
+    k2 = w[29:35]
+    k3 = w[35:41]
+    k4 = w[41:47]
+    q = w[47:53]
+    v = w[53:59]
+    qs = w[59:65]
+    vs = w[65:71]
+    v2 = w[71:77]
+    v3 = w[77:83]
+    v4 = w[83:89]
     for j in range(6):
         q[j] = x[j]
         v[j] = x[6 + j]
@@ -237,6 +238,7 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
     tl = cfg[C.TL:C.TL + 6]
     code = 0
     n_done = 0
+    fresh = False  # rec holds the measurement (with the rate) of the current state
     if not skip[i]:
         a = actions[i]
         cmd = np.empty(6)
@@ -308,10 +310,13 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
             if not ok:
                 code = DIVERGED
                 break
+            fresh = False
             for j in range(12):
                 x[j] = new[j]
             kk[i] += 1
-            _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], False, r)
+            last = rr == repeat - 1  # the last planned inner step: measure the rate too
+            st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], last, r)
+            fresh = last and st == OK
             _reward_terms(icfg, cfg, r, tau, terms)
             for j in range(3):
                 r[R.TERMS + j] += terms[j]
@@ -359,9 +364,10 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
         r[R.REWARD] = r[R.TERMS] + r[R.TERMS + 1] + r[R.TERMS + 2]
     r[R.CODE] = code
     r[R.N_DONE] = n_done
-    st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], True, r)
-    if st != OK and r[R.STATUS] == 0.0:
-        r[R.STATUS] = ERR_RATE + st
+    if not fresh:
+        st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], True, r)
+        if st != OK and r[R.STATUS] == 0.0:
+            r[R.STATUS] = ERR_RATE + st
     if n_done == 0:  # no inner step: the extrema of the current measurement
         for j in range(m):
             r[R.EX_ERR + j] = abs(r[R.MEAS + M.E + j])

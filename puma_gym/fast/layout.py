@@ -45,15 +45,16 @@ class Layout:
         self.name = name
         self.size = off
         self.at = IntEnum(name, {**starts, "SIZE": off})  # type: ignore[misc]
+        self.offset: dict[str, int] = dict(starts)  # plain ints (enum lookups are slow)
+        self._slices = {k: slice(v, v + self.widths[k]) for k, v in starts.items()}
 
     def slice(self, field: str) -> slice:
         """The buffer slice of ``field``."""
-        start = int(self.at[field])
-        return slice(start, start + self.widths[field])
+        return self._slices[field]
 
     def view(self, buf: np.ndarray, field: str) -> np.ndarray:
         """``buf[..., slice(field)]`` (a view: writes go to the buffer)."""
-        return buf[..., self.slice(field)]
+        return buf[..., self._slices[field]]
 
     def zeros(self, dtype: type = np.float64) -> np.ndarray:
         """A zeroed buffer of this layout."""

@@ -37,4 +37,4 @@ def test_measure_equals_numpy(task):
                          ("task_error_rate", rate)):
             assert close(ref, out[L[key]][:m]), key
         d2, d3 = link_distances(q, ob, L6)
-        assert close(d2, out[25]) and close(d3, out[26])
+        assert close(d2, out[L["D2"]]) and close(d3, out[L["D3"]])
