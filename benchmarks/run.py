@@ -456,14 +456,80 @@ def bench_vector(t: Table, s: Settings) -> None:
     for n in (1, 8, 64):
         t.guarded(sec, f"SyncVectorEnv N={n}", lambda n=n: sync_row(n))
 
-    def batched_row(n_envs: int) -> Row:
+    floor: dict[int, float] = {}
+
+    def floor_row(n_envs: int) -> Row:
+        """N bare compiled plant steps (RK4 of the closed-form model, prange over envs): the
+        floor of the batched env's inner step, measured in this run."""
+        import numba
+
+        from puma_gym.fast._batch import ENV_LAYOUT, batch_plant_step
+        from puma_gym.fast.pieces import _model_params
+        from puma_gym.robot.dynamics import ClosedFormModel
+        from puma_gym.robot.params import TORQUE_LIMITS
+
+        mp0 = _model_params(ClosedFormModel(payload=0.0))
+        assert mp0 is not None and mp0.size == ENV_LAYOUT.widths["PLANT"]
+        mp = np.tile(mp0, (n_envs, 1))
+        q0 = np.array([0.0, -0.5, 0.3, 0.3, 0.9, 0.2])
+        state = np.tile(np.concatenate([q0, np.zeros(6)]), (n_envs, 1))
+        ok = np.zeros(n_envs, dtype=np.bool_)
+        tl = np.asarray(TORQUE_LIMITS, dtype=np.float64)
+        state0 = state.copy()
+        k = {"k": 0}
+
+        def run(n: int) -> None:
+            j = k["k"]
+            for _ in range(n):
+                tau = np.ascontiguousarray(np.tile(actions[j % len(actions)] * tl, (n_envs, 1)))
+                batch_plant_step(state, tau, 1e-3, 1, mp, ok)
+                j += 1
+                if j % 500 == 0:
+                    state[:] = state0
+            k["k"] = j
+
+        steps = max(20, s.block // n_envs)
+        row = time_blocks(run, Settings(steps, max(3, s.repeats // 2), 5), steps_per_call=n_envs)
+        row.rate = 1e6 / row.us
+        floor[n_envs] = row.rate
+        row.note = (
+            f"floor: {n_envs} bare compiled RK4 plant steps per call (numba prange, "
+            f"{numba.get_num_threads()} threads), no control/measurement/reward"
+        )
+        return row
+
+    def batched_row(n_envs: int, mode: str = "torque") -> Row:
+        import numba
+
         from puma_gym.envs.batched import make_batched_env
 
-        note = f"puma_gym.envs.batched.make_batched_env, N = {n_envs}"
-        return vector_row(make_batched_env(num_envs=n_envs), n_envs, note)
+        kw: dict[str, Any] = {"num_envs": n_envs}
+        if mode == "self_motion":
+            kw["action_mode"] = "self_motion"
+        venv = make_batched_env(**kw)
+        rep = int(venv.action_repeat)
+        args = ", ".join(f"{k}={v!r}" for k, v in kw.items())
+        note = (
+            f"puma_gym.envs.batched.make_batched_env({args}), compiled N-env kernel, "
+            f"{numba.get_num_threads()} threads"
+        )
+        row = vector_row(venv, n_envs, note)
+        if rep > 1 and row.us is not None and row.rate is not None:  # per inner step
+            row.us /= rep
+            row.rate *= rep
+            if row.spread is not None:
+                row.spread = (row.spread[0] / rep, row.spread[1] / rep)
+            row.note += f"; smc_mdi1 + clik stack, {rep} inner steps per env.step"
+        if n_envs in floor and row.rate:
+            row.note += f"; {row.rate / floor[n_envs]:.2f}x the floor's rate"
+        return row
 
+    t.guarded(sec, "compiled plant floor N=64", lambda: floor_row(64))
     for n in (1, 8, 64):
         t.guarded(sec, f"batched env N={n}", lambda n=n: batched_row(n))
+    t.guarded(
+        sec, "batched env N=64 self-motion", lambda: batched_row(64, "self_motion")
+    )
 
 
 def bench_peer(t: Table, s: Settings) -> None:

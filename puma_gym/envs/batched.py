@@ -1,10 +1,12 @@
 """``BatchedPuma560AvoidEnv``: N copies of ``Puma560Avoid-v0`` (analytic plant) stepped together.
 
-A :class:`gymnasium.vector.VectorEnv` whose N environments share one set of numpy arrays:
-the closed-form dynamics, RK4, kinematics, distances, rewards and observations are
-computed for all N at once (:mod:`puma_gym.envs.batched_dynamics`), so the per-env cost of
-an inner step falls well below the single env's. :class:`BatchedSB3VecEnv` adapts it to
-Stable-Baselines3::
+A :class:`gymnasium.vector.VectorEnv` whose N environments are stepped by one compiled call
+(:class:`puma_gym.fast.batch.BatchKernel`, a numba kernel looping over the envs with
+``prange``): per env the command (torque, or the fused control stack of the self-motion
+mode), the closed-form plant's RK4, the measurement, the reward terms and the observation,
+with the same compiled pieces the single env runs. This module keeps what is Gymnasium:
+validation (through a template single env), scenario draws, autoreset and the info dicts.
+:class:`BatchedSB3VecEnv` adapts it to Stable-Baselines3::
 
     from puma_gym.envs.batched import BatchedPuma560AvoidEnv, BatchedSB3VecEnv
     envs = BatchedPuma560AvoidEnv(64, mismatch=0.2, payload_range=(250, 315))
@@ -23,17 +25,16 @@ default, ``SAME_STEP`` on request).
 
 Differences from ``SyncVectorEnv`` of single envs:
 
-* numbers agree to rounding, not bitwise (other associations of the same sums, another
-  exact 6x6 / 5x5 solver); measured over hundreds of steps: ~1e-13 in the observations,
-  ~1e-15 in q, qd; torques of the self-motion mode ~1e-9 N m (high-gain SMC);
-* info arrays computed afresh each step are returned as transposed views (not
+* numbers agree to rounding (the plant's RK4 and the control stack are the same
+  expressions as the single env's numpy plant and compiled stack; the rewards and
+  observations differ in the last bits where numpy sums in another order);
+* the info arrays of one step are views of one copy of the kernel's record (not
   C-contiguous), and all ``_key`` masks of one info dict are one shared array;
   ``mujoco_warnings`` is always ``{}``;
-* divergence is detected from the state (non-finite or beyond ``DIVERGENCE_BOUND``); the
-  scalar plant also treats arithmetic exceptions as divergence, which for finite states
-  cannot occur (A(q) is positive definite);
+* divergence: a state non-finite or beyond ``DIVERGENCE_BOUND``, or a mass matrix that is
+  not positive definite at an RK4 stage (the scalar plant's arithmetic failure);
 * extra: ``set_state(q, qd, mask)`` (tests and diagnostics), ``full_info=False`` (skip the
-  info dict, about 15 % of a torque step at N = 64);
+  info dict);
 * supported: ``plant="analytic"``; ``action_mode="torque"`` (any task, any
   ``action_repeat``); ``action_mode="self_motion"`` with ``base_controller="smc_mdi1"``,
   ``reference_mode="clik"``, ``avoidance="none"`` and ``task="thesis"`` or ``"position"``
@@ -41,21 +42,9 @@ Differences from ``SyncVectorEnv`` of single envs:
   ``Puma560AvoidRedundant-v0``). Other configurations raise ``NotImplementedError``. No
   rendering.
 
-Cost (this 2-core machine shared with other jobs; ``python -m puma_gym.envs.batched``;
-"best" = the best block of 10 steps, i.e. without preemption, "CPU" = median on thread CPU
-time), inner steps per second in aggregate:
-
-==================  ==========  ==========  ===========  ===========================
-mode                N = 1       N = 8       N = 64       one single env (best block)
-==================  ==========  ==========  ===========  ===========================
-torque, best        3,300       25,500      155,000      6,100 (SyncVectorEnv x64:
-torque, CPU         2,800       22,800      120,000      4,100)
-self_motion, best   2,100       15,500      90,000       2,600
-==================  ==========  ==========  ===========  ===========================
-
-At N = 64 an inner step costs about 6.5 us per env in torque mode (0.4 ms per batched
-step) against about 160 us for the single env; at N = 1 the batched env is about half as
-fast as the single env (numpy call overhead on one-element arrays).
+Cost: ``make bench`` (section "Vector env") rows ``batched env N=...`` in inner steps per
+second, beside the floor row ``compiled plant floor N=64`` (N bare compiled RK4 steps) and
+``SyncVectorEnv`` of single envs, all measured in the same run.
 """
 
 from __future__ import annotations
@@ -238,7 +227,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         m = self.m
         err, rate = single._error_scales(self.task)
         desired = np.array([single.POSITION_SCALE] * 3 + [single.ANGLE_SCALE] * (m - 3))
-        scales = {
+        scales: dict[str, Any] = {
             "q": single.Q_SCALE, "qd": single.QD_SCALE, "task_error": err,
             "task_error_rate": rate, "task_desired": desired,
             "obstacle_centre": single.POSITION_SCALE, "distances": single.DISTANCE_SCALE,
@@ -460,9 +449,10 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         if not (np.all(np.isfinite(qa)) and np.all(np.isfinite(qda))):
             raise ValueError("q and qd must be finite")
         sel = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        self._kernel.state[sel, :6] = qa[sel]
-        self._kernel.state[sel, 6:] = qda[sel]
-        self._observe(sel)
+        try:
+            self._kernel.set_state(qa, qda, sel)
+        except BatchKernelError as exc:  # the single env raises this from its measurement
+            raise EulerSingularityError(str(exc)) from None
         return self._kernel.obs.copy()
 
     def _observe(self, sel: NDArray[np.bool_]) -> None:

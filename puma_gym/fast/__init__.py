@@ -8,7 +8,13 @@ every compiled piece gives the same numbers to rounding on random states. Entry 
 * ``ControlStack(..., fast=True)`` (or ``stack.fast = True``): one compiled call per control
   step for reference + controller + avoidance;
 * :func:`fast_controller`, :func:`fast_avoidance`: drop-in wrappers of one controller or
-  avoidance method (used by the benchmark and the tests).
+  avoidance method (used by the benchmark and the tests);
+* :class:`puma_gym.fast.batch.BatchKernel`: N analytic-plant envs (command or control
+  stack, RK4, measurement, reward, observation) in one compiled call, ``prange`` over the
+  envs (the batched env runs on it).
+
+Packed buffers are declared once as named layouts (:class:`puma_gym.fast.layout.Layout`):
+the numpy packing code and the kernels index them by the same names.
 
 Kernels are compiled on first use and cached on disk (numba ``cache=True``).
 """

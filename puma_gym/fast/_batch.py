@@ -36,7 +36,10 @@ from puma_gym.fast._kin import OK
 from puma_gym.fast.layout import Layout
 from puma_gym.fast.measure import MEASURE_LAYOUT, measure_core
 
-__all__ = ["CFG_LAYOUT", "ENV_LAYOUT", "ICFG_LAYOUT", "REC_LAYOUT", "batch_step", "batch_observe"]
+__all__ = [
+    "CFG_LAYOUT", "ENV_LAYOUT", "ICFG_LAYOUT", "REC_LAYOUT", "batch_observe", "batch_plant_step",
+    "batch_step", "rk4",
+]
 
 MODE_TORQUE = 0
 MODE_SELF_MOTION = 1
@@ -399,3 +402,16 @@ def batch_observe(icfg, cfg, div, xd_tab, xdd_tab, sel, state, kk, envp, rec, ob
             st = _measure_env(icfg, cfg, xd_tab, xdd_tab, state[i], kk[i], envp[i], True, r)
             r[R.STATUS] = 0.0 if st == OK else ERR_RATE + st
             _observe_env(icfg, cfg, div, state[i], kk[i], envp[i], r, obs[i])
+
+
+@njit(cache=True, parallel=True)
+def batch_plant_step(state, tau, h, substeps, mp, ok):
+    """The floor of :func:`batch_step`: one bare RK4 step of each env's plant (state (N, 12)
+    advanced in place, torques (N, 6), model parameters mp (N, 7)); ok[i]: A stayed SPD.
+    No control, measurement or reward: the benchmark's lower bound per inner step."""
+    for i in prange(state.shape[0]):
+        new = np.empty(12)
+        ok[i] = rk4(state[i], tau[i], h, substeps, mp[i], new)
+        if ok[i]:
+            for j in range(12):
+                state[i, j] = new[j]

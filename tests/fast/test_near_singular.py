@@ -25,7 +25,7 @@ import pytest
 pytest.importorskip("numba")
 
 from puma_gym.fast import _kin  # noqa: E402
-from puma_gym.robot import kinematics  # noqa: E402
+from puma_gym.robot import ik, kinematics  # noqa: E402
 from tests.fast.test_kernels import L6  # noqa: E402
 
 EPS = np.finfo(np.float64).eps
@@ -108,26 +108,18 @@ def test_euler_rows_near_the_euler_singularity():
     n = 0
     worst = 0.0
     while n < 30:
-        q = rng.uniform(-np.pi, np.pi, 6)
-        # beta is the angle of the approach vector z6 from the base z axis: solve q5 so
-        # that z6 is nearly vertical for the other joints' values (search on a grid)
-        best, qbest = np.inf, None
-        for q5 in np.linspace(-np.pi, np.pi, 721):
-            q[4] = q5
-            z = kinematics.frames(q, L6)[7, :3, 2]
-            s = np.hypot(z[0], z[1])
-            if s < best:
-                best, qbest = s, q.copy()
-        assert qbest is not None
-        q = qbest
-        # refine towards a chosen sin(beta) by bisection-free scaling of the offset
+        # a reachable tool position, orientation with the chosen beta (IK solves for q)
+        q_ref = rng.uniform(-np.pi, np.pi, 6)
         target = 10.0 ** rng.uniform(-5.0, -2.0)
-        for _ in range(60):
-            z = kinematics.frames(q, L6)[7, :3, 2]
-            s = float(np.hypot(z[0], z[1]))
-            if abs(s - target) < 0.2 * target:
-                break
-            q[4] += (target - s) * 0.5 * np.sign(q[4] if q[4] else 1.0)
+        T = np.eye(4)
+        T[:3, :3] = kinematics.euler_to_rotation(
+            rng.uniform(-np.pi, np.pi), target, rng.uniform(-np.pi, np.pi)
+        )
+        T[:3, 3] = kinematics.frames(q_ref, L6)[7, :3, 3]
+        try:
+            q = ik.ik_nearest(T, L6, q_ref)
+        except ik.IKUnreachable:  # not reachable with this orientation
+            continue
         z = kinematics.frames(q, L6)[7, :3, 2]
         s = float(np.hypot(z[0], z[1]))
         if not (kinematics.EULER_SINGULARITY_TOL < s < 2e-2):
