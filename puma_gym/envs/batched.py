@@ -495,7 +495,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         try:
             kern.step(a, reset_now)
         except BatchKernelError as exc:
-            if "rate" in str(exc):
+            if exc.kind == "rate":  # the single env raises this from its measurement
                 raise EulerSingularityError(str(exc)) from None
             raise
         rec = kern.rec.copy()  # one copy per step: every info array is a view of it

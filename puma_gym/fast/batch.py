@@ -9,11 +9,12 @@ runs on it (N >= 1); the single env is N = 1 of the same kernel.
 Usage (what an env does)::
 
     kern = BatchKernel(n, config)                     # config: BatchConfig
-    kern.set_scenario(i, centre, radius, payload, plant_params)   # per env, at reset
-    kern.reset_envs(mask, stack=template_stack)       # q0, clock 0, reference reset
-    kern.observe(mask)                                # observation rows of those envs
-    kern.step(actions, skip)                          # actions (N, 6) in [-1, 1]
+    kern.set_scenario(i, centre, radius, payload, mass_scale, friction_scale, plant_payload)
+    kern.reset_envs(idx)                              # q0 at rest, clock 0
+    kern.observe(mask)                                # measurement + observation rows
+    kern.step(actions)                                # actions (N, 6) in [-1, 1]
     kern.rec, kern.obs                                # per-env record (REC_LAYOUT), obs
+    kern.field("TAU")                                 # (N, 6) view of one record field
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from puma_gym.fast import _batch, _ref, _stack
 from puma_gym.fast._batch import CFG_LAYOUT, ENV_LAYOUT, ICFG_LAYOUT, REC_LAYOUT
 from puma_gym.fast._kin import TASK_IDS, TASK_M
 
-__all__ = ["BatchConfig", "BatchKernel", "REC_LAYOUT", "ENV_LAYOUT"]
+__all__ = ["BatchConfig", "BatchKernel", "BatchKernelError", "ENV_LAYOUT", "REC_LAYOUT"]
 
 Arr = NDArray[np.float64]
 
@@ -75,7 +76,14 @@ class BatchConfig:
 
 
 class BatchKernelError(RuntimeError):
-    """A compiled piece failed for some env (singular task Jacobian, Euler singularity)."""
+    """A compiled piece failed for some envs: ``kind`` is ``"stack"`` (the control stack's
+    reference, controller or null-space projection) or ``"rate"`` (the task error rate:
+    the Euler-rate matrix is singular); ``envs`` lists them."""
+
+    def __init__(self, message: str, kind: str, envs: list[int]) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.envs = envs
 
 
 class BatchKernel:
@@ -137,6 +145,7 @@ class BatchKernel:
         self.rec = np.zeros((n, REC_LAYOUT.size))
         self.obs = np.zeros((n, self.div.size))
         self._theta = np.zeros((6, 5))  # the (non-adaptive) controller's unused parameters
+        self._no_skip = np.zeros(n, dtype=np.bool_)
         self._stack_template: Any = None
         if sm:
             self._init_stack(cfg.stack)
@@ -247,10 +256,13 @@ class BatchKernel:
         )
         self._check()
 
-    def step(self, actions: Arr, skip: NDArray[np.bool_]) -> None:
-        """One env step of every env: ``actions`` (N, 6) float64 in [-1, 1]; ``skip`` (N,)
-        the envs reset for this step (they ignore their action). Results in
-        :attr:`rec` (REC_LAYOUT rows) and :attr:`obs`."""
+    def step(self, actions: Arr, skip: NDArray[np.bool_] | None = None) -> None:
+        """One env step of every env: ``actions`` (N, 6) C-contiguous float64 in [-1, 1]
+        (the env validates and clips); ``skip`` (N,) bool: the envs reset for this step
+        (they ignore their action and report their reset state). Results in :attr:`rec`
+        (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`."""
+        if skip is None:
+            skip = self._no_skip
         _batch.batch_step(
             self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, skip,
             self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.ii, self.ff,
@@ -264,12 +276,15 @@ class BatchKernel:
         if status.any():
             bad = np.flatnonzero(status)
             code = int(status[bad[0]])
+            kind = "stack" if code < _batch.ERR_RATE else "rate"
             what = (
                 "the control stack's compiled step (reference, controller or null-space "
-                "projection)" if code < _batch.ERR_RATE
+                "projection)" if kind == "stack"
                 else "the task error rate (Euler-rate matrix singular: sin(beta) = 0)"
             )
-            raise BatchKernelError(f"envs {bad.tolist()}: {what} failed (status {code})")
+            raise BatchKernelError(
+                f"envs {bad.tolist()}: {what} failed (status {code})", kind, bad.tolist()
+            )
 
     def field(self, name: str) -> Arr:
         """The (N, width) view of one :data:`REC_LAYOUT` field of :attr:`rec`."""

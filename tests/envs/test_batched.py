@@ -374,3 +374,19 @@ def test_sb3_adapter_steps_resets_and_trains() -> None:
     assert dones > 0
     model = PPO("MlpPolicy", VecMonitor(venv), n_steps=16, batch_size=32, n_epochs=1, seed=0)
     model.learn(total_timesteps=64)
+
+
+def test_euler_singular_state_raises_as_the_single_env() -> None:
+    """The kernel's failed error rate (sin(beta) = 0) surfaces as the single env's
+    EulerSingularityError, naming the env."""
+    from puma_gym.robot.kinematics import EULER_SINGULARITY_TOL, EulerSingularityError
+
+    q_sing = np.zeros(6)  # the approach vector vertical: beta = 0
+    z = frames(q_sing)[7, :3, 2]
+    assert np.hypot(z[0], z[1]) < EULER_SINGULARITY_TOL
+    env = BatchedPuma560AvoidEnv(2, trajectory=short_trajectory(0.05))
+    _, info = env.reset(seed=0)
+    q = info["q"].copy()
+    q[1] = q_sing
+    with pytest.raises(EulerSingularityError, match=r"envs \[1\]"):
+        env.set_state(q, np.zeros((2, 6)))
