@@ -40,10 +40,11 @@ def main() -> int:
     FastMeasure(thesis_trajectory(), "thesis", 0.05625)(q, q, 0.1, np.zeros(3))
     from puma_gym.envs.batched import make_batched_env  # the N-env kernel (both modes)
 
-    for kw in ({}, {"action_mode": "self_motion"}):
-        venv = make_batched_env(num_envs=2, **kw)
-        venv.reset(seed=0)
-        venv.step(np.zeros((2, 6)))
+    for n in (1, 16):  # the serial and the parallel driver
+        for kw in ({}, {"action_mode": "self_motion"}):
+            venv = make_batched_env(num_envs=n, **kw)
+            venv.reset(seed=0)
+            venv.step(np.zeros((n, 6)))
     print(f"puma_gym.fast: kernels compiled and cached in {time.perf_counter() - t0:.1f} s")
     return 0
 

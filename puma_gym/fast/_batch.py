@@ -38,7 +38,7 @@ from puma_gym.fast.measure import MEASURE_LAYOUT, measure_core
 
 __all__ = [
     "CFG_LAYOUT", "ENV_LAYOUT", "ICFG_LAYOUT", "REC_LAYOUT", "batch_observe", "batch_plant_step",
-    "batch_step", "rk4",
+    "batch_step", "batch_step_serial", "rk4",
 ]
 
 MODE_TORQUE = 0
@@ -390,6 +390,21 @@ def batch_step(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_pr
     for i in prange(state.shape[0]):
         _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
                   z_prev, envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
+
+
+@njit(cache=True)
+def batch_step_serial(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
+                      z_prev, envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+    """:func:`batch_step` on the calling thread (small N: a parallel region's fork and
+    join cost more than the envs' work, and far more on a machine shared with other jobs)."""
+    for i in range(state.shape[0]):
+        _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
+                  z_prev, envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
+
+
+PARALLEL_MIN_ENVS = 16
+"""From this many envs on, :class:`puma_gym.fast.batch.BatchKernel` steps them in parallel
+(``numba.prange``); below, on one thread (:func:`batch_step_serial`)."""
 
 
 @njit(cache=True)

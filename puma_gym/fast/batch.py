@@ -146,6 +146,9 @@ class BatchKernel:
         self.obs = np.zeros((n, self.div.size))
         self._theta = np.zeros((6, 5))  # the (non-adaptive) controller's unused parameters
         self._no_skip = np.zeros(n, dtype=np.bool_)
+        self._step_fn = (
+            _batch.batch_step if n >= _batch.PARALLEL_MIN_ENVS else _batch.batch_step_serial
+        )
         self._stack_template: Any = None
         if sm:
             self._init_stack(cfg.stack)
@@ -263,7 +266,7 @@ class BatchKernel:
         (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`."""
         if skip is None:
             skip = self._no_skip
-        _batch.batch_step(
+        self._step_fn(
             self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, skip,
             self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.ii, self.ff,
             self.rs, self.buf, self.sst, self.tb, self.tc, self.tse, self._theta,

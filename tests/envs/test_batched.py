@@ -390,3 +390,28 @@ def test_euler_singular_state_raises_as_the_single_env() -> None:
     q[1] = q_sing
     with pytest.raises(EulerSingularityError, match=r"envs \[1\]"):
         env.set_state(q, np.zeros((2, 6)))
+
+
+@pytest.mark.parametrize("mode", ["torque", "self_motion"])
+def test_parallel_driver_equals_the_serial_one(mode: str) -> None:
+    """From PARALLEL_MIN_ENVS envs on, the kernel runs the envs in a numba prange; each env's
+    arithmetic is the same function as on the serial driver (which the rollouts above
+    compare with single envs), so the results are bitwise equal, autoresets included."""
+    from puma_gym.fast import _batch
+
+    n = _batch.PARALLEL_MIN_ENVS
+    kw: dict[str, Any] = {"trajectory": short_trajectory(0.05), **RANDOMISED}
+    if mode == "self_motion":
+        kw["action_mode"] = "self_motion"
+    par = BatchedPuma560AvoidEnv(n, **kw)
+    ser = BatchedPuma560AvoidEnv(n, **kw)
+    assert par._kernel._step_fn is _batch.batch_step
+    ser._kernel._step_fn = _batch.batch_step_serial
+    np.testing.assert_array_equal(par.reset(seed=3)[0], ser.reset(seed=3)[0])
+    rng = np.random.default_rng(8)
+    for _ in range(25):
+        actions = rng.uniform(-1.0, 1.0, (n, 6))
+        out_p, out_s = par.step(actions), ser.step(actions)
+        for a, b in zip(out_p[:4], out_s[:4], strict=True):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(out_p[4]["tau"], out_s[4]["tau"])
