@@ -26,9 +26,18 @@ Buffers (all named by a :class:`~puma_gym.fast.layout.Layout`; env i is row i):
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit, prange
+
+# The parallel driver's threads wait at the end of every step. GNU OpenMP (numba's default
+# threading layer here) spins while waiting; on a machine whose cores are shared with other
+# jobs a spinning thread holds a core the other one needs, and a step of 64 envs measured
+# 30x slower (390 us instead of 13 us per env step at load 20 on 2 cores). Passive waiting
+# costs a thread wake-up per step instead. Set before the OpenMP runtime starts (the first
+# parallel call); an explicit OMP_WAIT_POLICY (e.g. "active" on a dedicated machine) wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from puma_gym.fast import _stack
 from puma_gym.fast._ctrl import mass_and_bias, mass_solve
