@@ -646,7 +646,7 @@ class Puma560AvoidEnv(gym.Env):
 def build_stack(cfg: EnvConfig) -> Any:
     """The self-motion mode's control stack of ``cfg`` (its base controller, avoidance and
     reference on the nominal scenario), on the compiled path."""
-    from baselines import make_stack  # lazy: keeps gym.make light in torque mode
+    from puma_gym.control import make_stack  # lazy: keeps gym.make light in torque mode
 
     stack = make_stack(
         cfg.base_controller,

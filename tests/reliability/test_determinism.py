@@ -129,7 +129,7 @@ BATCHED_REWARD_ATOL = 1e-12
 @pytest.mark.parametrize(("env_id", "plant"), BATCHED_CONFIGS, ids=[f"{e}/{p}" for e, p in BATCHED_CONFIGS])
 def test_batched_env_matches_the_single_env_to_rounding(env_id: str, plant: str) -> None:
     """D1 (decided): not bitwise. BatchedPuma560AvoidEnv evaluates the single env's
-    formulas with numpy array kernels over the batch (puma_gym/envs/batched_dynamics.py:
+    formulas with numpy array kernels over the batch (puma_gym/fast/_batch.py:
     vectorised RK4, reductions, Gauss-Jordan inverses), in another operation order than
     the single env's scalar code, so results differ in the last bits from the first step on
     (the scaled task error already at reset, 5.6e-14). Bitwise identity would mean running
