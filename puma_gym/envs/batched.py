@@ -281,7 +281,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             divergence_bound=float(DIVERGENCE_BOUND),
             substeps=int(getattr(plant, "substeps", 1)),
             friction=bool(plant.friction),
-            wrist_friction=bool(getattr(plant.model, "wrist_friction", False)),
+            wrist_friction=bool(getattr(getattr(plant, "model", None), "wrist_friction", False)),
             action_mode=self.action_mode,
             self_motion_scale=float(cfg.self_motion_scale),
             ramp=cfg.self_motion_hold == "first_order",

@@ -16,7 +16,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,8 +29,34 @@ from puma_gym.robot.params import TORQUE_LIMITS
 from puma_gym.task.obstacle import Obstacle, capsule_clearance
 from puma_gym.task.trajectory import ReachabilityReport, Trajectory, check_reachable, joint_path
 
-if TYPE_CHECKING:
-    from puma_gym.envs.config import EnvConfig
+
+class ScenarioConfig(Protocol):
+    """What :class:`ScenarioSampler` reads of a validated config (an
+    :class:`~puma_gym.envs.config.EnvConfig`; a protocol, so that this module, which the
+    config imports for its bounds, does not import the config back)."""
+
+    @property
+    def trajectory(self) -> Trajectory: ...
+    @property
+    def tool_length(self) -> float: ...  # m
+    @property
+    def ik_branch(self) -> IKBranch: ...
+    @property
+    def obstacle_centre(self) -> NDArray[np.float64]: ...  # m, base frame
+    @property
+    def obstacle_radius(self) -> float: ...  # m
+    @property
+    def obstacle_offset_range(self) -> Any: ...
+    @property
+    def obstacle_radius_range(self) -> Any: ...
+    @property
+    def payload(self) -> float: ...  # N
+    @property
+    def payload_range(self) -> Any: ...
+    @property
+    def mismatch(self) -> float: ...
+    @property
+    def q0(self) -> NDArray[np.float64]: ...  # rad, start configuration
 
 __all__ = [
     "Scenario",
@@ -360,7 +386,7 @@ class ScenarioSampler:
     trajectory and the episode's obstacle to be placeable (ValueError naming the option).
     """
 
-    def __init__(self, config: EnvConfig) -> None:
+    def __init__(self, config: ScenarioConfig) -> None:
         self.config = config
 
     def check_options(self, options: Any) -> Mapping[str, Any]:

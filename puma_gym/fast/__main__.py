@@ -7,6 +7,7 @@ after installing (e.g. in the install step) so tests, benchmarks and episodes st
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,8 @@ def main() -> int:
     from puma_gym.envs.batched import make_batched_env  # the N-env kernel (both modes)
 
     for n in (1, 16):  # the serial and the parallel driver
-        for kw in ({}, {"action_mode": "self_motion"}):
+        kws: tuple[dict[str, Any], ...] = ({}, {"action_mode": "self_motion"})
+        for kw in kws:
             venv = make_batched_env(num_envs=n, **kw)
             venv.reset(seed=0)
             venv.step(np.zeros((n, 6)))

@@ -1027,7 +1027,7 @@ class MovingObstacle:
         missing = needed - set(data)
         if kind in OBSTACLE_PATH_KINDS and missing:
             raise ValueError(f"obstacle path ({kind}) is missing keys {sorted(missing)}")
-        return cls(**data)  # type: ignore[arg-type]
+        return cls(**data)
 
 
 def _frozen_vec3(x: object, name: str) -> NDArray[np.float64]:
