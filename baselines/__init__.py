@@ -29,6 +29,7 @@ from baselines.smc import CONTROLLERS as _SMC
 from baselines.stack import ControlStack
 from puma_gym.avoidance import AVOIDANCE_METHODS, make_avoidance
 from puma_gym.plant.base import validate_dt, validate_payload
+from puma_gym.readings import Reading, coerce_reading, method2_gain_scale
 from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.ik import IKBranch
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, TORQUE_LIMITS
@@ -76,9 +77,13 @@ def make_controller(
     task: str = "thesis",
     tool_length: float = DEFAULT_TOOL_LENGTH,
     payload: float | None = None,
+    reading: Reading | str | None = None,
     **params: Any,
 ) -> Controller:
     """Build controller ``name`` with its thesis gains, overridden by ``params``.
+
+    ``reading`` (:mod:`puma_gym.readings`, default ``"consistent"``): its
+    ``payload_jacobian`` is given to the nominal model of the model-based laws.
 
     ``payload`` (N) is the nominal payload known to model-based laws (None: the thesis
     test's value; else in [0, 1000] N). Model-free laws (CASIF) ignore the model, and so the
@@ -94,8 +99,9 @@ def make_controller(
         kwargs.update(task=task, tool_length=tool_length, nominal_payload=payload)
     elif name in _MODEL_BASED:
         kwargs.update(tool_length=tool_length, nominal_payload=payload)
+    rd = coerce_reading(reading)
     try:
-        return cls(**kwargs)
+        ctrl = cls(**kwargs)
     except TypeError as exc:  # an unknown keyword: say which and what is allowed
         import inspect
 
@@ -103,30 +109,60 @@ def make_controller(
             p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "kwargs")
         )
         raise ValueError(f"{name}: {exc}; allowed parameters: {allowed}") from None
+    if rd.payload_jacobian != "geometric":
+        _rebuild_model(ctrl, getattr(getattr(ctrl, "model", None), "payload", 0.0), rd)
+    return ctrl
+
+
+def _rebuild_model(controller: Controller, payload: float, reading: Reading | None = None) -> None:
+    """Give ``controller`` a new nominal ClosedFormModel with ``payload`` (N) (and the
+    reading's payload Jacobian, else the model's own)."""
+    model = getattr(controller, "model", None)
+    if not isinstance(model, ClosedFormModel):
+        return
+    jac = model.payload_jacobian if reading is None else reading.payload_jacobian
+    controller.model = ClosedFormModel(  # type: ignore[attr-defined]
+        payload=payload,
+        tool_length=model.tool_length,
+        friction=model.friction,
+        wrist_friction=model.wrist_friction,
+        payload_jacobian=jac,
+    )
 
 
 def _set_nominal_payload(controller: Controller, payload: float) -> None:
     model = getattr(controller, "model", None)
     # the payload decoded from an observation carries rounding: rebuild only on a real change
     if isinstance(model, ClosedFormModel) and abs(model.payload - payload) > 1e-6:
-        controller.model = ClosedFormModel(  # type: ignore[attr-defined]
-            payload=payload,
-            tool_length=model.tool_length,
-            friction=model.friction,
-            wrist_friction=model.wrist_friction,
-        )
+        _rebuild_model(controller, payload)
 
 
 class _Stack(ControlStack):
     """A ControlStack that can be re-targeted to an episode's obstacle and payload."""
 
     def __init__(
-        self, *args: Any, avoidance_name: str, avoidance_params: dict[str, Any], **kw: Any
+        self,
+        *args: Any,
+        avoidance_name: str,
+        avoidance_params: dict[str, Any],
+        reading: Reading | None = None,
+        **kw: Any,
     ):
+        self.reading = coerce_reading(reading)
         super().__init__(*args, **kw)
         self._avoidance_name = avoidance_name
         self._avoidance_params = avoidance_params
         self._obstacle: Obstacle | None = None
+
+    def _set_fast(self, value: bool) -> None:
+        if value and not self.reading.is_consistent:
+            raise ValueError(
+                f"fast=True has no compiled path for reading {self.reading.name!r} "
+                f"({self.reading.differences()}); use fast=False"
+            )
+        ControlStack.fast.fset(self, value)  # type: ignore[attr-defined]
+
+    fast = property(ControlStack.fast.fget, _set_fast, doc=ControlStack.fast.__doc__)
 
     def set_scenario(self, obstacle: Obstacle, payload: float) -> None:
         """Use this episode's obstacle (known, as in the thesis) and nominal payload."""
@@ -155,9 +191,16 @@ def make_stack(
     avoidance_params: dict[str, Any] | None = None,
     reference_params: dict[str, Any] | None = None,
     avoidance_projection: str = "none",
+    reading: Reading | str | None = None,
     **controller_params: Any,
 ) -> _Stack:
-    """Reference generator + controller + avoidance for one scenario (see ControlStack)."""
+    """Reference generator + controller + avoidance for one scenario (see ControlStack).
+
+    ``reading`` (:mod:`puma_gym.readings`, default ``"consistent"``): the thesis reading's
+    switches that concern the control stack (nominal payload Jacobian, method-2 gain); a
+    non-consistent reading runs on the numpy path only.
+    """
+    rd = coerce_reading(reading)
     _check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
     if not isinstance(reference_mode, str) or reference_mode not in REFERENCE_MODES:
         raise ValueError(
@@ -170,10 +213,21 @@ def make_stack(
             raise ValueError(f"ik_branch: {exc}") from None
     traj = _trajectory(trajectory)
     ctrl = make_controller(
-        controller, task=task, tool_length=tool_length, payload=payload, **controller_params
+        controller,
+        task=task,
+        tool_length=tool_length,
+        payload=payload,
+        reading=rd,
+        **controller_params,
     )
     obstacle = obstacle if obstacle is not None else Obstacle()
     av_params = dict(avoidance_params or {})
+    if rd.method2_gain != "method1_scale" and avoidance == "repulsive_torques":
+        if "gain" in av_params:
+            raise ValueError(
+                f"avoidance_params['gain'] conflicts with reading.method2_gain={rd.method2_gain!r}"
+            )
+        av_params["gain"] = method2_gain_scale(rd)
     av = make_avoidance(avoidance, obstacle, tool_length, **av_params)
     ref = JointReferenceGenerator(
         traj,
@@ -182,6 +236,11 @@ def make_stack(
         mode=reference_mode,  # type: ignore[arg-type]  # checked above (REFERENCE_MODES)
         branch=ik_branch,
         **dict(reference_params or {}),
+        **(
+            {"velocity_jacobian": rd.reference_jacobian}
+            if rd.reference_jacobian != "euler_task"
+            else {}
+        ),
     )
     stack = _Stack(
         ctrl,
@@ -192,6 +251,7 @@ def make_stack(
         avoidance_projection=avoidance_projection,
         avoidance_name=avoidance,
         avoidance_params=av_params,
+        reading=rd,
     )
     stack._obstacle = obstacle
     return stack

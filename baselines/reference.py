@@ -86,6 +86,7 @@ from puma_gym.robot.kinematics import (
     check_task,
     euler_zyz,
     frames,
+    geometric_jacobian_from_frames,
     task_coordinates_from_frames,
     task_dim,
     task_error,
@@ -196,6 +197,7 @@ class JointReferenceGenerator:
         free_coordinate: Literal["min_norm", "hold", "trajectory"] = "min_norm",
         free0: float | Sequence[float] | None = None,
         fast: bool = False,
+        velocity_jacobian: Literal["euler_task", "geometric_rows"] = "euler_task",
     ) -> None:
         if not callable(getattr(trajectory, "sample", None)):
             raise TypeError("trajectory must have a sample(t) -> (X_d, Xd_dot, Xdd_d) method")
@@ -228,6 +230,17 @@ class JointReferenceGenerator:
                 "(or gamma_d(t) for the thesis task)"
             )
         self.free_coordinate = free_coordinate
+        # issue 15, hypothesis 3 (puma_gym.readings, field reference_jacobian): the J of
+        # qd_d = J+ Xd_dot is the exact task Jacobian, or the thesis's geometric rows
+        # (vx, vy, vz, wx, wy) applied to the (alpha, beta) rates (thesis mode and task only)
+        if velocity_jacobian not in ("euler_task", "geometric_rows"):
+            raise ValueError(
+                "velocity_jacobian must be 'euler_task' or 'geometric_rows', "
+                f"got {velocity_jacobian!r}"
+            )
+        if velocity_jacobian == "geometric_rows" and (mode != "thesis" or self.task != "thesis"):
+            raise ValueError("velocity_jacobian='geometric_rows' needs mode='thesis', task='thesis'")
+        self.velocity_jacobian = velocity_jacobian
         n_free = len(_FREE_EULER[self.task])
         if free0 is None:
             self.free0: Vec | None = None
@@ -256,6 +269,8 @@ class JointReferenceGenerator:
 
     @fast.setter
     def fast(self, value: bool) -> None:
+        if value and self.velocity_jacobian != "euler_task":
+            raise ValueError("fast=True has no compiled velocity_jacobian='geometric_rows'")
         if value and self._fast is None:
             from puma_gym.fast.reference import ReferenceKernel
 
@@ -413,6 +428,12 @@ class JointReferenceGenerator:
         self._t = t
         return ref
 
+    def jacobian(self, q: Vec) -> Vec:
+        """The (m, 6) Jacobian whose J+ and null space this reference uses at ``q``."""
+        if self.velocity_jacobian == "geometric_rows":
+            return _geometric_rows(q, self.tool_length)
+        return task_jacobian_from_frames(frames(q, self.tool_length), self.task)
+
     # --- modes -------------------------------------------------------------------------
     def _null_term(self, q: Vec, qdot: Vec, jac: Vec, jjt: Vec, r: Vec) -> Vec:
         """``N Jdot^T (J J^T)^-1 r`` (zero for the "thesis" task, see module docstring)."""
@@ -452,12 +473,15 @@ class JointReferenceGenerator:
         fr = frames(q, self.tool_length)
         if self.task == "thesis":
             self._free_prev = free_coordinates(fr, self.task)
-        jac = task_jacobian_from_frames(fr, self.task)
-        jjt = jac @ jac.T
-        qd0 = jac.T @ np.linalg.solve(jjt, xd_dot)
-        st = task_state_from_frames(fr, qd0, self.task)
-        qdd0 = jac.T @ np.linalg.solve(jjt, xdd_d - st.Jdot_qd)
-        qdd0 = qdd0 + self._null_term(q, qd0, jac, jjt, xd_dot)
+        if self.velocity_jacobian == "geometric_rows":
+            qd0, qdd0 = _geometric_rows_rates(q, self.tool_length, xd_dot, xdd_d)
+        else:
+            jac = task_jacobian_from_frames(fr, self.task)
+            jjt = jac @ jac.T
+            qd0 = jac.T @ np.linalg.solve(jjt, xd_dot)
+            st = task_state_from_frames(fr, qd0, self.task)
+            qdd0 = jac.T @ np.linalg.solve(jjt, xdd_d - st.Jdot_qd)
+            qdd0 = qdd0 + self._null_term(q, qd0, jac, jjt, xd_dot)
         self._qd0, self._qdd0 = qd0, qdd0
         qd = qd0 if qs is None else qd0 + qs
         return Reference(t, x_d, xd_dot, xdd_d, q.copy(), qd, qdd0.copy())
@@ -488,3 +512,27 @@ class JointReferenceGenerator:
             qdd = qdd + qs_ddot - jac.T @ np.linalg.solve(jjt, jac @ qs_ddot)
         self._qd, self._qdd = qd, qdd
         return Reference(t, x_d, xd_dot, xdd_d, q.copy(), qd.copy(), qdd.copy())
+
+
+def _geometric_rows(q: Vec, tool_length: float) -> Vec:
+    """Rows (vx, vy, vz, wx, wy) of the geometric Jacobian at ``q`` (issue 15, H3)."""
+    return geometric_jacobian_from_frames(frames(q, tool_length))[:5]
+
+
+def _geometric_rows_rates(q: Vec, tool_length: float, xd: Vec, xdd: Vec) -> tuple[Vec, Vec]:
+    """``qd0 = Jg+ Xd_dot`` and its exact time derivative for the geometric rows Jg (H3).
+
+    ``d/dt (Jg+ r) = Jg+ (r_dot - Jg_dot qd0) + N Jg_dot^T (Jg Jg^T)^-1 r``, with the
+    Jacobian's rate along qd0 by a central difference (step ``_JDOT_FD_STEP`` rad; truncation
+    ~1e-12 relative, far below the effects measured with this reading).
+    """
+    jac = _geometric_rows(q, tool_length)
+    jjt = jac @ jac.T
+    y = np.linalg.solve(jjt, xd)
+    qd0 = jac.T @ y
+    h = _JDOT_FD_STEP
+    jdot = (_geometric_rows(q + h * qd0, tool_length) - _geometric_rows(q - h * qd0, tool_length)) / (2 * h)
+    qdd0 = jac.T @ np.linalg.solve(jjt, xdd - jdot @ qd0)
+    z = jdot.T @ y
+    qdd0 = qdd0 + z - jac.T @ np.linalg.solve(jjt, jac @ z)
+    return qd0, qdd0

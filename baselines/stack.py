@@ -247,8 +247,11 @@ class ControlStack:
         q_ref = q if self._q_ref is None else self._q_ref
         qs = np.zeros(6)
         if self.avoidance.kind == "velocity":
+            jac_of = getattr(self.reference, "jacobian", None)  # the reference's J (readings)
             qs = qs + self.avoidance.velocity(
-                q_ref, task_jacobian(q_ref, self.task, self.tool_length)
+                q_ref,
+                jac_of(q_ref) if jac_of is not None
+                else task_jacobian(q_ref, self.task, self.tool_length),
             )
         if extra_self_motion is not None:
             qs = qs + extra_self_motion

@@ -32,6 +32,7 @@ from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS, Cell
 from leaderboard.registry import resolve_agents
 from leaderboard.runner import RunConfig, atomic_write_text, run_cells
 from leaderboard.scenarios import load_scenarios, select_scenarios
+from puma_gym.readings import READING_NAMES, Reading
 from puma_gym.robot.params import TORQUE_LIMITS
 
 __all__ = ["main", "thesis_cells", "compare_with_thesis"]
@@ -82,6 +83,225 @@ def compare_with_thesis(rows: list[dict[str, Any]], plant: str) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(out)
+
+
+def run_reading_cell(cell: Cell, reading: Reading) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    """Run one thesis cell under ``reading`` through ``env.step`` (same loop and metrics as
+    the leaderboard's runner), returning (row, traces).
+
+    Until the env takes ``reading=`` itself, the env is built with the cell's keywords and
+    its plant is replaced by ``make_plant(..., reading=reading)`` before the first reset
+    (the only part of the env a reading changes); the policy is ``baselines.make(...,
+    reading=reading)``, on the compiled path for the consistent reading (as the runner) and
+    on the numpy path otherwise (the readings have no compiled kernel).
+    """
+    import gymnasium as gym
+
+    import baselines
+    from leaderboard.evaluate import QUICK_DURATION_S, _use_fast_path, run_episode
+    from puma_gym.plant import make_plant
+
+    env = gym.make(cell.env_id, **cell.env_kwargs())
+    try:
+        base = env.unwrapped
+        if not reading.is_consistent:
+            base._plant = make_plant(
+                base.plant_name,
+                dt=base.control_dt,
+                payload=base.nominal_payload,
+                tool_length=base.tool_length,
+                reading=reading,
+            )
+        policy = baselines.make(
+            cell.agent.controller,
+            cell.agent.avoidance,
+            task=base.task,
+            tool_length=base.tool_length,
+            trajectory=base.trajectory,
+            control_dt=base.control_dt * base.action_repeat,
+            reading=reading,
+        )
+        if reading.is_consistent:
+            _use_fast_path(policy.stack)
+        t0 = time.perf_counter()
+        rec = run_episode(env, policy, cell.seed, QUICK_DURATION_S if cell.quick else None)
+        row: dict[str, Any] = dict(rec.summary())
+        traces = rec.traces()
+        row.update(
+            agent=cell.agent.name,
+            status="ok",
+            episode_wall_s=time.perf_counter() - t0,
+            env_steps=len(rec) - 1,
+            final_t_s=float(traces["t"].iloc[-1]),
+        )
+        return row, traces
+    except Exception as exc:  # noqa: BLE001  (reported in the table, as the runner does)
+        return {"agent": cell.agent.name, "status": "failed", "error": repr(exc)}, None
+    finally:
+        env.close()
+
+
+_D0 = 0.4
+"""m: the influence distance D0 of the thesis (both links)."""
+
+
+def _pos_err(row: dict[str, Any]) -> float:
+    return max(float(row[f"max_e_{a}_mm"]) for a in "xyz")
+
+
+def _min_d(row: dict[str, Any]) -> float:
+    return min(float(row["min_D2_m"]), float(row["min_D3_m"]))
+
+
+def qualitative_claims(
+    rows: dict[str, dict[str, Any]], traces: dict[str, pd.DataFrame]
+) -> list[dict[str, str]]:
+    """The thesis's qualitative claims checked on one reading's 28 runs of one plant.
+
+    ``rows``/``traces``: per agent name (``controller/avoidance``), the summary row and the
+    per-step traces. Each claim gets a stated criterion, ``holds`` (``yes``, ``no``, ``partly``
+    or ``vacuous``) and the numbers behind it.
+    """
+    ok = {a: r for a, r in rows.items() if r.get("status") == "ok"}
+
+    def get(c: str, a: str) -> dict[str, Any] | None:
+        return ok.get(f"{c}/{a}")
+
+    out: list[dict[str, str]] = []
+    # 1. methods 1-2 move the links away with tracking unchanged
+    n, k, detail = 0, 0, []
+    for c in CONTROLLERS:
+        base = get(c, "none")
+        for m in ("repulsive_forces", "repulsive_torques"):
+            r = get(c, m)
+            if base is None or r is None:
+                continue
+            n += 1
+            dd = (_min_d(r) - _min_d(base)) * 1e3
+            ratio = _pos_err(r) / max(_pos_err(base), 1e-12)
+            hit = dd > 1.0 and ratio <= 1.5 and r.get("final_t_s", 8.0) >= 8.0 - 1e-6
+            k += hit
+            detail.append(f"{c} {m.split('_')[1]}: +{dd:.1f} mm, x{ratio:.3g}")
+    out.append({
+        "claim": "methods 1-2 move the links away with tracking unchanged",
+        "criterion": "min(D2, D3) +1 mm or more and max position error at most 1.5x the no-avoidance run's, full 8 s",
+        "holds": _verdict(k, n),
+        "numbers": f"{k}/{n} runs; " + "; ".join(detail),
+    })
+    # 2. repulsive torques give the largest clearance
+    n, k, detail = 0, 0, []
+    for c in CONTROLLERS:
+        rs = {m: get(c, m) for m in AVOIDANCE_METHODS}
+        if any(v is None for v in rs.values()):
+            continue
+        n += 1
+        best = max(rs, key=lambda m: float(rs[m]["min_clearance_m"]))  # type: ignore[index]
+        k += best == "repulsive_torques"
+        detail.append(f"{c}: {float(rs['repulsive_torques']['min_clearance_m']):.4f} m (best: {best.split('_')[-1]})")  # type: ignore[index]
+    out.append({
+        "claim": "repulsive torques give the largest clearance",
+        "criterion": "min capsule clearance with method 2 >= every other setting's, per controller",
+        "holds": _verdict(k, n),
+        "numbers": f"{k}/{n} controllers; " + "; ".join(detail),
+    })
+    # 3. repulsive velocity acts only when needed
+    n, k, vac, detail = 0, 0, 0, []
+    for c in CONTROLLERS:
+        a, b = traces.get(f"{c}/repulsive_velocity"), traces.get(f"{c}/none")
+        if a is None or b is None or len(a) != len(b):
+            continue
+        n += 1
+        dtau = (a[[f"tau_{j}" for j in range(1, 7)]].to_numpy() - b[[f"tau_{j}" for j in range(1, 7)]].to_numpy())
+        dtau = abs(dtau).max(axis=1)
+        inside = b[["D2", "D3"]].min(axis=1).to_numpy() < _D0
+        d_in = float(dtau[inside].max()) if inside.any() else 0.0
+        d_out = float(dtau[~inside].max()) if (~inside).any() else 0.0
+        if d_in < 1e-3:
+            vac += 1
+        elif d_out <= 0.01 * d_in:
+            k += 1
+        detail.append(f"{c}: {d_in:.3g} N m inside, {d_out:.3g} outside")
+    verdict = "vacuous (no effect)" if n and vac == n else _verdict(k, n - vac)
+    out.append({
+        "claim": "repulsive velocity acts only when needed",
+        "criterion": "max |tau(velocity) - tau(none)| while D < D0 >= 1e-3 N m, and outside at most 1% of it",
+        "holds": verdict,
+        "numbers": f"{k}/{n} act only inside, {vac}/{n} no effect; " + "; ".join(detail),
+    })
+    # 4. MDI2 better than MDI1, MDD2 better than MDD1 / 5. avoidance improves MDD1
+    for two, one in (("smc_mdi2", "smc_mdi1"), ("smc_mdd2", "smc_mdd1")):
+        n, k, detail = 0, 0, []
+        for m in AVOIDANCE_METHODS:
+            r2, r1 = get(two, m), get(one, m)
+            if r2 is None or r1 is None:
+                continue
+            n += 1
+            e2, e1 = _pos_err(r2), _pos_err(r1)
+            k += e2 < e1
+            detail.append(f"{m}: {e2:.4g} vs {e1:.4g} mm")
+        out.append({
+            "claim": f"{two.upper()[4:]} better than {one.upper()[4:]}",
+            "criterion": "max position error of the adaptive law < the non-adaptive one's, per avoidance setting",
+            "holds": _verdict(k, n),
+            "numbers": f"{k}/{n}; " + "; ".join(detail),
+        })
+    base = get("smc_mdd1", "none")
+    n, k, detail = 0, 0, []
+    for m in AVOIDANCE_METHODS[1:]:
+        r = get("smc_mdd1", m)
+        if base is None or r is None:
+            continue
+        n += 1
+        k += _pos_err(r) < _pos_err(base)
+        detail.append(f"{m}: {_pos_err(r):.4g} mm")
+    out.append({
+        "claim": "avoidance improves MDD1",
+        "criterion": "max position error with the method < without (MDD1)",
+        "holds": _verdict(k, n),
+        "numbers": f"{k}/{n}; none {(_pos_err(base) if base else float('nan')):.4g} mm; " + "; ".join(detail),
+    })
+    # 6. CASIF2's small permanent alpha/beta error at the end of the cycle
+    n, k, detail = 0, 0, []
+    for m in AVOIDANCE_METHODS:
+        tr = traces.get(f"casif2/{m}")
+        if tr is None:
+            continue
+        n += 1
+        tail = tr[tr["t"] >= tr["t"].iloc[-1] - 0.5]
+        ang = max(float(tail["e_alpha_deg"].abs().mean()), float(tail["e_beta_deg"].abs().mean()))
+        ang_max = max(float(tr["e_alpha_deg"].abs().max()), float(tr["e_beta_deg"].abs().max()))
+        pos = max(float(tail[f"e_{a}_mm"].abs().mean()) for a in "xyz")
+        pos_max = max(float(tr[f"e_{a}_mm"].abs().max()) for a in "xyz")
+        hit = ang >= 0.1 * ang_max and pos < 0.1 * pos_max
+        k += hit
+        detail.append(f"{m}: last 0.5 s {ang:.3g} deg ({ang / max(ang_max, 1e-12):.2f} of max), position {pos:.3g} mm ({pos / max(pos_max, 1e-12):.2f})")
+    out.append({
+        "claim": "CASIF2: small permanent alpha/beta error at the end of the cycle (position errors gone)",
+        "criterion": "mean |e_angle| over the last 0.5 s >= 0.1 of its maximum while the position's < 0.1 of its maximum",
+        "holds": _verdict(k, n),
+        "numbers": f"{k}/{n}; " + "; ".join(detail),
+    })
+    return out
+
+
+def _verdict(k: int, n: int) -> str:
+    if n == 0:
+        return "not run"
+    return "yes" if k == n else ("no" if k == 0 else f"partly ({k}/{n})")
+
+
+def count_within(cmp: pd.DataFrame) -> dict[str, int]:
+    """Cells within x2 and x1.25 of the thesis (ratio ours / thesis)."""
+    import numpy as np
+
+    r = cmp["ratio"].to_numpy(dtype=float)
+    ok = np.isfinite(r) & (r > 0)
+    lr = np.abs(np.log(np.where(ok, r, 1.0)))
+    return {
+        "cells": len(r),
+        "x2": int(np.sum(ok & (lr <= np.log(2.0) + 1e-12))),
+        "x1.25": int(np.sum(ok & (lr <= np.log(1.25) + 1e-12))),
+    }
 
 
 def _markdown(cmp: pd.DataFrame, rows: dict[str, list[dict[str, Any]]], wall: dict[str, float]) -> str:
@@ -174,6 +394,241 @@ def _distance_figures(out: Path, plant: str, rows: list[dict[str, Any]]) -> list
     return written
 
 
+_HISTORY_CONTROLLERS = ("computed_torque", "smc_mdi1", "smc_mdd1", "casif2")
+"""Controllers whose time histories are drawn (thesis Fig. 2.6, 4.3-4.6, 4.13-4.16, 5.8-5.11)."""
+
+
+def history_figures(
+    out: Path, plant: str, tag: str, traces: dict[str, pd.DataFrame]
+) -> list[Path]:
+    """Time histories in the thesis's layout, one PNG per controller: a row per avoidance
+    setting with position errors (mm), angle errors (deg), joint torques (N m) and D2, D3
+    (m) against time (thesis Fig. 2.6, 4.3-4.7, 5.8-5.12), plus the tool path (Fig. 2.4)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written: list[Path] = []
+    folder = out / "figures"
+    folder.mkdir(parents=True, exist_ok=True)
+    for c in _HISTORY_CONTROLLERS:
+        runs = [(a, traces.get(f"{c}/{a}")) for a in AVOIDANCE_METHODS]
+        runs = [(a, tr) for a, tr in runs if tr is not None]
+        if not runs:
+            continue
+        fig, axes = plt.subplots(len(runs), 4, figsize=(12, 2.1 * len(runs)), squeeze=False)
+        for i, (a, tr) in enumerate(runs):
+            tr = tr.iloc[::10]  # 10 ms: enough for the figure, keeps the PNG small
+            t = tr["t"]
+            ax = axes[i]
+            for col in ("e_x_mm", "e_y_mm", "e_z_mm"):
+                ax[0].plot(t, tr[col], lw=0.8, label=col[2])
+            for col in ("e_alpha_deg", "e_beta_deg"):
+                ax[1].plot(t, tr[col], lw=0.8, label=col.split("_")[1])
+            for j in range(1, 7):
+                ax[2].plot(t, tr[f"tau_{j}"], lw=0.8, label=str(j))
+            ax[3].plot(t, tr["D2"], lw=0.9, label="D2")
+            ax[3].plot(t, tr["D3"], lw=0.9, ls="--", label="D3")
+            ax[3].axhline(_D0, color="k", ls=":", lw=0.6)
+            ax[0].set_ylabel(a.replace("repulsive_", "rep. "), fontsize=8)
+            for x in ax:
+                x.tick_params(labelsize=7)
+                x.grid(alpha=0.3)
+        for x, title in zip(axes[0], ("position error (mm)", "angle error (deg)", "torque (N m)", "D2, D3 (m)"), strict=True):
+            x.set_title(title, fontsize=9)
+        for x in axes[0]:
+            x.legend(fontsize=6, ncol=3, loc="best")
+        for x in axes[-1]:
+            x.set_xlabel("t (s)", fontsize=8)
+        fig.suptitle(f"{c}, thesis scenario, {plant} plant, reading {tag}", fontsize=10)
+        fig.tight_layout()
+        path = folder / f"history_{c}_{plant}_{tag}.png"
+        fig.savefig(path, dpi=60)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def _run_one(args: tuple[Cell, Reading]) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    return run_reading_cell(*args)
+
+
+def _reading_runs(
+    cells: list[Cell], reading: Reading, folder: Path, jobs: int, resume: bool
+) -> tuple[dict[str, dict[str, Any]], dict[str, pd.DataFrame]]:
+    """Run (or, with ``resume``, reload) the cells under ``reading``; rows and traces."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rows_path = folder / "rows.csv"
+    rows: dict[str, dict[str, Any]] = {}
+    traces: dict[str, pd.DataFrame] = {}
+    if resume and rows_path.is_file():
+        for r in pd.read_csv(rows_path).to_dict("records"):
+            tpath = folder / "traces" / (str(r["agent"]).replace("/", "__") + ".csv")
+            if r.get("status") == "ok" and tpath.is_file():
+                rows[str(r["agent"])] = r
+                traces[str(r["agent"])] = pd.read_csv(tpath)
+    todo = [c for c in cells if c.agent.name not in rows]
+    if todo:
+        from multiprocessing import get_context
+
+        with get_context("spawn").Pool(max(1, min(jobs, len(todo)))) as pool:
+            for row, tr in pool.imap_unordered(_run_one, [(c, reading) for c in todo]):
+                name = str(row["agent"])
+                print(f"  {reading.name} {name}: {row.get('status')} t_end={row.get('final_t_s')}", flush=True)
+                rows[name] = row
+                if tr is not None:
+                    (folder / "traces").mkdir(exist_ok=True)
+                    tr.to_csv(folder / "traces" / (name.replace("/", "__") + ".csv"), index=False)
+                    traces[name] = tr
+                atomic_write_text(rows_path, pd.DataFrame(list(rows.values())).to_csv(index=False))
+    order = [c.agent.name for c in cells]
+    return {a: rows[a] for a in order if a in rows}, traces
+
+
+def _claims_markdown(claims: dict[str, list[dict[str, str]]]) -> list[str]:
+    lines = ["| claim | criterion | " + " | ".join(f"holds ({k})" for k in claims) + " |"]
+    lines.append("|---|---|" + "---|" * len(claims))
+    first = next(iter(claims.values()))
+    for i, c in enumerate(first):
+        lines.append(f"| {c['claim']} | {c['criterion']} | " + " | ".join(v[i]["holds"] for v in claims.values()) + " |")
+    lines.append("")
+    for name, cl in claims.items():
+        lines += [f"Numbers, reading {name}:", ""]
+        lines += [f"* {c['claim']}: {c['numbers']}" for c in cl]
+        lines.append("")
+    return lines
+
+
+def reading_section(
+    reading: Reading,
+    cmp: dict[str, pd.DataFrame],
+    cmp_default: dict[str, pd.DataFrame],
+    rows: dict[str, dict[str, dict[str, Any]]],
+    claims: dict[str, dict[str, list[dict[str, str]]]],
+    wall: dict[str, float],
+    figures: list[str],
+) -> str:
+    """The markdown section of a reading (``--reading``), for docs/THESIS_TABLES.md."""
+    tag = reading.name
+    lines = [
+        f"<!-- reading:{tag} -->",
+        f"# Reading `{tag}`",
+        "",
+        f"Generated by `python -m leaderboard.thesis --reading {tag}`: the same 28 cells per plant,",
+        "the env's `info` through `env.step`, with the reading's switches "
+        f"({', '.join(f'`{k}={v!r}`' for k, v in reading.differences().items()) or 'none'}; "
+        "`puma_gym/readings.py`, docs/REPRODUCTION.md section 'Readings'). Numpy path (the "
+        "readings have no compiled kernel). Cells: `ours / thesis (ratio)`.",
+        "",
+        "| plant | quantity | cells | within x2, consistent | within x2, " + tag
+        + " | within x1.25, consistent | within x1.25, " + tag + " |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    groups = {
+        "tau_1..tau_5": lambda q: q.startswith("tau") and q != "tau_6",
+        "tau_6": lambda q: q == "tau_6",
+        "position errors": lambda q: q in ("e_x", "e_y", "e_z"),
+        "angle errors": lambda q: q in ("e_alpha", "e_beta"),
+        "all": lambda q: True,
+    }
+    for plant in cmp:
+        for g, f in groups.items():
+            a = count_within(cmp_default[plant][cmp_default[plant]["quantity"].map(f)])
+            b = count_within(cmp[plant][cmp[plant]["quantity"].map(f)])
+            lines.append(f"| {plant} | {g} | {a['cells']} | {a['x2']} | {b['x2']} | {a['x1.25']} | {b['x1.25']} |")
+    lines.append("")
+    for plant in cmp:
+        lines += [f"## Qualitative claims, {plant} plant", ""]
+        lines += _claims_markdown(claims[plant])
+    lines += ["## Runs that end before 8 s", ""]
+    for plant, rs in rows.items():
+        short = [f"{a} (t = {float(r.get('final_t_s', float('nan'))):.3f} s)" for a, r in rs.items()
+                 if r.get("status") == "ok" and float(r.get("final_t_s", 8.0)) < 8.0 - 1e-6]
+        failed = [a for a, r in rs.items() if r.get("status") != "ok"]
+        lines.append(f"* {plant}, reading {tag}: " + (", ".join(short) or "none")
+                     + (f"; failed: {', '.join(failed)}" if failed else ""))
+    lines.append("")
+    if figures:
+        lines += ["## Time histories", ""]
+        lines += [f"![{Path(f).stem}]({f})" for f in figures]
+        lines.append("")
+    body = _markdown(pd.concat(list(cmp.values()), ignore_index=True),
+                     {p: list(r.values()) for p, r in rows.items()}, wall)
+    body = body.split("\n## Plant: ", 1)[1]
+    body = "## Plant: " + body
+    body = body.replace("\n### ", "\n#### ").replace("\n## Plant: ", "\n### Plant: ")
+    body = body.replace("## Plant: ", f"## Tables, reading {tag}, plant: ", 1) if body.startswith("## Plant: ") else body
+    lines.append(body.replace("(all 28 runs)", f"(all 28 runs, reading {tag})"))
+    lines.append(f"<!-- /reading:{tag} -->")
+    return "\n".join(lines) + "\n"
+
+
+def _splice(doc: Path, tag: str, section: str) -> None:
+    """Put ``section`` into ``doc`` between its reading markers (appended the first time)."""
+    text = doc.read_text() if doc.is_file() else ""
+    start, end = f"<!-- reading:{tag} -->", f"<!-- /reading:{tag} -->\n"
+    if start in text and end in text:
+        head, rest = text.split(start, 1)
+        tail = rest.split(end, 1)[1]
+        text = head + section + tail
+    else:
+        text = text + ("\n" if text and not text.endswith("\n\n") else "") + section
+    atomic_write_text(doc, text)
+
+
+def main_reading(args: argparse.Namespace, argv: list[str] | None) -> int:
+    """``--reading NAME``: the consistent runs (resumed from ``--out``) and the reading's."""
+    reading = Reading.named(args.reading)
+    plants = ("mujoco", "analytic") if args.plant == "both" else (args.plant,)
+    cmp, cmp_default, rows_all, claims, wall = {}, {}, {}, {}, {}
+    figures: list[str] = []
+    fig_dir = args.figures if args.figures is not None else args.out / args.reading
+    for plant in plants:
+        cells = thesis_cells(plant, quick=args.quick)
+        cfg = RunConfig(
+            out_dir=args.out / plant, jobs=args.jobs, resume=True, traces="all",
+            progress=not args.no_progress,
+            provenance={"command": "python -m leaderboard.thesis " + " ".join(argv or sys.argv[1:])},
+        )
+        base = run_cells(cells, cfg).rows
+        base_rows = {str(r["agent"]): r for r in base}
+        base_traces = {a: pd.read_csv(args.out / plant / r["traces"]) for a, r in base_rows.items()
+                       if r.get("status") == "ok" and r.get("traces")}
+        for a, tr in base_traces.items():
+            base_rows[a]["final_t_s"] = float(tr["t"].iloc[-1])
+        t0 = time.perf_counter()
+        rows, traces = _reading_runs(cells, reading, args.out / args.reading / plant, args.jobs, args.resume)
+        wall[plant] = time.perf_counter() - t0
+        rows_all[plant] = rows
+        cmp[plant] = compare_with_thesis(list(rows.values()), plant)
+        cmp_default[plant] = compare_with_thesis(base, plant)
+        claims[plant] = {
+            "consistent": qualitative_claims(base_rows, base_traces),
+            args.reading: qualitative_claims(rows, traces),
+        }
+        if plant == "analytic" or len(plants) == 1:
+            for tag, trs in (("consistent", base_traces), (args.reading, traces)):
+                figures += [str(p) for p in history_figures(fig_dir, plant, tag, trs)]
+    section = reading_section(reading, cmp, cmp_default, rows_all, claims, wall,
+                              [_rel(f, args.docs) for f in figures])
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / f"thesis_tables_{args.reading}.csv",
+                      pd.concat(list(cmp.values()), ignore_index=True).to_csv(index=False))
+    atomic_write_text(args.out / f"THESIS_TABLES_{args.reading}.md", section)
+    if args.docs is not None:
+        _splice(args.docs, args.reading, section)
+        print(f"updated the reading section of {args.docs}")
+    print(f"wrote {args.out / f'THESIS_TABLES_{args.reading}.md'}")
+    return 0
+
+
+def _rel(path: str, doc: Path | None) -> str:
+    import os
+
+    return os.path.relpath(path, doc.parent) if doc is not None else path
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m leaderboard.thesis", description=__doc__.split("\n")[0])
     parser.add_argument("--plant", choices=("mujoco", "analytic", "both"), default="both")
@@ -182,9 +637,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="0.5 s episodes (smoke test)")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--reading", choices=READING_NAMES, default="consistent",
+        help="a reading other than 'consistent' (puma_gym.readings): its tables, the "
+        "qualitative claims and time histories, beside the consistent ones",
+    )
+    parser.add_argument("--docs", type=Path, default=None,
+                        help="with --reading: also splice the section into this markdown file")
+    parser.add_argument("--figures", type=Path, default=None,
+                        help="with --reading: folder of the PNGs (default <out>/<reading>)")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs must be >= 1, got {args.jobs}")
+    if args.reading != "consistent":
+        return main_reading(args, argv)
     plants = ("mujoco", "analytic") if args.plant == "both" else (args.plant,)
     all_rows: dict[str, list[dict[str, Any]]] = {}
     wall: dict[str, float] = {}

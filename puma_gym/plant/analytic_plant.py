@@ -172,6 +172,7 @@ class AnalyticPlant(Plant):
             gravity_scale=ms,
             friction_scale=fs,
             wrist_friction=base.wrist_friction,
+            payload_jacobian=base.payload_jacobian,
         )
         self._fd = _wrap_model(self.model)
         self.mass_scale, self.friction_scale = ms, fs
@@ -212,6 +213,7 @@ class AnalyticPlant(Plant):
                 gravity_scale=m.gravity_scale,
                 friction_scale=m.friction_scale,
                 wrist_friction=m.wrist_friction,
+                payload_jacobian=m.payload_jacobian,
             )
             self._fd = _wrap_model(self.model)
 

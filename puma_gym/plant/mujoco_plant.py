@@ -59,6 +59,7 @@ from puma_gym.robot.dynamics import (
     WRIST_FRICTION_COULOMB_NEG,
     WRIST_FRICTION_COULOMB_POS,
     WRIST_FRICTION_VISCOUS,
+    check_payload_jacobian,
 )
 from puma_gym.robot.kinematics import as_joint_vector
 from puma_gym.robot.params import (
@@ -172,6 +173,11 @@ class MujocoPlant(Plant):
     integrator : str or None
         Override the MJCF integrator (``"RK4"``, default in the MJCF, or ``"implicitfast"``,
         ``"Euler"``); for benchmarking.
+    payload_jacobian : str
+        ``"geometric"`` (default: the payload is the physical force at the tool point) or
+        ``"annex3_indexing"`` (the thesis reading, :mod:`puma_gym.readings`: joint 6 also
+        receives joint 5's payload moment, applied as ``qfrc_applied`` at the start of each
+        step like the friction, D21; it equals the analytic plant's ``G_load`` term).
 
     Attributes ``model`` and ``data`` are the live ``mujoco.MjModel`` / ``mujoco.MjData``
     (read them freely; writing state behind the plant's back voids its guarantees).
@@ -189,7 +195,10 @@ class MujocoPlant(Plant):
         friction: bool = True,
         integrator: str | None = None,
         wrist_friction: bool = False,
+        payload_jacobian: str = "geometric",
     ) -> None:
+        self.check_payload_jacobian = check_payload_jacobian(payload_jacobian)  # validates; names payload_jacobian
+        self.payload_jacobian = payload_jacobian
         install_warning_handler()
         self.model: mujoco.MjModel = load_model()
         self.data: mujoco.MjData = mujoco.MjData(self.model)
@@ -365,12 +374,25 @@ class MujocoPlant(Plant):
             for j, cp, kp, cn, kn in self._friction_terms:
                 v = vs[j]
                 qf[j] = (cp + kp * v) if v > 0.0 else ((cn + kn * v) if v < 0.0 else 0.0)
+        if self.check_payload_jacobian:
+            self._apply_load6()
         mujoco.mj_step(self.model, self.data)
         self._steps += 1
         # NaN fails the comparison; the dot bound implies the per-entry bound (ndarray.dot: the
         # fastest scalar reduction here, about 2x faster than the @ operator on 6-vectors)
         if not (qpos.dot(qpos) < self._bound2 and qvel.dot(qvel) < self._bound2):
             self._check_divergence()
+
+    def _apply_load6(self) -> None:
+        """Joint 6's payload moment of the ``annex3_indexing`` reading, ``W dz_T/dq5``
+        (N m; the applied force is minus the holding torque), at the current state."""
+        q = self._qpos.tolist()
+        s23, c23 = math.sin(q[1] + q[2]), math.cos(q[1] + q[2])
+        s5, c5, c4 = math.sin(q[4]), math.cos(q[4]), math.cos(q[3])
+        load = self._payload * self._tool_length * (c23 * s5 + s23 * c4 * c5)
+        qf = self._qfrc_applied
+        own = qf[5] if (self._friction and self.wrist_friction) else 0.0
+        qf[5] = own + load
 
     @property
     def q(self) -> NDArray[np.float64]:

@@ -63,6 +63,7 @@ __all__ = [
     "gravity_torque",
     "friction_torque",
     "payload_torque",
+    "PAYLOAD_JACOBIANS",
     "inverse_dynamics",
     "forward_dynamics",
     "DynamicsModel",
@@ -196,7 +197,7 @@ def _friction_list(qd: FloatSeq, scale: float, wrist: bool) -> list[float]:
 class _Params:
     """Plain parameter record read by the scalar core (attributes, no validation)."""
 
-    __slots__ = ("ks", "gs", "fs", "friction", "wrist", "weight", "l6")
+    __slots__ = ("ks", "gs", "fs", "friction", "wrist", "weight", "l6", "load6")
 
     def __init__(
         self,
@@ -207,6 +208,7 @@ class _Params:
         wrist: bool = False,
         weight: float = 0.0,
         l6: float = DEFAULT_TOOL_LENGTH,
+        load6: bool = False,
     ) -> None:
         self.ks = ks
         self.gs = gs
@@ -215,6 +217,7 @@ class _Params:
         self.wrist = wrist
         self.weight = weight
         self.l6 = l6
+        self.load6 = load6  # payload_jacobian="annex3_indexing": joint 6 gets joint 5's moment
 
 
 def _mass_and_bias(q: FloatSeq, qd: FloatSeq, p: _Params) -> tuple[tuple[float, ...], list[float]]:
@@ -289,6 +292,7 @@ def _mass_and_bias(q: FloatSeq, qd: FloatSeq, p: _Params) -> tuple[tuple[float, 
     g3 = gs * (-8.4 * s23 + 0.25 * c23)
     g4 = gs * (0.028 * s23 * s4 * s5)
     g5 = gs * (-0.028 * (c23 * s5 + s23 * c4 * c5))
+    g6 = 0.0
     w = p.weight
     if w != 0.0:
         l6 = p.l6
@@ -297,9 +301,11 @@ def _mass_and_bias(q: FloatSeq, qd: FloatSeq, p: _Params) -> tuple[tuple[float, 
         g2 += w * (common - _A2 * c2)
         g3 += w * common
         g4 += wl * s23 * s4 * s5
-        g5 -= wl * (c23 * s5 + s23 * c4 * c5)
-
-    bias = [ks * c1, ks * cq2 + g2, ks * cq3 + g3, ks * cq4 + g4, ks * cq5 + g5, 0.0]
+        load5 = wl * (c23 * s5 + s23 * c4 * c5)
+        g5 -= load5
+        if p.load6:  # Annex 3's last column z5 x (P6 - P5), read literally (readings.py)
+            g6 = -load5
+    bias = [ks * c1, ks * cq2 + g2, ks * cq3 + g3, ks * cq4 + g4, ks * cq5 + g5, g6]
     if p.friction:
         f = _friction_list(qd, p.fs, p.wrist)
         for i in range(N_JOINTS):
@@ -502,17 +508,40 @@ def friction_torque(qd: ArrayLike, wrist: bool = False) -> Vec:
     return np.array(_friction_list(_as_list(qd, "qd"), 1.0, bool(wrist)))
 
 
-def payload_torque(q: ArrayLike, weight: float, tool_length: float = DEFAULT_TOOL_LENGTH) -> Vec:
+PAYLOAD_JACOBIANS = ("geometric", "annex3_indexing")
+"""How the payload's joint torque is formed (``puma_gym.readings``, field ``payload_jacobian``)."""
+
+
+def check_payload_jacobian(payload_jacobian: str) -> bool:
+    """True for ``"annex3_indexing"``, False for ``"geometric"``; ValueError naming the parameter otherwise."""
+    if payload_jacobian not in PAYLOAD_JACOBIANS:
+        raise ValueError(
+            f"payload_jacobian must be one of {list(PAYLOAD_JACOBIANS)}, got {payload_jacobian!r}"
+        )
+    return payload_jacobian == "annex3_indexing"
+
+
+def payload_torque(
+    q: ArrayLike,
+    weight: float,
+    tool_length: float = DEFAULT_TOOL_LENGTH,
+    payload_jacobian: str = "geometric",
+) -> Vec:
     """Holding torque of a weight at the tool point (N m), shape (6,).
 
     ``-Jv^T (0, 0, -weight) = weight * dz_T/dq`` with ``z_T`` the tool-point height (m)
     and ``Jv`` the tool-point linear Jacobian (``tool_length`` m along z6 from the wrist
     centre). It enters the equations of motion like G (``... + G + G_load = tau``).
     ``weight`` in N (any finite value; negative values are allowed for estimators).
+
+    ``payload_jacobian="annex3_indexing"`` (the thesis reading, :mod:`puma_gym.readings`):
+    the last column of ``Jv`` is Annex 3's printed ``z5 x (P6 - P5)`` (joint 5's axis and
+    lever) instead of ``z6 x (P_T - P6)`` (zero: the tool point is on z6), so joint 6 carries
+    joint 5's payload moment; columns 1-5 are unchanged.
     """
     w = _finite_float(weight, "weight")
     l6 = validate_tool_length(tool_length)
-    p = _Params(gs=0.0, friction=False, weight=w, l6=l6)
+    p = _Params(gs=0.0, friction=False, weight=w, l6=l6, load6=check_payload_jacobian(payload_jacobian))
     _, bias = _mass_and_bias(_as_list(q, "q"), [0.0] * N_JOINTS, p)
     return np.array(bias)
 
@@ -593,6 +622,8 @@ class ClosedFormModel:
         tool_length: l6 (m), tool point on z6 from the wrist centre, in [0, 1].
         friction: include the thesis friction F(qd).
         wrist_friction: also include the (non-thesis) wrist friction ``WRIST_FRICTION_*``.
+        payload_jacobian: ``"geometric"`` (default) or ``"annex3_indexing"`` (the thesis
+            reading of the payload's joint-6 torque, see :func:`payload_torque`).
     """
 
     def __init__(
@@ -605,7 +636,10 @@ class ClosedFormModel:
         gravity_scale: float = 1.0,
         friction_scale: float = 1.0,
         wrist_friction: bool = False,
+        payload_jacobian: str = "geometric",
     ) -> None:
+        load6 = check_payload_jacobian(payload_jacobian)
+        self.payload_jacobian = payload_jacobian
         self.payload = _finite_float(payload, "payload")
         self.tool_length = validate_tool_length(tool_length)
         self.friction = bool(friction)
@@ -621,14 +655,20 @@ class ClosedFormModel:
             wrist=self.wrist_friction,
             weight=self.payload,
             l6=self.tool_length,
+            load6=load6,
         )
 
     def __repr__(self) -> str:
+        extra = (
+            f", payload_jacobian={self.payload_jacobian!r}"
+            if self.payload_jacobian != "geometric"
+            else ""
+        )
         return (
             f"ClosedFormModel(payload={self.payload!r}, tool_length={self.tool_length!r}, "
             f"friction={self.friction!r}, inertia_scale={self.inertia_scale!r}, "
             f"gravity_scale={self.gravity_scale!r}, friction_scale={self.friction_scale!r}, "
-            f"wrist_friction={self.wrist_friction!r})"
+            f"wrist_friction={self.wrist_friction!r}{extra})"
         )
 
     # --- validated public API (numpy in, numpy out) ---

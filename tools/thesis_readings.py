@@ -1,0 +1,118 @@
+"""Issue 15: test each thesis reading (one hypothesis per ``puma_gym.readings.Reading`` field).
+
+``python tools/thesis_readings.py --method2-peak``
+    the open-loop peak of method 2 along the thesis path (the ``below_switching_gain``
+    calibration constant ``readings.METHOD2_OPEN_LOOP_PEAK``).
+``python tools/thesis_readings.py --experiment NAME [--plant analytic|mujoco] [--jobs 2]``
+    runs the thesis cells that a hypothesis affects under the readings it compares and
+    writes ``results/readings/<NAME>_<plant>.csv`` (one row per cell and reading; the
+    comparison with the thesis is ``leaderboard.thesis.compare_with_thesis``).
+    Experiments: ``method2`` (the 7 repulsive-torque cells, H1 alone vs H1 + H4).
+``python tools/thesis_readings.py --count CSV...``
+    cells within x2 and x1.25 of the thesis, per reading and plant.
+
+Same env loop, metrics and cells as ``python -m leaderboard.thesis`` (its
+``run_reading_cell``); no gain is tuned per cell.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from leaderboard.thesis import compare_with_thesis, run_reading_cell, thesis_cells  # noqa: E402
+from puma_gym.readings import Reading  # noqa: E402
+
+H1 = Reading(name="H1", payload_jacobian="annex3_indexing")
+H1_H4 = replace(H1, name="H1+H4", method2_gain="below_switching_gain")
+H1_H3 = replace(H1, name="H1+H3", reference_jacobian="geometric_rows")
+EXPERIMENTS = {
+    "method2": ([H1, H1_H4], lambda a: a.endswith("/repulsive_torques")),
+    "reference_jacobian": ([H1_H3], lambda a: True),
+}
+
+
+def method2_peak(dt: float = 0.01) -> float:
+    """max_t max_j |tau_s,j| (N m) of method 2 (gains TORQUE_GAIN) along q_d(t), no avoidance."""
+    from baselines.reference import JointReferenceGenerator
+    from puma_gym.avoidance import make_avoidance
+    from puma_gym.task.obstacle import Obstacle
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    traj = thesis_trajectory()
+    gen = JointReferenceGenerator(traj, task="thesis")
+    ref = gen.reset()
+    av = make_avoidance("repulsive_torques", Obstacle())
+    peak = 0.0
+    n = int(round(traj.duration / dt))
+    for k in range(n + 1):
+        if k:
+            ref = gen.step(k * dt, dt)
+        peak = max(peak, float(np.max(np.abs(av.torque(ref.q_d)))))
+    return peak
+
+
+def _run(args: tuple[str, str, Reading]) -> dict:
+    plant, agent, reading = args
+    cell = {c.agent.name: c for c in thesis_cells(plant)}[agent]
+    row, _ = run_reading_cell(cell, reading)
+    row["reading"] = reading.name
+    row["plant"] = plant
+    print(f"{plant} {reading.name} {agent}: {row.get('status')} t_end={row.get('final_t_s')}", flush=True)
+    return row
+
+
+def count(cmp: pd.DataFrame) -> dict[str, int]:
+    r = cmp["ratio"].to_numpy(dtype=float)
+    ok = np.isfinite(r) & (r > 0)
+    lr = np.abs(np.log(np.where(ok, r, 1.0)))
+    return {
+        "cells": int(len(r)),
+        "within_x2": int(np.sum(ok & (lr <= np.log(2.0)))),
+        "within_x1.25": int(np.sum(ok & (lr <= np.log(1.25)))),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--method2-peak", action="store_true")
+    ap.add_argument("--experiment", choices=sorted(EXPERIMENTS))
+    ap.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--agents", default=None, help="comma-separated subset of the experiment's cells")
+    ap.add_argument("--out", type=Path, default=Path("results/readings"))
+    args = ap.parse_args(argv)
+    if args.method2_peak:
+        print(f"method 2 open-loop peak along the thesis path: {method2_peak():.2f} N m")
+    if args.experiment:
+        readings, which = EXPERIMENTS[args.experiment]
+        agents = [c.agent.name for c in thesis_cells(args.plant) if which(c.agent.name)]
+        if args.agents:
+            agents = [a for a in agents if a in set(args.agents.split(","))]
+        jobs = [(args.plant, a, r) for r in readings for a in agents]
+        with Pool(args.jobs) as pool:
+            rows = pool.map(_run, jobs, chunksize=1)
+        df = pd.DataFrame(rows)
+        args.out.mkdir(parents=True, exist_ok=True)
+        tag = "" if not args.agents else "_subset"
+        path = args.out / f"{args.experiment}_{args.plant}{tag}.csv"
+        df.to_csv(path, index=False)
+        for name, sub in df.groupby("reading", sort=False):
+            cmp = compare_with_thesis(sub.to_dict("records"), args.plant)
+            cmp = cmp[cmp["avoidance"].isin(sub["agent"].str.split("/").str[1])]
+            cmp = cmp[[f"{c}/{a}" in set(sub["agent"]) for c, a in zip(cmp.controller, cmp.avoidance, strict=True)]]
+            print(name, count(cmp))
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
