@@ -508,6 +508,7 @@ def reading_section(
     claims: dict[str, dict[str, list[dict[str, str]]]],
     wall: dict[str, float],
     figures: list[str],
+    base_rows: dict[str, dict[str, dict[str, Any]]] | None = None,
 ) -> str:
     """The markdown section of a reading (``--reading``), for docs/THESIS_TABLES.md."""
     tag = reading.name
@@ -542,11 +543,12 @@ def reading_section(
         lines += [f"## Qualitative claims, {plant} plant", ""]
         lines += _claims_markdown(claims[plant])
     lines += ["## Runs that end before 8 s", ""]
-    for plant, rs in rows.items():
+    listing = [(p, "consistent", r) for p, r in (base_rows or {}).items()] + [(p, tag, r) for p, r in rows.items()]
+    for plant, name, rs in listing:
         short = [f"{a} (t = {float(r.get('final_t_s', float('nan'))):.3f} s)" for a, r in rs.items()
                  if r.get("status") == "ok" and float(r.get("final_t_s", 8.0)) < 8.0 - 1e-6]
         failed = [a for a, r in rs.items() if r.get("status") != "ok"]
-        lines.append(f"* {plant}, reading {tag}: " + (", ".join(short) or "none")
+        lines.append(f"* {plant}, reading {name}: " + (", ".join(short) or "none")
                      + (f"; failed: {', '.join(failed)}" if failed else ""))
     lines.append("")
     if figures:
@@ -581,7 +583,7 @@ def main_reading(args: argparse.Namespace, argv: list[str] | None) -> int:
     """``--reading NAME``: the consistent runs (resumed from ``--out``) and the reading's."""
     reading = Reading.named(args.reading)
     plants = ("mujoco", "analytic") if args.plant == "both" else (args.plant,)
-    cmp, cmp_default, rows_all, claims, wall = {}, {}, {}, {}, {}
+    cmp, cmp_default, rows_all, claims, wall, base_all = {}, {}, {}, {}, {}, {}
     figures: list[str] = []
     fig_dir = args.figures if args.figures is not None else args.out / args.reading
     for plant in plants:
@@ -601,6 +603,7 @@ def main_reading(args: argparse.Namespace, argv: list[str] | None) -> int:
         rows, traces = _reading_runs(cells, reading, args.out / args.reading / plant, args.jobs, args.resume)
         wall[plant] = time.perf_counter() - t0
         rows_all[plant] = rows
+        base_all[plant] = base_rows
         cmp[plant] = compare_with_thesis(list(rows.values()), plant)
         cmp_default[plant] = compare_with_thesis(base, plant)
         claims[plant] = {
@@ -611,7 +614,7 @@ def main_reading(args: argparse.Namespace, argv: list[str] | None) -> int:
             for tag, trs in (("consistent", base_traces), (args.reading, traces)):
                 figures += [str(p) for p in history_figures(fig_dir, plant, tag, trs)]
     section = reading_section(reading, cmp, cmp_default, rows_all, claims, wall,
-                              [_rel(f, args.docs) for f in figures])
+                              [_rel(f, args.docs) for f in figures], base_all)
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / f"thesis_tables_{args.reading}.csv",
                       pd.concat(list(cmp.values()), ignore_index=True).to_csv(index=False))

@@ -93,7 +93,11 @@ class Reading:
         if name == "thesis":
             # only the switches whose experiment reproduced the thesis (docs/REPRODUCTION.md,
             # "Readings"); the refuted ones stay at their consistent value
-            return cls(name="thesis", payload_jacobian="annex3_indexing")
+            return cls(
+                name="thesis",
+                payload_jacobian="annex3_indexing",
+                method2_gain="below_switching_gain",
+            )
         raise ValueError(f"reading must be one of {list(READING_NAMES)} or a Reading, got {name!r}")
 
     @property

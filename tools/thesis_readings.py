@@ -60,6 +60,24 @@ def method2_peak(dt: float = 0.01) -> float:
     return peak
 
 
+def extent_experiment() -> str:
+    """H5: the reconstructed path stretched to Fig. 2.4's box; is it reachable and holdable?"""
+    from puma_gym.task.trajectory import check_reachable, stretch_to_box, thesis_trajectory
+
+    lines = []
+    for payload in (310.0, 315.0, 250.0, 0.0):
+        traj = stretch_to_box(thesis_trajectory())
+        xyz = np.array([traj.sample(t)[0][:3] for t in np.linspace(0, traj.duration, 801)])
+        ext = xyz.max(axis=0) - xyz.min(axis=0)
+        try:
+            rep = check_reachable(traj, 0.05625, payload)
+            verdict = f"reachable, {rep}"
+        except ValueError as exc:
+            verdict = f"fails: {exc}"
+        lines.append(f"payload {payload:.0f} N, path extent {np.round(ext, 3).tolist()} m: {verdict}")
+    return "\n".join(lines)
+
+
 def _run(args: tuple[str, str, Reading]) -> dict:
     plant, agent, reading = args
     cell = {c.agent.name: c for c in thesis_cells(plant)}[agent]
@@ -84,6 +102,7 @@ def count(cmp: pd.DataFrame) -> dict[str, int]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--method2-peak", action="store_true")
+    ap.add_argument("--extent", action="store_true", help="H5: the path stretched to Fig. 2.4's box")
     ap.add_argument("--experiment", choices=sorted(EXPERIMENTS))
     ap.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic")
     ap.add_argument("--jobs", type=int, default=2)
@@ -92,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.method2_peak:
         print(f"method 2 open-loop peak along the thesis path: {method2_peak():.2f} N m")
+    if args.extent:
+        print(extent_experiment())
     if args.experiment:
         readings, which = EXPERIMENTS[args.experiment]
         agents = [c.agent.name for c in thesis_cells(args.plant) if which(c.agent.name)]

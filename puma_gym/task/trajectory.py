@@ -1057,3 +1057,28 @@ def _keep_latest(current: tuple[float, str] | None, t: float, msg: str) -> tuple
     if current is None or t > current[0]:
         return (t, msg)
     return current
+
+
+FIGURE_2_4_BOX = ((-0.4, 0.3), (-0.4, -0.15), (-0.1, 0.6))
+"""m: the axis ranges of the thesis's Fig. 2.4 (x, y, z; base frame), the box its tool path
+spans (SPEC section 4). ``Reading.trajectory_extent="figure_2_4"`` (issue 15, H5)."""
+
+
+def stretch_to_box(
+    traj: Trajectory, box: Sequence[tuple[float, float]] = FIGURE_2_4_BOX
+) -> Trajectory:
+    """``traj`` with its position knots mapped affinely, axis by axis, so that the knots'
+    bounding box becomes ``box`` (m, ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi))); timing,
+    angles, gamma and the IK branch unchanged. The experiment of H5 (issue 15): the thesis's
+    path extent with the reconstruction's shape. ValueError if ``box`` is malformed.
+    """
+    b = np.asarray(box, dtype=np.float64)
+    if b.shape != (3, 2) or not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
+        raise ValueError(f"box must be 3 finite (lo, hi) pairs with lo < hi (m), got {box!r}")
+    d = traj.to_dict()
+    xyz = np.asarray(d["position"]["xyz"], dtype=np.float64)
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    d["position"]["xyz"] = (b[:, 0] + (xyz - lo) / span * (b[:, 1] - b[:, 0])).tolist()
+    d["description"] = (d.get("description", "") + " [stretched to Fig. 2.4's box]").strip()
+    return trajectory_from_dict(d)

@@ -30,7 +30,10 @@ def test_named_readings_and_validation() -> None:
     assert Reading.named("consistent").is_consistent
     thesis = Reading.named("thesis")
     assert not thesis.is_consistent
-    assert thesis.differences() == {"payload_jacobian": "annex3_indexing"}
+    assert thesis.differences() == {
+        "payload_jacobian": "annex3_indexing",
+        "method2_gain": "below_switching_gain",
+    }
     assert coerce_reading(None) == Reading.named("consistent")
     assert coerce_reading("thesis") == thesis
     with pytest.raises(ValueError, match="reading must be one of"):
