@@ -224,7 +224,7 @@ def qualitative_claims(
     verdict = "vacuous (no effect)" if n and vac == n else _verdict(k, n - vac)
     out.append({
         "claim": "repulsive velocity acts only when needed",
-        "criterion": "max |tau(velocity) - tau(none)| while D < D0 >= 1e-3 N m, and outside at most 1% of it",
+        "criterion": "max abs(tau(velocity) - tau(none)) while D < D0 >= 1e-3 N m, and outside at most 1% of it",
         "holds": verdict,
         "numbers": f"{k}/{n} act only inside, {vac}/{n} no effect; " + "; ".join(detail),
     })
@@ -237,11 +237,11 @@ def qualitative_claims(
                 continue
             n += 1
             e2, e1 = _pos_err(r2), _pos_err(r1)
-            k += e2 < e1
+            k += e2 < 0.999 * e1  # better by more than 0.1% (equal to 3 digits is no effect)
             detail.append(f"{m}: {e2:.4g} vs {e1:.4g} mm")
         out.append({
             "claim": f"{two.upper()[4:]} better than {one.upper()[4:]}",
-            "criterion": "max position error of the adaptive law < the non-adaptive one's, per avoidance setting",
+            "criterion": "max position error of the adaptive law < 0.999x the non-adaptive one's, per avoidance setting",
             "holds": _verdict(k, n),
             "numbers": f"{k}/{n}; " + "; ".join(detail),
         })
@@ -277,7 +277,7 @@ def qualitative_claims(
         detail.append(f"{m}: last 0.5 s {ang:.3g} deg ({ang / max(ang_max, 1e-12):.2f} of max), position {pos:.3g} mm ({pos / max(pos_max, 1e-12):.2f})")
     out.append({
         "claim": "CASIF2: small permanent alpha/beta error at the end of the cycle (position errors gone)",
-        "criterion": "mean |e_angle| over the last 0.5 s >= 0.1 of its maximum while the position's < 0.1 of its maximum",
+        "criterion": "mean abs(e_angle) over the last 0.5 s >= 0.1 of its maximum while the position's < 0.1 of its maximum",
         "holds": _verdict(k, n),
         "numbers": f"{k}/{n}; " + "; ".join(detail),
     })
@@ -394,8 +394,8 @@ def _distance_figures(out: Path, plant: str, rows: list[dict[str, Any]]) -> list
     return written
 
 
-_HISTORY_CONTROLLERS = ("computed_torque", "smc_mdi1", "smc_mdd1", "casif2")
-"""Controllers whose time histories are drawn (thesis Fig. 2.6, 4.3-4.6, 4.13-4.16, 5.8-5.11)."""
+_HISTORY_CONTROLLERS = ("computed_torque", "smc_mdi1", "casif2")
+"""Controllers whose time histories are drawn (thesis Fig. 2.6, 4.3-4.6, 5.8-5.11)."""
 
 
 def history_figures(
@@ -410,7 +410,7 @@ def history_figures(
     import matplotlib.pyplot as plt
 
     written: list[Path] = []
-    folder = out / "figures"
+    folder = out
     folder.mkdir(parents=True, exist_ok=True)
     for c in _HISTORY_CONTROLLERS:
         runs = [(a, traces.get(f"{c}/{a}")) for a in AVOIDANCE_METHODS]
@@ -465,9 +465,10 @@ def _reading_runs(
     if resume and rows_path.is_file():
         for r in pd.read_csv(rows_path).to_dict("records"):
             tpath = folder / "traces" / (str(r["agent"]).replace("/", "__") + ".csv")
-            if r.get("status") == "ok" and tpath.is_file():
+            if r.get("status") == "ok":  # a row without traces (kept) lacks only its figure
                 rows[str(r["agent"])] = r
-                traces[str(r["agent"])] = pd.read_csv(tpath)
+                if tpath.is_file():
+                    traces[str(r["agent"])] = pd.read_csv(tpath)
     todo = [c for c in cells if c.agent.name not in rows]
     if todo:
         from multiprocessing import get_context
@@ -585,7 +586,7 @@ def main_reading(args: argparse.Namespace, argv: list[str] | None) -> int:
     plants = ("mujoco", "analytic") if args.plant == "both" else (args.plant,)
     cmp, cmp_default, rows_all, claims, wall, base_all = {}, {}, {}, {}, {}, {}
     figures: list[str] = []
-    fig_dir = args.figures if args.figures is not None else args.out / args.reading
+    fig_dir = args.figures if args.figures is not None else args.out / args.reading / "figures"
     for plant in plants:
         cells = thesis_cells(plant, quick=args.quick)
         cfg = RunConfig(
@@ -648,7 +649,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--docs", type=Path, default=None,
                         help="with --reading: also splice the section into this markdown file")
     parser.add_argument("--figures", type=Path, default=None,
-                        help="with --reading: folder of the PNGs (default <out>/<reading>)")
+                        help="with --reading: folder of the PNGs (default <out>/<reading>/figures)")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs must be >= 1, got {args.jobs}")

@@ -7,7 +7,10 @@
     runs the thesis cells that a hypothesis affects under the readings it compares and
     writes ``results/readings/<NAME>_<plant>.csv`` (one row per cell and reading; the
     comparison with the thesis is ``leaderboard.thesis.compare_with_thesis``).
-    Experiments: ``method2`` (the 7 repulsive-torque cells, H1 alone vs H1 + H4).
+    Experiments: ``method2`` (the 7 repulsive-torque cells, H1 alone vs H1 + H4),
+    ``reference_jacobian`` (H1 + H3; ``--agents smc_mdi1/none`` is the run quoted).
+``python tools/thesis_readings.py --h3-mismatch`` / ``--extent``
+    H3's velocity-reference inconsistency; H5's stretched path against the torque limits.
 ``python tools/thesis_readings.py --count CSV...``
     cells within x2 and x1.25 of the thesis, per reading and plant.
 
@@ -78,6 +81,27 @@ def extent_experiment() -> str:
     return "\n".join(lines)
 
 
+def h3_mismatch(duration: float = 3.0, dt: float = 1e-3) -> str:
+    """H3: max |qd_d - dq_d/dt| per joint (rad/s) along the thesis-mode reference, for the
+    Euler task Jacobian and for the geometric rows (central differences of q_d)."""
+    from baselines.reference import JointReferenceGenerator
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    out = []
+    for vj in ("euler_task", "geometric_rows"):
+        gen = JointReferenceGenerator(thesis_trajectory(), task="thesis", velocity_jacobian=vj)
+        r = gen.reset()
+        qs, qds = [r.q_d], [r.qd_d]
+        for k in range(1, int(round(duration / dt)) + 1):
+            r = gen.step(k * dt, dt)
+            qs.append(r.q_d)
+            qds.append(r.qd_d)
+        q, qd = np.array(qs), np.array(qds)
+        d = np.abs((q[2:] - q[:-2]) / (2 * dt) - qd[1:-1]).max(axis=0)
+        out.append(f"{vj}: max |qd_d - dq_d/dt| over 0-{duration:g} s = {np.round(d, 4).tolist()} rad/s")
+    return "\n".join(out)
+
+
 def _run(args: tuple[str, str, Reading]) -> dict:
     plant, agent, reading = args
     cell = {c.agent.name: c for c in thesis_cells(plant)}[agent]
@@ -103,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--method2-peak", action="store_true")
     ap.add_argument("--extent", action="store_true", help="H5: the path stretched to Fig. 2.4's box")
+    ap.add_argument("--h3-mismatch", action="store_true", help="H3: qd_d vs dq_d/dt")
     ap.add_argument("--experiment", choices=sorted(EXPERIMENTS))
     ap.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic")
     ap.add_argument("--jobs", type=int, default=2)
@@ -111,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.method2_peak:
         print(f"method 2 open-loop peak along the thesis path: {method2_peak():.2f} N m")
+    if args.h3_mismatch:
+        print(h3_mismatch())
     if args.extent:
         print(extent_experiment())
     if args.experiment:
