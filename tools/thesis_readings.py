@@ -9,7 +9,7 @@
     comparison with the thesis is ``leaderboard.thesis.compare_with_thesis``).
     Experiments: ``method2`` (the 7 repulsive-torque cells, H1 alone vs H1 + H4),
     ``reference_jacobian`` (H1 + H3; ``--agents smc_mdi1/none`` is the run quoted).
-``python tools/thesis_readings.py --h3-mismatch`` / ``--extent``
+``python tools/thesis_readings.py --h1-columns`` / ``--h3-mismatch`` / ``--extent``
     H3's velocity-reference inconsistency; H5's stretched path against the torque limits.
 ``python tools/thesis_readings.py --count CSV...``
     cells within x2 and x1.25 of the thesis, per reading and plant.
@@ -81,6 +81,31 @@ def extent_experiment() -> str:
     return "\n".join(lines)
 
 
+def h1_columns(payload: float = 310.0, dt: float = 0.01) -> str:
+    """H1: max |tau| of the inverse dynamics along the reference (computed-torque test,
+    310 N) with the payload through the geometric Jacobian, through Annex 3's indexing in
+    every column (column i = joint i-1's, column 1 = joint 1's) and in the last one only."""
+    from baselines.reference import JointReferenceGenerator
+    from puma_gym.robot.dynamics import inverse_dynamics, payload_torque
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    gen = JointReferenceGenerator(thesis_trajectory(), task="thesis")
+    r = gen.reset()
+    peaks = {"geometric": np.zeros(6), "annex3, every column": np.zeros(6), "annex3, column 6 (H1)": np.zeros(6)}
+    for k in range(int(round(8.0 / dt)) + 1):
+        if k:
+            r = gen.step(k * dt, dt)
+        tau0 = inverse_dynamics(r.q_d, r.qd_d, r.qdd_d, payload=0.0)
+        pg = payload_torque(r.q_d, payload)
+        shifted = np.r_[pg[0], pg[0], pg[1], pg[2], pg[3], pg[4]]
+        last = payload_torque(r.q_d, payload, payload_jacobian="annex3_indexing")
+        for name, load in zip(peaks, (pg, shifted, last), strict=True):
+            peaks[name] = np.maximum(peaks[name], np.abs(tau0 + load))
+    out = [f"{name}: max |tau| = {np.round(v, 2).tolist()} N m" for name, v in peaks.items()]
+    out.append("thesis Tab. 2.2: [10.7, 85.42, 48.69, 4.86, 13.99, 15.96] N m")
+    return "\n".join(out)
+
+
 def h3_mismatch(duration: float = 3.0, dt: float = 1e-3) -> str:
     """H3: max |qd_d - dq_d/dt| per joint (rad/s) along the thesis-mode reference, for the
     Euler task Jacobian and for the geometric rows (central differences of q_d)."""
@@ -128,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method2-peak", action="store_true")
     ap.add_argument("--extent", action="store_true", help="H5: the path stretched to Fig. 2.4's box")
     ap.add_argument("--h3-mismatch", action="store_true", help="H3: qd_d vs dq_d/dt")
+    ap.add_argument("--h1-columns", action="store_true", help="H1: which Jacobian columns")
     ap.add_argument("--experiment", choices=sorted(EXPERIMENTS))
     ap.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic")
     ap.add_argument("--jobs", type=int, default=2)
@@ -136,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.method2_peak:
         print(f"method 2 open-loop peak along the thesis path: {method2_peak():.2f} N m")
+    if args.h1_columns:
+        print(h1_columns())
     if args.h3_mismatch:
         print(h3_mismatch())
     if args.extent:
