@@ -200,7 +200,7 @@ def make_stack(
     switches that concern the control stack (nominal payload Jacobian, method-2 gain); a
     non-consistent reading runs on the numpy path only.
     """
-    rd = coerce_reading(reading)
+    rd = coerce_reading(reading).check_runtime("make_stack")
     _check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
     if not isinstance(reference_mode, str) or reference_mode not in REFERENCE_MODES:
         raise ValueError(

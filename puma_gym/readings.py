@@ -32,9 +32,11 @@ Fields (the first value of each is the consistent one):
 * ``solver``: ``"fixed_step"`` (1 kHz control, RK4 / MuJoCo step, boundary-layer
   switching D11) or ``"variable_step"`` (the thesis's continuous-time simulation: the laws
   evaluated inside a variable-step solver with ``sign()``; only in
-  ``tools/thesis_solver.py``, not in the env).
+  ``tools/thesis_solver.py``, not in the env: ``make_stack`` / ``make_plant`` raise
+  ValueError rather than ignore it).
 * ``trajectory_extent``: ``"calibrated"`` (the shipped reconstruction, appendix D) or
-  ``"figure_2_4"`` (the path stretched to Fig. 2.4's box; experiment only).
+  ``"figure_2_4"`` (the path stretched to Fig. 2.4's box, ``task.trajectory.stretch_to_box``;
+  experiment only, ``tools/thesis_readings.py --extent``: refused like ``solver``).
 """
 
 from __future__ import annotations
@@ -104,6 +106,22 @@ class Reading:
     def is_consistent(self) -> bool:
         """True if every field has its consistent (default) value."""
         return all(getattr(self, f) == _CHOICES[f][0] for f in _CHOICES)
+
+    def check_runtime(self, where: str) -> Reading:
+        """Raise ValueError if a field that exists only as an offline experiment is set
+        (``solver="variable_step"``: ``tools/thesis_solver.py``; ``trajectory_extent=
+        "figure_2_4"``: ``tools/thesis_readings.py --extent``), naming ``where``; else self."""
+        offline = {
+            f: getattr(self, f)
+            for f in ("solver", "trajectory_extent")
+            if getattr(self, f) != _CHOICES[f][0]
+        }
+        if offline:
+            raise ValueError(
+                f"{where}: Reading fields {offline} are offline experiments (tools/thesis_solver.py, "
+                "tools/thesis_readings.py), not available here"
+            )
+        return self
 
     def differences(self) -> dict[str, Any]:
         """The fields that differ from the consistent reading."""

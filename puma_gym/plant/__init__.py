@@ -23,7 +23,7 @@ def make_plant(backend: str = "mujoco", reading: Any = None, **kwargs: Any) -> P
     if reading is not None:
         from puma_gym.readings import coerce_reading
 
-        rd = coerce_reading(reading)
+        rd = coerce_reading(reading).check_runtime("make_plant")
         if rd.payload_jacobian != "geometric":
             if "payload_jacobian" in kwargs or "model" in kwargs:
                 raise ValueError("give either reading or payload_jacobian/model, not both")

@@ -188,6 +188,14 @@ def test_geometric_rows_reading_moves_joints_1_to_3_under_self_motion() -> None:
         baselines.make_stack("smc_mdi1", reading=rd, reference_mode="clik")
 
 
+def test_offline_only_fields_are_refused_where_they_would_be_ignored() -> None:
+    for rd in (Reading(solver="variable_step"), Reading(trajectory_extent="figure_2_4")):
+        with pytest.raises(ValueError, match="make_stack: Reading fields"):
+            baselines.make_stack("smc_mdi1", reading=rd)
+        with pytest.raises(ValueError, match="make_plant: Reading fields"):
+            make_plant("analytic", reading=rd)
+
+
 def test_reading_dataclass_is_frozen() -> None:
     rd = Reading.named("thesis")
     with pytest.raises(dataclasses.FrozenInstanceError):
