@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import statistics
 import sys
 import time
@@ -22,7 +23,7 @@ CONTROLLERS = (
 )
 AVOIDANCE = ("none", "repulsive_forces", "repulsive_torques", "repulsive_velocity")
 THESIS_STACK = ("smc_mdi1", "repulsive_velocity")
-SECTIONS = ("mujoco", "plant", "pieces", "inner", "env", "vector", "peer")
+SECTIONS = ("mujoco", "plant", "pieces", "inner", "env", "vector", "peer", "render")
 
 
 # ------------------------------------------------------------------------------ scenario
@@ -485,6 +486,125 @@ def bench_peer(t: Table, s: Settings) -> None:
     t.guarded(sec, "Reacher-v5 env.step", reacher)
 
 
+# ------------------------------------------------------------------------------ rendering
+def _frame_seconds(make: Callable[[], Any], frames: int) -> float:
+    """Median seconds of one ``env.render()`` (rgb_array), a fresh env, first frame excluded."""
+    env = make()
+    env.reset(seed=0)
+    env.render()  # GL context, shaders and textures
+    times = []
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        env.render()
+        times.append(time.perf_counter() - t0)
+    env.close()
+    return statistics.median(times)
+
+
+def bench_render(t: Table, s: Settings) -> None:
+    """One rgb_array frame vs one Reacher-v5 frame (same run), and an 8 s recorded episode.
+
+    The two envs are measured in turns (three rounds, each a fresh env whose context is
+    closed before the other's is made: GL contexts of one process are not shared), the
+    median of each; ``us`` is microseconds per frame. The recording row is the wall time of
+    a whole torque-mode thesis episode (smc_mdi1 policy) under
+    ``puma_gym.envs.video.RecordVideo``: stepping, the frames and the MP4 encoding.
+    """
+    import gymnasium as gym
+
+    import puma_gym  # noqa: F401 - registers the ids
+
+    sec = "Rendering (rgb_array, MUJOCO_GL=" + (os.environ.get("MUJOCO_GL") or "unset") + ")"
+    frames = 5 if s.repeats <= 3 else 15
+    qualities = ("fast", "pretty")
+    cache: dict[str, Any] = {}
+
+    def measure() -> dict[str, float]:
+        """Median frame seconds per env, measured once for the three rows."""
+        if "error" in cache:
+            raise cache["error"]
+        if "s" not in cache:
+            try:
+                times: dict[str, list[float]] = {q: [] for q in ("peer", *qualities)}
+                for _ in range(3):
+                    times["peer"].append(
+                        _frame_seconds(
+                            lambda: gym.make("Reacher-v5", render_mode="rgb_array"), frames
+                        )
+                    )
+                    for quality in qualities:
+                        times[quality].append(
+                            _frame_seconds(
+                                lambda q=quality: gym.make(
+                                    "Puma560Avoid-v0", render_mode="rgb_array",
+                                    render_quality=q,
+                                ),
+                                frames,
+                            )
+                        )
+            except Exception as exc:
+                cache["error"] = exc
+                raise
+            cache["s"] = {k: statistics.median(v) for k, v in times.items()}
+        return dict(cache["s"])
+
+    def peer_row() -> Row:
+        us = measure()["peer"] * 1e6
+        return Row(sec, "Reacher-v5 frame (480x480)", us=us, note="gymnasium defaults")
+
+    def our_row(quality: str) -> Row:
+        m = measure()
+        return Row(
+            sec,
+            f"Puma560Avoid-v0 frame (640x480, {quality})",
+            us=m[quality] * 1e6,
+            note=f"{m[quality] / m['peer']:.2f}x a Reacher-v5 frame (goal for the default "
+            "'fast': at most 2x)",
+        )
+
+    t.guarded(sec, "Reacher-v5 frame (480x480)", peer_row)
+    for quality in qualities:
+        t.guarded(sec, f"Puma560Avoid-v0 frame (640x480, {quality})", lambda q=quality: our_row(q))
+
+    def recording() -> Row:
+        import tempfile
+        from pathlib import Path
+
+        import imageio.v2 as imageio
+
+        import baselines
+        from puma_gym.envs.video import RecordVideo
+
+        with tempfile.TemporaryDirectory() as folder:
+            t0 = time.perf_counter()
+            env = RecordVideo(
+                gym.make("Puma560Avoid-v0", render_mode="rgb_array"), folder,
+                episode_trigger=lambda _: True,
+            )
+            policy = baselines.make("smc_mdi1")
+            obs, _ = env.reset(seed=0)
+            policy.reset()
+            done, steps = False, 0
+            while not done:
+                obs, _, terminated, truncated, _ = env.step(policy.predict(obs)[0])
+                done, steps = terminated or truncated, steps + 1
+            env.close()
+            wall = time.perf_counter() - t0
+            (clip,) = Path(folder).glob("*.mp4")
+            reader = imageio.get_reader(str(clip))
+            n_frames, fps = reader.count_frames(), float(reader.get_meta_data()["fps"])
+            reader.close()
+        return Row(
+            sec,
+            "8 s torque episode recorded (RecordVideo)",
+            us=wall * 1e6,
+            note=f"{wall:.1f} s wall for {steps} steps (goal < 60 s): clip of {n_frames} "
+            f"frames at {fps:g} fps = {n_frames / fps:.2f} s",
+        )
+
+    t.guarded(sec, "8 s torque episode recorded (RecordVideo)", recording)
+
+
 _BENCHES: dict[str, Callable[[Table, Settings], None]] = {
     "mujoco": bench_mujoco,
     "plant": bench_plant,
@@ -493,6 +613,7 @@ _BENCHES: dict[str, Callable[[Table, Settings], None]] = {
     "env": bench_env,
     "vector": bench_vector,
     "peer": bench_peer,
+    "render": bench_render,
 }
 
 

@@ -17,8 +17,9 @@
   <visual>
     <headlight diffuse="0.55 0.55 0.55" ambient="0.3 0.3 0.3" specular="0 0 0"/>
     <rgba haze="0.15 0.25 0.35 1"/>
-    <global azimuth="-60" elevation="-20" offwidth="1280" offheight="960"/>
-    <quality shadowsize="4096"/>
+    <global azimuth="-60" elevation="-20" offwidth="640" offheight="480"/>
+    <!-- shadow map size and offscreen multisampling are set by the renderer
+         (rendering.RenderQuality: "fast" by default, "pretty" = 4096 px, 4 samples) -->
   </visual>
 
   <asset>

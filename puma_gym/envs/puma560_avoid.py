@@ -476,6 +476,8 @@ class Puma560AvoidEnv(gym.Env):
     | reward_weights | see DEFAULT_REWARD_WEIGHTS | dict with keys in tracking, effort, clearance (>= 0) |
     | render_mode | None | "rgb_array" or "human" (needs a display) |
     | width, height | 640, 480 | rendered frame size (px) |
+    | render_quality | "fast" | "fast" (no shadows, no multisampling, no reflections, path as a line), "pretty" (shadows 4096 px, 4x multisampling, reflections, path as a tube) or a dict of those fields (see puma_gym.envs.rendering.RenderQuality) |
+    | render_every | None | env steps per video frame, in [1, 10000]; None: 1 if the env-step rate is at most 60 Hz, else the smallest stride giving at most 50 fps (20 at 1 kHz); sets render_fps |
 
     ``reset(seed=..., options=...)`` options (this episode only; unknown keys raise
     ``ValueError``): ``obstacle_centre`` (m, explicit), ``obstacle_offset_range``
@@ -514,8 +516,14 @@ class Puma560AvoidEnv(gym.Env):
     (green tube) and the desired tool point now (yellow dot); see
     :mod:`puma_gym.envs.rendering`. ``render_mode="human"`` opens the passive MuJoCo viewer
     (needs a display; frames at 50 per simulated second, paced to real time; ``close()``
-    closes it). ``metadata["render_fps"]`` is the env-step rate, 1 / (control_dt *
-    action_repeat).
+    closes it). ``metadata["render_fps"]`` is 1 / (control_dt * action_repeat * render_every):
+    the env-step rate where that is at most 60 Hz, else 50 fps (at 1 kHz) by default, the
+    rate of a video made of every ``render_every``-th step.
+    ``puma_gym.envs.video.RecordVideo`` (Gymnasium's ``RecordVideo`` that captures the reset
+    and every ``render_every``-th step) records clips that play in real time; Gymnasium's
+    own wrapper captures every step, so use it with ``render_every=1`` (at 1 kHz that is a
+    1000-fps clip). ``gym.make(id, render_mode="rgb_array_list")`` adds Gymnasium's
+    ``RenderCollection``.
 
     ## Attributes
 
@@ -565,6 +573,8 @@ class Puma560AvoidEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
+        render_quality: Any = "fast",
+        render_every: int | None = None,
     ) -> None:
         super().__init__()
         # ---- scalar and choice arguments
@@ -641,11 +651,18 @@ class Puma560AvoidEnv(gym.Env):
                 raise ValueError(f"{name} must be an integer number of pixels, got {value!r}")
         self.width = int(_check_range("width", width, 16, 4096))
         self.height = int(_check_range("height", height, 16, 4096))
-        # this instance's modes (human only where a window can open) and its real-time rate
+        from puma_gym.envs.rendering import default_render_every
+        from puma_gym.envs.rendering import render_quality as _render_quality
+
+        self.render_quality = _render_quality(render_quality)
+        step_rate = 1.0 / (self.control_dt * self.action_repeat)
+        self.render_every = default_render_every(step_rate, render_every)
+        # this instance's modes (human only where a window can open) and the real-time rate
+        # of a video of every render_every-th step
         self.metadata = {
             **type(self).metadata,
             "render_modes": ["rgb_array", "human"] if has_display else ["rgb_array"],
-            "render_fps": max(1, round(1.0 / (self.control_dt * self.action_repeat))),
+            "render_fps": step_rate / self.render_every,
         }
 
         # ---- trajectory: loadable, reachable, static torque within the limits
@@ -1358,6 +1375,7 @@ class Puma560AvoidEnv(gym.Env):
                 self.width,
                 self.height,
                 human=self.render_mode == "human",
+                quality=self.render_quality,
             )
         t = self._t if self._last else None
         return self._renderer.render(self._plant.q, self.obstacle, t=t)
@@ -1479,3 +1497,7 @@ def make_env(**kwargs: Any) -> Puma560AvoidEnv:
                 f"{_suggest(key, _ENV_PARAMETERS)}; allowed: {list(_ENV_PARAMETERS)}"
             )
     return Puma560AvoidEnv(**kwargs)
+
+
+# gym.make reads the entry point's metadata to add RenderCollection ("rgb_array_list")
+make_env.metadata = Puma560AvoidEnv.metadata  # type: ignore[attr-defined]

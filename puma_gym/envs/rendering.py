@@ -12,8 +12,15 @@ headless GPU or Mesa), ``osmesa`` (software) or ``glfw`` (needs a display). Unli
 was first imported. The ``human`` mode opens the passive MuJoCo viewer and needs a display.
 
 The scene shows the arm, the obstacle (its ``scene.xml`` material, semi-transparent red), the
-desired tool path (a green tube of :data:`PATH_POINTS` segments) and the desired tool point at
-the current time (a yellow dot), from the free camera :data:`DEFAULT_CAMERA`.
+desired tool path (green, :data:`PATH_POINTS` segments) and the desired tool point at the
+current time (a yellow dot), from the free camera :data:`DEFAULT_CAMERA`.
+
+Quality (:class:`RenderQuality`, presets :data:`RENDER_QUALITIES`): on this project's
+machines OpenGL is Mesa's software rasteriser, where shadows (a second pass into a
+``shadow_size``-square depth map), multisampling (``multisamples`` samples per pixel), floor
+reflections (the scene drawn twice) and a path made of 120 tessellated capsules each cost
+more than the rest of the frame. The default ``"fast"`` preset turns them off and draws the
+path as a line; ``"pretty"`` is the full look. The offscreen buffer is the frame size.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import sys
 import threading
 import weakref
 from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
 from importlib import resources
 from typing import Any
 
@@ -35,28 +43,146 @@ from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "DEFAULT_CAMERA",
+    "MAX_VIDEO_FPS",
     "PATH_RGBA",
+    "RENDER_QUALITIES",
     "TARGET_RGBA",
+    "VIDEO_FPS",
+    "RenderQuality",
     "SceneRenderer",
+    "default_render_every",
     "display_available",
+    "render_quality",
     "scene_path",
 ]
 
 DEFAULT_CAMERA: dict[str, Any] = {
-    "lookat": (-0.13, -0.33, 0.03),
-    "distance": 1.75,
+    "lookat": (0.0, -0.2, -0.17),
+    "distance": 1.2,
     "azimuth": 125.0,
     "elevation": -20.0,
 }
-"""Free camera (m, deg; MuJoCo ``mjvCamera`` conventions) framing the arm, the obstacle and
-the desired path of the thesis scenario. ``SceneRenderer(camera=...)`` takes another dict
-(keys of this one) or the name of a camera of the model (e.g. ``"overview"``)."""
+"""Free camera (m, deg; MuJoCo ``mjvCamera`` conventions) framing the arm from the floor to
+the shoulder, the obstacle and the desired path of the thesis scenario so that they fill
+most of a 4:3 frame. ``SceneRenderer(camera=...)`` takes another dict (keys of this one) or
+the name of a camera of the model (e.g. ``"overview"``)."""
+
+MAX_VIDEO_FPS = 60.0
+"""Highest env-step rate (Hz) at which every step is a video frame by default."""
+VIDEO_FPS = 50.0
+"""Target frame rate (Hz) of videos of faster envs: ``render_every`` is chosen so that
+the frame rate is at most this (50 fps at a 1 kHz torque-mode env)."""
+
+
+@dataclass(frozen=True)
+class RenderQuality:
+    """What an offscreen frame costs and shows.
+
+    Attributes:
+        shadows: lights cast shadows (an extra depth pass per light).
+        shadow_size: side (px) of the square shadow map, in [256, 8192]; used with shadows.
+        multisamples: samples per pixel of the offscreen buffer (MuJoCo ``offsamples``),
+            in [0, 16]; 0 = no anti-aliasing.
+        reflections: the floor reflects the arm (the scene is drawn twice).
+        path: ``"line"`` (1 px-wide line segments) or ``"tube"`` (5 mm capsules).
+    """
+
+    shadows: bool = False
+    shadow_size: int = 1024
+    multisamples: int = 0
+    reflections: bool = False
+    path: str = "line"
+
+    def __post_init__(self) -> None:
+        for name in ("shadows", "reflections"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(
+                    f"render_quality[{name!r}] must be a bool, got {getattr(self, name)!r}"
+                )
+        for name, low, high in (("shadow_size", 256, 8192), ("multisamples", 0, 16)):
+            value = getattr(self, name)
+            if (
+                isinstance(value, (bool, np.bool_))
+                or not isinstance(value, (int, np.integer))
+                or not low <= int(value) <= high
+            ):
+                raise ValueError(
+                    f"render_quality[{name!r}] must be an integer in [{low}, {high}], got {value!r}"
+                )
+        if self.path not in ("line", "tube"):
+            raise ValueError(f"render_quality['path'] must be 'line' or 'tube', got {self.path!r}")
+
+
+RENDER_QUALITIES: dict[str, RenderQuality] = {
+    "fast": RenderQuality(),
+    "pretty": RenderQuality(
+        shadows=True, shadow_size=4096, multisamples=4, reflections=True, path="tube"
+    ),
+}
+"""Presets of ``render_quality``: ``"fast"`` (default; about a ``Reacher-v5`` frame's cost
+under software OpenGL) and ``"pretty"`` (shadows, 4x multisampling, reflections, tube)."""
+
+
+def render_quality(value: str | Mapping[str, Any] | RenderQuality | None) -> RenderQuality:
+    """The :class:`RenderQuality` of an env's ``render_quality`` argument.
+
+    ``None`` or ``"fast"``, ``"pretty"``, a :class:`RenderQuality`, or a dict of its fields
+    (those not given: the ``"fast"`` preset's). Raises ``ValueError`` naming
+    ``render_quality`` and what is allowed.
+    """
+    if value is None:
+        return RENDER_QUALITIES["fast"]
+    if isinstance(value, RenderQuality):
+        return value
+    if isinstance(value, str):
+        if value not in RENDER_QUALITIES:
+            raise ValueError(
+                f"render_quality must be one of {list(RENDER_QUALITIES)} or a dict of "
+                f"{[f.name for f in fields(RenderQuality)]}, got {value!r}"
+            )
+        return RENDER_QUALITIES[value]
+    if isinstance(value, Mapping):
+        allowed = [f.name for f in fields(RenderQuality)]
+        unknown = sorted(set(value) - set(allowed))
+        if unknown:
+            raise ValueError(f"render_quality has unknown keys {unknown}; allowed: {allowed}")
+        return replace(RENDER_QUALITIES["fast"], **dict(value))
+    raise ValueError(
+        f"render_quality must be a preset name {list(RENDER_QUALITIES)}, a dict or a "
+        f"RenderQuality, got {type(value).__name__}"
+    )
+
+
+def default_render_every(step_rate: float, render_every: int | None = None) -> int:
+    """Env steps per video frame.
+
+    Args:
+        step_rate: env steps per simulated second (Hz), 1 / (control_dt * action_repeat).
+        render_every: the env's ``render_every`` argument: an integer in [1, 10000], or
+            ``None``: 1 if ``step_rate`` is at most :data:`MAX_VIDEO_FPS`, else the smallest
+            stride whose frame rate is at most :data:`VIDEO_FPS` (20 at 1 kHz: 50 fps).
+    """
+    if render_every is None:
+        if step_rate <= MAX_VIDEO_FPS:
+            return 1
+        return int(np.ceil(step_rate / VIDEO_FPS - 1e-9))
+    if (
+        isinstance(render_every, (bool, np.bool_))
+        or not isinstance(render_every, (int, np.integer))
+        or not 1 <= int(render_every) <= 10000
+    ):
+        raise ValueError(
+            f"render_every must be None or an integer in [1, 10000], got {render_every!r}"
+        )
+    return int(render_every)
+
 
 PATH_POINTS = 120
 """Number of segments of the desired tool path tube."""
 PATH_RGBA = np.array([0.15, 0.85, 0.25, 1.0], dtype=np.float32)
 """Colour of the desired path."""
-PATH_RADIUS = 0.005  # m
+PATH_RADIUS = 0.005  # m, "tube" path
+PATH_LINE_WIDTH = 3.0  # px, "line" path
 TARGET_RGBA = np.array([1.0, 0.85, 0.1, 1.0], dtype=np.float32)
 """Colour of the desired tool point at the current time."""
 TARGET_RADIUS = 0.014  # m
@@ -103,6 +229,7 @@ class SceneRenderer:
         human: open the passive MuJoCo viewer instead of rendering offscreen.
         camera: ``None`` (:data:`DEFAULT_CAMERA`), a dict of free-camera settings, or the
             name of a model camera.
+        quality: see :func:`render_quality` (default ``"fast"``).
     """
 
     def __init__(
@@ -113,6 +240,7 @@ class SceneRenderer:
         height: int,
         human: bool = False,
         camera: str | Mapping[str, Any] | None = None,
+        quality: str | Mapping[str, Any] | RenderQuality | None = None,
     ) -> None:
         import mujoco
 
@@ -122,9 +250,12 @@ class SceneRenderer:
         holder = MujocoPlant(tool_length=tool_length)  # the scene, tool shaft set as simulated
         self.model = holder.model
         self.data = holder.data
+        self.quality = render_quality(quality)
+        # the offscreen buffer is the frame: a larger one costs clears and memory for nothing
         g = self.model.vis.global_
-        g.offwidth = max(int(g.offwidth), int(width))
-        g.offheight = max(int(g.offheight), int(height))
+        g.offwidth, g.offheight = int(width), int(height)
+        self.model.vis.quality.offsamples = self.quality.multisamples
+        self.model.vis.quality.shadowsize = self.quality.shadow_size
         self.width, self.height = int(width), int(height)
         self.human = bool(human)
         self._camera = self._make_camera(camera)
@@ -184,14 +315,16 @@ class SceneRenderer:
     def _add_overlays(self, scene: Any, t: float | None) -> None:
         mj = self._mj
         eye = np.eye(3).ravel()
+        if self.quality.path == "tube":
+            kind, width = mj.mjtGeom.mjGEOM_CAPSULE, PATH_RADIUS
+        else:
+            kind, width = mj.mjtGeom.mjGEOM_LINE, PATH_LINE_WIDTH
         for a, b in zip(self._path[:-1], self._path[1:], strict=True):
             geom = self._add_geom(scene)
             if geom is None:
                 return
-            mj.mjv_initGeom(
-                geom, mj.mjtGeom.mjGEOM_SPHERE, np.zeros(3), np.zeros(3), eye, PATH_RGBA
-            )
-            mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, PATH_RADIUS, a, b)
+            mj.mjv_initGeom(geom, kind, np.zeros(3), np.zeros(3), eye, PATH_RGBA)
+            mj.mjv_connector(geom, kind, width, a, b)
         if t is not None:
             p = np.asarray(self._trajectory.sample(float(t))[0][:3], dtype=np.float64)
             geom = self._add_geom(scene)
@@ -217,6 +350,8 @@ class SceneRenderer:
             self._context = mj.MjrContext(self.model, mj.mjtFontScale.mjFONTSCALE_150)
             mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
             self._scene = mj.MjvScene(self.model, maxgeom=_MAX_GEOM)
+            self._scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = self.quality.shadows
+            self._scene.flags[mj.mjtRndFlag.mjRND_REFLECTION] = self.quality.reflections
         else:
             self._gl.make_current()
         scene = self._scene
