@@ -578,7 +578,7 @@ def bench_render(t: Table, s: Settings) -> None:
         with tempfile.TemporaryDirectory() as folder:
             t0 = time.perf_counter()
             env = RecordVideo(
-                gym.make("Puma560Avoid-v0", render_mode="rgb_array"), folder,
+                gym.make("Puma560Avoid-v0", render_mode="rgb_array"), f"{folder}/videos",
                 episode_trigger=lambda _: True,
             )
             policy = baselines.make("smc_mdi1")
@@ -590,7 +590,7 @@ def bench_render(t: Table, s: Settings) -> None:
                 done, steps = terminated or truncated, steps + 1
             env.close()
             wall = time.perf_counter() - t0
-            (clip,) = Path(folder).glob("*.mp4")
+            (clip,) = Path(folder, "videos").glob("*.mp4")
             reader = imageio.get_reader(str(clip))
             n_frames, fps = reader.count_frames(), float(reader.get_meta_data()["fps"])
             reader.close()

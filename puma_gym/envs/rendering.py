@@ -57,14 +57,15 @@ __all__ = [
 ]
 
 DEFAULT_CAMERA: dict[str, Any] = {
-    "lookat": (0.0, -0.2, -0.17),
-    "distance": 1.2,
-    "azimuth": 125.0,
-    "elevation": -20.0,
+    "lookat": (-0.05, -0.25, -0.2),
+    "distance": 1.15,
+    "azimuth": 100.0,
+    "elevation": -25.0,
 }
 """Free camera (m, deg; MuJoCo ``mjvCamera`` conventions) framing the arm from the floor to
 the shoulder, the obstacle and the desired path of the thesis scenario so that they fill
-most of a 4:3 frame. ``SceneRenderer(camera=...)`` takes another dict (keys of this one) or
+most of a 4:3 frame; from the side the upper arm swings in, so the path stays in view over
+the thesis episode. ``SceneRenderer(camera=...)`` takes another dict (keys of this one) or
 the name of a camera of the model (e.g. ``"overview"``)."""
 
 MAX_VIDEO_FPS = 60.0
