@@ -31,7 +31,7 @@ from puma_gym.envs.rendering import default_render_every
 __all__ = ["RecordVideo"]
 
 
-class RecordVideo(_GymRecordVideo):  # type: ignore[misc]
+class RecordVideo(_GymRecordVideo):
     """:class:`gymnasium.wrappers.RecordVideo` that keeps the reset and every k-th step.
 
     Args:
