@@ -141,7 +141,7 @@ _ENV_STR_KWARGS = (
     "self_motion_hold",
     "trajectory",
 )
-_NOT_FROM_CONFIG = ("render_mode", "width", "height")
+_NOT_FROM_CONFIG = ("render_mode", "width", "height", "render_quality", "render_every")
 """Env parameters a checkpoint's config may not set (nothing it is evaluated in renders)."""
 
 

@@ -45,9 +45,8 @@ EXPERIMENTS = {
 
 def method2_peak(dt: float = 0.01) -> float:
     """max_t max_j |tau_s,j| (N m) of method 2 (gains TORQUE_GAIN) along q_d(t), no avoidance."""
-    from baselines.reference import JointReferenceGenerator
-
     from puma_gym.avoidance import make_avoidance
+    from puma_gym.control.reference import JointReferenceGenerator
     from puma_gym.task.obstacle import Obstacle
     from puma_gym.task.trajectory import thesis_trajectory
 
@@ -86,8 +85,7 @@ def h1_columns(payload: float = 310.0, dt: float = 0.01) -> str:
     """H1: max |tau| of the inverse dynamics along the reference (computed-torque test,
     310 N) with the payload through the geometric Jacobian, through Annex 3's indexing in
     every column (column i = joint i-1's, column 1 = joint 1's) and in the last one only."""
-    from baselines.reference import JointReferenceGenerator
-
+    from puma_gym.control.reference import JointReferenceGenerator
     from puma_gym.robot.dynamics import inverse_dynamics, payload_torque
     from puma_gym.task.trajectory import thesis_trajectory
 
@@ -111,8 +109,7 @@ def h1_columns(payload: float = 310.0, dt: float = 0.01) -> str:
 def h3_mismatch(duration: float = 3.0, dt: float = 1e-3) -> str:
     """H3: max |qd_d - dq_d/dt| per joint (rad/s) along the thesis-mode reference, for the
     Euler task Jacobian and for the geometric rows (central differences of q_d)."""
-    from baselines.reference import JointReferenceGenerator
-
+    from puma_gym.control.reference import JointReferenceGenerator
     from puma_gym.task.trajectory import thesis_trajectory
 
     out = []

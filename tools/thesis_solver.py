@@ -38,10 +38,9 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from baselines.base import Reference  # noqa: E402
-from baselines.reference import JointReferenceGenerator  # noqa: E402
-
 from baselines import make_controller  # noqa: E402
+from puma_gym.control.base import Reference  # noqa: E402
+from puma_gym.control.reference import JointReferenceGenerator  # noqa: E402
 from puma_gym.robot.dynamics import ClosedFormModel  # noqa: E402
 from puma_gym.robot.kinematics import task_coordinates, task_error  # noqa: E402
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH  # noqa: E402

@@ -176,6 +176,10 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             raise NotImplementedError("BatchedPuma560AvoidEnv runs the analytic plant only")
         if cfg.render_mode is not None:
             raise NotImplementedError("BatchedPuma560AvoidEnv does not render")
+        if not cfg.reading.is_consistent:
+            raise NotImplementedError(
+                f"BatchedPuma560AvoidEnv runs the consistent reading only, got {cfg.reading.name!r}"
+            )
         self.config = cfg
         self._scenario = ScenarioSampler(cfg)
         if cfg.action_mode == "self_motion":

@@ -24,9 +24,10 @@ from numpy.typing import NDArray
 
 from puma_gym.avoidance import AVOIDANCE_METHODS
 from puma_gym.envs import scenario as sc
-from puma_gym.envs.rendering import display_available
+from puma_gym.envs.rendering import default_render_every, display_available, render_quality
 from puma_gym.envs.scenario import suggest
 from puma_gym.plant.base import validate_dt
+from puma_gym.readings import coerce_reading
 from puma_gym.robot import params
 from puma_gym.robot.ik import IKBranch
 from puma_gym.robot.kinematics import TASKS
@@ -294,6 +295,27 @@ class EnvConfig:
     render_mode: Any = _kw(None, "rgb_array or human (needs a display)", allowed=RENDER_MODES)
     width: int = _kw(640, "rendered frame width", "px", FRAME_SIZE_BOUNDS)
     height: int = _kw(480, "rendered frame height", "px", FRAME_SIZE_BOUNDS)
+    render_quality: Any = _kw(
+        "fast",
+        "cost and look of rgb_array frames: fast (no shadows, multisampling or reflections, "
+        "path as a line), pretty (shadows, 4x multisampling, reflections, path as a tube), or "
+        "a dict of RenderQuality fields (the rest from fast)",
+        allowed="fast, pretty, or a dict (puma_gym.envs.rendering.RenderQuality)",
+    )
+    render_every: Any = _kw(
+        None,
+        "env steps per video frame (sets render_fps); None: 1 if the env-step rate is at "
+        "most 60 Hz, else the smallest stride giving at most 50 fps (20 at 1 kHz)",
+        "env steps",
+        (1, 10000),
+    )
+    reading: Any = _kw(
+        None,
+        "model reading (puma_gym.readings): consistent (None) or thesis (the thesis's own "
+        "model choices adopted in docs/REPRODUCTION.md), or a Reading; a reading other than "
+        "consistent runs the numpy control stack (no kernel)",
+        allowed="None, consistent, thesis, or a Reading",
+    )
     # ---- derived at construction (not arguments)
     q0: NDArray[np.float64] = field(init=False, repr=False)
     reachability: ReachabilityReport = field(init=False, repr=False)
@@ -366,6 +388,10 @@ class EnvConfig:
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
                 raise ValueError(f"{name} must be an integer number of pixels, got {value!r}")
             put(name, int(sc.check_range(name, value, *FRAME_SIZE_BOUNDS)))
+        put("render_quality", render_quality(self.render_quality))
+        step_rate = 1.0 / (self.control_dt * self.action_repeat)  # env steps per second
+        put("render_every", default_render_every(step_rate, self.render_every))
+        put("reading", coerce_reading(self.reading).check_runtime("Puma560AvoidEnv"))
 
         # ---- trajectory: loadable, reachable, static torque within the limits
         put("trajectory", _load_trajectory(self.trajectory))

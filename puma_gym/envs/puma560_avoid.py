@@ -226,8 +226,14 @@ class Puma560AvoidEnv(gym.Env):
     (green tube) and the desired tool point now (yellow dot); see
     :mod:`puma_gym.envs.rendering`. ``render_mode="human"`` opens the passive MuJoCo viewer
     (needs a display; frames at 50 per simulated second, paced to real time; ``close()``
-    closes it). ``metadata["render_fps"]`` is the env-step rate, 1 / (control_dt *
-    action_repeat).
+    closes it). ``metadata["render_fps"]`` is 1 / (control_dt * action_repeat * render_every):
+    the env-step rate where that is at most 60 Hz, else 50 fps (at 1 kHz) by default, the
+    rate of a video made of every ``render_every``-th step.
+    ``puma_gym.envs.video.RecordVideo`` (Gymnasium's ``RecordVideo`` that captures the reset
+    and every ``render_every``-th step) records clips that play in real time; Gymnasium's
+    own wrapper captures every step, so use it with ``render_every=1`` (at 1 kHz that is a
+    1000-fps clip). ``gym.make(id, render_mode="rgb_array_list")`` adds Gymnasium's
+    ``RenderCollection``.
 
     ## Attributes
 
@@ -282,16 +288,20 @@ class Puma560AvoidEnv(gym.Env):
         self.reward_weights = dict(cfg.reward_weights)
         self.render_mode = cfg.render_mode
         self.width, self.height = cfg.width, cfg.height
+        self.render_quality = cfg.render_quality
+        self.render_every = cfg.render_every
+        self.reading = cfg.reading
         self.trajectory = cfg.trajectory
         self.ik_branch = cfg.ik_branch
         self.reachability = cfg.reachability
         self._q0 = cfg.q0
         self._scenario = ScenarioSampler(cfg)
-        # this instance's modes (human only where a window can open) and its real-time rate
+        # this instance's modes (human only where a window can open) and the real-time rate
+        # of a video of every render_every-th step
         self.metadata = {
             **type(self).metadata,
             "render_modes": ["rgb_array", "human"] if cfg.has_display else ["rgb_array"],
-            "render_fps": max(1, round(1.0 / (self.control_dt * self.action_repeat))),
+            "render_fps": 1.0 / (self.control_dt * self.action_repeat * self.render_every),
         }
 
         # ---- spaces
@@ -306,6 +316,7 @@ class Puma560AvoidEnv(gym.Env):
             dt=self.control_dt,
             payload=self.nominal_payload,
             tool_length=self.tool_length,
+            reading=self.reading,
         )
         self._stack: Any = None
         if self.action_mode == "self_motion":
@@ -615,6 +626,7 @@ class Puma560AvoidEnv(gym.Env):
                 self.width,
                 self.height,
                 human=self.render_mode == "human",
+                quality=self.render_quality,
             )
         t = self._t if self._last else None
         return self._renderer.render(self._plant.q, self.obstacle, t=t)
@@ -645,7 +657,8 @@ class Puma560AvoidEnv(gym.Env):
 
 def build_stack(cfg: EnvConfig) -> Any:
     """The self-motion mode's control stack of ``cfg`` (its base controller, avoidance and
-    reference on the nominal scenario), on the compiled path."""
+    reference on the nominal scenario and the config's reading), on the compiled path unless
+    the reading has no kernel (see :func:`puma_gym.control.make_stack`)."""
     from puma_gym.control import make_stack  # lazy: keeps gym.make light in torque mode
 
     stack = make_stack(
@@ -659,12 +672,9 @@ def build_stack(cfg: EnvConfig) -> Any:
         reference_mode=cfg.reference_mode,
         ik_branch=cfg.ik_branch,
         avoidance_params=cfg.avoidance_params,
+        reading=cfg.reading,
         **cfg.controller_params,
     )
-    try:  # the compiled stack (same torques to rounding as numpy: tests/fast)
-        stack.fast = True
-    except ImportError:  # numba is a core dependency; a broken install stays on numpy
-        pass
     return stack
 
 
@@ -684,6 +694,10 @@ def make_env(**kwargs: Any) -> Puma560AvoidEnv:
     """Entry point of the registered ids. An unknown keyword raises
     :class:`~puma_gym.envs.config.UnknownKeywordError` (``gym.make`` appends the id used)."""
     return Puma560AvoidEnv(EnvConfig.from_kwargs("Puma560AvoidEnv", **kwargs))
+
+
+# gym.make reads the entry point's metadata to add RenderCollection ("rgb_array_list")
+make_env.metadata = Puma560AvoidEnv.metadata  # type: ignore[attr-defined]
 
 
 _MOVED = {"_TASK_INDEX": "TASK_INDEX", "_error_scales": "error_scales"}

@@ -33,7 +33,7 @@ def test_compiled_is_the_default_and_numpy_is_explicit() -> None:
     assert stack.backend == "compiled"
 
 
-@pytest.mark.parametrize("bad", ["numba", "fast", "", None, True, 1])
+@pytest.mark.parametrize("bad", ["numba", "fast", "", True, 1])  # None: the default
 def test_a_bad_backend_is_an_error_naming_it(bad: object) -> None:
     with pytest.raises(ValueError, match=r"backend must be one of \['compiled', 'numpy'\]"):
         baselines.make("smc_mdi1", backend=bad)

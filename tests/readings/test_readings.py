@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from baselines.reference import _geometric_rows, _geometric_rows_rates
 
 import baselines
+from puma_gym.control.reference import _geometric_rows, _geometric_rows_rates
 from puma_gym.plant import make_plant
 from puma_gym.readings import (
     METHOD2_OPEN_LOOP_PEAK,
@@ -124,7 +124,8 @@ def test_consistent_reading_is_bit_for_bit_the_default() -> None:
 def test_thesis_reading_refuses_the_compiled_path_and_sets_the_nominal_model() -> None:
     stack = baselines.make_stack("smc_mdi1", reading="thesis")
     assert stack.controller.model.payload_jacobian == "annex3_indexing"
-    with pytest.raises(ValueError, match="no compiled path for reading 'thesis'"):
+    assert stack.backend == "numpy"  # the default for a reading without a kernel
+    with pytest.raises(ValueError, match="no kernel for reading .thesis."):
         stack.fast = True
     stack.set_scenario(stack._obstacle, 250.0)  # a payload change keeps the reading
     assert stack.controller.model.payload_jacobian == "annex3_indexing"
