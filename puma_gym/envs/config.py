@@ -24,7 +24,12 @@ from numpy.typing import NDArray
 
 from puma_gym.avoidance import AVOIDANCE_METHODS
 from puma_gym.envs import scenario as sc
-from puma_gym.envs.rendering import default_render_every, display_available, render_quality
+from puma_gym.envs.rendering import (
+    RENDER_EVERY_BOUNDS,
+    default_render_every,
+    display_available,
+    render_quality,
+)
 from puma_gym.envs.scenario import suggest
 from puma_gym.plant.base import validate_dt
 from puma_gym.readings import coerce_reading
@@ -307,7 +312,7 @@ class EnvConfig:
         "env steps per video frame (sets render_fps); None: 1 if the env-step rate is at "
         "most 60 Hz, else the smallest stride giving at most 50 fps (20 at 1 kHz)",
         "env steps",
-        (1, 10000),
+        RENDER_EVERY_BOUNDS,
     )
     reading: Any = _kw(
         None,

@@ -51,6 +51,7 @@ __all__ = [
     "RenderQuality",
     "SceneRenderer",
     "default_render_every",
+    "RENDER_EVERY_BOUNDS",
     "display_available",
     "render_quality",
     "scene_path",
@@ -154,6 +155,10 @@ def render_quality(value: str | Mapping[str, Any] | RenderQuality | None) -> Ren
     )
 
 
+RENDER_EVERY_BOUNDS = (1, 10000)
+"""Allowed ``render_every`` (env steps per video frame)."""
+
+
 def default_render_every(step_rate: float, render_every: int | None = None) -> int:
     """Env steps per video frame.
 
@@ -170,10 +175,10 @@ def default_render_every(step_rate: float, render_every: int | None = None) -> i
     if (
         isinstance(render_every, (bool, np.bool_))
         or not isinstance(render_every, (int, np.integer))
-        or not 1 <= int(render_every) <= 10000
+        or not RENDER_EVERY_BOUNDS[0] <= int(render_every) <= RENDER_EVERY_BOUNDS[1]
     ):
         raise ValueError(
-            f"render_every must be None or an integer in [1, 10000], got {render_every!r}"
+            f"render_every must be None or an integer in {list(RENDER_EVERY_BOUNDS)}, got {render_every!r}"
         )
     return int(render_every)
 

@@ -67,6 +67,7 @@ OUTSIDE = {  # one value just outside each numeric range the metadata declares
     "action_repeat": 1001,
     "width": 4097,
     "height": 15,
+    "render_every": 10001,
 }
 
 
