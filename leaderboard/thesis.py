@@ -86,32 +86,21 @@ def compare_with_thesis(rows: list[dict[str, Any]], plant: str) -> pd.DataFrame:
 
 
 def run_reading_cell(cell: Cell, reading: Reading) -> tuple[dict[str, Any], pd.DataFrame | None]:
-    """Run one thesis cell under ``reading`` through ``env.step`` (same loop and metrics as
-    the leaderboard's runner), returning (row, traces).
-
-    Until the env takes ``reading=`` itself, the env is built with the cell's keywords and
-    its plant is replaced by ``make_plant(..., reading=reading)`` before the first reset
-    (the only part of the env a reading changes); the policy is ``baselines.make(...,
-    reading=reading)``, on the compiled path for the consistent reading (as the runner) and
-    on the numpy path otherwise (the readings have no compiled kernel).
+    """Run one thesis cell under ``reading`` through the public API, ``gym.make(...,
+    reading=reading)`` + ``baselines.make(..., reading=reading)`` and ``env.step`` (the
+    leaderboard's episode loop and metrics), returning (row, traces). The stacks run on
+    their default backend: compiled for the consistent reading, numpy for a reading without
+    a kernel (:func:`puma_gym.control.make_stack`).
     """
     import gymnasium as gym
 
     import baselines
-    from leaderboard.evaluate import QUICK_DURATION_S, _use_fast_path, run_episode
-    from puma_gym.plant import make_plant
+    from leaderboard.evaluate import QUICK_DURATION_S
+    from puma_gym.rollout import run_episode
 
-    env = gym.make(cell.env_id, **cell.env_kwargs())
+    env = gym.make(cell.env_id, **cell.env_kwargs(), reading=reading)
     try:
         base = env.unwrapped
-        if not reading.is_consistent:
-            base._plant = make_plant(
-                base.plant_name,
-                dt=base.control_dt,
-                payload=base.nominal_payload,
-                tool_length=base.tool_length,
-                reading=reading,
-            )
         policy = baselines.make(
             cell.agent.controller,
             cell.agent.avoidance,
@@ -121,17 +110,18 @@ def run_reading_cell(cell: Cell, reading: Reading) -> tuple[dict[str, Any], pd.D
             control_dt=base.control_dt * base.action_repeat,
             reading=reading,
         )
-        if reading.is_consistent:
-            _use_fast_path(policy.stack)
         t0 = time.perf_counter()
-        rec = run_episode(env, policy, cell.seed, QUICK_DURATION_S if cell.quick else None)
+        episode = run_episode(
+            env, policy, cell.seed, max_time=QUICK_DURATION_S if cell.quick else None
+        )
+        rec = episode.recorder
         row: dict[str, Any] = dict(rec.summary())
         traces = rec.traces()
         row.update(
             agent=cell.agent.name,
             status="ok",
             episode_wall_s=time.perf_counter() - t0,
-            env_steps=len(rec) - 1,
+            env_steps=episode.env_steps,
             final_t_s=float(traces["t"].iloc[-1]),
         )
         return row, traces

@@ -201,3 +201,26 @@ def test_reading_dataclass_is_frozen() -> None:
     rd = Reading.named("thesis")
     with pytest.raises(dataclasses.FrozenInstanceError):
         rd.solver = "variable_step"  # type: ignore[misc]
+
+
+def test_the_thesis_reading_through_the_public_api() -> None:
+    """Issue 15's check: ``gym.make(..., reading="thesis")`` + ``baselines.make(...,
+    reading="thesis")``. Under the thesis reading joint 6 holds joint 5's payload moment
+    (Annex 3's last column), so the two torques are within 30 % of each other as in every
+    thesis table (tau_6 / tau_5 is 0.88-1.14 there); under the consistent reading tau_6 is
+    the rounding of zero (the tool point is on z6)."""
+    import gymnasium as gym
+
+    from leaderboard.thesis import run_reading_cell, thesis_cells
+
+    cell = next(c for c in thesis_cells("analytic", quick=True) if c.agent.name == "smc_mdi1/none")
+    env = gym.make("Puma560Avoid-v0", plant="analytic", reading="thesis")
+    assert env.unwrapped.reading.name == "thesis"
+    env.close()
+    row, _ = run_reading_cell(cell, Reading.named("thesis"))
+    assert row["status"] == "ok", row
+    assert 0.7 < row["max_tau_6"] / row["max_tau_5"] < 1.3
+    row0, _ = run_reading_cell(cell, Reading.named("consistent"))
+    assert row0["status"] == "ok" and row0["max_tau_6"] < 1e-6
+    with pytest.raises(ValueError, match="reading"):
+        gym.make("Puma560Avoid-v0", reading="thesys")
