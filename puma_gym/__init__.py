@@ -29,13 +29,35 @@ _HORIZON = {"torque": 8000, "self_motion": 800}
 action_repeat 1 (torque) or 10 (self_motion); the env truncates there itself, so the
 TimeLimit that ``max_episode_steps`` adds never ends an episode earlier (tested)."""
 
+
+class _VectorEntryPoint:
+    """``gym.make_vec``'s entry point of one registered id:
+    :func:`puma_gym.envs.batched.make_vector_env` bound to the id (its errors name the id;
+    ``make_vec`` does not pass it), imported when called so the package import stays light.
+    Registered by name (``"puma_gym:<attribute>"``), so the spec stays JSON-serialisable."""
+
+    def __init__(self, env_id: str) -> None:
+        self.env_id = env_id
+
+    def __call__(self, num_envs: int = 1, **kwargs: Any) -> gym.vector.VectorEnv:
+        from puma_gym.envs.batched import make_vector_env
+
+        return make_vector_env(self.env_id, num_envs, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"_VectorEntryPoint({self.env_id!r})"
+
+
 for _env_id, _kwargs in _VARIANTS.items():
+    # gym.make_vec(id, num_envs=N, **kwargs): N envs with gym.make(id, **kwargs)'s episodes
+    # (batched compiled kernel for plant="analytic" where it applies; see make_vector_env)
+    _vector_name = "_make_vec_" + _env_id.replace("-", "_")
+    globals()[_vector_name] = _VectorEntryPoint(_env_id)
     if _env_id not in gym.registry:
         gym.register(
             id=_env_id,
             entry_point="puma_gym.envs.puma560_avoid:make_env",
-            # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point"): batched
-            vector_entry_point="puma_gym.envs.batched:make_batched_env",
+            vector_entry_point=f"puma_gym:{_vector_name}",
             kwargs=_kwargs,
             max_episode_steps=_HORIZON[_kwargs.get("action_mode", "torque")],
             # gymnasium 1.4's PassiveEnvChecker marks its first reset as checked before the

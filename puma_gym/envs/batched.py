@@ -45,6 +45,24 @@ Differences from ``SyncVectorEnv`` of single envs:
   ``Puma560AvoidRedundant-v0``). Other configurations raise ``NotImplementedError``. No
   rendering.
 
+``gym.make_vec(id, num_envs=N, **kwargs)`` (default ``vectorization_mode=
+"vector_entry_point"``) calls :func:`make_vector_env`, which resolves ``kwargs`` with
+:class:`~puma_gym.envs.config.EnvConfig` as ``gym.make`` does and returns
+
+* this env when ``plant="analytic"`` is asked for and the configuration is one it
+  implements (above; no ``render_mode``, the env checker off as registered,
+  ``max_episode_steps`` at or beyond the horizon, autoreset ``NEXT_STEP`` or
+  ``SAME_STEP``): ``gym.make``'s episodes to rounding (the differences above);
+* otherwise (the default MuJoCo plant, rendering, avoidance, other base controllers,
+  readings, a shorter ``max_episode_steps``, autoreset ``DISABLED``) a
+  ``gymnasium.vector.SyncVectorEnv`` of N ``gym.make(id, **kwargs)``: the same code path,
+  so the same episodes bit for bit and the same errors (tested in
+  ``tests/envs/test_make_vec.py``).
+
+``vectorization_mode="sync"`` / ``"async"`` are gymnasium's own (single envs always).
+``make_batched_env`` builds this env whatever the plant keyword says (``plant`` defaults to
+``"analytic"`` here), for benchmarks and direct use.
+
 Cost: ``make bench`` (section "Vector env") rows ``batched env N=...`` in inner steps per
 second, beside the floor row ``compiled plant floor N=64`` (N bare compiled RK4 steps) and
 ``SyncVectorEnv`` of single envs, all measured in the same run.
@@ -52,6 +70,7 @@ second, beside the floor row ``compiled plant floor N=64`` (N bare compiled RK4 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
@@ -75,7 +94,7 @@ from puma_gym.robot.kinematics import EulerSingularityError
 from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
 from puma_gym.task.trajectory import Trajectory
 
-__all__ = ["BatchedPuma560AvoidEnv", "make_batched_env"]  # BatchedSB3VecEnv: batched_sb3
+__all__ = ["BatchedPuma560AvoidEnv", "make_batched_env", "make_vector_env"]  # BatchedSB3VecEnv: batched_sb3
 
 Arr = NDArray[np.float64]
 
@@ -620,7 +639,8 @@ def _merge_info(
 def make_batched_env(
     num_envs: int = 64, max_episode_steps: int | None = None, **kwargs: Any
 ) -> BatchedPuma560AvoidEnv:
-    """``BatchedPuma560AvoidEnv(num_envs, **kwargs)`` (the vector entry point).
+    """``BatchedPuma560AvoidEnv(num_envs, **kwargs)`` (:func:`make_vector_env` returns it
+    for the analytic plant where it applies).
 
     ``gym.make_vec`` passes the spec's ``max_episode_steps`` (the default horizon): each env
     truncates at its horizon itself, so a limit at or beyond it changes nothing; a shorter
@@ -636,3 +656,66 @@ def make_batched_env(
             f"horizon, {horizon} env steps; a shorter limit is not supported"
         )
     return env
+
+
+_MAKE_KEYWORDS = ("max_episode_steps", "disable_env_checker")
+"""Keywords of ``gym.make`` itself (not of the env) that ``gym.make_vec`` passes on."""
+
+
+def make_vector_env(env_id: str, num_envs: int = 1, **kwargs: Any) -> VectorEnv:
+    """The vector entry point of the registered id ``env_id`` (``gym.make_vec(env_id,
+    num_envs=N, **kwargs)``, whose default ``vectorization_mode`` is
+    ``"vector_entry_point"``): N envs with the episodes of ``gym.make(env_id, **kwargs)``.
+
+    ``kwargs`` are those of ``gym.make`` (the env's keywords, resolved by
+    :class:`~puma_gym.envs.config.EnvConfig` as ``gym.make``'s; ``max_episode_steps``,
+    ``disable_env_checker``) plus ``autoreset_mode`` (default ``NEXT_STEP``) and
+    ``full_info`` (default True; False only for the batched env). Returns
+
+    * :class:`BatchedPuma560AvoidEnv` (through :func:`make_batched_env`) when
+      ``plant="analytic"`` is asked for and the batch implements the configuration (no
+      ``render_mode``, the consistent reading, the supported self-motion stacks, the env
+      checker disabled as the ids register it, ``max_episode_steps`` at or beyond the
+      horizon, autoreset ``NEXT_STEP`` or ``SAME_STEP``): the episodes of ``gym.make``
+      to rounding (``tests/envs/test_batched.py``);
+    * else ``gymnasium.vector.SyncVectorEnv`` over N ``gym.make(env_id, **kwargs)``: the
+      same code path as ``gym.make``, so the same episodes bit for bit, every keyword
+      (rendering, ``rgb_array_list``, a shorter ``max_episode_steps``) and the same errors
+      (an unknown keyword names itself and ``env_id``). The default plant is MuJoCo, as
+      ``gym.make``'s.
+    """
+    if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)):
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    autoreset_mode = AutoresetMode(kwargs.pop("autoreset_mode", AutoresetMode.NEXT_STEP))
+    full_info = kwargs.pop("full_info", True)
+    make_kwargs = {k: kwargs.pop(k) for k in _MAKE_KEYWORDS if k in kwargs}
+    if kwargs.get("render_mode") is None and make_kwargs.get("disable_env_checker") is not False:
+        try:
+            cfg: EnvConfig | None = EnvConfig.from_kwargs("Puma560AvoidEnv", **kwargs)
+        except (TypeError, ValueError):
+            cfg = None  # gym.make below raises its own error (naming the id)
+        if cfg is not None and cfg.plant == "analytic":
+            try:
+                return make_batched_env(
+                    int(num_envs),
+                    make_kwargs.get("max_episode_steps"),
+                    autoreset_mode=autoreset_mode,
+                    full_info=full_info,
+                    config=cfg,
+                )
+            except NotImplementedError:
+                pass  # a configuration the batch does not implement: single envs
+    if full_info is not True:
+        raise ValueError(
+            f"full_info={full_info!r} is implemented by the batched env only (plant='analytic' "
+            f"in a configuration it supports); gym.make_vec({env_id!r}) runs SyncVectorEnv here"
+        )
+    spec = copy.deepcopy(gym.spec(env_id))
+    spec.kwargs = {}  # kwargs already holds the spec's, merged with the user's by make_vec
+
+    def make_one() -> gym.Env[Any, Any]:
+        return gym.make(spec, **make_kwargs, **kwargs)
+
+    return gym.vector.SyncVectorEnv([make_one] * int(num_envs), autoreset_mode=autoreset_mode)

@@ -235,6 +235,16 @@ class Puma560AvoidEnv(gym.Env):
     1000-fps clip). ``gym.make(id, render_mode="rgb_array_list")`` adds Gymnasium's
     ``RenderCollection``.
 
+    ## Vector envs
+
+    ``gym.make_vec(id, num_envs=N, **kwargs)`` accepts every keyword of ``gym.make(id,
+    **kwargs)`` (plus ``autoreset_mode``) and gives its episodes: a ``SyncVectorEnv`` of N
+    ``gym.make`` envs (bit for bit; the default plant is MuJoCo), or, when
+    ``plant="analytic"`` is asked for in a configuration the compiled batch implements,
+    :class:`~puma_gym.envs.batched.BatchedPuma560AvoidEnv` (N envs in one compiled call,
+    equal to single analytic envs to rounding); see :mod:`puma_gym.envs.batched`.
+    ``vectorization_mode="sync"`` or ``"async"`` always runs single envs.
+
     ## Attributes
 
     ``env.unwrapped``: ``config`` (the :class:`~puma_gym.envs.config.EnvConfig`; its

@@ -229,10 +229,14 @@ def test_the_time_limit_does_not_change_a_default_episode() -> None:
 
 def test_make_vec_passes_the_spec_limit_to_the_batched_env() -> None:
     """gym.make_vec hands the vector entry point spec.max_episode_steps: accepted at the
-    horizon (where every env truncates anyway), refused below it."""
-    venv = gym.make_vec("Puma560AvoidSelfMotion-v0", num_envs=2, trajectory=SHORT)
+    horizon (where every env truncates anyway), refused below it by make_batched_env
+    (gym.make_vec then runs single envs: tests/envs/test_make_vec.py)."""
+    from puma_gym.envs.batched import BatchedPuma560AvoidEnv, make_batched_env
+
+    venv = gym.make_vec("Puma560AvoidSelfMotion-v0", num_envs=2, trajectory=SHORT, plant="analytic")
+    assert isinstance(venv, BatchedPuma560AvoidEnv)
     assert venv.unwrapped.spec.kwargs["max_episode_steps"] == 800
     obs, _ = venv.reset(seed=0)
     assert obs.shape == (2, 36)
     with pytest.raises(NotImplementedError, match="max_episode_steps"):
-        gym.make_vec("Puma560Avoid-v0", num_envs=2, trajectory=SHORT, max_episode_steps=1)
+        make_batched_env(2, max_episode_steps=1, trajectory=SHORT)
