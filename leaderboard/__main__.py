@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import puma_gym
 from leaderboard import lock, runner
 from leaderboard.cells import ENV_ID, PLANTS, Cell
 from leaderboard.plans import DEFAULT_PLAN, PLANS, plan_agents
@@ -48,8 +49,8 @@ class UsageError(ValueError):
 
 def _epilog() -> str:
     lines = [
-        "agents (--agent NAME, a shell pattern such as 'smc_mdi1/*', a path to an SB3 .zip,"
-        " or module:attr):"
+        "agents (--agent NAME, a shell pattern such as 'smc_mdi1/*', a path to an SB3 .zip"
+        " (with --agent-env ID if it has no config.json), or module:attr):"
     ]
     try:
         agents = all_agents()
@@ -120,6 +121,16 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="AGENT",
         help="agent to evaluate (repeatable; default: every registered and shipped agent)",
+    )
+    ap.add_argument(
+        "--agent-env",
+        metavar="ID",
+        default=None,
+        help="the env a model file given with --agent was trained for, one of "
+        f"{', '.join(puma_gym.ENV_IDS)}: required for a model.zip without a config.json "
+        "(the env decides torque policy or self-motion residual; nothing is guessed from the "
+        "observation size); the model's spaces must be that env's; a config.json's env_id "
+        "wins and a different --agent-env is an error",
     )
     ap.add_argument(
         "--scenarios",
@@ -373,7 +384,11 @@ def _plan_cells(
 ) -> tuple[list[Cell], dict[str, Any]]:
     """The cells of ``--plan``: each part's agents on the part's scenarios of their task."""
     known = resolve_agents(None)
-    asked = {a.name for a in resolve_agents(args.agent)} if args.agent else None
+    asked = (
+        {a.name for a in resolve_agents(args.agent, agent_env=args.agent_env)}
+        if args.agent or args.agent_env
+        else None
+    )
     cells: list[Cell] = []
     parts = []
     in_plan: set[str] = set()
@@ -437,7 +452,7 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
     else:
         scen_sel = args.scenarios or (QUICK_SCENARIOS if args.quick else DEFAULT_SCENARIOS)
         scenarios = _select(ss, scen_sel, args.plant)
-        agents = [validate_agent(a) for a in resolve_agents(args.agent)]
+        agents = [validate_agent(a) for a in resolve_agents(args.agent, agent_env=args.agent_env)]
         cells = plan_cells(agents, scenarios, seeds, quick=args.quick)
         _check_coverage(agents, cells, [s.name for s in scenarios], bool(args.agent))
     if not cells:

@@ -32,8 +32,10 @@ from ``x.zip``.
 
 A user's own agent on the command line (``--agent``): a path to an SB3 ``.zip`` (with a
 ``config.json`` beside it, same format; without one, the algorithm and plain-JSON
-``policy_kwargs`` are read from the zip's metadata and the self-motion env on
-:data:`BEST_BASE_CONTROLLER` is assumed), or ``module:attribute`` naming a policy object
+``policy_kwargs`` are read from the zip's metadata and the env must be named with
+``--agent-env ID``, the ``agent_env`` argument of :func:`resolve_agents`: nothing is guessed
+from the observation size, which the torque and the self-motion envs share), or
+``module:attribute`` naming a policy object
 (or a zero-argument factory of one) with ``predict(obs) -> (action, state)`` and an
 ``action_mode`` attribute (``"torque"`` or ``"self_motion"``); optional attributes
 ``base_controller``, ``avoidance``, ``task``, ``stochastic``.
@@ -48,8 +50,10 @@ import fnmatch
 import importlib
 import json
 import os
+from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -68,6 +72,8 @@ __all__ = [
     "ZeroSelfMotionPolicy",
     "RandomSelfMotionPolicy",
     "expected_observation_size",
+    "check_env_id",
+    "env_interface",
     "SELF_MOTION_INTERFACE",
     "self_motion_interface",
     "self_motion_references",
@@ -95,8 +101,53 @@ with the ``env_kwargs`` of ``agents/hyperparams/sac.yml``, preset ``redundant``;
 keeps the two equal): the references use them when no checkpoint is shipped."""
 
 
+UNKNOWN_ENV = ""
+"""``AgentSpec.env_id`` of a model file whose env is not known (no ``env_id`` in a
+``config.json`` and no ``--agent-env``): :func:`validate_agent` refuses it."""
+
+
 class AgentError(ValueError):
     """An agent that cannot be evaluated: unknown name, missing/corrupt/incompatible model."""
+
+
+def check_env_id(env_id: str, what: str = "--agent-env") -> str:
+    """``env_id`` if it is one of ``puma_gym.ENV_IDS``, else :class:`AgentError` naming
+    ``what``, the allowed ids and the closest ones."""
+    import puma_gym
+
+    if env_id in puma_gym.ENV_IDS:
+        return env_id
+    close = difflib.get_close_matches(str(env_id), list(puma_gym.ENV_IDS), n=2, cutoff=0.5)
+    hint = f"; did you mean {' or '.join(close)}?" if close else ""
+    raise AgentError(
+        f"{what} {env_id!r} is not a puma-gym environment{hint} (allowed: "
+        f"{', '.join(puma_gym.ENV_IDS)})"
+    )
+
+
+def env_interface(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> tuple[str, str]:
+    """(action mode, task) of ``gym.make(env_id, **env_kwargs)``: the id's registered kwargs,
+    updated by ``env_kwargs``, over the env's defaults (``EnvConfig``). The action mode says
+    whether an agent of that env is a torque policy or a self-motion residual."""
+    import dataclasses
+
+    import gymnasium as gym
+
+    import puma_gym  # noqa: F401  (registers the ids)
+    from puma_gym.envs.config import EnvConfig
+
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig)}
+    kw = {**defaults, **gym.spec(check_env_id(env_id, "env_id")).kwargs, **dict(env_kwargs or {})}
+    return str(kw["action_mode"]), str(kw["task"])
+
+
+def env_space_shapes(env_id: str, task: str) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(observation shape, action shape) of the env ``env_id`` on ``task`` (the env's own
+    ``puma_gym.envs.observation.env_spaces``; the spaces do not depend on the action mode)."""
+    from puma_gym.envs.observation import env_spaces
+
+    obs, act = env_spaces(task)
+    return tuple(obs.shape or ()), tuple(act.shape or ())
 
 
 _REGISTRY: dict[str, AgentSpec] = {}
@@ -179,8 +230,25 @@ def _read_config(folder: Path) -> dict[str, Any]:
         raise AgentError(str(exc).replace("checkpoint config", "agent config", 1)) from None
 
 
-def _spec_from_config(name: str, model: Path, cfg: dict[str, Any], description: str) -> AgentSpec:
+def _spec_from_config(
+    name: str, model: Path, cfg: dict[str, Any], description: str, env_id: str | None = None
+) -> AgentSpec:
+    """The spec of ``model`` evaluated in ``env_id`` (default: the config's ``env_id``;
+    :data:`UNKNOWN_ENV` if neither names one). A known env decides the action mode and the
+    task (its registered kwargs updated by the config's ``env_kwargs``); a config whose
+    ``action_mode`` or ``task`` field says otherwise is refused."""
     env_kwargs = dict(cfg.get("env_kwargs") or {})
+    env_id = env_id if env_id is not None else str(cfg.get("env_id") or UNKNOWN_ENV)
+    if env_id != UNKNOWN_ENV:
+        mode, env_task = env_interface(env_id, env_kwargs)
+        for key, value in (("action_mode", mode), ("task", env_task)):
+            stated = cfg.get(key)
+            if stated is not None and stated != value:
+                raise AgentError(
+                    f"agent {name!r} ({model}): its config.json says {key} {stated!r}, but the "
+                    f"env it is evaluated in ({env_id} with its env_kwargs) has {key} {value!r}"
+                )
+        env_kwargs["action_mode"], env_kwargs["task"] = mode, env_task
     controller = env_kwargs.pop("base_controller", cfg.get("base_controller", BEST_BASE_CONTROLLER))
     avoidance = env_kwargs.pop("avoidance", cfg.get("avoidance", "none"))
     action_mode = env_kwargs.pop("action_mode", cfg.get("action_mode", "self_motion"))
@@ -195,9 +263,6 @@ def _spec_from_config(name: str, model: Path, cfg: dict[str, Any], description: 
         "tool_length",
     ):
         env_kwargs.pop(key, None)
-    env_id = cfg.get("env_id") or (
-        SELF_MOTION_ENV_ID if action_mode == "self_motion" else "Puma560Avoid-v0"
-    )
     try:
         return AgentSpec(
             name=name,
@@ -306,10 +371,14 @@ def all_agents(checkpoint_dir: str | Path | None = None) -> list[AgentSpec]:
     return builtin + refs + learned
 
 
-def _user_model_spec(token: str) -> AgentSpec:
+def _user_model_spec(token: str, agent_env: str | None = None) -> AgentSpec:
     """The spec of a user's model file (or folder holding ``model.zip``). The path is made
     absolute but not resolved: a ``config.json`` is looked for beside the name the user
-    gave, and a folder's ``model.zip`` may not point outside the folder."""
+    gave, and a folder's ``model.zip`` may not point outside the folder.
+
+    The env: the ``config.json``'s ``env_id``, else ``agent_env`` (``--agent-env``), else
+    :data:`UNKNOWN_ENV` (refused by :func:`validate_agent`, once the file's own checks
+    passed); an ``agent_env`` other than the config's ``env_id`` is an error."""
     model = Path(os.path.abspath(token))
     if not os.path.lexists(model):
         raise AgentError(f"agent model file {token} not found")
@@ -331,7 +400,15 @@ def _user_model_spec(token: str) -> AgentSpec:
         rel = str(model)
     name = "user:" + (rel[:-4] if rel.endswith(".zip") else rel)
     cfg = _read_config(model.parent)
-    return _spec_from_config(name, model, cfg, f"user model {token}")
+    cfg_env = cfg.get("env_id")
+    if cfg_env and agent_env is not None and agent_env != cfg_env:
+        raise AgentError(
+            f"agent model file {model}: its config.json says env_id {cfg_env!r}, but "
+            f"--agent-env is {agent_env!r}; a model is evaluated only in the env it was trained "
+            "for: drop --agent-env (the config.json's env_id is used) or fix the config.json"
+        )
+    env_id = str(cfg_env or agent_env or UNKNOWN_ENV)
+    return _spec_from_config(name, model, cfg, f"user model {token}", env_id=env_id)
 
 
 def _object_spec(token: str) -> AgentSpec:
@@ -382,17 +459,31 @@ def _looks_like_path(token: str) -> bool:
 
 
 def resolve_agents(
-    tokens: list[str] | None, checkpoint_dir: str | Path | None = None
+    tokens: list[str] | None,
+    checkpoint_dir: str | Path | None = None,
+    *,
+    agent_env: str | None = None,
 ) -> list[AgentSpec]:
     """Agents named by ``tokens`` (``None``/empty: every default agent).
 
     Each token is a registry name, a shell pattern over the names (``smc_mdi1/*``,
     ``*/repulsive_velocity``), a path to an SB3 ``.zip`` (or a folder holding ``model.zip``),
-    or ``module:attribute``. Raises :class:`AgentError` naming the first bad token.
+    or ``module:attribute``. ``agent_env`` (``--agent-env``, one of ``puma_gym.ENV_IDS``):
+    the env of the model files without a ``config.json`` (or whose config has no
+    ``env_id``); given without any model file, it is an error. Raises :class:`AgentError`
+    naming the first bad token.
     """
+    if agent_env is not None:
+        check_env_id(agent_env)
     known = all_agents(checkpoint_dir)
     if not tokens:
+        if agent_env is not None:
+            raise AgentError(
+                f"--agent-env {agent_env} names the env of a model file given with --agent, "
+                "and no --agent names one"
+            )
         return known
+    n_models = 0
     by_name = {a.name: a for a in known}
     out: dict[str, AgentSpec] = {}
     for raw in tokens:
@@ -409,8 +500,9 @@ def resolve_agents(
                     raise AgentError(f"agent pattern {token!r} matches no agent (see --list)")
                 out.update((h, by_name[h]) for h in hits)
             elif _looks_like_path(token):
-                spec = _user_model_spec(token)
+                spec = _user_model_spec(token, agent_env)
                 out[spec.name] = spec
+                n_models += 1
             elif ":" in token and not token.startswith(("user:", "object:")):
                 spec = _object_spec(token)
                 out[spec.name] = spec
@@ -421,6 +513,11 @@ def resolve_agents(
                     f"unknown agent {token!r}{hint} (names: see --list; or give a path to an "
                     "SB3 .zip, or module:attribute)"
                 )
+    if agent_env is not None and not n_models:
+        raise AgentError(
+            f"--agent-env {agent_env} names the env of a model file given with --agent, and "
+            f"none of {tokens} is a model file"
+        )
     return list(out.values())
 
 
@@ -481,11 +578,12 @@ def _plain_policy_kwargs(data: dict[str, Any]) -> dict[str, Any] | None:
     return pk
 
 
-def _model_config(model: Path, algo: str, task: str | None) -> dict[str, Any] | None:
+def _model_config(model: Path, algo: str, spec: AgentSpec) -> dict[str, Any] | None:
     """The config ``agents.loading.load_agent`` loads ``model`` with: ``None`` (it reads the
     ``config.json`` beside the model, as ``agents.train`` writes it), else one made from
-    the zip's plain-JSON metadata (algorithm, ``policy_kwargs``): a plain ``model.save``
-    zip from elsewhere."""
+    the zip's plain-JSON metadata (algorithm, ``policy_kwargs``) and the agent's env
+    (``--agent-env``: its id, action mode and task): a plain ``model.save`` zip from
+    elsewhere."""
     if os.path.lexists(model.parent / "config.json"):
         return None
     data = _zip_metadata(model)
@@ -497,16 +595,22 @@ def _model_config(model: Path, algo: str, task: str | None) -> dict[str, Any] | 
             'it with {"algo": "...", "policy_kwargs": {"net_arch": [...], "activation_fn": '
             '"ReLU"}} (see agents/README.md)'
         )
-    return {"algo": algo, "policy_kwargs": pk, "env_kwargs": {"task": task} if task else {}}
+    env_kwargs: dict[str, Any] = {"action_mode": spec.action_mode}
+    if spec.task:
+        env_kwargs["task"] = spec.task
+    cfg: dict[str, Any] = {"algo": algo, "policy_kwargs": pk, "env_kwargs": env_kwargs}
+    if spec.env_id != UNKNOWN_ENV:
+        cfg["env_id"] = spec.env_id
+    return cfg
 
 
-def _safe_load(model: Path, algo: str, task: str | None) -> Any:
+def _safe_load(model: Path, algo: str, spec: AgentSpec) -> Any:
     """Load ``model`` with ``agents.loading.load_agent`` (no unpickling: the network is
     rebuilt from JSON and the weights read as plain tensors); :class:`AgentError` if not."""
     loading = _loading()
-    config = _model_config(model, algo, task)
+    config = _model_config(model, algo, spec)
     try:
-        return loading.load_agent(model, task=task, config=config)
+        return loading.load_agent(model, task=spec.task, config=config)
     except loading.CheckpointError as exc:
         raise AgentError(f"agent model file {model} cannot be loaded: {exc}") from None
     except ImportError as exc:
@@ -536,12 +640,13 @@ def _check_trajectory_file(spec: AgentSpec) -> None:
 def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
     """Check that ``spec`` can be evaluated; return it completed (task, algo).
 
-    For an SB3 model: the file exists and is a readable SB3 zip, its observation space is the
-    env's for the agent's task (inferred from the size if not configured), its action space
-    has 6 entries, and (``full_load``) ``agents.loading.load_agent`` loads it: the network
-    is rebuilt from JSON and the weights read as plain tensors, nothing in the file is
-    unpickled (SB3's own ``load`` would run code pickled in the zip). Raises
-    :class:`AgentError`.
+    For an SB3 model: the file exists and is a readable SB3 zip; its env is known (the
+    ``env_id`` of its ``config.json`` or ``--agent-env``: a file without one is refused,
+    after the checks of its own spaces, with what is missing); its observation and action
+    shapes are that env's (:func:`env_space_shapes` for the agent's task); and
+    (``full_load``) ``agents.loading.load_agent`` loads it: the network is rebuilt from
+    JSON and the weights read as plain tensors, nothing in the file is unpickled (SB3's own
+    ``load`` would run code pickled in the zip). Raises :class:`AgentError`.
     """
     if spec.kind == "object":
         obj = _import_object(str(spec.path))
@@ -561,6 +666,38 @@ def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
     data = _zip_metadata(path)
     obs_shape = _space_shape(data, "observation_space", path)
     act_shape = _space_shape(data, "action_space", path)
+    if spec.env_id != UNKNOWN_ENV:
+        task = spec.task or env_interface(spec.env_id, spec.env_kwargs)[1]
+        want_obs, want_act = env_space_shapes(spec.env_id, task)
+        if (obs_shape, act_shape) != (want_obs, want_act):
+            raise AgentError(
+                f"agent model file {path} does not fit the env it is evaluated in: "
+                f"{spec.env_id} ({spec.action_mode} actions, task {task!r}) expects observation "
+                f"shape {want_obs} and action shape {want_act}, the model has observation "
+                f"shape {obs_shape} and action shape {act_shape}"
+            )
+    else:
+        _check_unknown_env_model(spec, path, obs_shape, act_shape)
+    algo = spec.algo or _detect_algo(data)
+    _check_trajectory_file(spec)
+    if full_load:
+        agent = _safe_load(path, algo, replace(spec, task=task, algo=algo))
+        if agent.observation_shape != obs_shape:
+            raise AgentError(
+                f"agent model file {path}: loaded observation shape {agent.observation_shape} "
+                f"!= {obs_shape}"
+            )
+    return replace(spec, task=task, algo=algo)
+
+
+def _check_unknown_env_model(
+    spec: AgentSpec,
+    path: Path,
+    obs_shape: tuple[int, ...] | None,
+    act_shape: tuple[int, ...] | None,
+) -> NoReturn:
+    """A model file whose env is not known: its own spaces are checked first (a file that
+    fits no puma-gym env is named as such), then it is refused, naming what is missing."""
     sizes = {t: expected_observation_size(t) for t in TASKS}
     task = spec.task
     if obs_shape is None or len(obs_shape) != 1:
@@ -583,18 +720,25 @@ def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
         )
     if act_shape != (6,):
         raise AgentError(f"agent model file {path} has action shape {act_shape}; the env's is (6,)")
-    algo = spec.algo or _detect_algo(data)
-    _check_trajectory_file(spec)
-    if full_load:
-        agent = _safe_load(path, algo, task)
-        if agent.observation_shape != obs_shape:
-            raise AgentError(
-                f"agent model file {path}: loaded observation shape {agent.observation_shape} "
-                f"!= {obs_shape}"
-            )
-    from dataclasses import replace
+    import puma_gym
 
-    return replace(spec, task=task, algo=algo)
+    fits = [
+        f"{i} ({env_interface(i)[0]} actions)"
+        for i in puma_gym.ENV_IDS
+        if env_space_shapes(i, env_interface(i)[1])[0] == obs_shape
+    ]
+    where = (
+        "its config.json has no env_id"
+        if os.path.lexists(path.parent / "config.json")
+        else "it has no config.json beside it"
+    )
+    raise AgentError(
+        f"agent model file {path}: the env it was trained for is unknown: {where} and no "
+        f"--agent-env was given (its observation shape {obs_shape} fits "
+        f"{', '.join(fits) or 'no registered id with its default task'}, so nothing can be "
+        "inferred from it); give --agent-env ID (one of "
+        f"{', '.join(puma_gym.ENV_IDS)}) or a config.json with env_id beside the model"
+    )
 
 
 # ----------------------------------------------------------------------------- policies
@@ -647,7 +791,7 @@ def load_policy(spec: AgentSpec, seed: int | None = None, **baseline_params: Any
         return ZeroSelfMotionPolicy()
     if spec.kind == "sb3":
         path = Path(str(spec.path))
-        return _safe_load(path, spec.algo or _detect_algo(_zip_metadata(path)), spec.task)
+        return _safe_load(path, spec.algo or _detect_algo(_zip_metadata(path)), spec)
     obj = _import_object(str(spec.path))
     if isinstance(obj, type) or (callable(obj) and not hasattr(obj, "predict")):
         return obj()

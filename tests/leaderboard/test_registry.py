@@ -82,8 +82,9 @@ def test_bad_model_files_are_named(tmp_path: Path) -> None:
 
 def test_metadata_check_infers_task_and_algo(tmp_path: Path) -> None:
     n_pos = registry.expected_observation_size("position")
-    spec = registry.resolve_agents([str(_fake_sb3_zip(tmp_path / "p.zip", obs=n_pos))])[0]
-    assert spec.kind == "sb3" and spec.action_mode == "self_motion"
+    model = str(_fake_sb3_zip(tmp_path / "p.zip", obs=n_pos))
+    spec = registry.resolve_agents([model], agent_env="Puma560AvoidRedundant-v0")[0]
+    assert spec.kind == "sb3" and spec.action_mode == "self_motion"  # from the env, not the size
     checked = registry.validate_agent(spec, full_load=False)
     assert checked.task == "position" and checked.algo == "SAC"
 
@@ -175,7 +176,8 @@ def test_real_sb3_model_round_trip(tmp_path: Path) -> None:
     model = sb3.PPO("MlpPolicy", Env(), n_steps=16, batch_size=16, policy_kwargs={"net_arch": [8]})
     path = tmp_path / "tiny.zip"
     model.save(path)
-    spec = registry.validate_agent(registry.resolve_agents([str(path)])[0])
+    agents = registry.resolve_agents([str(path)], agent_env="Puma560AvoidSelfMotion-v0")
+    spec = registry.validate_agent(agents[0])
     assert spec.algo == "PPO" and spec.task == "thesis"
     action, _ = registry.load_policy(spec).predict(np.zeros(n), deterministic=True)
     assert np.shape(action) == (6,)
