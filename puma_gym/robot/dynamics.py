@@ -186,19 +186,49 @@ def _mass_entries(q: FloatSeq) -> tuple[float, ...]:
     c4 = math.cos(q[3])
     s5 = math.sin(q[4])
     c5 = math.cos(q[4])
-    k = ANNEX4
+    # the table unpacked into locals: the sums then read fast locals, not one
+    # NamedTuple attribute lookup per coefficient (the analytic plant's hot path)
+    (
+        k_a11_1,
+        k_a11_c2c2,
+        k_a11_s23s23,
+        k_a11_c2s23,
+        k_a12_s2,
+        k_a12_c23,
+        k_a12_c2,
+        k_a13_c23,
+        k_a13_s23,
+        k_a22_1,
+        k_a22_s3,
+        k_a23_1,
+        k_a23_s3,
+        k_a23_c3,
+        k_a33_1,
+        k_a34_s4s5,
+        k_a35_c4c5,
+        k_a44_1,
+        k_a55_1,
+        k_a66_1,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = ANNEX4
     return (
-        k.a11_1 + k.a11_c2c2 * c2 * c2 + k.a11_s23s23 * s23 * s23 + k.a11_c2s23 * c2 * s23,
-        k.a12_s2 * s2 + k.a12_c23 * c23 + k.a12_c2 * c2,
-        k.a13_c23 * c23 + k.a13_s23 * s23,
-        k.a22_1 + k.a22_s3 * s3,
-        k.a23_1 + k.a23_s3 * s3 + k.a23_c3 * c3,
-        k.a33_1,
-        k.a34_s4s5 * s4 * s5,
-        k.a35_c4c5 * c4 * c5,
-        k.a44_1,
-        k.a55_1,
-        k.a66_1,
+        k_a11_1 + k_a11_c2c2 * c2 * c2 + k_a11_s23s23 * s23 * s23 + k_a11_c2s23 * c2 * s23,
+        k_a12_s2 * s2 + k_a12_c23 * c23 + k_a12_c2 * c2,
+        k_a13_c23 * c23 + k_a13_s23 * s23,
+        k_a22_1 + k_a22_s3 * s3,
+        k_a23_1 + k_a23_s3 * s3 + k_a23_c3 * c3,
+        k_a33_1,
+        k_a34_s4s5 * s4 * s5,
+        k_a35_c4c5 * c4 * c5,
+        k_a44_1,
+        k_a55_1,
+        k_a66_1,
     )
 
 
@@ -220,21 +250,51 @@ def _mass_derivative_entries(q: FloatSeq) -> tuple[float, ...]:
     c4 = math.cos(q[3])
     s5 = math.sin(q[4])
     c5 = math.cos(q[4])
-    k = ANNEX4
-    t = 2.0 * k.a11_s23s23 * s23 * c23
-    d13 = -k.a13_c23 * s23 + k.a13_s23 * c23
+    # the table unpacked into locals: the sums then read fast locals, not one
+    # NamedTuple attribute lookup per coefficient (the analytic plant's hot path)
+    (
+        _,
+        k_a11_c2c2,
+        k_a11_s23s23,
+        k_a11_c2s23,
+        k_a12_s2,
+        k_a12_c23,
+        k_a12_c2,
+        k_a13_c23,
+        k_a13_s23,
+        _,
+        k_a22_s3,
+        _,
+        k_a23_s3,
+        k_a23_c3,
+        _,
+        k_a34_s4s5,
+        k_a35_c4c5,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = ANNEX4
+    t = 2.0 * k_a11_s23s23 * s23 * c23
+    d13 = -k_a13_c23 * s23 + k_a13_s23 * c23
     return (
-        -2.0 * k.a11_c2c2 * s2 * c2 + t + k.a11_c2s23 * (c2 * c23 - s2 * s23),
-        t + k.a11_c2s23 * c2 * c23,
-        k.a12_s2 * c2 - k.a12_c23 * s23 - k.a12_c2 * s2,
-        -k.a12_c23 * s23,
+        -2.0 * k_a11_c2c2 * s2 * c2 + t + k_a11_c2s23 * (c2 * c23 - s2 * s23),
+        t + k_a11_c2s23 * c2 * c23,
+        k_a12_s2 * c2 - k_a12_c23 * s23 - k_a12_c2 * s2,
+        -k_a12_c23 * s23,
         d13,
-        k.a22_s3 * c3,
-        k.a23_s3 * c3 - k.a23_c3 * s3,
-        k.a34_s4s5 * c4 * s5,
-        k.a34_s4s5 * s4 * c5,
-        -k.a35_c4c5 * s4 * c5,
-        -k.a35_c4c5 * c4 * s5,
+        k_a22_s3 * c3,
+        k_a23_s3 * c3 - k_a23_c3 * s3,
+        k_a34_s4s5 * c4 * s5,
+        k_a34_s4s5 * s4 * c5,
+        -k_a35_c4c5 * s4 * c5,
+        -k_a35_c4c5 * c4 * s5,
     )
 
 
@@ -292,36 +352,66 @@ def _mass_and_bias(q: FloatSeq, qd: FloatSeq, p: _Params) -> tuple[tuple[float, 
     s5 = math.sin(q[4])
     c5 = math.cos(q[4])
     ks = p.ks
-    k = ANNEX4
+    # the table unpacked into locals: the sums then read fast locals, not one
+    # NamedTuple attribute lookup per coefficient (the analytic plant's hot path)
+    (
+        k_a11_1,
+        k_a11_c2c2,
+        k_a11_s23s23,
+        k_a11_c2s23,
+        k_a12_s2,
+        k_a12_c23,
+        k_a12_c2,
+        k_a13_c23,
+        k_a13_s23,
+        k_a22_1,
+        k_a22_s3,
+        k_a23_1,
+        k_a23_s3,
+        k_a23_c3,
+        k_a33_1,
+        k_a34_s4s5,
+        k_a35_c4c5,
+        k_a44_1,
+        k_a55_1,
+        k_a66_1,
+        k_g2_c2,
+        k_g2_s23,
+        k_g2_s2,
+        k_g3_s23,
+        k_g3_c23,
+        k_g4_s23s4s5,
+        k_g5_wrist,
+    ) = ANNEX4
 
     # --- inertia (Annex 4) ---
     a = (
-        ks * (k.a11_1 + k.a11_c2c2 * c2 * c2 + k.a11_s23s23 * s23 * s23 + k.a11_c2s23 * c2 * s23),
-        ks * (k.a12_s2 * s2 + k.a12_c23 * c23 + k.a12_c2 * c2),
-        ks * (k.a13_c23 * c23 + k.a13_s23 * s23),
-        ks * (k.a22_1 + k.a22_s3 * s3),
-        ks * (k.a23_1 + k.a23_s3 * s3 + k.a23_c3 * c3),
-        ks * k.a33_1,
-        ks * (k.a34_s4s5 * s4 * s5),
-        ks * (k.a35_c4c5 * c4 * c5),
-        ks * k.a44_1,
-        ks * k.a55_1,
-        ks * k.a66_1,
+        ks * (k_a11_1 + k_a11_c2c2 * c2 * c2 + k_a11_s23s23 * s23 * s23 + k_a11_c2s23 * c2 * s23),
+        ks * (k_a12_s2 * s2 + k_a12_c23 * c23 + k_a12_c2 * c2),
+        ks * (k_a13_c23 * c23 + k_a13_s23 * s23),
+        ks * (k_a22_1 + k_a22_s3 * s3),
+        ks * (k_a23_1 + k_a23_s3 * s3 + k_a23_c3 * c3),
+        ks * k_a33_1,
+        ks * (k_a34_s4s5 * s4 * s5),
+        ks * (k_a35_c4c5 * c4 * c5),
+        ks * k_a44_1,
+        ks * k_a55_1,
+        ks * k_a66_1,
     )
 
     # --- Coriolis/centrifugal C qd = Adot qd - 1/2 [qd^T (dA/dq_i) qd]_i ---
     v1, v2, v3, v4, v5 = qd[0], qd[1], qd[2], qd[3], qd[4]
-    t = 2.0 * k.a11_s23s23 * s23 * c23
-    d11_2 = -2.0 * k.a11_c2c2 * s2 * c2 + t + k.a11_c2s23 * (c2 * c23 - s2 * s23)
-    d11_3 = t + k.a11_c2s23 * c2 * c23
-    d12_2 = k.a12_s2 * c2 - k.a12_c23 * s23 - k.a12_c2 * s2
-    d12_3 = -k.a12_c23 * s23
-    d13 = -k.a13_c23 * s23 + k.a13_s23 * c23
-    d22_3 = k.a22_s3 * c3
-    d23_3 = k.a23_s3 * c3 - k.a23_c3 * s3
-    d34_4 = k.a34_s4s5 * c4 * s5
-    d3x = k.a34_s4s5 * s4 * c5  # = da34/dq5 = da35/dq4
-    d35_5 = -k.a35_c4c5 * c4 * s5
+    t = 2.0 * k_a11_s23s23 * s23 * c23
+    d11_2 = -2.0 * k_a11_c2c2 * s2 * c2 + t + k_a11_c2s23 * (c2 * c23 - s2 * s23)
+    d11_3 = t + k_a11_c2s23 * c2 * c23
+    d12_2 = k_a12_s2 * c2 - k_a12_c23 * s23 - k_a12_c2 * s2
+    d12_3 = -k_a12_c23 * s23
+    d13 = -k_a13_c23 * s23 + k_a13_s23 * c23
+    d22_3 = k_a22_s3 * c3
+    d23_3 = k_a23_s3 * c3 - k_a23_c3 * s3
+    d34_4 = k_a34_s4s5 * c4 * s5
+    d3x = k_a34_s4s5 * s4 * c5  # = da34/dq5 = da35/dq4
+    d35_5 = -k_a35_c4c5 * c4 * s5
     ad11 = d11_2 * v2 + d11_3 * v3
     ad12 = d12_2 * v2 + d12_3 * v3
     ad13 = d13 * (v2 + v3)
@@ -346,10 +436,10 @@ def _mass_and_bias(q: FloatSeq, qd: FloatSeq, p: _Params) -> tuple[tuple[float, 
 
     # --- gravity (Annex 4) + payload holding torque W dz_T/dq ---
     gs = p.gs
-    g2 = gs * (k.g2_c2 * c2 + k.g2_s23 * s23 + k.g2_s2 * s2)
-    g3 = gs * (k.g3_s23 * s23 + k.g3_c23 * c23)
-    g4 = gs * (k.g4_s23s4s5 * s23 * s4 * s5)
-    g5 = gs * (k.g5_wrist * (c23 * s5 + s23 * c4 * c5))
+    g2 = gs * (k_g2_c2 * c2 + k_g2_s23 * s23 + k_g2_s2 * s2)
+    g3 = gs * (k_g3_s23 * s23 + k_g3_c23 * c23)
+    g4 = gs * (k_g4_s23s4s5 * s23 * s4 * s5)
+    g5 = gs * (k_g5_wrist * (c23 * s5 + s23 * c4 * c5))
     g6 = 0.0
     w = p.weight
     if w != 0.0:
