@@ -81,6 +81,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
+from puma_gym.envs import measure as measure_mod
+from puma_gym.envs import observation as obs_mod
 from puma_gym.envs import puma560_avoid as single
 from puma_gym.envs.config import EnvConfig
 from puma_gym.envs.observation import TASK_INDEX, ObservationLayout, env_spaces, error_scales
@@ -263,13 +265,13 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         layout = self.observation_layout
         m = self.m
         err, rate = error_scales(self.task)
-        desired = np.array([single.POSITION_SCALE] * 3 + [single.ANGLE_SCALE] * (m - 3))
+        desired = np.array([obs_mod.POSITION_SCALE] * 3 + [obs_mod.ANGLE_SCALE] * (m - 3))
         scales: dict[str, Any] = {
-            "q": single.Q_SCALE, "qd": single.QD_SCALE, "task_error": err,
+            "q": obs_mod.Q_SCALE, "qd": obs_mod.QD_SCALE, "task_error": err,
             "task_error_rate": rate, "task_desired": desired,
-            "obstacle_centre": single.POSITION_SCALE, "distances": single.DISTANCE_SCALE,
-            "clearance": single.DISTANCE_SCALE, "phase": self.duration,
-            "payload": single.PAYLOAD_SCALE,
+            "obstacle_centre": obs_mod.POSITION_SCALE, "distances": obs_mod.DISTANCE_SCALE,
+            "clearance": obs_mod.DISTANCE_SCALE, "phase": self.duration,
+            "payload": obs_mod.PAYLOAD_SCALE,
         }
         div = np.empty(layout.size)
         order = list(layout.slices().items())
@@ -294,9 +296,9 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             torque_limits=_TL,
             capsule_radii=(float(LINK_CAPSULE_RADIUS[2]), float(LINK_CAPSULE_RADIUS[3])),
             q0=self._q0,
-            pos_error_scale=single.POS_ERROR_SCALE,
-            angle_error_scale=single.ANGLE_ERROR_SCALE,
-            clearance_margin=single.CLEARANCE_MARGIN,
+            pos_error_scale=obs_mod.POS_ERROR_SCALE,
+            angle_error_scale=obs_mod.ANGLE_ERROR_SCALE,
+            clearance_margin=measure_mod.CLEARANCE_MARGIN,
             cost_margin=single.COST_MARGIN,
             max_position_error=single.MAX_POSITION_ERROR,
             max_angle_error=single.MAX_ANGLE_ERROR,

@@ -19,8 +19,6 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from puma_gym.envs import measure as _measure_module
-from puma_gym.envs import observation as _observation_module
 from puma_gym.envs import scenario as _scenario_module
 from puma_gym.envs.config import (
     ACTION_MODES,
@@ -708,16 +706,3 @@ def make_env(**kwargs: Any) -> Puma560AvoidEnv:
 
 # gym.make reads the entry point's metadata to add RenderCollection ("rgb_array_list")
 make_env.metadata = Puma560AvoidEnv.metadata  # type: ignore[attr-defined]
-
-
-_MOVED = {"_TASK_INDEX": "TASK_INDEX", "_error_scales": "error_scales"}
-_MOVED.update(_MISMATCH_KEYS="MISMATCH_KEYS", _RESET_OPTIONS="RESET_OPTIONS")
-
-
-def __getattr__(name: str) -> Any:
-    # the observation scales, scenario bounds and reward constants live in the modules of
-    # their own job; callers that read them here (the batched env) still find them
-    for module in (_observation_module, _scenario_module, _measure_module):
-        if hasattr(module, _MOVED.get(name, name)):
-            return getattr(module, _MOVED.get(name, name))
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

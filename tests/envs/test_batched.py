@@ -49,9 +49,8 @@ RANDOMISED: dict[str, Any] = {
     "mismatch": 0.2,
     "payload_range": (100.0, 300.0),
     "obstacle_offset_range": (0.05, 0.05, 0.05),
+    "obstacle_radius_range": (0.08, 0.12),  # the radius is drawn last
 }
-if "obstacle_radius_range" in single_env._RESET_OPTIONS:  # randomisable radius (drawn last)
-    RANDOMISED["obstacle_radius_range"] = (0.08, 0.12)
 
 
 def assert_same(actual: Any, desired: Any, path: str = "", atol_torque: float = ATOL) -> None:
