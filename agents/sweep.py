@@ -51,6 +51,7 @@ from typing import Any
 
 from agents.residual import TASK_PRESETS
 from agents.train import ALGOS, ConfigError, _parse_overrides
+from puma_gym.ray_session import init_ray
 
 __all__ = ["RunSpec", "SweepConfig", "plan_runs", "run_complete", "run_sweep", "main"]
 
@@ -339,24 +340,9 @@ def _run_pool(todo: list[RunSpec], jobs: int, record: Callable[[dict[str, Any]],
 def _run_ray(
     todo: list[RunSpec], cfg: SweepConfig, threads: int, record: Callable[[dict[str, Any]], None]
 ) -> None:
-    import logging
-
     import ray
 
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {
-            "include_dashboard": False,
-            "log_to_driver": False,
-            "logging_level": logging.WARNING,
-            "configure_logging": True,
-        }
-        if cfg.ray_address:
-            kwargs["address"] = cfg.ray_address
-        else:
-            kwargs["num_cpus"] = cfg.jobs * threads
-        ray.init(**kwargs)
-        started = True
+    started = init_ray(cfg.ray_address, cfg.jobs * threads)
     remote = ray.remote(num_cpus=threads, max_retries=0)(execute_run)
     refs = {remote.remote(s, list(sys.path)): s for s in todo}
     pending = list(refs)

@@ -64,6 +64,7 @@ from leaderboard.cells import (
     Scenario,
 )
 from puma_gym import provenance
+from puma_gym.ray_session import init_ray
 
 __all__ = [
     "DEFAULT_EVALUATOR",
@@ -1017,22 +1018,7 @@ def _run_ray(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> N
         raise RuntimeError(
             "--executor ray needs Ray: pip install 'puma-gym[ray]' (or pip install ray)"
         ) from None
-    import logging
-
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {
-            "include_dashboard": False,
-            "log_to_driver": False,
-            "logging_level": logging.WARNING,
-            "configure_logging": True,
-        }
-        if cfg.ray_address:
-            kwargs["address"] = cfg.ray_address
-        else:
-            kwargs["num_cpus"] = cfg.jobs
-        ray.init(**kwargs)
-        started = True
+    started = init_ray(cfg.ray_address, cfg.jobs)
     remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(execute_cell)
     sys_path = list(sys.path)
     refs = {remote.remote(c, cfg.evaluator, sys_path, _keep(cfg, c)): c for c in todo}
