@@ -27,6 +27,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import ctypes
 import errno
@@ -42,7 +43,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -182,6 +183,25 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 def atomic_write_text(path: str | Path, text: str) -> None:
     """:func:`atomic_write_bytes` of ``text`` in UTF-8."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM back for the body (main thread only; elsewhere Python delivers no
+    ``KeyboardInterrupt`` anyway). Why: recording a row is two writes (its trace file, then
+    the CSV); a Ctrl-C landing just after the CSV's ``os.replace`` made the rollback delete
+    a trace file the CSV on disk already referenced, and ``--resume`` then refused the
+    folder. With the signals held the body finishes or fails on its own (a WriteError,
+    before the replace), and the interrupt is delivered right after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _unlink_quietly(path: Path) -> None:
@@ -432,6 +452,12 @@ class _Store:
         """Record ``row`` (and its traces): the trace file first, then the whole CSV. If the
         CSV cannot be written, the row is forgotten and its new trace file removed, so the
         folder never holds a trace file that no row references."""
+        with _interrupts_deferred():
+            return self._add(row, traces, save_traces)
+
+    def _add(
+        self, row: dict[str, Any], traces: pd.DataFrame | None, save_traces: bool
+    ) -> dict[str, str]:
         row = dict(row)
         row["traces"] = ""
         trace_path: Path | None = None

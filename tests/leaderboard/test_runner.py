@@ -190,3 +190,34 @@ def test_canonical_values_and_trace_downsampling(tmp_path: Path) -> None:
     runner._write_traces(path, df)
     back = pd.read_csv(io.BytesIO(gzip.decompress(path.read_bytes())))
     assert len(back) <= runner.MAX_TRACE_ROWS + 1 and back["t"].iloc[-1] == 10_000
+
+
+def test_ctrl_c_just_after_the_csv_replace_keeps_row_and_trace(
+    tmp_path: Path, fake_evaluator: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Regression (CI, stop 19): a SIGINT landing between the CSV's ``os.replace`` and the
+    end of recording made the rollback delete the trace file the CSV on disk already named,
+    so ``--resume`` refused the folder. The signal is now held until the row is recorded:
+    the interrupt still arrives, and the folder on disk stays consistent."""
+    import os
+    import signal
+
+    real_replace = os.replace
+
+    def replace_then_sigint(src, dst):  # type: ignore[no-untyped-def]
+        real_replace(src, dst)
+        if str(dst).endswith(runner.CSV_NAME):
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(runner.os, "replace", replace_then_sigint)
+    cells = _cells()
+    with pytest.raises(KeyboardInterrupt):
+        run_cells(cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, traces="all"))
+    monkeypatch.setattr(runner.os, "replace", real_replace)
+    rows = pd.read_csv(tmp_path / runner.CSV_NAME, keep_default_na=False)
+    assert len(rows) == 1 and rows["traces"].iloc[0] != ""
+    assert (tmp_path / rows["traces"].iloc[0]).is_file()
+    out = run_cells(
+        cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, resume=True, traces="all")
+    )
+    assert out.n_skipped == 1 and out.n_run == len(cells) - 1
