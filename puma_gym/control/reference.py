@@ -371,7 +371,7 @@ class JointReferenceGenerator:
     def q_d(self) -> Vec:
         """Current joint position reference (rad), a copy."""
         if self._fast is not None and self._fast.owned:
-            return self._fast.rs[0:6].copy()
+            return self._fast.q_copy()
         return self._q.copy()
 
     def step(

@@ -42,6 +42,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from puma_gym.fast import _stack
 from puma_gym.fast._ctrl import mass_and_bias, mass_solve
 from puma_gym.fast._kin import OK
+from puma_gym.fast._ref import RS
 from puma_gym.fast.layout import Layout
 from puma_gym.fast.measure import MEASURE_LAYOUT, measure_core
 
@@ -361,7 +362,7 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
                     moving = True
             if moving:  # info: the projection of the action at the final q_d
                 st = _stack.null_space_velocity(
-                    rs[i, 0:6], cfg[C.STACK_L6], ii[i, II.STASK], ii[i, II.SM], z,
+                    rs[i, RS.Q:RS.Q + 6], cfg[C.STACK_L6], ii[i, II.STASK], ii[i, II.SM], z,
                     r[R.SELF_MOTION:R.SELF_MOTION + 6],
                 )
                 if st != OK:

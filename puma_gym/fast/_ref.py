@@ -5,9 +5,10 @@ Packed arrays (built by :mod:`puma_gym.fast.reference`):
 * ``ri`` int64: [task, mode (0 thesis, 1 clik), free_mode (0 min_norm, 1 hold,
   2 trajectory), m, n_free]
 * ``rf`` float64: [l6, duration, K_0 .. K_{m-1}]
-* ``rs`` float64 state (67): q 0:6, qd0 6:12, qdd0 12:18, qd 18:24, qdd 24:30,
-  free_hold 30:33, free_prev 33:36, and a cache of the task Jacobian at q (36:66, valid
-  when rs[66] == 1; the stack's avoidance velocity reads it at q_ref = q_d)
+* ``rs`` float64 state, :data:`STATE_LAYOUT` (67): q, qd0, qdd0 (the thesis mode's
+  integrator state), qd, qdd (CLIK mode), free_hold, free_prev, and a cache of the task
+  Jacobian at q (``JC``, valid when ``rs[RS.JC_VALID] == 1``; the stack's avoidance
+  velocity reads it at q_ref = q_d)
 * trajectory: ``tb`` breaks (nb,), ``tc`` coefficients (nb, 6, 6), ``tse`` (2, 3, 6) the
   start and end (x, v, a) held outside [0, duration]
 * ``fl`` int64 flags: [use_sampler, has_free_in, has_qs]
@@ -39,15 +40,24 @@ from puma_gym.fast._kin import (
     task_pose,
     task_state,
 )
+from puma_gym.fast.layout import Layout
 
 _JDOT_FD_STEP = 1e-6
 BUF = 70
 O_X, O_V, O_A, O_FREE, O_QS = 0, 6, 12, 18, 21
 O_XD, O_XDD, O_XDDD, O_Q, O_QD, O_QDD = 27, 32, 37, 42, 48, 54
 O_QSD = 64
-STATE = 67
+STATE_LAYOUT = Layout("RefState", [
+    ("Q", 6), ("QD0", 6), ("QDD0", 6),  # thesis mode: q_d and the rates it was integrated with
+    ("QD", 6), ("QDD", 6),  # CLIK mode: qd_d, qdd_d of the last step
+    ("FREE_HOLD", 3), ("FREE_PREV", 3),  # the free task coordinates held / last seen
+    ("JC", 30),  # task Jacobian at Q (m x 6, row-major, m <= 5)
+    ("JC_VALID", 1),  # 1.0 if JC belongs to Q
+])  # fmt: skip
+RS = STATE_LAYOUT.at
+STATE = STATE_LAYOUT.size
 WS = 341  # size of ref_core's workspace
-O_JC = 36  # cache: task Jacobian (m x 6, row-major) at the state's q; rs[66] = 1 if valid
+O_JC = int(RS.JC)  # the stack reads the cached Jacobian at this offset
 
 
 @njit(cache=True)
@@ -168,8 +178,8 @@ def _null_term(q, qdot, J, L, m, r, task, l6, out):
 def _cache_jacobian(rs, J, m):
     for k in range(m):
         for j in range(6):
-            rs[O_JC + 6 * k + j] = J[k, j]
-    rs[66] = 1.0
+            rs[RS.JC + 6 * k + j] = J[k, j]
+    rs[RS.JC_VALID] = 1.0
 
 
 @njit(cache=True)
@@ -204,7 +214,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
         for k in range(nf):
             traj_free[k] = buf[O_FREE + k]
     has_qs = fl[2] != 0
-    qs = buf[O_QS:O_QS + 6]
+    qs = buf[O_QS : O_QS + 6]
     q = ws[18:24]
     fr = ws[24:152].reshape((8, 4, 4))
     J = ws[152 : 152 + 6 * m].reshape((m, 6))
@@ -229,14 +239,14 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
     rn = ws[330 : 330 + m]
     nqsd = ws[335:341]
     if mode == 0:
-        free_prev = rs[33]
+        free_prev = rs[RS.FREE_PREV]
         if h > 0.0:
             if fmode == 0:
                 c2 = 0.5 * h * h
                 for j in range(6):
-                    q_pred[j] = rs[j] + h * rs[6 + j] + c2 * rs[12 + j]
+                    q_pred[j] = rs[RS.Q + j] + h * rs[RS.QD0 + j] + c2 * rs[RS.QDD0 + j]
                 if task == 0:
-                    free[0] = rs[33]
+                    free[0] = rs[RS.FREE_PREV]
                 else:
                     fk(q_pred, l6, fr)
                     euler_fr(fr, phi)
@@ -244,14 +254,14 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
                         free[k] = phi[_free_euler(task, k)]
             elif fmode == 1:
                 for j in range(6):
-                    q_pred[j] = rs[j]
+                    q_pred[j] = rs[RS.Q + j]
                 for k in range(nf):
-                    free[k] = rs[30 + k]
+                    free[k] = rs[RS.FREE_HOLD + k]
             else:
                 if fl[0] == 0 and fl[1] == 0:
                     return 5
                 for j in range(6):
-                    q_pred[j] = rs[j]
+                    q_pred[j] = rs[RS.Q + j]
                 for k in range(nf):
                     free[k] = traj_free[k]
             task_pose(x_d, task, free, T)
@@ -262,7 +272,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
                 q[5] = q_pred[5]
         else:
             for j in range(6):
-                q[j] = rs[j]
+                q[j] = rs[RS.Q + j]
         fk(q, l6, fr)
         if task == 0:
             euler_fr(fr, phi)
@@ -288,20 +298,20 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             qd_out[j] = qd0[j] + qs[j] if has_qs else qd0[j]
         # commit
         for j in range(6):
-            rs[j] = q[j]
-            rs[6 + j] = qd0[j]
-            rs[12 + j] = qdd_out[j]
+            rs[RS.Q + j] = q[j]
+            rs[RS.QD0 + j] = qd0[j]
+            rs[RS.QDD0 + j] = qdd_out[j]
         if task == 0:
-            rs[33] = free_prev
+            rs[RS.FREE_PREV] = free_prev
         _cache_jacobian(rs, J, m)
     else:
         if h > 0.0:
             c2 = 0.5 * h * h
             for j in range(6):
-                q[j] = rs[j] + h * rs[18 + j] + c2 * rs[24 + j]
+                q[j] = rs[RS.Q + j] + h * rs[RS.QD + j] + c2 * rs[RS.QDD + j]
         else:
             for j in range(6):
-                q[j] = rs[j]
+                q[j] = rs[RS.Q + j]
         fk(q, l6, fr)
         st = task_jacobian(fr, task, J)
         if st != OK:
@@ -347,13 +357,13 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             if buf[O_QSD + j] != 0.0:
                 has_qsd = True
         if has_qsd:  # N qs_ddot
-            null_project(J, L, m, buf[O_QSD:O_QSD + 6], nqsd)
+            null_project(J, L, m, buf[O_QSD : O_QSD + 6], nqsd)
             for j in range(6):
                 qdd_out[j] = qdd_out[j] + nqsd[j]
         for j in range(6):
-            rs[j] = q[j]
-            rs[18 + j] = qd_out[j]
-            rs[24 + j] = qdd_out[j]
+            rs[RS.Q + j] = q[j]
+            rs[RS.QD + j] = qd_out[j]
+            rs[RS.QDD + j] = qdd_out[j]
         _cache_jacobian(rs, J, m)
     for k in range(m):
         buf[O_XD + k] = x_d[k]

@@ -27,7 +27,6 @@ from puma_gym.fast._avoid import (
 from puma_gym.fast._ctrl import ct_compute, smc_compute
 from puma_gym.fast._kin import OK, fk, jjt_chol, null_project, task_jacobian
 from puma_gym.fast._ref import (
-    O_JC,
     O_Q,
     O_QD,
     O_QDD,
@@ -36,6 +35,7 @@ from puma_gym.fast._ref import (
     O_XD,
     O_XDD,
     O_XDDD,
+    RS,
     ref_core,
 )
 from puma_gym.fast.layout import Layout
@@ -78,13 +78,13 @@ def stack_step(
         out[j] = 0.0
     qs = out[O.QS_DOT:O.QS_DOT + 6]
     if ak == KIND_VELOCITY:
-        qref = rs[0:6] if sflags[0] != 0 else q
+        qref = rs[RS.Q:RS.Q + 6] if sflags[0] != 0 else q
         J = np.empty((sm, 6))
-        if sflags[0] != 0 and rs[66] == 1.0 and stask == ri[0] and sflags[2] != 0:
+        if sflags[0] != 0 and rs[RS.JC_VALID] == 1.0 and stask == ri[0] and sflags[2] != 0:
             # J(q_d) of the previous reference step: the same numbers task_jacobian gives
             for k in range(sm):
                 for j in range(6):
-                    J[k, j] = rs[O_JC + 6 * k + j]
+                    J[k, j] = rs[RS.JC + 6 * k + j]
         else:
             fr = np.empty((8, 4, 4))
             fk(qref, rf[0], fr)

@@ -32,8 +32,12 @@ def _trajectory_arrays(traj: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, f
         tb = np.ascontiguousarray(np.asarray(traj._breaks, dtype=np.float64))
         tc = np.ascontiguousarray(np.asarray(traj._coef, dtype=np.float64))
         tse = np.ascontiguousarray(
-            np.array([[np.asarray(v, dtype=np.float64) for v in traj._start],
-                      [np.asarray(v, dtype=np.float64) for v in traj._end]])
+            np.array(
+                [
+                    [np.asarray(v, dtype=np.float64) for v in traj._start],
+                    [np.asarray(v, dtype=np.float64) for v in traj._end],
+                ]
+            )
         )
         dur = float(traj._duration)
     except (AttributeError, ValueError, TypeError):
@@ -75,34 +79,38 @@ class ReferenceKernel:
 
     # --- state transfer -------------------------------------------------------------
     def pack(self) -> None:
-        g, rs = self.gen, self.rs
-        rs[0:6] = g._q
-        rs[6:12] = g._qd0
-        rs[12:18] = g._qdd0
-        rs[18:24] = g._qd
-        rs[24:30] = g._qdd
-        rs[30 : 30 + self.n_free] = g._free_hold
-        rs[33 : 33 + self.n_free] = g._free_prev
-        rs[66] = 0.0  # no cached Jacobian for a state that came from the numpy path
+        g, L = self.gen, _ref.STATE_LAYOUT
+        view = lambda f: L.view(self.rs, f)  # noqa: E731 - a writable view of one field
+        view("Q")[:] = g._q
+        view("QD0")[:] = g._qd0
+        view("QDD0")[:] = g._qdd0
+        view("QD")[:] = g._qd
+        view("QDD")[:] = g._qdd
+        view("FREE_HOLD")[: self.n_free] = g._free_hold
+        view("FREE_PREV")[: self.n_free] = g._free_prev
+        view("JC_VALID")[:] = 0.0  # no cached Jacobian for a state from the numpy path
         self.owned = True
+
+    def q_copy(self) -> np.ndarray:
+        """A copy of the packed state's joint reference q_d (rad)."""
+        return _ref.STATE_LAYOUT.view(self.rs, "Q").copy()
 
     def unpack(self) -> None:
         if not self.owned:
             return
-        g, rs = self.gen, self.rs
-        g._q = rs[0:6].copy()
-        g._qd0 = rs[6:12].copy()
-        g._qdd0 = rs[12:18].copy()
-        g._qd = rs[18:24].copy()
-        g._qdd = rs[24:30].copy()
-        g._free_hold = rs[30 : 30 + self.n_free].copy()
-        g._free_prev = rs[33 : 33 + self.n_free].copy()
+        g, L = self.gen, _ref.STATE_LAYOUT
+        view = lambda f: L.view(self.rs, f).copy()  # noqa: E731 - a copy of one field
+        g._q = view("Q")
+        g._qd0 = view("QD0")
+        g._qdd0 = view("QDD0")
+        g._qd = view("QD")
+        g._qdd = view("QDD")
+        g._free_hold = view("FREE_HOLD")[: self.n_free]
+        g._free_prev = view("FREE_PREV")[: self.n_free]
         self.owned = False
 
     # --- step -----------------------------------------------------------------------
-    def prepare(
-        self, t: float, qs: np.ndarray | None, qs_ddot: np.ndarray | None = None
-    ) -> None:
+    def prepare(self, t: float, qs: np.ndarray | None, qs_ddot: np.ndarray | None = None) -> None:
         """Fill the inputs of one step (samples when the trajectory is not compiled, qs,
         qs_ddot)."""
         if not self.owned:
