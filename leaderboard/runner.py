@@ -185,23 +185,42 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+_DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 @contextlib.contextmanager
 def _interrupts_deferred() -> Iterator[None]:
-    """Hold SIGINT/SIGTERM back for the body (main thread only; elsewhere Python delivers no
-    ``KeyboardInterrupt`` anyway). Why: recording a row is two writes (its trace file, then
-    the CSV); a Ctrl-C landing just after the CSV's ``os.replace`` made the rollback delete
-    a trace file the CSV on disk already referenced, and ``--resume`` then refused the
-    folder. With the signals held the body finishes or fails on its own (a WriteError,
-    before the replace), and the interrupt is delivered right after."""
+    """Hold SIGINT/SIGTERM back for the body; deliver the first one that came right after.
+
+    Why: recording a row is two writes (its trace file, then the CSV); a Ctrl-C landing just
+    after the CSV's ``os.replace`` made the rollback delete a trace file the CSV on disk
+    already referenced, and ``--resume`` then refused the folder. The handlers are swapped
+    (not the thread's signal mask: a process-directed signal is taken by whichever thread
+    does not block it, e.g. the process pool's manager thread, and Python then interrupts
+    the main thread anyway). Main thread only: Python installs handlers and raises
+    ``KeyboardInterrupt`` there alone.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    pending: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        pending.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in _DEFERRED_SIGNALS}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if pending:
+            signum = pending[0]
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)  # e.g. default_int_handler: KeyboardInterrupt here
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
 
 
 def _unlink_quietly(path: Path) -> None:

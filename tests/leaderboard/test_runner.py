@@ -201,19 +201,26 @@ def test_ctrl_c_just_after_the_csv_replace_keeps_row_and_trace(
     the interrupt still arrives, and the folder on disk stays consistent."""
     import os
     import signal
+    import threading
 
+    # The signal goes to another thread, as a process-directed Ctrl-C may (the process
+    # pool's manager thread): blocking it in the main thread alone is not enough.
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
     real_replace = os.replace
 
     def replace_then_sigint(src, dst):  # type: ignore[no-untyped-def]
         real_replace(src, dst)
         if str(dst).endswith(runner.CSV_NAME):
-            os.kill(os.getpid(), signal.SIGINT)
+            signal.pthread_kill(other.ident, signal.SIGINT)
 
     monkeypatch.setattr(runner.os, "replace", replace_then_sigint)
     cells = _cells()
     with pytest.raises(KeyboardInterrupt):
         run_cells(cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, traces="all"))
     monkeypatch.setattr(runner.os, "replace", real_replace)
+    stop.set()
     rows = pd.read_csv(tmp_path / runner.CSV_NAME, keep_default_na=False)
     assert len(rows) == 1 and rows["traces"].iloc[0] != ""
     assert (tmp_path / rows["traces"].iloc[0]).is_file()
