@@ -44,6 +44,13 @@ Discrete-time implementation (decisions, numbers in docs/notes/controller_decisi
 * Initial values (not in the thesis): rule consequents ``theta0`` (default 0 N m), CASIF2
   eps(0) = 0, CASIF1 d(0) = d_max (its a-priori bound; ``d0=0.0`` is the literal cold
   start, which lets the arm sag by several mm while d builds up).
+
+Storage: the parameters and the adaptive state live in one float64 array
+``kernel_state`` (6, W), one row per joint, laid out by
+:data:`puma_gym.fast._casif.JOINT_LAYOUT`; ``theta``, ``theta_phi``, ``d``/``eps``, ``f`` are
+views of it. The compiled kernel (:func:`puma_gym.fast._casif.casif_compute`, the
+``backend="compiled"`` default of a ControlStack) steps the same array, so both backends
+share one state. This module stays the readable reference the kernel is tested against.
 """
 
 from __future__ import annotations
@@ -55,7 +62,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from puma_gym.control.base import SWITCHING_FUNCTIONS, Controller, Reference, gain_vector, switch
-from puma_gym.control.fuzzy import MEMBERSHIP_SHAPES, FuzzySystem
+from puma_gym.control.fuzzy import (
+    MEMBERSHIP_SHAPES,
+    FuzzySystem,
+    centre_grid,
+    gaussian_width_factor,
+)
 from puma_gym.robot.params import MOTOR_INERTIA, N_JOINTS, TORQUE_LIMITS, thesis_parameters
 
 __all__ = [
@@ -184,6 +196,7 @@ class CasifBase(Controller):
     """
 
     name = ""
+    _ready = True  # reset() runs in __init__: compute is valid at once (the stack asks)
 
     def __init__(
         self,
@@ -240,6 +253,78 @@ class CasifBase(Controller):
         self._x = np.empty((N_JOINTS, 2))
         self.last_s = np.zeros(N_JOINTS)
         self.phi = np.ones(N_JOINTS)  # set by subclasses via _set_phi
+        self.n_sets_per_input: tuple[int, int] = (
+            (int(fuzzy.n_sets[0]), int(fuzzy.n_sets[1])) if fuzzy is not None
+            else (self.n_sets, self.n_sets)
+        )
+        if min(self.n_sets_per_input) < 2:
+            raise ValueError(f"n_sets must be >= 2, got {n_sets!r}")
+        self.n_rules = self.n_sets_per_input[0] * self.n_sets_per_input[1]
+        self._alloc_state()
+
+    # ------------------------------------------------------------------ shared state
+    def _alloc_state(self) -> None:
+        """The (6, W) parameter and state array (:data:`puma_gym.fast._casif.JOINT_LAYOUT`)
+        with the common parameters written; the subclass writes its own and the views."""
+        from puma_gym.fast import _casif
+
+        lay = _casif.JOINT_LAYOUT
+        ks = np.zeros((N_JOINTS, _casif.row_width(self.n_rules)))
+        self.kernel_state = ks
+        col = lay.offset
+        ks[:, col["THETA_MAX"]] = self.theta_max
+        ks[:, col["THETA0"]] = self.theta0
+        ks[:, col["LEAK"]] = self.leakage
+        ks[:, col["LAM"]] = self.lam
+        if self.q_range is not None:
+            lay.view(ks, "Q_RANGE")[:] = self.q_range
+        if self.qd_range is not None:
+            lay.view(ks, "QD_RANGE")[:] = self.qd_range
+        ks[:, col["Q_HALF"]] = self.q_halfwidth
+        ks[:, col["QD_HALF"]] = self.qd_halfwidth
+        ks[:, col["WIDTH"]] = gaussian_width_factor(0.5)  # _build_fuzzy's crossing
+        if max(self.n_sets_per_input) <= _casif.MAX_SETS:
+            for j, m in enumerate(self.n_sets_per_input):
+                g = col["GRID"] + _casif.MAX_SETS * j
+                ks[:, g : g + m] = centre_grid(m)
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """Point theta, theta_phi, the gains and the bounds at ``kernel_state``."""
+        from puma_gym.fast import _casif
+
+        ks, col, m = self.kernel_state, _casif.JOINT_LAYOUT.offset, self.n_rules
+        self.theta = ks[:, _casif.THETA : _casif.THETA + m]
+        self.theta_phi = ks[:, _casif.THETA + m : _casif.THETA + 2 * m]
+        self._theta_bound = ks[:, col["BOUND"]]
+        self._theta_phi_bound = ks[:, col["BOUND_PHI"]]
+        self._sw = ks[:, col["SW"]]  # switching gain: CASIF1 d, CASIF2 eps
+        self._f = ks[:, col["F"]]
+
+    def _write_fuzzy(self, fz: FuzzySystem, anchor: NDArray[np.float64]) -> None:
+        """This episode's fuzzy system into ``kernel_state`` (centres, scales; BUILT = 1)."""
+        from puma_gym.fast import _casif
+
+        ks, col = self.kernel_state, _casif.JOINT_LAYOUT.offset
+        ks[:, col["BUILT"]] = 1.0
+        ks[:, col["ANCHOR"]] = anchor
+        if max(fz.n_sets) > _casif.MAX_SETS:
+            return  # no kernel for it (pieces.ControllerPack): numpy only
+        for j in range(2):
+            c0 = col["CENTRES"] + _casif.MAX_SETS * j
+            ks[:, c0 : c0 + fz.n_sets[j]] = fz.centres[j]
+            ks[:, col["INV"] + j] = fz._inv_scale[j][:, 0]
+
+    def __getstate__(self) -> dict[str, Any]:
+        # views would be pickled as separate arrays: keep kernel_state, re-bind on load
+        state = self.__dict__.copy()
+        for key in ("theta", "theta_phi", "_theta_bound", "_theta_phi_bound", "_sw", "_f"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -258,6 +343,16 @@ class CasifBase(Controller):
             self.phi = boundary_layer(gain_bound, self.dt_design, self.kappa)
         else:
             self.phi = _positive_vector(self._phi_arg, "phi")
+        from puma_gym.fast._casif import JOINT_LAYOUT
+
+        self.kernel_state[:, JOINT_LAYOUT.offset["PHI"]] = self.phi
+
+    def _write_law(self, **columns: NDArray[np.float64]) -> None:
+        """The subclass's per-joint parameters into ``kernel_state`` (JOINT_LAYOUT names)."""
+        from puma_gym.fast._casif import JOINT_LAYOUT
+
+        for name, value in columns.items():
+            self.kernel_state[:, JOINT_LAYOUT.offset[name]] = value
 
     def _build_fuzzy(self, q_d: NDArray[np.float64]) -> FuzzySystem:
         if self.q_range is not None:
@@ -277,8 +372,17 @@ class CasifBase(Controller):
 
     def _ensure_fuzzy(self, q_d: NDArray[np.float64]) -> FuzzySystem:
         if self.fuzzy is None:
-            self.fuzzy = self._build_fuzzy(q_d)
-            self._init_params(self.fuzzy.n_rules)
+            from puma_gym.fast._casif import JOINT_LAYOUT
+
+            col = JOINT_LAYOUT.offset
+            if self.kernel_state[0, col["BUILT"]] != 0.0:
+                # the compiled kernel built this episode's system (and initialised the
+                # parameters) at an earlier step: adopt it, keep the adaptation
+                self.fuzzy = self._build_fuzzy(self.kernel_state[:, col["ANCHOR"]].copy())
+            else:
+                self.fuzzy = self._build_fuzzy(q_d)
+                self._init_params(self.fuzzy.n_rules)
+                self._write_fuzzy(self.fuzzy, q_d)
         return self.fuzzy
 
     def _surface(
@@ -317,17 +421,30 @@ class CasifBase(Controller):
             np.clip(theta, -self._theta_max_col, self._theta_max_col, out=theta)
             bound[:] = np.abs(theta).max(axis=1)
 
-    def _init_params(self, n_rules: int) -> None:  # pragma: no cover - abstract hook
-        raise NotImplementedError
+    def _init_params(self, n_rules: int) -> None:
+        """Adaptive parameters at their initial values (in place: they are views)."""
+        if n_rules != self.n_rules:
+            raise ValueError(f"the fuzzy system has {n_rules} rules, expected {self.n_rules}")
+        self.theta[:] = self.theta0[:, None]
+        self._theta_init = np.repeat(self.theta0[:, None], n_rules, axis=1)
+        self._theta_bound[:] = np.abs(self.theta0)
+        self.theta_phi[:] = 0.0
+        self._theta_phi_bound[:] = 0.0
+        self._sw[:] = self._sw0
+        self._f[:] = self._f0
 
     def reset(self) -> None:
         """Forget the adaptation (parameters back to their initial values).
 
         The default (anchored) fuzzy system is rebuilt at the next ``compute``.
         """
+        from puma_gym.fast._casif import JOINT_LAYOUT
+
         self.fuzzy = self._fuzzy_arg
+        self.kernel_state[:, JOINT_LAYOUT.offset["BUILT"]] = 0.0
         if self.fuzzy is not None:
             self._init_params(self.fuzzy.n_rules)
+            self._write_fuzzy(self.fuzzy, np.zeros(N_JOINTS))
         self.last_s = np.zeros(N_JOINTS)
 
     def adaptive_state(self) -> dict[str, NDArray[np.float64]]:  # pragma: no cover - abstract
@@ -408,17 +525,18 @@ class CASIF1(CasifBase):
         self.d0 = self.d_max.copy() if d0 is None else gain_vector(d0, "d0")
         self.f0 = gain_vector(f0, "f0")
         self._set_phi(self.d_max)
-        self.theta = np.zeros((N_JOINTS, 0))
-        self.d = self.d0.copy()
-        self.f = self.f0.copy()
+        self._sw0, self._f0 = self.d0, self.f0
+        self._write_law(
+            KS=self.kd, ETA=self.eta, RATE2=self.gamma, RATE_SW=self.delta, SW_MAX=self.d_max,
+            F_MAX=self.f_max, SW0=self.d0, F0=self.f0,
+        )
+        self.d = self._sw  # views of kernel_state (N m; N m s/rad)
+        self.f = self._f
         self.reset()
 
-    def _init_params(self, n_rules: int) -> None:
-        self.theta = np.repeat(self.theta0[:, None], n_rules, axis=1)
-        self._theta_init = self.theta.copy()
-        self._theta_bound = np.abs(self.theta0).copy()
-        self.d = self.d0.copy()
-        self.f = self.f0.copy()
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        super().__setstate__(state)
+        self.d, self.f = self._sw, self._f
 
     def compute(
         self, q: NDArray[np.float64], qd: NDArray[np.float64], ref: Reference, dt: float
@@ -503,18 +621,17 @@ class CASIF2(CasifBase):
         )
         self.eps0 = gain_vector(eps0, "eps0")
         self._set_phi(self.eps_max)
-        self.theta = np.zeros((N_JOINTS, 0))
-        self.theta_phi = np.zeros((N_JOINTS, 0))
-        self.eps = self.eps0.copy()
+        self._sw0, self._f0 = self.eps0, np.zeros(N_JOINTS)
+        self._write_law(
+            KS=self._k_fb, ETA=self.eta, RATE2=self.sigma, RATE_SW=self.rho, SW_MAX=self.eps_max,
+            F_MAX=np.zeros(N_JOINTS), SW0=self.eps0, F0=np.zeros(N_JOINTS),
+        )
+        self.eps = self._sw  # a view of kernel_state (N m)
         self.reset()
 
-    def _init_params(self, n_rules: int) -> None:
-        self.theta = np.repeat(self.theta0[:, None], n_rules, axis=1)
-        self._theta_init = self.theta.copy()
-        self._theta_bound = np.abs(self.theta0).copy()
-        self.theta_phi = np.zeros((N_JOINTS, n_rules))
-        self._theta_phi_bound = np.zeros(N_JOINTS)
-        self.eps = self.eps0.copy()
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        super().__setstate__(state)
+        self.eps = self._sw
 
     def compute(
         self, q: NDArray[np.float64], qd: NDArray[np.float64], ref: Reference, dt: float

@@ -33,10 +33,22 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MEMBERSHIP_SHAPES", "FuzzySystem"]
+__all__ = ["MEMBERSHIP_SHAPES", "FuzzySystem", "gaussian_width_factor", "centre_grid"]
 
 MEMBERSHIP_SHAPES = ("gaussian", "triangular")
 """Available membership-function shapes."""
+
+
+def gaussian_width_factor(crossing: float) -> float:
+    """``spacing / sigma`` of Gaussian sets whose neighbours cross at membership ``crossing``:
+    ``2 sqrt(2 ln(1/crossing))`` (dimensionless; the compiled CASIF kernel reads it too)."""
+    return float(2.0 * np.sqrt(2.0 * np.log(1.0 / float(crossing))))
+
+
+def centre_grid(n_sets: int) -> NDArray[np.float64]:
+    """Relative positions in [0, 1] of ``n_sets`` evenly spaced centres (both ends included):
+    centre k = lower + (upper - lower) * grid[k]."""
+    return np.linspace(0.0, 1.0, int(n_sets))
 
 
 class FuzzySystem:
@@ -105,14 +117,14 @@ class FuzzySystem:
         self.lower = lo.copy()
         self.upper = hi.copy()
 
-        grid = [np.linspace(0.0, 1.0, m) for m in self.n_sets]
+        grid = [centre_grid(m) for m in self.n_sets]
         self.centres: tuple[NDArray[np.float64], ...] = tuple(
             lo[:, j, None] + (hi[:, j] - lo[:, j])[:, None] * grid[j][None, :] for j in range(n_in)
         )
         spacing = [(hi[:, j] - lo[:, j]) / (self.n_sets[j] - 1) for j in range(n_in)]
         if shape == "gaussian":
             # z = (x - c) / (sqrt(2) sigma), mu = exp(-z^2), sigma = spacing / width_factor.
-            width_factor = 2.0 * np.sqrt(2.0 * np.log(1.0 / self.crossing))
+            width_factor = gaussian_width_factor(self.crossing)
             self._inv_scale = tuple((width_factor / (np.sqrt(2.0) * s))[:, None] for s in spacing)
         else:
             # z = (x - c) / spacing, mu = max(0, 1 - |z|).

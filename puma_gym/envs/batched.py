@@ -39,10 +39,10 @@ Differences from ``SyncVectorEnv`` of single envs:
 * extra: ``set_state(q, qd, mask)`` (tests and diagnostics), ``full_info=False`` (skip the
   info dict);
 * supported: ``plant="analytic"``; ``action_mode="torque"`` (any task, any
-  ``action_repeat``); ``action_mode="self_motion"`` with ``base_controller="smc_mdi1"``,
-  ``reference_mode="clik"``, ``avoidance="none"`` and ``task="thesis"`` or ``"position"``
-  (the residual agents' configuration: ``Puma560AvoidSelfMotion-v0`` and
-  ``Puma560AvoidRedundant-v0``). Other configurations raise ``NotImplementedError``. No
+  ``action_repeat``); ``action_mode="self_motion"`` with ``base_controller`` one of
+  ``"smc_mdi1"``, ``"casif1"``, ``"casif2"``, ``reference_mode="clik"``, ``avoidance="none"``
+  (:data:`BATCHED_SELF_MOTION`) and ``task="thesis"`` or ``"position"`` (the residual
+  agents' configuration: ``Puma560AvoidSelfMotion-v0`` and ``Puma560AvoidRedundant-v0``). Other configurations raise ``NotImplementedError``. No
   rendering.
 
 ``gym.make_vec(id, num_envs=N, **kwargs)`` (default ``vectorization_mode=
@@ -106,6 +106,14 @@ _TERMINATIONS = np.array([None, None, None, None], dtype=object)
 _TERMINATIONS[[COLLISION, DIVERGED, TRACKING]] = ["collision", "diverged", "tracking"]
 DIVERGENCE_BOUND = Plant.DIVERGENCE_BOUND
 """Joint states (rad, rad/s) at or beyond this magnitude count as divergence (as the plants)."""
+BATCHED_SELF_MOTION: dict[str, tuple[str, ...]] = {
+    "base_controller": ("smc_mdi1", "casif1", "casif2"),
+    "reference_mode": ("clik",),
+    "avoidance": ("none",),
+}
+"""The self-motion configurations the batched env implements (the single capability check:
+its constructor raises NotImplementedError otherwise, and :func:`make_vector_env` then
+falls back to single envs)."""
 _M = MEASURE_LAYOUT.at
 _REC = REC_LAYOUT
 # plain-int offsets for the per-step Python code (IntEnum lookups cost ~0.2 us each)
@@ -208,15 +216,11 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 raise NotImplementedError(
                     f"self_motion mode is batched for task 'thesis' or 'position', got {cfg.task!r}"
                 )
-            unsupported = {
-                "base_controller": (cfg.base_controller, "smc_mdi1"),
-                "reference_mode": (cfg.reference_mode, "clik"),
-                "avoidance": (cfg.avoidance, "none"),
-            }
-            for name, (got, want) in unsupported.items():
-                if got != want:
+            for name, want in BATCHED_SELF_MOTION.items():
+                got = getattr(cfg, name)
+                if got not in want:
                     raise NotImplementedError(
-                        f"self_motion mode is batched for {name}={want!r} only, got {got!r}"
+                        f"self_motion mode is batched for {name} in {want} only, got {got!r}"
                     )
         self.kwargs = dict(kwargs)
         n = self.num_envs = int(num_envs)

@@ -19,7 +19,8 @@ Buffers (all named by a :class:`~puma_gym.fast.layout.Layout`; env i is row i):
   (N, 6); ``envp`` (N, :data:`ENV_LAYOUT`) obstacle, payload and the plant's model
   parameters; the stack packs ``ii`` (N, ``_stack.II_LAYOUT``), ``ff`` (N,
   ``_stack.FF_LAYOUT``), the reference state ``rs`` (N, ``_ref.STATE``) and buffer
-  ``buf`` (N, ``_ref.BUF``), ``sst`` (N, 2): [started, t_prev (s)];
+  ``buf`` (N, ``_ref.BUF``), ``sst`` (N, 2): [started, t_prev (s)]; ``theta`` (N, 6, W):
+  the controller's adaptive state (CASIF: ``kernel_state`` rows, reset with the env);
 * out: ``rec`` (N, :data:`REC_LAYOUT`) and ``obs`` (N, obs).
 """
 
@@ -286,7 +287,7 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
                 ii[i, II.SFLAGS] = 1 if sst[i, 0] != 0.0 else 0
                 ii[i, II.SFLAGS + 1] = 1
                 st = _stack.stack_step_packed(
-                    t, h, dt, x[0:6], x[6:12], ex, ii[i], ff[i], rs[i], buf[i], theta,
+                    t, h, dt, x[0:6], x[6:12], ex, ii[i], ff[i], rs[i], buf[i], theta[i],
                     tb, tc, tse, out,
                 )
                 if st != OK:

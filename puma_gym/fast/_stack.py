@@ -24,6 +24,7 @@ from puma_gym.fast._avoid import (
     torques_torque,
     velocity,
 )
+from puma_gym.fast._casif import casif_compute
 from puma_gym.fast._ctrl import ct_compute, smc_compute
 from puma_gym.fast._kin import OK, fk, jjt_chol, null_project, task_jacobian
 from puma_gym.fast._ref import (
@@ -125,6 +126,12 @@ def stack_step(
         st = ct_compute(
             q, qd, buf[O_XD:O_XD + m], buf[O_XDD:O_XDD + m], buf[O_XDDD:O_XDDD + m],
             buf[O_QD:O_QD + 6], ct_l6, cp, ci, mp, tau,
+        )
+        if st != OK:
+            return 30 + st
+    elif ck == 3:  # CASIF (pieces.CTRL_CASIF): ``theta`` is its (6, W) kernel_state
+        st = casif_compute(
+            q, qd, buf[O_Q:O_Q + 6], buf[O_QD:O_QD + 6], dt, ci, theta, tau, out[O.S:O.S + 6],
         )
         if st != OK:
             return 30 + st

@@ -144,7 +144,9 @@ class BatchKernel:
         self.envp = np.zeros((n, ENV_LAYOUT.size))
         self.rec = np.zeros((n, REC_LAYOUT.size))
         self.obs = np.zeros((n, self.div.size))
-        self._theta = np.zeros((6, 5))  # the (non-adaptive) controller's unused parameters
+        # the controller's adaptive state per env (CASIF's kernel_state; else unused)
+        self._theta = np.zeros((n, 6, 5))
+        self._theta0: Any = None
         self._no_skip = np.zeros(n, dtype=np.bool_)
         self._step_fn = (
             _batch.batch_step if n >= _batch.PARALLEL_MIN_ENVS else _batch.batch_step_serial
@@ -166,7 +168,13 @@ class BatchKernel:
     def _init_stack(self, stack: Any) -> None:
         """Packs of the self-motion mode's stack; the reference's episode start is the same
         for every episode (q0 is fixed), so it is computed once here."""
-        from puma_gym.fast.pieces import CTRL_NONE, AvoidancePack, ControllerPack
+        from puma_gym.fast.pieces import (
+            CTRL_CASIF,
+            CTRL_NONE,
+            CTRL_SMC,
+            AvoidancePack,
+            ControllerPack,
+        )
         from puma_gym.fast.stack import StackKernel
 
         sk = StackKernel(stack)
@@ -175,8 +183,8 @@ class BatchKernel:
                 f"the batched self-motion mode needs a compiled controller and avoidance, got "
                 f"{type(stack.controller).__name__} / {type(stack.avoidance).__name__}"
             )
-        if sk.cpack.ci[3] != 0:
-            raise NotImplementedError("the batched self-motion mode runs non-adaptive laws only")
+        if sk.cpack.kind == CTRL_SMC and sk.cpack.ci[3] != 0:
+            raise NotImplementedError("the batched self-motion mode runs non-adaptive SMC only")
         if not sk.rk.use_sampler:
             raise NotImplementedError(
                 "the batched self-motion mode needs a puma_gym.task.trajectory.Trajectory"
@@ -197,6 +205,9 @@ class BatchKernel:
         self.rs = np.tile(self._rs0, (n, 1))
         self.buf = np.tile(self._buf0, (n, 1))
         self.tb, self.tc, self.tse = rk.tb, rk.tc, rk.tse
+        if sk.cpack.kind == CTRL_CASIF:  # per-env adaptive state, as after stack.reset
+            self._theta0 = stack.controller.kernel_state.copy()
+            self._theta = np.tile(self._theta0, (n, 1, 1))
 
     def _load_stack(self, i: int, centre: Arr, radius: float, payload: float) -> None:
         """Env i's stack packs for its scenario (the avoidance's obstacle and the nominal
@@ -214,6 +225,8 @@ class BatchKernel:
         self.rs[i] = self._rs0
         self.buf[i] = self._buf0
         self.sst[i] = 0.0
+        if self._theta0 is not None:
+            self._theta[i] = self._theta0
 
     # ------------------------------------------------------------------ episodes
     def set_scenario(

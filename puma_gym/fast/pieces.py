@@ -34,6 +34,7 @@ Vec = NDArray[np.float64]
 CTRL_NONE = 0  # not compiled: the numpy controller runs
 CTRL_SMC = 1
 CTRL_CT = 2
+CTRL_CASIF = 3  # CASIF1 / CASIF2 (puma_gym.fast._casif); state: the controller's kernel_state
 _SWITCH = {"sign": 0, "sat": 1, "tanh": 2}
 _REGRESSOR = {"local": 0, "friction": 1}
 
@@ -63,6 +64,9 @@ class ControllerPack:
         self.cp = np.zeros(40)
         self.ci = np.zeros(8, dtype=np.int64)
         self.mp = np.zeros(7)
+        if _pack_casif(ctrl, self.ci):
+            self.kind = CTRL_CASIF
+            return
         mp = _model_params(self.model)
         if mp is None:
             return
@@ -110,6 +114,30 @@ class ControllerPack:
     def current(self) -> bool:
         """The controller still has the model the pack was built with."""
         return getattr(self.ctrl, "model", None) is self.model
+
+
+def _pack_casif(ctrl: Any, ci: NDArray[np.int64]) -> bool:
+    """CASIF1/CASIF2 (exact classes) into ``ci`` (``_casif.CI_LAYOUT``); False if not one or
+    its fuzzy system has no kernel (more than ``_casif.MAX_SETS`` sets per input)."""
+    from puma_gym.control.casif import CASIF1, CASIF2
+    from puma_gym.fast import _casif
+
+    t = type(ctrl)
+    if t not in (CASIF1, CASIF2) or max(ctrl.n_sets_per_input) > _casif.MAX_SETS:
+        return False
+    lay = _casif.CI_LAYOUT
+    ci[:] = 0
+    ci[lay.offset["LAW"]] = _casif.LAW_CASIF1 if t is CASIF1 else _casif.LAW_CASIF2
+    ci[lay.offset["SWITCH"]] = _SWITCH[ctrl.switching]
+    ci[lay.offset["PROJECT"]] = 1 if ctrl.bound == "projection" else 0
+    fz = ctrl._fuzzy_arg  # a given fuzzy system (its centres are in kernel_state), or None
+    shape = fz.shape if fz is not None else ctrl.membership
+    ci[lay.offset["SHAPE"]] = (
+        _casif.SHAPE_GAUSSIAN if shape == "gaussian" else _casif.SHAPE_TRIANGULAR
+    )
+    lay.view(ci, "N_SETS")[:] = ctrl.n_sets_per_input
+    lay.view(ci, "HAS_RANGE")[:] = (ctrl.q_range is not None, ctrl.qd_range is not None)
+    return True
 
 
 def controller_supported(ctrl: Any) -> bool:
@@ -218,6 +246,8 @@ class FastController:
         from puma_gym.robot.kinematics import as_joint_vector
 
         c = self.ctrl
+        if self._pack.kind == CTRL_CASIF:
+            return self._casif(c, q, qd, ref, dt)
         if not c._ready:
             raise RuntimeError(f"{type(c).__name__}.compute called before reset()")
         if not self._pack.current():
@@ -242,6 +272,20 @@ class FastController:
             )
             if st != 0:
                 return np.asarray(c.compute(qv, qdv, ref, dt))
+        return tau
+
+
+    def _casif(self, c: Any, q: ArrayLike, qd: ArrayLike, ref: Any, dt: float) -> Vec:
+        from puma_gym.fast._casif import casif_compute
+        from puma_gym.robot.kinematics import as_joint_vector
+
+        tau = np.empty(6)
+        s = np.empty(6)
+        casif_compute(
+            as_joint_vector(q, "q"), as_joint_vector(qd, "qd"), _f(ref.q_d), _f(ref.qd_d),
+            float(dt), self._pack.ci, c.kernel_state, tau, s,
+        )
+        c.last_s = s
         return tau
 
 

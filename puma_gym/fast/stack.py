@@ -1,7 +1,8 @@
 """Compiled path of :class:`puma_gym.control.stack.ControlStack` (``backend="compiled"``, the
 default): one kernel call per control step for the avoidance velocity, the joint reference,
-the controller and the avoidance torque. Pieces without a compiled kernel (CASIF, a custom model or avoidance
-subclass) run their numpy code around the kernel; any error a kernel reports is re-run on
+the controller and the avoidance torque (CASIF included: :mod:`puma_gym.fast._casif`). Pieces
+without a compiled kernel (a custom model or avoidance subclass) run their numpy code around
+the kernel; any error a kernel reports is re-run on
 the numpy path, which raises it (or, if it succeeds, is used).
 """
 
@@ -16,6 +17,7 @@ from puma_gym.control.base import Reference, StackOutput
 from puma_gym.fast import _stack
 from puma_gym.fast._kin import TASK_IDS, TASK_M
 from puma_gym.fast.pieces import (
+    CTRL_CASIF,
     CTRL_NONE,
     CTRL_SMC,
     AvoidancePack,
@@ -146,7 +148,7 @@ class StackKernel:
         out = self.out
         st = _stack.stack_step_packed(
             t, h, step_dt, qv, qdv, ex, self.ii, self.ff, rk.rs, rk.buf,
-            controller_theta(ctrl) if ck == CTRL_SMC else _stack_theta,
+            _adaptive_state(ctrl, ck),
             rk.tb, rk.tc, rk.tse, out,
         )
         if 0 < st < 30:
@@ -158,6 +160,8 @@ class StackKernel:
             r = out[0 : O.X_D].copy()
             if ck == CTRL_SMC:
                 ctrl.last_S = r[O.S : O.S + 6]
+            elif ck == CTRL_CASIF:
+                ctrl.last_s = r[O.S : O.S + 6]
             return r[O.TAU_CMD : O.TAU_CMD + 6]
         r = out.copy()  # one copy; every result below is a view of it
         m = self.rm
@@ -185,6 +189,8 @@ class StackKernel:
             tau_avoid = r[O.TAU_AVOID : O.TAU_AVOID + 6]
         if ck == CTRL_SMC and st == 0:
             ctrl.last_S = r[O.S : O.S + 6]
+        elif ck == CTRL_CASIF and st == 0:
+            ctrl.last_s = r[O.S : O.S + 6]
         if lean:
             return tau_cmd
         return StackOutput(tau_cmd, tau_task, tau_avoid, r[O.QS_DOT : O.QS_DOT + 6], ref)
@@ -220,3 +226,12 @@ def _joint(x: Any, name: str) -> np.ndarray:
 
 
 _stack_theta = np.zeros((6, 5))
+
+
+def _adaptive_state(ctrl: Any, ck: int) -> np.ndarray:
+    """The array the kernel updates in place as the controller's adaptive state."""
+    if ck == CTRL_SMC:
+        return controller_theta(ctrl)
+    if ck == CTRL_CASIF:
+        return ctrl.kernel_state  # (6, W), shared with the numpy CASIF (its views)
+    return _stack_theta
