@@ -321,6 +321,14 @@ def bench_inner(t: Table, s: Settings) -> None:
             f"THESIS STACK smc_mdi1/repulsive_velocity, {mode} ref, fast, torque()",
             lambda m=mode: inner_row(*THESIS_STACK, m, True, True),
         )
+    for ctrl in ("casif1", "casif2"):  # issue 16 goal 3: at most the SMC stack's cost
+        for fast, lean in ((False, False), (True, False), (True, True)):
+            tag = ("fast, torque()" if lean else "fast") if fast else "numpy"
+            t.guarded(
+                sec,
+                f"CASIF STACK {ctrl}/repulsive_velocity, thesis ref, {tag}",
+                lambda c=ctrl, f=fast, ln=lean: inner_row(c, "repulsive_velocity", "thesis", f, ln),
+            )
     for ctrl in CONTROLLERS:
         for av in AVOIDANCE:
             for fast in (False, True):

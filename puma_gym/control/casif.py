@@ -260,6 +260,9 @@ class CasifBase(Controller):
         if min(self.n_sets_per_input) < 2:
             raise ValueError(f"n_sets must be >= 2, got {n_sets!r}")
         self.n_rules = self.n_sets_per_input[0] * self.n_sets_per_input[1]
+        # initial switching gain (d0 / eps0) and f0, N m and N m s/rad: set by the subclass
+        self._sw0: NDArray[np.float64] = np.zeros(N_JOINTS)
+        self._f0: NDArray[np.float64] = np.zeros(N_JOINTS)
         self._alloc_state()
 
     # ------------------------------------------------------------------ shared state

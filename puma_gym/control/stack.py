@@ -113,7 +113,7 @@ class ControlStack:
 
         The compiled path makes one kernel call per control step for reference + controller
         + avoidance, with the numpy path's torques to rounding (the tested ground truth,
-        ``tests/fast``). Pieces without a kernel (CASIF, a custom model or avoidance, the
+        ``tests/fast``). Pieces without a kernel (a custom model or avoidance, the
         ``"dynamic"`` avoidance projection) run their numpy code around the kernel; a
         replaced controller, model, avoidance or reference object is picked up at the next
         step; parameters changed in place on those objects are not (set ``backend`` again

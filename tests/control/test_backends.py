@@ -48,7 +48,7 @@ def test_a_bad_backend_is_an_error_naming_it(bad: object) -> None:
     [
         ("smc_mdi1", "repulsive_velocity"),  # compiled reference + law + method 3
         ("smc_mdi2", "none"),  # adaptive law (its theta state) compiled
-        ("casif1", "repulsive_forces"),  # no CASIF kernel: numpy law around the kernel
+        ("casif1", "repulsive_forces"),  # the CASIF kernel (fast/_casif.py) in the stack
     ],
 )
 def test_torque_mode_rollout_compiled_equals_numpy(controller: str, avoidance: str) -> None:

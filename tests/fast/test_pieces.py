@@ -97,9 +97,10 @@ def test_controller_other_tasks_and_models():
 
 
 def test_unsupported_controllers_are_refused():
-    assert not controller_supported(make_controller("casif1"))
+    # CASIF has a kernel (tests/fast/test_casif.py) unless its fuzzy grid exceeds MAX_SETS
+    assert controller_supported(make_controller("casif1"))
     with pytest.raises(ValueError):
-        fast_controller(make_controller("casif2"))
+        fast_controller(make_controller("casif2", n_sets=17))
 
 
 def _near_obstacles(rng, q):
