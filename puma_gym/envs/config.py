@@ -321,6 +321,16 @@ class EnvConfig:
         "consistent runs the numpy control stack (no kernel)",
         allowed="None, consistent, thesis, or a Reading",
     )
+    scenario_pool: Any = _kw(
+        None,
+        "scenarios drawn per episode: a sequence of dicts with keys in obstacle_centre, "
+        "obstacle_radius, payload, mismatch (a float r or a dict of factors); at each reset "
+        "one entry is picked uniformly with the env's generator (the first draw, made only "
+        "with a pool) and applied as reset options (explicit reset options override it); "
+        "each entry is validated at construction (placeable obstacle, holdable payload)",
+        "",
+        f"None, or 1 to {sc.POOL_MAX_SIZE} dicts",
+    )
     # ---- derived at construction (not arguments)
     q0: NDArray[np.float64] = field(init=False, repr=False)
     reachability: ReachabilityReport = field(init=False, repr=False)
@@ -441,6 +451,8 @@ class EnvConfig:
         for arr in (self.obstacle_centre, self.obstacle_offset_range):
             if arr is not None:
                 arr.setflags(write=False)
+        # ---- the scenario pool (after everything its entries are checked against)
+        put("scenario_pool", sc.check_scenario_pool(self.scenario_pool, self))
 
     def _put(self, name: str, value: Any) -> None:
         object.__setattr__(self, name, value)  # frozen: set once, here

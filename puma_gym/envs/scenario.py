@@ -57,6 +57,8 @@ class ScenarioConfig(Protocol):
     def mismatch(self) -> float: ...
     @property
     def q0(self) -> NDArray[np.float64]: ...  # rad, start configuration
+    @property
+    def scenario_pool(self) -> tuple[dict[str, Any], ...] | None: ...
 
 __all__ = [
     "Scenario",
@@ -65,6 +67,9 @@ __all__ = [
     "start_configuration",
     "RESET_OPTIONS",
     "MISMATCH_KEYS",
+    "POOL_KEYS",
+    "POOL_MAX_SIZE",
+    "check_scenario_pool",
 ]
 
 # ------------------------------------------------------------------------------ bounds
@@ -105,6 +110,11 @@ RESET_OPTIONS = (
 """The keys ``reset(options=...)`` accepts."""
 MISMATCH_KEYS = ("mass", "friction", "payload")
 """The plant's mismatch factors, in the order they are drawn."""
+POOL_KEYS = ("obstacle_centre", "obstacle_radius", "payload", "mismatch")
+"""The keys of an entry of ``scenario_pool`` (a subset of :data:`RESET_OPTIONS`: the
+values of one scenario, not ranges to draw from)."""
+POOL_MAX_SIZE = 10_000
+"""The most entries ``scenario_pool`` may have (each is validated at construction)."""
 
 
 # --------------------------------------------------------------------------- validators
@@ -363,6 +373,105 @@ def check_holdable(
         )
 
 
+def _check_pool_mismatch(name: str, value: Any) -> float | dict[str, float]:
+    """A pool entry's ``mismatch``: a dict of factors (keys in :data:`MISMATCH_KEYS`, each
+    in :data:`MISMATCH_FACTOR_BOUNDS`) or a relative range r in :data:`MISMATCH_BOUNDS`."""
+    if isinstance(value, Mapping):
+        bad = [k for k in value if k not in MISMATCH_KEYS]
+        if bad:
+            raise ValueError(f"{name} has unknown keys {bad}; allowed: {list(MISMATCH_KEYS)}")
+        return {
+            k: check_range(f"{name}[{k!r}]", v, *MISMATCH_FACTOR_BOUNDS) for k, v in value.items()
+        }
+    return check_mismatch(name, value)
+
+
+def check_scenario_pool(
+    value: Any, config: ScenarioConfig, name: str = "scenario_pool"
+) -> tuple[dict[str, Any], ...] | None:
+    """``scenario_pool`` validated and normalised: None, or a tuple of 1 to
+    :data:`POOL_MAX_SIZE` dicts with keys in :data:`POOL_KEYS` (centre a tuple of 3 floats
+    in m, radius m, payload N, mismatch a float r or a dict of factors).
+
+    Each entry is checked as the reset options it stands for would be at the draw: the
+    obstacle placeable with the entry's centre and radius (the config's where the entry
+    has none, the largest radius of ``obstacle_radius_range`` and every centre of
+    ``obstacle_offset_range`` where those are drawn), the payload holdable along the
+    trajectory. Errors name ``scenario_pool[i]`` and the key."""
+    if value is None:
+        return None
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ValueError(
+            f"{name} must be None or a sequence (list or tuple) of scenario dicts, got "
+            f"{type(value).__name__}"
+        )
+    n = len(value)
+    if not 1 <= n <= POOL_MAX_SIZE:
+        raise ValueError(f"{name} must have 1 to {POOL_MAX_SIZE} entries, got {n}")
+    cfg = config
+    out: list[dict[str, Any]] = []
+    for i, entry in enumerate(value):
+        here = f"{name}[{i}]"
+        if not isinstance(entry, Mapping):
+            raise ValueError(f"{here} must be a dict with keys in {list(POOL_KEYS)}, got {entry!r}")
+        unknown = [k for k in entry if k not in POOL_KEYS]
+        if unknown:
+            raise ValueError(
+                f"{here} has unknown keys {unknown}{suggest(unknown[0], POOL_KEYS)}; "
+                f"allowed: {list(POOL_KEYS)}"
+            )
+        norm: dict[str, Any] = {}
+        if "obstacle_centre" in entry:
+            c = check_centre(f"{here}['obstacle_centre']", entry["obstacle_centre"])
+            norm["obstacle_centre"] = tuple(float(x) for x in c)
+        if "obstacle_radius" in entry:
+            norm["obstacle_radius"] = check_radius(
+                f"{here}['obstacle_radius']", entry["obstacle_radius"]
+            )
+        if "payload" in entry:
+            payload = check_payload(f"{here}['payload']", entry["payload"])
+            check_holdable(
+                cfg.trajectory, cfg.tool_length, cfg.ik_branch.code, payload, f"{here}['payload']"
+            )
+            norm["payload"] = payload
+        if "mismatch" in entry:
+            norm["mismatch"] = _check_pool_mismatch(f"{here}['mismatch']", entry["mismatch"])
+        _check_pool_placement(norm, cfg, here)
+        out.append(norm)
+    return tuple(out)
+
+
+def _check_pool_placement(entry: Mapping[str, Any], cfg: ScenarioConfig, here: str) -> None:
+    """The obstacle of a pool entry is placeable whatever the draws around it give."""
+    if "obstacle_radius" in entry:
+        radius, rname = float(entry["obstacle_radius"]), f"{here}['obstacle_radius']"
+    else:
+        radius = max(cfg.obstacle_radius, (cfg.obstacle_radius_range or (0.0, 0.0))[1])
+        rname = "the config's obstacle radius"
+    if "obstacle_centre" in entry:
+        centre = np.array(entry["obstacle_centre"], dtype=np.float64)
+        problem = obstacle_placement_problem(centre, radius, cfg.q0, cfg.tool_length)
+        if problem is not None:
+            raise ValueError(
+                f"{here}['obstacle_centre'] {np.round(centre, 6).tolist()} (radius {radius} m, "
+                f"{rname}) {problem}"
+            )
+    elif "obstacle_radius" in entry:
+        centre = cfg.obstacle_centre
+        if cfg.obstacle_offset_range is not None:
+            check_offset_box(
+                centre, cfg.obstacle_offset_range, radius, cfg.q0, cfg.tool_length,
+                f"{rname}: with obstacle_offset_range",
+            )
+        else:
+            problem = obstacle_placement_problem(centre, radius, cfg.q0, cfg.tool_length)
+            if problem is not None:
+                raise ValueError(
+                    f"{rname} {radius}: with obstacle_centre {np.round(centre, 6).tolist()} "
+                    f"{problem}"
+                )
+
+
 # ------------------------------------------------------------------------------ sampler
 @dataclass(frozen=True)
 class Scenario:
@@ -379,7 +488,8 @@ class ScenarioSampler:
     """Draws the scenario of each episode from a validated :class:`EnvConfig`.
 
     ``draw(rng, options)`` makes the random draws in this order, each only when enabled:
-    centre offset (3 uniforms), payload (1), mismatch factors (3: mass, friction, payload),
+    the entry of ``scenario_pool`` (1 integer, uniform; its values are then applied as
+    reset options, the explicit ``options`` overriding them), centre offset (3 uniforms), payload (1), mismatch factors (3: mass, friction, payload),
     radius (1); explicit options override the drawn values. The single env calls it with
     its ``np_random``, the batched env with env i's generator, so both see the same
     streams. Every option is validated, the payload checked to be holdable along the
@@ -412,6 +522,12 @@ class ScenarioSampler:
         """The scenario of one episode (``options``: the reset options, a dict or None)."""
         cfg = self.config
         options = self.check_options(options)
+        # ---- the pool's entry (drawn first, and only with a pool: without one no draw
+        # below changes); it acts as reset options, the explicit ones winning
+        pool = getattr(cfg, "scenario_pool", None)
+        if pool is not None:
+            entry = pool[int(rng.integers(len(pool)))]
+            options = {**entry, **options}
         # ---- obstacle centre (known to the controller, as in the thesis)
         offset_range = cfg.obstacle_offset_range
         offset_name = "obstacle_offset_range"
