@@ -129,6 +129,12 @@ class AvoidanceMethod(ABC):
         self.obstacle: Obstacle = obstacle
         self.tool_length: float = validate_tool_length(tool_length)
 
+    def move_obstacle(self, centre: ArrayLike) -> None:
+        """Move the obstacle sphere to ``centre`` (m, base frame), radius kept: a moving
+        obstacle's current position. Every method reads ``self.obstacle`` at each call, so
+        the next ``torque`` / ``velocity`` uses it (nothing else depends on the centre)."""
+        self.obstacle = Obstacle(centre, self.obstacle.radius)
+
     @abstractmethod
     def params(self) -> dict[str, Any]:
         """The method's parameters (for provenance): plain Python values."""

@@ -192,6 +192,17 @@ class ControlStack:
                 model = self._fallback_model = ClosedFormModel(tool_length=self.tool_length)
         return model
 
+    def move_obstacle(self, centre: NDArray[np.float64]) -> None:
+        """Move the avoidance's obstacle to ``centre`` (m, base frame; a moving obstacle's
+        position now), in place: the avoidance object and the compiled kernel's packed
+        copy of the centre (no rebuild), so the next control step, on either backend,
+        computes its avoidance from this centre."""
+        self.avoidance.move_obstacle(centre)
+        if "_obstacle" in self.__dict__:  # the env stack's record of its episode obstacle
+            self.__dict__["_obstacle"] = self.avoidance.obstacle
+        if self._kernel is not None:
+            self._kernel.set_obstacle_centre(self.avoidance.obstacle.centre)
+
     def null_space_velocity(
         self, q: NDArray[np.float64], z: NDArray[np.float64]
     ) -> NDArray[np.float64]:

@@ -88,7 +88,7 @@ from puma_gym.envs.config import EnvConfig
 from puma_gym.envs.observation import TASK_INDEX, ObservationLayout, env_spaces, error_scales
 from puma_gym.envs.scenario import ScenarioSampler
 from puma_gym.fast._batch import COLLISION, DIVERGED, TRACKING
-from puma_gym.fast.batch import REC_LAYOUT, BatchConfig, BatchKernel, BatchKernelError
+from puma_gym.fast.batch import ENV_LAYOUT, REC_LAYOUT, BatchConfig, BatchKernel, BatchKernelError
 from puma_gym.fast.measure import MEASURE_LAYOUT
 from puma_gym.plant import make_plant
 from puma_gym.plant.base import Plant
@@ -237,14 +237,17 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self.trajectory = cfg.trajectory
         self.duration = cfg.trajectory.duration
         self.reward_weights = dict(cfg.reward_weights)
-        self.observation_layout = ObservationLayout(self.m)
+        self.moving_obstacle = cfg.moving_obstacle
+        self.observation_layout = ObservationLayout(self.m, self.moving_obstacle)
         self._q0 = np.array(cfg.q0, dtype=np.float64)
         self._t_end = self.duration - 0.5 * self.dt
         self._xd_tab, self._xdd_tab, self._xddd_tab, self._k_end = _trajectory_table(
             self.trajectory, self.dt, self.task
         )
         # ---- spaces (those of the single env)
-        self.single_observation_space, self.single_action_space = env_spaces(self.task)
+        self.single_observation_space, self.single_action_space = env_spaces(
+            self.task, self.moving_obstacle
+        )
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
 
@@ -269,7 +272,9 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         scales: dict[str, Any] = {
             "q": obs_mod.Q_SCALE, "qd": obs_mod.QD_SCALE, "task_error": err,
             "task_error_rate": rate, "task_desired": desired,
-            "obstacle_centre": obs_mod.POSITION_SCALE, "distances": obs_mod.DISTANCE_SCALE,
+            "obstacle_centre": obs_mod.POSITION_SCALE,
+            **({"obstacle_velocity": obs_mod.VELOCITY_SCALE} if cfg.moving_obstacle else {}),
+            "distances": obs_mod.DISTANCE_SCALE,
             "clearance": obs_mod.DISTANCE_SCALE, "phase": self.duration,
             "payload": obs_mod.PAYLOAD_SCALE,
         }
@@ -311,6 +316,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             self_motion_scale=float(cfg.self_motion_scale),
             ramp=cfg.self_motion_hold == "first_order",
             stack=single.build_stack(cfg) if self.action_mode == "self_motion" else None,
+            moving=cfg.moving_obstacle,
         )
 
     # ------------------------------------------------------------------ properties
@@ -333,11 +339,11 @@ class BatchedPuma560AvoidEnv(VectorEnv):
 
     def _draw_scenario(
         self, rng: np.random.Generator, options: Mapping[str, Any]
-    ) -> tuple[Arr, float, dict[str, float], float]:
-        """Obstacle centre, nominal payload, mismatch factors and obstacle radius of one
-        episode: the single env's draws and checks (:class:`ScenarioSampler`)."""
+    ) -> tuple[Arr, float, dict[str, float], float, Any]:
+        """Obstacle centre, nominal payload, mismatch factors, obstacle radius and path (or
+        None) of one episode: the single env's draws and checks (:class:`ScenarioSampler`)."""
         sc = self._scenario.draw(rng, options)
-        return sc.centre, sc.payload, sc.mismatch, sc.radius
+        return sc.centre, sc.payload, sc.mismatch, sc.radius, sc.path
 
     def _reset_envs(
         self,
@@ -355,14 +361,16 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 self._rngs[i], _ = seeding.np_random(int(seed_i))
             drawn.append(self._draw_scenario(self._rng(i), options))
         kern = self._kernel
-        for i, (centre, payload, mismatch, radius) in zip(idx.tolist(), drawn, strict=True):
+        for i, (centre, payload, mismatch, radius, path) in zip(
+            idx.tolist(), drawn, strict=True
+        ):
             ms = (mismatch["mass"], mismatch["friction"], mismatch["payload"])
             self._centre[i] = centre
             self._radius[i] = radius
             self._payload[i] = payload
             self._mismatch[i] = ms
             kern.set_scenario(
-                i, centre, radius, payload, ms[0], ms[1], min(payload * ms[2], 1000.0)
+                i, centre, radius, payload, ms[0], ms[1], min(payload * ms[2], 1000.0), path
             )
         kern.reset_envs(idx)
 
@@ -580,7 +588,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 "_payload": ones,
             },
             "payload": self._payload.copy(),
-            "obstacle_centre": self._centre.copy(),
+            "obstacle_centre": self._obstacle_now("CENTRE", self._centre),
+            "obstacle_velocity": self._obstacle_now("VELOCITY", None),
             "obstacle_radius": self._radius.copy(),
             "mujoco_warnings": {},
             "inner_max_abs_tau": rec[:, sl["EX_TAU"]],
@@ -597,6 +606,13 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         for key in keys:
             info[key] = ones
         return info
+
+    def _obstacle_now(self, name: str, static: Arr | None) -> Arr:
+        """(N, 3) obstacle centre (m) or velocity (m/s) now: the kernel's per-env values with
+        a moving obstacle, else the episode's centre (``static``) or zeros."""
+        if self.moving_obstacle:
+            return ENV_LAYOUT.view(self._kernel.envp, name).copy()
+        return np.zeros((self.num_envs, 3)) if static is None else static.copy()
 
     def close_extras(self, **kwargs: Any) -> None:
         pass  # no renderer, no simulator resources

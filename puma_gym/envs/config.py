@@ -321,10 +321,20 @@ class EnvConfig:
         "consistent runs the numpy control stack (no kernel)",
         allowed="None, consistent, thesis, or a Reading",
     )
+    moving_obstacle: bool = _kw(
+        False,
+        "the obstacle may move on a known path (reset option obstacle_path, a "
+        "MovingObstacle.to_dict() mapping; else at rest): the observation gains its velocity "
+        "(3 entries after obstacle_centre) and every measurement, the avoidance and the "
+        "MuJoCo scene follow its position at each inner step",
+        allowed="False, True",
+        shown="False",
+    )
     scenario_pool: Any = _kw(
         None,
         "scenarios drawn per episode: a sequence of dicts with keys in obstacle_centre, "
-        "obstacle_radius, payload, mismatch (a float r or a dict of factors); at each reset "
+        "obstacle_radius, payload, mismatch (a float r or a dict of factors), obstacle_path "
+        "(moving_obstacle=True); at each reset "
         "one entry is picked uniformly with the env's generator (the first draw, made only "
         "with a pool) and applied as reset options (explicit reset options override it); "
         "each entry is validated at construction (placeable obstacle, holdable payload)",
@@ -451,6 +461,9 @@ class EnvConfig:
         for arr in (self.obstacle_centre, self.obstacle_offset_range):
             if arr is not None:
                 arr.setflags(write=False)
+        if not isinstance(self.moving_obstacle, (bool, np.bool_)):
+            raise ValueError(f"moving_obstacle must be True or False, got {self.moving_obstacle!r}")
+        put("moving_obstacle", bool(self.moving_obstacle))
         # ---- the scenario pool (after everything its entries are checked against)
         put("scenario_pool", sc.check_scenario_pool(self.scenario_pool, self))
 

@@ -206,11 +206,13 @@ def step_info(
     *,
     scenario: Scenario,
     mujoco_warnings: dict[str, int],
+    obstacle_velocity: NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
     """The env's ``info`` (the keys of its docstring) after a reset or step: measurement
     ``m``, applied and commanded torque (N m), reward terms, cost, termination, whether the
     action was clipped, the self-motion velocity (rad/s), the inner-step extrema and the
-    episode's scenario. Every array is a copy (the caller may keep it)."""
+    episode's scenario (its ``centre``: the obstacle's now) and the obstacle's velocity
+    (m/s, base frame; None: at rest). Every array is a copy (the caller may keep it)."""
     tau = np.array(tau, dtype=np.float64)
     info = {
         "q": m["q"].copy(),
@@ -233,6 +235,9 @@ def step_info(
         "mismatch": dict(scenario.mismatch),
         "payload": scenario.payload,
         "obstacle_centre": scenario.centre.copy(),
+        "obstacle_velocity": (
+            np.zeros(3) if obstacle_velocity is None else np.array(obstacle_velocity, dtype=float)
+        ),
         "obstacle_radius": scenario.radius,
         "mujoco_warnings": mujoco_warnings,
     }

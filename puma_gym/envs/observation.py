@@ -37,6 +37,7 @@ POSITION_SCALE = 1.0  # m, desired positions and the obstacle centre
 ANGLE_SCALE = np.pi  # rad, desired angles
 DISTANCE_SCALE = 0.4  # m, D2, D3 (= the thesis influence distance D0) and clearances
 PAYLOAD_SCALE = 300.0  # N
+VELOCITY_SCALE = 0.3  # m/s, the obstacle velocity (task.obstacle.MAX_OBSTACLE_SPEED)
 
 TASK_INDEX: dict[str, list[int]] = {
     "thesis": [0, 1, 2, 3, 4],
@@ -48,13 +49,16 @@ TASK_INDEX: dict[str, list[int]] = {
 
 @dataclass(frozen=True)
 class ObservationLayout:
-    """Index ranges of the observation blocks for a task of dimension ``m``."""
+    """Index ranges of the observation blocks for a task of dimension ``m``; ``moving``
+    (an env with ``moving_obstacle=True``) adds the obstacle velocity after its centre."""
 
     m: int
+    moving: bool = False
 
     @property
     def blocks(self) -> list[tuple[str, int]]:
         m = self.m
+        velocity = [("obstacle_velocity", 3)] if self.moving else []
         return [
             ("q", 6),
             ("qd", 6),
@@ -62,6 +66,7 @@ class ObservationLayout:
             ("task_error_rate", m),
             ("task_desired", m),
             ("obstacle_centre", 3),
+            *velocity,
             ("distances", 2),
             ("clearance", 2),
             ("phase", 1),
@@ -96,7 +101,10 @@ _BLOCK_DOC = {
         f"{_s(POS_ERROR_RATE_SCALE)} m/s, {_s(ANGLE_ERROR_RATE_SCALE)} rad/s",
     ),
     "task_desired": ("X_d", f"{_s(POSITION_SCALE)} m, {_s(ANGLE_SCALE)} rad"),
-    "obstacle_centre": ("base frame (m)", _s(POSITION_SCALE)),
+    "obstacle_centre": ("base frame (m), at the current time", _s(POSITION_SCALE)),
+    "obstacle_velocity": (
+        "base frame (m/s); only with moving_obstacle=True", f"{_s(VELOCITY_SCALE)} m/s"
+    ),
     "distances": ("thesis D2, D3 (m)", _s(DISTANCE_SCALE)),
     "clearance": ("capsule-sphere clearance of links 2, 3 (m)", _s(DISTANCE_SCALE)),
     "phase": ("t / duration", "1"),
@@ -108,7 +116,7 @@ _BLOCK_DOC = {
 def observation_table() -> str:
     """The Markdown table of the blocks (the env docstring's), from the scales above."""
     lines = ["| block | size | content | scale (divided by) |", "|---|---|---|---|"]
-    layout = ObservationLayout(0)  # sizes that depend on the task dimension print as m
+    layout = ObservationLayout(0, moving=True)  # sizes that depend on m print as m
     for name, n in layout.blocks:
         content, scale = _BLOCK_DOC[name]
         lines.append(f"| {name} | {n if n else 'm'} | {content} | {scale} |")
@@ -123,10 +131,13 @@ def error_scales(task: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return err, rate
 
 
-def observation_divisor(task: str, duration: float) -> NDArray[np.float64]:
+def observation_divisor(
+    task: str, duration: float, moving: bool = False
+) -> NDArray[np.float64]:
     """One divisor per observation entry, in the layout's order (the phase block is t over
-    the trajectory's ``duration`` in s): the env divides the raw values once (IEEE division
-    per entry gives the same bits as dividing block by block)."""
+    the trajectory's ``duration`` in s; ``moving``: the layout with the obstacle velocity):
+    the env divides the raw values once (IEEE division per entry gives the same bits as
+    dividing block by block)."""
     m = task_dim(task)
     err, rate = error_scales(task)
     return np.concatenate(
@@ -137,34 +148,43 @@ def observation_divisor(task: str, duration: float) -> NDArray[np.float64]:
             rate,
             np.array([POSITION_SCALE] * 3 + [ANGLE_SCALE] * (m - 3)),
             np.full(3, POSITION_SCALE),
+            np.full(3 if moving else 0, VELOCITY_SCALE),
             np.full(4, DISTANCE_SCALE),
             [duration, PAYLOAD_SCALE],
         ]
     )
 
 
-def env_spaces(task: str) -> tuple[spaces.Box, spaces.Box]:
-    """The single env's observation space (the layout of ``task``, float64, unbounded) and
-    action space (6 entries in [-1, 1], float32); the batched env batches these."""
-    size = ObservationLayout(task_dim(task)).size
+def env_spaces(task: str, moving: bool = False) -> tuple[spaces.Box, spaces.Box]:
+    """The single env's observation space (the layout of ``task``, float64, unbounded;
+    ``moving``: with the obstacle velocity) and action space (6 entries in [-1, 1],
+    float32); the batched env batches these."""
+    size = ObservationLayout(task_dim(task), moving).size
     obs = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
     return obs, spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
 
 def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> dict[str, Any]:
-    """Joint state (rad, rad/s), time (s), obstacle centre (m) and nominal payload (N) from
-    an observation of a ``task`` env whose trajectory lasts ``duration`` seconds."""
+    """Joint state (rad, rad/s), time (s), obstacle centre (m), obstacle velocity (m/s;
+    zero in the layout without it) and nominal payload (N) from an observation of a
+    ``task`` env whose trajectory lasts ``duration`` seconds. Both layouts are read (that
+    of ``moving_obstacle=True`` is 3 entries longer, so the size tells them apart)."""
     obs = np.asarray(obs, dtype=np.float64)
-    layout = ObservationLayout(task_dim(task))
-    if obs.shape != (layout.size,):
+    m = task_dim(task)
+    sizes = {ObservationLayout(m, mv).size: mv for mv in (False, True)}
+    if obs.ndim != 1 or obs.shape[0] not in sizes:
         raise ValueError(
-            f"observation must have shape ({layout.size},) for task {task!r}, got {obs.shape}"
+            f"observation must have shape ({min(sizes)},) or ({max(sizes)},) (moving "
+            f"obstacle) for task {task!r}, got {obs.shape}"
         )
-    s = layout.slices()
+    moving = sizes[obs.shape[0]]
+    s = ObservationLayout(m, moving).slices()
+    velocity = obs[s["obstacle_velocity"]] * VELOCITY_SCALE if moving else np.zeros(3)
     return {
         "q": obs[s["q"]] * Q_SCALE,
         "qd": obs[s["qd"]] * QD_SCALE,
         "t": float(obs[s["phase"]][0]) * duration,
         "obstacle_centre": obs[s["obstacle_centre"]] * POSITION_SCALE,
+        "obstacle_velocity": velocity,
         "payload": float(obs[s["payload"]][0]) * PAYLOAD_SCALE,
     }

@@ -58,7 +58,7 @@ from puma_gym.plant import make_plant
 from puma_gym.plant.base import Plant, PlantDiverged
 from puma_gym.robot.kinematics import task_dim
 from puma_gym.robot.params import TORQUE_LIMITS
-from puma_gym.task.obstacle import Obstacle
+from puma_gym.task.obstacle import MovingObstacle, Obstacle
 
 __all__ = [
     "Puma560AvoidEnv",
@@ -126,7 +126,9 @@ class Puma560AvoidEnv(gym.Env):
     ## Observation space
 
     ``Box(-inf, inf, (N,), float64)``, N = 21 + 3 m (m = task dimension: 5 for
-    ``"thesis"``/``"vertical_free"``, 3 for ``"position"``), blocks in this order:
+    ``"thesis"``/``"vertical_free"``, 3 for ``"position"``; 24 + 3 m with
+    ``moving_obstacle=True``, which adds the ``obstacle_velocity`` block), blocks in this
+    order:
 
     {OBSERVATION_TABLE}
 
@@ -193,7 +195,10 @@ class Puma560AvoidEnv(gym.Env):
     explicit), ``obstacle_radius_range`` ((low, high) m: sample), ``payload`` (N, explicit),
     ``payload_range`` ((low, high) N: sample), ``mismatch`` (a float r: sample the factors
     in [1-r, 1+r]; or a dict of explicit factors with keys in mass, friction, payload,
-    each in [0.1, 10]). Explicit values override sampled ones. The episode's obstacle is
+    each in [0.1, 10]), ``obstacle_path`` (``moving_obstacle=True`` only: a
+    ``MovingObstacle.to_dict()`` mapping, the sphere's path over the episode; it sets the
+    centre and radius, clear of links 2-3 at t = 0 and placeable over the whole
+    trajectory). Explicit values override sampled ones. The episode's obstacle is
     checked like ``obstacle_centre`` (``ValueError`` naming the option or range if it
     fails; construction already checked the corners of the offset box at the largest
     radius). Random draws, in this order and only when enabled: centre offset (3), payload
@@ -209,7 +214,8 @@ class Puma560AvoidEnv(gym.Env):
     ``saturated`` (bool per joint at the torque limit), ``self_motion`` (rad/s, the
     null-space velocity the action added; zeros in torque mode), ``mismatch`` (the plant's
     factors this episode), ``payload`` (nominal N; the plant's is ``payload *
-    mismatch["payload"]``), ``obstacle_centre`` (m), ``obstacle_radius`` (m),
+    mismatch["payload"]``), ``obstacle_centre`` (m, where the obstacle is at ``t``),
+    ``obstacle_velocity`` (m/s, zero unless it moves), ``obstacle_radius`` (m),
     ``mujoco_warnings``, and the extrema over the inner steps of the env.step:
     ``inner_max_abs_tau``, ``inner_max_abs_task_error``, ``inner_min_D2``, ``inner_min_D3``,
     ``inner_min_clearance``, ``inner_abs_dtau_sum``, ``inner_steps`` (after ``reset``, or
@@ -313,10 +319,13 @@ class Puma560AvoidEnv(gym.Env):
         }
 
         # ---- spaces
-        self.observation_layout = ObservationLayout(task_dim(self.task))
-        self._obs_divisor = observation_divisor(self.task, self.trajectory.duration)
+        self.moving_obstacle = cfg.moving_obstacle
+        self.observation_layout = ObservationLayout(task_dim(self.task), self.moving_obstacle)
+        self._obs_divisor = observation_divisor(
+            self.task, self.trajectory.duration, self.moving_obstacle
+        )
         self._fast_measure = make_fast_measure(self.trajectory, self.task, self.tool_length)
-        self.observation_space, self.action_space = env_spaces(self.task)
+        self.observation_space, self.action_space = env_spaces(self.task, self.moving_obstacle)
 
         # ---- plant and control stack
         self._plant: Plant = make_plant(
@@ -332,6 +341,7 @@ class Puma560AvoidEnv(gym.Env):
 
         # ---- per-episode state
         self.obstacle = Obstacle(self.nominal_obstacle_centre, self.obstacle_radius)
+        self.obstacle_path: MovingObstacle | None = None  # moving_obstacle=True: this episode's
         self.payload = self.nominal_payload
         self.mismatch: dict[str, float] = dict.fromkeys(_scenario_module.MISMATCH_KEYS, 1.0)
         self._renderer: Any = None
@@ -365,6 +375,7 @@ class Puma560AvoidEnv(gym.Env):
         centre, radius, payload, mismatch = sc.centre, sc.radius, sc.payload, sc.mismatch
         # ---- apply
         self.obstacle = Obstacle(centre, radius)
+        self.obstacle_path = sc.path
         self.payload = payload
         self.mismatch = mismatch
         plant = self._plant
@@ -375,6 +386,8 @@ class Puma560AvoidEnv(gym.Env):
         plant.reset(self._q0, np.zeros(6))
         if self._stack is not None:
             self._stack.set_scenario(obstacle=self.obstacle, payload=payload)
+            if sc.path is not None:  # (the avoidance may still hold the last episode's centre)
+                self._stack.move_obstacle(self.obstacle.centre)
             self._stack.reset(self._q0)
         self._t = 0.0
         self._tau_prev = np.zeros(6)
@@ -494,6 +507,8 @@ class Puma560AvoidEnv(gym.Env):
                 termination = "diverged"
                 break
             self._t = plant.t
+            if self.obstacle_path is not None:
+                self._move_obstacle(self._t)
             measure = self._measure(plant.q, plant.qd, self._t, rate=False)
             for k, v in reward_terms(measure, tau, weights).items():
                 terms[k] += v
@@ -544,6 +559,26 @@ class Puma560AvoidEnv(gym.Env):
             self._render_human_throttled()
         return self._observation(measure), reward, terminated, truncated, info
 
+    # ------------------------------------------------------------------ moving obstacle
+    def _move_obstacle(self, t: float) -> None:
+        """Put the obstacle where its path is at plant time ``t`` (s), right after the plant
+        step that reached t: the measurement of this state, the MuJoCo scene (its mocap
+        body: contacts and frames of the next physics step) and the stack's avoidance (the
+        command of the next inner step, computed from this state) all use that centre."""
+        path = self.obstacle_path
+        assert path is not None
+        self.obstacle = path.at(t)
+        centre = self.obstacle.centre
+        if self.plant_name == "mujoco":
+            self._plant.set_obstacle(centre)  # type: ignore[attr-defined]
+        if self._stack is not None:
+            self._stack.move_obstacle(centre)
+
+    def _obstacle_velocity(self, t: float) -> NDArray[np.float64]:
+        """The obstacle's velocity (m/s, base frame) at ``t`` (zero without a path)."""
+        path = self.obstacle_path
+        return np.zeros(3) if path is None else path.velocity(t)
+
     # ------------------------------------------------------------------ measurements
     def _measure(
         self, q: NDArray[np.float64], qd: NDArray[np.float64], t: float, rate: bool
@@ -559,6 +594,9 @@ class Puma560AvoidEnv(gym.Env):
         """The scaled observation (layout: :class:`ObservationLayout`, scales: module
         constants), as one division of the raw values by ``_obs_divisor``."""
         clear = m["clearance_links"]
+        centre: Any = self.obstacle.centre
+        if self.moving_obstacle:  # the layout with the velocity block after the centre
+            centre = np.concatenate((centre, self._obstacle_velocity(m["t"])))
         raw = np.concatenate(
             (
                 m["q"],
@@ -566,7 +604,7 @@ class Puma560AvoidEnv(gym.Env):
                 m["task_error"],
                 m["task_error_rate"],
                 m["X_d"],
-                self.obstacle.centre,
+                centre,
                 (m["D2"], m["D3"], clear[2], clear[3], m["t"], self.payload),
             )
         )
@@ -580,7 +618,10 @@ class Puma560AvoidEnv(gym.Env):
         """:func:`~puma_gym.envs.measure.step_info` of measurement ``m`` in this episode."""
         sc = Scenario(self.obstacle.centre, self.payload, self.mismatch, self.obstacle.radius)
         warnings = self._mujoco_warnings()
-        return step_info(m, *args, **kwargs, scenario=sc, mujoco_warnings=warnings)
+        return step_info(
+            m, *args, **kwargs, scenario=sc, mujoco_warnings=warnings,
+            obstacle_velocity=self._obstacle_velocity(m["t"]),
+        )
 
     def _mujoco_warnings(self) -> dict[str, int]:
         """The MuJoCo plant's warning counts since reset ({} when none, or another plant)."""

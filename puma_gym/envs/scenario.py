@@ -26,7 +26,7 @@ from puma_gym.robot import params
 from puma_gym.robot.ik import IKBranch, ik_pose
 from puma_gym.robot.kinematics import euler_to_rotation
 from puma_gym.robot.params import TORQUE_LIMITS
-from puma_gym.task.obstacle import Obstacle, capsule_clearance
+from puma_gym.task.obstacle import MovingObstacle, Obstacle, capsule_clearance
 from puma_gym.task.trajectory import ReachabilityReport, Trajectory, check_reachable, joint_path
 
 
@@ -59,6 +59,8 @@ class ScenarioConfig(Protocol):
     def q0(self) -> NDArray[np.float64]: ...  # rad, start configuration
     @property
     def scenario_pool(self) -> tuple[dict[str, Any], ...] | None: ...
+    @property
+    def moving_obstacle(self) -> bool: ...
 
 __all__ = [
     "Scenario",
@@ -70,6 +72,8 @@ __all__ = [
     "POOL_KEYS",
     "POOL_MAX_SIZE",
     "check_scenario_pool",
+    "check_obstacle_path",
+    "path_placement_problem",
 ]
 
 # ------------------------------------------------------------------------------ bounds
@@ -97,6 +101,11 @@ FLOOR_Z = -0.66
 """Floor height (m, base frame; ``scene.xml``)."""
 REACHABILITY_DT = 0.02
 """Sampling period (s) of the construction-time reachability check of the trajectory."""
+PATH_CHECK_DT = 0.01
+"""Sampling period (s) of the check that an obstacle path stays placeable (outside the
+base, above the floor, inside the workspace) over the episode: at the largest speed,
+0.3 m/s, consecutive samples are 3 mm apart."""
+MOVING_FLAG_HINT = "pass moving_obstacle=True to the env to use a moving obstacle"
 
 RESET_OPTIONS = (
     "obstacle_centre",
@@ -106,11 +115,12 @@ RESET_OPTIONS = (
     "payload",
     "payload_range",
     "mismatch",
+    "obstacle_path",
 )
 """The keys ``reset(options=...)`` accepts."""
 MISMATCH_KEYS = ("mass", "friction", "payload")
 """The plant's mismatch factors, in the order they are drawn."""
-POOL_KEYS = ("obstacle_centre", "obstacle_radius", "payload", "mismatch")
+POOL_KEYS = ("obstacle_centre", "obstacle_radius", "payload", "mismatch", "obstacle_path")
 """The keys of an entry of ``scenario_pool`` (a subset of :data:`RESET_OPTIONS`: the
 values of one scenario, not ranges to draw from)."""
 POOL_MAX_SIZE = 10_000
@@ -259,6 +269,45 @@ def obstacle_placement_problem(
                     f"makes the obstacle (radius {radius} m) intersect link {link} at the "
                     f"start configuration (clearance {c:.3f} m)"
                 )
+    return None
+
+
+def check_obstacle_path(name: str, value: Any) -> MovingObstacle:
+    """A :class:`MovingObstacle` from its ``to_dict()`` mapping (or the object itself);
+    ValueError naming ``name`` and what is wrong."""
+    if isinstance(value, MovingObstacle):
+        return value
+    if not isinstance(value, Mapping):
+        raise ValueError(
+            f"{name} must be a MovingObstacle.to_dict() mapping (kind, start, radius, ...), "
+            f"got {value!r:.80}"
+        )
+    try:
+        return MovingObstacle.from_dict(dict(value))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: {exc}") from None
+
+
+def path_placement_problem(
+    path: MovingObstacle,
+    duration: float,
+    q0: NDArray[np.float64] | None = None,
+    tool_length: float = params.DEFAULT_TOOL_LENGTH,
+) -> str | None:
+    """Why an obstacle path cannot be used in an episode of ``duration`` s, or None: the
+    sphere at t = 0 must be placeable at ``q0`` (:func:`obstacle_placement_problem`, clear
+    of links 2-3), and stay outside the base, above the floor and inside the workspace at
+    every t in [0, duration] (sampled every :data:`PATH_CHECK_DT` s, plus the ends)."""
+    problem = obstacle_placement_problem(path.position(0.0), path.radius, q0, tool_length)
+    if problem is not None:
+        return f"at t = 0 s {problem}"
+    if path.is_static:
+        return None
+    n = max(1, math.ceil(duration / PATH_CHECK_DT))
+    for t in np.linspace(0.0, duration, n + 1)[1:]:
+        problem = obstacle_placement_problem(path.position(float(t)), path.radius)
+        if problem is not None:
+            return f"at t = {float(t):.3f} s {problem}"
     return None
 
 
@@ -436,6 +485,23 @@ def check_scenario_pool(
             norm["payload"] = payload
         if "mismatch" in entry:
             norm["mismatch"] = _check_pool_mismatch(f"{here}['mismatch']", entry["mismatch"])
+        if "obstacle_path" in entry:
+            pname = f"{here}['obstacle_path']"
+            if not getattr(cfg, "moving_obstacle", False):
+                raise ValueError(f"{pname}: {MOVING_FLAG_HINT}")
+            both = [k for k in ("obstacle_centre", "obstacle_radius") if k in entry]
+            if both:
+                raise ValueError(
+                    f"{here} gives obstacle_path and {both}: the path has its own centre and "
+                    "radius"
+                )
+            path = check_obstacle_path(pname, entry["obstacle_path"])
+            problem = path_placement_problem(
+                path, cfg.trajectory.duration, cfg.q0, cfg.tool_length
+            )
+            if problem is not None:
+                raise ValueError(f"{pname} {problem}")
+            norm["obstacle_path"] = path
         _check_pool_placement(norm, cfg, here)
         out.append(norm)
     return tuple(out)
@@ -482,6 +548,12 @@ class Scenario:
     payload: float
     mismatch: dict[str, float]
     radius: float
+    path: MovingObstacle | None = None
+    """The obstacle's path (``moving_obstacle=True`` envs; a static obstacle is a path at
+    rest), None otherwise; ``centre`` is then its position at t = 0."""
+
+
+_STATIC_KEYS = ("obstacle_centre", "obstacle_radius")
 
 
 class ScenarioSampler:
@@ -527,6 +599,10 @@ class ScenarioSampler:
         pool = getattr(cfg, "scenario_pool", None)
         if pool is not None:
             entry = pool[int(rng.integers(len(pool)))]
+            if "obstacle_path" in options:  # the explicit obstacle wins over the entry's
+                entry = {k: v for k, v in entry.items() if k not in _STATIC_KEYS}
+            elif any(k in options for k in _STATIC_KEYS):
+                entry = {k: v for k, v in entry.items() if k != "obstacle_path"}
             options = {**entry, **options}
         # ---- obstacle centre (known to the controller, as in the thesis)
         offset_range = cfg.obstacle_offset_range
@@ -583,6 +659,27 @@ class ScenarioSampler:
             radius = float(rng.uniform(*radius_range))
         if "obstacle_radius" in options:
             radius = check_radius("options['obstacle_radius']", options["obstacle_radius"])
+        # ---- a moving obstacle: the path sets the centre and radius
+        moving = bool(getattr(cfg, "moving_obstacle", False))
+        if "obstacle_path" in options:
+            if not moving:
+                raise ValueError(f"options['obstacle_path']: {MOVING_FLAG_HINT}")
+            both = [k for k in _STATIC_KEYS if k in options]
+            if both:
+                raise ValueError(
+                    f"reset options give obstacle_path and {both}: the path has its own "
+                    "centre and radius"
+                )
+            path = check_obstacle_path("options['obstacle_path']", options["obstacle_path"])
+            problem = path_placement_problem(
+                path, cfg.trajectory.duration, cfg.q0, cfg.tool_length
+            )
+            if problem is not None:
+                raise ValueError(f"options['obstacle_path'] {problem}")
+            return Scenario(
+                centre=path.position(0.0), payload=payload, mismatch=mismatch,
+                radius=path.radius, path=path,
+            )
         # ---- the episode's obstacle must be placeable
         problem = obstacle_placement_problem(centre, radius, cfg.q0, cfg.tool_length)
         if problem is not None:
@@ -595,4 +692,6 @@ class ScenarioSampler:
             else:
                 name = "obstacle_radius_range: the sampled radius, with the obstacle centre"
             raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
-        return Scenario(centre=centre, payload=payload, mismatch=mismatch, radius=radius)
+        path = MovingObstacle.static(centre, radius) if moving else None
+        return Scenario(centre=centre, payload=payload, mismatch=mismatch, radius=radius,
+                        path=path)

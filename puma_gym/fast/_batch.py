@@ -17,7 +17,10 @@ Buffers (all named by a :class:`~puma_gym.fast.layout.Layout`; env i is row i):
   (K, m): X_d and Xd_dot at t = k dt (the env's trajectory table);
 * per env: ``state`` (N, 12) q, qd; ``k`` (N,) step counter; ``tau_prev``, ``z_prev``
   (N, 6); ``envp`` (N, :data:`ENV_LAYOUT`) obstacle, payload and the plant's model
-  parameters; the stack packs ``ii`` (N, ``_stack.II_LAYOUT``), ``ff`` (N,
+  parameters, and with a moving obstacle its path (``_path.PATH_LAYOUT``) and current
+  velocity (the centre and velocity are evaluated at t = k dt after every plant step, so
+  the measurement and the next inner step's command use the obstacle where it is at the
+  state's plant time); the stack packs ``ii`` (N, ``_stack.II_LAYOUT``), ``ff`` (N,
   ``_stack.FF_LAYOUT``), the reference state ``rs`` (N, ``_ref.STATE``) and buffer
   ``buf`` (N, ``_ref.BUF``), ``sst`` (N, 2): [started, t_prev (s)];
 * out: ``rec`` (N, :data:`REC_LAYOUT`) and ``obs`` (N, obs).
@@ -42,6 +45,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from puma_gym.fast import _stack
 from puma_gym.fast._ctrl import mass_and_bias, mass_solve
 from puma_gym.fast._kin import OK
+from puma_gym.fast._path import PATH_LAYOUT, path_position, path_velocity
 from puma_gym.fast.layout import Layout
 from puma_gym.fast.measure import MEASURE_LAYOUT, measure_core
 
@@ -60,6 +64,7 @@ ICFG_LAYOUT = Layout("ICfg", [
     ("MODE", 1), ("REPEAT", 1), ("TASK", 1), ("M", 1), ("SUBSTEPS", 1),
     ("RAMP", 1),  # self-motion hold "first_order": the action is ramped over the step
     ("K_LAST", 1),  # the last row of the trajectory tables
+    ("MOVING", 1),  # moving obstacle: follow envp PATH, observe its velocity
 ])
 CFG_LAYOUT = Layout("Cfg", [
     ("DT", 1), ("T_END", 1),  # control step (s); truncation at k dt >= T_END
@@ -74,6 +79,8 @@ ENV_LAYOUT = Layout("Env", [
     ("CENTRE", 3), ("RADIUS", 1),  # this episode's obstacle (m)
     ("PAYLOAD", 1),  # nominal payload (N), observed
     ("PLANT", 7),  # the plant's model parameters (_ctrl mp: ks, gs, fs, friction, wrist, weight, l6)
+    ("VELOCITY", 3),  # the obstacle's velocity now (m/s; moving obstacle)
+    ("PATH", PATH_LAYOUT.size),  # the obstacle's path (moving obstacle; _path.PATH_LAYOUT)
 ])
 REC_LAYOUT = Layout("Rec", [
     ("TAU", 6), ("TAU_CMD", 6), ("TERMS", 3), ("REWARD", 1), ("COST", 1), ("CODE", 1),
@@ -91,6 +98,21 @@ R = REC_LAYOUT.at
 M = MEASURE_LAYOUT.at
 II = _stack.II
 SO = _stack.O
+FFA = _stack.FF.AP
+PATH_SIZE = PATH_LAYOUT.size
+
+
+@njit(cache=True)
+def move_obstacle(envp, t, ff, sm_mode):
+    """The obstacle of one env at plant time t (s): centre and velocity from its path into
+    envp (CENTRE, VELOCITY) and, in self-motion mode, the centre into the stack's packed
+    avoidance parameters (the next inner step's command uses it)."""
+    pp = envp[E.PATH:E.PATH + PATH_SIZE]
+    path_position(pp, t, envp[E.CENTRE:E.CENTRE + 3])
+    path_velocity(pp, t, envp[E.VELOCITY:E.VELOCITY + 3])
+    if sm_mode:
+        for j in range(3):
+            ff[FFA + j] = envp[E.CENTRE + j]
 
 
 @njit(cache=True)
@@ -199,6 +221,10 @@ def _observe_env(icfg, cfg, div, x, k, envp, rec, obs):
     for j in range(3):
         obs[p] = envp[E.CENTRE + j] / div[p]
         p += 1
+    if icfg[IC.MOVING] != 0:
+        for j in range(3):
+            obs[p] = envp[E.VELOCITY + j] / div[p]
+            p += 1
     last = (rec[R.MEAS + M.D2], rec[R.MEAS + M.D3], rec[R.CLEAR], rec[R.CLEAR + 1],
             k * cfg[C.DT], envp[E.PAYLOAD])
     for v in last:
@@ -326,6 +352,8 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
             for j in range(12):
                 x[j] = new[j]
             kk[i] += 1
+            if icfg[IC.MOVING] != 0:
+                move_obstacle(envp[i], kk[i] * dt, ff[i], sm_mode)
             last = rr == repeat - 1  # the last planned inner step: measure the rate too
             st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], last, r)
             fresh = last and st == OK

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from puma_gym.fast import _batch, _ref, _stack
 from puma_gym.fast._batch import CFG_LAYOUT, ENV_LAYOUT, ICFG_LAYOUT, REC_LAYOUT
 from puma_gym.fast._kin import TASK_IDS, TASK_M
+from puma_gym.fast._path import pack_path
 
 __all__ = ["BatchConfig", "BatchKernel", "BatchKernelError", "ENV_LAYOUT", "REC_LAYOUT"]
 
@@ -73,6 +74,7 @@ class BatchConfig:
     self_motion_scale: float = 0.0
     ramp: bool = False
     stack: Any = None
+    moving: bool = False  # moving obstacle: paths per env, velocity observed after the centre
 
 
 class BatchKernelError(RuntimeError):
@@ -111,6 +113,7 @@ class BatchKernel:
         ic[at.SUBSTEPS] = int(cfg.substeps)
         ic[at.RAMP] = 1 if (sm and cfg.ramp) else 0
         ic[at.K_LAST] = cfg.xd_tab.shape[0] - 1
+        ic[at.MOVING] = 1 if cfg.moving else 0
         fc = CFG_LAYOUT.zeros()
         c = CFG_LAYOUT.at
         fc[c.DT] = cfg.control_dt
@@ -131,8 +134,9 @@ class BatchKernel:
         CFG_LAYOUT.view(fc, "CAPSULE")[:] = cfg.capsule_radii
         self.icfg, self.cfg = ic, fc
         self.div = np.ascontiguousarray(cfg.obs_divisor, dtype=np.float64)
-        if self.div.shape != (21 + 3 * m,):
-            raise ValueError(f"obs_divisor must have shape ({21 + 3 * m},), got {self.div.shape}")
+        size = 21 + 3 * m + (3 if cfg.moving else 0)
+        if self.div.shape != (size,):
+            raise ValueError(f"obs_divisor must have shape ({size},), got {self.div.shape}")
         self.xd_tab = np.ascontiguousarray(cfg.xd_tab, dtype=np.float64)
         self.xdd_tab = np.ascontiguousarray(cfg.xdd_tab, dtype=np.float64)
         self.q0 = np.array(cfg.q0, dtype=np.float64)
@@ -159,8 +163,13 @@ class BatchKernel:
             self.buf = np.zeros((n, _ref.BUF))
             self.tb, self.tc, self.tse = np.zeros(1), np.zeros((1, 6, 6)), np.zeros((2, 3, 6))
         self.sst = np.zeros((n, 2))
+        rest = None
+        if cfg.moving:
+            from puma_gym.task.obstacle import MovingObstacle
+
+            rest = MovingObstacle.static(np.zeros(3), 0.1)
         for i in range(n):
-            self.set_scenario(i, np.zeros(3), 0.1, 0.0, 1.0, 1.0, 0.0)
+            self.set_scenario(i, np.zeros(3), 0.1, 0.0, 1.0, 1.0, 0.0, rest)
 
     # ------------------------------------------------------------------ control stack
     def _init_stack(self, stack: Any) -> None:
@@ -218,13 +227,20 @@ class BatchKernel:
     # ------------------------------------------------------------------ episodes
     def set_scenario(
         self, i: int, centre: Any, radius: float, payload: float,
-        mass_scale: float, friction_scale: float, plant_payload: float,
+        mass_scale: float, friction_scale: float, plant_payload: float, path: Any = None,
     ) -> None:
         """Env i's obstacle (m), nominal payload (N, observed and given to the stack) and
         its plant: inertia and gravity x ``mass_scale``, friction x ``friction_scale``,
-        ``plant_payload`` (N) at the tool (``AnalyticPlant.set_mismatch`` / ``payload``)."""
+        ``plant_payload`` (N) at the tool (``AnalyticPlant.set_mismatch`` / ``payload``).
+        ``path``: the obstacle's ``MovingObstacle`` (``moving`` configs; ``centre`` is then
+        its position at t = 0), evaluated by the kernel after every plant step."""
         e = self.envp[i]
         ENV_LAYOUT.view(e, "CENTRE")[:] = centre
+        if self.config.moving:
+            if path is None:
+                raise ValueError("a moving-obstacle kernel needs each env's obstacle path")
+            ENV_LAYOUT.view(e, "PATH")[:] = pack_path(path)
+            ENV_LAYOUT.view(e, "VELOCITY")[:] = path.velocity(0.0)
         e[ENV_LAYOUT.at.RADIUS] = radius
         e[ENV_LAYOUT.at.PAYLOAD] = payload
         cfg = self.config

@@ -71,6 +71,13 @@ class StackKernel:
             and self.cpack.current()
         )
 
+    def set_obstacle_centre(self, centre: Any) -> None:
+        """The avoidance's obstacle centre (m, base frame) in the packed parameters (the
+        first 3 of ``AP``, as :class:`~puma_gym.fast.pieces.AvoidancePack` packs it)."""
+        c = np.asarray(centre, dtype=np.float64)
+        self.apack.ap[0:3] = c
+        _stack.FF_LAYOUT.view(self.ff, "AP")[0:3] = c
+
     def null_space_velocity(self, q: Any, z: Any) -> np.ndarray | None:
         """(I - J+ J) z at q (the stack's task), or None to ask for the numpy path."""
         qv = _joint(q, "q")

@@ -998,6 +998,22 @@ class MovingObstacle:
         """The fixed :class:`Obstacle` the sphere is at time t (s)."""
         return Obstacle(self.position(t), self.radius)
 
+    @classmethod
+    def static(cls, centre: ArrayLike, radius: float) -> MovingObstacle:
+        """A sphere at rest at ``centre`` (m, base frame): a linear path of zero length
+        (position ``centre`` and velocity 0 at every t)."""
+        c = _frozen_vec3(centre, "obstacle centre")
+        return cls("linear", c, radius, end=c, t0=0.0, t1=1.0)
+
+    @property
+    def is_static(self) -> bool:
+        """The centre never moves (a linear path of zero length or a zero amplitude)."""
+        if self.kind == "linear":
+            assert self.end is not None
+            return bool(np.array_equal(self.start, self.end))
+        assert self.amplitude is not None
+        return not bool(np.any(self.amplitude))
+
     def to_dict(self) -> dict[str, object]:
         """JSON-ready description (:meth:`from_dict` inverts it)."""
         d: dict[str, object] = {"kind": self.kind, "start": self.start.tolist(), "radius": self.radius}

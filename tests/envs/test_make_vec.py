@@ -163,6 +163,7 @@ NON_DEFAULT: dict[str, tuple[str, dict[str, Any]]] = {
     "obstacle_offset_range": (TORQUE, {"obstacle_offset_range": (0.01, 0.01, 0.01)}),
     "obstacle_radius_range": (TORQUE, {"obstacle_radius_range": (0.09, 0.11)}),
     "mismatch": (TORQUE, {"mismatch": 0.1}),
+    "moving_obstacle": (TORQUE, {"moving_obstacle": True}),
     "scenario_pool": (TORQUE, {"scenario_pool": [{"payload": 250.0}, {"mismatch": 0.1}]}),
     "control_dt": (TORQUE, {"control_dt": 0.002}),
     "action_repeat": (TORQUE, {"action_repeat": 2}),
