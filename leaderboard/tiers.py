@@ -20,12 +20,20 @@ Tiers (docs/SCENARIOS.md states each generator and its parameters):
   the arm collides; for the redundant tasks each scenario carries a proof of solvability
   (a planned self-motion verified in the dynamic closed loop, :mod:`leaderboard.planner`);
   candidates without a proof are dropped and counted;
-* ``mismatch``: version 1's payload and model-mismatch ranges (obstacle as ``near``).
+* ``mismatch``: version 1's payload and model-mismatch ranges (obstacle as ``near``);
+* ``moving_obstacle``: the sphere moves on a minimum-jerk line (peak speed <= 0.3 m/s)
+  that crosses the region link 3 sweeps along the base controller's nominal run at a drawn
+  time (see :func:`_moving_candidate`), clear of the arm at t = 0; kept when the base
+  controller without avoidance collides with it (an env run on the analytic plant). Drawn
+  with its own generator (``seed``, tier index), so the other tiers' draws are unchanged.
+  No solvability proof: the planner optimises a self-motion against a fixed sphere.
 
-``random_trajectory`` and ``moving_obstacle`` are reserved tier names: the loader accepts
-and validates their fields (``trajectory``: an embedded ``puma_gym.trajectory`` document,
-checked reachable on its IK branch; ``obstacle_path``: a
-:class:`puma_gym.task.obstacle.MovingObstacle`), the generator does not draw them yet.
+``random_trajectory`` is a reserved tier name: the loader accepts and validates its field
+(``trajectory``: an embedded ``puma_gym.trajectory`` document, checked reachable on its IK
+branch), the generator does not draw it yet. ``obstacle_path`` (a
+:class:`puma_gym.task.obstacle.MovingObstacle`) is checked well formed, starting at
+``obstacle_centre``, clear of links 2-3 at t = 0 and placeable (outside the base, above the
+floor, in the workspace) over the whole trajectory.
 """
 
 from __future__ import annotations
@@ -72,7 +80,7 @@ TIERS: tuple[str, ...] = (
 )
 """Every tier name a version-2 file may use."""
 
-GENERATED_TIERS: tuple[str, ...] = ("nominal", "near", "blocking", "mismatch")
+GENERATED_TIERS: tuple[str, ...] = ("nominal", "near", "blocking", "mismatch", "moving_obstacle")
 """The tiers :func:`generate` draws (the others are validated when present)."""
 
 REDUNDANT_TASKS: tuple[str, ...] = tuple(planner.OFFSET_AXES)
@@ -91,7 +99,7 @@ INFLUENCE_DISTANCE = 0.4
 
 GENERATOR: dict[str, Any] = {
     "seed": 14,
-    "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10},
+    "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10, "moving_obstacle": 10},
     "near": {"obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"])},
     "mismatch": {
         "obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"]),
@@ -109,6 +117,21 @@ GENERATOR: dict[str, Any] = {
         "max_draws_per_task": 4000,
         "max_placements_per_task": 30,
         "planner_evaluations": 500,
+    },
+    "moving_obstacle": {
+        "tasks": ["thesis", "vertical_free", "position"],
+        "radius_m": params.OBSTACLE_RADIUS,
+        "crossing_time_s": [1.5, 6.5],
+        "link": 3,
+        "link_fraction": [0.4, 0.95],
+        "penetration_m": [0.02, 0.06],
+        "travel_m": [0.2, 0.4],
+        "peak_speed_m_s": [0.1, 0.29],
+        "start_clearance_min_m": 0.03,
+        "tool_path_margin_m": 0.03,
+        "plant": "analytic",
+        "max_draws_per_task": 400,
+        "max_runs_per_task": 30,
     },
 }
 """The stated, seeded generation procedure (docs/SCENARIOS.md)."""
@@ -169,6 +192,9 @@ class TierScenario:
             from puma_gym.task.trajectory import trajectory_from_dict
 
             kw["trajectory"] = trajectory_from_dict(self.trajectory)
+        if self.obstacle_path is not None:  # the path as a one-entry pool: every episode
+            kw["moving_obstacle"] = True
+            kw["scenario_pool"] = [{"obstacle_path": dict(self.obstacle_path)}]
         return kw
 
     def to_dict(self) -> dict[str, Any]:
@@ -253,6 +279,11 @@ def _check_geometry(scen: TierScenario, where: str) -> None:
                 f"{where}: field 'obstacle_path' must start at obstacle_centre "
                 f"{list(scen.obstacle_centre)} with obstacle_radius {scen.obstacle_radius}"
             )
+        from puma_gym.envs.scenario import path_placement_problem
+
+        problem = path_placement_problem(path, traj.duration, q0, scen.tool_length)
+        if problem is not None:
+            raise ValueError(f"{where}: field 'obstacle_path': the obstacle {problem}")
         field_name = "obstacle_path"
     problem = obstacle_placement_problem(centre, scen.obstacle_radius, q0, scen.tool_length)
     if problem is not None:
@@ -500,6 +531,146 @@ def _self_motion_kwargs(scen: TierScenario) -> dict[str, Any]:
     return kw
 
 
+def _moving_candidate(
+    rng: np.random.Generator, run: dict[str, np.ndarray], cfg: dict[str, Any],
+    tool_length: float, duration: float,
+) -> tuple[dict[str, Any] | None, str | None]:
+    """Draw one moving-obstacle path: a crossing time t_c, a point at fraction lam of link
+    3's axis at t_c on the nominal run, a direction u perpendicular to the link; the point
+    P at (capsule radius + sphere radius - p) from the axis along u is where the sphere's
+    centre is at t_c. It moves on a minimum-jerk line through P along w = +-(axis x u)
+    (sideways past the link), ``travel`` m long, centred on t_c, its duration set by the
+    drawn peak speed (1.875 travel / duration). Returns (path dict, None) or (None, why it
+    was rejected): placement (base, floor, workspace at any t), start (within
+    ``start_clearance_min_m`` of links 2-3 at t = 0), tool path (the sphere within
+    ``tool_path_margin_m`` of the desired tool point at the same time), no kinematic
+    collision (the nominal run keeps every capsule clear of the moving sphere)."""
+    from puma_gym.envs.scenario import path_placement_problem
+    from puma_gym.task.obstacle import MovingObstacle
+
+    radius = float(cfg["radius_m"])
+    t_c = float(rng.uniform(*cfg["crossing_time_s"]))
+    lam = float(rng.uniform(*cfg["link_fraction"]))
+    pen = float(rng.uniform(*cfg["penetration_m"]))
+    travel = float(rng.uniform(*cfg["travel_m"]))
+    vmax = float(rng.uniform(*cfg["peak_speed_m_s"]))
+    u = rng.standard_normal(3)
+    sign = 1.0 if rng.uniform() < 0.5 else -1.0
+    k = int(round(t_c / planner.STEP_DT))
+    a, b = run["o3"][k], run["o4"][k]
+    axis = (b - a) / np.linalg.norm(b - a)
+    u = u - (u @ axis) * axis
+    u /= np.linalg.norm(u)
+    w = sign * np.cross(axis, u)
+    p = a + lam * (b - a) + (params.LINK_CAPSULE_RADIUS[3] + radius - pen) * u
+    h = 1.875 * travel / vmax
+    spec = {
+        "kind": "linear",
+        "start": [round(float(v), 4) for v in p - 0.5 * travel * w],
+        "end": [round(float(v), 4) for v in p + 0.5 * travel * w],
+        "t0": round(t_c - 0.5 * h, 3), "t1": round(t_c + 0.5 * h, 3), "radius": radius,
+    }
+    try:
+        path = MovingObstacle.from_dict(spec)
+    except ValueError:
+        return None, "speed"
+    problem = path_placement_problem(path, duration, run["q"][0], tool_length)
+    if problem is not None:
+        return None, "start" if "intersect" in problem else "placement"
+    centres = np.array([path.position(float(t)) for t in run["t"]])
+    if float(planner.link_clearances(run["q"][:1], centres[:1], radius).min()) < float(
+        cfg["start_clearance_min_m"]
+    ):
+        return None, "start"
+    tool_gap = float(np.linalg.norm(run["tool"] - centres, axis=1).min()) - radius
+    if tool_gap < cfg["tool_path_margin_m"]:
+        return None, "tool path"
+    clear = float(planner.link_clearances(run["q"], centres, radius).min())
+    if clear >= 0.0:
+        return None, "no kinematic collision"
+    return {"path": spec, "t_c": round(t_c, 2), "nominal_min_clearance_m": round(clear, 4),
+            "peak_speed_m_s": round(path.max_speed, 3)}, None
+
+
+_MOVING_DROP_REASONS = {
+    "speed": "the rounded path exceeds the 0.3 m/s peak speed",
+    "placement": "the moving sphere reaches into the base, below the floor or out of the "
+    "workspace at some t",
+    "start": "the sphere is within 3 cm of links 2-3 at t = 0 (start_clearance_min_m)",
+    "tool path": "the sphere comes within 3 cm of the desired tool point at the same time",
+    "no kinematic collision": "the nominal run keeps every capsule clear of the moving sphere",
+    "no collision": "the base controller without avoidance did not collide in the env",
+}
+
+
+def moving_tier(
+    seed: int, tasks: tuple[str, ...], n: int, log: Any = None,
+    runs: dict[str, dict[str, np.ndarray]] | None = None,
+) -> tuple[list[TierScenario], dict[str, Any]]:
+    """The ``moving_obstacle`` tier for the tasks of ``GENERATOR["moving_obstacle"]["tasks"]``
+    among ``tasks``, ``n`` per task: (scenarios, report part). Its own generator,
+    ``np.random.default_rng([seed, 5])`` (5: the tier's index in :data:`TIERS`), so the
+    other tiers' draws do not depend on it."""
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    cfg = GENERATOR["moving_obstacle"]
+    rng = np.random.default_rng([int(seed), TIERS.index("moving_obstacle")])
+    say = log or (lambda *_: None)
+    duration = thesis_trajectory().duration
+    tool = params.DEFAULT_TOOL_LENGTH
+    out: list[TierScenario] = []
+    report: dict[str, Any] = {"counts": {}, "dropped": {}, "draws": {}, "runs": {}}
+    for task in (t for t in cfg["tasks"] if t in tasks):
+        run = (runs or {}).get(task) or _run_geometry(task, tool)
+        got, draws, n_runs = 0, 0, 0
+        drops: Counter[str] = Counter()
+        while got < n and draws < cfg["max_draws_per_task"] and n_runs < cfg["max_runs_per_task"]:
+            draws += 1
+            cand, why = _moving_candidate(rng, run, cfg, tool, duration)
+            if cand is None:
+                drops[str(why)] += 1
+                continue
+            spec = cand["path"]
+            from puma_gym.task.obstacle import MovingObstacle
+
+            start = MovingObstacle.from_dict(spec).position(0.0)
+            name = f"moving_obstacle-{task}-{got + 1:02d}"
+            scen = TierScenario(
+                name=name, tier="moving_obstacle", task=task,
+                obstacle_centre=tuple(float(v) for v in start),  # type: ignore[arg-type]
+                obstacle_radius=float(spec["radius"]), obstacle_path=spec,
+                description=f"{task} task, the sphere crosses link 3's path at t = "
+                f"{cand['t_c']} s, peak speed {cand['peak_speed_m_s']} m/s, nominal-run "
+                f"clearance {100 * cand['nominal_min_clearance_m']:.1f} cm",
+            )
+            n_runs += 1
+            kw = _self_motion_kwargs(scen)
+            kw["plant"] = cfg["plant"]
+            term, clear = _zero_action_run(kw)
+            if term != "collision":
+                drops["no collision"] += 1
+                continue
+            got += 1
+            out.append(scen)
+            say(f"  {name}: accepted ({draws} draws, {n_runs} env runs)")
+        report["counts"][f"moving_obstacle/{task}"] = got
+        report["dropped"].update(
+            {f"moving_obstacle/{task}: {k}": v for k, v in sorted(drops.items())}
+        )
+        report["draws"][f"moving_obstacle/{task}"] = draws
+        report["runs"][f"moving_obstacle/{task}"] = n_runs
+    report["drop_reasons"] = {f"moving_obstacle: {k}": v for k, v in _MOVING_DROP_REASONS.items()}
+    return out, report
+
+
+def _merge_report(report: dict[str, Any], part: dict[str, Any]) -> None:
+    for key, val in part.items():
+        if isinstance(val, dict):
+            report.setdefault(key, {}).update(val)
+        else:
+            report[key] = val
+
+
 def generate(
     seed: int = GENERATOR["seed"],
     n_per_task: dict[str, int] | None = None,
@@ -624,6 +795,12 @@ def generate(
         report.setdefault("draws", {})[f"blocking/{task}"] = draws
         report.setdefault("placements", {})[f"blocking/{task}"] = tries
     report["drop_reasons"] = {k: v for k, v in _DROP_REASONS.items()}
+    # ---- moving obstacle (its own generator: the draws above do not depend on it)
+    t0 = time.perf_counter()
+    moving, part = moving_tier(seed, tasks, counts.get("moving_obstacle", 0), log, runs)
+    scen.extend(moving)
+    _merge_report(report, part)
+    report["seconds"]["moving_obstacle"] = round(time.perf_counter() - t0, 1)
     doc = {
         "format": FORMAT,
         "description": "puma-gym scenario tiers (issue 14); see leaderboard/tiers.py and "
@@ -672,6 +849,32 @@ def thesis_blocking_trade(ts: TierSet) -> list[dict[str, Any]]:
     return rows
 
 
+def extend_moving(path: Path, n: int | None = None, log: Any = None) -> dict[str, Any]:
+    """The document of the verified set at ``path`` with its ``moving_obstacle`` tier
+    (re)drawn by :func:`moving_tier` (seed and tasks from the file's generator record):
+    every other entry is kept as it is (the tier's own generator makes these the entries a
+    full regeneration gives), the generator record, report and hash updated. Nothing is
+    written here."""
+    load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
+    doc = _read_json(path, "scenario file")
+    gen = doc["generator"]
+    count = int(GENERATOR["n_per_task"]["moving_obstacle"] if n is None else n)
+    moving, part = moving_tier(int(gen["seed"]), tuple(gen["tasks"]), count, log)
+    kept = [e for e in doc["scenarios"] if e.get("tier") != "moving_obstacle"]
+    doc["scenarios"] = kept + [sc.to_dict() for sc in moving]
+    gen["n_per_task"]["moving_obstacle"] = count
+    gen["moving_obstacle"] = GENERATOR["moving_obstacle"]
+    report = doc.setdefault("report", {})
+    for val in report.values():
+        if isinstance(val, dict):
+            for key in [k for k in val if k.startswith("moving_obstacle")]:
+                del val[key]
+    _merge_report(report, part)
+    doc.pop("sha256", None)
+    doc["sha256"] = content_hash(doc)
+    return doc
+
+
 def _atomic_write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -698,15 +901,46 @@ def main(argv: list[str] | None = None) -> int:
                     f"{GENERATOR['n_per_task']})")
     ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated task variants")
     ap.add_argument("--check", type=Path, help="verify this scenario file and print its tiers")
+    ap.add_argument("--extend-moving", type=Path, default=None, metavar="FILE",
+                    help="redraw only the moving_obstacle tier of the set FILE, in place "
+                    "(the other entries kept byte for byte)")
     ap.add_argument("--thesis-trade", action="store_true",
                     help="with --check: run the thesis methods on the thesis task's blocking tier")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    if (args.out is None) == (args.check is None):
-        print("error: give exactly one of --out FILE or --check FILE", file=sys.stderr)
+    modes = [x for x in (args.out, args.check, args.extend_moving) if x is not None]
+    if len(modes) != 1:
+        print("error: give exactly one of --out FILE, --check FILE or --extend-moving FILE",
+              file=sys.stderr)
         return 2
+    if args.extend_moving is not None:
+        if args.n is not None and not 1 <= args.n <= 100:
+            print(f"error: --n must be in [1, 100], got {args.n}", file=sys.stderr)
+            return 2
+        try:
+            doc = extend_moving(args.extend_moving, args.n, log=print)
+        except TierFileError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        target = args.extend_moving
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".json")
+        os.close(fd)
+        try:  # written beside the target, verified, then moved over it
+            Path(tmp).write_text(json.dumps(doc, indent=1) + "\n")
+            load_tier_set(tmp)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, target)
+        except TierFileError as exc:
+            print(f"error: the extended set does not verify: {exc}", file=sys.stderr)
+            return 2
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+        print(json.dumps({k: v for k, v in doc["report"].items() if k != "drop_reasons"},
+                         indent=1))
+        print(f"wrote {target} (sha256 {doc['sha256']})")
+        return 0
     if args.check is not None:
         try:
             ts = load_tier_set(args.check)

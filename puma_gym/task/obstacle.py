@@ -1031,6 +1031,10 @@ class MovingObstacle:
         if not isinstance(data, dict):
             raise ValueError(f"an obstacle path must be a JSON object, got {data!r:.60}")
         kind = data.get("kind")
+        if not isinstance(kind, str) or kind not in OBSTACLE_PATH_KINDS:
+            raise ValueError(
+                f"obstacle path kind must be one of {list(OBSTACLE_PATH_KINDS)}, got {kind!r}"
+            )
         allowed = {"kind", "start", "radius"} | (
             {"end", "t0", "t1"} if kind == "linear" else {"amplitude", "period", "phase"}
         )

@@ -83,6 +83,17 @@ TRAJ_OUT_OF_REACH = {
                             "amplitude": [0.1, 0, 0], "period": 8.0}},
          "field 'obstacle_path' must start at obstacle_centre"),
         ({"tier": "moving_obstacle"}, "tier 'moving_obstacle' needs the field 'obstacle_path'"),
+        ({"tier": "moving_obstacle", "obstacle_path": [1, 2]},
+         "field 'obstacle_path' must be a JSON object"),
+        ({"tier": "moving_obstacle", "obstacle_path": {"kind": "spiral"}},
+         "field 'obstacle_path' is malformed: obstacle path kind must be one of"),
+        # unreachable: it drives into the robot base at t ~ 4 s (a valid speed)
+        ({"tier": "moving_obstacle", "obstacle_path": {
+            "kind": "linear", "start": [-0.25, -0.5, -0.4], "end": [0.0, -0.1, -0.4],
+            "t0": 2.0, "t1": 6.0, "radius": 0.1}},
+         "field 'obstacle_path': the obstacle at t = 4."),
+        ({"tier": "moving_obstacle", "obstacle_path": "START_PATH"},
+         "field 'obstacle_path': the obstacle at t = 0 s makes the obstacle"),
         ({"tier": "random_trajectory"}, "tier 'random_trajectory' needs the field 'trajectory'"),
         ({"tier": "blocking"}, "tier 'blocking' needs the field 'blocking'"),
         ({"tier": "blocking", "blocking": {"nominal_min_clearance_m": 0.05}},
@@ -100,6 +111,11 @@ def test_bad_scenario_field_is_refused_naming_scenario_and_field(
     if entry.get("obstacle_centre") == "START":
         entry["obstacle_centre"] = _on_link2_at_start()
         entry["obstacle_radius"] = 0.03
+    if entry.get("obstacle_path") == "START_PATH":  # a path that starts inside link 2
+        c = _on_link2_at_start()
+        entry.update(obstacle_centre=c, obstacle_radius=0.03, obstacle_path={
+            "kind": "periodic", "start": c, "amplitude": [0.0, 0.0, 0.01], "period": 4.0,
+            "radius": 0.03})
     p = _write(tmp_path, [entry])
     with pytest.raises(tiers.TierFileError) as err:
         tiers.load_tier_set(p)
@@ -306,9 +322,12 @@ def test_cli_generates_a_loadable_set(tmp_path: Path) -> None:
     """A small generation (1 scenario per tier, thesis task: no planner) end to end."""
     doc = _generate_small(tmp_path)
     ts = tiers.load_tier_set(tmp_path / "set.json")
-    assert {s.tier for s in ts.scenarios} == {"nominal", "near", "mismatch", "blocking"}
+    assert {s.tier for s in ts.scenarios} == {
+        "nominal", "near", "mismatch", "blocking", "moving_obstacle"
+    }
     assert doc["report"]["counts"] == {
         "near/thesis": 1, "mismatch/thesis": 1, "blocking/thesis": 1,
+        "moving_obstacle/thesis": 1,
     }
     assert (tmp_path / "planned" / "planned_self_motion.json").exists()
 
@@ -318,3 +337,76 @@ def test_generation_is_seeded(tmp_path: Path) -> None:
     a = _generate_small(tmp_path / "a")
     b = _generate_small(tmp_path / "b")
     assert a["scenarios"] == b["scenarios"] and a["sha256"] == b["sha256"]
+
+
+# ---------------------------------------------------------------------------------------
+# The moving-obstacle tier
+# ---------------------------------------------------------------------------------------
+
+
+def test_shipped_moving_tier_is_stated_and_collides_without_avoidance(
+    shipped: tiers.TierSet,
+) -> None:
+    """>= 10 per redundant task, peak speed <= 0.3 m/s, clear at t = 0 (the loader's
+    check), and, independently of the generator (MuJoCo plant here, the generator ran the
+    analytic one), the base controller without avoidance collides on one per task."""
+    from puma_gym.task.obstacle import MAX_OBSTACLE_SPEED, MovingObstacle
+
+    moving = shipped.tier("moving_obstacle")
+    for task in ("position", "vertical_free"):
+        assert sum(s.task == task for s in moving) >= 10
+    first: dict[str, tiers.TierScenario] = {}
+    for s in moving:
+        path = MovingObstacle.from_dict(s.obstacle_path)
+        assert path.max_speed <= MAX_OBSTACLE_SPEED
+        first.setdefault(s.task, s)
+    for s in first.values():
+        assert _run_zero(s) == "collision", s.name
+
+
+def test_extending_the_moving_tier_keeps_every_other_entry(tmp_path: Path) -> None:
+    """--extend-moving redraws only the moving tier: the other entries stay byte-identical
+    and a full generation with the same seed gives the same moving entries."""
+    doc = _generate_small(tmp_path)
+    path = tmp_path / "set.json"
+    before = [e for e in doc["scenarios"] if e["tier"] != "moving_obstacle"]
+    assert tiers.main(["--extend-moving", str(path), "--n", "1"]) == 0
+    after = json.loads(path.read_text())
+    assert [e for e in after["scenarios"] if e["tier"] != "moving_obstacle"] == before
+    moving = [e for e in after["scenarios"] if e["tier"] == "moving_obstacle"]
+    assert moving == [e for e in doc["scenarios"] if e["tier"] == "moving_obstacle"]
+    tiers.load_tier_set(path)
+
+
+def test_cli_extend_moving_refuses_a_bad_file(tmp_path: Path, capsys) -> None:
+    p = _write(tmp_path, [{**NEAR, "tier": "moving_obstacle"}])
+    text = p.read_text()
+    assert tiers.main(["--extend-moving", str(p)]) == 2
+    assert "needs the field 'obstacle_path'" in capsys.readouterr().err
+    assert p.read_text() == text and sorted(tmp_path.iterdir()) == [p]  # nothing written
+
+
+def test_moving_candidate_paths_cross_link_3_and_respect_the_limits() -> None:
+    """The generator's geometry against brute force: each accepted candidate's path has a
+    peak speed <= 0.3 m/s, is clear at t = 0 and brings the sphere into link 3's capsule
+    along the nominal run (capsule_clearance, numpy, at the path's position)."""
+    from puma_gym.task.obstacle import MovingObstacle, capsule_clearance
+
+    run = tiers._run_geometry("position", params.DEFAULT_TOOL_LENGTH)
+    cfg = tiers.GENERATOR["moving_obstacle"]
+    rng = np.random.default_rng(0)
+    accepted = 0
+    for _ in range(60):
+        cand, why = tiers._moving_candidate(rng, run, cfg, params.DEFAULT_TOOL_LENGTH, 8.0)
+        if cand is None:
+            assert why in tiers._MOVING_DROP_REASONS
+            continue
+        accepted += 1
+        path = MovingObstacle.from_dict(cand["path"])
+        assert path.max_speed <= 0.3
+        assert min(capsule_clearance(run["q"][0], path.at(0.0)).values()) >= 0.03
+        worst = min(min(capsule_clearance(q, path.at(float(t))).values())
+                    for q, t in zip(run["q"][::5], run["t"][::5], strict=True))
+        assert worst < 0.01  # sampled every 50 ms: within 1 cm of the exact minimum (< 0)
+        assert cand["nominal_min_clearance_m"] < 0.0
+    assert accepted >= 3
