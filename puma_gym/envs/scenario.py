@@ -26,7 +26,7 @@ from puma_gym.robot import params
 from puma_gym.robot.ik import IKBranch, ik_pose
 from puma_gym.robot.kinematics import euler_to_rotation
 from puma_gym.robot.params import TORQUE_LIMITS
-from puma_gym.task.obstacle import Obstacle, capsule_clearance
+from puma_gym.task.obstacle import MovingObstacle, Obstacle, capsule_clearance
 from puma_gym.task.trajectory import ReachabilityReport, Trajectory, check_reachable, joint_path
 
 
@@ -57,6 +57,10 @@ class ScenarioConfig(Protocol):
     def mismatch(self) -> float: ...
     @property
     def q0(self) -> NDArray[np.float64]: ...  # rad, start configuration
+    @property
+    def scenario_pool(self) -> tuple[dict[str, Any], ...] | None: ...
+    @property
+    def moving_obstacle(self) -> bool: ...
 
 __all__ = [
     "Scenario",
@@ -65,6 +69,11 @@ __all__ = [
     "start_configuration",
     "RESET_OPTIONS",
     "MISMATCH_KEYS",
+    "POOL_KEYS",
+    "POOL_MAX_SIZE",
+    "check_scenario_pool",
+    "check_obstacle_path",
+    "path_placement_problem",
 ]
 
 # ------------------------------------------------------------------------------ bounds
@@ -92,6 +101,11 @@ FLOOR_Z = -0.66
 """Floor height (m, base frame; ``scene.xml``)."""
 REACHABILITY_DT = 0.02
 """Sampling period (s) of the construction-time reachability check of the trajectory."""
+PATH_CHECK_DT = 0.01
+"""Sampling period (s) of the check that an obstacle path stays placeable (outside the
+base, above the floor, inside the workspace) over the episode: at the largest speed,
+0.3 m/s, consecutive samples are 3 mm apart."""
+MOVING_FLAG_HINT = "pass moving_obstacle=True to the env to use a moving obstacle"
 
 RESET_OPTIONS = (
     "obstacle_centre",
@@ -101,10 +115,16 @@ RESET_OPTIONS = (
     "payload",
     "payload_range",
     "mismatch",
+    "obstacle_path",
 )
 """The keys ``reset(options=...)`` accepts."""
 MISMATCH_KEYS = ("mass", "friction", "payload")
 """The plant's mismatch factors, in the order they are drawn."""
+POOL_KEYS = ("obstacle_centre", "obstacle_radius", "payload", "mismatch", "obstacle_path")
+"""The keys of an entry of ``scenario_pool`` (a subset of :data:`RESET_OPTIONS`: the
+values of one scenario, not ranges to draw from)."""
+POOL_MAX_SIZE = 10_000
+"""The most entries ``scenario_pool`` may have (each is validated at construction)."""
 
 
 # --------------------------------------------------------------------------- validators
@@ -252,6 +272,45 @@ def obstacle_placement_problem(
     return None
 
 
+def check_obstacle_path(name: str, value: Any) -> MovingObstacle:
+    """A :class:`MovingObstacle` from its ``to_dict()`` mapping (or the object itself);
+    ValueError naming ``name`` and what is wrong."""
+    if isinstance(value, MovingObstacle):
+        return value
+    if not isinstance(value, Mapping):
+        raise ValueError(
+            f"{name} must be a MovingObstacle.to_dict() mapping (kind, start, radius, ...), "
+            f"got {value!r:.80}"
+        )
+    try:
+        return MovingObstacle.from_dict(dict(value))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: {exc}") from None
+
+
+def path_placement_problem(
+    path: MovingObstacle,
+    duration: float,
+    q0: NDArray[np.float64] | None = None,
+    tool_length: float = params.DEFAULT_TOOL_LENGTH,
+) -> str | None:
+    """Why an obstacle path cannot be used in an episode of ``duration`` s, or None: the
+    sphere at t = 0 must be placeable at ``q0`` (:func:`obstacle_placement_problem`, clear
+    of links 2-3), and stay outside the base, above the floor and inside the workspace at
+    every t in [0, duration] (sampled every :data:`PATH_CHECK_DT` s, plus the ends)."""
+    problem = obstacle_placement_problem(path.position(0.0), path.radius, q0, tool_length)
+    if problem is not None:
+        return f"at t = 0 s {problem}"
+    if path.is_static:
+        return None
+    n = max(1, math.ceil(duration / PATH_CHECK_DT))
+    for t in np.linspace(0.0, duration, n + 1)[1:]:
+        problem = obstacle_placement_problem(path.position(float(t)), path.radius)
+        if problem is not None:
+            return f"at t = {float(t):.3f} s {problem}"
+    return None
+
+
 def check_offset_box(
     centre: NDArray[np.float64],
     half: NDArray[np.float64],
@@ -363,6 +422,122 @@ def check_holdable(
         )
 
 
+def _check_pool_mismatch(name: str, value: Any) -> float | dict[str, float]:
+    """A pool entry's ``mismatch``: a dict of factors (keys in :data:`MISMATCH_KEYS`, each
+    in :data:`MISMATCH_FACTOR_BOUNDS`) or a relative range r in :data:`MISMATCH_BOUNDS`."""
+    if isinstance(value, Mapping):
+        bad = [k for k in value if k not in MISMATCH_KEYS]
+        if bad:
+            raise ValueError(f"{name} has unknown keys {bad}; allowed: {list(MISMATCH_KEYS)}")
+        return {
+            k: check_range(f"{name}[{k!r}]", v, *MISMATCH_FACTOR_BOUNDS) for k, v in value.items()
+        }
+    return check_mismatch(name, value)
+
+
+def check_scenario_pool(
+    value: Any, config: ScenarioConfig, name: str = "scenario_pool"
+) -> tuple[dict[str, Any], ...] | None:
+    """``scenario_pool`` validated and normalised: None, or a tuple of 1 to
+    :data:`POOL_MAX_SIZE` dicts with keys in :data:`POOL_KEYS` (centre a tuple of 3 floats
+    in m, radius m, payload N, mismatch a float r or a dict of factors).
+
+    Each entry is checked as the reset options it stands for would be at the draw: the
+    obstacle placeable with the entry's centre and radius (the config's where the entry
+    has none, the largest radius of ``obstacle_radius_range`` and every centre of
+    ``obstacle_offset_range`` where those are drawn), the payload holdable along the
+    trajectory. Errors name ``scenario_pool[i]`` and the key."""
+    if value is None:
+        return None
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ValueError(
+            f"{name} must be None or a sequence (list or tuple) of scenario dicts, got "
+            f"{type(value).__name__}"
+        )
+    n = len(value)
+    if not 1 <= n <= POOL_MAX_SIZE:
+        raise ValueError(f"{name} must have 1 to {POOL_MAX_SIZE} entries, got {n}")
+    cfg = config
+    out: list[dict[str, Any]] = []
+    for i, entry in enumerate(value):
+        here = f"{name}[{i}]"
+        if not isinstance(entry, Mapping):
+            raise ValueError(f"{here} must be a dict with keys in {list(POOL_KEYS)}, got {entry!r}")
+        unknown = [k for k in entry if k not in POOL_KEYS]
+        if unknown:
+            raise ValueError(
+                f"{here} has unknown keys {unknown}{suggest(unknown[0], POOL_KEYS)}; "
+                f"allowed: {list(POOL_KEYS)}"
+            )
+        norm: dict[str, Any] = {}
+        if "obstacle_centre" in entry:
+            c = check_centre(f"{here}['obstacle_centre']", entry["obstacle_centre"])
+            norm["obstacle_centre"] = tuple(float(x) for x in c)
+        if "obstacle_radius" in entry:
+            norm["obstacle_radius"] = check_radius(
+                f"{here}['obstacle_radius']", entry["obstacle_radius"]
+            )
+        if "payload" in entry:
+            payload = check_payload(f"{here}['payload']", entry["payload"])
+            check_holdable(
+                cfg.trajectory, cfg.tool_length, cfg.ik_branch.code, payload, f"{here}['payload']"
+            )
+            norm["payload"] = payload
+        if "mismatch" in entry:
+            norm["mismatch"] = _check_pool_mismatch(f"{here}['mismatch']", entry["mismatch"])
+        if "obstacle_path" in entry:
+            pname = f"{here}['obstacle_path']"
+            if not getattr(cfg, "moving_obstacle", False):
+                raise ValueError(f"{pname}: {MOVING_FLAG_HINT}")
+            both = [k for k in ("obstacle_centre", "obstacle_radius") if k in entry]
+            if both:
+                raise ValueError(
+                    f"{here} gives obstacle_path and {both}: the path has its own centre and "
+                    "radius"
+                )
+            path = check_obstacle_path(pname, entry["obstacle_path"])
+            problem = path_placement_problem(
+                path, cfg.trajectory.duration, cfg.q0, cfg.tool_length
+            )
+            if problem is not None:
+                raise ValueError(f"{pname} {problem}")
+            norm["obstacle_path"] = path
+        _check_pool_placement(norm, cfg, here)
+        out.append(norm)
+    return tuple(out)
+
+
+def _check_pool_placement(entry: Mapping[str, Any], cfg: ScenarioConfig, here: str) -> None:
+    """The obstacle of a pool entry is placeable whatever the draws around it give."""
+    if "obstacle_radius" in entry:
+        radius, rname = float(entry["obstacle_radius"]), f"{here}['obstacle_radius']"
+    else:
+        radius = max(cfg.obstacle_radius, (cfg.obstacle_radius_range or (0.0, 0.0))[1])
+        rname = "the config's obstacle radius"
+    if "obstacle_centre" in entry:
+        centre = np.array(entry["obstacle_centre"], dtype=np.float64)
+        problem = obstacle_placement_problem(centre, radius, cfg.q0, cfg.tool_length)
+        if problem is not None:
+            raise ValueError(
+                f"{here}['obstacle_centre'] {np.round(centre, 6).tolist()} (radius {radius} m, "
+                f"{rname}) {problem}"
+            )
+    elif "obstacle_radius" in entry:
+        centre = cfg.obstacle_centre
+        if cfg.obstacle_offset_range is not None:
+            check_offset_box(
+                centre, cfg.obstacle_offset_range, radius, cfg.q0, cfg.tool_length,
+                f"{rname}: with obstacle_offset_range",
+            )
+        else:
+            problem = obstacle_placement_problem(centre, radius, cfg.q0, cfg.tool_length)
+            if problem is not None:
+                raise ValueError(
+                    f"{rname} {radius}: with obstacle_centre {np.round(centre, 6).tolist()} "
+                    f"{problem}"
+                )
+
+
 # ------------------------------------------------------------------------------ sampler
 @dataclass(frozen=True)
 class Scenario:
@@ -373,13 +548,20 @@ class Scenario:
     payload: float
     mismatch: dict[str, float]
     radius: float
+    path: MovingObstacle | None = None
+    """The obstacle's path (``moving_obstacle=True`` envs; a static obstacle is a path at
+    rest), None otherwise; ``centre`` is then its position at t = 0."""
+
+
+_STATIC_KEYS = ("obstacle_centre", "obstacle_radius")
 
 
 class ScenarioSampler:
     """Draws the scenario of each episode from a validated :class:`EnvConfig`.
 
     ``draw(rng, options)`` makes the random draws in this order, each only when enabled:
-    centre offset (3 uniforms), payload (1), mismatch factors (3: mass, friction, payload),
+    the entry of ``scenario_pool`` (1 integer, uniform; its values are then applied as
+    reset options, the explicit ``options`` overriding them), centre offset (3 uniforms), payload (1), mismatch factors (3: mass, friction, payload),
     radius (1); explicit options override the drawn values. The single env calls it with
     its ``np_random``, the batched env with env i's generator, so both see the same
     streams. Every option is validated, the payload checked to be holdable along the
@@ -412,6 +594,16 @@ class ScenarioSampler:
         """The scenario of one episode (``options``: the reset options, a dict or None)."""
         cfg = self.config
         options = self.check_options(options)
+        # ---- the pool's entry (drawn first, and only with a pool: without one no draw
+        # below changes); it acts as reset options, the explicit ones winning
+        pool = getattr(cfg, "scenario_pool", None)
+        if pool is not None:
+            entry = pool[int(rng.integers(len(pool)))]
+            if "obstacle_path" in options:  # the explicit obstacle wins over the entry's
+                entry = {k: v for k, v in entry.items() if k not in _STATIC_KEYS}
+            elif any(k in options for k in _STATIC_KEYS):
+                entry = {k: v for k, v in entry.items() if k != "obstacle_path"}
+            options = {**entry, **options}
         # ---- obstacle centre (known to the controller, as in the thesis)
         offset_range = cfg.obstacle_offset_range
         offset_name = "obstacle_offset_range"
@@ -467,6 +659,27 @@ class ScenarioSampler:
             radius = float(rng.uniform(*radius_range))
         if "obstacle_radius" in options:
             radius = check_radius("options['obstacle_radius']", options["obstacle_radius"])
+        # ---- a moving obstacle: the path sets the centre and radius
+        moving = bool(getattr(cfg, "moving_obstacle", False))
+        if "obstacle_path" in options:
+            if not moving:
+                raise ValueError(f"options['obstacle_path']: {MOVING_FLAG_HINT}")
+            both = [k for k in _STATIC_KEYS if k in options]
+            if both:
+                raise ValueError(
+                    f"reset options give obstacle_path and {both}: the path has its own "
+                    "centre and radius"
+                )
+            path = check_obstacle_path("options['obstacle_path']", options["obstacle_path"])
+            problem = path_placement_problem(
+                path, cfg.trajectory.duration, cfg.q0, cfg.tool_length
+            )
+            if problem is not None:
+                raise ValueError(f"options['obstacle_path'] {problem}")
+            return Scenario(
+                centre=path.position(0.0), payload=payload, mismatch=mismatch,
+                radius=path.radius, path=path,
+            )
         # ---- the episode's obstacle must be placeable
         problem = obstacle_placement_problem(centre, radius, cfg.q0, cfg.tool_length)
         if problem is not None:
@@ -479,4 +692,6 @@ class ScenarioSampler:
             else:
                 name = "obstacle_radius_range: the sampled radius, with the obstacle centre"
             raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
-        return Scenario(centre=centre, payload=payload, mismatch=mismatch, radius=radius)
+        path = MovingObstacle.static(centre, radius) if moving else None
+        return Scenario(centre=centre, payload=payload, mismatch=mismatch, radius=radius,
+                        path=path)
