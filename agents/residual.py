@@ -44,14 +44,18 @@ only). Per env step, from the inner-step extrema the env reports:
 * ``action = -w_a * mean(a^2) - w_da * mean((a - a_prev)^2)``: a pull toward the base
   controller and toward smooth self-motion (a jump of the null-space input is an
   unmodelled reference acceleration: the CLIK reference omits d(N z)/dt, and the tracking
-  error it causes grows with the jump).
+  error it causes grows with the jump);
+* ``termination = -w_term`` once, at a terminal state (``info["termination"]``: collision,
+  lost tracking, divergence; not at the time limit): every other term is <= 0, so without
+  it a collision that ends the episode early would be the cheapest way out of a blocking
+  scenario.
 
 torch is imported lazily (only by the functions that touch a model).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -151,6 +155,7 @@ class RewardConfig:
     joint_margin: float = 0.0  # rad
     w_action: float = 0.01
     w_action_rate: float = 0.1
+    w_termination: float = 0.0  # once, at a terminal state (collision, tracking, diverged)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -217,6 +222,9 @@ class ResidualReward(gym.Wrapper):
             "joint_range": -c.w_joint_range * excess / 0.1,
             "action": -c.w_action * float(np.mean(a**2))
             - c.w_action_rate * float(np.mean((a - self._a_prev) ** 2)),
+            # every other term is <= 0: without this, ending the episode by a collision
+            # would spare the agent the rest of the episode's penalties
+            "termination": -c.w_termination if info.get("termination") else 0.0,
         }
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -294,11 +302,16 @@ def make_vec_env(
     randomise: bool = True,
     reward: RewardConfig | Mapping[str, Any] | None = None,
     env_overrides: Mapping[str, Any] | None = None,
+    scenario_pool: Sequence[Mapping[str, Any]] | None = None,
 ) -> Any:
     """``n_envs`` copies of the self-motion env of preset ``task`` on the analytic plant,
     stepped as one batch (:class:`puma_gym.envs.batched_sb3.BatchedSB3VecEnv`), with the
     training reward of :class:`ResidualReward` computed per env from the batched info, and
-    SB3's ``VecMonitor``. Needs SB3 (imports torch)."""
+    SB3's ``VecMonitor``. Needs SB3 (imports torch).
+
+    ``scenario_pool``: reset-option mappings drawn uniformly per episode (the training
+    distribution over the tiers, :mod:`agents.train_scenarios`); it replaces
+    :data:`TRAIN_RANDOMISATION` (``randomise`` is then ignored)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
     from puma_gym.envs.batched_sb3 import BatchedSB3VecEnv
@@ -306,9 +319,21 @@ def make_vec_env(
     _preset(task)
     cfg = reward if isinstance(reward, RewardConfig) else RewardConfig.from_dict(reward)
     kw = agent_env_kwargs(task, **dict(env_overrides or {}))
-    if randomise:
-        kw.update({k: tuple(v) for k, v in TRAIN_RANDOMISATION.items()})
-    venv = BatchedSB3VecEnv(num_envs=int(n_envs), info_keys=TRAIN_INFO_KEYS, plant="analytic", **kw)
+    if scenario_pool is not None:
+        from agents.pool_env import PooledBatchedEnv
+        from gymnasium.vector import AutoresetMode
+
+        batched = PooledBatchedEnv(
+            int(n_envs), scenario_pool=scenario_pool, plant="analytic",
+            autoreset_mode=AutoresetMode.SAME_STEP, full_info=True, **kw,
+        )
+        venv = BatchedSB3VecEnv(env=batched, info_keys=TRAIN_INFO_KEYS)
+    else:
+        if randomise:
+            kw.update({k: tuple(v) for k, v in TRAIN_RANDOMISATION.items()})
+        venv = BatchedSB3VecEnv(
+            num_envs=int(n_envs), info_keys=TRAIN_INFO_KEYS, plant="analytic", **kw
+        )
 
     class VecResidualReward(VecEnvWrapper):
         """:class:`ResidualReward` for a VecEnv (per-env previous actions)."""

@@ -80,6 +80,7 @@ _META_KEYS = {
     "eval_scenarios",
     "train_episode_s",
     "n_envs",
+    "scenario_pool",
 }
 
 
@@ -89,7 +90,7 @@ class ConfigError(ValueError):
 
 REWARD_WRAPPER = "agents.residual.ResidualReward"
 TRAIN_SECTION = "agents.train"
-_TRAIN_SECTION_KEYS = {"eval_freq", "eval_scenarios", "train_episode_s"}
+_TRAIN_SECTION_KEYS = {"eval_freq", "eval_scenarios", "train_episode_s", "scenario_pool"}
 MAX_HYPERPARAMS_BYTES = 1 << 20
 
 
@@ -152,6 +153,27 @@ def load_hyperparams(algo: str, task: str, path: str | Path | None = None) -> di
         )
     hp.update(extra)
     return hp
+
+
+def _scenario_pool(raw: Any) -> tuple[list[dict[str, Any]], dict[str, Any]] | None:
+    """(pool entries, record for config.json) of an ``agents.train`` ``scenario_pool``
+    setting ``{file: <path relative to agents/>, sha256: <hex>}`` (None: no pool)."""
+    if raw is None:
+        return None
+    from agents.train_scenarios import PoolFileError, load_pool
+
+    if not isinstance(raw, dict) or set(raw) != {"file", "sha256"}:
+        raise ConfigError(
+            f"scenario_pool must be a mapping with the keys 'file' and 'sha256', got {raw!r}"
+        )
+    path = Path(raw["file"])
+    if not path.is_absolute():
+        path = Path(__file__).resolve().parent / path
+    try:
+        pool = load_pool(path, expect_sha256=str(raw["sha256"]))
+    except PoolFileError as exc:
+        raise ConfigError(str(exc)) from None
+    return pool, {"file": str(raw["file"]), "sha256": str(raw["sha256"]), "entries": len(pool)}
 
 
 def _as_list(value: Any) -> Any:
@@ -420,8 +442,14 @@ def train(
     if n_envs > 1 and plant != "analytic":
         raise ConfigError("n_envs > 1 trains on the batched env, which has the analytic plant only")
     episode_s = hp.get("train_episode_s") if n_envs == 1 else None
+    pool = _scenario_pool(hp.get("scenario_pool")) if randomise else None
+    if pool is not None and n_envs == 1:
+        raise ConfigError("scenario_pool trains on the batched env (n_envs > 1) only")
     if n_envs > 1:
-        env = make_vec_env(task, n_envs, randomise=randomise, reward=reward, env_overrides=env_over)
+        env = make_vec_env(
+            task, n_envs, randomise=randomise, reward=reward, env_overrides=env_over,
+            scenario_pool=None if pool is None else pool[0],
+        )
     else:
         env = Monitor(
             make_env(
@@ -483,7 +511,13 @@ def train(
         "env_kwargs": interface,
         "train_env_kwargs": {
             "plant": plant,
-            **({k: list(v) for k, v in TRAIN_RANDOMISATION.items()} if randomise else {}),
+            **(
+                {"scenario_pool": pool[1]}
+                if pool is not None
+                else {k: list(v) for k, v in TRAIN_RANDOMISATION.items()}
+                if randomise
+                else {}
+            ),
         },
         "train_episode_s": episode_s,
         "n_envs": n_envs,
@@ -506,7 +540,9 @@ def train(
         "zero_init_checked": bool(zero_ok),
         "selected_timesteps": selected,
         "selection": "model.zip: the periodic evaluation with the highest mean training-reward "
-        "return on the validation scenarios (last_model.zip: the final weights)",
+        "return on the validation scenarios (last_model.zip: the final weights)"
+        if n_eval > 0
+        else "model.zip: the final weights (no periodic evaluation; = last_model.zip)",
         "git_commit": git["commit"],
         "git_dirty": git["dirty"],
         "versions": _versions(),

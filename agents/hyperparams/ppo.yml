@@ -6,7 +6,7 @@
 #       --conf-file agents/hyperparams/ppo.yml
 # Plain data (yaml.safe_load in agents.train).
 Puma560AvoidRedundant-v0: &redundant
-  n_timesteps: 320000      # 1600 episodes of 8 s at 25 Hz
+  n_timesteps: 128000       # 640 episodes of 8 s at 25 Hz (what the shared 2 cores allow)
   n_envs: 32
   policy: MlpPolicy
   learning_rate: 3.0e-4
@@ -32,10 +32,8 @@ Puma560AvoidRedundant-v0: &redundant
     self_motion_scale: 0.5
     self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
     action_repeat: 40
-    # the training randomisation (agents.residual.TRAIN_RANDOMISATION; agents.train checks
-    # these equal it and applies it unless --no-randomise)
-    obstacle_offset_range: [0.05, 0.05, 0.05]
-    payload_range: [150.0, 315.0]
+    # the training distribution is agents.train's scenario_pool (below); rl_zoo3 runs get
+    # the thesis scenario unless env_kwargs add a randomisation
   env_wrapper:
     - agents.residual.ResidualReward:
         config:
@@ -49,13 +47,20 @@ Puma560AvoidRedundant-v0: &redundant
           joint_margin: 0.2        # rad: the penalty starts 11 deg inside the joint range
           w_action: 0.01
           w_action_rate: 50.0
+          w_termination: 500.0     # a collision must not end the penalties early (blocking tier)
 Puma560AvoidSelfMotion-v0:
   <<: *redundant
   n_timesteps: 64000
 # agents.train's periodic evaluation (rl_zoo3 reads only the env-id entries above and has
 # its own --eval-freq / --eval-episodes)
 agents.train:
-  Puma560AvoidRedundant-v0: &eval
+  Puma560AvoidRedundant-v0:
     eval_freq: 32000
+    eval_scenarios: 0        # model selection: the last weights (stated before evaluating)
+    # the training distribution over the tiers (agents/train_scenarios.py, seed 1014)
+    scenario_pool:
+      file: pools/train_pool_v1.json
+      sha256: 6e0b7d6f97e23ef43b70dc6dc9d71afabf4493d5728d4f55184014c145692c89
+  Puma560AvoidSelfMotion-v0:
+    eval_freq: 20000
     eval_scenarios: 4
-  Puma560AvoidSelfMotion-v0: *eval

@@ -15,7 +15,7 @@
 # train_episode_s: single env only, truncate training episodes, s), which rl_zoo3 ignores.
 # Plain data (yaml.safe_load in agents.train): nothing is evaluated.
 Puma560AvoidRedundant-v0: &redundant
-  n_timesteps: 100000      # 500 episodes of 8 s at 25 Hz (the validation return peaks by then)
+  n_timesteps: 50000       # 250 episodes of 8 s at 25 Hz (what the shared 2 cores allow)
   n_envs: 32
   policy: MlpPolicy
   learning_rate: 3.0e-4
@@ -42,10 +42,8 @@ Puma560AvoidRedundant-v0: &redundant
     self_motion_scale: 0.5
     self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
     action_repeat: 40      # 25 Hz policy, 1 kHz controller
-    # the training randomisation (agents.residual.TRAIN_RANDOMISATION; agents.train checks
-    # these equal it and applies it unless --no-randomise)
-    obstacle_offset_range: [0.05, 0.05, 0.05]
-    payload_range: [150.0, 315.0]
+    # the training distribution is agents.train's scenario_pool (below); rl_zoo3 runs get
+    # the thesis scenario unless env_kwargs add a randomisation
   env_wrapper:
     - agents.residual.ResidualReward:
         config:
@@ -59,6 +57,7 @@ Puma560AvoidRedundant-v0: &redundant
           joint_margin: 0.2        # rad: the penalty starts 11 deg inside the joint range
           w_action: 0.01
           w_action_rate: 50.0
+          w_termination: 500.0     # a collision must not end the penalties early (blocking tier)
 # The thesis task: the null space is joint 6 alone, which moves neither the tool point nor
 # links 2-3; trained with the same settings to show what the residual can(not) do there.
 Puma560AvoidSelfMotion-v0:
@@ -67,7 +66,13 @@ Puma560AvoidSelfMotion-v0:
 # agents.train's periodic evaluation (rl_zoo3 reads only the env-id entries above and has
 # its own --eval-freq / --eval-episodes)
 agents.train:
-  Puma560AvoidRedundant-v0: &eval
+  Puma560AvoidRedundant-v0:
+    eval_freq: 20000
+    eval_scenarios: 0        # model selection: the last weights (stated before evaluating)
+    # the training distribution over the tiers (agents/train_scenarios.py, seed 1014)
+    scenario_pool:
+      file: pools/train_pool_v1.json
+      sha256: 6e0b7d6f97e23ef43b70dc6dc9d71afabf4493d5728d4f55184014c145692c89
+  Puma560AvoidSelfMotion-v0:
     eval_freq: 20000
     eval_scenarios: 4
-  Puma560AvoidSelfMotion-v0: *eval

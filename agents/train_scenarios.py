@@ -1,0 +1,270 @@
+"""The training distribution over the scenario tiers (issue 14 item 3): a seeded pool file.
+
+``python -m agents.train_scenarios --out agents/pools/train_pool_v1.json`` draws a pool of
+reset-option mappings for the position task (``--task redundant``) by the same stated
+procedure as the evaluation tiers (:mod:`leaderboard.tiers`: its ``near``/``mismatch``
+acceptance test and its ``blocking`` placement are imported, not copied) with another seed
+(:data:`GENERATOR`), and ``--check FILE`` verifies a file's hash and disjointness.
+
+What differs from the evaluation tiers, and why:
+
+* the seed (:data:`GENERATOR` ``seed`` 1014; the tiers use 14, the agents' evaluation set
+  20260 and validation 7), and the counts;
+* blocking: the evaluation tier checks the collision of the base controller in a full env
+  episode (3-7 s each); here the nominal run's kinematic clearance decides it (by
+  construction each placement penetrates the capsule by 1-3 cm at its time t_s; the env
+  follows the nominal run to 3.6e-7 rad, docs/SCENARIOS.md); and the proof of
+  solvability is the planner's kinematic search only (``planner.plan_self_motion``), without
+  the dynamic replay. **Only placements the planner solves are kept** (the evaluation tier's
+  definition: an obstacle self-motion can clear); the unsolved ones are counted in the
+  report;
+* every pool obstacle centre is at least :data:`MIN_DISTANCE_TO_EVAL` from every obstacle
+  centre of the evaluation set (``leaderboard/scenarios_v2.json``) of the same task
+  (checked at generation and by ``--check``).
+
+The file (format :data:`POOL_FORMAT`) holds ``entries`` (name, tier, ``options``: the env's
+reset options ``obstacle_centre``, ``obstacle_radius`` and for ``mismatch`` ``payload`` and
+``mismatch``), the generator, the report and its own SHA-256 (canonical JSON without the
+``sha256`` key, as the scenario sets). :func:`load_pool` returns the options, the sequence
+the env's ``scenario_pool`` draws from uniformly per episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "POOL_FORMAT",
+    "POOL_DIR",
+    "DEFAULT_POOL",
+    "GENERATOR",
+    "MIN_DISTANCE_TO_EVAL",
+    "PoolFileError",
+    "generate_pool",
+    "load_pool",
+    "pool_sha256",
+    "main",
+]
+
+POOL_FORMAT = "puma-gym-train-pool/1"
+POOL_DIR = Path(__file__).resolve().parent / "pools"
+DEFAULT_POOL = POOL_DIR / "train_pool_v1.json"
+MAX_POOL_BYTES = 1 << 20
+MIN_DISTANCE_TO_EVAL = 0.005
+"""m: a pool obstacle centre this close to an evaluation scenario's is refused (held out)."""
+
+GENERATOR: dict[str, Any] = {
+    "seed": 1014,
+    "task": "position",
+    "n": {"nominal": 1, "near": 24, "mismatch": 24, "blocking": 48},
+    "max_blocking_placements": 150,
+    "blocking_solvable_only": False,
+}
+"""The stated, seeded procedure (module docstring); the tier parameters are
+``leaderboard.tiers.GENERATOR``'s, recorded in the file."""
+
+
+class PoolFileError(ValueError):
+    """A pool file that is missing, too large, malformed, or whose hash does not match."""
+
+
+def _canonical_hash(doc: dict[str, Any]) -> str:
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _eval_centres(task: str) -> np.ndarray:
+    from leaderboard.tiers import load_tier_set
+
+    ts = load_tier_set(check_plans=False)
+    return np.array([s.obstacle_centre for s in ts.scenarios if s.task == task], dtype=float)
+
+
+def generate_pool(gen: dict[str, Any] | None = None, log: Any = None) -> dict[str, Any]:
+    """Draw the pool document (with its sha256) by :data:`GENERATOR`'s procedure."""
+    from leaderboard import planner, tiers
+    from puma_gym.robot import params
+
+    gen = dict(GENERATOR if gen is None else gen)
+    say = log or (lambda *_: None)
+    task = str(gen["task"])
+    rng = np.random.default_rng(int(gen["seed"]))
+    tool = params.DEFAULT_TOOL_LENGTH
+    radius = float(params.OBSTACLE_RADIUS)
+    run = tiers._run_geometry(task, tool)
+    held_out = _eval_centres(task)
+    entries: list[dict[str, Any]] = []
+    report: dict[str, Any] = {"counts": {}, "dropped": Counter(), "seconds": {}}
+
+    def far_from_eval(centre: Any) -> bool:
+        d = np.linalg.norm(held_out - np.asarray(centre), axis=1).min()
+        return bool(d >= MIN_DISTANCE_TO_EVAL)
+
+    if gen["n"].get("nominal", 0):
+        entries.append({"name": "nominal-position", "tier": "nominal", "options": {
+            "obstacle_centre": [float(v) for v in params.OBSTACLE_CENTRE],
+            "obstacle_radius": radius}})
+    for tier in ("near", "mismatch"):
+        t0 = time.perf_counter()
+        cfg = tiers.GENERATOR[tier]
+        got = tries = 0
+        while got < gen["n"][tier] and tries < 20 * gen["n"][tier]:
+            tries += 1
+            centre = tiers._offset_candidate(rng, cfg["obstacle_offset_m"])
+            opts: dict[str, Any] = {"obstacle_centre": list(centre), "obstacle_radius": radius}
+            if tier == "mismatch":
+                opts["payload"] = float(round(rng.uniform(*cfg["payload_N"])))
+                opts["mismatch"] = round(float(rng.uniform(*cfg["mismatch"])), 2)
+            why = tiers._near_problem(run, centre, radius)
+            if why is not None:
+                report["dropped"][f"{tier}: {why.split(' (')[0].split(' ')[0]}"] += 1
+                continue
+            if not far_from_eval(centre):
+                report["dropped"][f"{tier}: within {MIN_DISTANCE_TO_EVAL} m of an eval scenario"] += 1
+                continue
+            got += 1
+            entries.append({"name": f"train-{tier}-{got:02d}", "tier": tier, "options": opts})
+        report["counts"][tier] = got
+        report["seconds"][tier] = round(time.perf_counter() - t0, 1)
+    t0 = time.perf_counter()
+    cfg = tiers.GENERATOR["blocking"]
+    got = placements = draws = 0
+    while (
+        got < gen["n"]["blocking"]
+        and placements < gen["max_blocking_placements"]
+        and draws < cfg["max_draws_per_task"] * 5
+    ):
+        draws += 1
+        placement, why = tiers._blocking_candidate(rng, run, cfg, tool)
+        if placement is None:
+            report["dropped"][f"blocking: {why}"] += 1
+            continue
+        placements += 1
+        centre = list(placement.pop("centre"))
+        placement.pop("radius")
+        if placement["nominal_min_clearance_m"] >= 0.0:  # cannot happen (penetration >= 1 cm)
+            report["dropped"]["blocking: no nominal collision"] += 1
+            continue
+        if not far_from_eval(centre):
+            report["dropped"][f"blocking: within {MIN_DISTANCE_TO_EVAL} m of an eval scenario"] += 1
+            continue
+        if gen["blocking_solvable_only"]:
+            res = planner.plan_self_motion(
+                task, centre, radius, tool, seed=int(rng.integers(2**31)),
+                max_evaluations=int(cfg["planner_evaluations"]),
+            )
+            if not res.found:
+                report["dropped"]["blocking: no plan"] += 1
+                say(f"  placement {placements}: no plan (best {res.min_clearance:.4f} m)")
+                continue
+            placement["planned_min_clearance_m"] = round(float(res.min_clearance), 5)
+        got += 1
+        entries.append({"name": f"train-blocking-{got:02d}", "tier": "blocking",
+                        "options": {"obstacle_centre": centre, "obstacle_radius": radius},
+                        "blocking": placement})
+        say(f"  train-blocking-{got:02d}: kept ({placements} placements, {draws} draws)")
+    report["counts"]["blocking"] = got
+    report["seconds"]["blocking"] = round(time.perf_counter() - t0, 1)
+    report["draws"] = {"blocking": draws}
+    report["placements"] = {"blocking": placements}
+    report["dropped"] = dict(sorted(report["dropped"].items()))
+    doc = {
+        "format": POOL_FORMAT,
+        "description": "Training scenario pool of the residual self-motion agents "
+        "(agents/train_scenarios.py; the leaderboard tiers' procedure with another seed)",
+        "generator": {**gen, "tiers": {k: tiers.GENERATOR[k] for k in ("near", "mismatch", "blocking")},
+                      "min_distance_to_eval_m": MIN_DISTANCE_TO_EVAL},
+        "entries": entries,
+        "report": report,
+    }
+    doc["sha256"] = _canonical_hash(doc)
+    return doc
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise PoolFileError(f"scenario pool {path}: cannot read ({exc})") from None
+    if size > MAX_POOL_BYTES:
+        raise PoolFileError(f"scenario pool {path} is {size} bytes; at most {MAX_POOL_BYTES}")
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise PoolFileError(f"scenario pool {path}: not JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != POOL_FORMAT:
+        raise PoolFileError(f"scenario pool {path}: format must be {POOL_FORMAT!r}")
+    if doc.get("sha256") != _canonical_hash(doc):
+        raise PoolFileError(f"scenario pool {path}: sha256 does not match its content")
+    entries = doc.get("entries")
+    if not isinstance(entries, list) or not entries:
+        raise PoolFileError(f"scenario pool {path}: entries must be a non-empty list")
+    for i, e in enumerate(entries):
+        if not isinstance(e, dict) or not isinstance(e.get("options"), dict):
+            raise PoolFileError(f"scenario pool {path}: entries[{i}] needs an 'options' mapping")
+    return doc
+
+
+def pool_sha256(path: str | Path = DEFAULT_POOL) -> str:
+    """The embedded (and verified) SHA-256 of a pool file."""
+    return str(_read(Path(path))["sha256"])
+
+
+def load_pool(path: str | Path = DEFAULT_POOL, expect_sha256: str | None = None) -> list[dict[str, Any]]:
+    """The reset-option mappings of a pool file (verified hash; ``expect_sha256``: also
+    refuse a file whose hash is not this one)."""
+    doc = _read(Path(path))
+    if expect_sha256 is not None and doc["sha256"] != expect_sha256:
+        raise PoolFileError(
+            f"scenario pool {path}: sha256 {doc['sha256'][:12]}... is not the expected "
+            f"{expect_sha256[:12]}..."
+        )
+    return [dict(e["options"]) for e in doc["entries"]]
+
+
+def check_pool(path: str | Path) -> dict[str, Any]:
+    """Verify a pool file: hash, and every centre held out from the evaluation set."""
+    doc = _read(Path(path))
+    held_out = _eval_centres(doc["generator"]["task"])
+    for e in doc["entries"]:
+        if e["tier"] == "nominal":
+            continue
+        d = float(np.linalg.norm(held_out - np.asarray(e["options"]["obstacle_centre"]), axis=1).min())
+        if d < MIN_DISTANCE_TO_EVAL:
+            raise PoolFileError(f"scenario pool {path}: {e['name']} is {d:.4f} m from an eval scenario")
+    return doc
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.train_scenarios", description=__doc__.split("\n")[0])
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--out", type=Path, help="write a new pool file (seeded, GENERATOR)")
+    g.add_argument("--check", type=Path, help="verify a pool file")
+    args = ap.parse_args(argv)
+    try:
+        if args.check is not None:
+            doc = check_pool(args.check)
+        else:
+            doc = generate_pool(log=lambda m: print(m, file=sys.stderr, flush=True))
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            tmp = args.out.with_suffix(".tmp")
+            tmp.write_text(json.dumps(doc, indent=1) + "\n")
+            tmp.replace(args.out)
+    except PoolFileError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"sha256": doc["sha256"], **doc["report"]}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
