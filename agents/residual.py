@@ -320,20 +320,10 @@ def make_vec_env(
     cfg = reward if isinstance(reward, RewardConfig) else RewardConfig.from_dict(reward)
     kw = agent_env_kwargs(task, **dict(env_overrides or {}))
     if scenario_pool is not None:
-        from agents.pool_env import PooledBatchedEnv
-        from gymnasium.vector import AutoresetMode
-
-        batched = PooledBatchedEnv(
-            int(n_envs), scenario_pool=scenario_pool, plant="analytic",
-            autoreset_mode=AutoresetMode.SAME_STEP, full_info=True, **kw,
-        )
-        venv = BatchedSB3VecEnv(env=batched, info_keys=TRAIN_INFO_KEYS)
-    else:
-        if randomise:
-            kw.update({k: tuple(v) for k, v in TRAIN_RANDOMISATION.items()})
-        venv = BatchedSB3VecEnv(
-            num_envs=int(n_envs), info_keys=TRAIN_INFO_KEYS, plant="analytic", **kw
-        )
+        kw["scenario_pool"] = [dict(e) for e in scenario_pool]
+    elif randomise:
+        kw.update({k: tuple(v) for k, v in TRAIN_RANDOMISATION.items()})
+    venv = BatchedSB3VecEnv(num_envs=int(n_envs), info_keys=TRAIN_INFO_KEYS, plant="analytic", **kw)
 
     class VecResidualReward(VecEnvWrapper):
         """:class:`ResidualReward` for a VecEnv (per-env previous actions)."""
