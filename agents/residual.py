@@ -62,6 +62,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from puma_gym import SELF_MOTION_INTERFACE
 from puma_gym.robot.params import TORQUE_LIMITS
 
 __all__ = [
@@ -106,16 +107,11 @@ TASK_PRESETS: dict[str, TaskPreset] = {
     ),
 }
 
-AGENT_ENV_DEFAULTS: dict[str, Any] = {
-    "action_mode": "self_motion",
-    "base_controller": "smc_mdi1",
-    "avoidance": "none",
-    "reference_mode": "clik",
-    "self_motion_scale": 0.5,
-    "action_repeat": 10,
-}
+AGENT_ENV_DEFAULTS: dict[str, Any] = dict(SELF_MOTION_INTERFACE)
 """The env kwargs that define an agent's interface (they go into the checkpoint's
-``config.json`` ``env_kwargs``; the leaderboard adds its scenario kwargs on top)."""
+``config.json`` ``env_kwargs``; the leaderboard adds its scenario kwargs on top): the
+registered self-motion ids' defaults, :data:`puma_gym.SELF_MOTION_INTERFACE` (one source;
+the hyperparameter files repeat them for rl_zoo3, and a test holds them equal)."""
 
 TRAIN_RANDOMISATION: dict[str, Any] = {
     "obstacle_offset_range": [0.05, 0.05, 0.05],

@@ -12,22 +12,53 @@ import gymnasium as gym
 
 __version__ = "0.1.0"
 
+SELF_MOTION_INTERFACE: dict[str, Any] = {
+    "action_mode": "self_motion",
+    "base_controller": "smc_mdi1",
+    "avoidance": "none",
+    "reference_mode": "clik",
+    "self_motion_scale": 0.5,  # rad/s per unit action
+    "self_motion_hold": "first_order",  # the input is ramped between actions
+    "action_repeat": 40,  # 25 Hz decisions of a 1 kHz controller
+}
+"""The residual agents' interface (issue 17 item 4): the defaults of the self-motion ids, so
+that an out-of-the-box SB3 / CleanRL / rl_zoo3 run solves the problem the leaderboard
+evaluates. ``agents.residual.AGENT_ENV_DEFAULTS`` is derived from it (the core imports
+nothing from ``agents``)."""
+
+SELF_MOTION_CLEARANCE_MARGIN = 0.25
+"""m: the self-motion ids' env reward penalises clearances below this (the torque id keeps
+the module default, 0.10 m): the base controller passes the thesis obstacle at 13 cm, where a
+0.10 m margin gives no avoidance signal at all. Equal to the agents' training reward's
+``clearance_margin`` (tests/agents)."""
+
 _VARIANTS: dict[str, dict[str, Any]] = {
     # The thesis scenario, joint-torque actions (a controller or an RL agent drives the arm).
     "Puma560Avoid-v0": {},
     # The thesis scenario, actions = null-space input of a thesis controller (residual RL).
-    "Puma560AvoidSelfMotion-v0": {"action_mode": "self_motion"},
+    "Puma560AvoidSelfMotion-v0": {
+        **SELF_MOTION_INTERFACE, "clearance_margin": SELF_MOTION_CLEARANCE_MARGIN,
+    },
     # A task whose self-motion reaches links 2-3 (position-only task), residual RL.
-    "Puma560AvoidRedundant-v0": {"action_mode": "self_motion", "task": "position"},
+    "Puma560AvoidRedundant-v0": {
+        **SELF_MOTION_INTERFACE, "clearance_margin": SELF_MOTION_CLEARANCE_MARGIN,
+        "task": "position",
+    },
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_VARIANTS)
 """Every registered environment id (tests iterate over these)."""
 
-_HORIZON = {"torque": 8000, "self_motion": 800}
-"""Env steps of a default episode: the thesis trajectory's 8 s at control_dt = 1 ms, with
-action_repeat 1 (torque) or 10 (self_motion); the env truncates there itself, so the
-TimeLimit that ``max_episode_steps`` adds never ends an episode earlier (tested)."""
+_EPISODE_INNER_STEPS = 8000
+"""Inner steps of a default episode: the thesis trajectory's 8 s at control_dt = 1 ms."""
+
+
+def _horizon(kwargs: dict[str, Any]) -> int:
+    """Env steps of a default episode of an id with registered ``kwargs``: the inner steps
+    over its action repeat (1 in torque mode); the env truncates there itself, so the
+    TimeLimit that ``max_episode_steps`` adds never ends an episode earlier (tested)."""
+    repeat = kwargs.get("action_repeat", 1 if kwargs.get("action_mode", "torque") == "torque" else 10)
+    return _EPISODE_INNER_STEPS // int(repeat)
 
 
 class _VectorEntryPoint:
@@ -59,11 +90,11 @@ for _env_id, _kwargs in _VARIANTS.items():
             entry_point="puma_gym.envs.puma560_avoid:make_env",
             vector_entry_point=f"puma_gym:{_vector_name}",
             kwargs=_kwargs,
-            max_episode_steps=_HORIZON[_kwargs.get("action_mode", "torque")],
+            max_episode_steps=_horizon(_kwargs),
             # gymnasium 1.4's PassiveEnvChecker marks its first reset as checked before the
             # env runs it: after a refused first reset (a bad option) every step raises
             # TypeError. Every id passes gymnasium's check_env in the tests instead.
             disable_env_checker=True,
         )
 
-__all__ = ["ENV_IDS", "__version__"]
+__all__ = ["ENV_IDS", "SELF_MOTION_INTERFACE", "SELF_MOTION_CLEARANCE_MARGIN", "__version__"]

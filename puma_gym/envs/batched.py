@@ -81,7 +81,6 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
-from puma_gym.envs import measure as measure_mod
 from puma_gym.envs import observation as obs_mod
 from puma_gym.envs import puma560_avoid as single
 from puma_gym.envs.config import EnvConfig
@@ -298,7 +297,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             q0=self._q0,
             pos_error_scale=obs_mod.POS_ERROR_SCALE,
             angle_error_scale=obs_mod.ANGLE_ERROR_SCALE,
-            clearance_margin=measure_mod.CLEARANCE_MARGIN,
+            clearance_margin=float(cfg.clearance_margin),
             cost_margin=single.COST_MARGIN,
             max_position_error=single.MAX_POSITION_ERROR,
             max_angle_error=single.MAX_ANGLE_ERROR,

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from puma_gym.avoidance import AVOIDANCE_METHODS
 from puma_gym.envs import scenario as sc
+from puma_gym.envs.measure import CLEARANCE_MARGIN
 from puma_gym.envs.rendering import (
     RENDER_EVERY_BOUNDS,
     default_render_every,
@@ -131,6 +132,11 @@ def _check_int(name: str, value: Any, low: int, high: int) -> int:
     ):
         raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
     return int(value)
+
+
+CLEARANCE_MARGIN_BOUNDS = (0.01, 1.0)
+"""The clearance reward's margin (m): above 1 m the term would never be zero in the arm's
+workspace."""
 
 
 def _check_reward_weights(value: Mapping[str, float] | None) -> dict[str, float]:
@@ -297,6 +303,14 @@ class EnvConfig:
         f"[{REWARD_WEIGHT_BOUNDS[0]:g}, {REWARD_WEIGHT_BOUNDS[1]:g}]",
         shown=str(DEFAULT_REWARD_WEIGHTS).replace("'", '"'),
     )
+    clearance_margin: Any = _kw(
+        None,
+        "clearance of links 2-3 below which the clearance reward term is negative; None: "
+        "the module default (puma_gym.envs.measure.CLEARANCE_MARGIN)",
+        "m",
+        CLEARANCE_MARGIN_BOUNDS,
+        shown="None",
+    )
     render_mode: Any = _kw(None, "rgb_array or human (needs a display)", allowed=RENDER_MODES)
     width: int = _kw(640, "rendered frame width", "px", FRAME_SIZE_BOUNDS)
     height: int = _kw(480, "rendered frame height", "px", FRAME_SIZE_BOUNDS)
@@ -388,6 +402,8 @@ class EnvConfig:
             repeat = 1 if self.action_mode == "torque" else 10
         put("action_repeat", _check_int("action_repeat", repeat, *ACTION_REPEAT_BOUNDS))
         put("reward_weights", _check_reward_weights(self.reward_weights))
+        margin = CLEARANCE_MARGIN if self.clearance_margin is None else self.clearance_margin
+        put("clearance_margin", sc.check_range("clearance_margin", margin, *CLEARANCE_MARGIN_BOUNDS))
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
             raise ValueError(
                 f"render_mode must be one of {list(RENDER_MODES)} or None, got {self.render_mode!r}"

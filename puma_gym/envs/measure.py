@@ -139,9 +139,13 @@ def with_rate(m: dict[str, Any], task: str) -> dict[str, Any]:
 
 
 def reward_terms(
-    m: dict[str, Any], tau: NDArray[np.float64], w: dict[str, float]
+    m: dict[str, Any],
+    tau: NDArray[np.float64],
+    w: dict[str, float],
+    margin: float = CLEARANCE_MARGIN,
 ) -> dict[str, float]:
-    """The reward terms of one inner step (the env docstring's formulas) with weights ``w``."""
+    """The reward terms of one inner step (the env docstring's formulas) with weights ``w``
+    and the clearance term's ``margin`` (m)."""
     e = m["task_error"].tolist()  # Python floats: cheaper than numpy on 3-5 entries
     e_pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) / POS_ERROR_SCALE
     e_ang = math.sqrt(sum(v * v for v in e[3:])) / ANGLE_ERROR_SCALE if len(e) > 3 else 0.0
@@ -149,7 +153,7 @@ def reward_terms(
     effort = float(u.dot(u)) / 6.0
     pen = 0.0
     for c in m["clearance_links"].values():
-        x = 1.0 - c / CLEARANCE_MARGIN
+        x = 1.0 - c / margin
         if x > 0.0:
             pen += x * x
     return {

@@ -495,7 +495,7 @@ class Puma560AvoidEnv(gym.Env):
                 break
             self._t = plant.t
             measure = self._measure(plant.q, plant.qd, self._t, rate=False)
-            for k, v in reward_terms(measure, tau, weights).items():
+            for k, v in reward_terms(measure, tau, weights, self.config.clearance_margin).items():
                 terms[k] += v
             if measure["clearance"] < COST_MARGIN:
                 cost = 1.0

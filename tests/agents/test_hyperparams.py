@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 import yaml
 
 from agents.residual import TASK_PRESETS, TRAIN_RANDOMISATION, agent_env_kwargs
 from agents.train import HYPERPARAMS_DIR, ConfigError, load_hyperparams
+from agents.train_scenarios import DEFAULT_POOL, pool_sha256
+from puma_gym import SELF_MOTION_CLEARANCE_MARGIN, SELF_MOTION_INTERFACE
 
 
 def _write(tmp_path: Path, doc: dict) -> Path:
@@ -29,12 +32,26 @@ def test_shipped_files_are_keyed_by_env_id(algo: str, task: str) -> None:
     hp = load_hyperparams(algo, task)
     # the reward is the rl_zoo3 env_wrapper's config; the randomisation is agents.train's own
     assert hp["reward"] == entry["env_wrapper"][0]["agents.residual.ResidualReward"]["config"]
-    assert {k: entry["env_kwargs"][k] for k in TRAIN_RANDOMISATION} == TRAIN_RANDOMISATION
+    # the training distribution is agents.train's own (a scenario pool or the randomisation)
+    assert not set(TRAIN_RANDOMISATION) & set(entry["env_kwargs"])
     assert not set(TRAIN_RANDOMISATION) & set(hp["env_kwargs"])
-    # the file's interface kwargs are the agents' defaults plus the 25 Hz first-order hold
-    assert agent_env_kwargs(task, **hp["env_kwargs"])["action_repeat"] == 40
-    assert hp["eval_freq"] > 0 and hp["eval_scenarios"] > 0
+    # the file's interface kwargs are the registered self-motion ids' defaults (rl_zoo3
+    # reads the file, agents.train the registration: both give the same env)
+    assert agent_env_kwargs(task, **hp["env_kwargs"]) == agent_env_kwargs(task)
+    assert {k: v for k, v in entry["env_kwargs"].items()} == {
+        k: v for k, v in SELF_MOTION_INTERFACE.items() if k in entry["env_kwargs"]
+    }
+    assert gym.spec(TASK_PRESETS[task].env_id).kwargs["action_repeat"] == 40
+    # the env's default reward and the training reward penalise the same clearances
+    assert hp["reward"]["clearance_margin"] == SELF_MOTION_CLEARANCE_MARGIN
     assert "env_wrapper" not in hp
+    if task == "redundant":  # the tiers' training pool; model selection: the last weights
+        assert hp["eval_scenarios"] == 0
+        pool = hp["scenario_pool"]
+        assert pool["sha256"] == pool_sha256(DEFAULT_POOL)
+        assert (HYPERPARAMS_DIR.parent / pool["file"]).resolve() == DEFAULT_POOL.resolve()
+    else:
+        assert hp["eval_freq"] > 0 and hp["eval_scenarios"] > 0
 
 
 def test_a_preset_keyed_file_names_the_env_id(tmp_path: Path) -> None:

@@ -68,6 +68,7 @@ OUTSIDE = {  # one value just outside each numeric range the metadata declares
     "width": 4097,
     "height": 15,
     "render_every": 10001,
+    "clearance_margin": 1.01,
 }
 
 
@@ -236,7 +237,9 @@ def test_make_vec_passes_the_spec_limit_to_the_batched_env() -> None:
 
     venv = gym.make_vec("Puma560AvoidSelfMotion-v0", num_envs=2, trajectory=SHORT, plant="analytic")
     assert isinstance(venv, BatchedPuma560AvoidEnv)
-    assert venv.unwrapped.spec.kwargs["max_episode_steps"] == 800
+    assert venv.unwrapped.spec.kwargs["max_episode_steps"] == gym.spec(
+        "Puma560AvoidSelfMotion-v0"
+    ).max_episode_steps
     obs, _ = venv.reset(seed=0)
     assert obs.shape == (2, 36)
     with pytest.raises(NotImplementedError, match="max_episode_steps"):

@@ -169,6 +169,7 @@ NON_DEFAULT: dict[str, tuple[str, dict[str, Any]]] = {
     "trajectory": (TORQUE, {"trajectory": short_trajectory(0.3)}),
     "ik_branch": (TORQUE, {"ik_branch": SHORT.ik_branch}),
     "reward_weights": (TORQUE, {"reward_weights": {"effort": 0.2}}),
+    "clearance_margin": (TORQUE, {"clearance_margin": 0.3}),
     "render_mode": (TORQUE, {"render_mode": "rgb_array", "width": 64, "height": 48}),
     "width": (TORQUE, {"width": 64}),
     "height": (TORQUE, {"height": 48}),
