@@ -163,11 +163,14 @@ def acceptance(
     tiers: Sequence[str] | None = None,
     scenario_file: str | Path | None = None,
     references: bool = True,
+    reuse: Mapping[str, Any] | None = None,
     log: Any = None,
 ) -> dict[str, Any]:
     """The acceptance statistics (module docstring). ``groups``: name -> checkpoint folders
     (one per training seed); ``tiers``: the tiers to run (default every tier of the set for
-    the position task)."""
+    the position task); ``reuse``: a previous result of this function on the same scenario
+    set, whose rows (base controller, references, groups) are taken instead of being run
+    again (its scenario-set hash must match)."""
     from agents.loading import load_agent
     from leaderboard.planned import PlannedSelfMotionPolicy
     from leaderboard.tiers import _self_motion_kwargs, load_tier_set
@@ -182,6 +185,13 @@ def acceptance(
     out: dict[str, Any] = {"scenario_set_sha256": ts.sha256 if hasattr(ts, "sha256") else None,
                            "plant": "analytic", "tiers": {t: [s.name for s in v] for t, v in by_tier.items()},
                            "rows": {}, "seconds": {}}
+    old_rows: dict[str, Any] = {}
+    if reuse is not None:
+        if reuse.get("scenario_set_sha256") != out["scenario_set_sha256"]:
+            raise ValueError("reuse: the previous result is of another scenario set")
+        old_rows = dict(reuse["rows"])
+        out["rows"].update(old_rows)
+        out["seconds"].update(reuse.get("seconds", {}))
     interface: dict[str, Any] | None = None
     for group, paths in groups.items():
         t0 = time.perf_counter()
@@ -198,10 +208,11 @@ def acceptance(
     if interface is None:
         raise ValueError("groups must name at least one checkpoint")
     t0 = time.perf_counter()
-    out["rows"]["base"] = [run_batched(_Zero(), interface, scen)]
-    out["seconds"]["base"] = round(time.perf_counter() - t0, 1)
+    if "base" not in old_rows:
+        out["rows"]["base"] = [run_batched(_Zero(), interface, scen)]
+        out["seconds"]["base"] = round(time.perf_counter() - t0, 1)
     blocking = by_tier.get("blocking", [])
-    if references and blocking:
+    if references and blocking and "planned" not in old_rows:
         for method in THESIS_METHODS:
             t0 = time.perf_counter()
             kw = {**interface, "avoidance": method, "plant": "analytic"}
@@ -217,7 +228,8 @@ def acceptance(
         out["rows"]["planned"] = [rows]
         out["seconds"]["planned"] = round(time.perf_counter() - t0, 1)
         say(f"planned: {sum(r['success'] for r in rows)}/{len(blocking)}")
-    out["summary"] = summarise(out["rows"], by_tier, names, list(groups))
+    groups_all = [g for g in out["rows"] if g not in ("base", "planned", *THESIS_METHODS)]
+    out["summary"] = summarise(out["rows"], by_tier, names, groups_all)
     return out
 
 
@@ -290,6 +302,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tiers", default=None, help="comma-separated tiers (default: all of the set)")
     ap.add_argument("--no-references", action="store_true", help="skip the thesis methods and the planned reference")
     ap.add_argument("--json", type=Path, default=None, help="write the rows and the summary here")
+    ap.add_argument("--reuse", type=Path, default=None, metavar="JSON",
+                    help="take the rows of a previous --json run (same scenario set) instead of running them")
     args = ap.parse_args(argv)
     groups: dict[str, list[str]] = {}
     for item in args.group:
@@ -301,8 +315,14 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
+    reuse = None
+    if args.reuse is not None:
+        if args.reuse.stat().st_size > 64 << 20:
+            print(f"error: --reuse {args.reuse} is larger than 64 MiB", file=sys.stderr)
+            return 2
+        reuse = json.loads(args.reuse.read_text())
     res = acceptance(groups, tiers=None if args.tiers is None else args.tiers.split(","),
-                     references=not args.no_references,
+                     references=not args.no_references, reuse=reuse,
                      log=lambda m: print(m, file=sys.stderr, flush=True))
     print(format_summary(res["summary"]))
     print(f"seconds: {res['seconds']}")

@@ -66,7 +66,7 @@ def test_training_reward_is_the_sum_of_its_terms(env) -> None:
     env.reset(seed=0)
     obs, r, term, trunc, info = env.step(np.full(6, 0.2, dtype=np.float32))
     terms = info["train_reward_terms"]
-    assert set(terms) == {"clearance", "tracking", "torque", "joint_range", "action"}
+    assert set(terms) == {"clearance", "tracking", "torque", "joint_range", "action", "termination"}
     assert r == pytest.approx(sum(terms.values()))
     assert all(v <= 0.0 for v in terms.values())
 
