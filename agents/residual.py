@@ -44,20 +44,25 @@ only). Per env step, from the inner-step extrema the env reports:
 * ``action = -w_a * mean(a^2) - w_da * mean((a - a_prev)^2)``: a pull toward the base
   controller and toward smooth self-motion (a jump of the null-space input is an
   unmodelled reference acceleration: the CLIK reference omits d(N z)/dt, and the tracking
-  error it causes grows with the jump).
+  error it causes grows with the jump);
+* ``termination = -w_term`` once, at a terminal state (``info["termination"]``: collision,
+  lost tracking, divergence; not at the time limit): every other term is <= 0, so without
+  it a collision that ends the episode early would be the cheapest way out of a blocking
+  scenario.
 
 torch is imported lazily (only by the functions that touch a model).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from puma_gym import SELF_MOTION_INTERFACE
 from puma_gym.robot.params import TORQUE_LIMITS
 
 __all__ = [
@@ -102,16 +107,11 @@ TASK_PRESETS: dict[str, TaskPreset] = {
     ),
 }
 
-AGENT_ENV_DEFAULTS: dict[str, Any] = {
-    "action_mode": "self_motion",
-    "base_controller": "smc_mdi1",
-    "avoidance": "none",
-    "reference_mode": "clik",
-    "self_motion_scale": 0.5,
-    "action_repeat": 10,
-}
+AGENT_ENV_DEFAULTS: dict[str, Any] = dict(SELF_MOTION_INTERFACE)
 """The env kwargs that define an agent's interface (they go into the checkpoint's
-``config.json`` ``env_kwargs``; the leaderboard adds its scenario kwargs on top)."""
+``config.json`` ``env_kwargs``; the leaderboard adds its scenario kwargs on top): the
+registered self-motion ids' defaults, :data:`puma_gym.SELF_MOTION_INTERFACE` (one source;
+the hyperparameter files repeat them for rl_zoo3, and a test holds them equal)."""
 
 TRAIN_RANDOMISATION: dict[str, Any] = {
     "obstacle_offset_range": [0.05, 0.05, 0.05],
@@ -151,6 +151,7 @@ class RewardConfig:
     joint_margin: float = 0.0  # rad
     w_action: float = 0.01
     w_action_rate: float = 0.1
+    w_termination: float = 0.0  # once, at a terminal state (collision, tracking, diverged)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -217,6 +218,9 @@ class ResidualReward(gym.Wrapper):
             "joint_range": -c.w_joint_range * excess / 0.1,
             "action": -c.w_action * float(np.mean(a**2))
             - c.w_action_rate * float(np.mean((a - self._a_prev) ** 2)),
+            # every other term is <= 0: without this, ending the episode by a collision
+            # would spare the agent the rest of the episode's penalties
+            "termination": -c.w_termination if info.get("termination") else 0.0,
         }
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -294,11 +298,16 @@ def make_vec_env(
     randomise: bool = True,
     reward: RewardConfig | Mapping[str, Any] | None = None,
     env_overrides: Mapping[str, Any] | None = None,
+    scenario_pool: Sequence[Mapping[str, Any]] | None = None,
 ) -> Any:
     """``n_envs`` copies of the self-motion env of preset ``task`` on the analytic plant,
     stepped as one batch (:class:`puma_gym.envs.batched_sb3.BatchedSB3VecEnv`), with the
     training reward of :class:`ResidualReward` computed per env from the batched info, and
-    SB3's ``VecMonitor``. Needs SB3 (imports torch)."""
+    SB3's ``VecMonitor``. Needs SB3 (imports torch).
+
+    ``scenario_pool``: reset-option mappings drawn uniformly per episode (the training
+    distribution over the tiers, :mod:`agents.train_scenarios`); it replaces
+    :data:`TRAIN_RANDOMISATION` (``randomise`` is then ignored)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
     from puma_gym.envs.batched_sb3 import BatchedSB3VecEnv
@@ -306,7 +315,9 @@ def make_vec_env(
     _preset(task)
     cfg = reward if isinstance(reward, RewardConfig) else RewardConfig.from_dict(reward)
     kw = agent_env_kwargs(task, **dict(env_overrides or {}))
-    if randomise:
+    if scenario_pool is not None:
+        kw["scenario_pool"] = [dict(e) for e in scenario_pool]
+    elif randomise:
         kw.update({k: tuple(v) for k, v in TRAIN_RANDOMISATION.items()})
     venv = BatchedSB3VecEnv(num_envs=int(n_envs), info_keys=TRAIN_INFO_KEYS, plant="analytic", **kw)
 
