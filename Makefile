@@ -42,7 +42,7 @@ test-all: $(STAMP) sysdeps
 # thesis-position; tables, figures, web page and the published copy leaderboard/LEADERBOARD.md.
 # The full sweep over the evaluation scenario set is `make leaderboard-full`.
 leaderboard: $(STAMP)
-	$(PY) -m leaderboard --plan thesis --publish
+	$(PY) -m leaderboard --plan tiers --publish
 
 leaderboard-full: $(STAMP)
 	$(PY) -m leaderboard

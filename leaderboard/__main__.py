@@ -41,6 +41,8 @@ QUICK_SCENARIOS = "thesis"
 DEFAULT_REPS = 2000
 QUICK_REPS = 200
 MIN_REPS = 1
+BATCH_SIZE = 64
+"""Default ``--batch`` of plan ``tiers``."""
 
 
 class UsageError(ValueError):
@@ -219,6 +221,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-figures", action="store_true", help="skip the PNG figures (tables only, faster)"
     )
     ap.add_argument(
+        "--batch",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run up to N cells of one agent together in the batched compiled env (analytic "
+        "plant; leaderboard/batched.py: what it cannot run goes to the single env); 0: off "
+        f"(default: {BATCH_SIZE} with --plan tiers, else 0)",
+    )
+    ap.add_argument(
         "--list", action="store_true", help="list agents and scenarios in detail, then exit"
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -379,6 +390,35 @@ def _check_coverage(
             )
 
 
+def _tier_scenarios(
+    part: Any, plant: str, tier_set: Any, skipped: dict[str, str]
+) -> list[Any]:
+    """The version-2 scenarios of a ``tiers:`` plan part (leaderboard Scenarios with their
+    tier), restricted to ``part.tasks``. A scenario whose trajectory or obstacle path a
+    leaderboard cell cannot carry yet is left out and named in ``skipped`` (printed and
+    recorded in the provenance's plan, never dropped silently)."""
+    wanted = part.tiers
+    known = list(dict.fromkeys(s.tier for s in tier_set.scenarios))
+    if wanted != ("*",):
+        bad = [t for t in wanted if t not in known]
+        if bad:
+            raise UsageError(f"plan part {part.name}: unknown tier(s) {bad}; the set has {known}")
+    out = []
+    for ts in tier_set.scenarios:
+        if wanted != ("*",) and ts.tier not in wanted:
+            continue
+        if part.tasks is not None and ts.task not in part.tasks:
+            continue
+        if ts.trajectory is not None or ts.obstacle_path is not None:
+            skipped[ts.name] = (
+                f"tier {ts.tier}: its trajectory / obstacle_path is not carried by leaderboard "
+                "cells yet"
+            )
+            continue
+        out.append(replace(ts.to_scenario(), tier=ts.tier, plant=plant))
+    return out
+
+
 def _plan_cells(
     args: argparse.Namespace, ss: Any, seeds: list[int]
 ) -> tuple[list[Cell], dict[str, Any]]:
@@ -392,8 +432,18 @@ def _plan_cells(
     cells: list[Cell] = []
     parts = []
     in_plan: set[str] = set()
+    skipped: dict[str, str] = {}
+    tier_doc: dict[str, Any] | None = None
     for part in PLANS[args.plan]:
-        scenarios = _select(ss, part.scenarios, args.plant)
+        plant = part.plant or args.plant
+        if part.tiers is not None:
+            tier_set = _tier_set()
+            tier_doc = {"path": tier_set.path, "sha256": tier_set.sha256}
+            scenarios = _tier_scenarios(part, plant, tier_set, skipped)
+        else:
+            scenarios = _select(ss, part.scenarios, plant)
+            if part.tasks is not None:
+                scenarios = [s for s in scenarios if s.task in part.tasks]
         agents = plan_agents(part, known)
         in_plan.update(a.name for a in agents)
         if asked is not None:
@@ -407,9 +457,13 @@ def _plan_cells(
                 "name": part.name,
                 "description": part.description,
                 "scenarios": part.scenarios,
+                **({"plant": part.plant} if part.plant else {}),
+                **({"tasks": list(part.tasks)} if part.tasks else {}),
                 "agents": sorted({c.agent.name for c in part_cells}),
             }
         )
+    for name, why in skipped.items():
+        print(f"note: scenario {name} skipped: {why}", file=sys.stderr)
     if asked is not None and asked - in_plan:
         raise UsageError(
             f"--plan {args.plan} has no part for the agent(s) {sorted(asked - in_plan)}; "
@@ -418,13 +472,30 @@ def _plan_cells(
     keys = [c.key for c in cells]
     if len(set(keys)) != len(keys):
         raise UsageError(f"plan {args.plan}: an agent is in two parts on the same scenario")
-    return cells, {"name": args.plan, "parts": parts}
+    doc: dict[str, Any] = {"name": args.plan, "parts": parts}
+    if tier_doc is not None:
+        doc["tier_set"] = tier_doc
+    if skipped:
+        doc["skipped_scenarios"] = skipped
+    return cells, doc
+
+
+def _tier_set() -> Any:
+    """The version-2 scenario set (``leaderboard/scenarios_v2.json``, verified)."""
+    from leaderboard.tiers import TierFileError, load_tier_set
+
+    try:
+        return load_tier_set()
+    except TierFileError as exc:
+        raise ScenarioFileError(str(exc)) from None
 
 
 def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
     """Validate every input and plan the cells; raises before anything is written."""
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.batch is not None and args.batch < 0:
+        raise UsageError(f"--batch must be >= 0, got {args.batch}")
     if args.retry_failed and not args.resume:
         raise UsageError("--retry-failed needs --resume")
     if args.publish and args.quick:
@@ -479,26 +550,47 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
 
 
 def report(
-    out_dir: Path, reps: int, publish: bool, with_figures: bool = True
-) -> tuple[Any, list[Path]]:
-    """Aggregate the CSV in ``out_dir`` and write the report files."""
+    out_dir: Path,
+    reps: int,
+    publish: bool,
+    with_figures: bool = True,
+    timings: dict[str, float] | None = None,
+) -> tuple[Any, list[Path], dict[str, Any], Any]:
+    """Aggregate the CSV in ``out_dir`` and write the report files. Returns the score
+    aggregate, the files written, the per-task tier rankings ({} without tier rows) and
+    the rows. ``timings`` (s, filled in): how long the parts took, shown in the report."""
+    timings = timings if timings is not None else {}
     import pandas as pd
 
-    from leaderboard.aggregate import aggregate
+    from leaderboard.aggregate import aggregate, task_rankings
     from leaderboard.report import build_report, self_motion_rows, write_report
     from leaderboard.runner import atomic_write_text
 
     df = pd.read_csv(out_dir / CSV_NAME, keep_default_na=True)
     prov = runner.read_json(out_dir / JSON_NAME)
-    agg = aggregate(df, reps=reps)
+    t0 = time.perf_counter()
+    tiers = task_rankings(df, reps=reps)
+    if tiers:
+        for task, parts in tiers.items():
+            atomic_write_text(out_dir / f"ranking_{task}.csv", parts["ranking"].to_csv(index=False))
+            atomic_write_text(out_dir / f"tiers_{task}.csv", parts["tiers"].to_csv(index=False))
+        v1 = df["tier"].isna() | (df["tier"].astype(str) == "")
+        agg = aggregate(df[v1], reps=reps)
+    else:
+        agg = aggregate(df, reps=reps)
+    timings["aggregate_s"] = time.perf_counter() - t0
     atomic_write_text(out_dir / "summary.csv", agg.to_csv(index=False))
-    sm = self_motion_rows(df)
+    sm = self_motion_rows(df) if not tiers else df.iloc[0:0]
     agg_sm = aggregate(sm, reps=reps) if not sm.empty else None
     if agg_sm is not None:
         atomic_write_text(out_dir / "summary_self_motion.csv", agg_sm.to_csv(index=False))
-    rep = build_report(df, agg, prov, out_dir, with_figures=with_figures, agg_self_motion=agg_sm)
+    if timings.get("cells_s") is not None:
+        prov["timings_s"] = {k: round(v, 1) for k, v in timings.items()}
+    rep = build_report(
+        df, agg, prov, out_dir, with_figures=with_figures, agg_self_motion=agg_sm, tiers=tiers
+    )
     written = write_report(rep, out_dir, publish_to=PUBLISHED if publish else None)
-    return agg, written
+    return agg, written, tiers, df
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -537,6 +629,7 @@ def main(argv: list[str] | None = None) -> int:
         evaluator=args.evaluator,
         ray_address=args.ray_address,
         provenance=prov,
+        batch=args.batch if args.batch is not None else (BATCH_SIZE if args.plan == "tiers" else 0),
     )
     try:
         held = lock.acquire(args.out, prov["command"])
@@ -565,6 +658,7 @@ def _run_and_report(
     t0: float,
 ) -> int:
     """Run the cells and write the report (the caller holds the folder's lock)."""
+    t_cells = time.perf_counter()
     try:
         outcome = run_cells(cells, cfg)
     except ResumeError as exc:
@@ -580,8 +674,11 @@ def _run_and_report(
     except (RuntimeError, OSError) as exc:  # WriteError (disk full, read-only), Ray
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    timings = {"plan_s": t_cells - t0, "cells_s": time.perf_counter() - t_cells}
     try:
-        agg, written = report(args.out, reps, args.publish, with_figures=not args.no_figures)
+        agg, written, tiers, df = report(
+            args.out, reps, args.publish, with_figures=not args.no_figures, timings=timings
+        )
     except (RuntimeError, OSError, ResumeError) as exc:
         reason = f"report: {exc}"
         try:
@@ -593,12 +690,14 @@ def _run_and_report(
             )
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from leaderboard.report import format_summary
+    from leaderboard.aggregate import failed_cells
+    from leaderboard.report import format_summary, format_tier_summary
 
-    print(format_summary(agg))
+    print(format_tier_summary(tiers) if tiers else format_summary(agg))
+    print(summary_line(outcome, int(failed_cells(df).sum()), time.perf_counter() - t0))
     print(
-        f"{outcome.n_run} cells run, {outcome.n_skipped} resumed, {outcome.n_failed} failed; "
-        f"total wall time {time.perf_counter() - t0:.1f} s"
+        "time: "
+        + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in timings.items())
     )
     print(f"scenario set sha256 {ss.sha256}")
     print(
@@ -617,6 +716,19 @@ def _run_and_report(
         if args.strict:
             return 1
     return 0
+
+
+def summary_line(outcome: Any, n_failed_cells: int, wall_s: float) -> str:
+    """The run's summary line. ``failed`` counts what the tables count
+    (``leaderboard.aggregate.failed_cells``: raised, collided, diverged or lost tracking,
+    over every row of the CSV, resumed ones included); the cells that raised an error are
+    counted apart. (Before, the line said ``0 failed`` while the table listed 3 failed
+    cells: it counted only the cells that raised, of this run only.)"""
+    return (
+        f"{outcome.n_run} cells run, {outcome.n_skipped} resumed; {n_failed_cells} failed "
+        f"(raised, collided, diverged or lost tracking; as in the tables), of which "
+        f"{outcome.n_failed} raised an error in this run; total wall time {wall_s:.1f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -252,3 +252,166 @@ def fmt_ci(point: float, lo: float, hi: float, digits: int = 3) -> str:
     if point is None or (isinstance(point, float) and math.isnan(point)):
         return "-"
     return f"{point:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+# ----------------------------------------------------------------------------- tier ranking
+TORQUE_RATIO_TOL = 1e-9
+"""Slack of ``torques within limits`` (the env saturates at the limit: ratio 1 exactly)."""
+
+SUCCESS_MARKDOWN = """\
+**Success** of a cell (one episode), from its CSV row: `status == ok` (the cell ran) and
+`collided == 0` and `diverged == 0` and `tracking_failed == 0` (the env's three
+terminations: capsule clearance below 0, a diverged state, tracking error beyond the task
+bound of 5 cm in position / 0.5 rad in angle; with none of them the episode reached the
+horizon, `duration_s` = the trajectory's 8 s) and `min_clearance_m > 0` and
+`max_tau_j / limit_j <= 1` for every joint (torques within the thesis limits).
+**Success rate** of an agent: the mean over its scenarios of the per-scenario success
+(averaged over seeds for a stochastic agent), with a 95 % stratified-bootstrap CI: the
+scenarios are resampled with replacement within each tier (strata = tiers; rliable's
+`StratifiedIndependentBootstrap`, `puma_gym.stats.tier_bootstrap`, 2000 resamples), so each
+tier keeps its number of scenarios. Min clearance, max position error and max torque
+ratio: IQM over the scenarios (per-scenario seed mean) with the same bootstrap.
+**P(improvement)** over the task's base controller: rliable's probability of improvement
+of the agent's cell score (the score defined below: 0 for a failed episode) over the
+base's, per scenario (P(X > Y) + P(X = Y)/2 over pairs of seeds), averaged over the shared
+scenarios, with the tier-stratified bootstrap over scenarios. Base: `smc_mdi1/none` for the
+thesis task (the thesis's best-tracking law without avoidance) and
+`reference/zero_self_motion` for the position task (the residual agents' base controller
+with zero self-motion: what a self-motion agent adds to it)."""
+
+BASE_AGENTS = {"thesis": "smc_mdi1/none", "position": "reference/zero_self_motion"}
+"""The base controller of each task's ranking (P(improvement) is over it)."""
+
+TIER_CHANNELS = ("success", "clearance_m", "track_err_mm", "torque_ratio")
+
+
+def success_flags(df: pd.DataFrame) -> pd.Series:
+    """The success of each row (see :data:`SUCCESS_MARKDOWN`): bool Series."""
+    status = df["status"].astype(str) if "status" in df else pd.Series("ok", index=df.index)
+    ok = status == "ok"
+    for flag in ("collided", "diverged", "tracking_failed"):
+        ok &= ~(_num(df, flag).fillna(1.0) > 0.5)
+    ok &= _num(df, "min_clearance_m").fillna(-1.0) > 0.0
+    for j in range(6):
+        ratio = _num(df, f"max_tau_{j + 1}") / float(TORQUE_LIMITS[j])
+        ok &= ratio.fillna(np.inf) <= 1.0 + TORQUE_RATIO_TOL
+    return ok
+
+
+def failed_cells(df: pd.DataFrame) -> pd.Series:
+    """The rows the ranking tables count as ``failed`` (``row_scores``' ``failed``: the cell
+    raised, collided, diverged or lost tracking, or has no metrics); the CLI's summary line
+    counts the same."""
+    if df.empty:
+        return pd.Series(dtype=bool)
+    return row_scores(df)["failed"]
+
+
+def _tier_iqm(x: np.ndarray) -> np.ndarray:
+    """Statistic of the tier bootstrap: per channel (trailing axis), the mean for
+    ``success`` and the IQM (NaNs ignored) for the others."""
+    flat = x.reshape(x.shape[0] * x.shape[1], -1)
+    out = np.empty(flat.shape[1])
+    out[0] = np.nanmean(flat[:, 0]) if np.isfinite(flat[:, 0]).any() else np.nan
+    for c in range(1, flat.shape[1]):
+        out[c] = iqm(flat[:, c])
+    return out
+
+
+def _scenario_table(g: pd.DataFrame) -> pd.DataFrame:
+    """Per scenario of one agent: tier, and the seed means of the tier channels."""
+    return (
+        g.groupby("scenario", sort=True)
+        .agg(tier=("tier", "first"), **{c: (c, "mean") for c in TIER_CHANNELS})
+        .reset_index()
+    )
+
+
+def _strata(sc: pd.DataFrame, cols: tuple[str, ...]) -> list[np.ndarray]:
+    return [t[list(cols)].to_numpy(dtype=float) for _, t in sc.groupby("tier", sort=True)]
+
+
+def task_rankings(
+    df: pd.DataFrame, reps: int = BOOTSTRAP_REPS, seed: int = 0
+) -> dict[str, dict[str, pd.DataFrame]]:
+    """Per task variant of the rows that carry a ``tier``: ``{"ranking": one row per agent
+    (success rate and IQMs with CIs, P(improvement) over the base, rank), "tiers": success
+    rate per agent and tier with CI}``. Agents are ranked by success rate (ties: higher CI
+    lower bound, then min clearance IQM, then name)."""
+    from puma_gym.stats import probability_of_improvement, tier_bootstrap
+
+    if df.empty or "tier" not in df:
+        return {}
+    df = df[df["tier"].notna() & (df["tier"].astype(str) != "")].copy()
+    if df.empty:
+        return {}
+    df["seed"] = pd.to_numeric(df["seed"], errors="coerce").astype(int)
+    scores = row_scores(df)
+    df["success"] = success_flags(df).astype(float)
+    df["score"] = scores["score"]
+    df["failed"] = scores["failed"]
+    for c in ("clearance_m", "track_err_mm", "torque_ratio"):
+        df[c] = scores[c]
+    df.loc[df["success"].isna(), "success"] = 0.0
+    out: dict[str, dict[str, pd.DataFrame]] = {}
+    for task, tg in df.groupby("task", sort=False):
+        base = BASE_AGENTS.get(str(task))
+        base_rows = tg[tg["agent"] == base] if base is not None else tg.iloc[0:0]
+        records, tier_records = [], []
+        for agent, g in tg.groupby("agent", sort=False):
+            sc = _scenario_table(g)
+            pt, ci = tier_bootstrap(_strata(sc, TIER_CHANNELS), lambda *xs: _tier_iqm(
+                np.concatenate(xs, axis=0)), reps=reps, seed=seed)
+            rec: dict[str, object] = {
+                "agent": str(agent),
+                "kind": g["kind"].iloc[0] if "kind" in g else "",
+                "task": str(task),
+                "n_cells": int(len(g)),
+                "n_scenarios": int(g["scenario"].nunique()),
+                "n_seeds": int(g["seed"].nunique()),
+                "n_success": int(g["success"].sum()),
+                "n_failed": int(g["failed"].sum()),
+            }
+            for c, name in enumerate(TIER_CHANNELS):
+                rec[f"{name}_iqm"] = float(pt[c])
+                rec[f"{name}_lo"] = float(ci[0, c])
+                rec[f"{name}_hi"] = float(ci[1, c])
+            rec.update(_improvement(g, base_rows, agent == base, reps, seed,
+                                    probability_of_improvement, tier_bootstrap))
+            records.append(rec)
+            for tier, tsc in sc.groupby("tier", sort=False):
+                tp, tci = tier_bootstrap([tsc[["success"]].to_numpy(dtype=float)],
+                                         lambda x: np.array([np.mean(x)]), reps=reps, seed=seed)
+                tier_records.append({"agent": str(agent), "tier": str(tier),
+                                     "n_scenarios": int(len(tsc)), "success": float(tp[0]),
+                                     "lo": float(tci[0, 0]), "hi": float(tci[1, 0])})
+        rank = pd.DataFrame(records).sort_values(
+            ["success_iqm", "success_lo", "clearance_m_iqm", "agent"],
+            ascending=[False, False, False, True], na_position="last",
+        ).reset_index(drop=True)
+        rank.insert(0, "rank", range(1, len(rank) + 1))
+        out[str(task)] = {"ranking": rank, "tiers": pd.DataFrame(tier_records)}
+    return out
+
+
+def _improvement(
+    g: pd.DataFrame, base: pd.DataFrame, is_base: bool, reps: int, seed: int,
+    poi: object, boot: object,
+) -> dict[str, float]:
+    """P(improvement) of the agent's cell score over the base's (see SUCCESS_MARKDOWN)."""
+    nan = {"poi": float("nan"), "poi_lo": float("nan"), "poi_hi": float("nan")}
+    if is_base or base.empty:
+        return nan
+    shared = sorted(set(g["scenario"]) & set(base["scenario"]))
+    if not shared:
+        return nan
+    per: list[tuple[str, float]] = []
+    for s in shared:
+        x = g[g["scenario"] == s]["score"].to_numpy(dtype=float)
+        y = base[base["scenario"] == s]["score"].to_numpy(dtype=float)
+        per.append((str(g[g["scenario"] == s]["tier"].iloc[0]), poi(x, y)))  # type: ignore[operator]
+    frame = pd.DataFrame(per, columns=["tier", "p"])
+    strata = [t[["p"]].to_numpy(dtype=float) for _, t in frame.groupby("tier", sort=True)]
+    pt, ci = boot(strata, lambda *xs: np.array([np.mean(np.concatenate(xs, axis=0))]),  # type: ignore[operator]
+                  reps=reps, seed=seed)
+    return {"poi": float(pt[0]), "poi_lo": float(ci[0, 0]), "poi_hi": float(ci[1, 0])}

@@ -170,6 +170,10 @@ class Scenario:
     obstacle_radius: float = params.OBSTACLE_RADIUS
     group: str = "eval"
     description: str = ""
+    tier: str | None = None
+    """The version-2 set's tier (``nominal``, ``near``, ...; ``leaderboard/scenarios_v2.json``)
+    or None for a version-1 scenario. Left out of :meth:`to_dict` (and so of the
+    fingerprint and the cell key) when None, so version-1 cells keep their keys."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or any(c in self.name for c in "|/ "):
@@ -182,6 +186,8 @@ class Scenario:
         _check_choice(f"{where}: group", self.group, GROUPS)
         if not isinstance(self.description, str):
             raise ValueError(f"{where}: description must be a string, got {self.description!r}")
+        if self.tier is not None and (not isinstance(self.tier, str) or not self.tier):
+            raise ValueError(f"{where}: tier must be a non-empty string or null, got {self.tier!r}")
         raw = self.obstacle_centre
         if isinstance(raw, (str, bytes)) or not hasattr(raw, "__len__") or len(raw) != 3:
             raise ValueError(
@@ -241,6 +247,8 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["obstacle_centre"] = list(self.obstacle_centre)
+        if d["tier"] is None:
+            del d["tier"]
         return d
 
     @classmethod
@@ -362,6 +370,7 @@ class Cell:
             "obstacle_y_m": y,
             "obstacle_z_m": z,
             "tool_length_m": s.tool_length,
+            **({"tier": s.tier} if s.tier is not None else {}),
         }
 
 

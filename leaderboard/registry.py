@@ -14,6 +14,15 @@ Built-in agents
   :data:`BEST_BASE_CONTROLLER`, and the thesis's repulsive-velocity avoidance in the base
   controller's null space with a zero learned action (what a learned self-motion must beat
   to be worth learning).
+* ``reference/planned_self_motion`` (``kind="object"``, :class:`PlannedSelfMotionReference`):
+  the headroom an agent could reach. On a blocking scenario with a stored proof
+  (``leaderboard/planned/planned_self_motion.json``) it replays the planner's self-motion
+  (:class:`leaderboard.planned.PlannedSelfMotionPolicy`); on every other scenario it sends
+  the zero self-motion action, i.e. it is the base controller there (decided: the planner
+  only proves the blocking tier; elsewhere the base controller needs no avoidance, and a
+  reference ranked on fewer scenarios would not be comparable). Env: the planner's own,
+  ``Puma560AvoidRedundant-v0`` with its registered defaults (zero-order hold, as the proofs
+  were verified), position task.
 * ``learned/<folder>`` (``kind="sb3"``): every shipped checkpoint
   ``agents/checkpoints/<folder>/`` with ``model.zip`` and ``config.json``. The model is
   loaded only when the agent is validated or evaluated.
@@ -71,6 +80,8 @@ __all__ = [
     "load_policy",
     "ZeroSelfMotionPolicy",
     "RandomSelfMotionPolicy",
+    "PlannedSelfMotionReference",
+    "PLANNED_REFERENCE",
     "expected_observation_size",
     "check_env_id",
     "env_interface",
@@ -196,7 +207,24 @@ def _register_builtins() -> None:
             description=f"uniform random self-motion actions on {BEST_BASE_CONTROLLER}",
         )
     )
+    register_agent(
+        AgentSpec(
+            name=PLANNED_REFERENCE,
+            kind="object",
+            controller=BEST_BASE_CONTROLLER,
+            avoidance="none",
+            path="leaderboard.registry:PlannedSelfMotionReference",
+            action_mode="self_motion",
+            task="position",
+            env_id=REDUNDANT_ENV_ID,
+            description="the planner's proof replayed on blocking scenarios with a stored "
+            f"proof, zero self-motion elsewhere ({BEST_BASE_CONTROLLER}, position task)",
+        )
+    )
 
+
+PLANNED_REFERENCE = "reference/planned_self_motion"
+"""Name of the planned-self-motion reference agent."""
 
 _register_builtins()
 
@@ -772,6 +800,50 @@ class RandomSelfMotionPolicy:
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ):
         return self._rng.uniform(-1.0, 1.0, 6).astype(np.float32), state
+
+
+class PlannedSelfMotionReference:
+    """``reference/planned_self_motion``: the planner's proof where the plan file has one for
+    the scenario (recognised from the first observation, as
+    :class:`leaderboard.planned.PlannedSelfMotionPolicy` does), the zero self-motion action
+    on every other scenario. ``replaying`` says which of the two the current episode is."""
+
+    action_mode = "self_motion"
+
+    def __init__(self, plan_file: str | Path | None = None) -> None:
+        from leaderboard.planned import PlannedSelfMotionPolicy
+
+        self._planned = PlannedSelfMotionPolicy(plan_file)
+        self.replaying: bool | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        self._planned.reset(seed)
+        self.replaying = None
+
+    def _has_plan(self, obs: Any) -> bool:
+        from puma_gym.robot.kinematics import task_dim
+
+        o = np.asarray(obs, dtype=np.float64).reshape(-1)
+        for e in self._planned.plans.values():
+            m = task_dim(e.task)
+            if o.size != 21 + 3 * m:
+                continue
+            centre = o[12 + 3 * m : 15 + 3 * m]  # the observation's obstacle-centre block (m)
+            if np.max(np.abs(centre - np.asarray(e.obstacle_centre))) < 1e-6:
+                return True
+        return False
+
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ):
+        start = episode_start is not None and bool(np.any(episode_start))
+        if self.replaying is None or start:
+            self.replaying = self._has_plan(obs)
+            if self.replaying:
+                self._planned.reset()
+        if self.replaying:
+            return self._planned.predict(obs, state, episode_start, deterministic)
+        return np.zeros(6, dtype=np.float32), state
 
 
 def load_policy(spec: AgentSpec, seed: int | None = None, **baseline_params: Any) -> Any:

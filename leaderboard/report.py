@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from leaderboard.aggregate import SCORING_MARKDOWN, fmt_ci
+from leaderboard.aggregate import BASE_AGENTS, SCORING_MARKDOWN, SUCCESS_MARKDOWN, fmt_ci
 from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS
 from leaderboard.runner import atomic_write_bytes, atomic_write_text
 from puma_gym.robot.params import INFLUENCE_DISTANCE, TORQUE_LIMITS
@@ -197,10 +197,14 @@ def _self_motion_section(
 
 
 def _reference_rows(df: pd.DataFrame, scenario: str = THESIS_SCENARIO) -> pd.DataFrame:
-    """Rows of ``scenario`` (the thesis scenario), one per agent (its first seed)."""
+    """Rows of ``scenario`` (the thesis scenario), one per agent (its first seed); the
+    rows of the version-1 scenario (no ``tier``) only: the tier set's nominal scenario of
+    the same name runs on another plant in plan ``tiers``."""
     if df.empty or "scenario" not in df:
         return df.iloc[0:0]
     sub = df[df["scenario"] == scenario].copy()
+    if "tier" in sub:
+        sub = sub[sub["tier"].isna() | (sub["tier"].astype(str) == "")]
     if sub.empty:
         return sub
     sub["_seed"] = pd.to_numeric(sub["seed"], errors="coerce")
@@ -269,6 +273,122 @@ def failures_table(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(
         {"cell": bad["key"].astype(str), "error": bad["error"].astype(str).str.slice(0, 300)}
     ).reset_index(drop=True)
+
+
+# ----------------------------------------------------------------------------- tier ranking
+def _pct_ci(point: float, lo: float, hi: float) -> str:
+    return fmt_ci(point, lo, hi, 2)
+
+
+def tier_ranking_table(rank: pd.DataFrame) -> pd.DataFrame:
+    """The per-task ranking (``leaderboard.aggregate.task_rankings``) as a report table."""
+    rows = []
+    for _, r in rank.iterrows():
+        rows.append(
+            {
+                "rank": int(r["rank"]),
+                "agent": r["agent"],
+                "success rate [95% CI]": _pct_ci(r["success_iqm"], r["success_lo"], r["success_hi"]),
+                "min clearance IQM (m)": _ci(r, "clearance_m", 4),
+                "max pos. error IQM (mm)": _ci(r, "track_err_mm", 3),
+                "max torque/limit IQM": _ci(r, "torque_ratio", 3),
+                "P(improvement) over base": "base" if r["agent"] in BASE_AGENTS.values()
+                else fmt_ci(r["poi"], r["poi_lo"], r["poi_hi"], 2),
+                "scenarios": int(r["n_scenarios"]),
+                "cells": int(r["n_cells"]),
+                "successes": int(r["n_success"]),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def tier_breakdown_table(tiers: pd.DataFrame, order: list[str]) -> pd.DataFrame:
+    """Success rate per agent (rows, in ranking order) and tier (columns) with CI."""
+    if tiers.empty:
+        return pd.DataFrame()
+    names = list(dict.fromkeys(tiers["tier"]))
+    rows = []
+    for agent in order:
+        t = tiers[tiers["agent"] == agent].set_index("tier")
+        rec: dict[str, str] = {"agent": agent}
+        for tier in names:
+            if tier in t.index:
+                r = t.loc[tier]
+                rec[f"{tier} (n={int(r['n_scenarios'])})"] = _pct_ci(r["success"], r["lo"], r["hi"])
+            else:
+                rec[tier] = "-"
+        rows.append(rec)
+    return pd.DataFrame(rows)
+
+
+TASK_NOTES = {
+    "thesis": "The thesis task (tool position and two angles; self-motion = joint 6 alone): "
+    "the 28 thesis baselines (controller x avoidance, torque mode) and the trivial "
+    "references (`trivial/*`: zero / random self-motion on `smc_mdi1`). On the `blocking` "
+    "tier no motion of joint 6 clears links 2-3: a controller succeeds there only by "
+    "leaving the path within the 5 cm tracking bound (docs/SCENARIOS.md).",
+    "position": "The position task (3 redundant DOF): the learned residual agents "
+    "(`learned/*`, whatever `agents/checkpoints/` holds) and their references. "
+    "`reference/planned_self_motion` replays the planner's proof on the blocking "
+    "scenarios (each has one) and sends zero self-motion on the other tiers, where it "
+    "equals the base controller: it is the headroom on `blocking`.",
+}
+
+
+def tier_sections(tiers: dict[str, dict[str, pd.DataFrame]], provenance: dict[str, Any]) -> list[Section]:
+    """The per-task rankings and per-tier breakdowns of plan ``tiers``."""
+    plan = provenance.get("plan") or {}
+    ts = plan.get("tier_set") or {}
+    skipped = plan.get("skipped_scenarios") or {}
+    out = [
+        Section(
+            "Ranking per task variant (scenario tiers)",
+            text=f"Scenario set `{_repo_relative(ts.get('path', '?'))}` (sha256 "
+            f"`{ts.get('sha256', '?')}`), every tier, on the **analytic plant** (the batched "
+            "compiled env where the agent allows it; success outcomes agree with MuJoCo on a "
+            "sample, `tests/leaderboard/test_batched.py`). An agent is ranked only against "
+            "agents of its task, by success rate (definition below), best first."
+            + (
+                " Scenarios left out (a field cells cannot carry yet): "
+                + ", ".join(f"`{k}`" for k in skipped)
+                + "."
+                if skipped
+                else ""
+            ),
+        )
+    ]
+    for task, parts in tiers.items():
+        rank = parts["ranking"]
+        out.append(
+            Section(
+                f"{task} task: ranking",
+                text=TASK_NOTES.get(task, "")
+                + f" Base controller for P(improvement): `{BASE_AGENTS.get(task, '-')}`.",
+                table=tier_ranking_table(rank),
+                level=3,
+            )
+        )
+        out.append(
+            Section(
+                f"{task} task: success rate per tier",
+                text="Success rate per tier, 95 % bootstrap CI over the tier's scenarios.",
+                table=tier_breakdown_table(parts["tiers"], rank["agent"].tolist()),
+                level=3,
+            )
+        )
+    out.append(Section("How success and the tier ranking are computed", text=SUCCESS_MARKDOWN))
+    return out
+
+
+def format_tier_summary(tiers: dict[str, dict[str, pd.DataFrame]]) -> str:
+    """Plain-text per-task rankings (what the CLI prints for plan ``tiers``)."""
+    cols = ["rank", "agent", "success rate [95% CI]", "min clearance IQM (m)",
+            "P(improvement) over base", "cells"]
+    parts = []
+    for task, p in tiers.items():
+        t = tier_ranking_table(p["ranking"])[cols]
+        parts.append(f"{task} task\n" + t.to_string(index=False))
+    return "\n\n".join(parts)
 
 
 # ----------------------------------------------------------------------------- figures
@@ -495,6 +615,7 @@ def build_report(
     out_dir: Path,
     with_figures: bool = True,
     agg_self_motion: pd.DataFrame | None = None,
+    tiers: dict[str, dict[str, pd.DataFrame]] | None = None,
 ) -> Report:
     """Assemble the report (sections + figures) from the results; ``agg_self_motion``: the
     aggregate of :func:`self_motion_rows` (the self-motion section, when it has rows)."""
@@ -518,9 +639,15 @@ def build_report(
             if name in figures:
                 sm_figures.append(name)
     sections: list[Section] = []
+    if tiers:
+        sections.extend(tier_sections(tiers, provenance))
+        # the mixed ranking below is over the version-1 cells only (the thesis tables')
+        if "tier" in df:
+            v1 = df["tier"].isna() | (df["tier"].astype(str) == "")
+            sm_rows = sm_rows[v1.reindex(sm_rows.index, fill_value=True)]
     sections.append(
         Section(
-            "Ranking",
+            "Ranking" if not tiers else "Thesis-scenario cells (MuJoCo): score ranking",
             text="One row per agent, best first (score defined below), over every cell of "
             "the agent; `task` the task variant(s) of its scenarios (agents of different "
             "tasks face different tracking problems: compare the self-motion agents in "
@@ -530,7 +657,7 @@ def build_report(
             figures=[f for f in ("scores.png",) if f in figures],
         )
     )
-    if not sm_rows.empty:
+    if not sm_rows.empty and not tiers:
         sections.append(_self_motion_section(agg_self_motion, df, provenance, sm_figures))
     sections.append(Section("How the score and ranking are computed", text=SCORING_MARKDOWN))
     front = agg[agg["pareto"]]["agent"].tolist() if not agg.empty else []

@@ -77,6 +77,8 @@ __all__ = [
     "ResumeError",
     "plan_cells",
     "execute_cell",
+    "execute_unit",
+    "plan_units",
     "run_cells",
     "read_rows",
     "atomic_write_text",
@@ -362,13 +364,9 @@ def execute_cell(
     """Evaluate one cell (in a worker) and return its CSV row and traces (downsampled to
     :data:`MAX_TRACE_ROWS`; ``None`` unless ``keep_traces``). Never raises an ``Exception``:
     a failure becomes a row with ``status="failed"`` and the error."""
-    if sys_path:
-        for entry in reversed(list(sys_path)):
-            if entry not in sys.path:
-                sys.path.insert(0, entry)
+    _extend_sys_path(sys_path)
     t0 = time.perf_counter()
-    metrics: dict[str, Any] = {}
-    traces: pd.DataFrame | None = None
+    result: CellResult | None = None
     error: str | None = None
     try:
         evaluator = evaluator or DEFAULT_EVALUATOR
@@ -376,14 +374,65 @@ def execute_cell(
         result = fn(cell)
         if not isinstance(result, CellResult):
             raise TypeError(f"{evaluator} returned {type(result).__name__}, not CellResult")
+    except Exception as exc:  # noqa: BLE001 - a crashing cell is recorded, the run goes on
+        result, error = None, _error_text(exc)
+    return _cell_row(cell, result, error, time.perf_counter() - t0, keep_traces)
+
+
+def execute_unit(
+    cells: Sequence[Cell],
+    evaluator: str | None = None,
+    sys_path: Sequence[str] | None = None,
+    keep_traces: Sequence[bool] | None = None,
+) -> list[tuple[dict[str, Any], pd.DataFrame | None]]:
+    """Evaluate a unit of work: one cell (:func:`execute_cell`), or a batch of cells of one
+    agent and configuration in the batched env (:func:`leaderboard.batched.run_batch`;
+    units of several cells are only formed for the default evaluator, :func:`plan_units`).
+    A batch that raises is recorded as failed for each of its cells. ``wall_s`` of a
+    batched cell is the batch's wall time divided by its number of cells."""
+    keeps = list(keep_traces) if keep_traces is not None else [True] * len(cells)
+    if len(cells) == 1:
+        return [execute_cell(cells[0], evaluator, sys_path, keeps[0])]
+    _extend_sys_path(sys_path)
+    t0 = time.perf_counter()
+    try:
+        from leaderboard.batched import run_batch
+
+        results: list[CellResult | None] = list(run_batch(cells))
+        if len(results) != len(cells):
+            raise RuntimeError(f"run_batch returned {len(results)} results for {len(cells)} cells")
+        errors: list[str | None] = [r.error for r in results]  # type: ignore[union-attr]
+    except Exception as exc:  # noqa: BLE001 - recorded for every cell of the batch
+        results, errors = [None] * len(cells), [_error_text(exc)] * len(cells)
+    wall = (time.perf_counter() - t0) / len(cells)
+    return [
+        _cell_row(c, r, e, wall, k) for c, r, e, k in zip(cells, results, errors, keeps, strict=True)
+    ]
+
+
+def _extend_sys_path(sys_path: Sequence[str] | None) -> None:
+    if sys_path:
+        for entry in reversed(list(sys_path)):
+            if entry not in sys.path:
+                sys.path.insert(0, entry)
+
+
+def _error_text(exc: BaseException) -> str:
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+    return f"{type(exc).__name__}: {exc}{where}"
+
+
+def _cell_row(
+    cell: Cell, result: CellResult | None, error: str | None, wall: float, keep_traces: bool
+) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    """The CSV row (identity columns from the cell, then bookkeeping) and traces of a cell."""
+    metrics: dict[str, Any] = {}
+    traces: pd.DataFrame | None = None
+    if result is not None:
         metrics = dict(result.row or {})
         traces = _downsample(result.traces) if keep_traces and result.traces is not None else None
-        error = result.error
-    except Exception as exc:  # noqa: BLE001 - a crashing cell is recorded, the run goes on
-        tb = traceback.extract_tb(exc.__traceback__)
-        where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
-        error = f"{type(exc).__name__}: {exc}{where}"
-    wall = time.perf_counter() - t0
+        error = error or result.error
     row: dict[str, Any] = {
         k: v for k, v in metrics.items() if k not in IDENTITY_COLUMNS and k not in META_COLUMNS
     }
@@ -393,6 +442,32 @@ def execute_cell(
     row["error"] = error or ""
     row["key"] = cell.key
     return row, traces
+
+
+def plan_units(cells: Sequence[Cell], cfg: RunConfig) -> list[list[Cell]]:
+    """Group ``cells`` into units of work, in the plan's order of each unit's first cell:
+    with ``cfg.batch`` and the default evaluator, the cells that
+    :func:`leaderboard.batched.batch_support` accepts are grouped by
+    :func:`leaderboard.batched.batch_key` into batches of at most ``cfg.batch`` cells; every
+    other cell is a unit of its own (the single env)."""
+    if not cfg.batch or cfg.evaluator != DEFAULT_EVALUATOR:
+        return [[c] for c in cells]
+    from leaderboard.batched import batch_key, batch_support
+
+    units: list[list[Cell]] = []
+    open_units: dict[str, list[Cell]] = {}
+    for c in cells:
+        if batch_support(c) is not None:
+            units.append([c])
+            continue
+        key = batch_key(c)
+        unit = open_units.get(key)
+        if unit is None or len(unit) >= cfg.batch:
+            unit = []
+            open_units[key] = unit
+            units.append(unit)
+        unit.append(c)
+    return units
 
 
 def _failed_row(cell: Cell, error: str) -> dict[str, Any]:
@@ -527,6 +602,9 @@ class RunConfig:
     evaluator: str | None = None
     ray_address: str | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    batch: int = 0
+    """Largest batch of cells run together in the batched env (:func:`plan_units`);
+    0: every cell alone in the single env (the default)."""
 
     def __post_init__(self) -> None:
         self.out_dir = Path(self.out_dir)
@@ -537,6 +615,9 @@ class RunConfig:
         if int(self.jobs) < 1:
             raise ValueError(f"jobs must be >= 1, got {self.jobs!r}")
         self.jobs = int(self.jobs)
+        if isinstance(self.batch, bool) or int(self.batch) < 0:
+            raise ValueError(f"batch must be an integer >= 0, got {self.batch!r}")
+        self.batch = int(self.batch)
         if self.evaluator is None:
             self.evaluator = DEFAULT_EVALUATOR
 
@@ -766,16 +847,20 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
             _clean_outputs(cfg.out_dir)
         write_provenance(store.json, _merge_provenance(cfg, cells, "running", t_start, counts))
         bar = _progress_bar(len(todo), cfg.progress, counts["skipped"])
+        units = plan_units(todo, cfg)
         if not todo:
             pass
         elif cfg.executor == "ray":
-            _run_ray(todo, cfg, record)
+            _run_ray(units, cfg, record)
         elif cfg.jobs == 1:
-            for cell in todo:
-                row, traces = execute_cell(cell, cfg.evaluator, None, _keep(cfg, cell))
-                record(row, traces, cell)
+            for unit in units:
+                keeps = [_keep(cfg, c) for c in unit]
+                for cell, (row, traces) in zip(
+                    unit, execute_unit(unit, cfg.evaluator, None, keeps), strict=True
+                ):
+                    record(row, traces, cell)
         else:
-            _run_pool(todo, cfg, record)
+            _run_pool(units, cfg, record)
         if store.rows:
             store.write_csv()  # this run's cells first (a resume merges earlier ones after)
     except KeyboardInterrupt:
@@ -898,8 +983,8 @@ def _pool(ctx: Any, workers: int) -> ProcessPoolExecutor:
     )
 
 
-def _run_pool(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> None:
-    """Run ``todo`` on a pool of ``cfg.jobs`` spawned worker processes.
+def _run_pool(todo: list[list[Cell]], cfg: RunConfig, record: Callable[..., None]) -> None:
+    """Run the units ``todo`` on a pool of ``cfg.jobs`` spawned worker processes.
 
     A worker that dies (``os._exit``, a segfault, the OOM killer) breaks the whole
     ``ProcessPoolExecutor``, and every cell in flight gets ``BrokenProcessPool``: the pool
@@ -907,7 +992,9 @@ def _run_pool(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> 
     the cells in flight at a breakage are *suspects*: each is run again alone, in a worker
     of its own, where a death can only be its own. A suspect that completes there is
     recorded as usual (a sound cell beside a dying one is never charged with the death);
-    one whose own worker dies is retried once more alone, then recorded as failed.
+    one whose own worker dies is retried once more alone, then recorded as failed. A
+    batch of several cells (:func:`plan_units`) lost with its worker is a set of suspects
+    too: its cells are run again one by one.
     """
     ctx = multiprocessing.get_context("spawn")
     attempts: dict[str, int] = {}
@@ -930,61 +1017,66 @@ def _run_pool(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> 
             for cell in _run_isolated(batch, cfg, record, ctx, sys_path):
                 charge(cell)
             continue
-        in_flight = _run_shared(queue, cfg, record, ctx, sys_path)
-        if len(in_flight) == 1:  # alone in flight: the death was its own
-            charge(in_flight[0])
+        lost_units = _run_shared(queue, cfg, record, ctx, sys_path)
+        if len(lost_units) == 1 and len(lost_units[0]) == 1:  # alone: the death was its own
+            charge(lost_units[0][0])
         else:
-            suspects.extend(in_flight)
+            suspects.extend(c for unit in lost_units for c in unit)
 
 
-def _collect(fut: Any, cell: Cell, record: Callable[..., None]) -> bool:
-    """Record the result of ``fut``; False if its worker process died (BrokenProcessPool)."""
+def _collect(fut: Any, unit: Any, record: Callable[..., None]) -> bool:
+    """Record the result of ``fut`` (one cell's, or a unit's list of them); False if its
+    worker process died (BrokenProcessPool)."""
+    cells = unit if isinstance(unit, list) else [unit]
     try:
-        row, traces = fut.result()
+        result = fut.result()
+        results = result if isinstance(unit, list) else [result]
     except BrokenProcessPool:
         return False
     except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
-        row, traces = _failed_row(cell, f"{type(exc).__name__}: {exc}"), None
-    record(row, traces, cell)
+        results = [(_failed_row(c, f"{type(exc).__name__}: {exc}"), None) for c in cells]
+    for cell, (row, traces) in zip(cells, results, strict=True):
+        record(row, traces, cell)
     return True
 
 
 def _run_shared(
-    queue: list[Cell],
+    queue: list[list[Cell]],
     cfg: RunConfig,
     record: Callable[..., None],
     ctx: Any,
     sys_path: list[str],
-) -> list[Cell]:
-    """Run cells popped from ``queue`` on one shared pool, at most ``cfg.jobs`` in flight,
-    until the queue is empty (returns ``[]``) or the pool breaks (returns the cells that
+) -> list[list[Cell]]:
+    """Run units popped from ``queue`` on one shared pool, at most ``cfg.jobs`` in flight,
+    until the queue is empty (returns ``[]``) or the pool breaks (returns the units that
     were in flight and lost; the ones not yet submitted stay in ``queue``)."""
     ex = _pool(ctx, min(cfg.jobs, len(queue)))
-    in_flight: dict[Any, Cell] = {}
-    lost: list[Cell] = []
+    in_flight: dict[Any, list[Cell]] = {}
+    lost: list[list[Cell]] = []
     try:
         while queue or in_flight:
             while queue and len(in_flight) < cfg.jobs and not lost:
-                cell = queue.pop()
+                unit = queue.pop()
+                keeps = [_keep(cfg, c) for c in unit]
                 try:
-                    fut = ex.submit(execute_cell, cell, cfg.evaluator, sys_path, _keep(cfg, cell))
+                    fut = ex.submit(execute_unit, unit, cfg.evaluator, sys_path, keeps)
                 except BrokenProcessPool:
-                    queue.append(cell)
+                    queue.append(unit)
                     break
-                in_flight[fut] = cell
+                in_flight[fut] = unit
             if not in_flight:
                 break
             finished, _ = wait(set(in_flight), return_when=FIRST_COMPLETED)
             for fut in finished:
-                cell = in_flight.pop(fut)
-                if not _collect(fut, cell, record):
-                    lost.append(cell)
+                unit = in_flight.pop(fut)
+                if not _collect(fut, unit, record):
+                    lost.append(unit)
             if lost:  # the pool is broken: collect what the others finished, then stop
                 rest, _ = wait(set(in_flight))
                 for fut in rest:
-                    cell = in_flight.pop(fut)
-                    if not _collect(fut, cell, record):
-                        lost.append(cell)
+                    unit = in_flight.pop(fut)
+                    if not _collect(fut, unit, record):
+                        lost.append(unit)
                 break
     except BaseException:  # an interrupt, or record() failing (disk full): stop the workers
         ex.shutdown(wait=False, cancel_futures=True)
@@ -1037,7 +1129,7 @@ def _terminate_workers(ex: ProcessPoolExecutor) -> None:
             pass
 
 
-def _run_ray(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> None:
+def _run_ray(todo: list[list[Cell]], cfg: RunConfig, record: Callable[..., None]) -> None:
     try:
         import ray
     except ImportError:
@@ -1045,20 +1137,24 @@ def _run_ray(todo: list[Cell], cfg: RunConfig, record: Callable[..., None]) -> N
             "--executor ray needs Ray: pip install 'puma-gym[ray]' (or pip install ray)"
         ) from None
     started = init_ray(cfg.ray_address, cfg.jobs)
-    remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(execute_cell)
+    remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(execute_unit)
     sys_path = list(sys.path)
-    refs = {remote.remote(c, cfg.evaluator, sys_path, _keep(cfg, c)): c for c in todo}
+    refs = {
+        remote.remote(u, cfg.evaluator, sys_path, [_keep(cfg, c) for c in u]): u for u in todo
+    }
     pending = list(refs)
     try:
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
-                cell = refs[ref]
+                unit = refs[ref]
                 try:
-                    row, traces = ray.get(ref)
+                    results = ray.get(ref)
                 except Exception as exc:  # noqa: BLE001 - a lost worker, a Ray error
-                    row, traces = _failed_row(cell, f"ray: {type(exc).__name__}: {exc}"), None
-                record(row, traces, cell)
+                    msg = f"ray: {type(exc).__name__}: {exc}"
+                    results = [(_failed_row(c, msg), None) for c in unit]
+                for cell, (row, traces) in zip(unit, results, strict=True):
+                    record(row, traces, cell)
     except BaseException:
         for ref in pending:
             ray.cancel(ref, force=True)

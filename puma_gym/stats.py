@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["load_rliable", "stratified_bootstrap"]
+__all__ = ["load_rliable", "stratified_bootstrap", "tier_bootstrap", "probability_of_improvement"]
 
 _RLIABLE: Any = None
 
@@ -73,3 +73,55 @@ def stratified_bootstrap(
     finally:
         np.random.set_state(global_state)  # noqa: NPY002
     return np.asarray(point["x"]), np.asarray(interval["x"])
+
+
+def tier_bootstrap(
+    strata: list[np.ndarray],
+    statistic: Callable[..., np.ndarray],
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Point estimate and ``confidence`` interval of ``statistic(*strata)``, resampling
+    the rows of each stratum independently (a stratified bootstrap with strata of
+    different sizes, e.g. the leaderboard's tiers).
+
+    ``strata``: one array per stratum, ``(n_s, ...)`` (rows = the stratum's units, e.g.
+    scenarios). rliable's ``StratifiedIndependentBootstrap`` (``get_interval_estimates``
+    with a list of arrays) does the resampling: each array is passed as ``(n_s, 1, ...)``
+    (runs = units, one task), so its rows are drawn with replacement within the stratum,
+    n_s of them, independently of the other strata (and independently per trailing entry:
+    the interval of each output entry is its own marginal one). ``statistic`` receives the
+    resampled arrays in the ``(n_s, 1, ...)`` layout. Seeded as :func:`stratified_bootstrap`.
+    """
+    library = load_rliable()
+    arrays = [np.asarray(s, dtype=np.float64)[:, None] for s in strata]
+    if not arrays or any(a.shape[0] == 0 for a in arrays):
+        raise ValueError("tier_bootstrap needs at least one non-empty stratum")
+    global_state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            point, interval = library.get_interval_estimates(
+                {"x": arrays},
+                statistic,
+                reps=int(reps),
+                confidence_interval_size=confidence,
+                random_state=np.random.RandomState(seed),
+            )
+    finally:
+        np.random.set_state(global_state)  # noqa: NPY002
+    return np.asarray(point["x"]), np.asarray(interval["x"])
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """rliable's probability of improvement of X over Y on one task: P(X > Y) + P(X = Y)/2
+    over every pair of runs (``x``, ``y``: the runs' scores, 1-D)."""
+    from rliable import metrics
+
+    load_rliable()
+    xa = np.asarray(x, dtype=np.float64).reshape(-1, 1)
+    ya = np.asarray(y, dtype=np.float64).reshape(-1, 1)
+    return float(metrics.probability_of_improvement(xa, ya))
