@@ -465,6 +465,16 @@ def _plan_cells(
     for name, why in skipped.items():
         print(f"note: scenario {name} skipped: {why}", file=sys.stderr)
     if asked is not None and asked - in_plan:
+        named = {t.strip() for raw in (args.agent or []) for t in raw.split(",")}
+        by_pattern = sorted(a for a in asked - in_plan if a not in named)
+        if by_pattern:  # matched by a pattern (e.g. reference/*): not this plan's agents
+            print(
+                f"note: --plan {args.plan} has no part for {by_pattern} (matched by a pattern); "
+                "skipped",
+                file=sys.stderr,
+            )
+            asked -= set(by_pattern)
+    if asked is not None and asked - in_plan:
         raise UsageError(
             f"--plan {args.plan} has no part for the agent(s) {sorted(asked - in_plan)}; "
             "run them with --scenarios instead"

@@ -290,7 +290,8 @@ def success_flags(df: pd.DataFrame) -> pd.Series:
     status = df["status"].astype(str) if "status" in df else pd.Series("ok", index=df.index)
     ok = status == "ok"
     for flag in ("collided", "diverged", "tracking_failed"):
-        ok &= ~(_num(df, flag).fillna(1.0) > 0.5)
+        ok &= ~(_num(df, flag).fillna(0.0) > 0.5)
+    # a cell without metrics has no clearance and no torques: not a success (below)
     ok &= _num(df, "min_clearance_m").fillna(-1.0) > 0.0
     for j in range(6):
         ratio = _num(df, f"max_tau_{j + 1}") / float(TORQUE_LIMITS[j])

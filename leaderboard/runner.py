@@ -445,11 +445,13 @@ def _cell_row(
 
 
 def plan_units(cells: Sequence[Cell], cfg: RunConfig) -> list[list[Cell]]:
-    """Group ``cells`` into units of work, in the plan's order of each unit's first cell:
-    with ``cfg.batch`` and the default evaluator, the cells that
-    :func:`leaderboard.batched.batch_support` accepts are grouped by
+    """Group ``cells`` into units of work: with ``cfg.batch`` and the default evaluator,
+    the cells that :func:`leaderboard.batched.batch_support` accepts are grouped by
     :func:`leaderboard.batched.batch_key` into batches of at most ``cfg.batch`` cells; every
-    other cell is a unit of its own (the single env)."""
+    other cell is a unit of its own (the single env). The batches come first (each in the
+    plan's order of its first cell), then the single cells in the plan's order: the many
+    cells of the batches are recorded early, and an interrupted run resumed with
+    ``--resume`` has the fast part done. (The CSV is in the plan's order either way.)"""
     if not cfg.batch or cfg.evaluator != DEFAULT_EVALUATOR:
         return [[c] for c in cells]
     from leaderboard.batched import batch_key, batch_support
@@ -467,7 +469,9 @@ def plan_units(cells: Sequence[Cell], cfg: RunConfig) -> list[list[Cell]]:
             open_units[key] = unit
             units.append(unit)
         unit.append(c)
-    return units
+    return [u for u in units if len(u) > 1 or batch_support(u[0]) is None] + [
+        u for u in units if len(u) == 1 and batch_support(u[0]) is not None
+    ]
 
 
 def _failed_row(cell: Cell, error: str) -> dict[str, Any]:

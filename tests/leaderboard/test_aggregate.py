@@ -111,3 +111,60 @@ def test_pareto_mask() -> None:
     )
     mask = ag.pareto_mask(pts, ["err", "tau"], ["clear"])
     assert mask.tolist() == [True, True, True, False, False]
+
+
+def test_success_is_defined_from_the_row_columns() -> None:
+    rows = [
+        _row(),
+        _row(collided=1.0),
+        _row(diverged=1.0),
+        _row(tracking_failed=1.0),
+        _row(status="failed"),
+        _row(min_clearance_m=-0.001),
+        _row(max_tau_2=float(TORQUE_LIMITS[1]) * 1.01),
+        _row(max_tau_2=float(TORQUE_LIMITS[1])),  # saturated at the limit: within it
+        _row(collided=float("nan"), min_clearance_m=float("nan")),  # no metrics: no success
+    ]
+    got = ag.success_flags(pd.DataFrame(rows)).tolist()
+    assert got == [True, False, False, False, False, False, False, True, False]
+
+
+def _tier_rows() -> pd.DataFrame:
+    rows = []
+    for agent, task, kind, fails in (
+        ("smc_mdi1/none", "thesis", "baseline", {"b1", "b2", "b3"}),
+        ("computed_torque/none", "thesis", "baseline", {"b1", "b2", "b3", "n2"}),
+        ("reference/zero_self_motion", "position", "trivial", {"b1", "b2"}),
+        ("learned/x", "position", "sb3", {"b2"}),
+    ):
+        for scen, tier in (("n1", "near"), ("n2", "near"), ("n3", "near"), ("b1", "blocking"),
+                           ("b2", "blocking"), ("b3", "blocking"), ("m1", "nominal")):
+            rows.append(_row(agent=agent, kind=kind, task=task, scenario=scen, tier=tier,
+                             collided=1.0 if scen in fails else 0.0))
+    return pd.DataFrame(rows)
+
+
+def test_task_rankings_rank_each_task_apart_with_tier_strata() -> None:
+    out = ag.task_rankings(_tier_rows(), reps=300)
+    assert set(out) == {"thesis", "position"}
+    th = out["thesis"]["ranking"]
+    assert th["agent"].tolist() == ["smc_mdi1/none", "computed_torque/none"]
+    assert th["success_iqm"].tolist() == pytest.approx([4 / 7, 3 / 7])
+    # strata = tiers: the near tier's 2-of-3 varies under resampling, blocking (all failed)
+    # and nominal (one scenario) do not; the interval holds the point and is not degenerate
+    ct = th.iloc[1]
+    assert ct["success_lo"] < ct["success_iqm"] < ct["success_hi"]
+    assert ct["success_lo"] >= (0 + 0 + 1) / 7 - 1e-12 and ct["success_hi"] <= 5 / 7 + 1e-12
+    assert np.isnan(th.iloc[0]["poi"])  # the base itself
+    assert ct["poi"] < 0.5  # worse than the base on one scenario, equal elsewhere
+    pos = out["position"]["ranking"]
+    assert pos["agent"].tolist() == ["learned/x", "reference/zero_self_motion"]
+    assert pos.iloc[0]["poi"] > 0.5
+    tiers = out["position"]["tiers"]
+    row = tiers[(tiers["agent"] == "learned/x") & (tiers["tier"] == "blocking")].iloc[0]
+    assert row["success"] == pytest.approx(2 / 3) and row["n_scenarios"] == 3
+    assert row["lo"] < row["success"] < row["hi"]
+
+
+def test_rows_without_tier_are_not_ranked_per_task() -> None:
+    assert ag.task_rankings(pd.DataFrame([_row(task="thesis")])) == {}

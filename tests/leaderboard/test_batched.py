@@ -114,7 +114,8 @@ def test_plan_units_groups_by_agent_and_falls_back() -> None:
              for n in names]
     cfg = RunConfig(out_dir=Path("/nonexistent"), batch=2)
     units = plan_units(cells, cfg)
-    assert [len(u) for u in units] == [2, 1, 1, 1, 1]
+    assert [len(u) for u in units] == [2, 1, 1, 1, 1]  # batches first, then single cells
+    assert [u[0].agent.name for u in units] == ["smc_mdi1/none"] * 2 + ["casif1/none"] * 3
     assert {batch_key(c) for c in units[0]} == {batch_key(cells[0])}
     assert plan_units(cells, RunConfig(out_dir=Path("/nonexistent"))) == [[c] for c in cells]
     fake = RunConfig(out_dir=Path("/nonexistent"), batch=64,

@@ -335,3 +335,26 @@ def test_out_that_is_a_file_is_refused(tmp_path: Path, capsys: pytest.CaptureFix
         rc = main(["--quick", "--agent", "smc_mdi1/none", "--jobs", "1", "--out", str(out)])
         assert rc == 2 and "--out" in capsys.readouterr().err
     assert f.read_text() == "keep me"
+
+
+def test_summary_line_counts_failures_as_the_table() -> None:
+    """Regression (issue 14): the summary line said ``0 failed`` while the ranking table
+    listed 3 failed cells (it counted only the cells that raised). It now counts the
+    table's ``failed`` (raised, collided, diverged or lost tracking)."""
+    import pandas as pd
+
+    from leaderboard.__main__ import summary_line
+    from leaderboard.aggregate import aggregate, failed_cells
+    from leaderboard.runner import RunOutcome
+
+    base = {"agent": "a", "kind": "baseline", "controller": "smc_mdi1", "avoidance": "none",
+            "task": "thesis", "scenario": "s", "status": "ok", "max_e_x_mm": 0.1,
+            "min_clearance_m": 0.1, "collided": 0.0, "diverged": 0.0}
+    base.update({f"max_tau_{j}": 1.0 for j in range(1, 7)})
+    rows = [dict(base, seed=i, collided=float(i < 3)) for i in range(5)]
+    df = pd.DataFrame(rows)
+    table_failed = int(aggregate(df, reps=10)["n_failed"].sum())
+    assert table_failed == 3 == int(failed_cells(df).sum())
+    line = summary_line(RunOutcome(rows=[], n_planned=5, n_run=5, n_skipped=0, n_failed=0,
+                                   wall_s=1.0), int(failed_cells(df).sum()), 1.0)
+    assert "3 failed" in line and "0 raised" in line

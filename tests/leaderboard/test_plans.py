@@ -143,6 +143,42 @@ def test_plan_run_reports_the_self_motion_agents(checkpoints: Path, tmp_path: Pa
 def test_make_leaderboard_uses_the_plan() -> None:
     make = (REPO / "Makefile").read_text()
     recipe = make.split("\nleaderboard:")[1].split("\n\n")[0]
-    assert "-m leaderboard --plan thesis --publish" in recipe
+    assert "-m leaderboard --plan tiers --publish" in recipe
     text = build_parser().format_help()
-    assert "--plan" in text and "thesis-position" in text
+    assert "--plan" in text and "thesis-position" in text and "tiers:*" in text
+
+
+def test_tiers_plan_puts_every_agent_on_30_scenarios_of_its_task(checkpoints: Path) -> None:
+    """Plan ``tiers``: the thesis tables part (MuJoCo, version-1 ``thesis``), then every agent
+    on every scenario of its task in the tier set, every tier (selected by tier name from
+    the file), analytic plant, 3 seeds for the stochastic agents only."""
+    from leaderboard.tiers import load_tier_set
+
+    cells, prov, _ = _prepare(["--plan", "tiers", "--out", "/tmp/unused-plan-out"])
+    ts = load_tier_set()
+    tables = [c for c in cells if c.scenario.tier is None]
+    assert {c.scenario.name for c in tables} == {"thesis"}
+    assert {c.scenario.plant for c in tables} == {"mujoco"} and len(tables) == 28
+    tiered = [c for c in cells if c.scenario.tier is not None]
+    assert {c.scenario.plant for c in tiered} == {"analytic"}
+    by_agent: dict[str, set[str]] = {}
+    for c in tiered:
+        assert c.agent.task in (None, c.scenario.task)
+        by_agent.setdefault(c.agent.name, set()).add(c.scenario.name)
+    for name, scen in by_agent.items():
+        task = "position" if name.startswith(("learned/", "reference/")) else "thesis"
+        want = {s.name for s in ts.scenarios if s.task == task}
+        assert scen == want and len(scen) >= 30, name
+    assert "reference/planned_self_motion" in by_agent and "learned/sac_tiny" in by_agent
+    for c in tiered:
+        assert c.seed in ({0, 1, 2} if c.agent.stochastic else {0})
+    n_random = sum(c.agent.name == "trivial/random_self_motion" for c in tiered)
+    assert n_random == 3 * len(by_agent["trivial/random_self_motion"])
+    assert prov["plan"]["tier_set"]["sha256"] == ts.sha256
+    # a tier of the set joins by name: the selection is the set's own list of tiers
+    assert {c.scenario.tier for c in tiered} == {s.tier for s in ts.scenarios}
+
+
+def test_thesis_plan_does_not_get_the_planned_reference(checkpoints: Path) -> None:
+    cells, _, _ = _prepare(["--plan", "thesis", "--out", "/tmp/unused-plan-out"])
+    assert "reference/planned_self_motion" not in {c.agent.name for c in cells}

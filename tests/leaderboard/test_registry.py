@@ -186,3 +186,37 @@ def test_real_sb3_model_round_trip(tmp_path: Path) -> None:
     broken.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
     with pytest.raises(AgentError, match="broken.zip"):
         registry.validate_agent(registry.resolve_agents([str(broken)])[0])
+
+
+def test_planned_reference_replays_proofs_and_is_zero_elsewhere() -> None:
+    """``reference/planned_self_motion``: on a blocking scenario with a proof its actions are
+    the planner's replay (:class:`leaderboard.planned.PlannedSelfMotionPolicy`, an
+    independent object), elsewhere the zero self-motion action."""
+    import gymnasium as gym
+
+    from leaderboard.planned import PlannedSelfMotionPolicy
+    from leaderboard.tiers import load_tier_set
+
+    spec = next(a for a in registry.builtin_agents() if a.name == registry.PLANNED_REFERENCE)
+    assert spec.task == "position" and spec.action_mode == "self_motion"
+    ts = load_tier_set()
+    blocking = next(s for s in ts.tier("blocking") if s.task == "position")
+    near = next(s for s in ts.tier("near") if s.task == "position")
+    for scen, replays in ((blocking, True), (near, False)):
+        env = gym.make(spec.env_id, **dict(scen.env_kwargs(spec.controller), plant="analytic"))
+        obs, _ = env.reset(seed=0)
+        policy = registry.load_policy(spec, seed=0)
+        policy.reset(seed=0)
+        ref = PlannedSelfMotionPolicy()
+        start = np.ones(1, dtype=bool)
+        for _ in range(5):
+            a, _ = policy.predict(obs, episode_start=start)
+            if replays:
+                b, _ = ref.predict(obs, episode_start=start)
+                assert np.array_equal(a, b)
+            else:
+                assert not np.any(a)
+            start = np.zeros(1, dtype=bool)
+            obs, *_ = env.step(a)
+        assert policy.replaying is replays
+        env.close()
