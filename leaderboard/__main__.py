@@ -222,6 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--list", action="store_true", help="list agents and scenarios in detail, then exit"
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument(
+        "--clips",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="render the page's clips (leaderboard.clips, ~1 min; default: on with --publish)",
+    )
     ap.add_argument("--strict", action="store_true", help="exit with status 1 if any cell failed")
     ap.add_argument(
         "--evaluator",
@@ -479,7 +485,7 @@ def prepare(args: argparse.Namespace) -> tuple[list[Cell], dict[str, Any], Any]:
 
 
 def report(
-    out_dir: Path, reps: int, publish: bool, with_figures: bool = True
+    out_dir: Path, reps: int, publish: bool, with_figures: bool = True, clips: bool = False
 ) -> tuple[Any, list[Path]]:
     """Aggregate the CSV in ``out_dir`` and write the report files."""
     import pandas as pd
@@ -496,6 +502,10 @@ def report(
     agg_sm = aggregate(sm, reps=reps) if not sm.empty else None
     if agg_sm is not None:
         atomic_write_text(out_dir / "summary_self_motion.csv", agg_sm.to_csv(index=False))
+    if clips:  # before the page, which shows results/clips/ (leaderboard.clips)
+        from leaderboard.clips import render_clips
+
+        render_clips(out_dir, agg)
     rep = build_report(df, agg, prov, out_dir, with_figures=with_figures, agg_self_motion=agg_sm)
     written = write_report(rep, out_dir, publish_to=PUBLISHED if publish else None)
     return agg, written
@@ -581,7 +591,10 @@ def _run_and_report(
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        agg, written = report(args.out, reps, args.publish, with_figures=not args.no_figures)
+        clips = args.publish and not args.quick if args.clips is None else args.clips
+        agg, written = report(
+            args.out, reps, args.publish, with_figures=not args.no_figures, clips=clips
+        )
     except (RuntimeError, OSError, ResumeError) as exc:
         reason = f"report: {exc}"
         try:

@@ -8,12 +8,9 @@ embeds them as base64 PNGs and needs no other file. Every file is written atomic
 
 from __future__ import annotations
 
-import base64
-import html
 import io
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -23,6 +20,15 @@ import pandas as pd
 
 from leaderboard.aggregate import SCORING_MARKDOWN, fmt_ci
 from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS
+from leaderboard.clips import clips_sections
+from leaderboard.page import (  # the page's building blocks, importable from here too
+    Report,
+    Section,
+    _html_text,  # noqa: F401
+    _inline_md,  # noqa: F401
+    html_table,  # noqa: F401
+    render_html,
+)
 from leaderboard.runner import atomic_write_bytes, atomic_write_text
 from puma_gym.robot.params import INFLUENCE_DISTANCE, TORQUE_LIMITS
 
@@ -78,24 +84,6 @@ def _fmt(x: Any, digits: int = 4) -> str:
     return (
         f"{v:.{digits}g}" if abs(v) < 1 else f"{v:.{max(digits - int(math.log10(abs(v))) - 1, 0)}f}"
     )
-
-
-@dataclass
-class Section:
-    title: str
-    text: str = ""
-    table: pd.DataFrame | None = None
-    figures: list[str] = field(default_factory=list)
-    level: int = 2
-
-
-@dataclass
-class Report:
-    """The built report: sections (shared by Markdown and HTML) and the figure PNGs."""
-
-    sections: list[Section]
-    figures: dict[str, bytes]
-    header: str
 
 
 # ----------------------------------------------------------------------------- tables
@@ -532,6 +520,7 @@ def build_report(
     )
     if not sm_rows.empty:
         sections.append(_self_motion_section(agg_self_motion, df, provenance, sm_figures))
+    sections.extend(clips_sections(out_dir))  # from results/clips/clips.json, if rendered
     sections.append(Section("How the score and ranking are computed", text=SCORING_MARKDOWN))
     front = agg[agg["pareto"]]["agent"].tolist() if not agg.empty else []
     sections.append(
@@ -641,95 +630,6 @@ def render_markdown(report: Report, figure_prefix: str | None = "figures/") -> s
     return "\n".join(out).rstrip() + "\n"
 
 
-def _inline_md(text: str) -> str:
-    """Minimal inline Markdown -> HTML: escape, then `code` and **bold**."""
-    import re
-
-    t = html.escape(text)
-    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
-    t = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", t)
-    return t
-
-
-def _html_text(text: str) -> str:
-    blocks = []
-    for para in text.split("\n\n"):
-        lines = para.splitlines()
-        if lines and all(line.startswith(("* ", "  ")) for line in lines):
-            items, cur = [], ""
-            for line in lines:
-                if line.startswith("* "):
-                    if cur:
-                        items.append(cur)
-                    cur = line[2:]
-                else:
-                    cur += " " + line.strip()
-            items.append(cur)
-            blocks.append("<ul>" + "".join(f"<li>{_inline_md(i)}</li>" for i in items) + "</ul>")
-        else:
-            blocks.append(f"<p>{_inline_md(' '.join(lines))}</p>")
-    return "\n".join(blocks)
-
-
-def html_table(df: pd.DataFrame) -> str:
-    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
-    body = []
-    for _, r in df.iterrows():
-        body.append(
-            "<tr>" + "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in df.columns) + "</tr>"
-        )
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
-
-
-_CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;
-max-width:1200px;padding:0 1em;color:#222}
-h1{font-size:1.6em}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-top:1.6em}
-table{border-collapse:collapse;font-size:.82em;margin:.6em 0 1.2em;display:block;overflow-x:auto}
-th,td{border:1px solid #ccc;padding:3px 7px;text-align:right;white-space:nowrap}
-th{background:#f3f3f3}td:nth-child(2),th:nth-child(2){text-align:left}
-code{background:#f5f5f5;padding:0 3px;border-radius:3px}
-img{max-width:100%;border:1px solid #eee;margin:.4em 0}
-.meta{color:#555;font-size:.9em}
-"""
-
-
-# After load, record how many embedded images decoded (read by the headless-browser test).
-_IMAGE_CHECK = (
-    'window.addEventListener("load",function(){var im=document.images,n=0;'
-    "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0)n++;}"
-    'document.body.setAttribute("data-images-loaded",n+"/"+im.length);});'
-)
-
-
-def render_html(report: Report) -> str:
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        "<title>puma-gym leaderboard</title>",
-        f"<style>{_CSS}</style></head><body>",
-        "<h1>puma-gym leaderboard</h1>",
-        f'<p class="meta">{_inline_md(report.header)}</p>',
-        f'<p class="meta">{_inline_md(REGENERATE)}</p>',
-    ]
-    for s in report.sections:
-        tag = f"h{s.level}"
-        parts.append(f"<{tag}>{html.escape(s.title)}</{tag}>")
-        if s.text:
-            parts.append(_html_text(s.text))
-        if s.table is not None and not s.table.empty:
-            parts.append(html_table(s.table))
-        for f in s.figures:
-            data = base64.b64encode(report.figures[f]).decode("ascii")
-            parts.append(
-                f'<figure><img alt="{html.escape(f)}" src="data:image/png;base64,{data}"></figure>'
-            )
-    parts.append(f"<script>{_IMAGE_CHECK}</script>")
-    parts.append("</body></html>")
-    return "\n".join(parts) + "\n"
-
-
 def write_report(report: Report, out_dir: Path, publish_to: Path | None = None) -> list[Path]:
     """Write LEADERBOARD.md, index.html, figures/*.png (and the published copy)."""
     out_dir = Path(out_dir)
@@ -745,7 +645,7 @@ def write_report(report: Report, out_dir: Path, publish_to: Path | None = None) 
     md = out_dir / "LEADERBOARD.md"
     atomic_write_text(md, render_markdown(report))
     page = out_dir / "index.html"
-    atomic_write_text(page, render_html(report))
+    atomic_write_text(page, render_html(report, regenerate=REGENERATE))
     written += [md, page]
     if publish_to is not None:
         atomic_write_text(publish_to, render_markdown(report, figure_prefix=None))
