@@ -437,6 +437,9 @@ def read_manifest(out_dir: str | Path) -> dict[str, Any] | None:
 def _caption(e: dict[str, Any]) -> str:
     parts = []
     for a in e["agents"]:
+        if a["termination"] == "collision":
+            parts.append(f"`{a['name']}`: collision at {a['end_t_s']:.2f} s")
+            continue
         end = f", ended at {a['end_t_s']:.2f} s ({a['termination']})" if a["termination"] else ""
         parts.append(f"`{a['name']}`: min clearance {100 * a['min_clearance_m']:.1f} cm{end}")
     return f"{e['description']} " + "; ".join(parts) + "."

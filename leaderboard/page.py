@@ -5,7 +5,7 @@ figure names, clips) shared with the Markdown output of :mod:`leaderboard.report
 figure PNGs. :func:`render_html` turns it into one page that works offline:
 
 * no CDN, web font or external script: the CSS and the one small script are inline, the
-  figures are embedded as base64 PNGs, the clips are files under ``results/clips/``
+  figures are embedded as base64 PNGs (palette-compressed, :func:`compact_png`), the clips are files under ``results/clips/``
   referenced by a relative URL (a video cannot be embedded compactly);
 * a table of contents (every level-2 and level-3 section), a short box saying what the
   headline column means;
@@ -33,6 +33,7 @@ __all__ = [
     "Report",
     "render_html",
     "html_table",
+    "compact_png",
     "HEADLINE_NOTE",
 ]
 
@@ -220,9 +221,9 @@ td.hl .ci{font-weight:400}
 code{background:var(--bg2);padding:0 3px;border-radius:3px;font-size:.92em}
 figure{margin:.6em 0}
 img{max-width:100%;height:auto;border:1px solid #eee}
-.clips{display:flex;flex-wrap:wrap;gap:1em}
-.clip{margin:0;max-width:100%}
-.clip video,.clip img{max-width:100%;height:auto;display:block;background:#000}
+.clips{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:1em}
+.clip{margin:0;min-width:0}
+.clip video,.clip img{width:100%;height:auto;display:block;background:#000}
 .clip figcaption{font-size:.85em;color:var(--mute);max-width:40em}
 .clip h4{margin:.2em 0;font-size:.95em}
 """
@@ -238,6 +239,29 @@ _MEDIA_CHECK = (
     'document.body.setAttribute("data-videos-loaded",k+"/"+v.length);}'
     'for(var j=0;j<v.length;j++){v[j].addEventListener("loadeddata",cnt);}cnt();});'
 )
+
+
+def compact_png(data: bytes) -> bytes:
+    """``data`` (a PNG) re-encoded with a 256-colour palette when that is smaller: the page
+    shrinks about 3x and the figures look the same (the report's figures: max channel error
+    20 of 255, on a few anti-aliased edge pixels; mean under 1.2). Not a PNG Pillow can
+    read: returned as is."""
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        im = Image.open(io.BytesIO(data))
+        im.load()
+    except (UnidentifiedImageError, OSError):
+        return data
+    q = im.convert("RGB").quantize(
+        colors=256, method=Image.Quantize.MAXCOVERAGE, dither=Image.Dither.NONE
+    )
+    buf = io.BytesIO()
+    q.save(buf, format="PNG", optimize=True)
+    out = buf.getvalue()
+    return out if len(out) < len(data) else data
 
 
 def _slug(title: str, taken: set[str]) -> str:
@@ -323,7 +347,7 @@ def render_html(report: Report, regenerate: str = "") -> str:
                     f"section {s.title!r} names figure {f!r}, which is not in Report.figures "
                     f"({sorted(report.figures)})"
                 )
-            data = base64.b64encode(report.figures[f]).decode("ascii")
+            data = base64.b64encode(compact_png(report.figures[f])).decode("ascii")
             parts.append(
                 f'<figure><img alt="{html.escape(f)}" src="data:image/png;base64,{data}"></figure>'
             )

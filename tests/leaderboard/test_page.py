@@ -250,3 +250,32 @@ def test_the_probe_sees_broken_elements(fake_page: Path, tmp_path: Path) -> None
     assert any("example.com" in u for u in rec["external"])
     assert any("undefined_fn" in e for e in rec["errors"])
     assert any(e.startswith("resource") for e in rec["errors"])
+
+
+def test_compact_png_keeps_the_figure() -> None:
+    """The palette PNG decodes to the same picture and is smaller; a non-PNG passes unchanged.
+    Bounds: anti-aliased edge pixels take the nearest of 256 colours (on the report's
+    figures max channel error 20 of 255, mean < 1.2): 32 and 1.5 leave a margin, while a
+    wrong palette or a shifted image would give errors near 255 on many pixels."""
+    import io
+
+    from PIL import Image
+
+    from leaderboard.page import compact_png
+    from leaderboard.report import _plt, _png
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3))
+    t = np.linspace(0, 8, 400)
+    for k in range(5):
+        ax.plot(t, np.sin(t + k), label=str(k))
+    ax.legend()
+    ax.grid(alpha=0.3)
+    png = _png(fig)
+    small = compact_png(png)
+    a = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+    b = np.asarray(Image.open(io.BytesIO(small)).convert("RGB"), dtype=int)
+    assert a.shape == b.shape and len(small) < len(png)
+    err = np.abs(a - b).max(axis=2)
+    assert err.max() <= 32 and err.mean() < 1.5
+    assert compact_png(b"not a png") == b"not a png"
