@@ -90,6 +90,7 @@ TARGET_FPS = 12.5
 CRF = 40
 """VP9 constant quality (0-63, higher: smaller); 40 keeps an 8 s clip near 200 kB."""
 MAX_MANIFEST_BYTES = 1_000_000
+MAX_SUMMARY_BYTES = 50_000_000
 _CLIP_FILE = re.compile(rf"{CLIP_DIR}/[A-Za-z0-9][A-Za-z0-9._-]*\.webm")
 CLIPS_TITLE = "Clips: base controller vs learned agent (position task)"
 COLORS = ("#d62728", "#1f77b4")  # base, learned (as in the plot's legend)
@@ -328,7 +329,7 @@ def best_learned(agg: pd.DataFrame | None, headline: str = HEADLINE_COLUMN) -> s
     return str(sub.sort_values("_h", ascending=False, kind="stable")["agent"].iloc[0])
 
 
-def _default_learned(checkpoint_dir: Path | None = None) -> str:
+def _default_learned(checkpoint_dir: Path | None = None) -> str | None:
     from leaderboard import registry
 
     learned = [
@@ -336,12 +337,17 @@ def _default_learned(checkpoint_dir: Path | None = None) -> str:
         for a in registry.shipped_agents(checkpoint_dir)
         if a.task == "position" and a.action_mode == "self_motion"
     ]
-    if not learned:
-        raise ValueError(
-            "no learned position-task agent is shipped (agents/checkpoints/ is empty): "
-            "no clip to render; pass --agent NAME"
-        )
-    return learned[0]
+    return learned[0] if learned else None
+
+
+def _skip(out: Path, reason: str) -> dict[str, Any]:
+    """Write a manifest without clips that says why (the page shows the reason)."""
+    print(f"warning: no clips: {reason}", file=sys.stderr)
+    for old in out.glob("*.webm"):
+        old.unlink()
+    manifest = {"format": FORMAT, "clips": [], "skipped": reason}
+    atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=1) + "\n")
+    return manifest
 
 
 def render_clips(
@@ -371,6 +377,12 @@ def render_clips(
         if learned is None:
             learned = _default_learned(checkpoint_dir)
             source = "first shipped learned agent (no learned agent in the run's aggregate)"
+        if learned is None:
+            return _skip(out, "no learned position-task agent is shipped (agents/checkpoints/)")
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        return _skip(out, "imageio-ffmpeg is not installed (pip install imageio-ffmpeg)")
     specs = [_agent(BASE_AGENT, checkpoint_dir), _agent(learned, checkpoint_dir)]
     entries = []
     for name in scenarios:
@@ -454,6 +466,8 @@ def clips_sections(out_dir: str | Path) -> list[Section]:
         return [Section(CLIPS_TITLE, text=f"The clip manifest cannot be read: {exc}")]
     if doc is None:
         return []
+    if doc.get("skipped"):
+        return [Section(CLIPS_TITLE, text=f"No clips: {doc['skipped']}.")]
     refs, missing = [], []
     try:
         for e in doc["clips"]:
@@ -515,7 +529,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     summary = args.out / "summary.csv"
-    agg = pd.read_csv(summary) if summary.is_file() and args.agent is None else None
+    agg = None
+    if summary.is_file() and args.agent is None:
+        if summary.stat().st_size > MAX_SUMMARY_BYTES:
+            print(f"error: {summary} is larger than {MAX_SUMMARY_BYTES} bytes", file=sys.stderr)
+            return 2
+        agg = pd.read_csv(summary)
     try:
         man = render_clips(
             args.out,
@@ -530,7 +549,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for e in man["clips"]:
         print(f"{e['file']}: {e['frames']} frames, {e['bytes'] / 1e3:.0f} kB")
-    print(f"clips of {man['learned']} in {man['wall_s']:.1f} s")
+    if not man.get("skipped"):
+        print(f"clips of {man['learned']} in {man['wall_s']:.1f} s")
     from leaderboard.runner import CSV_NAME
 
     if not args.no_page and (args.out / CSV_NAME).is_file():

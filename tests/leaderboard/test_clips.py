@@ -140,6 +140,18 @@ def test_unknown_scenario_and_agent_are_named() -> None:
     assert clips.clips_sections(Path("/nonexistent")) == []
 
 
+def test_no_learned_agent_gives_a_page_note_not_a_failure(tmp_path: Path) -> None:
+    empty = tmp_path / "checkpoints"
+    empty.mkdir()
+    (tmp_path / "clips").mkdir()
+    (tmp_path / "clips" / "old.webm").write_bytes(b"stale")
+    man = clips.render_clips(tmp_path, checkpoint_dir=empty)
+    assert man["clips"] == [] and "no learned position-task agent" in man["skipped"]
+    assert not (tmp_path / "clips" / "old.webm").exists()  # no stale clip left behind
+    (section,) = clips.clips_sections(tmp_path)
+    assert section.clips == [] and section.text.startswith("No clips: no learned")
+
+
 @pytest.mark.slow
 def test_the_clip_set_with_a_shipped_agent(tmp_path: Path) -> None:
     """What ``python -m leaderboard.clips`` renders: whole episodes, a learned agent."""
