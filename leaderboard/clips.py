@@ -165,10 +165,12 @@ def record(
 
     if not 0 < fps <= 60:
         raise ValueError(f"fps must be in (0, 60], got {fps!r}")
-    render_kw = {"render_mode": "rgb_array", "width": size[0], "height": size[1]} if render else {}
-    env = gym.make(spec.env_id, **env_kwargs(spec, scenario, seed), **render_kw)
+    kw: dict[str, Any] = env_kwargs(spec, scenario, seed)
+    if render:
+        kw.update(render_mode="rgb_array", width=size[0], height=size[1])
+    env = gym.make(spec.env_id, **kw)
     try:
-        base = env.unwrapped
+        base: Any = env.unwrapped  # Puma560AvoidEnv
         step_dt = float(base.control_dt * base.action_repeat)
         every = max(1, round(1.0 / (fps * step_dt)))
         policy = load_policy(spec, seed=seed)
@@ -247,7 +249,7 @@ def _label(frame: NDArray[np.uint8], lines: list[str], color: str) -> NDArray[np
 
     im = Image.fromarray(frame)
     d = ImageDraw.Draw(im)
-    y = 3
+    y: float = 3
     for i, text in enumerate(lines):
         box = d.textbbox((4, y), text)
         d.rectangle((box[0] - 2, box[1] - 1, box[2] + 2, box[3] + 1), fill=(255, 255, 255))
