@@ -233,6 +233,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--list", action="store_true", help="list agents and scenarios in detail, then exit"
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument(
+        "--clips",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="render the page's clips (leaderboard.clips, ~1 min; default: on with --publish)",
+    )
     ap.add_argument("--strict", action="store_true", help="exit with status 1 if any cell failed")
     ap.add_argument(
         "--evaluator",
@@ -565,10 +571,12 @@ def report(
     publish: bool,
     with_figures: bool = True,
     timings: dict[str, float] | None = None,
+    clips: bool = False,
 ) -> tuple[Any, list[Path], dict[str, Any], Any]:
-    """Aggregate the CSV in ``out_dir`` and write the report files. Returns the score
-    aggregate, the files written, the per-task tier rankings ({} without tier rows) and
-    the rows. ``timings`` (s, filled in): how long the parts took, shown in the report."""
+    """Aggregate the CSV in ``out_dir`` and write the report files (with ``clips``, first
+    the clips of results/clips/, which the page shows: leaderboard.clips). Returns the
+    score aggregate, the files written, the per-task tier rankings ({} without tier rows)
+    and the rows. ``timings`` (s, filled in): how long the parts took, shown in the report."""
     timings = timings if timings is not None else {}
     import pandas as pd
 
@@ -596,6 +604,10 @@ def report(
         atomic_write_text(out_dir / "summary_self_motion.csv", agg_sm.to_csv(index=False))
     if timings.get("cells_s") is not None:
         prov["timings_s"] = {k: round(v, 1) for k, v in timings.items()}
+    if clips:  # before the page, which shows results/clips/ (leaderboard.clips)
+        from leaderboard.clips import render_clips
+
+        render_clips(out_dir, agg)
     rep = build_report(
         df, agg, prov, out_dir, with_figures=with_figures, agg_self_motion=agg_sm, tiers=tiers
     )
@@ -686,8 +698,14 @@ def _run_and_report(
         return 2
     timings = {"plan_s": t_cells - t0, "cells_s": time.perf_counter() - t_cells}
     try:
+        clips = args.publish and not args.quick if args.clips is None else args.clips
         agg, written, tiers, df = report(
-            args.out, reps, args.publish, with_figures=not args.no_figures, timings=timings
+            args.out,
+            reps,
+            args.publish,
+            with_figures=not args.no_figures,
+            timings=timings,
+            clips=clips,
         )
     except (RuntimeError, OSError, ResumeError) as exc:
         reason = f"report: {exc}"
