@@ -270,6 +270,13 @@ class Scenario:
         return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
+OWN_HORIZON = 2**31 - 1
+"""``max_episode_steps`` the leaderboard passes to ``gym.make``: the env truncates itself at
+the end of its trajectory, and the id's registered limit (its default episode, e.g. 200
+actions of 40 steps for the self-motion ids) would cut an agent with another action repeat
+short (the planned reference's 10-step actions ended at 2 s of 8)."""
+
+
 @dataclass(frozen=True)
 class AgentSpec:
     """An agent of the leaderboard (see ``leaderboard.registry``).

@@ -25,8 +25,8 @@ learned agent is the learned agent with the highest :data:`HEADLINE_COLUMN` in t
 aggregate (``<out>/summary.csv``), or the one named with ``--agent``; without either, the
 first shipped ``learned/*`` agent.
 
-Run: ``python -m leaderboard.clips --out results`` (then the page is rebuilt from the run
-in ``results``), or ``python -m leaderboard --clips`` (on by default with ``--publish``,
+Run: ``python -m leaderboard.clips --out results`` (the page shows them at its next build:
+the run's command again with ``--resume``), or ``python -m leaderboard --clips`` (on by default with ``--publish``,
 i.e. ``make leaderboard``).
 """
 
@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from leaderboard.cells import OWN_HORIZON
 from leaderboard.page import ClipRef, Section
 from leaderboard.runner import atomic_write_bytes, atomic_write_text
 
@@ -168,7 +169,7 @@ def record(
     kw: dict[str, Any] = env_kwargs(spec, scenario, seed)
     if render:
         kw.update(render_mode="rgb_array", width=size[0], height=size[1])
-    env = gym.make(spec.env_id, **kw)
+    env = gym.make(spec.env_id, max_episode_steps=OWN_HORIZON, **kw)
     try:
         base: Any = env.unwrapped  # Puma560AvoidEnv
         step_dt = float(base.control_dt * base.action_repeat)
@@ -515,7 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m leaderboard.clips",
         description="Render the leaderboard page's clips (base controller vs best learned "
-        "agent on the position task) and rebuild the page.",
+        "agent on the position task) into OUT/clips/; the page shows them at its next build.",
     )
     ap.add_argument("--out", type=Path, default=Path("results"), help="the run's folder")
     ap.add_argument("--agent", default=None, help="learned agent (default: best in the run)")
@@ -524,7 +525,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-time", type=float, default=None, help="stop each episode (s)")
-    ap.add_argument("--no-page", action="store_true", help="do not rebuild index.html")
     return ap
 
 
@@ -553,13 +553,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{e['file']}: {e['frames']} frames, {e['bytes'] / 1e3:.0f} kB")
     if not man.get("skipped"):
         print(f"clips of {man['learned']} in {man['wall_s']:.1f} s")
-    from leaderboard.runner import CSV_NAME
-
-    if not args.no_page and (args.out / CSV_NAME).is_file():
-        from leaderboard.__main__ import DEFAULT_REPS, report
-
-        report(args.out, DEFAULT_REPS, publish=False)
-        print(f"rebuilt {args.out / 'index.html'}")
+    # the page is rebuilt by the leaderboard's own CLI (importing it here would make a cycle
+    # leaderboard.__main__ -> clips -> leaderboard.__main__)
+    print(
+        "the page shows these clips at its next build: run the same `python -m leaderboard` "
+        f"command again with --resume --out {args.out} (no cell is rerun)"
+    )
     return 0
 
 

@@ -36,7 +36,7 @@ from agents.evaluate import (
 )
 from agents.residual import TASK_PRESETS
 from leaderboard.aggregate import row_scores
-from leaderboard.cells import METRIC_COLUMNS, AgentSpec, Cell, CellResult
+from leaderboard.cells import METRIC_COLUMNS, OWN_HORIZON, AgentSpec, Cell, CellResult
 from leaderboard.scenarios import load_scenarios
 from puma_gym.rollout import run_episode
 
@@ -51,7 +51,7 @@ def run_cell(cell: Cell) -> CellResult:
     from leaderboard.registry import load_policy
 
     kwargs = cell.env_kwargs()
-    env = gym.make(cell.env_id, **kwargs)
+    env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **kwargs)
     try:
         spec = cell.agent
         if spec.kind == "baseline":
@@ -128,7 +128,7 @@ def agent_rows(
         if not spec.accepts(sc):
             continue
         cell = Cell(spec, sc, seed)
-        env = gym.make(cell.env_id, **cell.env_kwargs())
+        env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.env_kwargs())
         try:
             agent.check_env(env)
             row = derived_metrics(run_episode(env, policy, seed).recorder.summary())

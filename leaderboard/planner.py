@@ -86,13 +86,26 @@ N_COEF = 8
 STEP_DT = 0.01
 """Env-step period (s) of the self-motion env (control_dt 1 ms x action_repeat 10)."""
 
+PLAN_INTERFACE: dict[str, Any] = {
+    "action_repeat": 10,
+    "self_motion_hold": "zero_order",
+    "self_motion_scale": 0.5,
+    "reference_mode": "clik",
+}
+"""The self-motion interface the plans are made and verified in (``STEP_DT`` = 10 control
+steps, the input held between them): the env's generic self-motion defaults, written out
+because the registered self-motion ids now default to the agents' interface (40 steps,
+first-order hold, ``puma_gym.SELF_MOTION_INTERFACE``), in which a replayed plan would be
+another motion. Everything that runs a plan passes these (a test holds them to
+``STEP_DT`` and the env's defaults)."""
+
 TARGET_CLEARANCE = 0.005
 """Planned minimum capsule clearance (m) the search aims for. The margin over 0 absorbs the
 closed loop's tracking of q*, which is far smaller: verified clearances match the planned
 ones to ~0.1 mm (smc_mdi1 tracks its joint reference to ~1e-6 rad)."""
 
-SELF_MOTION_SCALE = 0.5
-"""rad/s per unit action: the env's default ``self_motion_scale`` (the replay clips |a| <= 1)."""
+SELF_MOTION_SCALE = float(PLAN_INTERFACE["self_motion_scale"])
+"""rad/s per unit action: the plans' ``self_motion_scale`` (the replay clips |a| <= 1)."""
 
 ACCEL_LIMIT = 2.0
 """Largest planned self-motion joint acceleration (rad/s^2) without penalty."""

@@ -67,6 +67,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS, TASKS, AgentSpec
+from leaderboard.planner import PLAN_INTERFACE
 
 __all__ = [
     "BEST_BASE_CONTROLLER",
@@ -217,6 +218,9 @@ def _register_builtins() -> None:
             action_mode="self_motion",
             task="position",
             env_id=REDUNDANT_ENV_ID,
+            # the plans' own interface, not the id's default (the agents'): a plan replayed
+            # at another action rate or hold is another motion
+            env_kwargs=dict(PLAN_INTERFACE),
             description="the planner's proof replayed on blocking scenarios with a stored "
             f"proof, zero self-motion elsewhere ({BEST_BASE_CONTROLLER}, position task)",
         )

@@ -28,7 +28,7 @@ from typing import Any
 
 import pandas as pd
 
-from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS, Cell
+from leaderboard.cells import AVOIDANCE_METHODS, CONTROLLERS, OWN_HORIZON, Cell
 from leaderboard.registry import resolve_agents
 from leaderboard.runner import RunConfig, atomic_write_text, run_cells
 from leaderboard.scenarios import load_scenarios, select_scenarios
@@ -98,7 +98,7 @@ def run_reading_cell(cell: Cell, reading: Reading) -> tuple[dict[str, Any], pd.D
     from leaderboard.evaluate import QUICK_DURATION_S
     from puma_gym.rollout import run_episode
 
-    env = gym.make(cell.env_id, **cell.env_kwargs(), reading=reading)
+    env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.env_kwargs(), reading=reading)
     try:
         base = env.unwrapped
         policy = baselines.make(

@@ -528,6 +528,7 @@ def _collides(scen: TierScenario) -> bool:
 def _self_motion_kwargs(scen: TierScenario) -> dict[str, Any]:
     kw = scen.env_kwargs(planner.BASE_CONTROLLER)
     kw.update(action_mode="self_motion", base_controller=planner.BASE_CONTROLLER)
+    kw.update(planner.PLAN_INTERFACE)
     return kw
 
 

@@ -692,6 +692,6 @@ class ScenarioSampler:
             else:
                 name = "obstacle_radius_range: the sampled radius, with the obstacle centre"
             raise ValueError(f"{name} {np.round(centre, 6).tolist()} {problem}")
-        path = MovingObstacle.static(centre, radius) if moving else None
+        rest = MovingObstacle.static(centre, radius) if moving else None
         return Scenario(centre=centre, payload=payload, mismatch=mismatch, radius=radius,
-                        path=path)
+                        path=rest)

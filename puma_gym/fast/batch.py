@@ -193,7 +193,10 @@ class BatchKernel:
                 f"{type(stack.controller).__name__} / {type(stack.avoidance).__name__}"
             )
         if sk.cpack.kind == CTRL_SMC and sk.cpack.ci[3] != 0:
-            raise NotImplementedError("the batched self-motion mode runs non-adaptive SMC only")
+            raise NotImplementedError(
+                "the batched self-motion mode has no adaptive sliding-mode law (MDI2, MDD2): "
+                "non-adaptive SMC, computed torque and CASIF only"
+            )
         if not sk.rk.use_sampler:
             raise NotImplementedError(
                 "the batched self-motion mode needs a puma_gym.task.trajectory.Trajectory"

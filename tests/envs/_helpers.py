@@ -34,9 +34,18 @@ def short_trajectory(duration: float = 0.2, dx: float = 0.005) -> Trajectory:
 SHORT = short_trajectory()
 
 
+SHORT_ACTION_REPEAT = 10
+"""Inner steps per action of a self-motion env on :data:`SHORT` (unless a test gives its
+own): the ids' default, 40 (puma_gym.SELF_MOTION_INTERFACE), leaves 5 actions in 0.2 s,
+fewer than the tests that step a short episode need."""
+
+
 def make(env_id: str = "Puma560Avoid-v0", **kwargs: Any) -> gym.Env:
-    """``gym.make`` with the short trajectory unless one is given."""
+    """``gym.make`` with the short trajectory unless one is given (and, for the self-motion
+    ids on it, :data:`SHORT_ACTION_REPEAT` unless the test gives ``action_repeat``)."""
     kwargs.setdefault("trajectory", SHORT)
+    if env_id != "Puma560Avoid-v0" and kwargs["trajectory"] is SHORT:
+        kwargs.setdefault("action_repeat", SHORT_ACTION_REPEAT)
     return gym.make(env_id, **kwargs)
 
 

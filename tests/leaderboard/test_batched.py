@@ -45,7 +45,10 @@ def _early_blocking(task: str, n: int) -> list[str]:
 # step. That start transient decays to rounding within 0.3 s (measured: 2e-4 mm at 0.1 s,
 # 3e-10 mm at 0.2 s, 1e-13 mm at 0.3 s), so a baseline's traces are compared from
 # TRANSIENT_S on, its outcome and distance minima over the whole episode. 1e-6 (m, N m, mm)
-# is far below any table digit and above the rounding drift.
+# is far below any table digit and above the rounding drift; traces are compared relative to
+# their scale (max(1, |value|)): a learned agent's batch predict rounds differently from its
+# single predict, and over a full episode that drifts a 100 N m torque by 1.5e-6 N m (1.5e-8
+# relative, measured on learned/ppo_redundant_s0).
 TOL = 1e-6
 TRANSIENT_S = 0.3
 MINIMA = ("min_clearance_m", "min_D2_m", "min_D3_m", "duration_s")
@@ -68,7 +71,8 @@ def _compare(cells: list[Cell]) -> None:
         times = [t for t in bt.index if t >= (TRANSIENT_S if baseline else 0.0) and t in st.index]
         assert len(times) > 10
         for col in TRACE_COLUMNS:
-            diff = np.abs(st.loc[times, col].to_numpy() - bt.loc[times, col].to_numpy())
+            a, b = st.loc[times, col].to_numpy(), bt.loc[times, col].to_numpy()
+            diff = np.abs(a - b) / np.maximum(1.0, np.abs(a))
             assert diff.max() < TOL, (cell.key, col, diff.max())
 
 
@@ -98,9 +102,10 @@ def test_batched_cells_equal_single_env_on_every_kind() -> None:
 def test_batch_support_is_one_check_with_a_reason() -> None:
     sc = _scenario("near-thesis-01")
     assert batch_support(Cell(AGENTS["smc_mdi1/none"], sc, 0)) is None
+    assert batch_support(Cell(AGENTS["casif1/none"], sc, 0)) is None  # compiled since issue 16
     for agent, words in (
         ("smc_mdi2/none", "adaptive"),
-        ("casif1/none", "compiled controller"),
+        ("smc_mdd2/repulsive_torques", "adaptive"),
     ):
         reason = batch_support(Cell(AGENTS[agent], sc, 0))
         assert reason is not None and words in reason, reason
@@ -110,12 +115,12 @@ def test_batch_support_is_one_check_with_a_reason() -> None:
 
 def test_plan_units_groups_by_agent_and_falls_back() -> None:
     names = ["near-thesis-01", "near-thesis-02", "near-thesis-03"]
-    cells = [Cell(AGENTS[a], _scenario(n), 0) for a in ("smc_mdi1/none", "casif1/none")
+    cells = [Cell(AGENTS[a], _scenario(n), 0) for a in ("smc_mdi1/none", "smc_mdi2/none")
              for n in names]
     cfg = RunConfig(out_dir=Path("/nonexistent"), batch=2)
     units = plan_units(cells, cfg)
     assert [len(u) for u in units] == [2, 1, 1, 1, 1]  # batches first, then single cells
-    assert [u[0].agent.name for u in units] == ["smc_mdi1/none"] * 2 + ["casif1/none"] * 3
+    assert [u[0].agent.name for u in units] == ["smc_mdi1/none"] * 2 + ["smc_mdi2/none"] * 3
     assert {batch_key(c) for c in units[0]} == {batch_key(cells[0])}
     assert plan_units(cells, RunConfig(out_dir=Path("/nonexistent"))) == [[c] for c in cells]
     fake = RunConfig(out_dir=Path("/nonexistent"), batch=64,

@@ -155,7 +155,7 @@ def test_no_learned_agent_gives_a_page_note_not_a_failure(tmp_path: Path) -> Non
 @pytest.mark.slow
 def test_the_clip_set_with_a_shipped_agent(tmp_path: Path) -> None:
     """What ``python -m leaderboard.clips`` renders: whole episodes, a learned agent."""
-    assert clips.main(["--out", str(tmp_path), "--no-page"]) == 0
+    assert clips.main(["--out", str(tmp_path)]) == 0
     man = clips.read_manifest(tmp_path)
     assert man is not None and man["learned"].startswith("learned/")
     assert [e["scenario"] for e in man["clips"]] == list(clips.CLIP_SCENARIOS)

@@ -210,6 +210,17 @@ def test_vectorised_ik_matches_ik_pose_and_realises_the_task() -> None:
     assert np.allclose(q[0], nom.q_d[0], atol=1e-12)  # starts at the start configuration
 
 
+def test_plan_interface_is_the_generic_self_motion_default() -> None:
+    """The plans' interface is what ``Puma560Avoid-v0`` in self-motion mode defaults to
+    (the tiers were generated and verified there) and matches ``STEP_DT``."""
+    from puma_gym.envs.config import EnvConfig
+
+    cfg = EnvConfig.from_kwargs(action_mode="self_motion")
+    for key, value in planner.PLAN_INTERFACE.items():
+        assert getattr(cfg, key) == value, key
+    assert planner.PLAN_INTERFACE["action_repeat"] * cfg.control_dt == pytest.approx(planner.STEP_DT)
+
+
 def test_nominal_run_is_the_env_run() -> None:
     """The planner's nominal run is the arm's motion in the env with a zero input: the
     measured q follows it to 1e-5 rad (measured 3.6e-7 rad over the whole episode: the base
@@ -219,7 +230,7 @@ def test_nominal_run_is_the_env_run() -> None:
     import puma_gym  # noqa: F401
 
     nom = planner.nominal_run("position")
-    env = gym.make("Puma560AvoidRedundant-v0")
+    env = gym.make("Puma560AvoidRedundant-v0", **planner.PLAN_INTERFACE)
     env.reset(seed=0)
     for k in range(1, 201):
         _, _, term, trunc, info = env.step(np.zeros(6, np.float32))

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 import puma_gym  # noqa: F401  (registers the ids)
-from tests.envs._helpers import short_trajectory  # noqa: F401  (re-exported)
+from tests.envs._helpers import SHORT_ACTION_REPEAT, short_trajectory  # noqa: F401  (re-exported)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -31,10 +31,20 @@ SHORT = short_trajectory()
 
 
 def make(env_id: str = "Puma560Avoid-v0", **kwargs: Any) -> gym.Env:
-    """``gym.make`` on the analytic plant and the short trajectory unless told otherwise."""
+    """``gym.make`` on the analytic plant and the short trajectory unless told otherwise
+    (self-motion ids on it: :data:`SHORT_ACTION_REPEAT` inner steps per action)."""
     kwargs.setdefault("plant", "analytic")
     kwargs.setdefault("trajectory", SHORT)
-    return gym.make(env_id, **kwargs)
+    return gym.make(env_id, **{**batched_kwargs(env_id), **kwargs})
+
+
+def batched_kwargs(env_id: str) -> dict[str, Any]:
+    """What the batched env class needs to be ``env_id`` on :data:`SHORT`: the id's
+    registered kwargs (the self-motion ids' interface) with :data:`SHORT_ACTION_REPEAT`."""
+    kw = dict(gym.spec(env_id).kwargs)
+    if kw.get("action_mode") == "self_motion":
+        kw["action_repeat"] = SHORT_ACTION_REPEAT
+    return kw
 
 
 def actions(n: int, seed: int = 1, scale: float = 0.05, num_envs: int | None = None) -> np.ndarray:

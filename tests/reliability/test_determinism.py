@@ -33,7 +33,9 @@ from tests.reliability._helpers import (
     REPO,
     SEED,
     SHORT,
+    SHORT_ACTION_REPEAT,
     actions,
+    batched_kwargs,
     continue_rollout,
     digest,
     first_difference,
@@ -75,8 +77,9 @@ def test_vector_env_matches_the_single_env(env_id: str, plant: str, mode: str) -
     acts = actions(N_STEPS[env_id], scale=0.3, num_envs=2)
     acts[:, 0] = _acts(env_id)  # env 0 gets the single env's actions
     single = rollout(make(env_id, plant=plant, **RANDOMISED), SEED, acts[:, 0], with_info=False)
+    repeat = {"action_repeat": SHORT_ACTION_REPEAT} if env_id != "Puma560Avoid-v0" else {}
     vec = gym.make_vec(env_id, num_envs=2, vectorization_mode=mode, plant=plant,
-                       trajectory=SHORT, **RANDOMISED)
+                       trajectory=SHORT, **repeat, **RANDOMISED)
     try:
         got = vector_rollout_env0(vec, SEED, acts)
     finally:
@@ -99,7 +102,7 @@ BATCHED_CONFIGS = [c for c in CONFIGS if c[1] == "analytic"]  # the batched env'
 @pytest.mark.parametrize(("env_id", "plant"), BATCHED_CONFIGS, ids=[f"{e}/{p}" for e, p in BATCHED_CONFIGS])
 def test_batched_env_is_run_to_run_bitwise_and_close_to_the_single_env(env_id: str, plant: str) -> None:
     cls = _batched()
-    mode = {"action_mode": "self_motion"} if "SelfMotion" in env_id else {}
+    mode = batched_kwargs(env_id)
     acts = actions(N_STEPS[env_id], scale=0.3, num_envs=2)
     acts[:, 0] = _acts(env_id)
     runs = []
@@ -137,7 +140,7 @@ def test_batched_env_matches_the_single_env_to_rounding(env_id: str, plant: str)
     same terminated/truncated flags) and the fields of :data:`BATCHED_BITWISE_FIELDS`;
     everything else agrees to :data:`BATCHED_OBS_ATOL` / :data:`BATCHED_REWARD_ATOL`."""
     cls = _batched()
-    mode = {"action_mode": "self_motion"} if "SelfMotion" in env_id else {}
+    mode = batched_kwargs(env_id)
     acts = actions(N_STEPS[env_id], scale=0.3, num_envs=2)
     acts[:, 0] = _acts(env_id)
     env = make(env_id, plant=plant, **RANDOMISED)
