@@ -23,8 +23,11 @@
   </visual>
 
   <asset>
-    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512"
-             height="3072"/>
+    <!-- 64 x 6*64 texels: a smooth gradient needs no more (the texture filter interpolates),
+         and the texture is part of every pickled model and data (512 x 3072 made a pickled
+         env 10 MB, this 0.9 MB) -->
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="64"
+             height="384"/>
     <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4"
              rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
     <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5"

@@ -230,3 +230,16 @@ def test_a_leaderboard_cell_is_reproducible() -> None:
     keep = [k for k in a.row if "wall" not in k]
     assert {k: a.row[k] for k in keep} == {k: b.row[k] for k in keep}
     assert a.traces is not None and a.traces.equals(b.traces)
+
+
+PICKLE_MAX_BYTES = 2_000_000
+"""A pickled env (MuJoCo plant, mid-episode) stays small: measured 0.93 MB, of which the
+MjModel 0.37 MB and the MjData (which carries its own model copy) 0.54 MB; a skybox texture of
+512 x 3072 texels once made it 10 MB (issue 17)."""
+
+
+def test_a_pickled_env_is_small() -> None:
+    env = make("Puma560Avoid-v0", plant="mujoco")
+    env.reset(seed=SEED)
+    env.step(np.zeros(6, dtype=np.float32))
+    assert len(pickle.dumps(env)) < PICKLE_MAX_BYTES
