@@ -563,8 +563,10 @@ class ResidualAgent:
 
 
 def _expected_shapes(
-    env: Any = None, task: str | None = None
+    env: Any = None, task: str | None = None, moving: bool = False
 ) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+    """(observation, action) shapes of ``env``, or of ``task``'s layout (``moving``: with
+    the obstacle velocity block, an agent whose interface has ``moving_obstacle=True``)."""
     if env is not None:
         return (
             tuple(env.observation_space.shape or ()),
@@ -574,7 +576,7 @@ def _expected_shapes(
         from puma_gym.envs.puma560_avoid import ObservationLayout
         from puma_gym.robot.kinematics import task_dim
 
-        return (ObservationLayout(task_dim(task)).size,), (6,)
+        return (ObservationLayout(task_dim(task), moving).size,), (6,)
     return None
 
 
@@ -676,7 +678,8 @@ def load_agent(
     if low is None or high is None or low.shape != act_shape or high.shape != act_shape:
         raise CheckpointError(f"checkpoint {model_path}: unreadable action-space bounds")
     if env is not None or task is not None:
-        expected = _expected_shapes(env, task)
+        moving = (cfg.get("env_kwargs") or {}).get("moving_obstacle") is True
+        expected = _expected_shapes(env, task, moving)
         assert expected is not None
         if obs_shape != expected[0]:
             where = "this env" if env is not None else f"task {task!r}"

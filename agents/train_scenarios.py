@@ -1,10 +1,15 @@
 """The training distribution over the scenario tiers (issue 14 item 3): a seeded pool file.
 
-``python -m agents.train_scenarios --out agents/pools/train_pool_v1.json`` draws a pool of
+``python -m agents.train_scenarios --out agents/pools/train_pool_v2.json`` draws a pool of
 reset-option mappings for the position task (``--task redundant``) by the same stated
 procedure as the evaluation tiers (:mod:`leaderboard.tiers`: its ``near``/``mismatch``
-acceptance test and its ``blocking`` placement are imported, not copied) with another seed
-(:data:`GENERATOR`), and ``--check FILE`` verifies a file's hash and disjointness.
+acceptance test, its ``blocking`` placement and its ``moving_obstacle`` path draw are
+imported, not copied) with another seed (:data:`GENERATOR`), and ``--check FILE`` verifies
+a file's hash and disjointness. ``--version 1`` draws the version-1 pool
+(``agents/pools/train_pool_v1.json``, no moving obstacle; :data:`GENERATORS`): the
+version-2 pool is the version-1 entries plus the moving entries, drawn from their own
+generator (``default_rng([seed, 5])``, 5 the tier's index in ``leaderboard.tiers.TIERS``,
+as the evaluation tier does), so the static draws are unchanged.
 
 What differs from the evaluation tiers, and why:
 
@@ -18,15 +23,26 @@ What differs from the evaluation tiers, and why:
   the dynamic replay. **Only placements the planner solves are kept** (the evaluation tier's
   definition: an obstacle self-motion can clear); the unsolved ones are counted in the
   report;
-* every pool obstacle centre is at least :data:`MIN_DISTANCE_TO_EVAL` from every obstacle
-  centre of the evaluation set (``leaderboard/scenarios_v2.json``) of the same task
-  (checked at generation and by ``--check``).
+* moving obstacle (version 2): the tier's own candidate draw
+  (``leaderboard.tiers._moving_candidate``, its ``GENERATOR["moving_obstacle"]`` parameters:
+  a minimum-jerk line crossing link 3's nominal path, peak speed <= 0.3 m/s, clear of the
+  arm at t = 0, kinematic collision on the nominal run) and its acceptance test (the base
+  controller without avoidance collides in a single-env run on the analytic plant,
+  ``leaderboard.tiers._zero_action_run``); no solvability proof (the tier has none);
+* every pool obstacle centre (a moving entry: its position at t = 0) is at least
+  :data:`MIN_DISTANCE_TO_EVAL` from every obstacle centre of the evaluation set
+  (``leaderboard/scenarios_v2.json``) of the same task, and every moving path is held out
+  from every moving scenario of the evaluation set by :data:`MIN_PATH_DISTANCE_TO_EVAL`
+  (:func:`path_distance`: the largest distance between the two sphere centres at the same
+  time over the episode; checked at generation and by ``--check``).
 
 The file (format :data:`POOL_FORMAT`) holds ``entries`` (name, tier, ``options``: the env's
-reset options ``obstacle_centre``, ``obstacle_radius`` and for ``mismatch`` ``payload`` and
-``mismatch``), the generator, the report and its own SHA-256 (canonical JSON without the
-``sha256`` key, as the scenario sets). :func:`load_pool` returns the options, the sequence
-the env's ``scenario_pool`` draws from uniformly per episode.
+reset options ``obstacle_centre``, ``obstacle_radius``, for ``mismatch`` ``payload`` and
+``mismatch``, for ``moving_obstacle`` only ``obstacle_path``), the generator, the report and
+its own SHA-256 (canonical JSON without the ``sha256`` key, as the scenario sets).
+:func:`load_pool` returns the options, the sequence the env's ``scenario_pool`` draws from
+uniformly per episode; a pool with moving entries needs an env with ``moving_obstacle=True``
+(its static entries are then paths at rest, the same episodes as without the flag).
 """
 
 from __future__ import annotations
@@ -47,30 +63,53 @@ __all__ = [
     "POOL_DIR",
     "DEFAULT_POOL",
     "GENERATOR",
+    "GENERATORS",
     "MIN_DISTANCE_TO_EVAL",
+    "MIN_PATH_DISTANCE_TO_EVAL",
     "PoolFileError",
     "generate_pool",
     "load_pool",
     "pool_sha256",
+    "pool_has_moving",
+    "path_distance",
+    "check_pool",
     "main",
 ]
 
 POOL_FORMAT = "puma-gym-train-pool/1"
 POOL_DIR = Path(__file__).resolve().parent / "pools"
-DEFAULT_POOL = POOL_DIR / "train_pool_v1.json"
+DEFAULT_POOL = POOL_DIR / "train_pool_v2.json"
 MAX_POOL_BYTES = 1 << 20
 MIN_DISTANCE_TO_EVAL = 0.005
 """m: a pool obstacle centre this close to an evaluation scenario's is refused (held out)."""
+MIN_PATH_DISTANCE_TO_EVAL = 0.05
+"""m: a pool moving path whose sphere centre stays within this distance of an evaluation
+moving scenario's at every time of the episode (:func:`path_distance`) is refused."""
+PATH_TIME_STEP = 0.04
+"""s: the time grid of :func:`path_distance` (the agents' 25 Hz decision step)."""
 
-GENERATOR: dict[str, Any] = {
-    "seed": 1014,
-    "task": "position",
-    "n": {"nominal": 1, "near": 24, "mismatch": 24, "blocking": 48},
-    "max_blocking_placements": 150,
-    "blocking_solvable_only": False,
+GENERATORS: dict[int, dict[str, Any]] = {
+    1: {
+        "seed": 1014,
+        "task": "position",
+        "n": {"nominal": 1, "near": 24, "mismatch": 24, "blocking": 48},
+        "max_blocking_placements": 150,
+        "blocking_solvable_only": False,
+    },
+    2: {
+        "seed": 1014,
+        "task": "position",
+        "n": {"nominal": 1, "near": 24, "mismatch": 24, "blocking": 48, "moving_obstacle": 24},
+        "max_blocking_placements": 150,
+        "blocking_solvable_only": False,
+        "max_moving_runs": 60,
+    },
 }
-"""The stated, seeded procedure (module docstring); the tier parameters are
-``leaderboard.tiers.GENERATOR``'s, recorded in the file."""
+"""The stated, seeded procedures of the pool versions (module docstring); the tier
+parameters are ``leaderboard.tiers.GENERATOR``'s, recorded in the file. Version 2 is
+version 1 plus 24 moving-obstacle entries."""
+GENERATOR: dict[str, Any] = GENERATORS[2]
+"""The current procedure (version 2, :data:`DEFAULT_POOL`)."""
 
 
 class PoolFileError(ValueError):
@@ -87,6 +126,108 @@ def _eval_centres(task: str) -> np.ndarray:
 
     ts = load_tier_set(check_plans=False)
     return np.array([s.obstacle_centre for s in ts.scenarios if s.task == task], dtype=float)
+
+
+def _eval_paths(task: str) -> list[dict[str, Any]]:
+    """The obstacle paths of the evaluation set's moving scenarios of ``task``."""
+    from leaderboard.tiers import load_tier_set
+
+    ts = load_tier_set(check_plans=False)
+    return [dict(s.obstacle_path) for s in ts.scenarios if s.task == task and s.obstacle_path]
+
+
+def _episode_times() -> np.ndarray:
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    duration = float(thesis_trajectory().duration)
+    return np.linspace(0.0, duration, int(round(duration / PATH_TIME_STEP)) + 1)
+
+
+def path_distance(a: Any, b: Any, times: np.ndarray | None = None) -> float:
+    """max over t of |p_a(t) - p_b(t)| (m): the largest distance between the centres of two
+    obstacle paths (``MovingObstacle`` dicts) at the same time, ``times`` (s; default the
+    episode on a :data:`PATH_TIME_STEP` grid). 0 only for the same motion."""
+    from puma_gym.task.obstacle import MovingObstacle
+
+    ts = _episode_times() if times is None else np.asarray(times, dtype=float)
+    pa, pb = MovingObstacle.from_dict(a), MovingObstacle.from_dict(b)
+    return float(max(np.linalg.norm(pa.position(float(t)) - pb.position(float(t))) for t in ts))
+
+
+def _entry_centre(entry: dict[str, Any]) -> np.ndarray:
+    """The obstacle centre of a pool entry at t = 0 (m)."""
+    opts = entry["options"]
+    if "obstacle_path" in opts:
+        from puma_gym.task.obstacle import MovingObstacle
+
+        return np.asarray(MovingObstacle.from_dict(opts["obstacle_path"]).position(0.0))
+    return np.asarray(opts["obstacle_centre"], dtype=float)
+
+
+def _moving_entries(
+    gen: dict[str, Any], run: dict[str, np.ndarray], held_out: np.ndarray,
+    report: dict[str, Any], say: Any,
+) -> list[dict[str, Any]]:
+    """The moving-obstacle entries: ``leaderboard.tiers``' candidate draw and acceptance
+    test, the tier's own generator stream with the pool's seed (module docstring)."""
+    from leaderboard import tiers
+    from puma_gym.robot import params
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    n = int(gen["n"].get("moving_obstacle", 0))
+    if n == 0:
+        return []
+    t0 = time.perf_counter()
+    cfg = tiers.GENERATOR["moving_obstacle"]
+    rng = np.random.default_rng([int(gen["seed"]), tiers.TIERS.index("moving_obstacle")])
+    tool = params.DEFAULT_TOOL_LENGTH
+    duration = float(thesis_trajectory().duration)
+    eval_paths = _eval_paths(str(gen["task"]))
+    times = _episode_times()
+    out: list[dict[str, Any]] = []
+    draws = runs = 0
+    drops: Counter[str] = Counter()
+    while len(out) < n and draws < cfg["max_draws_per_task"] * 5 and runs < gen["max_moving_runs"]:
+        draws += 1
+        cand, why = tiers._moving_candidate(rng, run, cfg, tool, duration)
+        if cand is None:
+            drops[f"moving_obstacle: {why}"] += 1
+            continue
+        spec = cand["path"]
+        from puma_gym.task.obstacle import MovingObstacle
+
+        start = MovingObstacle.from_dict(spec).position(0.0)
+        if float(np.linalg.norm(held_out - start, axis=1).min()) < MIN_DISTANCE_TO_EVAL:
+            drops[f"moving_obstacle: start within {MIN_DISTANCE_TO_EVAL} m of an eval scenario"] += 1
+            continue
+        d_path = min((path_distance(spec, e, times) for e in eval_paths), default=np.inf)
+        if d_path < MIN_PATH_DISTANCE_TO_EVAL:
+            drops[f"moving_obstacle: path within {MIN_PATH_DISTANCE_TO_EVAL} m of an eval path"] += 1
+            continue
+        runs += 1
+        scen = tiers.TierScenario(  # the tier's own env run (moving_tier)
+            name="candidate", tier="moving_obstacle", task=str(gen["task"]),
+            obstacle_centre=tuple(float(v) for v in start),  # type: ignore[arg-type]
+            obstacle_radius=float(spec["radius"]), obstacle_path=spec,
+        )
+        kw = tiers._self_motion_kwargs(scen)
+        kw["plant"] = cfg["plant"]
+        term, _ = tiers._zero_action_run(kw)
+        if term != "collision":
+            drops["moving_obstacle: no collision"] += 1
+            continue
+        name = f"train-moving_obstacle-{len(out) + 1:02d}"
+        out.append({"name": name, "tier": "moving_obstacle",
+                    "options": {"obstacle_path": dict(spec)},
+                    "moving": {k: v for k, v in cand.items() if k != "path"}
+                    | {"min_path_distance_to_eval_m": round(float(d_path), 4)}})
+        say(f"  {name}: kept ({draws} draws, {runs} env runs)")
+    report["counts"]["moving_obstacle"] = len(out)
+    report["seconds"]["moving_obstacle"] = round(time.perf_counter() - t0, 1)
+    report["draws"]["moving_obstacle"] = draws
+    report["runs"] = {"moving_obstacle": runs}
+    report["dropped"].update(drops)
+    return out
 
 
 def generate_pool(gen: dict[str, Any] | None = None, log: Any = None) -> dict[str, Any]:
@@ -176,13 +317,21 @@ def generate_pool(gen: dict[str, Any] | None = None, log: Any = None) -> dict[st
     report["seconds"]["blocking"] = round(time.perf_counter() - t0, 1)
     report["draws"] = {"blocking": draws}
     report["placements"] = {"blocking": placements}
+    moving = int(gen["n"].get("moving_obstacle", 0)) > 0
+    entries.extend(_moving_entries(gen, run, held_out, report, say))
     report["dropped"] = dict(sorted(report["dropped"].items()))
+    record: dict[str, Any] = {
+        **gen, "tiers": {k: tiers.GENERATOR[k] for k in ("near", "mismatch", "blocking")},
+        "min_distance_to_eval_m": MIN_DISTANCE_TO_EVAL,
+    }
+    if moving:
+        record["tiers"]["moving_obstacle"] = tiers.GENERATOR["moving_obstacle"]
+        record["min_path_distance_to_eval_m"] = MIN_PATH_DISTANCE_TO_EVAL
     doc = {
         "format": POOL_FORMAT,
         "description": "Training scenario pool of the residual self-motion agents "
         "(agents/train_scenarios.py; the leaderboard tiers' procedure with another seed)",
-        "generator": {**gen, "tiers": {k: tiers.GENERATOR[k] for k in ("near", "mismatch", "blocking")},
-                      "min_distance_to_eval_m": MIN_DISTANCE_TO_EVAL},
+        "generator": record,
         "entries": entries,
         "report": report,
     }
@@ -234,14 +383,31 @@ def load_pool(path: str | Path = DEFAULT_POOL, expect_sha256: str | None = None)
 def check_pool(path: str | Path) -> dict[str, Any]:
     """Verify a pool file: hash, and every centre held out from the evaluation set."""
     doc = _read(Path(path))
-    held_out = _eval_centres(doc["generator"]["task"])
+    task = doc["generator"]["task"]
+    held_out = _eval_centres(task)
+    eval_paths = _eval_paths(task)
+    times = _episode_times()
     for e in doc["entries"]:
         if e["tier"] == "nominal":
             continue
-        d = float(np.linalg.norm(held_out - np.asarray(e["options"]["obstacle_centre"]), axis=1).min())
+        d = float(np.linalg.norm(held_out - _entry_centre(e), axis=1).min())
         if d < MIN_DISTANCE_TO_EVAL:
             raise PoolFileError(f"scenario pool {path}: {e['name']} is {d:.4f} m from an eval scenario")
+        if "obstacle_path" in e["options"]:
+            dp = min((path_distance(e["options"]["obstacle_path"], q, times) for q in eval_paths),
+                     default=np.inf)
+            if dp < MIN_PATH_DISTANCE_TO_EVAL:
+                raise PoolFileError(
+                    f"scenario pool {path}: {e['name']}'s path is {dp:.4f} m from an eval "
+                    f"moving scenario's (at least {MIN_PATH_DISTANCE_TO_EVAL} m)"
+                )
     return doc
+
+
+def pool_has_moving(pool: Any) -> bool:
+    """Whether a pool (the options of :func:`load_pool`) has a moving entry (then the env
+    needs ``moving_obstacle=True``)."""
+    return any("obstacle_path" in dict(e) for e in pool)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -249,12 +415,15 @@ def main(argv: list[str] | None = None) -> int:
     g = ap.add_mutually_exclusive_group(required=True)
     g.add_argument("--out", type=Path, help="write a new pool file (seeded, GENERATOR)")
     g.add_argument("--check", type=Path, help="verify a pool file")
+    ap.add_argument("--version", type=int, choices=sorted(GENERATORS), default=2,
+                    help="the pool version's procedure (GENERATORS; default 2)")
     args = ap.parse_args(argv)
     try:
         if args.check is not None:
             doc = check_pool(args.check)
         else:
-            doc = generate_pool(log=lambda m: print(m, file=sys.stderr, flush=True))
+            doc = generate_pool(GENERATORS[args.version],
+                                log=lambda m: print(m, file=sys.stderr, flush=True))
             args.out.parent.mkdir(parents=True, exist_ok=True)
             tmp = args.out.with_suffix(".tmp")
             tmp.write_text(json.dumps(doc, indent=1) + "\n")

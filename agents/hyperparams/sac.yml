@@ -36,14 +36,18 @@ Puma560AvoidRedundant-v0: &redundant
     net_arch: [128, 128]
     log_std_init: -3.0
   env_kwargs:
-    base_controller: smc_mdi1
-    avoidance: none
-    reference_mode: clik
-    self_motion_scale: 0.5
-    self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
-    action_repeat: 40      # 25 Hz policy, 1 kHz controller
-    # the training distribution is agents.train's scenario_pool (below); rl_zoo3 runs get
-    # the thesis scenario unless env_kwargs add a randomisation
+    <<: &interface        # the agents' interface (puma_gym.SELF_MOTION_INTERFACE)
+      base_controller: smc_mdi1
+      avoidance: none
+      reference_mode: clik
+      self_motion_scale: 0.5
+      self_motion_hold: first_order   # continuous null-space velocity (no velocity jumps)
+      action_repeat: 40      # 25 Hz policy, 1 kHz controller
+      # the training distribution is agents.train's scenario_pool (below); rl_zoo3 runs get
+      # the thesis scenario unless env_kwargs add a randomisation
+    # the obstacle may move (its velocity is observed): the pool has moving entries;
+    # the leaderboard evaluates the agent in this interface
+    moving_obstacle: true
   env_wrapper:
     - agents.residual.ResidualReward:
         config:
@@ -63,16 +67,18 @@ Puma560AvoidRedundant-v0: &redundant
 Puma560AvoidSelfMotion-v0:
   <<: *redundant
   n_timesteps: 40000
+  env_kwargs: *interface   # static obstacle (no moving entries in its training)
 # agents.train's periodic evaluation (rl_zoo3 reads only the env-id entries above and has
 # its own --eval-freq / --eval-episodes)
 agents.train:
   Puma560AvoidRedundant-v0:
     eval_freq: 20000
     eval_scenarios: 0        # model selection: the last weights (stated before evaluating)
-    # the training distribution over the tiers (agents/train_scenarios.py, seed 1014)
+    # the training distribution over the tiers, moving obstacle included
+    # (agents/train_scenarios.py, version 2, seed 1014)
     scenario_pool:
-      file: pools/train_pool_v1.json
-      sha256: 6e0b7d6f97e23ef43b70dc6dc9d71afabf4493d5728d4f55184014c145692c89
+      file: pools/train_pool_v2.json
+      sha256: 51637e2530ef104ef1ecfec5ef675d353701763e7db5cf713a0aaf5aa65618bc
   Puma560AvoidSelfMotion-v0:
     eval_freq: 20000
     eval_scenarios: 4
