@@ -10,22 +10,38 @@ the public env API:
   ``config.json`` ``env_kwargs``), on ``gym.make_vec``'s batched env (analytic plant, one
   env per scenario; reset options of the scenario per env);
 * the thesis avoidance methods (``repulsive_forces``, ``repulsive_torques``,
-  ``repulsive_velocity``, in the same self-motion stack, zero learned action) and the
-  planner's proof replay (:class:`leaderboard.planned.PlannedSelfMotionPolicy`, in the
-  interface its proofs were verified in) on the ``blocking`` tier, single env
-  (``leaderboard.planner.verify_plan``), same plant.
+  ``repulsive_velocity``, in the same self-motion stack and the same interface as the
+  agents, zero learned action) and ``reference/planned_self_motion`` on the tiers of
+  :data:`REFERENCE_TIERS`, single env (``leaderboard.planner.verify_plan``), same plant:
+  on ``blocking`` the planner's proof replay
+  (:class:`leaderboard.planned.PlannedSelfMotionPolicy`, in the interface its proofs were
+  verified in), on ``moving_obstacle`` (no proof: the planner optimises against a fixed
+  sphere) a zero self-motion, as the leaderboard's reference does there.
+
+A moving scenario runs in an env with ``moving_obstacle=True`` (the batched env: reset
+option ``obstacle_path``; the single env: the path as a one-entry ``scenario_pool``); a
+group whose interface has no ``moving_obstacle=True`` (the session-3 agents, which do not
+observe the obstacle velocity) is not run on that tier. In an env with
+``moving_obstacle=True`` a static scenario is a path at rest (the same episode).
 
 **Success** of an episode (:func:`success`, the proofs' criterion,
 ``leaderboard.planner.verify_plan``): it reaches the horizon (no termination), the capsule
 clearance of links 2-3 stays > 0 at every inner step, the tool position error stays within
 ``planner.TASK_BOUND`` (5 mm), and max |tau| / limit < 1.
 
-Statistics: success rate per tier; on ``blocking``, the paired difference agent - reference
-per scenario (agent seeds x scenarios, minus the reference's success on that scenario),
-mean and 95 % CI by rliable's stratified bootstrap (:func:`puma_gym.stats.stratified_bootstrap`,
-seeds resampled within scenarios, scenarios resampled); the gap to the planned reference the
-same way; tracking: the agent's max position error over the base controller's, per
-(seed, scenario) cell where the base controller succeeds (criterion: within 1.1).
+Statistics: success rate per tier; on each tier of :data:`REFERENCE_TIERS` and on both
+pooled, the paired difference agent - reference per scenario (agent seeds x scenarios,
+minus the reference's success on that scenario), mean and 95 % CI by rliable's stratified
+bootstrap (:func:`puma_gym.stats.stratified_bootstrap`, seeds resampled within scenarios,
+scenarios resampled); the gap to the planned reference the same way; tracking: the agent's
+max position error over the base controller's, per (seed, scenario) cell where the base
+controller succeeds (criterion: every cell within :data:`TRACKING_RATIO`).
+
+**Verdict** (:func:`verdict`, the issue's acceptance, stated before the evaluation): a
+group passes if on *each* tier of :data:`REFERENCE_TIERS` the 95 % CI of its paired
+difference to the base controller and to every thesis method lies above zero, and its
+tracking ratio is within :data:`TRACKING_RATIO` in every cell where the base controller
+succeeds.
 
 The analytic plant is used because the shared 2-core machine runs a MuJoCo episode in 3-16 s
 (the proofs were verified on MuJoCo; on the analytic plant the planned replay passes them
@@ -46,9 +62,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["THESIS_METHODS", "success", "run_batched", "run_single", "acceptance", "main"]
+__all__ = [
+    "THESIS_METHODS", "REFERENCE_TIERS", "success", "run_batched", "run_single", "acceptance",
+    "summarise", "verdict", "main",
+]
 
 THESIS_METHODS: tuple[str, ...] = ("repulsive_forces", "repulsive_torques", "repulsive_velocity")
+REFERENCE_TIERS: tuple[str, ...] = ("blocking", "moving_obstacle")
+"""The tiers the thesis methods and the planned reference are run on, and the acceptance's."""
+POOLED = "+".join(REFERENCE_TIERS)
 TASK = "position"
 BOOTSTRAP_REPS = 2000
 TRACKING_RATIO = 1.1
@@ -68,14 +90,31 @@ def success(termination: Any, min_clearance: float, max_pos_err: float, max_tau_
 
 
 def _options(scen: Any) -> dict[str, Any]:
-    """The reset options of a tier scenario (its obstacle, payload and mismatch)."""
+    """The reset options of a tier scenario (its obstacle, static or moving, payload and
+    mismatch)."""
     kw = scen.env_kwargs("smc_mdi1")
-    return {
-        "obstacle_centre": list(kw["obstacle_centre"]),
-        "obstacle_radius": float(kw["obstacle_radius"]),
-        "payload": float(kw["payload"]),
-        "mismatch": float(kw["mismatch"]),
-    }
+    opts: dict[str, Any] = {"payload": float(kw["payload"]), "mismatch": float(kw["mismatch"])}
+    if getattr(scen, "obstacle_path", None) is not None:
+        opts["obstacle_path"] = dict(scen.obstacle_path)
+    else:
+        opts["obstacle_centre"] = list(kw["obstacle_centre"])
+        opts["obstacle_radius"] = float(kw["obstacle_radius"])
+    return opts
+
+
+def _make_kwargs(scen: Any) -> dict[str, Any]:
+    """The scenario as ``gym.make`` kwargs of the single env (a moving obstacle as a
+    one-entry ``scenario_pool``, with ``moving_obstacle=True``)."""
+    opts = _options(scen)
+    path = opts.pop("obstacle_path", None)
+    if path is not None:
+        opts.update(moving_obstacle=True, scenario_pool=[{"obstacle_path": path}])
+    return opts
+
+
+def runnable(env_kwargs: Mapping[str, Any], scen: Any) -> bool:
+    """Whether an interface can run the scenario (a moving one needs ``moving_obstacle=True``)."""
+    return getattr(scen, "obstacle_path", None) is None or env_kwargs.get("moving_obstacle") is True
 
 
 def run_batched(policy: Any, env_kwargs: Mapping[str, Any], scenarios: Sequence[Any]) -> list[dict[str, Any]]:
@@ -135,7 +174,7 @@ def run_single(policy: Any, env_kwargs: Mapping[str, Any], scen: Any) -> dict[st
     (``leaderboard.planner.verify_plan``)."""
     from leaderboard import planner
 
-    kw = {**dict(env_kwargs), **_options(scen)}
+    kw = {**dict(env_kwargs), **_make_kwargs(scen)}
     v = planner.verify_plan(kw, policy)
     return _row(scen.name, v.termination, v.min_clearance, v.max_position_error,
                 v.max_torque_ratio, v.t_end)
@@ -170,7 +209,7 @@ def acceptance(
     (one per training seed); ``tiers``: the tiers to run (default every tier of the set for
     the position task); ``reuse``: a previous result of this function on the same scenario
     set, whose rows (base controller, references, groups) are taken instead of being run
-    again (its scenario-set hash must match)."""
+    again when they cover the scenarios needed (its scenario-set hash must match)."""
     from agents.loading import load_agent
     from leaderboard.planned import PlannedSelfMotionPolicy
     from leaderboard.tiers import _self_motion_kwargs, load_tier_set
@@ -184,7 +223,7 @@ def acceptance(
     names = [s.name for s in scen]
     out: dict[str, Any] = {"scenario_set_sha256": ts.sha256 if hasattr(ts, "sha256") else None,
                            "plant": "analytic", "tiers": {t: [s.name for s in v] for t, v in by_tier.items()},
-                           "rows": {}, "seconds": {}}
+                           "rows": {}, "seconds": {}, "interfaces": {}}
     old_rows: dict[str, Any] = {}
     if reuse is not None:
         if reuse.get("scenario_set_sha256") != out["scenario_set_sha256"]:
@@ -192,6 +231,12 @@ def acceptance(
         old_rows = dict(reuse["rows"])
         out["rows"].update(old_rows)
         out["seconds"].update(reuse.get("seconds", {}))
+        out["interfaces"].update(reuse.get("interfaces", {}))
+
+    def covered(who: str, wanted: Sequence[Any]) -> bool:
+        have = {r["scenario"] for r in old_rows.get(who, [[]])[0]}
+        return who in old_rows and all(s.name in have for s in wanted)
+
     interface: dict[str, Any] | None = None
     for group, paths in groups.items():
         t0 = time.perf_counter()
@@ -199,35 +244,48 @@ def acceptance(
         for p in paths:
             agent = load_agent(p, task=TASK)
             kw = dict(agent.env_kwargs)
-            if interface is None:
-                interface = {k: v for k, v in kw.items()}
-            rows.append(run_batched(agent, kw, scen))
-            say(f"{group} {p}: {sum(r['success'] for r in rows[-1])}/{len(scen)} succeed")
+            if interface is None or (kw.get("moving_obstacle") is True
+                                     and interface.get("moving_obstacle") is not True):
+                interface = dict(kw)
+            out["interfaces"][group] = kw
+            sub = [s for s in scen if runnable(kw, s)]
+            rows.append(run_batched(agent, kw, sub))
+            say(f"{group} {p}: {sum(r['success'] for r in rows[-1])}/{len(sub)} succeed")
         out["rows"][group] = rows
         out["seconds"][group] = round(time.perf_counter() - t0, 1)
     if interface is None:
-        raise ValueError("groups must name at least one checkpoint")
+        interface = dict(out["interfaces"].get("base") or {})
+        if not interface:
+            raise ValueError("groups must name at least one checkpoint")
     t0 = time.perf_counter()
-    if "base" not in old_rows:
-        out["rows"]["base"] = [run_batched(_Zero(), interface, scen)]
+    base_scen = [s for s in scen if runnable(interface, s)]
+    if not covered("base", base_scen):
+        out["rows"]["base"] = [run_batched(_Zero(), interface, base_scen)]
         out["seconds"]["base"] = round(time.perf_counter() - t0, 1)
-    blocking = by_tier.get("blocking", [])
-    if references and blocking and "planned" not in old_rows:
+        out["interfaces"]["base"] = interface
+    ref_scen = [s for t in REFERENCE_TIERS for s in by_tier.get(t, []) if runnable(interface, s)]
+    if references and ref_scen:
         for method in THESIS_METHODS:
+            if covered(method, ref_scen):
+                continue
             t0 = time.perf_counter()
             kw = {**interface, "avoidance": method, "plant": "analytic"}
-            out["rows"][method] = [[run_single(_Zero(), kw, s) for s in blocking]]
+            out["rows"][method] = [[run_single(_Zero(), kw, s) for s in ref_scen]]
             out["seconds"][method] = round(time.perf_counter() - t0, 1)
-            say(f"{method}: {sum(r['success'] for r in out['rows'][method][0])}/{len(blocking)}")
-        t0 = time.perf_counter()
-        planned = PlannedSelfMotionPolicy()
-        rows = []
-        for s in blocking:
-            kw = {**_self_motion_kwargs(s), "plant": "analytic"}
-            rows.append(run_single(planned, kw, s))
-        out["rows"]["planned"] = [rows]
-        out["seconds"]["planned"] = round(time.perf_counter() - t0, 1)
-        say(f"planned: {sum(r['success'] for r in rows)}/{len(blocking)}")
+            say(f"{method}: {sum(r['success'] for r in out['rows'][method][0])}/{len(ref_scen)}")
+        if not covered("planned", ref_scen):
+            t0 = time.perf_counter()
+            planned = PlannedSelfMotionPolicy()
+            prows: list[dict[str, Any]] = []
+            for s in ref_scen:  # the proof's replay; no proof (moving): zero self-motion
+                kw = {**_self_motion_kwargs(s), "plant": "analytic"}
+                if s.tier == "blocking":
+                    prows.append(run_single(planned, kw, s))
+                else:
+                    prows.append(run_single(_Zero(), kw, s))
+            out["rows"]["planned"] = [prows]
+            out["seconds"]["planned"] = round(time.perf_counter() - t0, 1)
+            say(f"planned: {sum(r['success'] for r in prows)}/{len(ref_scen)}")
     groups_all = [g for g in out["rows"] if g not in ("base", "planned", *THESIS_METHODS)]
     out["summary"] = summarise(out["rows"], by_tier, names, groups_all)
     return out
@@ -238,60 +296,123 @@ def _success_matrix(rows_by_run: Sequence[Sequence[Mapping[str, Any]]], wanted: 
     return np.array([[float(ix[n]["success"]) for n in wanted] for ix in index])
 
 
+def _paired(rows: Mapping[str, Any], g: str, wanted: Sequence[str]) -> dict[str, Any]:
+    """Group ``g``'s success rate and paired differences to each reference on the
+    scenarios ``wanted`` (mean and CI; module docstring)."""
+    agent = _success_matrix(rows[g], wanted)
+    res: dict[str, Any] = {"scenarios": len(wanted), "success_rate": _ci(agent)}
+    for ref in ("base", *THESIS_METHODS, "planned"):
+        if ref not in rows or not _covers(rows[ref], wanted):
+            continue
+        r = _success_matrix(rows[ref], wanted)[0]
+        diff = agent - r[None, :] if ref != "planned" else r[None, :] - agent
+        key = f"planned - {g}" if ref == "planned" else f"{g} - {ref}"
+        res[key] = _ci(diff)
+    return res
+
+
+def _covers(runs: Sequence[Sequence[Mapping[str, Any]]], wanted: Sequence[str]) -> bool:
+    return all({r["scenario"] for r in run} >= set(wanted) for run in runs)
+
+
 def summarise(
     rows: Mapping[str, Any], by_tier: Mapping[str, Sequence[Any]], names: Sequence[str],
     groups: Sequence[str],
 ) -> dict[str, Any]:
-    """Success rates per tier, paired differences on ``blocking`` and tracking ratios."""
-    summ: dict[str, Any] = {"success_rate": {}, "blocking_vs": {}, "tracking": {}}
+    """Success rates per tier; paired differences per tier of :data:`REFERENCE_TIERS` and on
+    them pooled (``vs[tier][group]``; ``blocking_vs`` = ``vs["blocking"]``); tracking ratios
+    (all cells where the base controller succeeds, and per tier); :func:`verdict`."""
+    summ: dict[str, Any] = {"success_rate": {}, "vs": {}, "tracking": {}}
     for who, runs in rows.items():
-        have = {r["scenario"] for r in runs[0]}
         summ["success_rate"][who] = {
             t: float(_success_matrix(runs, [s.name for s in v]).mean())
-            for t, v in by_tier.items() if all(s.name in have for s in v)
+            for t, v in by_tier.items() if _covers(runs, [s.name for s in v])
         }
-    blk = [s.name for s in by_tier.get("blocking", [])]
+    sets = {t: [s.name for s in by_tier[t]] for t in REFERENCE_TIERS if by_tier.get(t)}
+    if len(sets) > 1:
+        sets[POOLED] = [n for t in REFERENCE_TIERS for n in sets.get(t, [])]
+    for tier, wanted in sets.items():
+        summ["vs"][tier] = {g: _paired(rows, g, wanted) for g in groups if _covers(rows[g], wanted)}
+    summ["blocking_vs"] = summ["vs"].get("blocking", {})
     base_rows = {r["scenario"]: r for r in rows["base"][0]}
+    tier_of = {s.name: t for t, v in by_tier.items() for s in v}
     for g in groups:
-        agent = _success_matrix(rows[g], blk) if blk else None
-        if agent is not None:
-            summ["blocking_vs"][g] = {"success_rate": _ci(agent)}
-            for ref in ("base", *THESIS_METHODS, "planned"):
-                if ref not in rows:
-                    continue
-                r = _success_matrix(rows[ref], blk)[0]
-                diff = agent - r[None, :] if ref != "planned" else r[None, :] - agent
-                key = f"planned - {g}" if ref == "planned" else f"{g} - {ref}"
-                summ["blocking_vs"][g][key] = _ci(diff)
-        ratios = []
+        ratios: list[float] = []
+        per_tier: dict[str, list[float]] = {}
         for run in rows[g]:
             for r in run:
-                b = base_rows[r["scenario"]]
-                if b["success"] and b["max_pos_err_m"] > 0:
-                    ratios.append(r["max_pos_err_m"] / b["max_pos_err_m"])
-        ratios_a = np.asarray(ratios)
-        summ["tracking"][g] = {
-            "cells": int(ratios_a.size),
-            "within_1.1": float(np.mean(ratios_a <= TRACKING_RATIO)) if ratios_a.size else None,
-            "median_ratio": float(np.median(ratios_a)) if ratios_a.size else None,
-            "max_ratio": float(np.max(ratios_a)) if ratios_a.size else None,
-        }
+                b = base_rows.get(r["scenario"])
+                if b is not None and b["success"] and b["max_pos_err_m"] > 0:
+                    x = r["max_pos_err_m"] / b["max_pos_err_m"]
+                    ratios.append(x)
+                    per_tier.setdefault(tier_of.get(r["scenario"], "?"), []).append(x)
+        summ["tracking"][g] = {**_ratio_stats(ratios),
+                               "per_tier": {t: _ratio_stats(v) for t, v in per_tier.items()}}
+    summ["verdict"] = {g: verdict(summ, g) for g in groups}
     return summ
+
+
+def _ratio_stats(ratios: Sequence[float]) -> dict[str, Any]:
+    a = np.asarray(ratios, dtype=np.float64)
+    return {
+        "cells": int(a.size),
+        "within_1.1": float(np.mean(a <= TRACKING_RATIO)) if a.size else None,
+        "median_ratio": float(np.median(a)) if a.size else None,
+        "mean_ratio": float(np.mean(a)) if a.size else None,
+        "max_ratio": float(np.max(a)) if a.size else None,
+    }
+
+
+def verdict(summ: Mapping[str, Any], g: str) -> dict[str, Any]:
+    """The acceptance of group ``g`` (module docstring): per tier of :data:`REFERENCE_TIERS`
+    whether every paired-difference CI to the base controller and the thesis methods is above
+    zero (and which are not), the tracking criterion, and ``pass`` (None if a tier or a
+    reference is missing)."""
+    out: dict[str, Any] = {"tiers": {}}
+    complete = True
+    ok = True
+    for tier in REFERENCE_TIERS:
+        d = summ["vs"].get(tier, {}).get(g)
+        refs = [f"{g} - {r}" for r in ("base", *THESIS_METHODS)]
+        if d is None or any(k not in d for k in refs):
+            complete = False
+            out["tiers"][tier] = None
+            continue
+        failing = [k.split(" - ", 1)[1] for k in refs if not d[k]["lo"] > 0.0]
+        out["tiers"][tier] = {"ci_above_zero": not failing, "not_above_zero": failing}
+        ok = ok and not failing
+    tr = summ["tracking"].get(g, {})
+    tracking_ok = None if not tr.get("cells") else bool(tr["max_ratio"] <= TRACKING_RATIO)
+    out["tracking_within"] = tracking_ok
+    if tracking_ok is None:
+        complete = False
+    out["pass"] = (ok and bool(tracking_ok)) if complete else None
+    return out
 
 
 def format_summary(summ: Mapping[str, Any]) -> str:
     lines = ["success rate per tier (position task):"]
     for who, per in summ["success_rate"].items():
         lines.append(f"  {who:22s} " + "  ".join(f"{t} {v:.2f}" for t, v in per.items()))
-    lines.append("blocking tier, mean [95% CI] (stratified bootstrap over seeds x scenarios):")
-    for g, d in summ["blocking_vs"].items():
-        for k, v in d.items():
-            star = " *" if v["lo"] > 0 or v["hi"] < 0 else ""
-            lines.append(f"  {g:10s} {k:34s} {v['mean']:+.3f} [{v['lo']:+.3f}, {v['hi']:+.3f}]{star}")
+    for tier, per_group in summ["vs"].items():
+        lines.append(f"{tier}, mean [95% CI] (stratified bootstrap over seeds x scenarios):")
+        for g, d in per_group.items():
+            for k, v in d.items():
+                if not isinstance(v, dict):
+                    continue
+                star = " *" if v["lo"] > 0 or v["hi"] < 0 else ""
+                lines.append(f"  {g:10s} {k:34s} {v['mean']:+.3f} [{v['lo']:+.3f}, {v['hi']:+.3f}]{star}")
     lines.append("tracking (cells where the base controller succeeds; agent / base max position error):")
     for g, d in summ["tracking"].items():
         lines.append(f"  {g:10s} cells {d['cells']}, within {TRACKING_RATIO}: {d['within_1.1']}, "
-                     f"median {d['median_ratio']}, max {d['max_ratio']}")
+                     f"median {d['median_ratio']}, mean {d['mean_ratio']}, max {d['max_ratio']}")
+        for t, x in d.get("per_tier", {}).items():
+            lines.append(f"  {'':10s}   {t}: cells {x['cells']}, median {x['median_ratio']}, "
+                         f"max {x['max_ratio']}")
+    lines.append("verdict (each acceptance tier: every CI vs base and thesis methods > 0; tracking):")
+    for g, v in summ.get("verdict", {}).items():
+        lines.append(f"  {g:10s} pass {v['pass']}: {json.dumps(v['tiers'])}, tracking within "
+                     f"{TRACKING_RATIO}: {v['tracking_within']}")
     return "\n".join(lines)
 
 

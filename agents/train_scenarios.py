@@ -290,17 +290,17 @@ def generate_pool(gen: dict[str, Any] | None = None, log: Any = None) -> dict[st
             report["dropped"][f"blocking: {why}"] += 1
             continue
         placements += 1
-        centre = list(placement.pop("centre"))
+        bcentre = list(placement.pop("centre"))
         placement.pop("radius")
         if placement["nominal_min_clearance_m"] >= 0.0:  # cannot happen (penetration >= 1 cm)
             report["dropped"]["blocking: no nominal collision"] += 1
             continue
-        if not far_from_eval(centre):
+        if not far_from_eval(bcentre):
             report["dropped"][f"blocking: within {MIN_DISTANCE_TO_EVAL} m of an eval scenario"] += 1
             continue
         if gen["blocking_solvable_only"]:
             res = planner.plan_self_motion(
-                task, centre, radius, tool, seed=int(rng.integers(2**31)),
+                task, bcentre, radius, tool, seed=int(rng.integers(2**31)),
                 max_evaluations=int(cfg["planner_evaluations"]),
             )
             if not res.found:
@@ -310,7 +310,7 @@ def generate_pool(gen: dict[str, Any] | None = None, log: Any = None) -> dict[st
             placement["planned_min_clearance_m"] = round(float(res.min_clearance), 5)
         got += 1
         entries.append({"name": f"train-blocking-{got:02d}", "tier": "blocking",
-                        "options": {"obstacle_centre": centre, "obstacle_radius": radius},
+                        "options": {"obstacle_centre": bcentre, "obstacle_radius": radius},
                         "blocking": placement})
         say(f"  train-blocking-{got:02d}: kept ({placements} placements, {draws} draws)")
     report["counts"]["blocking"] = got

@@ -10,7 +10,7 @@ import yaml
 
 from agents.residual import TASK_PRESETS, TRAIN_RANDOMISATION, agent_env_kwargs
 from agents.train import HYPERPARAMS_DIR, ConfigError, load_hyperparams
-from agents.train_scenarios import DEFAULT_POOL, pool_sha256
+from agents.train_scenarios import DEFAULT_POOL, load_pool, pool_has_moving, pool_sha256
 from puma_gym import SELF_MOTION_CLEARANCE_MARGIN, SELF_MOTION_INTERFACE
 
 
@@ -37,10 +37,15 @@ def test_shipped_files_are_keyed_by_env_id(algo: str, task: str) -> None:
     assert not set(TRAIN_RANDOMISATION) & set(hp["env_kwargs"])
     # the file's interface kwargs are the registered self-motion ids' defaults (rl_zoo3
     # reads the file, agents.train the registration: both give the same env)
-    assert agent_env_kwargs(task, **hp["env_kwargs"]) == agent_env_kwargs(task)
-    assert {k: v for k, v in entry["env_kwargs"].items()} == {
+    # the position task's agents also observe a moving obstacle (its pool has moving
+    # entries; the flag is recorded in config.json, so the leaderboard evaluates with it)
+    moving = {"moving_obstacle": True} if task == "redundant" else {}
+    assert agent_env_kwargs(task, **hp["env_kwargs"]) == {**agent_env_kwargs(task), **moving}
+    interface = {k: v for k, v in entry["env_kwargs"].items() if k != "moving_obstacle"}
+    assert interface == {
         k: v for k, v in SELF_MOTION_INTERFACE.items() if k in entry["env_kwargs"]
     }
+    assert entry["env_kwargs"].get("moving_obstacle", False) == bool(moving)
     assert gym.spec(TASK_PRESETS[task].env_id).kwargs["action_repeat"] == 40
     # the env's default reward and the training reward penalise the same clearances
     assert hp["reward"]["clearance_margin"] == SELF_MOTION_CLEARANCE_MARGIN
@@ -50,6 +55,7 @@ def test_shipped_files_are_keyed_by_env_id(algo: str, task: str) -> None:
         pool = hp["scenario_pool"]
         assert pool["sha256"] == pool_sha256(DEFAULT_POOL)
         assert (HYPERPARAMS_DIR.parent / pool["file"]).resolve() == DEFAULT_POOL.resolve()
+        assert pool_has_moving(load_pool(DEFAULT_POOL))
     else:
         assert hp["eval_freq"] > 0 and hp["eval_scenarios"] > 0
 

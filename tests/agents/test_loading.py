@@ -19,6 +19,9 @@ from agents import CHECKPOINT_DIR  # noqa: E402
 from agents.loading import CheckpointError, load_agent  # noqa: E402
 
 SHIPPED = sorted(p for p in CHECKPOINT_DIR.glob("*/") if (p / "model.zip").is_file())
+OBS = 33
+"""The position task's observation size with moving_obstacle=True (the obstacle velocity
+after its centre): the redundant preset's interface (agents/hyperparams)."""
 
 
 class _Boom:
@@ -73,12 +76,13 @@ def test_train_writes_model_config_and_commit(tiny_checkpoint: Path) -> None:
     assert cfg["env_kwargs"]["task"] == "position"
     assert cfg["zero_init_checked"] is True
     assert "git_commit" in cfg and cfg["command"][:3] == ["python", "-m", "agents.train"]
-    assert cfg["observation_shape"] == [30] and cfg["action_shape"] == [6]
+    assert cfg["env_kwargs"]["moving_obstacle"] is True
+    assert cfg["observation_shape"] == [OBS] and cfg["action_shape"] == [6]
 
 
 def test_load_predicts_in_bounds(tiny_checkpoint: Path) -> None:
     agent = load_agent(tiny_checkpoint, task="position")
-    a, state = agent.predict(np.zeros(30))
+    a, state = agent.predict(np.zeros(OBS))
     assert a.shape == (6,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1.0)
     assert state is None
     assert agent.action_mode == "self_motion" and agent.task == "position"
@@ -87,14 +91,28 @@ def test_load_predicts_in_bounds(tiny_checkpoint: Path) -> None:
 def test_wrong_observation_space_is_a_clear_error(tiny_checkpoint: Path) -> None:
     import gymnasium as gym
 
-    with pytest.raises(CheckpointError, match=r"observation shape \(30,\).*\(36,\)"):
+    with pytest.raises(CheckpointError, match=r"observation shape \(33,\).*\(39,\)"):
         load_agent(tiny_checkpoint, task="thesis")
     agent = load_agent(tiny_checkpoint)
     env = gym.make("Puma560AvoidSelfMotion-v0", plant="analytic")
     with pytest.raises(CheckpointError, match="observation shape"):
         agent.check_env(env)
-    with pytest.raises(ValueError, match=r"trained for observations of shape \(30,\)"):
-        agent.predict(np.zeros(36))
+    with pytest.raises(ValueError, match=r"trained for observations of shape \(33,\)"):
+        agent.predict(np.zeros(30))
+
+
+def test_the_expected_observation_follows_the_moving_obstacle_flag(
+    tiny_checkpoint: Path, tmp_path: Path
+) -> None:
+    """task=... expects the velocity block only for an interface with moving_obstacle=True:
+    the same model under a config without the flag is refused, naming both shapes."""
+    assert load_agent(tiny_checkpoint, task="position").observation_shape == (OBS,)
+    ck = _copy(tiny_checkpoint, tmp_path / "static")
+    cfg = json.loads((ck / "config.json").read_text())
+    del cfg["env_kwargs"]["moving_obstacle"]
+    (ck / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match=r"observation shape \(33,\).*\(30,\)"):
+        load_agent(ck, task="position")
 
 
 def test_wrong_action_space_is_a_clear_error(tiny_checkpoint: Path) -> None:
@@ -102,7 +120,7 @@ def test_wrong_action_space_is_a_clear_error(tiny_checkpoint: Path) -> None:
     from gymnasium import spaces
 
     class Other(gym.Env):
-        observation_space = spaces.Box(-np.inf, np.inf, (30,), np.float64)
+        observation_space = spaces.Box(-np.inf, np.inf, (OBS,), np.float64)
         action_space = spaces.Box(-1, 1, (7,), np.float32)
 
     with pytest.raises(CheckpointError, match=r"action shape \(6,\).*\(7,\)"):
@@ -116,7 +134,7 @@ def test_config_disagreeing_with_model_is_refused(tiny_checkpoint: Path, tmp_pat
     (ck / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(CheckpointError, match="disagrees"):
         load_agent(ck)
-    cfg["observation_shape"] = [30]
+    cfg["observation_shape"] = [OBS]
     cfg["algo"] = "DQN"
     (ck / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(CheckpointError, match="algo"):
@@ -153,7 +171,7 @@ def test_serialized_entries_are_never_unpickled(tiny_checkpoint: Path, tmp_path:
             value[":serialized:"] = evil
     _rewrite_zip(ck / "model.zip", "data", json.dumps(data).encode())
     agent = load_agent(ck)
-    agent.predict(np.zeros(30))
+    agent.predict(np.zeros(OBS))
     assert not marker.exists()
 
 
@@ -276,6 +294,6 @@ def test_a_network_above_the_cap_is_refused_before_it_is_built(
 def test_a_config_given_in_memory_is_checked_like_a_file(tiny_checkpoint: Path) -> None:
     cfg = json.loads((tiny_checkpoint / "config.json").read_text())
     agent = load_agent(tiny_checkpoint / "model.zip", config=cfg, task="position")
-    assert agent.observation_shape == (30,)
+    assert agent.observation_shape == (OBS,)
     with pytest.raises(CheckpointError, match="stochastic must be a JSON boolean"):
         load_agent(tiny_checkpoint / "model.zip", config={**cfg, "stochastic": "false"})

@@ -16,16 +16,23 @@ from agents.residual import AGENT_ENV_DEFAULTS, ResidualReward, RewardConfig
 from agents.train_scenarios import (
     DEFAULT_POOL,
     GENERATOR,
+    GENERATORS,
     MIN_DISTANCE_TO_EVAL,
+    MIN_PATH_DISTANCE_TO_EVAL,
+    POOL_DIR,
     PoolFileError,
     check_pool,
     generate_pool,
     load_pool,
+    path_distance,
+    pool_has_moving,
 )
 from leaderboard.tiers import load_tier_set
 from puma_gym.robot.params import TORQUE_LIMITS
+from puma_gym.task.obstacle import MovingObstacle
 
 SELF_MOTION_IDS = ("Puma560AvoidSelfMotion-v0", "Puma560AvoidRedundant-v0")
+POOL_V1 = POOL_DIR / "train_pool_v1.json"
 
 
 # ----------------------------------------------------------------------- the pool file
@@ -41,6 +48,19 @@ def test_the_shipped_pool_is_what_the_stated_procedure_draws() -> None:
     assert shipped["generator"]["seed"] == GENERATOR["seed"]
 
 
+def test_the_version_1_pool_is_kept_and_is_the_static_part_of_version_2() -> None:
+    """--version 1 redraws the shipped v1 file; v2's first entries are exactly v1's (the
+    moving entries come from their own stream and are appended)."""
+    v1 = json.loads(POOL_V1.read_text())
+    again = generate_pool(GENERATORS[1])
+    for key in ("entries", "generator", "format"):
+        assert again[key] == v1[key], key
+    v2 = json.loads(DEFAULT_POOL.read_text())
+    assert v2["entries"][: len(v1["entries"])] == v1["entries"]
+    assert all(e["tier"] == "moving_obstacle" for e in v2["entries"][len(v1["entries"]):])
+    assert not pool_has_moving(load_pool(POOL_V1)) and pool_has_moving(load_pool())
+
+
 def test_the_pool_covers_the_tiers_and_is_held_out_from_the_evaluation_set() -> None:
     doc = check_pool(DEFAULT_POOL)
     tiers = [e["tier"] for e in doc["entries"]]
@@ -48,10 +68,26 @@ def test_the_pool_covers_the_tiers_and_is_held_out_from_the_evaluation_set() -> 
         assert tiers.count(tier) == n, tier
     ts = load_tier_set(check_plans=False)
     eval_centres = np.array([s.obstacle_centre for s in ts.scenarios if s.task == "position"])
+    eval_paths = [MovingObstacle.from_dict(s.obstacle_path) for s in ts.scenarios
+                  if s.task == "position" and s.obstacle_path is not None]
+    assert len(eval_paths) == 10
+    t = np.arange(0.0, 8.0 + 1e-9, 0.01)  # a finer grid than path_distance's 0.04 s
     for e in doc["entries"]:
-        if e["tier"] != "nominal":
-            d = np.linalg.norm(eval_centres - np.asarray(e["options"]["obstacle_centre"]), axis=1)
-            assert d.min() >= MIN_DISTANCE_TO_EVAL, e["name"]
+        if e["tier"] == "nominal":
+            continue
+        if e["tier"] == "moving_obstacle":
+            assert set(e["options"]) == {"obstacle_path"}, e["name"]
+            path = MovingObstacle.from_dict(e["options"]["obstacle_path"])
+            centre = path.position(0.0)
+            p = np.array([path.position(float(x)) for x in t])
+            for q in eval_paths:  # largest same-time distance, recomputed
+                gap = np.linalg.norm(p - np.array([q.position(float(x)) for x in t]), axis=1).max()
+                assert gap >= MIN_PATH_DISTANCE_TO_EVAL, e["name"]
+            assert path.max_speed <= 0.3 and e["moving"]["nominal_min_clearance_m"] < 0.0
+        else:
+            centre = np.asarray(e["options"]["obstacle_centre"])
+        d = np.linalg.norm(eval_centres - centre, axis=1)
+        assert d.min() >= MIN_DISTANCE_TO_EVAL, e["name"]
     v2 = json.loads(Path(ts.path).read_text())
     assert GENERATOR["seed"] != v2["generator"]["seed"]  # another seed than the tiers'
     mism = [e["options"] for e in doc["entries"] if e["tier"] == "mismatch"]
@@ -73,10 +109,99 @@ def test_a_tampered_pool_file_is_refused(tmp_path: Path) -> None:
         load_pool(big)
 
 
+def test_path_distance() -> None:
+    a = {"kind": "linear", "start": [0.3, 0.0, 0.4], "end": [0.3, 0.2, 0.4], "t0": 1.0, "t1": 3.0,
+         "radius": 0.1}
+    b = {**a, "start": [0.3, 0.0, 0.45], "end": [0.3, 0.2, 0.45]}  # 5 cm above, all the time
+    c = {**a, "t0": 2.0, "t1": 4.0}  # the same line 1 s later: largest gap mid-motion
+    assert path_distance(a, a) == 0.0
+    assert path_distance(a, b) == pytest.approx(0.05)
+    t = np.linspace(0, 8, 8001)
+    pa, pc = MovingObstacle.from_dict(a), MovingObstacle.from_dict(c)
+    ref = max(np.linalg.norm(pa.position(float(x)) - pc.position(float(x))) for x in t)
+    assert path_distance(a, c) == pytest.approx(ref, abs=2e-3) and 0.05 < ref < 0.2
+
+
 def test_the_env_accepts_every_pool_entry() -> None:
-    """Every entry passes the env's own scenario_pool validation (placeable, holdable)."""
-    env = gym.make("Puma560AvoidRedundant-v0", plant="analytic", scenario_pool=load_pool())
+    """Every entry passes the env's own scenario_pool validation (placeable, holdable), in the
+    single and the batched env with moving_obstacle=True; without the flag the moving entries
+    are refused, naming the entry and the flag; the v1 pool still loads without it."""
+    pool = load_pool()
+    env = gym.make("Puma560AvoidRedundant-v0", plant="analytic", moving_obstacle=True,
+                   scenario_pool=pool)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (33,)
     env.close()
+    venv = gym.make_vec("Puma560AvoidRedundant-v0", num_envs=32, plant="analytic",
+                        moving_obstacle=True, scenario_pool=pool)
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (32, 33)
+    venv.close()
+    first_moving = next(i for i, o in enumerate(pool) if "obstacle_path" in o)
+    with pytest.raises(ValueError, match=rf"scenario_pool\[{first_moving}\].*moving_obstacle=True"):
+        gym.make("Puma560AvoidRedundant-v0", plant="analytic", scenario_pool=pool)
+    gym.make("Puma560AvoidRedundant-v0", plant="analytic", scenario_pool=load_pool(POOL_V1)).close()
+
+
+def _zero_run_batched(options: list[dict], moving: bool, steps: int) -> dict[str, np.ndarray]:
+    """Zero action in the batched env, env i reset with options[i]; per-step q, clearance,
+    termination flags and observations (``steps`` steps or until all ended)."""
+    n = len(options)
+    venv = gym.make_vec("Puma560AvoidRedundant-v0", num_envs=n, plant="analytic",
+                        moving_obstacle=moving)
+    base = venv.unwrapped if hasattr(venv, "unwrapped") else venv
+    obs, _ = base.reset(seed=0)
+    for i, o in enumerate(options):
+        mask = np.zeros(n, dtype=bool)
+        mask[i] = True
+        obs[i] = base.reset(options={**o, "reset_mask": mask})[0][i]
+    rec: dict[str, list] = {"obs": [obs.copy()], "q": [], "clear": [], "term": []}
+    alive = np.ones(n, dtype=bool)
+    for _ in range(steps):
+        obs, _, term, trunc, info = base.step(np.zeros((n, 6)))
+        rec["obs"].append(obs.copy())
+        rec["q"].append(np.asarray(info["q"]).copy())
+        rec["clear"].append(np.where(alive, np.asarray(info["inner_min_clearance"]), np.nan))
+        rec["term"].append(term.copy())
+        alive &= ~(term | trunc)
+        if not alive.any():
+            break
+    venv.close()
+    return {k: np.array(v) for k, v in rec.items()}
+
+
+def test_static_entries_behave_as_before_with_the_moving_flag() -> None:
+    """The nominal, a near, a mismatch and a blocking entry: with moving_obstacle=True (a path
+    at rest) the episode is the one without the flag (joint states, clearances, collisions),
+    and the observation is the static layout plus a zero velocity block."""
+    doc = json.loads(DEFAULT_POOL.read_text())
+    pool = load_pool()
+    picks = [next(o for o, e in zip(pool, doc["entries"], strict=True) if e["tier"] == t)
+             for t in ("nominal", "near", "mismatch", "blocking")]
+    static = _zero_run_batched(picks, False, 60)
+    moving = _zero_run_batched(picks, True, 60)
+    assert static["q"].shape == moving["q"].shape
+    np.testing.assert_array_equal(static["q"], moving["q"])
+    np.testing.assert_array_equal(static["clear"], moving["clear"])
+    np.testing.assert_array_equal(static["term"], moving["term"])
+    assert static["term"][:, 3].any()  # the blocking entry collides, in both
+    from puma_gym.envs.observation import ObservationLayout
+
+    vel = ObservationLayout(3, True).slices()["obstacle_velocity"]
+    so, mo = static["obs"], moving["obs"]
+    assert mo.shape[-1] == so.shape[-1] + 3
+    assert np.all(mo[..., vel] == 0.0)
+    np.testing.assert_array_equal(np.delete(mo, np.arange(mo.shape[-1])[vel], axis=-1), so)
+
+
+def test_moving_pool_entries_collide_without_avoidance_in_the_batched_env() -> None:
+    """The generator's acceptance ran the single env; the batched env agrees on 8 entries."""
+    doc = json.loads(DEFAULT_POOL.read_text())
+    moving = [o for o, e in zip(load_pool(), doc["entries"], strict=True)
+              if e["tier"] == "moving_obstacle"][:8]
+    rec = _zero_run_batched(moving, True, 200)
+    assert rec["term"].any(axis=0).all()
+    assert np.all(np.nanmin(rec["clear"], axis=0) < 0.0)
 
 
 def _zero_action_episode(options: dict) -> tuple[list[dict], list[float]]:
@@ -228,3 +353,41 @@ def test_acceptance_runs_through_the_public_api() -> None:
     b = run_batched(agent, agent.env_kwargs, blk[:1])[0]
     s = run_single(agent, {**agent.env_kwargs, "plant": "analytic"}, blk[0])
     assert b["success"] == s["success"] and b["min_clearance_m"] == pytest.approx(s["min_clearance_m"], abs=1e-6)
+
+
+def test_verdict_needs_every_ci_above_zero_on_each_acceptance_tier() -> None:
+    """Synthetic rows on blocking and moving_obstacle (3 scenarios each): an agent that
+    succeeds everywhere passes against references that fail everywhere; the same agent
+    against a thesis method that succeeds on the moving tier does not (its difference there
+    is 0), and the pooled tier is reported; a tracking ratio above 1.1 in one cell fails."""
+    from agents.acceptance import POOLED, REFERENCE_TIERS, verdict
+
+    class S:
+        def __init__(self, name: str, tier: str) -> None:
+            self.name, self.tier = name, tier
+
+    scen = {t: [S(f"{t}{i}", t) for i in range(3)] for t in ("near", *REFERENCE_TIERS)}
+    names = [s.name for v in scen.values() for s in v]
+    row = lambda n, ok, e=1e-3: {"scenario": n, "success": ok, "max_pos_err_m": e}  # noqa: E731
+    base = [[row(n, n.startswith("near")) for n in names]]
+    agent = [[row(n, True) for n in names] for _ in range(3)]
+    rows = {"sac": agent, "base": base, "planned": [[row(n, True) for n in names]],
+            **{m: [[row(n, n.startswith("near")) for n in names]] for m in THESIS_METHODS}}
+    summ = summarise(rows, scen, names, ["sac"])
+    assert summ["verdict"]["sac"]["pass"] is True
+    assert summ["vs"][POOLED]["sac"]["scenarios"] == 6
+    assert summ["tracking"]["sac"]["cells"] == 9 and summ["tracking"]["sac"]["max_ratio"] == 1.0
+    rows2 = dict(rows)
+    rows2["repulsive_velocity"] = [[row(n, not n.startswith("blocking")) for n in names]]
+    summ2 = summarise(rows2, scen, names, ["sac"])
+    v = verdict(summ2, "sac")
+    assert v["pass"] is False
+    assert v["tiers"]["moving_obstacle"]["not_above_zero"] == ["repulsive_velocity"]
+    assert v["tiers"]["blocking"]["ci_above_zero"] is True
+    rows3 = dict(rows)
+    rows3["sac"] = [[row(n, True, 1.2e-3 if n == "near0" and k == 0 else 1e-3) for n in names]
+                    for k in range(3)]
+    assert summarise(rows3, scen, names, ["sac"])["verdict"]["sac"]["tracking_within"] is False
+    # a tier missing for the group: no verdict
+    rows4 = {**rows, "sac": [[r for r in run if not r["scenario"].startswith("moving")] for run in agent]}
+    assert summarise(rows4, scen, names, ["sac"])["verdict"]["sac"]["pass"] is None
