@@ -239,6 +239,14 @@ def acceptance(
 
     interface: dict[str, Any] | None = None
     for group, paths in groups.items():
+        kept = old_rows.get(group)
+        if kept is not None and len(kept) == len(paths) and group in out["interfaces"]:
+            kw = dict(out["interfaces"][group])
+            if covered(group, [s for s in scen if runnable(kw, s)]):  # taken from reuse
+                if interface is None or (kw.get("moving_obstacle") is True
+                                         and interface.get("moving_obstacle") is not True):
+                    interface = kw
+                continue
         t0 = time.perf_counter()
         rows = []
         for p in paths:
