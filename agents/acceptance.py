@@ -44,8 +44,9 @@ tracking ratio is within :data:`TRACKING_RATIO` in every cell where the base con
 succeeds.
 
 The analytic plant is used because the shared 2-core machine runs a MuJoCo episode in 3-16 s
-(the proofs were verified on MuJoCo; on the analytic plant the planned replay passes them
-too, checked in this run). This module imports ``leaderboard`` (the tier set and the
+(the proofs were verified on MuJoCo; on the analytic plant the planned replay passes 8 of
+the 9 position-task blocking proofs in the session-5 run: on ``blocking-position-07`` a
+torque reaches its limit, max |tau| / limit = 1.0). This module imports ``leaderboard`` (the tier set and the
 planned reference): it is a script on top of both packages, imported by nothing in
 ``agents``.
 """
