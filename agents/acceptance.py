@@ -118,10 +118,14 @@ def runnable(env_kwargs: Mapping[str, Any], scen: Any) -> bool:
     return getattr(scen, "obstacle_path", None) is None or env_kwargs.get("moving_obstacle") is True
 
 
-def run_batched(policy: Any, env_kwargs: Mapping[str, Any], scenarios: Sequence[Any]) -> list[dict[str, Any]]:
+def run_batched(
+    policy: Any, env_kwargs: Mapping[str, Any], scenarios: Sequence[Any],
+    options: Sequence[Mapping[str, Any]] | None = None,
+) -> list[dict[str, Any]]:
     """One deterministic episode of ``policy`` per scenario, all at once in
     ``gym.make_vec("Puma560Avoid-v0", num_envs=len(scenarios), plant="analytic", **env_kwargs)``
-    (env i reset with scenario i's options); one row per scenario."""
+    (env i reset with scenario i's options, or with ``options[i]``: reset options such as
+    a training-pool entry's; the scenarios then only need a ``name``); one row per scenario."""
     import gymnasium as gym
 
     import puma_gym  # noqa: F401 - registers the ids
@@ -135,7 +139,8 @@ def run_batched(policy: Any, env_kwargs: Mapping[str, Any], scenarios: Sequence[
     for i, sc in enumerate(scenarios):
         mask = np.zeros(n, dtype=bool)
         mask[i] = True
-        o, _ = base.reset(options={**_options(sc), "reset_mask": mask})
+        opts = dict(options[i]) if options is not None else _options(sc)
+        o, _ = base.reset(options={**opts, "reset_mask": mask})
         obs[i] = o[i]
     clear = np.full(n, np.inf)
     perr = np.zeros(n)
