@@ -3,7 +3,9 @@
 The files (``agents/hyperparams/{sac,ppo}.yml``) are keyed by env id in rl_zoo3's format;
 rl_zoo3 builds the env as ``gym.make(env_id, **env_kwargs)`` wrapped in the entry's
 ``env_wrapper``. The first test checks that this env is the one ``agents.train`` trains on
-(same observations, rewards and info for the same actions); the second runs the real
+without its training distribution (same interface, observations, rewards and info for the
+same actions; the distribution, a scenario pool or a randomisation, is ``agents.train``'s
+own and not in the file's ``env_kwargs``); the second runs the real
 ``python -m rl_zoo3.train`` for a few hundred steps (budget and rollout size overridden on
 its command line, the rest from the file).
 """
@@ -44,11 +46,12 @@ def test_zoo_env_is_the_agents_training_env(algo: str, task: str) -> None:
     from agents.train import load_hyperparams
 
     hp = load_hyperparams(algo, task)
-    ours = make_env(task, "mujoco", reward=hp["reward"], env_overrides=hp["env_kwargs"])
+    ours = make_env(task, "mujoco", randomise=False, reward=hp["reward"],
+                    env_overrides=hp["env_kwargs"])
     rng = np.random.default_rng(0)
     o1, _ = zoo_env.reset(seed=3)
     o2, _ = ours.reset(seed=3)
-    np.testing.assert_array_equal(o1, o2)  # same randomised scenario from the same seed
+    np.testing.assert_array_equal(o1, o2)  # the same (thesis) scenario, same interface
     for _ in range(5):
         a = rng.uniform(-1.0, 1.0, 6)
         o1, r1, te1, tr1, i1 = zoo_env.step(a)
@@ -95,4 +98,7 @@ def test_rl_zoo3_trains_with_the_shipped_file(
     import puma_gym  # noqa: F401
 
     assert m.num_timesteps == 200
-    assert m.observation_space == gym.make("Puma560AvoidRedundant-v0").observation_space
+    kw = yaml.safe_load((HP / f"{algo}.yml").read_text())["Puma560AvoidRedundant-v0"]["env_kwargs"]
+    assert kw["moving_obstacle"] is True  # the position agents observe the obstacle velocity
+    space = gym.make("Puma560AvoidRedundant-v0", moving_obstacle=True).observation_space
+    assert m.observation_space == space
