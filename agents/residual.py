@@ -306,7 +306,7 @@ def make_vec_env(
     SB3's ``VecMonitor``. Needs SB3 (imports torch).
 
     ``scenario_pool``: reset-option mappings drawn uniformly per episode (the training
-    distribution over the tiers, :mod:`agents.train_scenarios`); it replaces
+    distribution over the tiers, :mod:`agents.train_scenarios`, drawn by :mod:`leaderboard.train_pool`); it replaces
     :data:`TRAIN_RANDOMISATION` (``randomise`` is then ignored)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 

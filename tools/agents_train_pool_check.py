@@ -6,8 +6,8 @@
 A diagnosis for docs/notes/agents_results.md section 0.3: whether a failure on the
 held-out tiers is a generalisation gap or a failure to learn. Each checkpoint (and the base
 controller, zero self-motion, in the first checkpoint's interface) runs one deterministic
-episode per selected pool entry in the batched env (``agents.acceptance.run_batched``, the
-entry's own reset options); prints the successes per tier (``agents.acceptance.success``)
+episode per selected pool entry in the batched env (``leaderboard.acceptance.run_batched``, the
+entry's own reset options); prints the successes per tier (``leaderboard.acceptance.success``)
 and the collisions.
 """
 
@@ -20,9 +20,10 @@ from types import SimpleNamespace
 
 
 def main(argv: list[str] | None = None) -> int:
-    from agents.acceptance import _Zero, run_batched
     from agents.loading import load_agent
-    from agents.train_scenarios import DEFAULT_POOL, check_pool
+    from agents.train_scenarios import DEFAULT_POOL
+    from leaderboard.acceptance import _Zero, run_batched
+    from leaderboard.train_pool import check_pool
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("checkpoints", nargs="+", type=Path)

@@ -63,7 +63,7 @@ agents.train:
     eval_freq: 32000
     eval_scenarios: 0        # model selection: the last weights (stated before evaluating)
     # the training distribution over the tiers, moving obstacle included
-    # (agents/train_scenarios.py, version 2, seed 1014)
+    # (leaderboard/train_pool.py, version 2, seed 1014)
     scenario_pool:
       file: pools/train_pool_v2.json
       sha256: 51637e2530ef104ef1ecfec5ef675d353701763e7db5cf713a0aaf5aa65618bc

@@ -11,23 +11,25 @@ import numpy as np
 import pytest
 
 import puma_gym
-from agents.acceptance import THESIS_METHODS, success, summarise
 from agents.residual import AGENT_ENV_DEFAULTS, ResidualReward, RewardConfig
 from agents.train_scenarios import (
     DEFAULT_POOL,
+    POOL_DIR,
+    PoolFileError,
+    load_pool,
+    pool_has_moving,
+)
+from leaderboard.acceptance import THESIS_METHODS, success, summarise
+from leaderboard.tiers import load_tier_set
+from leaderboard.train_pool import (
     GENERATOR,
     GENERATORS,
     MIN_DISTANCE_TO_EVAL,
     MIN_PATH_DISTANCE_TO_EVAL,
-    POOL_DIR,
-    PoolFileError,
     check_pool,
     generate_pool,
-    load_pool,
     path_distance,
-    pool_has_moving,
 )
-from leaderboard.tiers import load_tier_set
 from puma_gym.robot.params import TORQUE_LIMITS
 from puma_gym.task.obstacle import MovingObstacle
 
@@ -343,8 +345,8 @@ def test_acceptance_runs_through_the_public_api() -> None:
     a torque limit, max |tau| / limit = 1.0, in the session-5 run), and the batched run
     equals the single env's."""
     from agents import CHECKPOINT_DIR
-    from agents.acceptance import acceptance, run_batched, run_single
     from agents.loading import load_agent
+    from leaderboard.acceptance import acceptance, run_batched, run_single
 
     ckpt = sorted(p for p in CHECKPOINT_DIR.iterdir() if p.name.startswith("sac_redundant"))[0]
     res = acceptance({"sac": [ckpt]}, tiers=("blocking",))
@@ -362,7 +364,7 @@ def test_verdict_needs_every_ci_above_zero_on_each_acceptance_tier() -> None:
     succeeds everywhere passes against references that fail everywhere; the same agent
     against a thesis method that succeeds on the moving tier does not (its difference there
     is 0), and the pooled tier is reported; a tracking ratio above 1.1 in one cell fails."""
-    from agents.acceptance import POOLED, REFERENCE_TIERS, verdict
+    from leaderboard.acceptance import POOLED, REFERENCE_TIERS, verdict
 
     class S:
         def __init__(self, name: str, tier: str) -> None:

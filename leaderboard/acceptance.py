@@ -1,4 +1,4 @@
-"""``python -m agents.acceptance``: the learned agents on the held-out tiers (issue 14 item 3).
+"""``python -m leaderboard.acceptance``: the learned agents on the held-out tiers (issue 14 item 3).
 
 On the version-2 scenario set (``leaderboard/scenarios_v2.json``, loaded and verified by
 :func:`leaderboard.tiers.load_tier_set`), position task, every tier the set has for it
@@ -431,7 +431,7 @@ def format_summary(summ: Mapping[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.acceptance", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m leaderboard.acceptance", description=__doc__.split("\n")[0])
     ap.add_argument("--group", action="append", metavar="NAME=DIR[,DIR...]", required=True,
                     help="a group of checkpoints (one per training seed), e.g. sac=agents/checkpoints/sac_redundant_s0,...")
     ap.add_argument("--tiers", default=None, help="comma-separated tiers (default: all of the set)")
