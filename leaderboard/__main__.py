@@ -400,9 +400,10 @@ def _tier_scenarios(
     part: Any, plant: str, tier_set: Any, skipped: dict[str, str]
 ) -> list[Any]:
     """The version-2 scenarios of a ``tiers:`` plan part (leaderboard Scenarios with their
-    tier), restricted to ``part.tasks``. A scenario whose trajectory or obstacle path a
-    leaderboard cell cannot carry yet is left out and named in ``skipped`` (printed and
-    recorded in the provenance's plan, never dropped silently)."""
+    tier and, for the ``moving_obstacle`` tier, their obstacle path), restricted to
+    ``part.tasks``. A scenario with an embedded trajectory, which a leaderboard cell cannot
+    carry yet, is left out and named in ``skipped`` (printed and recorded in the
+    provenance's plan, never dropped silently)."""
     wanted = part.tiers
     known = list(dict.fromkeys(s.tier for s in tier_set.scenarios))
     if wanted != ("*",):
@@ -415,10 +416,9 @@ def _tier_scenarios(
             continue
         if part.tasks is not None and ts.task not in part.tasks:
             continue
-        if ts.trajectory is not None or ts.obstacle_path is not None:
+        if ts.trajectory is not None:
             skipped[ts.name] = (
-                f"tier {ts.tier}: its trajectory / obstacle_path is not carried by leaderboard "
-                "cells yet"
+                f"tier {ts.tier}: its trajectory is not carried by leaderboard cells yet"
             )
             continue
         out.append(replace(ts.to_scenario(), tier=ts.tier, plant=plant))

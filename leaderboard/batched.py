@@ -31,12 +31,16 @@ How each kind of agent runs in the batch:
 
 Per-env scenarios: each env is reset with its cell's seed and the scenario's obstacle,
 payload and mismatch as reset options (the single env's :class:`ScenarioSampler` draws the
-mismatch factors from the seed in the same order), so every env sees its cell's episode.
+mismatch factors from the seed in the same order), so every env sees its cell's episode. A
+moving obstacle's cell is reset with its ``obstacle_path`` (the env made with
+``moving_obstacle=True``, as in the single env); a learned agent trained without it sees
+the observation through :mod:`leaderboard.adapter` (the velocity block removed), as in
+the single env.
 
 Capability: :func:`batch_support` is the one check. It builds (once per configuration) the
 batched env of a cell's configuration; whatever the compiled kernel does not implement
 (adaptive laws ``smc_mdi2`` / ``smc_mdd2``, CASIF, the MuJoCo plant, quick episodes, a
-trajectory or moving obstacle a cell cannot carry) makes it return the reason, and the
+scenario trajectory, a moving obstacle the kernel refuses) makes it return the reason, and the
 runner evaluates that cell in the single env. The batched env refuses self-motion
 configurations other than the residual agents' (``smc_mdi1``, no avoidance, clik) although
 its kernel runs every non-adaptive compiled stack; :class:`_AnyStackBatch` builds the
@@ -62,7 +66,10 @@ MAX_BATCH = 64
 """Largest number of cells in one batch (the batched env's benchmark size)."""
 
 SCENARIO_KEYS = ("obstacle_centre", "obstacle_radius", "payload", "mismatch")
-"""Env kwargs that differ between the cells of one batch: passed as reset options per env."""
+"""Env kwargs that differ between the cells of one batch: passed as reset options per env
+(a moving obstacle's cell passes its ``obstacle_path`` instead of the centre and radius;
+``moving_obstacle=True`` stays a shared kwarg, so moving and fixed-obstacle cells of an
+agent trained without it are separate batches)."""
 
 
 def _batch_kwargs(cell: Cell) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -83,14 +90,21 @@ def _batch_kwargs(cell: Cell) -> tuple[dict[str, Any], dict[str, Any]]:
             reference_mode="thesis",
         )
     options = {k: kw.pop(k) for k in SCENARIO_KEYS if k in kw}
+    moving = cell.reset_options()
+    if moving is not None:  # the path has its own centre and radius (the env refuses both)
+        for key in ("obstacle_centre", "obstacle_radius"):
+            options.pop(key, None)
+        options.update(moving)
     kw["plant"] = "analytic"
     return kw, options
 
 
 def batch_key(cell: Cell) -> str:
-    """Cells with the same key can share one batch (same agent, same shared kwargs)."""
+    """Cells with the same key can share one batch (same agent, same shared kwargs, same
+    observation adapter)."""
     kw, _ = _batch_kwargs(cell)
-    return cell.agent.name + "|" + json.dumps(kw, sort_keys=True, default=repr)
+    adapter = cell.observation_adapter or ""
+    return cell.agent.name + "|" + adapter + "|" + json.dumps(kw, sort_keys=True, default=repr)
 
 
 def batch_support(cell: Cell) -> str | None:
@@ -103,7 +117,25 @@ def batch_support(cell: Cell) -> str | None:
         kw, _ = _batch_kwargs(cell)
     except Exception as exc:  # noqa: BLE001 - an unknown env id: the single env reports it
         return f"{type(exc).__name__}: {exc}"
+    if cell.scenario.obstacle_path is not None:
+        why = _path_support(json.dumps(cell.scenario.obstacle_path, sort_keys=True))
+        if why is not None:
+            return why
     return _config_support(json.dumps(kw, sort_keys=True, default=repr), cell.agent.kind)
+
+
+@lru_cache(maxsize=256)
+def _path_support(path_json: str) -> str | None:
+    """None if the compiled kernel evaluates the obstacle path (``pack_path`` packs its
+    kind), else the reason (the single env runs every ``MovingObstacle``)."""
+    from puma_gym.fast._path import pack_path
+    from puma_gym.task.obstacle import MovingObstacle
+
+    try:
+        pack_path(MovingObstacle.from_dict(json.loads(path_json)))
+    except (TypeError, ValueError, NotImplementedError) as exc:
+        return f"obstacle path not in the compiled batch kernel: {exc}"
+    return None
 
 
 @lru_cache(maxsize=256)
@@ -186,7 +218,13 @@ def run_batch(cells: Sequence[Cell]) -> list[CellResult]:
         if spec.kind == "baseline":
             policies = [ZeroSelfMotionPolicy() for _ in cells]
         elif spec.kind == "sb3":
-            shared = load_policy(spec, seed=cells[0].seed)
+            from leaderboard.adapter import adapt_policy
+
+            # the one adapter of the single env (a learned agent without the obstacle
+            # velocity on moving-obstacle cells), on the whole batch of observations
+            shared = adapt_policy(
+                load_policy(spec, seed=cells[0].seed), cells[0].observation_adapter, env.task
+            )
         else:
             policies = [load_policy(spec, seed=c.seed) for c in cells]
         seeds = [int(c.seed) for c in cells]

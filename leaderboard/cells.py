@@ -9,7 +9,9 @@ Contract with ``run_cell`` (``leaderboard/evaluate.py``)::
     def run_cell(cell: Cell) -> CellResult
 
 * build the environment as ``gym.make(cell.env_id, **cell.env_kwargs())`` (the provenance
-  file records exactly these kwargs), reset it with ``seed=cell.seed``;
+  file records exactly these kwargs), reset it with ``seed=cell.seed`` and
+  ``options=cell.reset_options()`` (a moving obstacle's ``obstacle_path``, else None);
+* a learned agent seen through ``cell.observation_adapter`` (``leaderboard.adapter``);
 * the policy of ``cell.agent`` (``leaderboard.registry.load_policy(cell.agent)`` gives one);
 * ``cell.quick``: a short smoke episode instead of the full trajectory;
 * return ``CellResult(row=EpisodeRecorder.summary() (+ anything extra), traces=recorder.traces(),
@@ -150,6 +152,36 @@ def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     return value
 
 
+def _check_path(where: str, scenario: Scenario) -> dict[str, Any]:
+    """``scenario.obstacle_path`` checked (a well-formed ``MovingObstacle`` document that
+    starts at ``obstacle_centre`` with ``obstacle_radius``) and returned as a canonical
+    plain-JSON copy (keys sorted), or a ValueError naming the field."""
+    from puma_gym.task.obstacle import MovingObstacle
+
+    raw = scenario.obstacle_path
+    if not isinstance(raw, Mapping):
+        raise ValueError(
+            f"{where}: obstacle_path must be a JSON object (a moving obstacle's path) or null, "
+            f"got {raw!r:.60}"
+        )
+    try:
+        plain = json.loads(json.dumps(dict(raw), sort_keys=True, allow_nan=False))
+        path = MovingObstacle.from_dict(plain)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: obstacle_path is malformed: {exc}") from None
+    if not np.allclose(path.position(0.0), scenario.obstacle_centre, rtol=0.0, atol=1e-9):
+        raise ValueError(
+            f"{where}: obstacle_path must start (t = 0) at obstacle_centre "
+            f"{list(scenario.obstacle_centre)} m, it starts at {path.position(0.0).tolist()} m"
+        )
+    if not math.isclose(path.radius, scenario.obstacle_radius, rel_tol=0.0, abs_tol=1e-12):
+        raise ValueError(
+            f"{where}: obstacle_path radius {path.radius} m differs from obstacle_radius "
+            f"{scenario.obstacle_radius} m"
+        )
+    return dict(plain)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One evaluation condition: task variant, plant, obstacle, payload, model mismatch.
@@ -174,6 +206,13 @@ class Scenario:
     """The version-2 set's tier (``nominal``, ``near``, ...; ``leaderboard/scenarios_v2.json``)
     or None for a version-1 scenario. Left out of :meth:`to_dict` (and so of the
     fingerprint and the cell key) when None, so version-1 cells keep their keys."""
+    obstacle_path: Mapping[str, Any] | None = field(default=None, hash=False)
+    """None (a fixed sphere at ``obstacle_centre``) or a moving obstacle's path: a
+    :class:`puma_gym.task.obstacle.MovingObstacle` document (``MovingObstacle.from_dict``)
+    that starts at ``obstacle_centre`` with ``obstacle_radius``. The env of such a scenario
+    is made with ``moving_obstacle=True`` and reset with the reset option ``obstacle_path``
+    (:meth:`reset_options`). Kept as a plain JSON object (a canonical copy); left out of
+    :meth:`to_dict` when None, so the keys of fixed-obstacle cells do not change."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or any(c in self.name for c in "|/ "):
@@ -222,6 +261,20 @@ class Scenario:
                 f"{self.obstacle_radius!r}"
             )
         object.__setattr__(self, "obstacle_radius", radius)
+        if self.obstacle_path is not None:
+            object.__setattr__(self, "obstacle_path", _check_path(where, self))
+
+    @property
+    def moving(self) -> bool:
+        """True if the obstacle moves (the scenario has an ``obstacle_path``)."""
+        return self.obstacle_path is not None
+
+    def reset_options(self) -> dict[str, Any] | None:
+        """The reset options of the scenario's episode: ``{"obstacle_path": ...}`` for a
+        moving obstacle (a fresh copy), None for a fixed one (every value is an env kwarg)."""
+        if self.obstacle_path is None:
+            return None
+        return {"obstacle_path": json.loads(json.dumps(self.obstacle_path))}
 
     @property
     def deterministic(self) -> bool:
@@ -233,8 +286,10 @@ class Scenario:
         return float(self.payload) if self.payload is not None else thesis_payload(controller)
 
     def env_kwargs(self, controller: str) -> dict[str, Any]:
-        """The env kwargs of this scenario (``gym.make(ENV_ID, **kwargs)``)."""
-        return {
+        """The env kwargs of this scenario (``gym.make(ENV_ID, **kwargs)``); a moving
+        obstacle adds ``moving_obstacle=True`` (its path is a reset option,
+        :meth:`reset_options`; ``obstacle_centre`` is the path's start)."""
+        kw: dict[str, Any] = {
             "plant": self.plant,
             "task": self.task,
             "tool_length": self.tool_length,
@@ -243,12 +298,19 @@ class Scenario:
             "payload": self.payload_for(controller),
             "mismatch": self.mismatch,
         }
+        if self.obstacle_path is not None:
+            kw["moving_obstacle"] = True
+        return kw
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["obstacle_centre"] = list(self.obstacle_centre)
         if d["tier"] is None:
             del d["tier"]
+        if d["obstacle_path"] is None:
+            del d["obstacle_path"]
+        else:
+            d["obstacle_path"] = json.loads(json.dumps(self.obstacle_path))
         return d
 
     @classmethod
@@ -351,8 +413,37 @@ class Cell:
             kw["avoidance"] = self.agent.avoidance
         return kw
 
+    @property
+    def moving(self) -> bool:
+        """True if the cell's env is made with ``moving_obstacle=True``: a moving-obstacle
+        scenario, or an agent trained with ``moving_obstacle=True`` (its env has the
+        velocity block on every scenario; a fixed obstacle is then a path at rest)."""
+        return self.scenario.moving or self.agent.env_kwargs.get("moving_obstacle") is True
+
+    def reset_options(self) -> dict[str, Any] | None:
+        """The options of the cell's ``env.reset`` (:meth:`Scenario.reset_options`)."""
+        return self.scenario.reset_options()
+
+    @property
+    def observation_adapter(self) -> str | None:
+        """The observation adapter the agent is evaluated through, or None.
+
+        :data:`leaderboard.adapter.DROP_OBSTACLE_VELOCITY` for a learned (``sb3``) agent
+        trained without ``moving_obstacle`` on a moving-obstacle cell: its network takes
+        the observation without the obstacle-velocity block (:mod:`leaderboard.adapter`).
+        Every other agent reads the env's observation as it is (the baselines and the
+        references decode either layout)."""
+        if self.agent.kind == "sb3" and self.moving:
+            if self.agent.env_kwargs.get("moving_obstacle") is not True:
+                from leaderboard.adapter import DROP_OBSTACLE_VELOCITY
+
+                return DROP_OBSTACLE_VELOCITY
+        return None
+
     def identity(self) -> dict[str, Any]:
-        """The identity columns of this cell's CSV row."""
+        """The identity columns of this cell's CSV row (a moving obstacle adds
+        ``obstacle_path``, its path as compact JSON, and ``observation_adapter`` when an
+        agent sees the env through one)."""
         s, a = self.scenario, self.agent
         x, y, z = s.obstacle_centre
         return {
@@ -371,6 +462,16 @@ class Cell:
             "obstacle_z_m": z,
             "tool_length_m": s.tool_length,
             **({"tier": s.tier} if s.tier is not None else {}),
+            **(
+                {"obstacle_path": json.dumps(s.obstacle_path, sort_keys=True, separators=(",", ":"))}
+                if s.obstacle_path is not None
+                else {}
+            ),
+            **(
+                {"observation_adapter": self.observation_adapter}
+                if self.observation_adapter is not None
+                else {}
+            ),
         }
 
 

@@ -65,13 +65,23 @@ def run_cell(cell: Cell) -> CellResult:
                 control_dt=base.control_dt * base.action_repeat,
             )
         else:
+            from leaderboard.adapter import adapt_policy
+
             policy = load_policy(spec, seed=cell.seed)
+            # a learned agent without the obstacle velocity on a moving-obstacle cell
+            task = str(cell.scenario.task)
+            policy = adapt_policy(policy, cell.observation_adapter, task)
             if hasattr(policy, "check_env"):  # a learned agent: trained for this env's spaces?
                 policy.check_env(env)
         # the baselines' stacks and the self-motion env's stack run on their default,
-        # compiled backend (ControlStack(backend="compiled"))
+        # compiled backend (ControlStack(backend="compiled")); a moving obstacle's path is
+        # the reset option obstacle_path (Cell.reset_options)
         episode = run_episode(
-            env, policy, cell.seed, max_time=QUICK_DURATION_S if cell.quick else None
+            env,
+            policy,
+            cell.seed,
+            options=cell.reset_options(),
+            max_time=QUICK_DURATION_S if cell.quick else None,
         )
         row: dict[str, Any] = episode.recorder.summary()
         row["episode_wall_s"] = episode.wall_s

@@ -152,12 +152,15 @@ def env_interface(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> t
     return str(kw["action_mode"]), str(kw["task"])
 
 
-def env_space_shapes(env_id: str, task: str) -> tuple[tuple[int, ...], tuple[int, ...]]:
+def env_space_shapes(
+    env_id: str, task: str, moving: bool = False
+) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """(observation shape, action shape) of the env ``env_id`` on ``task`` (the env's own
-    ``puma_gym.envs.observation.env_spaces``; the spaces do not depend on the action mode)."""
+    ``puma_gym.envs.observation.env_spaces``; the spaces do not depend on the action mode;
+    ``moving``: an env made with ``moving_obstacle=True``, 3 entries longer)."""
     from puma_gym.envs.observation import env_spaces
 
-    obs, act = env_spaces(task)
+    obs, act = env_spaces(task, moving)
     return tuple(obs.shape or ()), tuple(act.shape or ())
 
 
@@ -696,7 +699,8 @@ def validate_agent(spec: AgentSpec, full_load: bool = True) -> AgentSpec:
     act_shape = _space_shape(data, "action_space", path)
     if spec.env_id != UNKNOWN_ENV:
         task = spec.task or env_interface(spec.env_id, spec.env_kwargs)[1]
-        want_obs, want_act = env_space_shapes(spec.env_id, task)
+        moving = spec.env_kwargs.get("moving_obstacle") is True  # trained with the velocity
+        want_obs, want_act = env_space_shapes(spec.env_id, task, moving)
         if (obs_shape, act_shape) != (want_obs, want_act):
             raise AgentError(
                 f"agent model file {path} does not fit the env it is evaluated in: "

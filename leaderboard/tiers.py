@@ -174,20 +174,20 @@ class TierScenario:
     proof: dict[str, Any] | None = field(default=None, hash=False)
 
     def to_scenario(self) -> Scenario:
-        """The leaderboard's :class:`~leaderboard.cells.Scenario` of the common fields
-        (group ``nominal`` for the nominal tier, else ``eval``)."""
+        """The leaderboard's :class:`~leaderboard.cells.Scenario` of the common fields and
+        the obstacle path (group ``nominal`` for the nominal tier, else ``eval``)."""
         return Scenario(
             name=self.name, task=self.task, plant=self.plant,
             obstacle_centre=self.obstacle_centre, payload=self.payload,
             mismatch=self.mismatch, tool_length=self.tool_length,
             obstacle_radius=self.obstacle_radius,
             group="nominal" if self.tier == "nominal" else "eval",
-            description=self.description,
+            description=self.description, obstacle_path=self.obstacle_path,
         )
 
     def env_kwargs(self, controller: str) -> dict[str, Any]:
         """``gym.make`` kwargs of the scenario (the trajectory embedded if it has one)."""
-        kw = self.to_scenario().env_kwargs(controller)
+        kw = self.to_scenario().env_kwargs(controller)  # moving_obstacle=True with a path
         if self.trajectory is not None:
             from puma_gym.task.trajectory import trajectory_from_dict
 
@@ -218,7 +218,10 @@ def _scenario_from_dict(data: Any, index: int, plans: dict[str, Any] | None) -> 
     tier = data.get("tier")
     if not isinstance(tier, str) or tier not in TIERS:
         raise ValueError(f"{where}: field 'tier' must be one of {list(TIERS)}, got {tier!r}")
-    common = {k: v for k, v in data.items() if k in Scenario.__dataclass_fields__}
+    # the path is checked below (_check_geometry: its messages name the tier file's field)
+    common = {
+        k: v for k, v in data.items() if k in Scenario.__dataclass_fields__ and k != "obstacle_path"
+    }
     common["group"] = "nominal" if tier == "nominal" else "eval"
     try:
         base = Scenario.from_dict(common)

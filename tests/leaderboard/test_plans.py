@@ -177,6 +177,18 @@ def test_tiers_plan_puts_every_agent_on_30_scenarios_of_its_task(checkpoints: Pa
     assert prov["plan"]["tier_set"]["sha256"] == ts.sha256
     # a tier of the set joins by name: the selection is the set's own list of tiers
     assert {c.scenario.tier for c in tiered} == {s.tier for s in ts.scenarios}
+    # the moving_obstacle tier is evaluated (no scenario skipped): its cells carry the path
+    # and are made with moving_obstacle=True; the learned agent sees them through the adapter
+    assert "skipped_scenarios" not in prov["plan"]
+    moving = [c for c in tiered if c.scenario.tier == "moving_obstacle"]
+    assert moving and all(
+        c.scenario.obstacle_path == ts.by_name(c.scenario.name).obstacle_path
+        and c.env_kwargs()["moving_obstacle"] is True
+        for c in moving
+    )
+    learned = {c.observation_adapter for c in moving if c.agent.name == "learned/sac_tiny"}
+    assert learned == {"drop_obstacle_velocity"}
+    assert {c.observation_adapter for c in moving if c.agent.kind != "sb3"} == {None}
 
 
 def test_thesis_plan_does_not_get_the_planned_reference(checkpoints: Path) -> None:
