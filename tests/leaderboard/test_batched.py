@@ -100,22 +100,24 @@ def test_batch_support_is_one_check_with_a_reason() -> None:
     assert batch_support(Cell(AGENTS["smc_mdi1/none"], sc, 0)) is None
     for agent, words in (
         ("smc_mdi2/none", "adaptive"),
-        ("casif1/none", "compiled controller"),
+        ("smc_mdd2/repulsive_forces", "adaptive"),
     ):
         reason = batch_support(Cell(AGENTS[agent], sc, 0))
         assert reason is not None and words in reason, reason
+    # CASIF has a compiled kernel (puma_gym/fast/_casif.py) since the core redesign: batched
+    assert batch_support(Cell(AGENTS["casif1/none"], sc, 0)) is None
     assert "analytic" in str(batch_support(Cell(AGENTS["smc_mdi1/none"], replace(sc, plant="mujoco"), 0)))
     assert "quick" in str(batch_support(Cell(AGENTS["smc_mdi1/none"], sc, 0, quick=True)))
 
 
 def test_plan_units_groups_by_agent_and_falls_back() -> None:
     names = ["near-thesis-01", "near-thesis-02", "near-thesis-03"]
-    cells = [Cell(AGENTS[a], _scenario(n), 0) for a in ("smc_mdi1/none", "casif1/none")
+    cells = [Cell(AGENTS[a], _scenario(n), 0) for a in ("smc_mdi1/none", "smc_mdi2/none")
              for n in names]
     cfg = RunConfig(out_dir=Path("/nonexistent"), batch=2)
     units = plan_units(cells, cfg)
     assert [len(u) for u in units] == [2, 1, 1, 1, 1]  # batches first, then single cells
-    assert [u[0].agent.name for u in units] == ["smc_mdi1/none"] * 2 + ["casif1/none"] * 3
+    assert [u[0].agent.name for u in units] == ["smc_mdi1/none"] * 2 + ["smc_mdi2/none"] * 3
     assert {batch_key(c) for c in units[0]} == {batch_key(cells[0])}
     assert plan_units(cells, RunConfig(out_dir=Path("/nonexistent"))) == [[c] for c in cells]
     fake = RunConfig(out_dir=Path("/nonexistent"), batch=64,
