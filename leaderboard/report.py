@@ -319,7 +319,10 @@ TASK_NOTES = {
     "(`learned/*`, whatever `agents/checkpoints/` holds) and their references. "
     "`reference/planned_self_motion` replays the planner's proof on the blocking "
     "scenarios (each has one) and sends zero self-motion on the other tiers, where it "
-    "equals the base controller: it is the headroom on `blocking`.",
+    "equals the base controller: it is the headroom on `blocking`. On the "
+    "`moving_obstacle` tier a learned agent trained without the obstacle velocity sees the "
+    "observation through the adapter `drop_obstacle_velocity` (the sphere's current "
+    "centre, distances and clearances, not its velocity; docs/SCENARIOS.md).",
 }
 
 
