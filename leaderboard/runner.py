@@ -791,6 +791,11 @@ def _merge_provenance(
         agents[c.agent.name] = c.agent.to_dict()
         scenarios[c.scenario.name] = c.scenario.to_dict()
         env[c.key] = {"env_id": c.env_id, "env_kwargs": c.env_kwargs()}
+        options = c.reset_options()  # a moving obstacle's path: how the env was reset
+        if options is not None:
+            env[c.key]["reset_options"] = options
+        if c.observation_adapter is not None:
+            env[c.key]["observation_adapter"] = c.observation_adapter
     doc["agents"] = agents
     doc["scenarios"] = scenarios
     doc["seeds_by_agent"] = {}

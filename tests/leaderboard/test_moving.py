@@ -302,8 +302,12 @@ def test_moving_cells_run_batched_and_resume(tmp_path: Path) -> None:
     rows = read_rows(tmp_path / "leaderboard.csv")
     assert [r["key"] for r in rows] == [c.key for c in cells]
     assert all(r["batched"] == "2" and r["tier"] == "moving_obstacle" for r in rows)
+    prov = json.loads((tmp_path / "leaderboard.json").read_text())
     for r, c in zip(rows, cells, strict=True):
         assert json.loads(r["obstacle_path"]) == c.scenario.obstacle_path
+        # the provenance records the env kwargs and the reset options of the cell
+        assert prov["cells"][c.key]["reset_options"] == {"obstacle_path": c.scenario.obstacle_path}
+        assert prov["cells"][c.key]["env_kwargs"]["moving_obstacle"] is True
     again = run_cells(cells, RunConfig(out_dir=tmp_path, batch=8, progress=False, resume=True))
     assert again.n_skipped == 2 and again.n_run == 0
     csv_path = tmp_path / "leaderboard.csv"
