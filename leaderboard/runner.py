@@ -550,37 +550,55 @@ class _Store:
         """Record ``row`` (and its traces): the trace file first, then the whole CSV. If the
         CSV cannot be written, the row is forgotten and its new trace file removed, so the
         folder never holds a trace file that no row references."""
-        with _interrupts_deferred():
-            return self._add(row, traces, save_traces)
+        return self.add_many([(row, traces, save_traces)])[0]
 
-    def _add(
-        self, row: dict[str, Any], traces: pd.DataFrame | None, save_traces: bool
-    ) -> dict[str, str]:
-        row = dict(row)
-        row["traces"] = ""
-        trace_path: Path | None = None
-        trace_sha: str | None = None
-        if save_traces and traces is not None and len(traces):
-            name = _safe_name(str(row["key"]))
-            trace_path = self.traces / name
-            trace_sha = _write_traces(trace_path, traces)
-            row["traces"] = f"{TRACES_DIR}/{name}"
-        canon = _canonical(row)
-        canon[CHECKSUM_COLUMN] = row_checksum(canon, trace_sha)
-        key = canon["key"]
-        before = self.rows.get(key)
-        self.rows[key] = canon
+    def add_many(
+        self, items: Sequence[tuple[dict[str, Any], pd.DataFrame | None, bool]]
+    ) -> list[dict[str, str]]:
+        """Record the rows of one unit of work (``(row, traces, save_traces)`` each) as
+        :meth:`add` does, with one CSV write for all of them (the CSV is rewritten whole:
+        one write per row made a 2000-cell run spend a minute of CPU on it). If the CSV
+        cannot be written, every row of the unit is forgotten and its new trace files
+        removed."""
+        with _interrupts_deferred():
+            return self._add_many(items)
+
+    def _add_many(
+        self, items: Sequence[tuple[dict[str, Any], pd.DataFrame | None, bool]]
+    ) -> list[dict[str, str]]:
+        undo: list[tuple[str, dict[str, str] | None, Path | None]] = []
+        out: list[dict[str, str]] = []
         try:
+            for row, traces, save_traces in items:
+                row = dict(row)
+                row["traces"] = ""
+                trace_path: Path | None = None
+                trace_sha: str | None = None
+                key = str(row["key"])
+                before = self.rows.get(key)
+                if save_traces and traces is not None and len(traces):
+                    name = _safe_name(key)
+                    trace_path = self.traces / name
+                    undo.append((key, before, trace_path))  # before the file is written
+                    trace_sha = _write_traces(trace_path, traces)
+                    row["traces"] = f"{TRACES_DIR}/{name}"
+                else:
+                    undo.append((key, before, None))
+                canon = _canonical(row)
+                canon[CHECKSUM_COLUMN] = row_checksum(canon, trace_sha)
+                self.rows[key] = canon
+                out.append(canon)
             self.write_csv()
         except BaseException:
-            if before is None:
-                del self.rows[key]
-            else:
-                self.rows[key] = before
-            if trace_path is not None and (before is None or not before.get("traces")):
-                _unlink_quietly(trace_path)
+            for key, before, trace_path in reversed(undo):
+                if before is None:
+                    self.rows.pop(key, None)
+                else:
+                    self.rows[key] = before
+                if trace_path is not None and (before is None or not before.get("traces")):
+                    _unlink_quietly(trace_path)
             raise
-        return canon
+        return out
 
     def write_csv(self) -> None:
         atomic_write_text(self.csv, _csv_text(self._sorted()))
@@ -854,14 +872,23 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
     todo = [c for c in cells if not done(c.key)]
     counts = {"planned": len(cells), "skipped": len(cells) - len(todo), "run": 0, "failed": 0}
 
+    def record_many(items: Sequence[tuple[dict[str, Any], pd.DataFrame | None, Cell]]) -> None:
+        """Record the rows of one unit (one CSV write)."""
+        canons = store.add_many([(row, traces, _keep(cfg, cell)) for row, traces, cell in items])
+        for canon, (_, _, cell) in zip(canons, items, strict=True):
+            counts["run"] += 1
+            if canon.get("status") != "ok":
+                counts["failed"] += 1
+            if bar is not None:
+                bar.set_postfix_str(
+                    f"failed={counts['failed']} last={cell.agent.name}", refresh=False
+                )
+                bar.update(1)
+
     def record(row: dict[str, Any], traces: pd.DataFrame | None, cell: Cell) -> None:
-        canon = store.add(row, traces, _keep(cfg, cell))
-        counts["run"] += 1
-        if canon.get("status") != "ok":
-            counts["failed"] += 1
-        if bar is not None:
-            bar.set_postfix_str(f"failed={counts['failed']} last={cell.agent.name}", refresh=False)
-            bar.update(1)
+        record_many([(row, traces, cell)])
+
+    record.many = record_many  # type: ignore[attr-defined]  # a unit's rows at once
 
     bar = None
     interrupted = False
@@ -883,10 +910,10 @@ def run_cells(cells: list[Cell], cfg: RunConfig) -> RunOutcome:
         elif cfg.jobs == 1:
             for unit in units:
                 keeps = [_keep(cfg, c) for c in unit]
-                for cell, (row, traces) in zip(
-                    unit, execute_unit(unit, cfg.evaluator, None, keeps), strict=True
-                ):
-                    record(row, traces, cell)
+                results = execute_unit(unit, cfg.evaluator, None, keeps)
+                record_many(
+                    [(row, traces, cell) for cell, (row, traces) in zip(unit, results, strict=True)]
+                )
         else:
             _run_pool(units, cfg, record)
         if store.rows:
@@ -1063,8 +1090,13 @@ def _collect(fut: Any, unit: Any, record: Callable[..., None]) -> bool:
         return False
     except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
         results = [(_failed_row(c, f"{type(exc).__name__}: {exc}"), None) for c in cells]
-    for cell, (row, traces) in zip(cells, results, strict=True):
-        record(row, traces, cell)
+    items = [(row, traces, cell) for cell, (row, traces) in zip(cells, results, strict=True)]
+    many = getattr(record, "many", None)
+    if many is not None:  # one CSV write for the unit
+        many(items)
+    else:
+        for row, traces, cell in items:
+            record(row, traces, cell)
     return True
 
 
