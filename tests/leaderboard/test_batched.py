@@ -109,6 +109,8 @@ def test_batch_support_is_one_check_with_a_reason() -> None:
     ):
         reason = batch_support(Cell(AGENTS[agent], sc, 0))
         assert reason is not None and words in reason, reason
+    # CASIF has a compiled kernel (puma_gym/fast/_casif.py) since the core redesign: batched
+    assert batch_support(Cell(AGENTS["casif1/none"], sc, 0)) is None
     assert "analytic" in str(batch_support(Cell(AGENTS["smc_mdi1/none"], replace(sc, plant="mujoco"), 0)))
     assert "quick" in str(batch_support(Cell(AGENTS["smc_mdi1/none"], sc, 0, quick=True)))
 
