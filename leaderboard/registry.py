@@ -557,15 +557,13 @@ def resolve_agents(
 
 
 # ----------------------------------------------------------------------------- validation
-def expected_observation_size(task: str) -> int:
-    """Observation length of the env for ``task`` (24 + 3 m, m the task dimension)."""
-    try:
-        from puma_gym.envs.observation import ObservationLayout
-        from puma_gym.robot.kinematics import task_dim
+def expected_observation_size(task: str, moving: bool = False) -> int:
+    """Observation length of the env for ``task`` (``ObservationLayout``: 21 + 3 m, m the
+    task dimension, and 3 more with ``moving``, an env with ``moving_obstacle=True``)."""
+    from puma_gym.envs.observation import ObservationLayout
+    from puma_gym.robot.kinematics import task_dim
 
-        return int(ObservationLayout(task_dim(task)).size)
-    except ImportError:  # pragma: no cover - the env module is the source of truth
-        return 24 + 3 * {"thesis": 5, "vertical_free": 5, "position": 3}[task]
+    return int(ObservationLayout(task_dim(task), moving).size)
 
 
 def _zip_metadata(path: Path) -> dict[str, Any]:

@@ -209,13 +209,6 @@ def test_leaderboard_registry_lists_checkpoint_format(
     assert load_agent(Path(str(spec.path)).parent, task="position").observation_shape == (OBS,)
 
 
-@pytest.mark.xfail(
-    reason="leaderboard.registry.validate_agent checks the observation shape of the task "
-    "without the env kwargs' moving_obstacle (env_space_shapes(env_id, task)); the leaderboard "
-    "side of moving-obstacle agents is another change (issue 14)",
-    raises=Exception,
-    strict=False,
-)
 def test_leaderboard_registry_validates_a_moving_obstacle_checkpoint(
     tiny_checkpoint: Path, tmp_path: Path
 ) -> None:

@@ -45,7 +45,8 @@ def test_checkpoint_is_discovered_and_loaded_safely(checkpoints: Path) -> None:
     from agents.loading import ResidualAgent
 
     assert isinstance(policy, ResidualAgent)
-    assert policy.observation_shape == (registry.expected_observation_size("position"),)
+    moving = spec.env_kwargs.get("moving_obstacle") is True  # the hyperparameters' interface
+    assert policy.observation_shape == (registry.expected_observation_size("position", moving),)
 
 
 def test_learned_agent_is_evaluated_by_the_cli(checkpoints: Path, tmp_path: Path) -> None:

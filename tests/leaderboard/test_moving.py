@@ -28,7 +28,7 @@ from leaderboard.adapter import (
 from leaderboard.batched import batch_key, batch_support, run_batch
 from leaderboard.cells import METRIC_COLUMNS, Cell, Scenario
 from leaderboard.evaluate import run_cell
-from leaderboard.registry import all_agents, load_policy, validate_agent
+from leaderboard.registry import all_agents, load_policy, shipped_agents, validate_agent
 from leaderboard.runner import ResumeError, RunConfig, read_rows, run_cells
 from leaderboard.tiers import load_tier_set
 from puma_gym.envs.observation import ObservationLayout, observation_divisor
@@ -36,6 +36,7 @@ from puma_gym.robot.kinematics import TASKS, task_dim
 from puma_gym.rollout import run_episode
 from puma_gym.task.obstacle import MovingObstacle, Obstacle, capsule_clearance
 
+SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[2] / "agents" / "checkpoints"
 AGENTS = {a.name: a for a in all_agents()}
 TIERS = load_tier_set()
 
@@ -158,7 +159,10 @@ def test_learned_agent_runs_through_the_adapter_single_and_batched(checkpoints: 
     (CSV column), the single env and the batch give the same outcome and minimum
     clearance; an agent whose config says moving_obstacle=True gets the flag (and no
     adapter) on every tier, fixed obstacles included."""
-    spec = validate_agent({a.name: a for a in all_agents()}["learned/sac_tiny"])
+    # a shipped session-3 checkpoint: trained on fixed obstacles (no velocity observed)
+    (spec,) = [a for a in shipped_agents(SHIPPED_CHECKPOINTS) if a.name == "learned/sac_redundant_s0"]
+    assert "moving_obstacle" not in spec.env_kwargs
+    spec = validate_agent(spec)
     cells = [Cell(spec, _scenario(n), 0) for n in _early_moving("position", 2)]
     assert all(c.observation_adapter == DROP_OBSTACLE_VELOCITY for c in cells)
     assert cells[0].identity()["observation_adapter"] == DROP_OBSTACLE_VELOCITY

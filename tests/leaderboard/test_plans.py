@@ -48,7 +48,8 @@ def test_interface_defaults_are_the_training_defaults() -> None:
     for algo in ("sac", "ppo"):
         hp = load_hyperparams(algo, "redundant")  # the file's entry as agents.train reads it
         kw = {**AGENT_ENV_DEFAULTS, **hp["env_kwargs"]}
-        for key in ("action_mode", "base_controller", "avoidance", "task"):
+        # moving_obstacle: the registry sets it per scenario (a cell with an obstacle path)
+        for key in ("action_mode", "base_controller", "avoidance", "task", "moving_obstacle"):
             kw.pop(key, None)
         assert kw == registry.SELF_MOTION_INTERFACE, algo
 
@@ -186,8 +187,11 @@ def test_tiers_plan_puts_every_agent_on_30_scenarios_of_its_task(checkpoints: Pa
         and c.env_kwargs()["moving_obstacle"] is True
         for c in moving
     )
+    tiny = next(c.agent for c in tiered if c.agent.name == "learned/sac_tiny")
     learned = {c.observation_adapter for c in moving if c.agent.name == "learned/sac_tiny"}
-    assert learned == {"drop_obstacle_velocity"}
+    # trained with the obstacle velocity (the hyperparameters' interface): no adapter
+    want = None if tiny.env_kwargs.get("moving_obstacle") is True else "drop_obstacle_velocity"
+    assert learned == {want}, tiny.env_kwargs
     assert {c.observation_adapter for c in moving if c.agent.kind != "sb3"} == {None}
 
 
