@@ -183,6 +183,7 @@ class BatchKernel:
             CTRL_SMC,
             AvoidancePack,
             ControllerPack,
+            controller_theta,
         )
         from puma_gym.fast.stack import StackKernel
 
@@ -191,11 +192,6 @@ class BatchKernel:
             raise NotImplementedError(
                 f"the batched self-motion mode needs a compiled controller and avoidance, got "
                 f"{type(stack.controller).__name__} / {type(stack.avoidance).__name__}"
-            )
-        if sk.cpack.kind == CTRL_SMC and sk.cpack.ci[3] != 0:
-            raise NotImplementedError(
-                "the batched self-motion mode has no adaptive sliding-mode law (MDI2, MDD2): "
-                "non-adaptive SMC, computed torque and CASIF only"
             )
         if not sk.rk.use_sampler:
             raise NotImplementedError(
@@ -219,6 +215,11 @@ class BatchKernel:
         self.tb, self.tc, self.tse = rk.tb, rk.tc, rk.tse
         if sk.cpack.kind == CTRL_CASIF:  # per-env adaptive state, as after stack.reset
             self._theta0 = stack.controller.kernel_state.copy()
+            self._theta = np.tile(self._theta0, (n, 1, 1))
+        elif sk.cpack.kind == CTRL_SMC and sk.cpack.ci[3] != 0:
+            # MDI2 / MDD2: the adaptive parameters theta (6, regressor size), the same slot
+            # of the fused stack the single env passes (pieces.controller_theta), per env
+            self._theta0 = controller_theta(stack.controller).copy()
             self._theta = np.tile(self._theta0, (n, 1, 1))
 
     def _load_stack(self, i: int, centre: Arr, radius: float, payload: float) -> None:

@@ -57,7 +57,7 @@ FLAGS = ("collided", "diverged", "tracking_failed")
 TRACE_COLUMNS = ("e_x_mm", "e_y_mm", "e_z_mm", "tau_1", "tau_2", "tau_3", "D2", "D3")
 
 
-def _compare(cells: list[Cell]) -> None:
+def _compare(cells: list[Cell], trace_tol: float = TOL) -> None:
     batched = run_batch(cells)
     for cell, res in zip(cells, batched, strict=True):
         single = run_cell(cell)
@@ -73,7 +73,7 @@ def _compare(cells: list[Cell]) -> None:
         for col in TRACE_COLUMNS:
             a, b = st.loc[times, col].to_numpy(), bt.loc[times, col].to_numpy()
             diff = np.abs(a - b) / np.maximum(1.0, np.abs(a))
-            assert diff.max() < TOL, (cell.key, col, diff.max())
+            assert diff.max() < trace_tol, (cell.key, col, diff.max())
 
 
 def test_baseline_as_zero_residual_self_motion_equals_its_torque_mode_policy() -> None:
@@ -99,26 +99,36 @@ def test_batched_cells_equal_single_env_on_every_kind() -> None:
     _compare([Cell(AGENTS["reference/random_self_motion"], _scenario(pos[0]), s) for s in (0, 1)])
 
 
+ADAPTIVE_TRACE_TOL = 1e-3
+"""Relative tolerance on the traces of an adaptive SMC law (MDI2) after TRANSIENT_S: its
+adaptation integrates the start transient (the torque-mode policy's first command is zero,
+the in-env stack acts from the first step), so theta, and the torques with it, keep a
+difference of ~1e-4 relative (measured 9.9e-5 on tau_1 over 8 s; MDD2: 8e-12). Outcome flags
+and distance minima still agree to TOL."""
+
+
+def test_adaptive_sliding_mode_in_the_batch_equals_its_torque_mode_policy() -> None:
+    names = _early_blocking("thesis", 1) + ["near-thesis-01"]
+    for agent in ("smc_mdi2/none", "smc_mdd2/repulsive_torques"):
+        _compare([Cell(AGENTS[agent], _scenario(n), 0) for n in names], ADAPTIVE_TRACE_TOL)
+
+
 def test_batch_support_is_one_check_with_a_reason() -> None:
     sc = _scenario("near-thesis-01")
     assert batch_support(Cell(AGENTS["smc_mdi1/none"], sc, 0)) is None
-    assert batch_support(Cell(AGENTS["casif1/none"], sc, 0)) is None  # compiled since issue 16
-    for agent, words in (
-        ("smc_mdi2/none", "adaptive"),
-        ("smc_mdd2/repulsive_torques", "adaptive"),
-    ):
-        reason = batch_support(Cell(AGENTS[agent], sc, 0))
-        assert reason is not None and words in reason, reason
-    # CASIF has a compiled kernel (puma_gym/fast/_casif.py) since the core redesign: batched
-    assert batch_support(Cell(AGENTS["casif1/none"], sc, 0)) is None
+    # CASIF (puma_gym/fast/_casif.py) and the adaptive SMC laws (their theta per env) are
+    # in the compiled batch kernel: every thesis baseline batches on the analytic plant
+    for agent in ("casif1/none", "smc_mdi2/none", "smc_mdd2/repulsive_torques"):
+        assert batch_support(Cell(AGENTS[agent], sc, 0)) is None, agent
     assert "analytic" in str(batch_support(Cell(AGENTS["smc_mdi1/none"], replace(sc, plant="mujoco"), 0)))
     assert "quick" in str(batch_support(Cell(AGENTS["smc_mdi1/none"], sc, 0, quick=True)))
 
 
 def test_plan_units_groups_by_agent_and_falls_back() -> None:
     names = ["near-thesis-01", "near-thesis-02", "near-thesis-03"]
-    cells = [Cell(AGENTS[a], _scenario(n), 0) for a in ("smc_mdi1/none", "smc_mdi2/none")
-             for n in names]
+    cells = [Cell(AGENTS["smc_mdi1/none"], _scenario(n), 0) for n in names] + [
+        Cell(AGENTS["smc_mdi2/none"], replace(_scenario(n), plant="mujoco"), 0) for n in names
+    ]  # the MuJoCo cells fall back to the single env
     cfg = RunConfig(out_dir=Path("/nonexistent"), batch=2)
     units = plan_units(cells, cfg)
     assert [len(u) for u in units] == [2, 1, 1, 1, 1]  # batches first, then single cells
