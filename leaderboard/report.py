@@ -35,13 +35,14 @@ from puma_gym.robot.params import INFLUENCE_DISTANCE, TORQUE_LIMITS
 __all__ = ["Report", "build_report", "thesis_tables", "format_summary", "REGENERATE"]
 
 REGENERATE = (
-    "Regenerate with `make leaderboard` (= `python -m leaderboard --plan thesis --publish`: "
-    "the thesis baselines and trivial references on the thesis scenario, the learned "
-    "residual agents and their references on the position-task scenario `thesis-position`, "
-    "MuJoCo plant, under 2 min on 2 cores), "
-    "which writes `results/LEADERBOARD.md`, `results/index.html`, the figures and this "
-    "published copy (`leaderboard/LEADERBOARD.md`); `make leaderboard-full` "
-    "(= `python -m leaderboard`) runs the whole evaluation scenario set."
+    "Regenerate with `make leaderboard` (= `python -m leaderboard --plan tiers --publish`: "
+    "the thesis tables (28 baselines, thesis scenario, MuJoCo), then every agent on every "
+    "scenario of its task in the tier set `leaderboard/scenarios_v2.json` (analytic plant, "
+    "batched), ranked per task by success rate; about 3 min on 2 cores), which writes "
+    "`results/LEADERBOARD.md`, `results/index.html`, the figures, the clips and this "
+    "published copy (`leaderboard/LEADERBOARD.md`); `--plan thesis` is the leaderboard "
+    "before the tiers, `make leaderboard-full` (= `python -m leaderboard`) the version-1 "
+    "evaluation set."
 )
 THESIS_SCENARIO = "thesis"
 AXIS_LABELS = {
