@@ -55,20 +55,34 @@ def stratified_bootstrap(
     given ``seed``: rliable 1.2's StratifiedBootstrap draws its indices from numpy's global
     RNG (it ignores ``random_state``), so that is seeded here and restored afterwards.
     """
-    library = load_rliable()
     x = np.asarray(scores, dtype=np.float64)
+    return _seeded_estimates(x, statistic, reps, seed, confidence, task_bootstrap=x.shape[1] > 1)
+
+
+def _seeded_estimates(
+    data: Any,
+    statistic: Callable[..., np.ndarray],
+    reps: int,
+    seed: int,
+    confidence: float,
+    **options: Any,
+) -> tuple[np.ndarray, np.ndarray]:
+    """rliable's ``get_interval_estimates`` on ``{"x": data}`` with numpy's global RNG seeded
+    by ``seed`` and restored afterwards (rliable 1.2 draws its indices from it and ignores
+    ``random_state``); its warnings are silenced. Returns (point, interval) of ``"x"``."""
+    library = load_rliable()
     global_state = np.random.get_state()  # noqa: NPY002
     np.random.seed(seed)  # noqa: NPY002
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             point, interval = library.get_interval_estimates(
-                {"x": x},
+                {"x": data},
                 statistic,
                 reps=int(reps),
                 confidence_interval_size=confidence,
                 random_state=np.random.RandomState(seed),
-                task_bootstrap=x.shape[1] > 1,
+                **options,
             )
     finally:
         np.random.set_state(global_state)  # noqa: NPY002
@@ -95,25 +109,10 @@ def tier_bootstrap(
     the interval of each output entry is its own marginal one). ``statistic`` receives the
     resampled arrays in the ``(n_s, 1, ...)`` layout. Seeded as :func:`stratified_bootstrap`.
     """
-    library = load_rliable()
     arrays = [np.asarray(s, dtype=np.float64)[:, None] for s in strata]
     if not arrays or any(a.shape[0] == 0 for a in arrays):
         raise ValueError("tier_bootstrap needs at least one non-empty stratum")
-    global_state = np.random.get_state()  # noqa: NPY002
-    np.random.seed(seed)  # noqa: NPY002
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            point, interval = library.get_interval_estimates(
-                {"x": arrays},
-                statistic,
-                reps=int(reps),
-                confidence_interval_size=confidence,
-                random_state=np.random.RandomState(seed),
-            )
-    finally:
-        np.random.set_state(global_state)  # noqa: NPY002
-    return np.asarray(point["x"]), np.asarray(interval["x"])
+    return _seeded_estimates(arrays, statistic, reps, seed, confidence)
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
