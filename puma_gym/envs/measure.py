@@ -11,6 +11,7 @@ the numpy functions (the two agree to rounding: ``tests/envs/test_fast_measure.p
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,7 @@ from puma_gym.task.obstacle import Obstacle, link_distances
 from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
+    "Measurement",
     "measure",
     "with_rate",
     "make_fast_measure",
@@ -41,6 +43,36 @@ __all__ = [
 
 CLEARANCE_MARGIN = 0.10
 """Clearance (m) below which the clearance reward term becomes negative."""
+
+
+@dataclass(slots=True)
+class Measurement:
+    """What the env measures at one state (base frame, SI units: m, rad, s)."""
+
+    q: NDArray[np.float64]
+    """Joint angles (rad)."""
+    qd: NDArray[np.float64]
+    """Joint rates (rad/s)."""
+    t: float
+    """Episode time (s)."""
+    X_d: NDArray[np.float64]
+    """Desired task coordinates (m entries: position m, then angles rad)."""
+    Xd_dot: NDArray[np.float64]
+    """Their rate (m/s, rad/s)."""
+    task_error: NDArray[np.float64]
+    """X_d - X (angles wrapped to (-pi, pi])."""
+    D2: float
+    """Thesis distance of link 2 to the obstacle centre (m)."""
+    D3: float
+    """Thesis distance of link 3 to the obstacle centre (m)."""
+    clearance_links: dict[int, float]
+    """Capsule clearance of links 2 and 3 to the obstacle's surface (m; < 0: collision)."""
+    clearance: float
+    """The smaller of the two (m)."""
+    task_error_rate: NDArray[np.float64] | None = None
+    """Xd_dot - J(q) qd (for the observation; None until :func:`with_rate`)."""
+    frames: Any = None
+    """The numpy path's link frames of q (kept for :func:`with_rate`; None when compiled)."""
 
 
 def make_fast_measure(trajectory: Any, task: str, tool_length: float) -> Any:
@@ -66,7 +98,7 @@ def measure(
     qd: NDArray[np.float64],
     t: float,
     rate: bool,
-) -> dict[str, Any]:
+) -> Measurement:
     """The quantities of state (q rad, qd rad/s, t s) with ``obstacle``: X_d, Xd_dot, task
     error (angles wrapped), D2, D3 (m), clearances (m); with ``rate`` also the task error
     rate ``Xd_dot - J(q) qd``.
@@ -86,19 +118,11 @@ def measure(
     D2, D3 = link_distances(q, obstacle, tool_length)
     r = obstacle.radius
     clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
-    m = {
-        "q": q,
-        "qd": qd,
-        "t": t,
-        "X_d": X_d,
-        "Xd_dot": Xd_dot6[idx],
-        "task_error": e,
-        "D2": float(D2),
-        "D3": float(D3),
-        "clearance_links": clear,
-        "clearance": float(min(clear[2], clear[3])),
-        "_frames": fr,
-    }
+    m = Measurement(
+        q=q, qd=qd, t=t, X_d=X_d, Xd_dot=Xd_dot6[idx], task_error=e, D2=float(D2),
+        D3=float(D3), clearance_links=clear, clearance=float(min(clear[2], clear[3])),
+        frames=fr,
+    )
     if rate:
         m = with_rate(m, task)
     return m
@@ -106,53 +130,49 @@ def measure(
 
 def _measure_fast(
     fm: Any, obstacle: Obstacle, q: NDArray[np.float64], qd: NDArray[np.float64], t: float
-) -> dict[str, Any]:
+) -> Measurement:
+    from puma_gym.fast.measure import MEASURE_LAYOUT as L
+
     m_dim = fm.m
     out = fm(q, qd, t, obstacle.centre, rate=True)
+    o = L.offset  # each task block is 5 wide; the task uses its first m entries
+
     # X_d, Xd_dot come from the compiled sampler; the batched env's table uses the same
     # one (puma_gym.fast.measure.sample_grid), so they stay bitwise equal across both
-    D2, D3 = float(out[25]), float(out[26])
+    D2, D3 = float(out[L.at.D2]), float(out[L.at.D3])
     r = obstacle.radius
     clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
-    return {
-        "q": q,
-        "qd": qd,
-        "t": t,
-        "X_d": out[5 : 5 + m_dim],
-        "Xd_dot": out[10 : 10 + m_dim],
-        "task_error": out[15 : 15 + m_dim],
-        "D2": D2,
-        "D3": D3,
-        "clearance_links": clear,
-        "clearance": float(min(clear[2], clear[3])),
-        "task_error_rate": out[20 : 20 + m_dim],
-    }
+    return Measurement(
+        q=q, qd=qd, t=t, X_d=out[o["X_D"] : o["X_D"] + m_dim],
+        Xd_dot=out[o["XD_DOT"] : o["XD_DOT"] + m_dim], task_error=out[o["E"] : o["E"] + m_dim],
+        D2=D2, D3=D3, clearance_links=clear, clearance=float(min(clear[2], clear[3])),
+        task_error_rate=out[o["E_RATE"] : o["E_RATE"] + m_dim],
+    )
 
 
-def with_rate(m: dict[str, Any], task: str) -> dict[str, Any]:
+def with_rate(m: Measurement, task: str) -> Measurement:
     """Add ``task_error_rate`` (Xd_dot - J qd) to a measurement of ``task`` (for the
     observation only; the compiled measurement has it already)."""
-    if "task_error_rate" not in m:
-        jac = task_jacobian_from_frames(m["_frames"], task)
-        m["task_error_rate"] = m["Xd_dot"] - jac @ m["qd"]
+    if m.task_error_rate is None:  # the numpy path, which keeps the frames of q
+        m.task_error_rate = m.Xd_dot - task_jacobian_from_frames(m.frames, task) @ m.qd
     return m
 
 
 def reward_terms(
-    m: dict[str, Any],
+    m: Measurement,
     tau: NDArray[np.float64],
     w: dict[str, float],
     margin: float = CLEARANCE_MARGIN,
 ) -> dict[str, float]:
     """The reward terms of one inner step (the env docstring's formulas) with weights ``w``
     and the clearance term's ``margin`` (m)."""
-    e = m["task_error"].tolist()  # Python floats: cheaper than numpy on 3-5 entries
+    e = m.task_error.tolist()  # Python floats: cheaper than numpy on 3-5 entries
     e_pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) / POS_ERROR_SCALE
     e_ang = math.sqrt(sum(v * v for v in e[3:])) / ANGLE_ERROR_SCALE if len(e) > 3 else 0.0
     u = tau / TORQUE_LIMITS
     effort = float(u.dot(u)) / 6.0
     pen = 0.0
-    for c in m["clearance_links"].values():
+    for c in m.clearance_links.values():
         x = 1.0 - c / margin
         if x > 0.0:
             pen += x * x
@@ -163,14 +183,14 @@ def reward_terms(
     }
 
 
-def extrema_of(m: dict[str, Any], tau: NDArray[np.float64], steps: int) -> dict[str, Any]:
+def extrema_of(m: Measurement, tau: NDArray[np.float64], steps: int) -> dict[str, Any]:
     """Extrema initialised at one measurement (``steps`` inner steps counted)."""
     return {
         "inner_max_abs_tau": np.abs(tau),
-        "inner_max_abs_task_error": np.abs(m["task_error"]),
-        "inner_min_D2": m["D2"],
-        "inner_min_D3": m["D3"],
-        "inner_min_clearance": m["clearance"],
+        "inner_max_abs_task_error": np.abs(m.task_error),
+        "inner_min_D2": m.D2,
+        "inner_min_D3": m.D3,
+        "inner_min_clearance": m.clearance,
         "inner_abs_dtau_sum": np.zeros(6),
         "inner_steps": steps,
     }
@@ -178,7 +198,7 @@ def extrema_of(m: dict[str, Any], tau: NDArray[np.float64], steps: int) -> dict[
 
 def update_extrema(
     ex: dict[str, Any],
-    m: dict[str, Any],
+    m: Measurement,
     tau: NDArray[np.float64],
     tau_prev: NDArray[np.float64],
 ) -> None:
@@ -187,18 +207,18 @@ def update_extrema(
     np.maximum(ex["inner_max_abs_tau"], np.abs(tau), out=ex["inner_max_abs_tau"])
     np.maximum(
         ex["inner_max_abs_task_error"],
-        np.abs(m["task_error"]),
+        np.abs(m.task_error),
         out=ex["inner_max_abs_task_error"],
     )
-    ex["inner_min_D2"] = min(ex["inner_min_D2"], m["D2"])
-    ex["inner_min_D3"] = min(ex["inner_min_D3"], m["D3"])
-    ex["inner_min_clearance"] = min(ex["inner_min_clearance"], m["clearance"])
+    ex["inner_min_D2"] = min(ex["inner_min_D2"], m.D2)
+    ex["inner_min_D3"] = min(ex["inner_min_D3"], m.D3)
+    ex["inner_min_clearance"] = min(ex["inner_min_clearance"], m.clearance)
     ex["inner_abs_dtau_sum"] += np.abs(tau - tau_prev)
     ex["inner_steps"] += 1
 
 
 def step_info(
-    m: dict[str, Any],
+    m: Measurement,
     tau: NDArray[np.float64],
     tau_cmd: NDArray[np.float64],
     terms: dict[str, float],
@@ -219,17 +239,17 @@ def step_info(
     (m/s, base frame; None: at rest). Every array is a copy (the caller may keep it)."""
     tau = np.array(tau, dtype=np.float64)
     info = {
-        "q": m["q"].copy(),
-        "qd": m["qd"].copy(),
+        "q": m.q.copy(),
+        "qd": m.qd.copy(),
         "tau": tau,
         "tau_cmd": np.array(tau_cmd, dtype=np.float64),
-        "task_error": m["task_error"].copy(),
-        "D2": m["D2"],
-        "D3": m["D3"],
-        "clearance": m["clearance"],
-        "clearance_links": dict(m["clearance_links"]),
+        "task_error": m.task_error.copy(),
+        "D2": m.D2,
+        "D3": m.D3,
+        "clearance": m.clearance,
+        "clearance_links": dict(m.clearance_links),
         "cost": cost,
-        "t": m["t"],
+        "t": m.t,
         "reward_terms": dict(terms),
         "termination": termination,
         "diverged": termination == "diverged",

@@ -32,6 +32,7 @@ from puma_gym.envs.config import (
     thesis_payload,
 )
 from puma_gym.envs.measure import (
+    Measurement,
     extrema_of,
     make_fast_measure,
     measure,
@@ -350,7 +351,7 @@ class Puma560AvoidEnv(gym.Env):
         self._t = 0.0
         self._tau_prev = np.zeros(6)
         self._z_prev = np.zeros(6)
-        self._last: dict[str, Any] = {}
+        self._last: Measurement | None = None
         self._human_frame_t = -np.inf
         self._human_wall = 0.0
 
@@ -402,7 +403,7 @@ class Puma560AvoidEnv(gym.Env):
             tau=np.zeros(6),
             tau_cmd=np.zeros(6),
             terms=dict.fromkeys(self.reward_weights, 0.0),
-            cost=float(measure["clearance"] < COST_MARGIN),
+            cost=float(measure.clearance < COST_MARGIN),
             termination=None,
             clipped=False,
             self_motion=np.zeros(6),
@@ -453,6 +454,7 @@ class Puma560AvoidEnv(gym.Env):
         termination: str | None = None
         extrema: dict[str, Any] | None = None  # set at the first inner step
         measure = self._last
+        assert measure is not None  # step() checked that reset() ran
         tau = np.zeros(6)
         tau_cmd = np.zeros(6)
         self_motion = np.zeros(6)
@@ -512,17 +514,17 @@ class Puma560AvoidEnv(gym.Env):
             measure = self._measure(plant.q, plant.qd, self._t, rate=False)
             for k, v in reward_terms(measure, tau, weights, self.config.clearance_margin).items():
                 terms[k] += v
-            if measure["clearance"] < COST_MARGIN:
+            if measure.clearance < COST_MARGIN:
                 cost = 1.0
             if extrema is None:
                 extrema = extrema_of(measure, tau, 0)
             update_extrema(extrema, measure, tau, self._tau_prev)
             self._tau_prev = tau
             n_done += 1
-            if measure["clearance"] < 0.0:
+            if measure.clearance < 0.0:
                 termination = "collision"
                 break
-            e = measure["task_error"].tolist()
+            e = measure.task_error.tolist()
             if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) > MAX_POSITION_ERROR or (
                 len(e) > 3 and max(map(abs, e[3:])) > MAX_ANGLE_ERROR
             ):
@@ -553,7 +555,7 @@ class Puma560AvoidEnv(gym.Env):
             termination,
             clipped,
             self_motion,
-            extrema if extrema is not None else extrema_of(self._last, np.zeros(6), 0),
+            extrema if extrema is not None else extrema_of(measure, np.zeros(6), 0),
         )
         if self.render_mode == "human":
             self._render_human_throttled()
@@ -582,7 +584,7 @@ class Puma560AvoidEnv(gym.Env):
     # ------------------------------------------------------------------ measurements
     def _measure(
         self, q: NDArray[np.float64], qd: NDArray[np.float64], t: float, rate: bool
-    ) -> dict[str, Any]:
+    ) -> Measurement:
         """:func:`~puma_gym.envs.measure.measure` of this state: compiled, or the numpy
         reference when ``_fast_measure`` is None (the tests set it so to compare)."""
         return measure(
@@ -590,22 +592,24 @@ class Puma560AvoidEnv(gym.Env):
             q, qd, t, rate,
         )  # fmt: skip
 
-    def _observation(self, m: dict[str, Any]) -> NDArray[np.float64]:
+    def _observation(self, m: Measurement) -> NDArray[np.float64]:
         """The scaled observation (layout: :class:`ObservationLayout`, scales: module
         constants), as one division of the raw values by ``_obs_divisor``."""
-        clear = m["clearance_links"]
+        clear = m.clearance_links
+        rate = m.task_error_rate
+        assert rate is not None, "observations are made of measurements with the rate"
         centre: Any = self.obstacle.centre
         if self.moving_obstacle:  # the layout with the velocity block after the centre
-            centre = np.concatenate((centre, self._obstacle_velocity(m["t"])))
-        raw = np.concatenate(
+            centre = np.concatenate((centre, self._obstacle_velocity(m.t)))
+        raw: NDArray[np.float64] = np.concatenate(
             (
-                m["q"],
-                m["qd"],
-                m["task_error"],
-                m["task_error_rate"],
-                m["X_d"],
+                m.q,
+                m.qd,
+                m.task_error,
+                rate,
+                m.X_d,
                 centre,
-                (m["D2"], m["D3"], clear[2], clear[3], m["t"], self.payload),
+                (m.D2, m.D3, clear[2], clear[3], m.t, self.payload),
             )
         )
         return np.divide(raw, self._obs_divisor, out=raw)
@@ -614,13 +618,13 @@ class Puma560AvoidEnv(gym.Env):
         """Invert the observation scaling for the blocks a controller needs."""
         return decode_observation(obs, self.task, self.trajectory.duration)
 
-    def _info(self, m: dict[str, Any], *args: Any, **kwargs: Any) -> dict[str, Any]:
+    def _info(self, m: Measurement, *args: Any, **kwargs: Any) -> dict[str, Any]:
         """:func:`~puma_gym.envs.measure.step_info` of measurement ``m`` in this episode."""
         sc = Scenario(self.obstacle.centre, self.payload, self.mismatch, self.obstacle.radius)
         warnings = self._mujoco_warnings()
         return step_info(
             m, *args, **kwargs, scenario=sc, mujoco_warnings=warnings,
-            obstacle_velocity=self._obstacle_velocity(m["t"]),
+            obstacle_velocity=self._obstacle_velocity(m.t),
         )
 
     def _mujoco_warnings(self) -> dict[str, int]:
@@ -677,7 +681,7 @@ class Puma560AvoidEnv(gym.Env):
                 human=self.render_mode == "human",
                 quality=self.render_quality,
             )
-        t = self._t if self._last else None
+        t = self._t if self._last is not None else None
         return self._renderer.render(self._plant.q, self.obstacle, t=t)
 
     def _render_human_throttled(self) -> None:

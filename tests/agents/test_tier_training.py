@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -292,7 +293,7 @@ def test_clearance_term_formula_at_one_step() -> None:
     """The env's clearance term at one inner step, recomputed from its clearances."""
     from puma_gym.envs.measure import reward_terms
 
-    m = {"task_error": np.zeros(3), "clearance_links": {2: 0.05, 3: 0.2}}
+    m = SimpleNamespace(task_error=np.zeros(3), clearance_links={2: 0.05, 3: 0.2})
     w = {"tracking": 1.0, "effort": 1.0, "clearance": 2.0}
     got = reward_terms(m, np.zeros(6), w, 0.25)["clearance"]
     assert got == pytest.approx(-2.0 * ((1 - 0.05 / 0.25) ** 2 + (1 - 0.2 / 0.25) ** 2))
