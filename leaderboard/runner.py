@@ -761,7 +761,10 @@ def verify_kept_rows(
             trace_file = out_dir / expected
             if trace_file.is_symlink():
                 raise ResumeError(f"{where}: its trace file {trace_file} is a symlink; {hint}")
-            _check_readable(trace_file, MAX_TRACE_BYTES, ResumeError)
+            try:
+                _check_readable(trace_file, MAX_TRACE_BYTES, ResumeError)
+            except ResumeError as exc:  # the bare "cannot read <file>" named no row
+                raise ResumeError(f"{where}: {exc}; {hint}") from None
             try:
                 trace_sha = sha256(trace_file.read_bytes()).hexdigest()
             except OSError as exc:

@@ -228,3 +228,18 @@ def test_ctrl_c_just_after_the_csv_replace_keeps_row_and_trace(
         cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, resume=True, traces="all")
     )
     assert out.n_skipped == 1 and out.n_run == len(cells) - 1
+
+
+def test_resume_with_a_missing_trace_file_names_the_row(
+    tmp_path: Path, fake_evaluator: str
+) -> None:
+    """A row whose trace file was deleted (by hand, or by the stop-19 bug) is refused with
+    the CSV line, the key and what to do, not a bare "cannot read <file>"."""
+    cells = _cells()[:2]
+    run_cells(cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, traces="all"))
+    rows = pd.read_csv(tmp_path / runner.CSV_NAME, keep_default_na=False)
+    (tmp_path / rows["traces"].iloc[0]).unlink()
+    with pytest.raises(ResumeError, match=r"line 2 \(key .*No such file.*remove the row"):
+        run_cells(
+            cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, resume=True, traces="all")
+        )
