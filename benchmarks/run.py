@@ -415,6 +415,40 @@ def bench_env(t: Table, s: Settings) -> None:
         )
         return row
 
+    def readme_loop_row() -> Row:
+        """The README's loop as written: default arguments, policy.predict + env.step."""
+        import baselines
+
+        env = gym.make("Puma560Avoid-v0")
+        policy = baselines.make("smc_mdi1", avoidance="repulsive_velocity")
+        state: dict[str, Any] = {}
+
+        def restart() -> None:
+            state["obs"], _ = env.reset(seed=0)
+            policy.reset()
+
+        restart()
+
+        def run(n: int) -> float:
+            spent = 0.0
+            for _ in range(n):
+                t0 = time.perf_counter()
+                action, _ = policy.predict(state["obs"])
+                state["obs"], _, term, trunc, _ = env.step(action)
+                spent += time.perf_counter() - t0
+                if term or trunc:
+                    restart()
+            return spent
+
+        row = time_calls(run, s)
+        row.note = (
+            "README loop: gym.make('Puma560Avoid-v0') + baselines.make('smc_mdi1', "
+            "avoidance='repulsive_velocity'), policy.predict + env.step, default arguments "
+            "(goal of issue 16: at most 4x a bare mj_step)"
+        )
+        return row
+
+    t.guarded(sec, "README loop (predict + env.step)", readme_loop_row)
     t.guarded(sec, "Puma560Avoid-v0 torque mode", lambda: torque_row(False))
     t.guarded(sec, "Puma560Avoid-v0 torque mode, numpy paths", lambda: torque_row(True))
     for av in ("none", "repulsive_velocity"):
