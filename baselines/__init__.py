@@ -131,7 +131,11 @@ class BaselinePolicy:
             self._started = True
         current = self.stack._obstacle
         assert current is not None  # make_stack always sets the scenario's obstacle
-        self.stack.set_scenario(Obstacle(d["obstacle_centre"], current.radius), d["payload"])
+        centre = d["obstacle_centre"]
+        if centre.tolist() == current.centre.tolist():  # the same obstacle: no Obstacle to
+            self.stack.set_nominal_payload(d["payload"])  # build (6 us of validation)
+        else:
+            self.stack.set_scenario(Obstacle(centre, current.radius), d["payload"])
         out = self.stack.step(d["t"], d["q"], d["qd"], self.control_dt)
         self.last_output = out
         action = np.clip(out.tau_cmd / TORQUE_LIMITS, -1.0, 1.0)

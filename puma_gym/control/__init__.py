@@ -180,6 +180,11 @@ class _Stack(ControlStack):
                 self._avoidance_name, obstacle, self.tool_length, **self._avoidance_params
             )
             self._obstacle = obstacle
+        self.set_nominal_payload(payload)
+
+    def set_nominal_payload(self, payload: float) -> None:
+        """Use this nominal payload (N) in the controller's model (rebuilt only if it
+        changed by more than 1e-6 N: the payload decoded from an observation is rounded)."""
         _set_nominal_payload(self.controller, payload)
 
 

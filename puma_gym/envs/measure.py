@@ -131,22 +131,19 @@ def measure(
 def _measure_fast(
     fm: Any, obstacle: Obstacle, q: NDArray[np.float64], qd: NDArray[np.float64], t: float
 ) -> Measurement:
-    from puma_gym.fast.measure import MEASURE_LAYOUT as L
-
-    m_dim = fm.m
     out = fm(q, qd, t, obstacle.centre, rate=True)
-    o = L.offset  # each task block is 5 wide; the task uses its first m entries
+    # the task's views of MEASURE_LAYOUT, named once by the FastMeasure (no per-step lookup)
+    s_xd, s_xd_dot, s_e, s_e_rate, i_d2, i_d3 = fm.task_views
 
     # X_d, Xd_dot come from the compiled sampler; the batched env's table uses the same
     # one (puma_gym.fast.measure.sample_grid), so they stay bitwise equal across both
-    D2, D3 = float(out[L.at.D2]), float(out[L.at.D3])
+    D2, D3 = float(out[i_d2]), float(out[i_d3])
     r = obstacle.radius
     clear = {2: D2 - LINK_CAPSULE_RADIUS[2] - r, 3: D3 - LINK_CAPSULE_RADIUS[3] - r}
     return Measurement(
-        q=q, qd=qd, t=t, X_d=out[o["X_D"] : o["X_D"] + m_dim],
-        Xd_dot=out[o["XD_DOT"] : o["XD_DOT"] + m_dim], task_error=out[o["E"] : o["E"] + m_dim],
+        q=q, qd=qd, t=t, X_d=out[s_xd], Xd_dot=out[s_xd_dot], task_error=out[s_e],
         D2=D2, D3=D3, clearance_links=clear, clearance=float(min(clear[2], clear[3])),
-        task_error_rate=out[o["E_RATE"] : o["E_RATE"] + m_dim],
+        task_error_rate=out[s_e_rate],
     )
 
 
@@ -183,15 +180,23 @@ def reward_terms(
     }
 
 
-def extrema_of(m: Measurement, tau: NDArray[np.float64], steps: int) -> dict[str, Any]:
-    """Extrema initialised at one measurement (``steps`` inner steps counted)."""
+def extrema_of(
+    m: Measurement,
+    tau: NDArray[np.float64],
+    steps: int,
+    tau_prev: NDArray[np.float64] | None = None,
+) -> dict[str, Any]:
+    """Extrema initialised at one measurement (``steps`` inner steps counted); with
+    ``tau_prev`` (N m) the torque change of that step starts the sum, so that
+    ``extrema_of(m, tau, 1, tau_prev)`` equals ``extrema_of(m, tau, 0)`` followed by
+    ``update_extrema(.., m, tau, tau_prev)``, bit for bit, at half the cost."""
     return {
         "inner_max_abs_tau": np.abs(tau),
         "inner_max_abs_task_error": np.abs(m.task_error),
         "inner_min_D2": m.D2,
         "inner_min_D3": m.D3,
         "inner_min_clearance": m.clearance,
-        "inner_abs_dtau_sum": np.zeros(6),
+        "inner_abs_dtau_sum": np.zeros(6) if tau_prev is None else np.abs(tau - tau_prev),
         "inner_steps": steps,
     }
 

@@ -7,6 +7,7 @@ env, the baselines and the leaderboard all read it from here.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -164,21 +165,30 @@ def env_spaces(task: str, moving: bool = False) -> tuple[spaces.Box, spaces.Box]
     return obs, spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
 
+@functools.cache
+def _decode_plans(m: int) -> dict[int, tuple[bool, dict[str, slice]]]:
+    """Observation size -> (moving layout?, block slices) for a task of dimension ``m``:
+    computed once per ``m`` (a policy decodes every step; the layout never changes).
+    Read-only: callers must not modify the returned dicts."""
+    return {
+        ObservationLayout(m, mv).size: (mv, ObservationLayout(m, mv).slices())
+        for mv in (False, True)
+    }
+
+
 def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> dict[str, Any]:
     """Joint state (rad, rad/s), time (s), obstacle centre (m), obstacle velocity (m/s;
     zero in the layout without it) and nominal payload (N) from an observation of a
     ``task`` env whose trajectory lasts ``duration`` seconds. Both layouts are read (that
     of ``moving_obstacle=True`` is 3 entries longer, so the size tells them apart)."""
     obs = np.asarray(obs, dtype=np.float64)
-    m = task_dim(task)
-    sizes = {ObservationLayout(m, mv).size: mv for mv in (False, True)}
-    if obs.ndim != 1 or obs.shape[0] not in sizes:
+    plans = _decode_plans(task_dim(task))
+    if obs.ndim != 1 or obs.shape[0] not in plans:
         raise ValueError(
-            f"observation must have shape ({min(sizes)},) or ({max(sizes)},) (moving "
+            f"observation must have shape ({min(plans)},) or ({max(plans)},) (moving "
             f"obstacle) for task {task!r}, got {obs.shape}"
         )
-    moving = sizes[obs.shape[0]]
-    s = ObservationLayout(m, moving).slices()
+    moving, s = plans[obs.shape[0]]
     velocity = obs[s["obstacle_velocity"]] * VELOCITY_SCALE if moving else np.zeros(3)
     return {
         "q": obs[s["q"]] * Q_SCALE,

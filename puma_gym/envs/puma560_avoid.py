@@ -422,8 +422,7 @@ class Puma560AvoidEnv(gym.Env):
             and action.dtype.itemsize <= 8  # (a longdouble may overflow float64)
         ):
             arr = action.astype(np.float64)  # fast path: a float array (the usual case)
-            lo, hi = arr.min(), arr.max()
-            if -1.0 <= lo and hi <= 1.0:  # also proves finiteness (NaN fails comparisons)
+            if np.abs(arr).max() <= 1.0:  # also proves finiteness (max propagates NaN)
                 return arr, False
         arr = np.asarray(action)
         if arr.shape != (6,):
@@ -498,11 +497,13 @@ class Puma560AvoidEnv(gym.Env):
                     extra_self_motion=extra,
                     extra_self_motion_rate=z_rate,
                 )
-            if not math.isfinite(float(np.sum(tau_cmd))):
+            if not math.isfinite(float(tau_cmd.sum())):
                 termination = "diverged"
                 tau = np.zeros(6)
                 break
-            tau = np.clip(tau_cmd, -TORQUE_LIMITS, TORQUE_LIMITS)
+            # torque mode: |a| <= 1, so a * limit is within the limits already (a rounded
+            # product of |a| <= 1 and a representable limit never exceeds the limit)
+            tau = tau_cmd if stack is None else np.clip(tau_cmd, -TORQUE_LIMITS, TORQUE_LIMITS)
             try:
                 plant.step(tau)
             except PlantDiverged:
@@ -516,9 +517,10 @@ class Puma560AvoidEnv(gym.Env):
                 terms[k] += v
             if measure.clearance < COST_MARGIN:
                 cost = 1.0
-            if extrema is None:
-                extrema = extrema_of(measure, tau, 0)
-            update_extrema(extrema, measure, tau, self._tau_prev)
+            if extrema is None:  # the first inner step: the extrema are this step's
+                extrema = extrema_of(measure, tau, 1, self._tau_prev)
+            else:
+                update_extrema(extrema, measure, tau, self._tau_prev)
             self._tau_prev = tau
             n_done += 1
             if measure.clearance < 0.0:

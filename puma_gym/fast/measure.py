@@ -128,6 +128,14 @@ class FastMeasure:
         self.m = int(TASK_M[self.task])
         self.l6 = float(tool_length)
         self._out = MEASURE_LAYOUT.zeros()
+        # (X_d, Xd_dot, task error, its rate, D2, D3) of this task in the returned array:
+        # each task block is 5 wide and the task uses its first m entries
+        o, m = MEASURE_LAYOUT.offset, self.m
+        self.task_views: tuple[slice, slice, slice, slice, int, int] = (
+            slice(o["X_D"], o["X_D"] + m), slice(o["XD_DOT"], o["XD_DOT"] + m),
+            slice(o["E"], o["E"] + m), slice(o["E_RATE"], o["E_RATE"] + m),
+            int(M.D2), int(M.D3),
+        )
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, t: float, centre: np.ndarray,
                  rate: bool = True) -> np.ndarray:
