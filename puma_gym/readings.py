@@ -60,6 +60,9 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "trajectory_extent": ("calibrated", "figure_2_4"),
 }
 
+_KERNEL_FIELDS = frozenset({"payload_jacobian", "method2_gain"})
+"""The fields whose non-consistent value the compiled stack implements (Reading.has_kernel)."""
+
 READING_NAMES = ("consistent", "thesis")
 """Named readings accepted by :meth:`Reading.named` (and by ``reading=`` keywords)."""
 
@@ -106,6 +109,14 @@ class Reading:
     def is_consistent(self) -> bool:
         """True if every field has its consistent (default) value."""
         return all(getattr(self, f) == _CHOICES[f][0] for f in _CHOICES)
+
+    @property
+    def has_kernel(self) -> bool:
+        """True if the compiled control stack (:mod:`puma_gym.fast`) implements this
+        reading: it differs from the consistent one at most in ``payload_jacobian`` (a flag
+        of the packed nominal model) and ``method2_gain`` (a gain given to the avoidance at
+        construction). ``reference_jacobian="geometric_rows"`` has the numpy path only."""
+        return set(self.differences()) <= _KERNEL_FIELDS
 
     def check_runtime(self, where: str) -> Reading:
         """Raise ValueError if a field that exists only as an offline experiment is set

@@ -162,8 +162,8 @@ class _Stack(ControlStack):
 
     @ControlStack.backend.setter  # type: ignore[attr-defined]
     def backend(self, value: str) -> None:
-        # a reading other than "consistent" changes the numpy model and reference only
-        if value == "compiled" and not getattr(self, "reading", coerce_reading(None)).is_consistent:
+        # the compiled kernel implements the readings of Reading.has_kernel only
+        if value == "compiled" and not getattr(self, "reading", coerce_reading(None)).has_kernel:
             raise ValueError(
                 f"backend='compiled' has no kernel for reading {self.reading.name!r} "
                 f"({self.reading.differences()}); use backend='numpy'"
@@ -219,7 +219,7 @@ def make_stack(
     """
     rd = coerce_reading(reading).check_runtime("make_stack")
     if backend is None:
-        backend = "compiled" if rd.is_consistent else "numpy"
+        backend = "compiled" if rd.has_kernel else "numpy"
     validate_backend(backend)
     check_name(avoidance, AVOIDANCE_NAMES, "avoidance method")
     if not isinstance(reference_mode, str) or reference_mode not in REFERENCE_MODES:

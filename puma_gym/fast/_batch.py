@@ -44,7 +44,7 @@ from numba import njit, prange
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from puma_gym.fast import _stack
-from puma_gym.fast._ctrl import mass_and_bias, mass_solve
+from puma_gym.fast._ctrl import MP_SIZE, mass_and_bias, mass_solve
 from puma_gym.fast._kin import OK
 from puma_gym.fast._path import PATH_LAYOUT, path_position, path_velocity
 from puma_gym.fast._ref import RS
@@ -80,7 +80,8 @@ CFG_LAYOUT = Layout("Cfg", [
 ENV_LAYOUT = Layout("Env", [
     ("CENTRE", 3), ("RADIUS", 1),  # this episode's obstacle (m)
     ("PAYLOAD", 1),  # nominal payload (N), observed
-    ("PLANT", 7),  # the plant's model parameters (_ctrl mp: ks, gs, fs, friction, wrist, weight, l6)
+    ("PLANT", MP_SIZE),  # the plant's model parameters (_ctrl mp: ks, gs, fs, friction, wrist,
+    # weight, l6, load6)
     ("VELOCITY", 3),  # the obstacle's velocity now (m/s; moving obstacle)
     ("PATH", PATH_LAYOUT.size),  # the obstacle's path (moving obstacle; _path.PATH_LAYOUT)
 ])
@@ -341,7 +342,7 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
             for j in range(6):
                 r[R.TAU + j] = tau[j]
             ok = rk4(x, tau, dt / icfg[IC.SUBSTEPS], icfg[IC.SUBSTEPS],
-                     envp[i, E.PLANT:E.PLANT + 7], new)
+                     envp[i, E.PLANT:E.PLANT + MP_SIZE], new)
             if ok:
                 bound = cfg[C.DIV_BOUND]
                 for j in range(12):

@@ -5,7 +5,8 @@ Ports of :func:`puma_gym.robot.dynamics._mass_and_bias`, ``_cholesky_solve``,
 
 Packed parameters (float64 arrays, built by :mod:`puma_gym.fast.stack`):
 
-* model ``mp``: [ks, gs, fs, friction, wrist, weight, l6]
+* model ``mp`` (:data:`MP_SIZE` entries): [ks, gs, fs, friction, wrist, weight, l6, load6]
+  (load6: 1.0 for the ``annex3_indexing`` payload Jacobian of :mod:`puma_gym.readings`)
 * SMC ``cp``: lam (0:6), K (6:12), phi (12:18), boundary_gain c (18), eta (19:25),
   theta_bound (25:31), leakage (31), update_sign (32); ``ci`` ints: [family (0 MDI, 1 MDD),
   switching (0 sign, 1 sat, 2 tanh), has_phi, adaptive, regressor (0 local, 1 friction)]
@@ -46,6 +47,8 @@ A2 = float(_A2)
 A3 = float(_A3)
 D4 = float(_D4)
 _FRICTION_REGRESSOR_VELOCITY = 0.01
+MP_SIZE = 8
+"""Entries of a packed closed-form model ``mp`` (see the module docstring)."""
 
 
 @njit(cache=True)
@@ -61,6 +64,7 @@ def mass_and_bias(q, qd, mp, a, bias):
     wrist = mp[4] != 0.0
     w = mp[5]
     l6 = mp[6]
+    load6 = mp[7] != 0.0
     q2 = q[1]
     q3 = q[2]
     s2 = math.sin(q2)
@@ -127,19 +131,23 @@ def mass_and_bias(q, qd, mp, a, bias):
     g3 = gs * (k.g3_s23 * s23 + k.g3_c23 * c23)
     g4 = gs * (k.g4_s23s4s5 * s23 * s4 * s5)
     g5 = gs * (k.g5_wrist * (c23 * s5 + s23 * c4 * c5))
+    g6 = 0.0
     if w != 0.0:
         wl = w * l6
         common = -A3 * c23 - D4 * s23 - l6 * (c23 * c4 * s5 + s23 * c5)
         g2 += w * (common - A2 * c2)
         g3 += w * common
         g4 += wl * s23 * s4 * s5
-        g5 -= wl * (c23 * s5 + s23 * c4 * c5)
+        load5 = wl * (c23 * s5 + s23 * c4 * c5)
+        g5 -= load5
+        if load6:  # Annex 3's last column z5 x (P6 - P5), read literally (readings.py)
+            g6 = -load5
     bias[0] = ks * c1
     bias[1] = ks * cq2 + g2
     bias[2] = ks * cq3 + g3
     bias[3] = ks * cq4 + g4
     bias[4] = ks * cq5 + g5
-    bias[5] = 0.0
+    bias[5] = g6
     if friction:
         n = 6 if wrist else 3
         for i in range(n):

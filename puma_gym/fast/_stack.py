@@ -25,7 +25,7 @@ from puma_gym.fast._avoid import (
     velocity,
 )
 from puma_gym.fast._casif import casif_compute
-from puma_gym.fast._ctrl import ct_compute, smc_compute
+from puma_gym.fast._ctrl import MP_SIZE, ct_compute, smc_compute
 from puma_gym.fast._kin import OK, fk, jjt_chol, null_project, task_jacobian
 from puma_gym.fast._ref import (
     O_Q,
@@ -58,7 +58,7 @@ II = II_LAYOUT.at
 FF_LAYOUT = Layout("FF", [
     ("CT_L6", 1),  # computed torque's tool length (m)
     ("RF", 7),  # the reference's floats (_ref)
-    ("CP", 40), ("MP", 7),  # the controller's gains and nominal model (_ctrl)
+    ("CP", 40), ("MP", MP_SIZE),  # the controller's gains and nominal model (_ctrl)
     ("AP", 20),  # the avoidance's parameters (_avoid)
 ])
 FF = FF_LAYOUT.at
@@ -152,7 +152,7 @@ def stack_step_packed(t, h, dt, q, qd, extra, ii, ff, rs, buf, theta, tb, tc, ts
     return stack_step(
         t, h, q, qd, dt, ii[II.SFLAGS:II.SFLAGS + 3], extra, ii[II.STASK], ii[II.SM],
         ii[II.RI:II.RI + 5], ff[FF.RF:FF.RF + 7], rs, tb, tc, tse, ii[II.FL:II.FL + 3], buf,
-        ii[II.CK], ff[FF.CP:FF.CP + 40], ii[II.CI:II.CI + 8], ff[FF.MP:FF.MP + 7], theta,
+        ii[II.CK], ff[FF.CP:FF.CP + 40], ii[II.CI:II.CI + 8], ff[FF.MP:FF.MP + MP_SIZE], theta,
         ff[FF.CT_L6], ii[II.AK], ff[FF.AP:FF.AP + 20], out,
     )
 

@@ -264,6 +264,7 @@ class BatchKernel:
         ENV_LAYOUT.view(e, "PLANT")[:] = (
             mass_scale, mass_scale, friction_scale, 1.0 if cfg.friction else 0.0,
             1.0 if cfg.wrist_friction else 0.0, plant_payload, cfg.tool_length,
+            0.0,  # load6: the batched env runs the consistent reading only
         )
         if self._stack_template is not None and self.icfg[ICFG_LAYOUT.at.MODE] != 0:
             self._load_stack(i, np.array(centre, dtype=np.float64), float(radius), float(payload))

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from puma_gym.fast import _avoid, _ctrl
+from puma_gym.fast._ctrl import MP_SIZE
 from puma_gym.fast._kin import TASK_IDS
 
 __all__ = [
@@ -46,7 +47,8 @@ def _model_params(model: Any) -> Vec | None:
         return None
     p = model._p
     return np.array(
-        [p.ks, p.gs, p.fs, 1.0 if p.friction else 0.0, 1.0 if p.wrist else 0.0, p.weight, p.l6],
+        [p.ks, p.gs, p.fs, 1.0 if p.friction else 0.0, 1.0 if p.wrist else 0.0, p.weight, p.l6,
+         1.0 if p.load6 else 0.0],
         dtype=np.float64,
     )
 
@@ -63,7 +65,7 @@ class ControllerPack:
         self.kind = CTRL_NONE
         self.cp = np.zeros(40)
         self.ci = np.zeros(8, dtype=np.int64)
-        self.mp = np.zeros(7)
+        self.mp = np.zeros(MP_SIZE)
         if _pack_casif(ctrl, self.ci):
             self.kind = CTRL_CASIF
             return

@@ -48,13 +48,17 @@ def _compare(a, b, steps, rng, extra=False, t0=0.0, rate=False):
 
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)
 @pytest.mark.parametrize("avoidance", AVOIDANCE)
-def test_stack_equals_numpy(controller, avoidance):
+@pytest.mark.parametrize("reading", ["consistent", "thesis"])
+def test_stack_equals_numpy(controller, avoidance, reading):
+    """Every law x method, under the default reading and under the thesis reading (its
+    nominal model's Annex 3 joint-6 payload moment and its method-2 gain are compiled
+    too), with the default payload so that the joint-6 term is active."""
     rng = np.random.default_rng(5)
     a = make_stack(controller, avoidance)
     q0 = a.reference.reset().q_d
     ob = _obstacle_near_arm(q0)
-    a = make_stack(controller, avoidance, obstacle=ob, backend="numpy")
-    b = make_stack(controller, avoidance, obstacle=ob)  # the default backend: compiled
+    a = make_stack(controller, avoidance, obstacle=ob, backend="numpy", reading=reading)
+    b = make_stack(controller, avoidance, obstacle=ob, reading=reading)  # default: compiled
     assert a.backend == "numpy" and not a.reference.fast
     assert b.backend == "compiled" and b.fast and b.reference.fast
     a.reset(q0)

@@ -121,12 +121,18 @@ def test_consistent_reading_is_bit_for_bit_the_default() -> None:
             np.testing.assert_array_equal(ta, tb)
 
 
-def test_thesis_reading_refuses_the_compiled_path_and_sets_the_nominal_model() -> None:
+def test_thesis_reading_runs_compiled_and_sets_the_nominal_model() -> None:
+    """The thesis reading (H1 + H4) has a kernel; H3 (geometric rows) has the numpy path
+    only, and asking for the compiled one is refused naming the reading."""
     stack = baselines.make_stack("smc_mdi1", reading="thesis")
     assert stack.controller.model.payload_jacobian == "annex3_indexing"
-    assert stack.backend == "numpy"  # the default for a reading without a kernel
-    with pytest.raises(ValueError, match="no kernel for reading .thesis."):
-        stack.fast = True
+    assert stack.backend == "compiled" and Reading.named("thesis").has_kernel
+    rows = Reading(name="rows", reference_jacobian="geometric_rows")
+    assert not rows.has_kernel
+    rows_stack = baselines.make_stack("smc_mdi1", reading=rows)
+    assert rows_stack.backend == "numpy"  # the default for a reading without a kernel
+    with pytest.raises(ValueError, match="no kernel for reading .rows."):
+        rows_stack.fast = True
     stack.set_scenario(stack._obstacle, 250.0)  # a payload change keeps the reading
     assert stack.controller.model.payload_jacobian == "annex3_indexing"
     assert stack.controller.model.payload == 250.0
