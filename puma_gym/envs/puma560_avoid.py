@@ -61,6 +61,8 @@ from puma_gym.robot.kinematics import task_dim
 from puma_gym.robot.params import TORQUE_LIMITS
 from puma_gym.task.obstacle import MovingObstacle, Obstacle
 
+_NEG_TORQUE_LIMITS = -TORQUE_LIMITS  # N m, the lower saturation (computed once)
+
 __all__ = [
     "Puma560AvoidEnv",
     "make_env",
@@ -503,7 +505,13 @@ class Puma560AvoidEnv(gym.Env):
                 break
             # torque mode: |a| <= 1, so a * limit is within the limits already (a rounded
             # product of |a| <= 1 and a representable limit never exceeds the limit)
-            tau = tau_cmd if stack is None else np.clip(tau_cmd, -TORQUE_LIMITS, TORQUE_LIMITS)
+            # (the stack's command: saturate; minimum(maximum()) is np.clip for the finite
+            # values checked above, at half its cost)
+            tau = (
+                tau_cmd
+                if stack is None
+                else np.minimum(np.maximum(tau_cmd, _NEG_TORQUE_LIMITS), TORQUE_LIMITS)
+            )
             try:
                 plant.step(tau)
             except PlantDiverged:
