@@ -400,10 +400,10 @@ def _tier_scenarios(
     part: Any, plant: str, tier_set: Any, skipped: dict[str, str]
 ) -> list[Any]:
     """The version-2 scenarios of a ``tiers:`` plan part (leaderboard Scenarios with their
-    tier and, for the ``moving_obstacle`` tier, their obstacle path), restricted to
-    ``part.tasks``. A scenario with an embedded trajectory, which a leaderboard cell cannot
-    carry yet, is left out and named in ``skipped`` (printed and recorded in the
-    provenance's plan, never dropped silently)."""
+    tier, for the ``moving_obstacle`` tier their obstacle path, for the ``random_trajectory``
+    tier their trajectory), restricted to ``part.tasks``. ``skipped`` (printed and recorded in
+    the provenance's plan) names any scenario left out, never dropped silently; none is
+    now."""
     wanted = part.tiers
     known = list(dict.fromkeys(s.tier for s in tier_set.scenarios))
     if wanted != ("*",):
@@ -415,11 +415,6 @@ def _tier_scenarios(
         if wanted != ("*",) and ts.tier not in wanted:
             continue
         if part.tasks is not None and ts.task not in part.tasks:
-            continue
-        if ts.trajectory is not None:
-            skipped[ts.name] = (
-                f"tier {ts.tier}: its trajectory is not carried by leaderboard cells yet"
-            )
             continue
         out.append(replace(ts.to_scenario(), tier=ts.tier, plant=plant))
     return out

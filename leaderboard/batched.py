@@ -29,6 +29,10 @@ How each kind of agent runs in the batch:
 * any other policy (trivial, reference, object): one policy object per cell
   (``load_policy(spec, seed=cell.seed)``), each predicting its own env's observation.
 
+A scenario's own tool path (the ``random_trajectory`` tier: ``trajectory``, an embedded
+document) is a shared kwarg of the batch (the compiled trajectory table is per env
+instance), so the cells of one agent on one path form one batch.
+
 Per-env scenarios: each env is reset with its cell's seed and the scenario's obstacle,
 payload and mismatch as reset options (the single env's :class:`ScenarioSampler` draws the
 mismatch factors from the seed in the same order), so every env sees its cell's episode. A
@@ -40,7 +44,8 @@ the single env.
 Capability: :func:`batch_support` is the one check. It builds (once per configuration) the
 batched env of a cell's configuration; whatever the compiled kernel does not implement
 (adaptive laws ``smc_mdi2`` / ``smc_mdd2``, CASIF, the MuJoCo plant, quick episodes, a
-scenario trajectory, a moving obstacle the kernel refuses) makes it return the reason, and the
+trajectory kwarg that is not a document or a file path, a moving obstacle the kernel
+refuses) makes it return the reason, and the
 runner evaluates that cell in the single env. The batched env refuses self-motion
 configurations other than the residual agents' (``smc_mdi1``, no avoidance, clik) although
 its kernel runs every non-adaptive compiled stack; :class:`_AnyStackBatch` builds the
@@ -141,8 +146,13 @@ def _path_support(path_json: str) -> str | None:
 @lru_cache(maxsize=256)
 def _config_support(kw_json: str, kind: str) -> str | None:
     kw = json.loads(kw_json)
-    if any(not isinstance(kw.get(k), (str, int, float, bool, type(None))) for k in ("trajectory",)):
-        return "a scenario trajectory: the batch runs the configured trajectory only"
+    # A trajectory document (a dict: a random_trajectory scenario's, Scenario.env_kwargs) is a
+    # shared kwarg, its full content in the batch key, so only cells on the same tool path
+    # share a batch. Anything else (e.g. a Trajectory object, whose repr is not its content)
+    # could put two paths in one batch: the single env runs it.
+    traj = kw.get("trajectory")
+    if traj is not None and not isinstance(traj, (str, dict)):
+        return "a trajectory object (not a document): the batch key cannot tell paths apart"
     try:
         env = _make_env(1, kw)
     except NotImplementedError as exc:

@@ -182,6 +182,25 @@ def _check_path(where: str, scenario: Scenario) -> dict[str, Any]:
     return dict(plain)
 
 
+def _check_trajectory(where: str, raw: Any) -> dict[str, Any]:
+    """``raw`` checked as a well-formed trajectory document and returned as a canonical
+    plain-JSON copy, or a ValueError naming the field (its reachability is the env's check,
+    ``EnvConfig``, and the tier loader's)."""
+    from puma_gym.task.trajectory import trajectory_from_dict
+
+    if not isinstance(raw, Mapping):
+        raise ValueError(
+            f"{where}: trajectory must be a JSON object (a puma_gym.trajectory document) or "
+            f"null, got {raw!r:.60}"
+        )
+    try:
+        plain = json.loads(json.dumps(dict(raw), sort_keys=True, allow_nan=False))
+        trajectory_from_dict(plain)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise ValueError(f"{where}: trajectory is malformed: {exc}") from None
+    return dict(plain)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One evaluation condition: task variant, plant, obstacle, payload, model mismatch.
@@ -213,6 +232,13 @@ class Scenario:
     is made with ``moving_obstacle=True`` and reset with the reset option ``obstacle_path``
     (:meth:`reset_options`). Kept as a plain JSON object (a canonical copy); left out of
     :meth:`to_dict` when None, so the keys of fixed-obstacle cells do not change."""
+    trajectory: Mapping[str, Any] | None = field(default=None, hash=False)
+    """None (the thesis trajectory) or the scenario's own tool path: an embedded
+    ``puma_gym.trajectory`` document (:func:`puma_gym.task.trajectory.trajectory_from_dict`;
+    the ``random_trajectory`` tier). Passed to the env as the kwarg ``trajectory`` (the
+    document itself, so the provenance's kwargs stay JSON), part of :meth:`to_dict`, hence of
+    the fingerprint and the cell key; left out when None (the keys of the other cells do not
+    change)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or any(c in self.name for c in "|/ "):
@@ -263,6 +289,8 @@ class Scenario:
         object.__setattr__(self, "obstacle_radius", radius)
         if self.obstacle_path is not None:
             object.__setattr__(self, "obstacle_path", _check_path(where, self))
+        if self.trajectory is not None:
+            object.__setattr__(self, "trajectory", _check_trajectory(where, self.trajectory))
 
     @property
     def moving(self) -> bool:
@@ -300,6 +328,8 @@ class Scenario:
         }
         if self.obstacle_path is not None:
             kw["moving_obstacle"] = True
+        if self.trajectory is not None:  # a fresh copy: the env never shares our document
+            kw["trajectory"] = json.loads(json.dumps(self.trajectory))
         return kw
 
     def to_dict(self) -> dict[str, Any]:
@@ -311,6 +341,10 @@ class Scenario:
             del d["obstacle_path"]
         else:
             d["obstacle_path"] = json.loads(json.dumps(self.obstacle_path))
+        if d["trajectory"] is None:
+            del d["trajectory"]
+        else:
+            d["trajectory"] = json.loads(json.dumps(self.trajectory))
         return d
 
     @classmethod

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from leaderboard import planner
 from puma_gym.robot.kinematics import task_dim
+from puma_gym.task.trajectory import Trajectory, trajectory_from_dict
 
 __all__ = [
     "PLAN_FILE",
@@ -52,7 +53,9 @@ class PlanFileError(ValueError):
 
 @dataclass(frozen=True)
 class PlanEntry:
-    """One scenario's plan: task, obstacle (m), tool length (m), coefficients (rad)."""
+    """One scenario's plan: task, obstacle (m), tool length (m), coefficients (rad) and the
+    tool path it was planned on (None: the thesis trajectory; a ``random_trajectory``
+    scenario's plan record embeds its trajectory document under ``trajectory``)."""
 
     scenario: str
     task: str
@@ -61,10 +64,11 @@ class PlanEntry:
     tool_length: float
     coef: NDArray[np.float64]
     record: dict[str, Any]
+    trajectory: Trajectory | None = None
 
     def path(self) -> NDArray[np.float64]:
         """The planned joint path q* (n, 6) rad at the env-step instants."""
-        nominal = planner.nominal_run(self.task, self.tool_length)
+        nominal = planner.nominal_run(self.task, self.tool_length, self.trajectory)
         return planner.planned_path(nominal, self.coef)
 
 
@@ -123,9 +127,11 @@ def load_plans(path: str | Path | None = None) -> dict[str, PlanEntry]:
             centre = tuple(float(v) for v in rec["obstacle_centre"])
             if len(centre) != 3:
                 raise ValueError("obstacle_centre must be 3 numbers (m)")
+            raw_traj = rec.get("trajectory")
+            traj = None if raw_traj is None else trajectory_from_dict(raw_traj)
             entry = PlanEntry(
                 name, task, centre, float(rec["obstacle_radius"]),  # type: ignore[arg-type]
-                float(rec["tool_length"]), coef, dict(rec),
+                float(rec["tool_length"]), coef, dict(rec), traj,
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise PlanFileError(f"{where}: {exc!s}") from None

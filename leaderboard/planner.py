@@ -50,6 +50,7 @@ from scipy.interpolate import BSpline
 from puma_gym.robot import params
 from puma_gym.robot.ik import branch_of, null_space_projector
 from puma_gym.robot.kinematics import frames, task_jacobian
+from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "BASE_CONTROLLER",
@@ -145,15 +146,22 @@ class NominalRun:
     tool: NDArray[np.float64] = field(repr=False)
 
 
-@lru_cache(maxsize=8)
-def nominal_run(task: str, tool_length: float = params.DEFAULT_TOOL_LENGTH) -> NominalRun:
-    """Roll out the env's reference generator (thesis trajectory, clik mode) with zero input."""
+@lru_cache(maxsize=32)
+def nominal_run(
+    task: str, tool_length: float = params.DEFAULT_TOOL_LENGTH, trajectory: Trajectory | None = None
+) -> NominalRun:
+    """Roll out the env's reference generator (clik mode) with zero input along
+    ``trajectory`` (None: the thesis trajectory, exactly as before the argument existed).
+    Cached per (task, tool length, trajectory): a Trajectory hashes by its content."""
     from baselines import make_stack
     from puma_gym.envs.puma560_avoid import start_configuration
     from puma_gym.task.trajectory import thesis_trajectory
 
-    traj = thesis_trajectory()
-    stack = make_stack(BASE_CONTROLLER, task=task, tool_length=tool_length, reference_mode="clik")
+    traj = thesis_trajectory() if trajectory is None else trajectory
+    stack = make_stack(
+        BASE_CONTROLLER, task=task, tool_length=tool_length, reference_mode="clik",
+        trajectory=traj,  # make_stack's default is this same thesis_trajectory() object
+    )
     ref = stack.reference
     try:
         ref.fast = True
@@ -395,12 +403,14 @@ def plan_self_motion(
     tool_length: float = params.DEFAULT_TOOL_LENGTH,
     seed: int = 0,
     max_evaluations: int = 300,
+    trajectory: Trajectory | None = None,
 ) -> PlanResult:
     """Search the orientation-offset coefficients (seeded (mu/mu, lambda)-ES, step-size
-    rule of the success ratio) for a path clear of the obstacle; stops at the target."""
+    rule of the success ratio) for a path clear of the obstacle; stops at the target.
+    ``trajectory``: the scenario's tool path (None: the thesis trajectory)."""
     if task not in OFFSET_AXES:
         raise ValueError(f"task must be a redundant task {list(OFFSET_AXES)}, got {task!r}")
-    nominal = nominal_run(task, float(tool_length))
+    nominal = nominal_run(task, float(tool_length), trajectory)
     rng = np.random.default_rng(seed)
     shape = (len(OFFSET_AXES[task]), N_COEF - 2)
     mean = np.zeros(shape)

@@ -47,8 +47,9 @@ import tempfile
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -57,6 +58,9 @@ from leaderboard.cells import TASKS, Scenario
 from leaderboard.scenarios import RANGES as V1_RANGES
 from leaderboard.scenarios import _nominal_scenarios, content_hash
 from puma_gym.robot import params
+
+if TYPE_CHECKING:
+    from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "FORMAT",
@@ -80,8 +84,13 @@ TIERS: tuple[str, ...] = (
 )
 """Every tier name a version-2 file may use."""
 
-GENERATED_TIERS: tuple[str, ...] = ("nominal", "near", "blocking", "mismatch", "moving_obstacle")
-"""The tiers :func:`generate` draws (the others are validated when present)."""
+GENERATED_TIERS: tuple[str, ...] = TIERS
+"""The tiers :func:`generate` draws: all of them (``random_trajectory`` since its sampler,
+:mod:`leaderboard.random_trajectory`)."""
+
+BLOCKING_TIERS: tuple[str, ...] = ("blocking", "random_trajectory")
+"""Tiers whose scenarios may carry a blocking placement (``blocking``) and its proof
+(``proof``): every ``blocking`` scenario, the blocking half of ``random_trajectory``."""
 
 REDUNDANT_TASKS: tuple[str, ...] = tuple(planner.OFFSET_AXES)
 """Tasks with a self-motion that moves links 2-3: their blocking scenarios need a proof."""
@@ -94,12 +103,18 @@ NEAR_MIN_CLEARANCE = 0.02
 """A ``near`` scenario keeps every capsule at least this far (m) from the obstacle along the
 nominal run (margin over the base controller's tracking error, < 1 mm)."""
 
+TRAJECTORY_CHECK_PAYLOAD = 315.0
+"""Static load (N) of the reachability check of a scenario's trajectory: the largest thesis
+payload (smc_mdi1's; ``leaderboard.cells.thesis_payload``), so a path holds it with any
+thesis controller; a scenario with its own payload is checked with that."""
+
 INFLUENCE_DISTANCE = 0.4
 """The thesis influence distance D0 (m): ``near`` needs min(D2, D3) < D0 on the run."""
 
 GENERATOR: dict[str, Any] = {
     "seed": 14,
-    "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10, "moving_obstacle": 10},
+    "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10, "moving_obstacle": 10,
+                   "random_trajectory": 4},
     "near": {"obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"])},
     "mismatch": {
         "obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"]),
@@ -132,6 +147,17 @@ GENERATOR: dict[str, Any] = {
         "plant": "analytic",
         "max_draws_per_task": 400,
         "max_runs_per_task": 30,
+    },
+    "random_trajectory": {
+        # n_per_task["random_trajectory"] counts kept tool paths; each gives 2 scenarios
+        "tasks": ["thesis", "position", "vertical_free"],
+        "waypoint_offset_m": 0.08,
+        "angle_offset_rad": 0.2,
+        "speed_scale": [0.5, 1.5],
+        "max_paths_per_task": 40,
+        "max_near_draws": 20,
+        "max_placements_per_path": 6,
+        "blocking": {},  # overrides of GENERATOR["blocking"] (none: the blocking tier's)
     },
 }
 """The stated, seeded generation procedure (docs/SCENARIOS.md)."""
@@ -183,15 +209,13 @@ class TierScenario:
             obstacle_radius=self.obstacle_radius,
             group="nominal" if self.tier == "nominal" else "eval",
             description=self.description, obstacle_path=self.obstacle_path,
+            trajectory=self.trajectory,
         )
 
     def env_kwargs(self, controller: str) -> dict[str, Any]:
-        """``gym.make`` kwargs of the scenario (the trajectory embedded if it has one)."""
+        """``gym.make`` kwargs of the scenario (the trajectory document embedded if it has
+        one: :meth:`Scenario.env_kwargs`, as in a leaderboard cell)."""
         kw = self.to_scenario().env_kwargs(controller)  # moving_obstacle=True with a path
-        if self.trajectory is not None:
-            from puma_gym.task.trajectory import trajectory_from_dict
-
-            kw["trajectory"] = trajectory_from_dict(self.trajectory)
         if self.obstacle_path is not None:  # the path as a one-entry pool: every episode
             kw["moving_obstacle"] = True
             kw["scenario_pool"] = [{"obstacle_path": dict(self.obstacle_path)}]
@@ -244,12 +268,26 @@ def _scenario_from_dict(data: Any, index: int, plans: dict[str, Any] | None) -> 
     return scen
 
 
+@lru_cache(maxsize=256)
+def _reachability_problem(traj: Trajectory, tool_length: float, payload: float) -> str | None:
+    """None if ``check_reachable`` passes (IK branch of the trajectory, static load
+    ``payload`` N), else its message. Cached: a tool path's near and blocking scenarios
+    share it (a check is ~0.2 s; a Trajectory hashes by its content)."""
+    from puma_gym.task.trajectory import check_reachable
+
+    try:
+        check_reachable(traj, tool_length, payload=payload)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def _check_geometry(scen: TierScenario, where: str) -> None:
     """Trajectory reachable on its branch; obstacle (at t = 0) clear of the base, the floor
     and links 2-3 at the start configuration; the obstacle path valid."""
     from puma_gym.envs.puma560_avoid import obstacle_placement_problem, start_configuration
     from puma_gym.task.obstacle import MovingObstacle
-    from puma_gym.task.trajectory import check_reachable, thesis_trajectory, trajectory_from_dict
+    from puma_gym.task.trajectory import thesis_trajectory, trajectory_from_dict
 
     if scen.trajectory is None:
         traj = thesis_trajectory()
@@ -258,12 +296,11 @@ def _check_geometry(scen: TierScenario, where: str) -> None:
             traj = trajectory_from_dict(scen.trajectory)
         except (TypeError, ValueError, KeyError) as exc:
             raise ValueError(f"{where}: field 'trajectory' is malformed: {exc}") from None
-        try:
-            report = check_reachable(traj, scen.tool_length, payload=scen.payload or 315.0)
-        except ValueError as exc:
-            raise ValueError(f"{where}: field 'trajectory' is unreachable: {exc}") from None
-        if not getattr(report, "ok", True):
-            raise ValueError(f"{where}: field 'trajectory' is unreachable: {report}")
+        problem = _reachability_problem(
+            traj, scen.tool_length, scen.payload or TRAJECTORY_CHECK_PAYLOAD
+        )
+        if problem is not None:
+            raise ValueError(f"{where}: field 'trajectory' is unreachable: {problem}")
     try:
         q0 = start_configuration(traj, scen.tool_length)
     except ValueError as exc:
@@ -293,6 +330,10 @@ def _check_geometry(scen: TierScenario, where: str) -> None:
         raise ValueError(f"{where}: field {field_name!r}: the obstacle at t = 0 {problem}")
 
 
+def _canonical(doc: Any) -> str:
+    return json.dumps(doc, sort_keys=True, separators=(",", ":"))
+
+
 def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | None) -> None:
     if scen.tier == "random_trajectory" and scen.trajectory is None:
         raise ValueError(f"{where}: tier 'random_trajectory' needs the field 'trajectory'")
@@ -301,10 +342,17 @@ def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | N
     if scen.tier == "nominal" and (scen.payload is not None or scen.mismatch or scen.trajectory):
         raise ValueError(f"{where}: field 'tier' 'nominal' is the thesis scenario: payload "
                          "null, mismatch 0, no trajectory")
-    if scen.tier != "blocking":
+    if scen.tier not in BLOCKING_TIERS:
         for key in ("blocking", "proof"):
             if getattr(scen, key) is not None:
-                raise ValueError(f"{where}: field {key!r} belongs to the blocking tier only")
+                raise ValueError(
+                    f"{where}: field {key!r} belongs to the blocking tier only (and the "
+                    "blocking scenarios of random_trajectory)"
+                )
+        return
+    if scen.tier == "random_trajectory" and scen.blocking is None:
+        if scen.proof is not None:  # a near placement on a random tool path
+            raise ValueError(f"{where}: field 'proof' needs the field 'blocking' (a placement)")
         return
     if scen.blocking is None:
         raise ValueError(f"{where}: tier 'blocking' needs the field 'blocking' (its placement)")
@@ -330,6 +378,11 @@ def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | N
             ):
                 raise ValueError(
                     f"{where}: field 'proof': plan {plan!r} is for another task or obstacle"
+                )
+            if _canonical(rec.get("trajectory")) != _canonical(scen.trajectory):
+                raise ValueError(
+                    f"{where}: field 'proof': plan {plan!r} was planned on another trajectory "
+                    "(the plan's 'trajectory' must be the scenario's, absent for the thesis's)"
                 )
 
 
@@ -427,9 +480,12 @@ def load_tier_set(path: str | Path | None = None, check_plans: bool = True) -> T
 # --------------------------------------------------------------------------------------
 
 
-def _run_geometry(task: str, tool_length: float) -> dict[str, np.ndarray]:
-    """Nominal run (base controller, zero self-motion) and its link / tool points."""
-    nom = planner.nominal_run(task, tool_length)
+def _run_geometry(
+    task: str, tool_length: float, trajectory: Trajectory | None = None
+) -> dict[str, np.ndarray]:
+    """Nominal run (base controller, zero self-motion; along ``trajectory``, None: the
+    thesis's) and its link / tool points (m, base frame) at the env-step instants."""
+    nom = planner.nominal_run(task, tool_length, trajectory)
     o2, o3, o4 = planner._link_points(np.asarray(nom.q_d))
     return {"q": np.asarray(nom.q_d), "t": np.asarray(nom.t), "o2": o2, "o3": o3, "o4": o4,
             "tool": np.asarray(nom.tool[:, :3, 3])}
@@ -511,14 +567,16 @@ _DROP_REASONS = {
 }
 
 
+class _ZeroSelfMotion:
+    """The zero self-motion input (the base controller alone), as a ``predict`` policy."""
+
+    def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
+        return np.zeros(6, np.float32), None
+
+
 def _zero_action_run(kw: dict[str, Any]) -> tuple[str | None, float]:
     """(termination, min clearance m) of the base controller with a zero self-motion input."""
-
-    class _Zero:
-        def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
-            return np.zeros(6, np.float32), None
-
-    v = planner.verify_plan(kw, _Zero())
+    v = planner.verify_plan(kw, _ZeroSelfMotion())
     return v.termination, v.min_clearance
 
 
@@ -533,6 +591,82 @@ def _self_motion_kwargs(scen: TierScenario) -> dict[str, Any]:
     kw.update(action_mode="self_motion", base_controller=planner.BASE_CONTROLLER)
     kw.update(planner.PLAN_INTERFACE)
     return kw
+
+
+def _blocking_scenario(
+    name: str, tier: str, task: str, placement: dict[str, Any], radius: float,
+    trajectory: dict[str, Any] | None = None,
+) -> TierScenario:
+    """The candidate scenario of a blocking placement (:func:`_blocking_candidate`; its
+    ``centre`` and ``radius`` become the obstacle's, the rest the ``blocking`` field), on
+    the thesis trajectory or ``trajectory`` (an embedded document)."""
+    placement = dict(placement)
+    centre = placement.pop("centre")
+    placement.pop("radius")
+    return TierScenario(
+        name=name, tier=tier, task=task, obstacle_centre=centre, obstacle_radius=radius,
+        blocking=placement, trajectory=trajectory,
+        description=f"{task} task, obstacle on link {placement['link']}'s path at "
+        f"t = {placement['time_s']} s, {100 * placement['penetration_m']:.1f} cm deep"
+        + (", random tool path" if trajectory is not None else ""),
+    )
+
+
+def _judge_blocking(
+    cand: TierScenario, rng: np.random.Generator, cfg: dict[str, Any], say: Any,
+    label: str = "",
+) -> tuple[TierScenario | None, dict[str, Any] | None, str | None]:
+    """The env's and the planner's judgement of a blocking candidate: (the scenario, with
+    its ``proof`` on a redundant task; the plan record or None; None) or (None, None, the
+    drop reason, a key of :data:`_DROP_REASONS`). The base controller without avoidance
+    must collide (env run); on a redundant task the planner (its seed drawn from ``rng``
+    first, the order the blocking tier's draws have always had) must find a self-motion on
+    the scenario's trajectory that passes the dynamic verification. The plan record embeds
+    the trajectory document when the scenario has one (the replay rebuilds its nominal
+    run from it)."""
+    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
+
+    task = cand.task
+    if task not in REDUNDANT_TASKS:
+        if not _collides(cand):
+            return None, None, "no collision"
+        return cand, None, None
+    from puma_gym.task.trajectory import trajectory_from_dict
+
+    traj = None if cand.trajectory is None else trajectory_from_dict(cand.trajectory)
+    centre, radius, tool = cand.obstacle_centre, cand.obstacle_radius, cand.tool_length
+    res = planner.plan_self_motion(
+        task, centre, radius, tool, seed=int(rng.integers(2**31)),
+        max_evaluations=int(cfg["planner_evaluations"]), trajectory=traj,
+    )
+    if not res.found:
+        say(f"  {label}: no plan (best {res.min_clearance:.4f} m)")
+        return None, None, "no plan"
+    if not _collides(cand):
+        return None, None, "no collision"
+    rec: dict[str, Any] = {
+        "task": task, "obstacle_centre": list(centre), "obstacle_radius": radius,
+        "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
+        "planned_min_clearance_m": round(res.min_clearance, 5),
+        "planned_max_speed_rad_s": round(res.max_speed, 4),
+        "evaluations": res.evaluations,
+    }
+    if cand.trajectory is not None:
+        rec["trajectory"] = cand.trajectory
+    with tempfile.TemporaryDirectory() as tmp:
+        one = Path(tmp) / "plan.json"
+        one.write_text(json.dumps(plans_document({cand.name: rec})))
+        ver = planner.verify_plan(_self_motion_kwargs(cand), PlannedSelfMotionPolicy(one))
+    if not ver.ok:
+        say(f"  {label}: verification failed {ver.to_dict()}")
+        return None, None, "verification"
+    rec["verification"] = ver.to_dict()
+    return TierScenario(**{**asdict(cand), "proof": {
+        "plan": cand.name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
+        "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
+        "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
+        "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
+    }}), rec, None
 
 
 def _moving_candidate(
@@ -682,8 +816,6 @@ def generate(
     log: Any = None,
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """Draw the set: (scenario document without plan_file/sha256, plan records, report)."""
-    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
-
     counts = dict(GENERATOR["n_per_task"] if n_per_task is None else n_per_task)
     rng = np.random.default_rng(seed)
     tool = params.DEFAULT_TOOL_LENGTH
@@ -744,52 +876,16 @@ def generate(
                 continue
             tries += 1  # a geometrically valid placement: the env and the planner judge it
             name = f"blocking-{task}-{got + 1:02d}"
-            centre = placement.pop("centre")
-            placement.pop("radius")
-            cand = TierScenario(
-                name=name, tier="blocking", task=task, obstacle_centre=centre,
-                obstacle_radius=radius, blocking=placement,
-                description=f"{task} task, obstacle on link {placement['link']}'s path at "
-                f"t = {placement['time_s']} s, {100 * placement['penetration_m']:.1f} cm deep",
+            judged, rec, why = _judge_blocking(
+                _blocking_scenario(name, "blocking", task, placement, radius),
+                rng, cfg, say, label=f"{task} candidate {tries}",
             )
-            if task not in REDUNDANT_TASKS and not _collides(cand):
-                drops["no collision"] += 1
+            if judged is None:
+                drops[str(why)] += 1
                 continue
-            if task in REDUNDANT_TASKS:
-                res = planner.plan_self_motion(
-                    task, centre, radius, tool, seed=int(rng.integers(2**31)),
-                    max_evaluations=int(cfg["planner_evaluations"]),
-                )
-                if not res.found:
-                    drops["no plan"] += 1
-                    say(f"  {task} candidate {tries}: no plan (best {res.min_clearance:.4f} m)")
-                    continue
-                if not _collides(cand):
-                    drops["no collision"] += 1
-                    continue
-                rec = {
-                    "task": task, "obstacle_centre": list(centre), "obstacle_radius": radius,
-                    "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
-                    "planned_min_clearance_m": round(res.min_clearance, 5),
-                    "planned_max_speed_rad_s": round(res.max_speed, 4),
-                    "evaluations": res.evaluations,
-                }
-                with tempfile.TemporaryDirectory() as tmp:
-                    one = Path(tmp) / "plan.json"
-                    one.write_text(json.dumps(plans_document({name: rec})))
-                    ver = planner.verify_plan(_self_motion_kwargs(cand), PlannedSelfMotionPolicy(one))
-                if not ver.ok:
-                    drops["verification"] += 1
-                    say(f"  {task} candidate {tries}: verification failed {ver.to_dict()}")
-                    continue
-                rec["verification"] = ver.to_dict()
+            cand = judged
+            if rec is not None:
                 plans[name] = rec
-                cand = TierScenario(**{**asdict(cand), "proof": {
-                    "plan": name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
-                    "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
-                    "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
-                    "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
-                }})
             got += 1
             scen.append(cand)
             say(f"  {name}: accepted ({tries} placements, {draws} draws)")
@@ -805,6 +901,15 @@ def generate(
     scen.extend(moving)
     _merge_report(report, part)
     report["seconds"]["moving_obstacle"] = round(time.perf_counter() - t0, 1)
+    # ---- random trajectory (its own generator, too)
+    from leaderboard.random_trajectory import random_trajectory_tier
+
+    rt, rt_plans, part = random_trajectory_tier(
+        seed, tasks, counts.get("random_trajectory", 0), log
+    )
+    scen.extend(rt)
+    plans.update(rt_plans)
+    _merge_report(report, part)
     doc = {
         "format": FORMAT,
         "description": "puma-gym scenario tiers (issue 14); see leaderboard/tiers.py and "
@@ -832,11 +937,6 @@ def thesis_blocking_trade(ts: TierSet) -> list[dict[str, Any]]:
     (scenario, method) with the env's termination, its time (s), the minimum clearance (m)
     and the max tool position error (m, per axis). Self-motion env, base ``smc_mdi1``,
     the method in the stack, zero action (docs/SCENARIOS.md, "tool error for clearance")."""
-
-    class _Zero:
-        def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
-            return np.zeros(6, np.float32), None
-
     rows = []
     for s in ts.tier("blocking"):
         if s.task != "thesis":
@@ -844,7 +944,7 @@ def thesis_blocking_trade(ts: TierSet) -> list[dict[str, Any]]:
         for method in THESIS_METHODS:
             kw = _self_motion_kwargs(s)
             kw["avoidance"] = method
-            v = planner.verify_plan(kw, _Zero())
+            v = planner.verify_plan(kw, _ZeroSelfMotion())
             rows.append({
                 "scenario": s.name, "avoidance": method, "termination": v.termination,
                 "t_end_s": v.t_end, "min_clearance_m": v.min_clearance,
