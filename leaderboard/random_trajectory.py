@@ -198,7 +198,7 @@ def random_trajectory_tier(
                 continue
             blocking, rec = None, None
             for _ in range(int(cfg["max_placements_per_path"])):
-                placement, pwhy = _placement(rng, run, bcfg, tool)
+                placement = _placement(rng, run, bcfg, tool, drops)
                 if placement is None:
                     continue
                 placements += 1
@@ -232,17 +232,18 @@ def random_trajectory_tier(
 
 def _placement(
     rng: np.random.Generator, run: dict[str, np.ndarray], bcfg: dict[str, Any], tool: float,
-    max_draws: int = 200,
-) -> tuple[dict[str, Any] | None, str | None]:
+    drops: Counter[str], max_draws: int = 200,
+) -> dict[str, Any] | None:
     """The first geometrically valid blocking placement in ``max_draws`` draws of
-    :func:`leaderboard.tiers._blocking_candidate` (most draws reach into the base column:
-    the blocking tier's report), or (None, the last reason)."""
+    :func:`leaderboard.tiers._blocking_candidate` on the path's nominal run ``run`` (most
+    draws reach into the base column, as in the blocking tier), or None; each rejected draw
+    counted in ``drops`` under ``blocking geometry: <reason>``."""
     from leaderboard import tiers
 
-    why: str | None = None
     for _ in range(max_draws):
         placement, why = tiers._blocking_candidate(rng, run, bcfg, tool)
         if placement is not None:
-            return placement, None
-    return None, why
+            return placement
+        drops[f"blocking geometry: {why}"] += 1
+    return None
 

@@ -26,11 +26,16 @@ Tiers (docs/SCENARIOS.md states each generator and its parameters):
   time (see :func:`_moving_candidate`), clear of the arm at t = 0; kept when the base
   controller without avoidance collides with it (an env run on the analytic plant). Drawn
   with its own generator (``seed``, tier index), so the other tiers' draws are unchanged.
-  No solvability proof: the planner optimises a self-motion against a fixed sphere.
+  No solvability proof: the planner optimises a self-motion against a fixed sphere;
+* ``random_trajectory``: tool paths drawn with the thesis path's structure and speed scale
+  (:mod:`leaderboard.random_trajectory`: 8 s, 4 waypoints, clamped quintic splines, kept if
+  reachable on their IK branch and torque-feasible with the base controller), each with a
+  ``near`` and a ``blocking`` obstacle on its own nominal run (the blocking one with a proof
+  on a redundant task, its plan carrying the trajectory). Its own generator ``(seed, 3)``.
+  ``python -m leaderboard.tiers --extend-random-trajectory FILE`` redraws only this tier.
 
-``random_trajectory`` is a reserved tier name: the loader accepts and validates its field
-(``trajectory``: an embedded ``puma_gym.trajectory`` document, checked reachable on its IK
-branch), the generator does not draw it yet. ``obstacle_path`` (a
+Every scenario's ``trajectory`` (an embedded ``puma_gym.trajectory`` document) is checked
+reachable on its IK branch. ``obstacle_path`` (a
 :class:`puma_gym.task.obstacle.MovingObstacle`) is checked well formed, starting at
 ``obstacle_centre``, clear of links 2-3 at t = 0 and placeable (outside the base, above the
 floor, in the workspace) over the whole trajectory.
@@ -154,7 +159,7 @@ GENERATOR: dict[str, Any] = {
         "waypoint_offset_m": 0.08,
         "angle_offset_rad": 0.2,
         "speed_scale": [0.5, 1.5],
-        "max_paths_per_task": 40,
+        "max_paths_per_task": 80,
         "max_near_draws": 20,
         "max_placements_per_path": 6,
         "blocking": {},  # overrides of GENERATOR["blocking"] (none: the blocking tier's)
@@ -242,9 +247,11 @@ def _scenario_from_dict(data: Any, index: int, plans: dict[str, Any] | None) -> 
     tier = data.get("tier")
     if not isinstance(tier, str) or tier not in TIERS:
         raise ValueError(f"{where}: field 'tier' must be one of {list(TIERS)}, got {tier!r}")
-    # the path is checked below (_check_geometry: its messages name the tier file's field)
+    # the path and the trajectory are checked below (_check_geometry: its messages name the
+    # tier file's field)
     common = {
-        k: v for k, v in data.items() if k in Scenario.__dataclass_fields__ and k != "obstacle_path"
+        k: v for k, v in data.items()
+        if k in Scenario.__dataclass_fields__ and k not in ("obstacle_path", "trajectory")
     }
     common["group"] = "nominal" if tier == "nominal" else "eval"
     try:
@@ -979,6 +986,76 @@ def extend_moving(path: Path, n: int | None = None, log: Any = None) -> dict[str
     return doc
 
 
+def extend_random_trajectory(
+    path: Path, n: int | None = None, log: Any = None,
+) -> tuple[dict[str, Any], dict[str, Any], Path, dict[str, Any]]:
+    """The ``random_trajectory`` tier of the verified set at ``path`` (re)drawn by
+    :func:`leaderboard.random_trajectory.random_trajectory_tier` (seed and tasks from the
+    file's generator record, ``n`` kept paths per task, default
+    ``GENERATOR["n_per_task"]["random_trajectory"]``): (the set's document, its new plan
+    file's document, the plan file's path, the wall times s). Every other scenario entry and
+    every other plan are kept as they are (the tier has its own generator: these are the
+    entries a full regeneration gives); the tier's blocking proofs are added to the plan
+    file, whose new hash the set records; generator record, report and hash updated.
+    Nothing is written here."""
+    from leaderboard.planned import plans_document
+    from leaderboard.random_trajectory import random_trajectory_tier
+
+    ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
+    doc = _read_json(path, "scenario file")
+    gen = doc["generator"]
+    plan_path = Path(ts.plan_file) if ts.plan_file else path.parent / "planned" / (
+        "planned_self_motion.json"
+    )
+    old = _read_json(plan_path, "plan file") if ts.plan_file else plans_document({})
+    if {k: v for k, v in old.items() if k not in ("plans", "sha256")} != {
+        k: v for k, v in plans_document({}).items() if k not in ("plans", "sha256")
+    }:
+        raise TierFileError(f"plan file {plan_path}: its basis differs from this planner's; "
+                            "regenerate the whole set")
+    count = int(GENERATOR["n_per_task"]["random_trajectory"] if n is None else n)
+    scen, new_plans, part = random_trajectory_tier(int(gen["seed"]), tuple(gen["tasks"]), count, log)
+    seconds = part.pop("seconds")
+    dropped = {e["proof"]["plan"] for e in doc["scenarios"]
+               if e.get("tier") == "random_trajectory" and e.get("proof")}
+    kept = [e for e in doc["scenarios"] if e.get("tier") != "random_trajectory"]
+    doc["scenarios"] = kept + [sc.to_dict() for sc in scen]
+    plans = {k: v for k, v in old.get("plans", {}).items() if k not in dropped}
+    plans.update(new_plans)
+    pdoc = plans_document(plans)
+    doc["plan_file"] = {
+        "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
+        "sha256": pdoc["sha256"],
+    }
+    gen["n_per_task"]["random_trajectory"] = count
+    gen["random_trajectory"] = GENERATOR["random_trajectory"]
+    report = doc.setdefault("report", {})
+    for val in report.values():
+        if isinstance(val, dict):
+            for key in [k for k in val if k.startswith("random_trajectory")]:
+                del val[key]
+    _merge_report(report, part)
+    doc.pop("sha256", None)
+    doc["sha256"] = content_hash(doc)
+    return doc, pdoc, plan_path, seconds
+
+
+def _write_extended(target: Path, doc: dict[str, Any], pdoc: dict[str, Any], plan_path: Path) -> None:
+    """Write an extended set and its plan file after verifying them together: both are
+    first written to a scratch directory with the same relative layout and loaded there
+    (TierFileError if they do not verify; nothing is then written), then each replaces its
+    target atomically, the plan file first (the set records its hash)."""
+    rel = doc["plan_file"]["path"]
+    with tempfile.TemporaryDirectory() as tmp:
+        scratch = Path(tmp) / "a" / "b" / target.name  # room for a '../' in the plan path
+        (scratch.parent / rel).parent.mkdir(parents=True, exist_ok=True)
+        (scratch.parent / rel).write_text(json.dumps(pdoc, indent=1) + "\n")
+        scratch.write_text(json.dumps(doc, indent=1) + "\n")
+        load_tier_set(scratch)
+    _atomic_write(plan_path, json.dumps(pdoc, indent=1) + "\n")
+    _atomic_write(target, json.dumps(doc, indent=1) + "\n")
+
+
 def _atomic_write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -1008,17 +1085,39 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extend-moving", type=Path, default=None, metavar="FILE",
                     help="redraw only the moving_obstacle tier of the set FILE, in place "
                     "(the other entries kept byte for byte)")
+    ap.add_argument("--extend-random-trajectory", type=Path, default=None, metavar="FILE",
+                    help="redraw only the random_trajectory tier of the set FILE and its plans, "
+                    "in place (every other entry and plan kept as it is)")
     ap.add_argument("--thesis-trade", action="store_true",
                     help="with --check: run the thesis methods on the thesis task's blocking tier")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    modes = [x for x in (args.out, args.check, args.extend_moving) if x is not None]
+    modes = [x for x in (args.out, args.check, args.extend_moving, args.extend_random_trajectory)
+             if x is not None]
     if len(modes) != 1:
-        print("error: give exactly one of --out FILE, --check FILE or --extend-moving FILE",
-              file=sys.stderr)
+        print("error: give exactly one of --out FILE, --check FILE, --extend-moving FILE or "
+              "--extend-random-trajectory FILE", file=sys.stderr)
         return 2
+    if args.extend_random_trajectory is not None:
+        if args.n is not None and not 1 <= args.n <= 100:
+            print(f"error: --n must be in [1, 100], got {args.n}", file=sys.stderr)
+            return 2
+        t0 = time.perf_counter()
+        target = args.extend_random_trajectory
+        try:
+            doc, pdoc, plan_path, seconds = extend_random_trajectory(target, args.n, log=print)
+            _write_extended(target, doc, pdoc, plan_path)
+        except TierFileError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        part = {k: {kk: vv for kk, vv in v.items() if kk.startswith("random_trajectory")}
+                for k, v in doc["report"].items() if isinstance(v, dict) and k != "drop_reasons"}
+        print(json.dumps({**part, "seconds": seconds}, indent=1))
+        print(f"wrote {target} (sha256 {doc['sha256']}) and {plan_path} in "
+              f"{time.perf_counter() - t0:.0f} s")
+        return 0
     if args.extend_moving is not None:
         if args.n is not None and not 1 <= args.n <= 100:
             print(f"error: --n must be in [1, 100], got {args.n}", file=sys.stderr)

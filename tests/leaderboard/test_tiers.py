@@ -330,15 +330,14 @@ def _generate_small(out_dir: Path) -> dict:
 
 
 def test_cli_generates_a_loadable_set(tmp_path: Path) -> None:
-    """A small generation (1 scenario per tier, thesis task: no planner) end to end."""
+    """A small generation (1 scenario per tier, one random path, thesis task: no planner)
+    end to end."""
     doc = _generate_small(tmp_path)
     ts = tiers.load_tier_set(tmp_path / "set.json")
-    assert {s.tier for s in ts.scenarios} == {
-        "nominal", "near", "mismatch", "blocking", "moving_obstacle"
-    }
+    assert {s.tier for s in ts.scenarios} == set(tiers.TIERS)
     assert doc["report"]["counts"] == {
         "near/thesis": 1, "mismatch/thesis": 1, "blocking/thesis": 1,
-        "moving_obstacle/thesis": 1,
+        "moving_obstacle/thesis": 1, "random_trajectory/thesis": 2,  # one path: near, blocking
     }
     assert (tmp_path / "planned" / "planned_self_motion.json").exists()
 
