@@ -1114,6 +1114,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         part = {k: {kk: vv for kk, vv in v.items() if kk.startswith("random_trajectory")}
                 for k, v in doc["report"].items() if isinstance(v, dict) and k != "drop_reasons"}
+        part = {k: v for k, v in part.items() if v}
         print(json.dumps({**part, "seconds": seconds}, indent=1))
         print(f"wrote {target} (sha256 {doc['sha256']}) and {plan_path} in "
               f"{time.perf_counter() - t0:.0f} s")
