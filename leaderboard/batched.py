@@ -57,7 +57,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
@@ -122,6 +122,14 @@ def batch_support(cell: Cell) -> str | None:
         kw, _ = _batch_kwargs(cell)
     except Exception as exc:  # noqa: BLE001 - an unknown env id: the single env reports it
         return f"{type(exc).__name__}: {exc}"
+    # A trajectory document (a random_trajectory scenario's, Scenario.env_kwargs) or a file
+    # path is a shared kwarg with its full content in the batch key, so only cells on the
+    # same tool path share a batch. Anything else (a Trajectory object: the key would hold
+    # its repr, which is not its content) could put two paths in one batch.
+    traj = kw.get("trajectory")
+    if traj is not None and not isinstance(traj, (str, Mapping)):
+        return (f"a trajectory given as {type(traj).__name__} (not a document or a file): "
+                "the batch key cannot tell paths apart; the single env runs it")
     if cell.scenario.obstacle_path is not None:
         why = _path_support(json.dumps(cell.scenario.obstacle_path, sort_keys=True))
         if why is not None:
@@ -146,13 +154,6 @@ def _path_support(path_json: str) -> str | None:
 @lru_cache(maxsize=256)
 def _config_support(kw_json: str, kind: str) -> str | None:
     kw = json.loads(kw_json)
-    # A trajectory document (a dict: a random_trajectory scenario's, Scenario.env_kwargs) is a
-    # shared kwarg, its full content in the batch key, so only cells on the same tool path
-    # share a batch. Anything else (e.g. a Trajectory object, whose repr is not its content)
-    # could put two paths in one batch: the single env runs it.
-    traj = kw.get("trajectory")
-    if traj is not None and not isinstance(traj, (str, dict)):
-        return "a trajectory object (not a document): the batch key cannot tell paths apart"
     try:
         env = _make_env(1, kw)
     except NotImplementedError as exc:
