@@ -105,11 +105,14 @@ def _options(scen: Any) -> dict[str, Any]:
 
 def _make_kwargs(scen: Any) -> dict[str, Any]:
     """The scenario as ``gym.make`` kwargs of the single env (a moving obstacle as a
-    one-entry ``scenario_pool``, with ``moving_obstacle=True``)."""
+    one-entry ``scenario_pool``, with ``moving_obstacle=True``; a scenario's own tool path
+    as ``trajectory``)."""
     opts = _options(scen)
     path = opts.pop("obstacle_path", None)
     if path is not None:
         opts.update(moving_obstacle=True, scenario_pool=[{"obstacle_path": path}])
+    if getattr(scen, "trajectory", None) is not None:  # its own tool path (random_trajectory)
+        opts["trajectory"] = scen.trajectory
     return opts
 
 
@@ -132,7 +135,21 @@ def run_batched(
     from puma_gym.robot.params import TORQUE_LIMITS
 
     n = len(scenarios)
+    # A scenario's own tool path (random_trajectory) is an env kwarg, not a reset option:
+    # one vec env per path, never the scenario on the thesis path.
+    paths = [json.dumps(getattr(sc, "trajectory", None), sort_keys=True) for sc in scenarios]
+    if len(set(paths)) > 1:
+        rows: list[dict[str, Any]] = [{} for _ in scenarios]
+        for path in dict.fromkeys(paths):
+            idx = [i for i, p in enumerate(paths) if p == path]
+            sub = run_batched(policy, env_kwargs, [scenarios[i] for i in idx],
+                              None if options is None else [options[i] for i in idx])
+            for i, row in zip(idx, sub, strict=True):
+                rows[i] = row
+        return rows
     kw = {k: v for k, v in dict(env_kwargs).items() if k != "plant"}
+    if getattr(scenarios[0], "trajectory", None) is not None:
+        kw["trajectory"] = scenarios[0].trajectory
     env = gym.make_vec("Puma560Avoid-v0", num_envs=n, plant="analytic", **kw)
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     obs, _ = base.reset(seed=0)

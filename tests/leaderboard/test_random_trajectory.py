@@ -383,3 +383,33 @@ def test_a_blocking_pair_needs_a_proof_on_its_own_trajectory(
             with pytest.raises(tiers.TierFileError,
                                match=f"scenario '{s['name']}': field 'proof'.*another trajectory"):
                 tiers.load_tier_set(p)
+
+
+def test_acceptance_runs_each_scenario_on_its_own_path(rt: list[tiers.TierScenario]) -> None:
+    """The acceptance script's batched runner (a path is an env kwarg: one vec env per
+    path) and its single-env runner give each scenario its own path: the same outcome."""
+    from leaderboard.acceptance import _Zero, run_batched, run_single
+
+    scen = [_first(rt, "position", "near"), _first(rt, "position", "blocking")]
+    scen.append(next(s for s in rt if s.task == "position" and s.blocking is not None
+                     and s.trajectory != scen[0].trajectory))
+    kw = {"action_mode": "self_motion", "base_controller": "smc_mdi1", "task": "position"}
+    rows = run_batched(_Zero(), kw, scen)
+    assert [r["termination"] for r in rows] == [None, "collision", "collision"]
+    one = run_single(_Zero(), {**kw, "plant": "analytic"}, scen[2])
+    assert one["termination"] == "collision"
+    assert one["min_clearance_m"] == pytest.approx(rows[2]["min_clearance_m"], abs=1e-6)
+
+
+def test_the_planned_reference_cannot_mistake_a_scenario(shipped: tiers.TierSet) -> None:
+    """The planned reference recognises its scenario by the obstacle centre alone: no
+    scenario of the set without that plan has a plan's centre (so no plan is replayed on
+    another path or obstacle)."""
+    from leaderboard.planned import load_plans
+
+    plans = load_plans(shipped.plan_file)
+    for s in shipped.scenarios:
+        own = s.proof["plan"] if s.proof else None
+        for name, e in plans.items():
+            if name != own:
+                assert np.max(np.abs(np.subtract(e.obstacle_centre, s.obstacle_centre))) > 1e-6
