@@ -17,7 +17,7 @@ from typing import Any
 
 import puma_gym
 from leaderboard import lock, runner
-from leaderboard.cells import ENV_ID, PLANTS, Cell
+from leaderboard.cells import ENV_ID, PLANTS, Cell, env_ready
 from leaderboard.plans import DEFAULT_PLAN, PLANS, plan_agents
 from leaderboard.registry import AgentError, all_agents, resolve_agents, validate_agent
 from leaderboard.runner import (
@@ -338,7 +338,7 @@ def check_cells_against_env(cells: list[Cell], scenario_file: str) -> None:
     import puma_gym  # noqa: F401  (registers the env ids)
 
     def build(env_id: str, kwargs: dict[str, Any]) -> None:
-        env = gym.make(env_id, disable_env_checker=True, **kwargs)
+        env = gym.make(env_id, disable_env_checker=True, **env_ready(kwargs))
         env.close()
 
     seen: set[str] = set()

@@ -63,6 +63,8 @@ from typing import Any
 
 import numpy as np
 
+from puma_gym.task.trajectory import trajectory_from_dict
+
 __all__ = [
     "THESIS_METHODS", "REFERENCE_TIERS", "success", "run_batched", "run_single", "acceptance",
     "summarise", "verdict", "main",
@@ -112,7 +114,7 @@ def _make_kwargs(scen: Any) -> dict[str, Any]:
     if path is not None:
         opts.update(moving_obstacle=True, scenario_pool=[{"obstacle_path": path}])
     if getattr(scen, "trajectory", None) is not None:  # its own tool path (random_trajectory)
-        opts["trajectory"] = scen.trajectory
+        opts["trajectory"] = trajectory_from_dict(scen.trajectory)
     return opts
 
 
@@ -149,7 +151,7 @@ def run_batched(
         return rows
     kw = {k: v for k, v in dict(env_kwargs).items() if k != "plant"}
     if getattr(scenarios[0], "trajectory", None) is not None:
-        kw["trajectory"] = scenarios[0].trajectory
+        kw["trajectory"] = trajectory_from_dict(scenarios[0].trajectory)
     env = gym.make_vec("Puma560Avoid-v0", num_envs=n, plant="analytic", **kw)
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     obs, _ = base.reset(seed=0)

@@ -122,10 +122,11 @@ def batch_support(cell: Cell) -> str | None:
         kw, _ = _batch_kwargs(cell)
     except Exception as exc:  # noqa: BLE001 - an unknown env id: the single env reports it
         return f"{type(exc).__name__}: {exc}"
-    # A trajectory document (a random_trajectory scenario's, Scenario.env_kwargs) or a file
-    # path is a shared kwarg with its full content in the batch key, so only cells on the
-    # same tool path share a batch. Anything else (a Trajectory object: the key would hold
-    # its repr, which is not its content) could put two paths in one batch.
+    # A trajectory document (a random_trajectory scenario's, Scenario.env_kwargs; made a
+    # Trajectory in _make_env) or a file path is a shared kwarg with its full content in the
+    # batch key, so only cells on the same tool path share a batch. Anything else (a
+    # Trajectory object: the key would hold its repr, which is not its content) could put
+    # two paths in one batch.
     traj = kw.get("trajectory")
     if traj is not None and not isinstance(traj, (str, Mapping)):
         return (f"a trajectory given as {type(traj).__name__} (not a document or a file): "
@@ -188,9 +189,10 @@ class _AnyStackBatch:
 
 
 def _make_env(n: int, kw: dict[str, Any]) -> Any:
+    from leaderboard.cells import env_ready
     from puma_gym.envs.config import EnvConfig
 
-    cfg = EnvConfig.from_kwargs("leaderboard batch", **kw)
+    cfg = EnvConfig.from_kwargs("leaderboard batch", **env_ready(kw))
     if cfg.action_mode == "self_motion":
         return _AnyStackBatch.make(n, cfg)
     from puma_gym.envs.batched import BatchedPuma560AvoidEnv

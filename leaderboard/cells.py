@@ -8,8 +8,9 @@ Contract with ``run_cell`` (``leaderboard/evaluate.py``)::
 
     def run_cell(cell: Cell) -> CellResult
 
-* build the environment as ``gym.make(cell.env_id, **cell.env_kwargs())`` (the provenance
-  file records exactly these kwargs), reset it with ``seed=cell.seed`` and
+* build the environment as ``gym.make(cell.env_id, **cell.make_kwargs())``: the kwargs
+  the provenance file records (``cell.env_kwargs()``, plain JSON) with a scenario's
+  trajectory document made the Trajectory the env takes (:func:`env_ready`), reset it with ``seed=cell.seed`` and
   ``options=cell.reset_options()`` (a moving obstacle's ``obstacle_path``, else None);
 * a learned agent seen through ``cell.observation_adapter`` (``leaderboard.adapter``);
 * the policy of ``cell.agent`` (``leaderboard.registry.load_policy(cell.agent)`` gives one);
@@ -55,6 +56,7 @@ __all__ = [
     "REQUIRED_COLUMNS",
     "META_COLUMNS",
     "thesis_payload",
+    "env_ready",
 ]
 
 ENV_ID = "Puma560Avoid-v0"
@@ -182,6 +184,22 @@ def _check_path(where: str, scenario: Scenario) -> dict[str, Any]:
     return dict(plain)
 
 
+def env_ready(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``kwargs`` (env kwargs as JSON: :meth:`Scenario.env_kwargs`, what the provenance
+    records and the batch key holds) with a trajectory *document* turned into the
+    :class:`~puma_gym.task.trajectory.Trajectory` the env takes (the env refuses a dict for
+    ``trajectory``: a dict is not a file path, tests/reliability ``env-trajectory-dict``).
+    Every other kwarg, and a trajectory that is a file path or already a Trajectory, is
+    passed unchanged."""
+    out = dict(kwargs)
+    traj = out.get("trajectory")
+    if isinstance(traj, Mapping):
+        from puma_gym.task.trajectory import trajectory_from_dict
+
+        out["trajectory"] = trajectory_from_dict(traj)
+    return out
+
+
 def _check_trajectory(where: str, raw: Any) -> dict[str, Any]:
     """``raw`` checked as a well-formed trajectory document and returned as a canonical
     plain-JSON copy, or a ValueError naming the field (its reachability is the env's check,
@@ -235,10 +253,11 @@ class Scenario:
     trajectory: Mapping[str, Any] | None = field(default=None, hash=False)
     """None (the thesis trajectory) or the scenario's own tool path: an embedded
     ``puma_gym.trajectory`` document (:func:`puma_gym.task.trajectory.trajectory_from_dict`;
-    the ``random_trajectory`` tier). Passed to the env as the kwarg ``trajectory`` (the
-    document itself, so the provenance's kwargs stay JSON), part of :meth:`to_dict`, hence of
-    the fingerprint and the cell key; left out when None (the keys of the other cells do not
-    change)."""
+    the ``random_trajectory`` tier). In :meth:`env_kwargs` as the document itself (so the
+    provenance's kwargs stay JSON and the batch key holds the path's content), made a
+    Trajectory where the env is built (:func:`env_ready`); part of :meth:`to_dict`, hence
+    of the fingerprint and the cell key; left out when None (the keys of the other cells do
+    not change)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or any(c in self.name for c in "|/ "):
@@ -453,6 +472,11 @@ class Cell:
             kw["base_controller"] = self.agent.controller
             kw["avoidance"] = self.agent.avoidance
         return kw
+
+    def make_kwargs(self) -> dict[str, Any]:
+        """:meth:`env_kwargs` as ``gym.make`` takes them (:func:`env_ready`: a scenario's
+        trajectory document made a Trajectory)."""
+        return env_ready(self.env_kwargs())
 
     @property
     def moving(self) -> bool:

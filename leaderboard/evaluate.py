@@ -50,7 +50,7 @@ def run_cell(cell: Cell) -> CellResult:
     """Evaluate ``cell`` (see :mod:`leaderboard.cells` for the contract)."""
     from leaderboard.registry import load_policy
 
-    kwargs = cell.env_kwargs()
+    kwargs = cell.make_kwargs()
     env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **kwargs)
     try:
         spec = cell.agent
@@ -138,7 +138,7 @@ def agent_rows(
         if not spec.accepts(sc):
             continue
         cell = Cell(spec, sc, seed)
-        env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.env_kwargs())
+        env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.make_kwargs())
         try:
             agent.check_env(env)
             row = derived_metrics(run_episode(env, policy, seed).recorder.summary())

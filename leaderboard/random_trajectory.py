@@ -27,7 +27,7 @@ A drawn path is kept (:func:`path_problem`, else dropped and counted by reason) 
    sampled every 10 ms) are each within ``speed_scale`` = [0.5, 1.5] x the thesis path's
    (0.555 m, 0.162 m/s);
 2. **reachable**: :func:`puma_gym.task.trajectory.check_reachable` on its IK branch with
-   the static load of :data:`leaderboard.tiers.TRAJECTORY_CHECK_PAYLOAD` (the loader's
+   the static load of :data:`TRAJECTORY_CHECK_PAYLOAD` (the loader's
    check: singularity margins, no branch jump, static torques within the limits);
 3. **torque-feasible with the base controller**, per task: the base controller
    (``smc_mdi1``, zero self-motion input, self-motion env, the planner's interface) runs the
@@ -35,8 +35,8 @@ A drawn path is kept (:func:`path_problem`, else dropped and counted by reason) 
    no avoidance) with no termination, max |tau| / limit < 1 and the task within the
    planner's bound (:func:`leaderboard.planner.verify_plan`).
 
-The scenarios of a path (:func:`random_trajectory_tier`)
--------------------------------------------------------
+The scenarios of a path (:func:`leaderboard.tiers.random_trajectory_tier`)
+-------------------------------------------------------------------------
 Per task, each kept path gives two scenarios, both of tier ``random_trajectory`` with the
 path embedded (``trajectory``):
 
@@ -59,14 +59,11 @@ TIERS`), so no other tier's draws change.
 from __future__ import annotations
 
 import json
-import time
-from collections import Counter
 from typing import Any
 
 import numpy as np
 
 from leaderboard import planner
-from puma_gym.robot import params
 from puma_gym.task.trajectory import (
     Trajectory,
     check_reachable,
@@ -75,12 +72,18 @@ from puma_gym.task.trajectory import (
 )
 
 __all__ = [
+    "TRAJECTORY_CHECK_PAYLOAD",
     "path_scale",
     "sample_tool_path",
     "path_problem",
-    "random_trajectory_tier",
     "DROP_REASONS",
 ]
+
+TRAJECTORY_CHECK_PAYLOAD = 315.0
+"""Static load (N) of the reachability check of a scenario's trajectory: the largest thesis
+payload (smc_mdi1's; ``leaderboard.cells.thesis_payload``), so a path holds it with any
+thesis controller; a scenario with its own payload is checked with that (the tier loader,
+:mod:`leaderboard.tiers`, uses the same value)."""
 
 DROP_REASONS: dict[str, str] = {
     "speed scale": "path length or peak tool speed outside speed_scale x the thesis path's",
@@ -130,8 +133,6 @@ def sample_tool_path(rng: np.random.Generator, cfg: dict[str, Any], label: str =
 def path_problem(traj: Trajectory, cfg: dict[str, Any], tool_length: float) -> str | None:
     """None if ``traj`` passes the speed-scale and reachability checks (items 1-2 of the
     module docstring), else the drop reason (a key of :data:`DROP_REASONS`)."""
-    from leaderboard.tiers import TRAJECTORY_CHECK_PAYLOAD
-
     ref_len, ref_speed = path_scale(thesis_trajectory())
     length, speed = path_scale(traj)
     lo, hi = (float(v) for v in cfg["speed_scale"])
@@ -142,108 +143,3 @@ def path_problem(traj: Trajectory, cfg: dict[str, Any], tool_length: float) -> s
     except ValueError:
         return "unreachable"
     return None
-
-
-def random_trajectory_tier(
-    seed: int, tasks: tuple[str, ...], n_paths: int, log: Any = None,
-) -> tuple[list[Any], dict[str, dict[str, Any]], dict[str, Any]]:
-    """The ``random_trajectory`` tier for the tasks of ``GENERATOR["random_trajectory"]
-    ["tasks"]`` among ``tasks``, ``n_paths`` kept paths per task (two scenarios each):
-    (scenarios, plan records by scenario name, report part)."""
-    from leaderboard import tiers
-
-    cfg = tiers.GENERATOR["random_trajectory"]
-    bcfg = {**tiers.GENERATOR["blocking"], **cfg["blocking"]}
-    near_half = tiers.GENERATOR["near"]["obstacle_offset_m"]
-    rng = np.random.default_rng([int(seed), tiers.TIERS.index("random_trajectory")])
-    say = log or (lambda *_: None)
-    tool = params.DEFAULT_TOOL_LENGTH
-    radius = params.OBSTACLE_RADIUS
-    out: list[Any] = []
-    plans: dict[str, dict[str, Any]] = {}
-    report: dict[str, Any] = {"counts": {}, "dropped": {}, "draws": {}, "placements": {},
-                              "seconds": {}}
-    for task in (t for t in cfg["tasks"] if t in tasks):
-        t0 = time.perf_counter()
-        kept, drawn, placements = 0, 0, 0
-        drops: Counter[str] = Counter()
-        while kept < n_paths and drawn < cfg["max_paths_per_task"]:
-            drawn += 1
-            stem = f"random_trajectory-{task}-{kept + 1:02d}"
-            traj = sample_tool_path(rng, cfg, f"{task} draw {drawn}")
-            why = path_problem(traj, cfg, tool)
-            if why is not None:
-                drops[why] += 1
-                continue
-            doc = traj.to_dict()
-            run = tiers._run_geometry(task, tool, traj)
-            near = None
-            for _ in range(int(cfg["max_near_draws"])):
-                centre = tiers._offset_candidate(rng, near_half)
-                if tiers._near_problem(run, centre, radius) is None:
-                    near = tiers.TierScenario(
-                        name=f"{stem}-near", tier="random_trajectory", task=task,
-                        obstacle_centre=centre, trajectory=doc,  # type: ignore[arg-type]
-                        description=f"{task} task, random tool path {kept + 1}, obstacle "
-                        f"{list(centre)} m (near: no collision without avoidance)",
-                    )
-                    break
-            if near is None:
-                drops["no near"] += 1
-                continue
-            ver = planner.verify_plan(tiers._self_motion_kwargs(near), tiers._ZeroSelfMotion())
-            if not ver.ok:
-                drops["base controller"] += 1
-                say(f"  {stem}: base controller {ver.to_dict()}")
-                continue
-            blocking, rec = None, None
-            for _ in range(int(cfg["max_placements_per_path"])):
-                placement = _placement(rng, run, bcfg, tool, drops)
-                if placement is None:
-                    continue
-                placements += 1
-                cand = tiers._blocking_scenario(
-                    f"{stem}-blocking", "random_trajectory", task, placement, radius, doc,
-                )
-                blocking, rec, bwhy = tiers._judge_blocking(
-                    cand, rng, bcfg, say, label=f"{stem} placement {placements}"
-                )
-                if blocking is not None:
-                    break
-                drops[f"blocking: {bwhy}"] += 1
-            if blocking is None:
-                drops["no blocking"] += 1
-                continue
-            kept += 1
-            out += [near, blocking]
-            if rec is not None:
-                plans[blocking.name] = rec
-            say(f"  {stem}: accepted ({drawn} paths drawn)")
-        report["counts"][f"random_trajectory/{task}"] = 2 * kept
-        report["dropped"].update(
-            {f"random_trajectory/{task}: {k}": v for k, v in sorted(drops.items())}
-        )
-        report["draws"][f"random_trajectory/{task}"] = drawn
-        report["placements"][f"random_trajectory/{task}"] = placements
-        report["seconds"][f"random_trajectory/{task}"] = round(time.perf_counter() - t0, 1)
-    report["drop_reasons"] = {f"random_trajectory: {k}": v for k, v in DROP_REASONS.items()}
-    return out, plans, report
-
-
-def _placement(
-    rng: np.random.Generator, run: dict[str, np.ndarray], bcfg: dict[str, Any], tool: float,
-    drops: Counter[str], max_draws: int = 200,
-) -> dict[str, Any] | None:
-    """The first geometrically valid blocking placement in ``max_draws`` draws of
-    :func:`leaderboard.tiers._blocking_candidate` on the path's nominal run ``run`` (most
-    draws reach into the base column, as in the blocking tier), or None; each rejected draw
-    counted in ``drops`` under ``blocking geometry: <reason>``."""
-    from leaderboard import tiers
-
-    for _ in range(max_draws):
-        placement, why = tiers._blocking_candidate(rng, run, bcfg, tool)
-        if placement is not None:
-            return placement
-        drops[f"blocking geometry: {why}"] += 1
-    return None
-

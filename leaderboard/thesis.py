@@ -98,7 +98,7 @@ def run_reading_cell(cell: Cell, reading: Reading) -> tuple[dict[str, Any], pd.D
     from leaderboard.evaluate import QUICK_DURATION_S
     from puma_gym.rollout import run_episode
 
-    env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.env_kwargs(), reading=reading)
+    env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.make_kwargs(), reading=reading)
     try:
         base = env.unwrapped
         policy = baselines.make(

@@ -59,7 +59,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from leaderboard import planner
-from leaderboard.cells import TASKS, Scenario
+from leaderboard.cells import TASKS, Scenario, env_ready
+from leaderboard.random_trajectory import DROP_REASONS as RT_DROP_REASONS
+from leaderboard.random_trajectory import (
+    TRAJECTORY_CHECK_PAYLOAD,
+    path_problem,
+    sample_tool_path,
+)
 from leaderboard.scenarios import RANGES as V1_RANGES
 from leaderboard.scenarios import _nominal_scenarios, content_hash
 from puma_gym.robot import params
@@ -107,11 +113,6 @@ MAX_FILE_BYTES = 2_000_000
 NEAR_MIN_CLEARANCE = 0.02
 """A ``near`` scenario keeps every capsule at least this far (m) from the obstacle along the
 nominal run (margin over the base controller's tracking error, < 1 mm)."""
-
-TRAJECTORY_CHECK_PAYLOAD = 315.0
-"""Static load (N) of the reachability check of a scenario's trajectory: the largest thesis
-payload (smc_mdi1's; ``leaderboard.cells.thesis_payload``), so a path holds it with any
-thesis controller; a scenario with its own payload is checked with that."""
 
 INFLUENCE_DISTANCE = 0.4
 """The thesis influence distance D0 (m): ``near`` needs min(D2, D3) < D0 on the run."""
@@ -218,9 +219,9 @@ class TierScenario:
         )
 
     def env_kwargs(self, controller: str) -> dict[str, Any]:
-        """``gym.make`` kwargs of the scenario (the trajectory document embedded if it has
-        one: :meth:`Scenario.env_kwargs`, as in a leaderboard cell)."""
-        kw = self.to_scenario().env_kwargs(controller)  # moving_obstacle=True with a path
+        """``gym.make`` kwargs of the scenario (its trajectory, if it has one, as the
+        Trajectory the env takes: :func:`leaderboard.cells.env_ready`)."""
+        kw = env_ready(self.to_scenario().env_kwargs(controller))  # moving_obstacle with a path
         if self.obstacle_path is not None:  # the path as a one-entry pool: every episode
             kw["moving_obstacle"] = True
             kw["scenario_pool"] = [{"obstacle_path": dict(self.obstacle_path)}]
@@ -808,6 +809,109 @@ def moving_tier(
     return out, report
 
 
+def random_trajectory_tier(
+    seed: int, tasks: tuple[str, ...], n_paths: int, log: Any = None,
+) -> tuple[list[Any], dict[str, dict[str, Any]], dict[str, Any]]:
+    """The ``random_trajectory`` tier for the tasks of ``GENERATOR["random_trajectory"]
+    ["tasks"]`` among ``tasks``, ``n_paths`` kept paths per task (two scenarios each):
+    (scenarios, plan records by scenario name, report part). The procedure (sampler,
+    criteria, the near and blocking halves) is stated in :mod:`leaderboard.random_trajectory`
+    and docs/SCENARIOS.md; its own generator ``default_rng([seed, 3])`` (3: the tier's
+    index in :data:`TIERS`), so no other tier's draws depend on it."""
+    cfg = GENERATOR["random_trajectory"]
+    bcfg = {**GENERATOR["blocking"], **cfg["blocking"]}
+    near_half = GENERATOR["near"]["obstacle_offset_m"]
+    rng = np.random.default_rng([int(seed), TIERS.index("random_trajectory")])
+    say = log or (lambda *_: None)
+    tool = params.DEFAULT_TOOL_LENGTH
+    radius = params.OBSTACLE_RADIUS
+    out: list[Any] = []
+    plans: dict[str, dict[str, Any]] = {}
+    report: dict[str, Any] = {"counts": {}, "dropped": {}, "draws": {}, "placements": {},
+                              "seconds": {}}
+    for task in (t for t in cfg["tasks"] if t in tasks):
+        t0 = time.perf_counter()
+        kept, drawn, placements = 0, 0, 0
+        drops: Counter[str] = Counter()
+        while kept < n_paths and drawn < cfg["max_paths_per_task"]:
+            drawn += 1
+            stem = f"random_trajectory-{task}-{kept + 1:02d}"
+            traj = sample_tool_path(rng, cfg, f"{task} draw {drawn}")
+            why = path_problem(traj, cfg, tool)
+            if why is not None:
+                drops[why] += 1
+                continue
+            doc = traj.to_dict()
+            run = _run_geometry(task, tool, traj)
+            near = None
+            for _ in range(int(cfg["max_near_draws"])):
+                centre = _offset_candidate(rng, near_half)
+                if _near_problem(run, centre, radius) is None:
+                    near = TierScenario(
+                        name=f"{stem}-near", tier="random_trajectory", task=task,
+                        obstacle_centre=centre, trajectory=doc,  # type: ignore[arg-type]
+                        description=f"{task} task, random tool path {kept + 1}, obstacle "
+                        f"{list(centre)} m (near: no collision without avoidance)",
+                    )
+                    break
+            if near is None:
+                drops["no near"] += 1
+                continue
+            ver = planner.verify_plan(_self_motion_kwargs(near), _ZeroSelfMotion())
+            if not ver.ok:
+                drops["base controller"] += 1
+                say(f"  {stem}: base controller {ver.to_dict()}")
+                continue
+            blocking, rec = None, None
+            for _ in range(int(cfg["max_placements_per_path"])):
+                placement = _first_blocking_placement(rng, run, bcfg, tool, drops)
+                if placement is None:
+                    continue
+                placements += 1
+                cand = _blocking_scenario(
+                    f"{stem}-blocking", "random_trajectory", task, placement, radius, doc,
+                )
+                blocking, rec, bwhy = _judge_blocking(
+                    cand, rng, bcfg, say, label=f"{stem} placement {placements}"
+                )
+                if blocking is not None:
+                    break
+                drops[f"blocking: {bwhy}"] += 1
+            if blocking is None:
+                drops["no blocking"] += 1
+                continue
+            kept += 1
+            out += [near, blocking]
+            if rec is not None:
+                plans[blocking.name] = rec
+            say(f"  {stem}: accepted ({drawn} paths drawn)")
+        report["counts"][f"random_trajectory/{task}"] = 2 * kept
+        report["dropped"].update(
+            {f"random_trajectory/{task}: {k}": v for k, v in sorted(drops.items())}
+        )
+        report["draws"][f"random_trajectory/{task}"] = drawn
+        report["placements"][f"random_trajectory/{task}"] = placements
+        report["seconds"][f"random_trajectory/{task}"] = round(time.perf_counter() - t0, 1)
+    report["drop_reasons"] = {f"random_trajectory: {k}": v for k, v in RT_DROP_REASONS.items()}
+    return out, plans, report
+
+
+def _first_blocking_placement(
+    rng: np.random.Generator, run: dict[str, np.ndarray], bcfg: dict[str, Any], tool: float,
+    drops: Counter[str], max_draws: int = 200,
+) -> dict[str, Any] | None:
+    """The first geometrically valid blocking placement in ``max_draws`` draws of
+    :func:`_blocking_candidate` on the path's nominal run ``run`` (most
+    draws reach into the base column, as in the blocking tier), or None; each rejected draw
+    counted in ``drops`` under ``blocking geometry: <reason>``."""
+    for _ in range(max_draws):
+        placement, why = _blocking_candidate(rng, run, bcfg, tool)
+        if placement is not None:
+            return placement
+        drops[f"blocking geometry: {why}"] += 1
+    return None
+
+
 def _merge_report(report: dict[str, Any], part: dict[str, Any]) -> None:
     for key, val in part.items():
         if isinstance(val, dict):
@@ -909,8 +1013,6 @@ def generate(
     _merge_report(report, part)
     report["seconds"]["moving_obstacle"] = round(time.perf_counter() - t0, 1)
     # ---- random trajectory (its own generator, too)
-    from leaderboard.random_trajectory import random_trajectory_tier
-
     rt, rt_plans, part = random_trajectory_tier(
         seed, tasks, counts.get("random_trajectory", 0), log
     )
@@ -990,7 +1092,7 @@ def extend_random_trajectory(
     path: Path, n: int | None = None, log: Any = None,
 ) -> tuple[dict[str, Any], dict[str, Any], Path, dict[str, Any]]:
     """The ``random_trajectory`` tier of the verified set at ``path`` (re)drawn by
-    :func:`leaderboard.random_trajectory.random_trajectory_tier` (seed and tasks from the
+    :func:`random_trajectory_tier` (seed and tasks from the
     file's generator record, ``n`` kept paths per task, default
     ``GENERATOR["n_per_task"]["random_trajectory"]``): (the set's document, its new plan
     file's document, the plan file's path, the wall times s). Every other scenario entry and
@@ -999,7 +1101,6 @@ def extend_random_trajectory(
     file, whose new hash the set records; generator record, report and hash updated.
     Nothing is written here."""
     from leaderboard.planned import plans_document
-    from leaderboard.random_trajectory import random_trajectory_tier
 
     ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
     doc = _read_json(path, "scenario file")

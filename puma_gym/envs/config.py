@@ -43,7 +43,6 @@ from puma_gym.task.trajectory import (
     Trajectory,
     load_trajectory,
     thesis_trajectory,
-    trajectory_from_dict,
 )
 
 __all__ = [
@@ -157,26 +156,18 @@ def _check_reward_weights(value: Mapping[str, float] | None) -> dict[str, float]
     return weights
 
 
-def _load_trajectory(
-    trajectory: str | Path | Trajectory | Mapping[str, Any] | None,
-) -> Trajectory:
+def _load_trajectory(trajectory: str | Path | Trajectory | None) -> Trajectory:
     if trajectory is None:
         return thesis_trajectory()
     if isinstance(trajectory, Trajectory):
         return trajectory
-    if isinstance(trajectory, Mapping):  # an embedded document (a JSON-only kwarg)
-        try:
-            return trajectory_from_dict(trajectory)
-        except (TypeError, KeyError, ValueError) as exc:
-            raise ValueError(f"trajectory: {exc}") from None
     if isinstance(trajectory, (str, Path)):
         try:
             return load_trajectory(trajectory)
         except (OSError, ValueError) as exc:
             raise ValueError(f"trajectory: {exc}") from None
     raise ValueError(
-        "trajectory must be None, a path to a trajectory JSON file, a trajectory document "
-        "(dict) or a Trajectory, "
+        "trajectory must be None, a path to a trajectory JSON file or a Trajectory, "
         f"got {trajectory!r}"
     )
 
@@ -300,10 +291,7 @@ class EnvConfig:
         "",
         ACTION_REPEAT_BOUNDS,
     )
-    trajectory: Any = _kw(
-        None, "None (thesis), a path to a trajectory JSON, a trajectory document (dict), or a "
-        "Trajectory"
-    )
+    trajectory: Any = _kw(None, "None (thesis), a path to a trajectory JSON, or a Trajectory")
     ik_branch: Any = _kw(
         None, 'IK branch of the start configuration (e.g. "ldn"); None: the trajectory\'s'
     )

@@ -262,7 +262,8 @@ def test_cells_carry_the_trajectory_in_key_env_and_batch(rt: list[tiers.TierScen
         env.close()
     import gymnasium as gym
 
-    single = gym.make(cell.env_id, **cell.env_kwargs())
+    assert cell.env_kwargs()["trajectory"] == s.trajectory  # JSON, as the provenance has it
+    single = gym.make(cell.env_id, **cell.make_kwargs())
     try:
         assert single.unwrapped.config.trajectory == _traj(s)
     finally:
