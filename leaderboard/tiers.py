@@ -26,11 +26,16 @@ Tiers (docs/SCENARIOS.md states each generator and its parameters):
   time (see :func:`_moving_candidate`), clear of the arm at t = 0; kept when the base
   controller without avoidance collides with it (an env run on the analytic plant). Drawn
   with its own generator (``seed``, tier index), so the other tiers' draws are unchanged.
-  No solvability proof: the planner optimises a self-motion against a fixed sphere.
+  No solvability proof: the planner optimises a self-motion against a fixed sphere;
+* ``random_trajectory``: tool paths drawn with the thesis path's structure and speed scale
+  (:mod:`leaderboard.random_trajectory`: 8 s, 4 waypoints, clamped quintic splines, kept if
+  reachable on their IK branch and torque-feasible with the base controller), each with a
+  ``near`` and a ``blocking`` obstacle on its own nominal run (the blocking one with a proof
+  on a redundant task, its plan carrying the trajectory). Its own generator ``(seed, 3)``.
+  ``python -m leaderboard.tiers --extend-random-trajectory FILE`` redraws only this tier.
 
-``random_trajectory`` is a reserved tier name: the loader accepts and validates its field
-(``trajectory``: an embedded ``puma_gym.trajectory`` document, checked reachable on its IK
-branch), the generator does not draw it yet. ``obstacle_path`` (a
+Every scenario's ``trajectory`` (an embedded ``puma_gym.trajectory`` document) is checked
+reachable on its IK branch. ``obstacle_path`` (a
 :class:`puma_gym.task.obstacle.MovingObstacle`) is checked well formed, starting at
 ``obstacle_centre``, clear of links 2-3 at t = 0 and placeable (outside the base, above the
 floor, in the workspace) over the whole trajectory.
@@ -47,16 +52,26 @@ import tempfile
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from leaderboard import planner
-from leaderboard.cells import TASKS, Scenario
+from leaderboard.cells import TASKS, Scenario, env_ready
+from leaderboard.random_trajectory import DROP_REASONS as RT_DROP_REASONS
+from leaderboard.random_trajectory import (
+    TRAJECTORY_CHECK_PAYLOAD,
+    path_problem,
+    sample_tool_path,
+)
 from leaderboard.scenarios import RANGES as V1_RANGES
 from leaderboard.scenarios import _nominal_scenarios, content_hash
 from puma_gym.robot import params
+
+if TYPE_CHECKING:
+    from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "FORMAT",
@@ -80,8 +95,13 @@ TIERS: tuple[str, ...] = (
 )
 """Every tier name a version-2 file may use."""
 
-GENERATED_TIERS: tuple[str, ...] = ("nominal", "near", "blocking", "mismatch", "moving_obstacle")
-"""The tiers :func:`generate` draws (the others are validated when present)."""
+GENERATED_TIERS: tuple[str, ...] = TIERS
+"""The tiers :func:`generate` draws: all of them (``random_trajectory`` since its sampler,
+:mod:`leaderboard.random_trajectory`)."""
+
+BLOCKING_TIERS: tuple[str, ...] = ("blocking", "random_trajectory")
+"""Tiers whose scenarios may carry a blocking placement (``blocking``) and its proof
+(``proof``): every ``blocking`` scenario, the blocking half of ``random_trajectory``."""
 
 REDUNDANT_TASKS: tuple[str, ...] = tuple(planner.OFFSET_AXES)
 """Tasks with a self-motion that moves links 2-3: their blocking scenarios need a proof."""
@@ -99,7 +119,8 @@ INFLUENCE_DISTANCE = 0.4
 
 GENERATOR: dict[str, Any] = {
     "seed": 14,
-    "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10, "moving_obstacle": 10},
+    "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10, "moving_obstacle": 10,
+                   "random_trajectory": 4},
     "near": {"obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"])},
     "mismatch": {
         "obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"]),
@@ -132,6 +153,17 @@ GENERATOR: dict[str, Any] = {
         "plant": "analytic",
         "max_draws_per_task": 400,
         "max_runs_per_task": 30,
+    },
+    "random_trajectory": {
+        # n_per_task["random_trajectory"] counts kept tool paths; each gives 2 scenarios
+        "tasks": ["thesis", "position", "vertical_free"],
+        "waypoint_offset_m": 0.08,
+        "angle_offset_rad": 0.2,
+        "speed_scale": [0.5, 1.5],
+        "max_paths_per_task": 80,
+        "max_near_draws": 20,
+        "max_placements_per_path": 6,
+        "blocking": {},  # overrides of GENERATOR["blocking"] (none: the blocking tier's)
     },
 }
 """The stated, seeded generation procedure (docs/SCENARIOS.md)."""
@@ -183,15 +215,13 @@ class TierScenario:
             obstacle_radius=self.obstacle_radius,
             group="nominal" if self.tier == "nominal" else "eval",
             description=self.description, obstacle_path=self.obstacle_path,
+            trajectory=self.trajectory,
         )
 
     def env_kwargs(self, controller: str) -> dict[str, Any]:
-        """``gym.make`` kwargs of the scenario (the trajectory embedded if it has one)."""
-        kw = self.to_scenario().env_kwargs(controller)  # moving_obstacle=True with a path
-        if self.trajectory is not None:
-            from puma_gym.task.trajectory import trajectory_from_dict
-
-            kw["trajectory"] = trajectory_from_dict(self.trajectory)
+        """``gym.make`` kwargs of the scenario (its trajectory, if it has one, as the
+        Trajectory the env takes: :func:`leaderboard.cells.env_ready`)."""
+        kw = env_ready(self.to_scenario().env_kwargs(controller))  # moving_obstacle with a path
         if self.obstacle_path is not None:  # the path as a one-entry pool: every episode
             kw["moving_obstacle"] = True
             kw["scenario_pool"] = [{"obstacle_path": dict(self.obstacle_path)}]
@@ -218,9 +248,11 @@ def _scenario_from_dict(data: Any, index: int, plans: dict[str, Any] | None) -> 
     tier = data.get("tier")
     if not isinstance(tier, str) or tier not in TIERS:
         raise ValueError(f"{where}: field 'tier' must be one of {list(TIERS)}, got {tier!r}")
-    # the path is checked below (_check_geometry: its messages name the tier file's field)
+    # the path and the trajectory are checked below (_check_geometry: its messages name the
+    # tier file's field)
     common = {
-        k: v for k, v in data.items() if k in Scenario.__dataclass_fields__ and k != "obstacle_path"
+        k: v for k, v in data.items()
+        if k in Scenario.__dataclass_fields__ and k not in ("obstacle_path", "trajectory")
     }
     common["group"] = "nominal" if tier == "nominal" else "eval"
     try:
@@ -244,12 +276,26 @@ def _scenario_from_dict(data: Any, index: int, plans: dict[str, Any] | None) -> 
     return scen
 
 
+@lru_cache(maxsize=256)
+def _reachability_problem(traj: Trajectory, tool_length: float, payload: float) -> str | None:
+    """None if ``check_reachable`` passes (IK branch of the trajectory, static load
+    ``payload`` N), else its message. Cached: a tool path's near and blocking scenarios
+    share it (a check is ~0.2 s; a Trajectory hashes by its content)."""
+    from puma_gym.task.trajectory import check_reachable
+
+    try:
+        check_reachable(traj, tool_length, payload=payload)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def _check_geometry(scen: TierScenario, where: str) -> None:
     """Trajectory reachable on its branch; obstacle (at t = 0) clear of the base, the floor
     and links 2-3 at the start configuration; the obstacle path valid."""
     from puma_gym.envs.puma560_avoid import obstacle_placement_problem, start_configuration
     from puma_gym.task.obstacle import MovingObstacle
-    from puma_gym.task.trajectory import check_reachable, thesis_trajectory, trajectory_from_dict
+    from puma_gym.task.trajectory import thesis_trajectory, trajectory_from_dict
 
     if scen.trajectory is None:
         traj = thesis_trajectory()
@@ -258,12 +304,11 @@ def _check_geometry(scen: TierScenario, where: str) -> None:
             traj = trajectory_from_dict(scen.trajectory)
         except (TypeError, ValueError, KeyError) as exc:
             raise ValueError(f"{where}: field 'trajectory' is malformed: {exc}") from None
-        try:
-            report = check_reachable(traj, scen.tool_length, payload=scen.payload or 315.0)
-        except ValueError as exc:
-            raise ValueError(f"{where}: field 'trajectory' is unreachable: {exc}") from None
-        if not getattr(report, "ok", True):
-            raise ValueError(f"{where}: field 'trajectory' is unreachable: {report}")
+        problem = _reachability_problem(
+            traj, scen.tool_length, scen.payload or TRAJECTORY_CHECK_PAYLOAD
+        )
+        if problem is not None:
+            raise ValueError(f"{where}: field 'trajectory' is unreachable: {problem}")
     try:
         q0 = start_configuration(traj, scen.tool_length)
     except ValueError as exc:
@@ -293,6 +338,10 @@ def _check_geometry(scen: TierScenario, where: str) -> None:
         raise ValueError(f"{where}: field {field_name!r}: the obstacle at t = 0 {problem}")
 
 
+def _canonical(doc: Any) -> str:
+    return json.dumps(doc, sort_keys=True, separators=(",", ":"))
+
+
 def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | None) -> None:
     if scen.tier == "random_trajectory" and scen.trajectory is None:
         raise ValueError(f"{where}: tier 'random_trajectory' needs the field 'trajectory'")
@@ -301,10 +350,17 @@ def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | N
     if scen.tier == "nominal" and (scen.payload is not None or scen.mismatch or scen.trajectory):
         raise ValueError(f"{where}: field 'tier' 'nominal' is the thesis scenario: payload "
                          "null, mismatch 0, no trajectory")
-    if scen.tier != "blocking":
+    if scen.tier not in BLOCKING_TIERS:
         for key in ("blocking", "proof"):
             if getattr(scen, key) is not None:
-                raise ValueError(f"{where}: field {key!r} belongs to the blocking tier only")
+                raise ValueError(
+                    f"{where}: field {key!r} belongs to the blocking tier only (and the "
+                    "blocking scenarios of random_trajectory)"
+                )
+        return
+    if scen.tier == "random_trajectory" and scen.blocking is None:
+        if scen.proof is not None:  # a near placement on a random tool path
+            raise ValueError(f"{where}: field 'proof' needs the field 'blocking' (a placement)")
         return
     if scen.blocking is None:
         raise ValueError(f"{where}: tier 'blocking' needs the field 'blocking' (its placement)")
@@ -330,6 +386,11 @@ def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | N
             ):
                 raise ValueError(
                     f"{where}: field 'proof': plan {plan!r} is for another task or obstacle"
+                )
+            if _canonical(rec.get("trajectory")) != _canonical(scen.trajectory):
+                raise ValueError(
+                    f"{where}: field 'proof': plan {plan!r} was planned on another trajectory "
+                    "(the plan's 'trajectory' must be the scenario's, absent for the thesis's)"
                 )
 
 
@@ -427,9 +488,12 @@ def load_tier_set(path: str | Path | None = None, check_plans: bool = True) -> T
 # --------------------------------------------------------------------------------------
 
 
-def _run_geometry(task: str, tool_length: float) -> dict[str, np.ndarray]:
-    """Nominal run (base controller, zero self-motion) and its link / tool points."""
-    nom = planner.nominal_run(task, tool_length)
+def _run_geometry(
+    task: str, tool_length: float, trajectory: Trajectory | None = None
+) -> dict[str, np.ndarray]:
+    """Nominal run (base controller, zero self-motion; along ``trajectory``, None: the
+    thesis's) and its link / tool points (m, base frame) at the env-step instants."""
+    nom = planner.nominal_run(task, tool_length, trajectory)
     o2, o3, o4 = planner._link_points(np.asarray(nom.q_d))
     return {"q": np.asarray(nom.q_d), "t": np.asarray(nom.t), "o2": o2, "o3": o3, "o4": o4,
             "tool": np.asarray(nom.tool[:, :3, 3])}
@@ -511,14 +575,16 @@ _DROP_REASONS = {
 }
 
 
+class _ZeroSelfMotion:
+    """The zero self-motion input (the base controller alone), as a ``predict`` policy."""
+
+    def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
+        return np.zeros(6, np.float32), None
+
+
 def _zero_action_run(kw: dict[str, Any]) -> tuple[str | None, float]:
     """(termination, min clearance m) of the base controller with a zero self-motion input."""
-
-    class _Zero:
-        def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
-            return np.zeros(6, np.float32), None
-
-    v = planner.verify_plan(kw, _Zero())
+    v = planner.verify_plan(kw, _ZeroSelfMotion())
     return v.termination, v.min_clearance
 
 
@@ -533,6 +599,82 @@ def _self_motion_kwargs(scen: TierScenario) -> dict[str, Any]:
     kw.update(action_mode="self_motion", base_controller=planner.BASE_CONTROLLER)
     kw.update(planner.PLAN_INTERFACE)
     return kw
+
+
+def _blocking_scenario(
+    name: str, tier: str, task: str, placement: dict[str, Any], radius: float,
+    trajectory: dict[str, Any] | None = None,
+) -> TierScenario:
+    """The candidate scenario of a blocking placement (:func:`_blocking_candidate`; its
+    ``centre`` and ``radius`` become the obstacle's, the rest the ``blocking`` field), on
+    the thesis trajectory or ``trajectory`` (an embedded document)."""
+    placement = dict(placement)
+    centre = placement.pop("centre")
+    placement.pop("radius")
+    return TierScenario(
+        name=name, tier=tier, task=task, obstacle_centre=centre, obstacle_radius=radius,
+        blocking=placement, trajectory=trajectory,
+        description=f"{task} task, obstacle on link {placement['link']}'s path at "
+        f"t = {placement['time_s']} s, {100 * placement['penetration_m']:.1f} cm deep"
+        + (", random tool path" if trajectory is not None else ""),
+    )
+
+
+def _judge_blocking(
+    cand: TierScenario, rng: np.random.Generator, cfg: dict[str, Any], say: Any,
+    label: str = "",
+) -> tuple[TierScenario | None, dict[str, Any] | None, str | None]:
+    """The env's and the planner's judgement of a blocking candidate: (the scenario, with
+    its ``proof`` on a redundant task; the plan record or None; None) or (None, None, the
+    drop reason, a key of :data:`_DROP_REASONS`). The base controller without avoidance
+    must collide (env run); on a redundant task the planner (its seed drawn from ``rng``
+    first, the order the blocking tier's draws have always had) must find a self-motion on
+    the scenario's trajectory that passes the dynamic verification. The plan record embeds
+    the trajectory document when the scenario has one (the replay rebuilds its nominal
+    run from it)."""
+    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
+
+    task = cand.task
+    if task not in REDUNDANT_TASKS:
+        if not _collides(cand):
+            return None, None, "no collision"
+        return cand, None, None
+    from puma_gym.task.trajectory import trajectory_from_dict
+
+    traj = None if cand.trajectory is None else trajectory_from_dict(cand.trajectory)
+    centre, radius, tool = cand.obstacle_centre, cand.obstacle_radius, cand.tool_length
+    res = planner.plan_self_motion(
+        task, centre, radius, tool, seed=int(rng.integers(2**31)),
+        max_evaluations=int(cfg["planner_evaluations"]), trajectory=traj,
+    )
+    if not res.found:
+        say(f"  {label}: no plan (best {res.min_clearance:.4f} m)")
+        return None, None, "no plan"
+    if not _collides(cand):
+        return None, None, "no collision"
+    rec: dict[str, Any] = {
+        "task": task, "obstacle_centre": list(centre), "obstacle_radius": radius,
+        "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
+        "planned_min_clearance_m": round(res.min_clearance, 5),
+        "planned_max_speed_rad_s": round(res.max_speed, 4),
+        "evaluations": res.evaluations,
+    }
+    if cand.trajectory is not None:
+        rec["trajectory"] = cand.trajectory
+    with tempfile.TemporaryDirectory() as tmp:
+        one = Path(tmp) / "plan.json"
+        one.write_text(json.dumps(plans_document({cand.name: rec})))
+        ver = planner.verify_plan(_self_motion_kwargs(cand), PlannedSelfMotionPolicy(one))
+    if not ver.ok:
+        say(f"  {label}: verification failed {ver.to_dict()}")
+        return None, None, "verification"
+    rec["verification"] = ver.to_dict()
+    return TierScenario(**{**asdict(cand), "proof": {
+        "plan": cand.name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
+        "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
+        "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
+        "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
+    }}), rec, None
 
 
 def _moving_candidate(
@@ -667,6 +809,109 @@ def moving_tier(
     return out, report
 
 
+def random_trajectory_tier(
+    seed: int, tasks: tuple[str, ...], n_paths: int, log: Any = None,
+) -> tuple[list[Any], dict[str, dict[str, Any]], dict[str, Any]]:
+    """The ``random_trajectory`` tier for the tasks of ``GENERATOR["random_trajectory"]
+    ["tasks"]`` among ``tasks``, ``n_paths`` kept paths per task (two scenarios each):
+    (scenarios, plan records by scenario name, report part). The procedure (sampler,
+    criteria, the near and blocking halves) is stated in :mod:`leaderboard.random_trajectory`
+    and docs/SCENARIOS.md; its own generator ``default_rng([seed, 3])`` (3: the tier's
+    index in :data:`TIERS`), so no other tier's draws depend on it."""
+    cfg = GENERATOR["random_trajectory"]
+    bcfg = {**GENERATOR["blocking"], **cfg["blocking"]}
+    near_half = GENERATOR["near"]["obstacle_offset_m"]
+    rng = np.random.default_rng([int(seed), TIERS.index("random_trajectory")])
+    say = log or (lambda *_: None)
+    tool = params.DEFAULT_TOOL_LENGTH
+    radius = params.OBSTACLE_RADIUS
+    out: list[Any] = []
+    plans: dict[str, dict[str, Any]] = {}
+    report: dict[str, Any] = {"counts": {}, "dropped": {}, "draws": {}, "placements": {},
+                              "seconds": {}}
+    for task in (t for t in cfg["tasks"] if t in tasks):
+        t0 = time.perf_counter()
+        kept, drawn, placements = 0, 0, 0
+        drops: Counter[str] = Counter()
+        while kept < n_paths and drawn < cfg["max_paths_per_task"]:
+            drawn += 1
+            stem = f"random_trajectory-{task}-{kept + 1:02d}"
+            traj = sample_tool_path(rng, cfg, f"{task} draw {drawn}")
+            why = path_problem(traj, cfg, tool)
+            if why is not None:
+                drops[why] += 1
+                continue
+            doc = traj.to_dict()
+            run = _run_geometry(task, tool, traj)
+            near = None
+            for _ in range(int(cfg["max_near_draws"])):
+                centre = _offset_candidate(rng, near_half)
+                if _near_problem(run, centre, radius) is None:
+                    near = TierScenario(
+                        name=f"{stem}-near", tier="random_trajectory", task=task,
+                        obstacle_centre=centre, trajectory=doc,  # type: ignore[arg-type]
+                        description=f"{task} task, random tool path {kept + 1}, obstacle "
+                        f"{list(centre)} m (near: no collision without avoidance)",
+                    )
+                    break
+            if near is None:
+                drops["no near"] += 1
+                continue
+            ver = planner.verify_plan(_self_motion_kwargs(near), _ZeroSelfMotion())
+            if not ver.ok:
+                drops["base controller"] += 1
+                say(f"  {stem}: base controller {ver.to_dict()}")
+                continue
+            blocking, rec = None, None
+            for _ in range(int(cfg["max_placements_per_path"])):
+                placement = _first_blocking_placement(rng, run, bcfg, tool, drops)
+                if placement is None:
+                    continue
+                placements += 1
+                cand = _blocking_scenario(
+                    f"{stem}-blocking", "random_trajectory", task, placement, radius, doc,
+                )
+                blocking, rec, bwhy = _judge_blocking(
+                    cand, rng, bcfg, say, label=f"{stem} placement {placements}"
+                )
+                if blocking is not None:
+                    break
+                drops[f"blocking: {bwhy}"] += 1
+            if blocking is None:
+                drops["no blocking"] += 1
+                continue
+            kept += 1
+            out += [near, blocking]
+            if rec is not None:
+                plans[blocking.name] = rec
+            say(f"  {stem}: accepted ({drawn} paths drawn)")
+        report["counts"][f"random_trajectory/{task}"] = 2 * kept
+        report["dropped"].update(
+            {f"random_trajectory/{task}: {k}": v for k, v in sorted(drops.items())}
+        )
+        report["draws"][f"random_trajectory/{task}"] = drawn
+        report["placements"][f"random_trajectory/{task}"] = placements
+        report["seconds"][f"random_trajectory/{task}"] = round(time.perf_counter() - t0, 1)
+    report["drop_reasons"] = {f"random_trajectory: {k}": v for k, v in RT_DROP_REASONS.items()}
+    return out, plans, report
+
+
+def _first_blocking_placement(
+    rng: np.random.Generator, run: dict[str, np.ndarray], bcfg: dict[str, Any], tool: float,
+    drops: Counter[str], max_draws: int = 200,
+) -> dict[str, Any] | None:
+    """The first geometrically valid blocking placement in ``max_draws`` draws of
+    :func:`_blocking_candidate` on the path's nominal run ``run`` (most
+    draws reach into the base column, as in the blocking tier), or None; each rejected draw
+    counted in ``drops`` under ``blocking geometry: <reason>``."""
+    for _ in range(max_draws):
+        placement, why = _blocking_candidate(rng, run, bcfg, tool)
+        if placement is not None:
+            return placement
+        drops[f"blocking geometry: {why}"] += 1
+    return None
+
+
 def _merge_report(report: dict[str, Any], part: dict[str, Any]) -> None:
     for key, val in part.items():
         if isinstance(val, dict):
@@ -682,8 +927,6 @@ def generate(
     log: Any = None,
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """Draw the set: (scenario document without plan_file/sha256, plan records, report)."""
-    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
-
     counts = dict(GENERATOR["n_per_task"] if n_per_task is None else n_per_task)
     rng = np.random.default_rng(seed)
     tool = params.DEFAULT_TOOL_LENGTH
@@ -744,52 +987,16 @@ def generate(
                 continue
             tries += 1  # a geometrically valid placement: the env and the planner judge it
             name = f"blocking-{task}-{got + 1:02d}"
-            centre = placement.pop("centre")
-            placement.pop("radius")
-            cand = TierScenario(
-                name=name, tier="blocking", task=task, obstacle_centre=centre,
-                obstacle_radius=radius, blocking=placement,
-                description=f"{task} task, obstacle on link {placement['link']}'s path at "
-                f"t = {placement['time_s']} s, {100 * placement['penetration_m']:.1f} cm deep",
+            judged, rec, why = _judge_blocking(
+                _blocking_scenario(name, "blocking", task, placement, radius),
+                rng, cfg, say, label=f"{task} candidate {tries}",
             )
-            if task not in REDUNDANT_TASKS and not _collides(cand):
-                drops["no collision"] += 1
+            if judged is None:
+                drops[str(why)] += 1
                 continue
-            if task in REDUNDANT_TASKS:
-                res = planner.plan_self_motion(
-                    task, centre, radius, tool, seed=int(rng.integers(2**31)),
-                    max_evaluations=int(cfg["planner_evaluations"]),
-                )
-                if not res.found:
-                    drops["no plan"] += 1
-                    say(f"  {task} candidate {tries}: no plan (best {res.min_clearance:.4f} m)")
-                    continue
-                if not _collides(cand):
-                    drops["no collision"] += 1
-                    continue
-                rec = {
-                    "task": task, "obstacle_centre": list(centre), "obstacle_radius": radius,
-                    "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
-                    "planned_min_clearance_m": round(res.min_clearance, 5),
-                    "planned_max_speed_rad_s": round(res.max_speed, 4),
-                    "evaluations": res.evaluations,
-                }
-                with tempfile.TemporaryDirectory() as tmp:
-                    one = Path(tmp) / "plan.json"
-                    one.write_text(json.dumps(plans_document({name: rec})))
-                    ver = planner.verify_plan(_self_motion_kwargs(cand), PlannedSelfMotionPolicy(one))
-                if not ver.ok:
-                    drops["verification"] += 1
-                    say(f"  {task} candidate {tries}: verification failed {ver.to_dict()}")
-                    continue
-                rec["verification"] = ver.to_dict()
+            cand = judged
+            if rec is not None:
                 plans[name] = rec
-                cand = TierScenario(**{**asdict(cand), "proof": {
-                    "plan": name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
-                    "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
-                    "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
-                    "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
-                }})
             got += 1
             scen.append(cand)
             say(f"  {name}: accepted ({tries} placements, {draws} draws)")
@@ -805,6 +1012,13 @@ def generate(
     scen.extend(moving)
     _merge_report(report, part)
     report["seconds"]["moving_obstacle"] = round(time.perf_counter() - t0, 1)
+    # ---- random trajectory (its own generator, too)
+    rt, rt_plans, part = random_trajectory_tier(
+        seed, tasks, counts.get("random_trajectory", 0), log
+    )
+    scen.extend(rt)
+    plans.update(rt_plans)
+    _merge_report(report, part)
     doc = {
         "format": FORMAT,
         "description": "puma-gym scenario tiers (issue 14); see leaderboard/tiers.py and "
@@ -832,11 +1046,6 @@ def thesis_blocking_trade(ts: TierSet) -> list[dict[str, Any]]:
     (scenario, method) with the env's termination, its time (s), the minimum clearance (m)
     and the max tool position error (m, per axis). Self-motion env, base ``smc_mdi1``,
     the method in the stack, zero action (docs/SCENARIOS.md, "tool error for clearance")."""
-
-    class _Zero:
-        def predict(self, obs: Any, **_: Any) -> tuple[np.ndarray, None]:
-            return np.zeros(6, np.float32), None
-
     rows = []
     for s in ts.tier("blocking"):
         if s.task != "thesis":
@@ -844,7 +1053,7 @@ def thesis_blocking_trade(ts: TierSet) -> list[dict[str, Any]]:
         for method in THESIS_METHODS:
             kw = _self_motion_kwargs(s)
             kw["avoidance"] = method
-            v = planner.verify_plan(kw, _Zero())
+            v = planner.verify_plan(kw, _ZeroSelfMotion())
             rows.append({
                 "scenario": s.name, "avoidance": method, "termination": v.termination,
                 "t_end_s": v.t_end, "min_clearance_m": v.min_clearance,
@@ -879,6 +1088,75 @@ def extend_moving(path: Path, n: int | None = None, log: Any = None) -> dict[str
     return doc
 
 
+def extend_random_trajectory(
+    path: Path, n: int | None = None, log: Any = None,
+) -> tuple[dict[str, Any], dict[str, Any], Path, dict[str, Any]]:
+    """The ``random_trajectory`` tier of the verified set at ``path`` (re)drawn by
+    :func:`random_trajectory_tier` (seed and tasks from the
+    file's generator record, ``n`` kept paths per task, default
+    ``GENERATOR["n_per_task"]["random_trajectory"]``): (the set's document, its new plan
+    file's document, the plan file's path, the wall times s). Every other scenario entry and
+    every other plan are kept as they are (the tier has its own generator: these are the
+    entries a full regeneration gives); the tier's blocking proofs are added to the plan
+    file, whose new hash the set records; generator record, report and hash updated.
+    Nothing is written here."""
+    from leaderboard.planned import plans_document
+
+    ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
+    doc = _read_json(path, "scenario file")
+    gen = doc["generator"]
+    plan_path = Path(ts.plan_file) if ts.plan_file else path.parent / "planned" / (
+        "planned_self_motion.json"
+    )
+    old = _read_json(plan_path, "plan file") if ts.plan_file else plans_document({})
+    if {k: v for k, v in old.items() if k not in ("plans", "sha256")} != {
+        k: v for k, v in plans_document({}).items() if k not in ("plans", "sha256")
+    }:
+        raise TierFileError(f"plan file {plan_path}: its basis differs from this planner's; "
+                            "regenerate the whole set")
+    count = int(GENERATOR["n_per_task"]["random_trajectory"] if n is None else n)
+    scen, new_plans, part = random_trajectory_tier(int(gen["seed"]), tuple(gen["tasks"]), count, log)
+    seconds = part.pop("seconds")
+    dropped = {e["proof"]["plan"] for e in doc["scenarios"]
+               if e.get("tier") == "random_trajectory" and e.get("proof")}
+    kept = [e for e in doc["scenarios"] if e.get("tier") != "random_trajectory"]
+    doc["scenarios"] = kept + [sc.to_dict() for sc in scen]
+    plans = {k: v for k, v in old.get("plans", {}).items() if k not in dropped}
+    plans.update(new_plans)
+    pdoc = plans_document(plans)
+    doc["plan_file"] = {
+        "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
+        "sha256": pdoc["sha256"],
+    }
+    gen["n_per_task"]["random_trajectory"] = count
+    gen["random_trajectory"] = GENERATOR["random_trajectory"]
+    report = doc.setdefault("report", {})
+    for val in report.values():
+        if isinstance(val, dict):
+            for key in [k for k in val if k.startswith("random_trajectory")]:
+                del val[key]
+    _merge_report(report, part)
+    doc.pop("sha256", None)
+    doc["sha256"] = content_hash(doc)
+    return doc, pdoc, plan_path, seconds
+
+
+def _write_extended(target: Path, doc: dict[str, Any], pdoc: dict[str, Any], plan_path: Path) -> None:
+    """Write an extended set and its plan file after verifying them together: both are
+    first written to a scratch directory with the same relative layout and loaded there
+    (TierFileError if they do not verify; nothing is then written), then each replaces its
+    target atomically, the plan file first (the set records its hash)."""
+    rel = doc["plan_file"]["path"]
+    with tempfile.TemporaryDirectory() as tmp:
+        scratch = Path(tmp) / "a" / "b" / target.name  # room for a '../' in the plan path
+        (scratch.parent / rel).parent.mkdir(parents=True, exist_ok=True)
+        (scratch.parent / rel).write_text(json.dumps(pdoc, indent=1) + "\n")
+        scratch.write_text(json.dumps(doc, indent=1) + "\n")
+        load_tier_set(scratch)
+    _atomic_write(plan_path, json.dumps(pdoc, indent=1) + "\n")
+    _atomic_write(target, json.dumps(doc, indent=1) + "\n")
+
+
 def _atomic_write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -908,17 +1186,40 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extend-moving", type=Path, default=None, metavar="FILE",
                     help="redraw only the moving_obstacle tier of the set FILE, in place "
                     "(the other entries kept byte for byte)")
+    ap.add_argument("--extend-random-trajectory", type=Path, default=None, metavar="FILE",
+                    help="redraw only the random_trajectory tier of the set FILE and its plans, "
+                    "in place (every other entry and plan kept as it is)")
     ap.add_argument("--thesis-trade", action="store_true",
                     help="with --check: run the thesis methods on the thesis task's blocking tier")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    modes = [x for x in (args.out, args.check, args.extend_moving) if x is not None]
+    modes = [x for x in (args.out, args.check, args.extend_moving, args.extend_random_trajectory)
+             if x is not None]
     if len(modes) != 1:
-        print("error: give exactly one of --out FILE, --check FILE or --extend-moving FILE",
-              file=sys.stderr)
+        print("error: give exactly one of --out FILE, --check FILE, --extend-moving FILE or "
+              "--extend-random-trajectory FILE", file=sys.stderr)
         return 2
+    if args.extend_random_trajectory is not None:
+        if args.n is not None and not 1 <= args.n <= 100:
+            print(f"error: --n must be in [1, 100], got {args.n}", file=sys.stderr)
+            return 2
+        t0 = time.perf_counter()
+        target = args.extend_random_trajectory
+        try:
+            doc, pdoc, plan_path, seconds = extend_random_trajectory(target, args.n, log=print)
+            _write_extended(target, doc, pdoc, plan_path)
+        except TierFileError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        part = {k: {kk: vv for kk, vv in v.items() if kk.startswith("random_trajectory")}
+                for k, v in doc["report"].items() if isinstance(v, dict) and k != "drop_reasons"}
+        part = {k: v for k, v in part.items() if v}
+        print(json.dumps({**part, "seconds": seconds}, indent=1))
+        print(f"wrote {target} (sha256 {doc['sha256']}) and {plan_path} in "
+              f"{time.perf_counter() - t0:.0f} s")
+        return 0
     if args.extend_moving is not None:
         if args.n is not None and not 1 <= args.n <= 100:
             print(f"error: --n must be in [1, 100], got {args.n}", file=sys.stderr)
