@@ -205,20 +205,37 @@ def test_ctrl_c_just_after_the_csv_replace_keeps_row_and_trace(
 
     # The signal goes to another thread, as a process-directed Ctrl-C may (the process
     # pool's manager thread): blocking it in the main thread alone is not enough.
+    import select
+
     stop = threading.Event()
     other = threading.Thread(target=stop.wait, daemon=True)
     other.start()
     real_replace = os.replace
+    # The C-level handler writes to the wakeup fd when it runs: waiting for that byte makes
+    # sure the signal was taken right after the replace, inside the recording. (pthread_kill
+    # only queues it for the other thread, which a loaded machine may schedule late: the
+    # interrupt then came after the recording, a legitimate Ctrl-C elsewhere, and the test
+    # flaked.)
+    wake_r, wake_w = os.pipe()
+    os.set_blocking(wake_w, False)
+    old_wakeup = signal.set_wakeup_fd(wake_w)
 
     def replace_then_sigint(src, dst):  # type: ignore[no-untyped-def]
         real_replace(src, dst)
         if str(dst).endswith(runner.CSV_NAME):
             signal.pthread_kill(other.ident, signal.SIGINT)
+            assert select.select([wake_r], [], [], 30.0)[0], "SIGINT not taken within 30 s"
+            os.read(wake_r, 16)
 
     monkeypatch.setattr(runner.os, "replace", replace_then_sigint)
     cells = _cells()
-    with pytest.raises(KeyboardInterrupt):
-        run_cells(cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, traces="all"))
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_cells(cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, traces="all"))
+    finally:
+        signal.set_wakeup_fd(old_wakeup)
+        os.close(wake_r)
+        os.close(wake_w)
     monkeypatch.setattr(runner.os, "replace", real_replace)
     stop.set()
     rows = pd.read_csv(tmp_path / runner.CSV_NAME, keep_default_na=False)
