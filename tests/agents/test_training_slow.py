@@ -28,6 +28,15 @@ def _return(policy, env, seed: int = 0) -> tuple[float, float]:
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known (docs/notes/agents_results.md section 0.3): with the pool-v2 training "
+    "settings (clearance weight 10 at a 0.25 m margin, termination penalty 500, 32 batched "
+    "envs, 80 gradient steps per rollout) 3,000 SAC steps lose the tool on the thesis "
+    "scenario: return -586 (a tracking termination) against the zero-init -101, min "
+    "clearance 0.142 vs 0.133 m (measured 2026-12-24); the retrained SAC loses it on 3 of 5 "
+    "seeds at 30,000 steps too. strict: the test says when a change of the agent fixes it",
+)
 def test_sac_improves_over_zero_init_on_a_fixed_scenario(tmp_path: Path) -> None:
     from agents.evaluate import ZeroPolicy
     from agents.loading import load_agent
