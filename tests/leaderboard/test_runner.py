@@ -200,13 +200,12 @@ def test_ctrl_c_just_after_the_csv_replace_keeps_row_and_trace(
     so ``--resume`` refused the folder. The signal is now held until the row is recorded:
     the interrupt still arrives, and the folder on disk stays consistent."""
     import os
-
-    # The signal goes to another thread, as a process-directed Ctrl-C may (the process
-    # pool's manager thread): blocking it in the main thread alone is not enough.
     import select
     import signal
     import threading
 
+    # The signal goes to another thread, as a process-directed Ctrl-C may (the process
+    # pool's manager thread): blocking it in the main thread alone is not enough.
     stop = threading.Event()
     other = threading.Thread(target=stop.wait, daemon=True)
     other.start()
