@@ -26,7 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
@@ -160,17 +160,10 @@ def _check_path(where: str, scenario: Scenario) -> dict[str, Any]:
     plain-JSON copy (keys sorted), or a ValueError naming the field."""
     from puma_gym.task.obstacle import MovingObstacle
 
-    raw = scenario.obstacle_path
-    if not isinstance(raw, Mapping):
-        raise ValueError(
-            f"{where}: obstacle_path must be a JSON object (a moving obstacle's path) or null, "
-            f"got {raw!r:.60}"
-        )
-    try:
-        plain = json.loads(json.dumps(dict(raw), sort_keys=True, allow_nan=False))
-        path = MovingObstacle.from_dict(plain)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: obstacle_path is malformed: {exc}") from None
+    plain, path = _parsed_document(
+        where, "obstacle_path", "a moving obstacle's path", scenario.obstacle_path,
+        MovingObstacle.from_dict,
+    )
     if not np.allclose(path.position(0.0), scenario.obstacle_centre, rtol=0.0, atol=1e-9):
         raise ValueError(
             f"{where}: obstacle_path must start (t = 0) at obstacle_centre "
@@ -206,17 +199,26 @@ def _check_trajectory(where: str, raw: Any) -> dict[str, Any]:
     ``EnvConfig``, and the tier loader's)."""
     from puma_gym.task.trajectory import trajectory_from_dict
 
+    plain, _ = _parsed_document(
+        where, "trajectory", "a puma_gym.trajectory document", raw, trajectory_from_dict
+    )
+    return plain
+
+
+def _parsed_document(
+    where: str, field: str, what: str, raw: Any, parse: Callable[[dict[str, Any]], Any]
+) -> tuple[dict[str, Any], Any]:
+    """(canonical plain-JSON copy of ``raw``, keys sorted; ``parse`` of it) for the JSON
+    object field ``field`` of a scenario (``what``: what the object is), or a ValueError
+    naming the field: not an object, not plain JSON, or refused by ``parse``."""
     if not isinstance(raw, Mapping):
-        raise ValueError(
-            f"{where}: trajectory must be a JSON object (a puma_gym.trajectory document) or "
-            f"null, got {raw!r:.60}"
-        )
+        raise ValueError(f"{where}: {field} must be a JSON object ({what}) or null, got {raw!r:.60}")
     try:
         plain = json.loads(json.dumps(dict(raw), sort_keys=True, allow_nan=False))
-        trajectory_from_dict(plain)
+        parsed = parse(plain)
     except (TypeError, ValueError, KeyError) as exc:
-        raise ValueError(f"{where}: trajectory is malformed: {exc}") from None
-    return dict(plain)
+        raise ValueError(f"{where}: {field} is malformed: {exc}") from None
+    return dict(plain), parsed
 
 
 @dataclass(frozen=True)

@@ -214,20 +214,24 @@ def test_shipped_plans_carry_their_trajectory(
             assert s.proof is None
 
 
-def test_existing_scenarios_and_plans_are_main_s(shipped: tiers.TierSet) -> None:
-    """The extension changed no other entry: every scenario and plan of main's files is
-    in the shipped ones, unchanged (skipped where main is not in the git history)."""
+BEFORE_THE_TIER = "e84b9d5545bd47620e8534e7bd02b17cc15bbfaa"
+"""The last commit of main before the random_trajectory tier was merged (be9fcb7)."""
+
+
+def test_existing_scenarios_and_plans_are_those_before_the_tier(shipped: tiers.TierSet) -> None:
+    """The extension changed no other entry: every scenario and plan of the files before the
+    tier (commit :data:`BEFORE_THE_TIER`) is in the shipped ones, unchanged (skipped where
+    that commit is not in the git history, e.g. a shallow clone)."""
     def show(rel: str) -> dict:
         try:
-            out = subprocess.run(["git", "show", f"main:{rel}"], cwd=REPO, check=True,
-                                 capture_output=True, text=True).stdout
+            out = subprocess.run(["git", "show", f"{BEFORE_THE_TIER}:{rel}"], cwd=REPO,
+                                 check=True, capture_output=True, text=True).stdout
         except (OSError, subprocess.CalledProcessError):
-            pytest.skip("no branch main in this checkout")
+            pytest.skip(f"commit {BEFORE_THE_TIER[:10]} is not in this checkout's history")
         return json.loads(out)
 
     old = show("leaderboard/scenarios_v2.json")
-    if any(e["tier"] == "random_trajectory" for e in old["scenarios"]):
-        pytest.skip("main already has the tier")
+    assert not any(e["tier"] == "random_trajectory" for e in old["scenarios"])
     new = json.loads(tiers.DEFAULT_OUT.read_text())
     assert [e for e in new["scenarios"] if e["tier"] != "random_trajectory"] == old["scenarios"]
     old_p = show("leaderboard/planned/planned_self_motion.json")
