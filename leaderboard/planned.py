@@ -161,9 +161,11 @@ class PlannedSelfMotionPolicy:
         hits = []
         for e in self.plans.values():
             m = task_dim(e.task)
-            if size != 21 + 3 * m:
+            if size not in (21 + 3 * m, 24 + 3 * m):  # the static or the moving layout
                 continue
-            centre = obs[12 + 3 * m : 15 + 3 * m]  # the obstacle-centre block, 1 m scale
+            # the obstacle-centre block, 1 m scale (at t = 0 a moving path's start), at the
+            # same place in both layouts (the moving one adds the velocity after it)
+            centre = obs[12 + 3 * m : 15 + 3 * m]
             if np.max(np.abs(centre - np.asarray(e.obstacle_centre))) < _MATCH_TOL:
                 hits.append(e)
         if len(hits) != 1:

@@ -228,6 +228,12 @@ def link_clearances(
     )
 
 
+def path_centres(path: Any, nominal: NominalRun) -> NDArray[np.float64]:
+    """A moving obstacle's centre (m, base frame) at each instant of ``nominal`` (n, 3):
+    the ``centre`` that makes :func:`plan_self_motion` plan against the moving sphere."""
+    return np.array([path.position(float(t)) for t in nominal.t])
+
+
 # --------------------------------------------------------------------------------------
 # The plan: orientation offsets -> joint path
 # --------------------------------------------------------------------------------------
@@ -407,7 +413,9 @@ def plan_self_motion(
 ) -> PlanResult:
     """Search the orientation-offset coefficients (seeded (mu/mu, lambda)-ES, step-size
     rule of the success ratio) for a path clear of the obstacle; stops at the target.
-    ``trajectory``: the scenario's tool path (None: the thesis trajectory)."""
+    ``trajectory``: the scenario's tool path (None: the thesis trajectory). ``centre``: the
+    sphere's centre (3,) m, base frame, or one centre per instant of the nominal run (n, 3)
+    for a moving obstacle (:func:`path_centres`)."""
     if task not in OFFSET_AXES:
         raise ValueError(f"task must be a redundant task {list(OFFSET_AXES)}, got {task!r}")
     nominal = nominal_run(task, float(tool_length), trajectory)

@@ -323,6 +323,35 @@ def test_planned_policy_refuses_a_scenario_without_plan(shipped: tiers.TierSet) 
         pol.predict(obs)
 
 
+def test_planned_policy_reads_the_moving_layout(shipped: tiers.TierSet) -> None:
+    """The plan is recognised from the obstacle-centre block in the static layout (30
+    entries on the position task) and in the moving one (33: the velocity after the
+    centre), so a proof can be replayed in a moving_obstacle=True env; other sizes refuse."""
+    from leaderboard.planned import PlannedSelfMotionPolicy
+
+    pol = PlannedSelfMotionPolicy(shipped.plan_file)
+    entry = next(e for e in pol.plans.values() if e.task == "position")
+    for size in (30, 33):
+        obs = np.zeros(size)
+        obs[21:24] = entry.obstacle_centre
+        assert pol._select(obs) is entry
+    with pytest.raises(ValueError, match="no unique plan"):
+        pol._select(np.zeros(31))
+
+
+def test_moving_planner_with_a_sphere_at_rest_is_the_static_planner() -> None:
+    """``plan_self_motion`` takes one centre per instant of the nominal run (a moving
+    obstacle, ``planner.path_centres``); the same centre at every instant gives the static
+    search's result exactly."""
+    nominal = planner.nominal_run("position")
+    centre = np.asarray(params.OBSTACLE_CENTRE)
+    a = planner.plan_self_motion("position", centre, 0.1, seed=3, max_evaluations=40)
+    b = planner.plan_self_motion(
+        "position", np.tile(centre, (len(nominal.t), 1)), 0.1, seed=3, max_evaluations=40
+    )
+    assert np.array_equal(a.coef, b.coef) and a.min_clearance == b.min_clearance
+
+
 def _generate_small(out_dir: Path) -> dict:
     out = out_dir / "set.json"
     assert tiers.main(["--out", str(out), "--n", "1", "--tasks", "thesis"]) == 0
