@@ -630,9 +630,12 @@ def main(argv: list[str] | None = None) -> int:
     reps = args.reps if args.reps is not None else (QUICK_REPS if args.quick else DEFAULT_REPS)
     n_agents = len({c.agent.name for c in cells})
     n_scen = len({c.scenario.name for c in cells})
+    tier = (prov.get("plan") or {}).get("tier_set")
+    tier_note = f"; tier set sha256 {tier['sha256']}" if tier else ""
     print(
         f"puma-gym leaderboard: {len(cells)} cells ({n_agents} agents x {n_scen} scenarios, seeds "
-        f"{prov['seeds']}), {args.executor} x {args.jobs}; scenario set sha256 {ss.sha256}",
+        f"{prov['seeds']}), {args.executor} x {args.jobs}; scenario set sha256 {ss.sha256}"
+        f"{tier_note}",
         file=sys.stderr,
     )
     cfg = RunConfig(
@@ -722,7 +725,8 @@ def _run_and_report(
         "time: "
         + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in timings.items())
     )
-    print(f"scenario set sha256 {ss.sha256}")
+    tier = (cfg.provenance.get("plan") or {}).get("tier_set")
+    print(f"scenario set sha256 {ss.sha256}" + (f"; tier set sha256 {tier['sha256']}" if tier else ""))
     print(
         "wrote "
         + ", ".join(

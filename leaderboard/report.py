@@ -562,9 +562,11 @@ def _score_figure(agg: pd.DataFrame) -> dict[str, bytes]:
     pts = pts.iloc[::-1]
     fig, ax = plt.subplots(figsize=(7.5, max(2.5, 0.22 * len(pts) + 1)))
     y = np.arange(len(pts))
-    lo = (pts["score_iqm"] - pts["score_lo"]).clip(lower=0)
-    hi = (pts["score_hi"] - pts["score_iqm"]).clip(lower=0)
-    ax.errorbar(pts["score_iqm"], y, xerr=[lo, hi], fmt="o", ms=3, capsize=2)
+    # plain arrays: matplotlib's finiteness probe calls float() on a one-row Series
+    # (a pandas FutureWarning a one-agent run printed)
+    lo = (pts["score_iqm"] - pts["score_lo"]).clip(lower=0).to_numpy(dtype=float)
+    hi = (pts["score_hi"] - pts["score_iqm"]).clip(lower=0).to_numpy(dtype=float)
+    ax.errorbar(pts["score_iqm"].to_numpy(dtype=float), y, xerr=[lo, hi], fmt="o", ms=3, capsize=2)
     ax.set_yticks(y)
     ax.set_yticklabels(pts["agent"], fontsize=7)
     ax.set_xlabel("score (IQM, 95% stratified-bootstrap CI)")
@@ -595,9 +597,20 @@ def _header_lines(prov: dict[str, Any], n_rows: int) -> list[str]:
     return [
         f"puma-gym {pkg.get('version', '?')}, commit `{commit[:12]}`{dirty};"
         f" env `{prov.get('env_id', '?')}`, plant `{prov.get('plant', '?')}`;{quick}",
-        f"scenario set sha256 `{prov.get('scenario_sha256', '?')}`; {n_rows} cells;"
-        f" seeds {prov.get('seeds', '?')}; generated {when}.{ran}",
+        f"scenario set sha256 `{prov.get('scenario_sha256', '?')}`{_tier_set_note(prov)};"
+        f" {n_rows} cells; seeds {prov.get('seeds', '?')}; generated {when}.{ran}",
     ]
+
+
+def _tier_set_note(prov: dict[str, Any]) -> str:
+    """For a plan that runs the tier set: which file and hash its tier parts read (the
+    scenario set above is the thesis tables' file)."""
+    plan = prov.get("plan")
+    tier = plan.get("tier_set") if isinstance(plan, dict) else None
+    if not isinstance(tier, dict):
+        return ""
+    name = Path(str(tier.get("path", "?"))).name
+    return f" (the thesis tables), tier set `{name}` sha256 `{tier.get('sha256', '?')}` (the tiers)"
 
 
 def build_report(

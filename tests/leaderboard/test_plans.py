@@ -198,3 +198,14 @@ def test_tiers_plan_puts_every_agent_on_30_scenarios_of_its_task(checkpoints: Pa
 def test_thesis_plan_does_not_get_the_planned_reference(checkpoints: Path) -> None:
     cells, _, _ = _prepare(["--plan", "thesis", "--out", "/tmp/unused-plan-out"])
     assert "reference/planned_self_motion" not in {c.agent.name for c in cells}
+
+
+def test_report_header_names_the_tier_set_beside_the_scenario_set() -> None:
+    """A tiers run reads two files (the thesis tables' scenario set and the tier set): the
+    report's header names both hashes, a run without tiers only the first."""
+    from leaderboard.report import _tier_set_note
+
+    prov = {"plan": {"tier_set": {"path": "/x/leaderboard/scenarios_v2.json", "sha256": "ab12"}}}
+    note = _tier_set_note(prov)
+    assert "scenarios_v2.json" in note and "ab12" in note and "thesis tables" in note
+    assert _tier_set_note({"plan": None}) == "" and _tier_set_note({}) == ""
