@@ -47,6 +47,12 @@ MAX_PLAN_FILE_BYTES = 2_000_000
 _MATCH_TOL = 1e-6  # m: obstacle centre of the observation vs the plan's (both from the file)
 
 
+def _thesis_trajectory() -> Trajectory:
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    return thesis_trajectory()
+
+
 class PlanFileError(ValueError):
     """A plan file that is missing, too large, malformed or whose hash does not match."""
 
@@ -156,25 +162,53 @@ class PlannedSelfMotionPolicy:
         self._path = None
         self._entry = None
 
+    def find(self, obs: Any) -> PlanEntry | None:
+        """The plan of this observation's scenario, or None if no plan (or more than one)
+        matches; see :meth:`_select`."""
+        hits = self._matches(np.asarray(obs, dtype=np.float64).reshape(-1))
+        return hits[0] if len(hits) == 1 else None
+
     def _select(self, obs: NDArray[np.float64]) -> PlanEntry:
+        """The plan of this observation's scenario (ValueError unless exactly one matches)."""
+        hits = self._matches(obs)
+        if len(hits) != 1:
+            raise ValueError(
+                f"no unique plan for this observation (obstacle centre block, {obs.shape[0]} "
+                f"entries): {len(hits)} plans match; the planned reference only runs on the "
+                "blocking scenarios of the plan file"
+            )
+        return hits[0]
+
+    def _matches(self, obs: NDArray[np.float64]) -> list[PlanEntry]:
+        """The plans whose obstacle centre (at t = 0 a moving path's start) and whose
+        task's desired pose at the observed time are this observation's: the pose tells
+        the task and the tool path apart (two plans may share a centre on different paths
+        or tasks)."""
+        from puma_gym.envs.observation import (
+            ANGLE_SCALE,
+            POSITION_SCALE,
+            TASK_INDEX,
+            ObservationLayout,
+        )
+
         size = obs.shape[0]
         hits = []
         for e in self.plans.values():
             m = task_dim(e.task)
-            if size not in (21 + 3 * m, 24 + 3 * m):  # the static or the moving layout
+            layouts = {ObservationLayout(m, mv).size: ObservationLayout(m, mv) for mv in (False, True)}
+            if size not in layouts:  # the static or the moving layout
                 continue
-            # the obstacle-centre block, 1 m scale (at t = 0 a moving path's start), at the
-            # same place in both layouts (the moving one adds the velocity after it)
-            centre = obs[12 + 3 * m : 15 + 3 * m]
-            if np.max(np.abs(centre - np.asarray(e.obstacle_centre))) < _MATCH_TOL:
+            s = layouts[size].slices()
+            centre = obs[s["obstacle_centre"]] * POSITION_SCALE
+            if np.max(np.abs(centre - np.asarray(e.obstacle_centre))) >= _MATCH_TOL:
+                continue
+            traj = e.trajectory if e.trajectory is not None else _thesis_trajectory()
+            t = float(obs[s["phase"]][0]) * traj.duration
+            scale = np.array([POSITION_SCALE] * 3 + [ANGLE_SCALE] * (m - 3))
+            desired = traj.sample(t)[0][TASK_INDEX[e.task]]
+            if np.max(np.abs(obs[s["task_desired"]] * scale - desired)) < _MATCH_TOL:
                 hits.append(e)
-        if len(hits) != 1:
-            raise ValueError(
-                f"no unique plan for this observation (obstacle centre block, {size} entries): "
-                f"{len(hits)} plans match; the planned reference only runs on the blocking "
-                "scenarios of the plan file"
-            )
-        return hits[0]
+        return hits
 
     def predict(
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True

@@ -827,17 +827,9 @@ class PlannedSelfMotionReference:
         self.replaying = None
 
     def _has_plan(self, obs: Any) -> bool:
-        from puma_gym.robot.kinematics import task_dim
-
-        o = np.asarray(obs, dtype=np.float64).reshape(-1)
-        for e in self._planned.plans.values():
-            m = task_dim(e.task)
-            if o.size != 21 + 3 * m:
-                continue
-            centre = o[12 + 3 * m : 15 + 3 * m]  # the observation's obstacle-centre block (m)
-            if np.max(np.abs(centre - np.asarray(e.obstacle_centre))) < 1e-6:
-                return True
-        return False
+        """Whether the plan file has this scenario's plan (the policy's own matching:
+        obstacle centre and the desired pose of the plan's task and tool path)."""
+        return self._planned.find(obs) is not None
 
     def predict(
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True

@@ -61,8 +61,6 @@ from puma_gym.robot.kinematics import task_dim
 from puma_gym.robot.params import TORQUE_LIMITS
 from puma_gym.task.obstacle import MovingObstacle, Obstacle
 
-_NEG_TORQUE_LIMITS = -TORQUE_LIMITS  # N m, the lower saturation (computed once)
-
 __all__ = [
     "Puma560AvoidEnv",
     "make_env",
@@ -510,7 +508,7 @@ class Puma560AvoidEnv(gym.Env):
             tau = (
                 tau_cmd
                 if stack is None
-                else np.minimum(np.maximum(tau_cmd, _NEG_TORQUE_LIMITS), TORQUE_LIMITS)
+                else np.minimum(np.maximum(tau_cmd, -TORQUE_LIMITS), TORQUE_LIMITS)
             )
             try:
                 plant.step(tau)

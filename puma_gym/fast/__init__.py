@@ -17,12 +17,18 @@ every compiled piece gives the same numbers to rounding on random states. Entry 
 Packed buffers are declared once as named layouts (:class:`puma_gym.fast.layout.Layout`):
 the numpy packing code and the kernels index them by the same names.
 
-Kernels are compiled on first use and cached on disk (numba ``cache=True``).
+Kernels are compiled on first use and cached on disk (numba ``cache=True``); the cache is
+stamped with the digest of every source the kernels read and cleared when it is stale
+(:mod:`puma_gym.fast._cache`: numba itself only watches each function's own file).
 """
 
 from __future__ import annotations
 
-from puma_gym.fast.pieces import (
+from puma_gym.fast._cache import refresh_stale_cache
+
+refresh_stale_cache()  # before any kernel loads: a cache older than its sources is removed
+
+from puma_gym.fast.pieces import (  # noqa: E402 - after the cache check
     FastAvoidance,
     FastController,
     avoidance_supported,

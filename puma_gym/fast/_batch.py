@@ -462,7 +462,7 @@ def batch_observe(icfg, cfg, div, xd_tab, xdd_tab, sel, state, kk, envp, rec, ob
 @njit(cache=True, parallel=True)
 def batch_plant_step(state, tau, h, substeps, mp, ok):
     """The floor of :func:`batch_step`: one bare RK4 step of each env's plant (state (N, 12)
-    advanced in place, torques (N, 6), model parameters mp (N, 7)); ok[i]: A stayed SPD.
+    advanced in place, torques (N, 6), model parameters mp (N, MP_SIZE)); ok[i]: A stayed SPD.
     No control, measurement or reward: the benchmark's lower bound per inner step."""
     for i in prange(state.shape[0]):
         new = np.empty(12)

@@ -223,8 +223,10 @@ def test_ctrl_c_just_after_the_csv_replace_keeps_row_and_trace(
         real_replace(src, dst)
         if str(dst).endswith(runner.CSV_NAME):
             signal.pthread_kill(other.ident, signal.SIGINT)
-            assert select.select([wake_r], [], [], 30.0)[0], "SIGINT not taken within 30 s"
-            os.read(wake_r, 16)
+            taken = b""
+            while bytes([signal.SIGINT]) not in taken:  # (another signal's byte: wait on)
+                assert select.select([wake_r], [], [], 30.0)[0], "SIGINT not taken within 30 s"
+                taken += os.read(wake_r, 16)
 
     monkeypatch.setattr(runner.os, "replace", replace_then_sigint)
     cells = _cells()

@@ -323,20 +323,56 @@ def test_planned_policy_refuses_a_scenario_without_plan(shipped: tiers.TierSet) 
         pol.predict(obs)
 
 
+def _plan_observation(entry, size: int, trajectory) -> np.ndarray:
+    """An observation at t = 0 with the plan's obstacle centre and the desired pose of
+    ``trajectory`` (every other entry zero)."""
+    from puma_gym.envs.observation import (
+        ANGLE_SCALE,
+        POSITION_SCALE,
+        TASK_INDEX,
+        ObservationLayout,
+    )
+
+    m = 3 if entry.task == "position" else 5
+    layout = ObservationLayout(m, size != ObservationLayout(m).size)
+    s = layout.slices()
+    obs = np.zeros(layout.size)
+    obs[s["obstacle_centre"]] = np.asarray(entry.obstacle_centre) / POSITION_SCALE
+    scale = np.array([POSITION_SCALE] * 3 + [ANGLE_SCALE] * (m - 3))
+    obs[s["task_desired"]] = trajectory.sample(0.0)[0][TASK_INDEX[entry.task]] / scale
+    return obs
+
+
 def test_planned_policy_reads_the_moving_layout(shipped: tiers.TierSet) -> None:
-    """The plan is recognised from the obstacle-centre block in the static layout (30
-    entries on the position task) and in the moving one (33: the velocity after the
-    centre), so a proof can be replayed in a moving_obstacle=True env; other sizes refuse."""
+    """The plan is recognised in the static layout (30 entries on the position task) and in
+    the moving one (33: the velocity after the centre), so a proof can be replayed in a
+    moving_obstacle=True env; other sizes refuse."""
     from leaderboard.planned import PlannedSelfMotionPolicy
+    from puma_gym.task.trajectory import thesis_trajectory
 
     pol = PlannedSelfMotionPolicy(shipped.plan_file)
-    entry = next(e for e in pol.plans.values() if e.task == "position")
+    entry = next(e for e in pol.plans.values() if e.task == "position" and e.trajectory is None)
     for size in (30, 33):
-        obs = np.zeros(size)
-        obs[21:24] = entry.obstacle_centre
-        assert pol._select(obs) is entry
+        assert pol._select(_plan_observation(entry, size, thesis_trajectory())) is entry
     with pytest.raises(ValueError, match="no unique plan"):
         pol._select(np.zeros(31))
+
+
+def test_planned_policy_tells_a_plan_from_another_path_at_its_centre(
+    shipped: tiers.TierSet,
+) -> None:
+    """A plan made on a random tool path is not replayed on the thesis path with the same
+    obstacle centre (review finding: the centre alone selected it): the desired pose in the
+    observation must be the plan's path's."""
+    from leaderboard.planned import PlannedSelfMotionPolicy
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    pol = PlannedSelfMotionPolicy(shipped.plan_file)
+    entry = next(e for e in pol.plans.values() if e.trajectory is not None)
+    size = 30 if entry.task == "position" else 36
+    assert pol._select(_plan_observation(entry, size, entry.trajectory)) is entry
+    with pytest.raises(ValueError, match="no unique plan"):
+        pol._select(_plan_observation(entry, size, thesis_trajectory()))
 
 
 def test_moving_planner_with_a_sphere_at_rest_is_the_static_planner() -> None:
