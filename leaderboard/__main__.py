@@ -600,9 +600,20 @@ def report(
     if timings.get("cells_s") is not None:
         prov["timings_s"] = {k: round(v, 1) for k, v in timings.items()}
     if clips:  # before the page, which shows results/clips/ (leaderboard.clips)
-        from leaderboard.clips import render_clips
+        from leaderboard.clips import best_ranked_learned, render_clips
 
-        render_clips(out_dir, agg)
+        # the tiers plan ranks the learned agents per task (the aggregate above holds only
+        # the thesis-scenario cells): the clip shows the position task's best-ranked one
+        best = (
+            best_ranked_learned(tiers["position"]["ranking"])
+            if tiers and "position" in tiers
+            else None
+        )
+        if best is not None:
+            render_clips(out_dir, agg, learned=best,
+                         learned_source="best-ranked learned agent of the position task")
+        else:
+            render_clips(out_dir, agg)
     rep = build_report(
         df, agg, prov, out_dir, with_figures=with_figures, agg_self_motion=agg_sm, tiers=tiers
     )

@@ -332,6 +332,15 @@ def best_learned(agg: pd.DataFrame | None, headline: str = HEADLINE_COLUMN) -> s
     return str(sub.sort_values("_h", ascending=False, kind="stable")["agent"].iloc[0])
 
 
+def best_ranked_learned(ranking: pd.DataFrame | None) -> str | None:
+    """The best-ranked learned agent of a task ranking (the tiers plan's position-task table,
+    rows in rank order: success rate first); None if it ranks none."""
+    if ranking is None or ranking.empty or "agent" not in ranking:
+        return None
+    names = [str(a) for a in ranking["agent"] if str(a).startswith("learned/")]
+    return names[0] if names else None
+
+
 def _default_learned(checkpoint_dir: Path | None = None) -> str | None:
     from leaderboard import registry
 
@@ -358,6 +367,7 @@ def render_clips(
     agg: pd.DataFrame | None = None,
     *,
     learned: str | None = None,
+    learned_source: str = "given",
     scenarios: Sequence[str] = CLIP_SCENARIOS,
     seed: int = 0,
     max_time: float | None = None,
@@ -367,13 +377,14 @@ def render_clips(
     """Render the clips into ``out_dir/clips/`` and write the manifest; returns it.
 
     ``learned``: the learned agent's name (None: :func:`best_learned` of ``agg``, else the
-    first shipped one); ``max_time``: stop each episode there (s; None: the whole episode);
+    first shipped one) and ``learned_source`` why it was chosen (the page says it);
+    ``max_time``: stop each episode there (s; None: the whole episode);
     ``recorder``: ``(spec, scenario, seed, max_time=...) -> Recording`` (default
     :func:`record`; tests pass a synthetic one). Clips of a previous set that this one does
     not name are deleted."""
     out = Path(out_dir) / CLIP_DIR
     t0 = time.perf_counter()
-    source = "given"
+    source = learned_source
     if learned is None:
         learned = best_learned(agg)
         source = f"highest {HEADLINE_COLUMN} in this run"

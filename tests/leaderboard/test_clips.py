@@ -164,3 +164,14 @@ def test_the_clip_set_with_a_shipped_agent(tmp_path: Path) -> None:
         base = e["agents"][0]
         if e["tier"] == "blocking":  # the tier's definition: the base controller collides
             assert base["termination"] == "collision"
+
+
+def test_the_clip_agent_is_the_best_ranked_learned_agent_of_the_position_task() -> None:
+    """With the tiers plan the learned agents are ranked per task (the run's aggregate has
+    only the thesis-scenario cells): the clip takes the ranking's first learned agent."""
+    ranking = pd.DataFrame(
+        {"rank": [1, 2, 3], "agent": ["reference/planned_self_motion", "learned/b", "learned/a"]}
+    )
+    assert clips.best_ranked_learned(ranking) == "learned/b"
+    assert clips.best_ranked_learned(ranking.iloc[:1]) is None
+    assert clips.best_ranked_learned(None) is None
