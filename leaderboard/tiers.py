@@ -1077,15 +1077,21 @@ def extend_moving(path: Path, n: int | None = None, log: Any = None) -> dict[str
     doc["scenarios"] = kept + [sc.to_dict() for sc in moving]
     gen["n_per_task"]["moving_obstacle"] = count
     gen["moving_obstacle"] = GENERATOR["moving_obstacle"]
+    _replace_tier_report(doc, "moving_obstacle", part)
+    return doc
+
+
+def _replace_tier_report(doc: dict[str, Any], tier: str, part: dict[str, Any]) -> None:
+    """Swap the generator report's entries of ``tier`` for ``part`` (a redrawn tier) and
+    re-hash the document."""
     report = doc.setdefault("report", {})
     for val in report.values():
         if isinstance(val, dict):
-            for key in [k for k in val if k.startswith("moving_obstacle")]:
+            for key in [k for k in val if k.startswith(tier)]:
                 del val[key]
     _merge_report(report, part)
     doc.pop("sha256", None)
     doc["sha256"] = content_hash(doc)
-    return doc
 
 
 def extend_random_trajectory(
@@ -1130,14 +1136,7 @@ def extend_random_trajectory(
     }
     gen["n_per_task"]["random_trajectory"] = count
     gen["random_trajectory"] = GENERATOR["random_trajectory"]
-    report = doc.setdefault("report", {})
-    for val in report.values():
-        if isinstance(val, dict):
-            for key in [k for k in val if k.startswith("random_trajectory")]:
-                del val[key]
-    _merge_report(report, part)
-    doc.pop("sha256", None)
-    doc["sha256"] = content_hash(doc)
+    _replace_tier_report(doc, "random_trajectory", part)
     return doc, pdoc, plan_path, seconds
 
 
