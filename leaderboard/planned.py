@@ -3,8 +3,8 @@
 The shipped plan file (``leaderboard/planned/planned_self_motion.json``, written by
 ``python -m leaderboard.tiers``) holds, for each blocking scenario of a redundant task, the
 coefficients of the planned self-motion (:mod:`leaderboard.planner`). The policy
-recognises the scenario from its first observation (the obstacle-centre block and the
-task dimension), rebuilds the planned joint path from the coefficients and drives the
+recognises the scenario from its first observation (the obstacle-centre block, the task
+dimension and the desired pose of the plan's task and tool path), rebuilds the planned joint path from the coefficients and drives the
 self-motion env (``Puma560AvoidRedundant-v0`` defaults: base controller ``smc_mdi1``, no
 avoidance, clik reference, ``self_motion_scale`` 0.5) with the null-space input of
 :func:`leaderboard.planner.null_space_input`. On a scenario without a plan it raises
