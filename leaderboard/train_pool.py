@@ -64,25 +64,26 @@ from agents.train_scenarios import (
     canonical_hash,
     read_pool_file,
 )
+from leaderboard.held_out import (  # the rules live below the tiers (no import cycle)
+    MIN_DISTANCE_TO_EVAL,
+    MIN_PATH_DISTANCE_TO_EVAL,
+    PATH_TIME_STEP,
+    path_distance,
+)
+from leaderboard.held_out import entry_centre as _entry_centre
+from leaderboard.held_out import episode_times as _episode_times
 
 __all__ = [
     "GENERATOR",
     "GENERATORS",
     "MIN_DISTANCE_TO_EVAL",
     "MIN_PATH_DISTANCE_TO_EVAL",
+    "PATH_TIME_STEP",
     "generate_pool",
     "path_distance",
     "check_pool",
     "main",
 ]
-
-MIN_DISTANCE_TO_EVAL = 0.005
-"""m: a pool obstacle centre this close to an evaluation scenario's is refused (held out)."""
-MIN_PATH_DISTANCE_TO_EVAL = 0.05
-"""m: a pool moving path whose sphere centre stays within this distance of an evaluation
-moving scenario's at every time of the episode (:func:`path_distance`) is refused."""
-PATH_TIME_STEP = 0.04
-"""s: the time grid of :func:`path_distance` (the agents' 25 Hz decision step)."""
 
 GENERATORS: dict[int, dict[str, Any]] = {
     1: {
@@ -121,34 +122,6 @@ def _eval_paths(task: str) -> list[dict[str, Any]]:
 
     ts = load_tier_set(check_plans=False)
     return [dict(s.obstacle_path) for s in ts.scenarios if s.task == task and s.obstacle_path]
-
-
-def _episode_times() -> np.ndarray:
-    from puma_gym.task.trajectory import thesis_trajectory
-
-    duration = float(thesis_trajectory().duration)
-    return np.linspace(0.0, duration, int(round(duration / PATH_TIME_STEP)) + 1)
-
-
-def path_distance(a: Any, b: Any, times: np.ndarray | None = None) -> float:
-    """max over t of |p_a(t) - p_b(t)| (m): the largest distance between the centres of two
-    obstacle paths (``MovingObstacle`` dicts) at the same time, ``times`` (s; default the
-    episode on a :data:`PATH_TIME_STEP` grid). 0 only for the same motion."""
-    from puma_gym.task.obstacle import MovingObstacle
-
-    ts = _episode_times() if times is None else np.asarray(times, dtype=float)
-    pa, pb = MovingObstacle.from_dict(a), MovingObstacle.from_dict(b)
-    return float(max(np.linalg.norm(pa.position(float(t)) - pb.position(float(t))) for t in ts))
-
-
-def _entry_centre(entry: dict[str, Any]) -> np.ndarray:
-    """The obstacle centre of a pool entry at t = 0 (m)."""
-    opts = entry["options"]
-    if "obstacle_path" in opts:
-        from puma_gym.task.obstacle import MovingObstacle
-
-        return np.asarray(MovingObstacle.from_dict(opts["obstacle_path"]).position(0.0))
-    return np.asarray(opts["obstacle_centre"], dtype=float)
 
 
 def _moving_entries(
