@@ -92,8 +92,10 @@ __all__ = [
 FORMAT = "puma-gym-scenarios/2"
 TIERS: tuple[str, ...] = (
     "nominal", "near", "blocking", "random_trajectory", "mismatch", "moving_obstacle",
+    "moving_blocking",
 )
-"""Every tier name a version-2 file may use."""
+"""Every tier name a version-2 file may use (a new tier is appended: a tier's own generator
+is ``default_rng([seed, TIERS.index(tier)])``, so the others' draws do not change)."""
 
 GENERATED_TIERS: tuple[str, ...] = TIERS
 """The tiers :func:`generate` draws: all of them (``random_trajectory`` since its sampler,
@@ -101,7 +103,9 @@ GENERATED_TIERS: tuple[str, ...] = TIERS
 
 BLOCKING_TIERS: tuple[str, ...] = ("blocking", "random_trajectory")
 """Tiers whose scenarios may carry a blocking placement (``blocking``) and its proof
-(``proof``): every ``blocking`` scenario, the blocking half of ``random_trajectory``."""
+(``proof``): every ``blocking`` scenario, the blocking half of ``random_trajectory``.
+(``moving_blocking`` carries a proof but no ``blocking`` field: its crossing is its
+``obstacle_path``.)"""
 
 REDUNDANT_TASKS: tuple[str, ...] = tuple(planner.OFFSET_AXES)
 """Tasks with a self-motion that moves links 2-3: their blocking scenarios need a proof."""
@@ -120,7 +124,7 @@ INFLUENCE_DISTANCE = 0.4
 GENERATOR: dict[str, Any] = {
     "seed": 14,
     "n_per_task": {"near": 10, "mismatch": 10, "blocking": 10, "moving_obstacle": 10,
-                   "random_trajectory": 4},
+                   "random_trajectory": 4, "moving_blocking": 10},
     "near": {"obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"])},
     "mismatch": {
         "obstacle_offset_m": list(V1_RANGES["obstacle_offset_m"]),
@@ -153,6 +157,16 @@ GENERATOR: dict[str, Any] = {
         "plant": "analytic",
         "max_draws_per_task": 400,
         "max_runs_per_task": 30,
+    },
+    "moving_blocking": {
+        # the moving_obstacle draw (its parameters but these), judged as the blocking tier
+        "tasks": ["vertical_free", "position"],
+        "penetration_m": [0.01, 0.03],
+        "planner_evaluations": 500,
+        "max_draws_per_task": 2000,
+        "max_plans_per_task": 120,
+        "max_runs_per_task": 40,
+        "pool_file": "agents/pools/train_pool_v2.json",
     },
     "random_trajectory": {
         # n_per_task["random_trajectory"] counts kept tool paths; each gives 2 scenarios
@@ -350,6 +364,9 @@ def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | N
     if scen.tier == "nominal" and (scen.payload is not None or scen.mismatch or scen.trajectory):
         raise ValueError(f"{where}: field 'tier' 'nominal' is the thesis scenario: payload "
                          "null, mismatch 0, no trajectory")
+    if scen.tier == "moving_blocking":
+        _check_moving_blocking(scen, where, plans)
+        return
     if scen.tier not in BLOCKING_TIERS:
         for key in ("blocking", "proof"):
             if getattr(scen, key) is not None:
@@ -376,22 +393,65 @@ def _check_tier_fields(scen: TierScenario, where: str, plans: dict[str, Any] | N
                 f"{where}: field 'proof' is required for a blocking scenario of the redundant "
                 f"task {scen.task!r} (the planned self-motion that solves it)"
             )
-        plan = scen.proof.get("plan")
-        if plans is not None and plan not in plans:
-            raise ValueError(f"{where}: field 'proof': plan {plan!r} is not in the plan file")
-        if plans is not None:
-            rec = plans[plan]
-            if rec.get("task") != scen.task or not np.allclose(
-                rec.get("obstacle_centre", [np.nan] * 3), scen.obstacle_centre, atol=1e-9
-            ):
-                raise ValueError(
-                    f"{where}: field 'proof': plan {plan!r} is for another task or obstacle"
-                )
-            if _canonical(rec.get("trajectory")) != _canonical(scen.trajectory):
-                raise ValueError(
-                    f"{where}: field 'proof': plan {plan!r} was planned on another trajectory "
-                    "(the plan's 'trajectory' must be the scenario's, absent for the thesis's)"
-                )
+        _check_proof(scen, where, plans)
+
+
+def _check_moving_blocking(scen: TierScenario, where: str, plans: dict[str, Any] | None) -> None:
+    """A ``moving_blocking`` scenario: a redundant task, a moving sphere (``obstacle_path``)
+    and its proof (a plan planned against that path); no ``blocking`` field (the crossing
+    is the path) and no trajectory (the thesis tool path, the moving tier's)."""
+    if scen.task not in REDUNDANT_TASKS:
+        raise ValueError(f"{where}: field 'task': tier 'moving_blocking' is for the redundant "
+                         f"tasks {list(REDUNDANT_TASKS)} only, got {scen.task!r}")
+    if scen.obstacle_path is None:
+        raise ValueError(f"{where}: tier 'moving_blocking' needs the field 'obstacle_path'")
+    if scen.blocking is not None:
+        raise ValueError(f"{where}: field 'blocking' does not belong to tier 'moving_blocking' "
+                         "(its crossing is its obstacle_path)")
+    if scen.trajectory is not None:
+        raise ValueError(f"{where}: field 'trajectory': tier 'moving_blocking' runs on the "
+                         "thesis tool path (no trajectory)")
+    if scen.proof is None:
+        raise ValueError(f"{where}: field 'proof' is required for tier 'moving_blocking' (the "
+                         "planned self-motion that clears the moving sphere)")
+    _check_proof(scen, where, plans)
+
+
+_PROOF_KEYS = ("plan", "planned_min_clearance_m", "verified_min_clearance_m",
+               "verified_max_position_error_m", "verified_max_torque_ratio")
+
+
+def _check_proof(scen: TierScenario, where: str, plans: dict[str, Any] | None) -> None:
+    """The scenario's proof names a plan of the plan file for its task, its obstacle centre
+    (a moving path's start), its trajectory and its obstacle path (both absent when the
+    scenario has none)."""
+    assert scen.proof is not None
+    plan = scen.proof.get("plan")
+    if scen.tier == "moving_blocking":  # the new tier's proofs are written complete
+        missing = [k for k in _PROOF_KEYS if k not in scen.proof]
+        if missing:
+            raise ValueError(f"{where}: field 'proof' lacks {missing}")
+    if plans is None:
+        return
+    if not isinstance(plan, str) or plan not in plans:
+        raise ValueError(f"{where}: field 'proof': plan {plan!r} is not in the plan file")
+    rec = plans[plan]
+    if rec.get("task") != scen.task or not np.allclose(
+        rec.get("obstacle_centre", [np.nan] * 3), scen.obstacle_centre, atol=1e-9
+    ):
+        raise ValueError(
+            f"{where}: field 'proof': plan {plan!r} is for another task or obstacle"
+        )
+    if _canonical(rec.get("trajectory")) != _canonical(scen.trajectory):
+        raise ValueError(
+            f"{where}: field 'proof': plan {plan!r} was planned on another trajectory "
+            "(the plan's 'trajectory' must be the scenario's, absent for the thesis's)"
+        )
+    if _canonical(rec.get("obstacle_path")) != _canonical(scen.obstacle_path):
+        raise ValueError(
+            f"{where}: field 'proof': plan {plan!r} was planned against another obstacle "
+            "path (the plan's 'obstacle_path' must be the scenario's, absent for a fixed sphere)"
+        )
 
 
 # --------------------------------------------------------------------------------------
@@ -809,6 +869,138 @@ def moving_tier(
     return out, report
 
 
+_MOVING_BLOCKING_DROP_REASONS = {
+    **{k: v for k, v in _MOVING_DROP_REASONS.items() if k != "no collision"},
+    "pool centre": "the start centre is within MIN_DISTANCE_TO_EVAL of a training-pool "
+    "entry's (leaderboard.held_out)",
+    "pool path": "the path is within MIN_PATH_DISTANCE_TO_EVAL of a training-pool moving "
+    "path (leaderboard.held_out.path_distance)",
+    "no plan": "the planner found no self-motion clearing the moving sphere (target "
+    "clearance, speed, acceleration and wrist limits)",
+    "no collision": "the base controller without avoidance did not collide in the env",
+    "verification": "the planned self-motion failed the dynamic closed-loop verification",
+}
+
+
+def moving_blocking_tier(
+    seed: int, tasks: tuple[str, ...], n: int, log: Any = None,
+    runs: dict[str, dict[str, np.ndarray]] | None = None,
+    hold_out: Any = None,
+) -> tuple[list[TierScenario], dict[str, dict[str, Any]], dict[str, Any]]:
+    """The ``moving_blocking`` tier for the tasks of ``GENERATOR["moving_blocking"]["tasks"]``
+    among ``tasks``, ``n`` per task: (scenarios, plan records by name, report part).
+
+    A candidate is the moving tier's path draw (:func:`_moving_candidate`, the
+    ``moving_obstacle`` parameters with this tier's overrides: crossing depth in the
+    blocking tier's [1, 3] cm); it is kept when, in this order, (d) it is held out from the
+    agents' training pool (``hold_out``: a :class:`leaderboard.held_out.PoolHoldOut`,
+    default the config's ``pool_file``), (b) the planner finds a self-motion against the
+    sphere's centre at every nominal instant (:func:`planner.path_centres`; its seed drawn
+    from the tier's generator for every candidate that gets this far), (a) the base
+    controller without avoidance collides in the env (the moving tier's plant) and (c) the
+    plan passes :func:`planner.verify_plan` in the scenario's env. Its own generator,
+    ``np.random.default_rng([seed, 6])`` (6: the tier's index in :data:`TIERS`)."""
+    from leaderboard.held_out import PoolHoldOut
+    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
+    from puma_gym.task.obstacle import MovingObstacle
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    own = GENERATOR["moving_blocking"]
+    cfg = {**GENERATOR["moving_obstacle"], **own}
+    if hold_out is None:
+        hold_out = PoolHoldOut(Path(__file__).resolve().parents[1] / own["pool_file"])
+    rng = np.random.default_rng([int(seed), TIERS.index("moving_blocking")])
+    say = log or (lambda *_: None)
+    duration = thesis_trajectory().duration
+    tool = params.DEFAULT_TOOL_LENGTH
+    out: list[TierScenario] = []
+    plans: dict[str, dict[str, Any]] = {}
+    report: dict[str, Any] = {"counts": {}, "dropped": {}, "draws": {}, "plans": {}, "runs": {},
+                              "seconds": {}}
+    for task in (t for t in cfg["tasks"] if t in tasks):
+        t0 = time.perf_counter()
+        run = (runs or {}).get(task) or _run_geometry(task, tool)
+        nominal = planner.nominal_run(task, tool)
+        got = draws = n_plans = n_runs = 0
+        drops: Counter[str] = Counter()
+        while (got < n and draws < cfg["max_draws_per_task"]
+               and n_plans < cfg["max_plans_per_task"] and n_runs < cfg["max_runs_per_task"]):
+            draws += 1
+            cand, why = _moving_candidate(rng, run, cfg, tool, duration)
+            if cand is None:
+                drops[str(why)] += 1
+                continue
+            spec = cand["path"]
+            path = MovingObstacle.from_dict(spec)
+            start = tuple(float(v) for v in path.position(0.0))
+            why = hold_out.problem(task, start, spec)
+            if why is not None:
+                drops[str(why)] += 1
+                continue
+            n_plans += 1
+            radius = float(spec["radius"])
+            res = planner.plan_self_motion(
+                task, planner.path_centres(path, nominal), radius, tool,
+                seed=int(rng.integers(2**31)), max_evaluations=int(cfg["planner_evaluations"]),
+            )
+            if not res.found:
+                drops["no plan"] += 1
+                continue
+            name = f"moving_blocking-{task}-{got + 1:02d}"
+            scen = TierScenario(
+                name=name, tier="moving_blocking", task=task,
+                obstacle_centre=start, obstacle_radius=radius,  # type: ignore[arg-type]
+                obstacle_path=spec,
+                description=f"{task} task, the sphere crosses link 3's path at t = "
+                f"{cand['t_c']} s, peak speed {cand['peak_speed_m_s']} m/s, nominal-run "
+                f"clearance {100 * cand['nominal_min_clearance_m']:.1f} cm; a planned "
+                "self-motion clears it",
+            )
+            n_runs += 1
+            kw = _self_motion_kwargs(scen)
+            kw["plant"] = cfg["plant"]
+            term, _ = _zero_action_run(kw)
+            if term != "collision":
+                drops["no collision"] += 1
+                continue
+            rec: dict[str, Any] = {
+                "task": task, "obstacle_centre": list(start), "obstacle_radius": radius,
+                "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
+                "planned_min_clearance_m": round(res.min_clearance, 5),
+                "planned_max_speed_rad_s": round(res.max_speed, 4),
+                "evaluations": res.evaluations, "obstacle_path": dict(spec),
+            }
+            with tempfile.TemporaryDirectory() as tmp:
+                one = Path(tmp) / "plan.json"
+                one.write_text(json.dumps(plans_document({name: rec})))
+                ver = planner.verify_plan(_self_motion_kwargs(scen), PlannedSelfMotionPolicy(one))
+            if not ver.ok:
+                drops["verification"] += 1
+                say(f"  {task} candidate {n_plans}: verification failed {ver.to_dict()}")
+                continue
+            rec["verification"] = ver.to_dict()
+            got += 1
+            plans[name] = rec
+            out.append(TierScenario(**{**asdict(scen), "proof": {
+                "plan": name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
+                "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
+                "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
+                "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
+            }}))
+            say(f"  {name}: accepted ({draws} draws, {n_plans} plans, {n_runs} env runs)")
+        key = f"moving_blocking/{task}"
+        report["counts"][key] = got
+        report["dropped"].update({f"{key}: {k}": v for k, v in sorted(drops.items())})
+        report["draws"][key] = draws
+        report["plans"][key] = n_plans
+        report["runs"][key] = n_runs
+        report["seconds"][key] = round(time.perf_counter() - t0, 1)
+    report["drop_reasons"] = {
+        f"moving_blocking: {k}": v for k, v in _MOVING_BLOCKING_DROP_REASONS.items()
+    }
+    return out, plans, report
+
+
 def random_trajectory_tier(
     seed: int, tasks: tuple[str, ...], n_paths: int, log: Any = None,
 ) -> tuple[list[Any], dict[str, dict[str, Any]], dict[str, Any]]:
@@ -1019,6 +1211,13 @@ def generate(
     scen.extend(rt)
     plans.update(rt_plans)
     _merge_report(report, part)
+    # ---- moving blocking (its own generator, too; held out from the training pool)
+    mb, mb_plans, part = moving_blocking_tier(
+        seed, tasks, counts.get("moving_blocking", 0), log, runs
+    )
+    scen.extend(mb)
+    plans.update(mb_plans)
+    _merge_report(report, part)
     doc = {
         "format": FORMAT,
         "description": "puma-gym scenario tiers (issue 14); see leaderboard/tiers.py and "
@@ -1094,6 +1293,61 @@ def _replace_tier_report(doc: dict[str, Any], tier: str, part: dict[str, Any]) -
     doc["sha256"] = content_hash(doc)
 
 
+def _plan_basis_document(ts: TierSet, path: Path) -> tuple[Path, dict[str, Any]]:
+    """(the plan file's path, its document) of a loaded set; TierFileError if its basis is
+    not this planner's (an extension would mix two bases)."""
+    from leaderboard.planned import plans_document
+
+    plan_path = Path(ts.plan_file) if ts.plan_file else path.parent / "planned" / (
+        "planned_self_motion.json"
+    )
+    old = _read_json(plan_path, "plan file") if ts.plan_file else plans_document({})
+    if {k: v for k, v in old.items() if k not in ("plans", "sha256")} != {
+        k: v for k, v in plans_document({}).items() if k not in ("plans", "sha256")
+    }:
+        raise TierFileError(f"plan file {plan_path}: its basis differs from this planner's; "
+                            "regenerate the whole set")
+    return plan_path, old
+
+
+def extend_moving_blocking(
+    path: Path, n: int | None = None, log: Any = None,
+) -> tuple[dict[str, Any], dict[str, Any], Path, dict[str, Any]]:
+    """The ``moving_blocking`` tier of the verified set at ``path`` (re)drawn by
+    :func:`moving_blocking_tier` (seed and tasks from the file's generator record, ``n`` per
+    task, default ``GENERATOR["n_per_task"]["moving_blocking"]``): (the set's document, its
+    new plan file's document, the plan file's path, the wall times s). Every other scenario
+    entry and every other plan are kept as they are (the tier has its own generator: these
+    are the entries a full regeneration gives); the tier's plans are added to the plan file,
+    whose new hash the set records; generator record (``tiers`` too), report and hash
+    updated. Nothing is written here."""
+    from leaderboard.planned import plans_document
+
+    ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
+    doc = _read_json(path, "scenario file")
+    gen = doc["generator"]
+    plan_path, old = _plan_basis_document(ts, path)
+    count = int(GENERATOR["n_per_task"]["moving_blocking"] if n is None else n)
+    scen, new_plans, part = moving_blocking_tier(int(gen["seed"]), tuple(gen["tasks"]), count, log)
+    seconds = part.pop("seconds")
+    dropped = {e["proof"]["plan"] for e in doc["scenarios"]
+               if e.get("tier") == "moving_blocking" and e.get("proof")}
+    kept = [e for e in doc["scenarios"] if e.get("tier") != "moving_blocking"]
+    doc["scenarios"] = kept + [sc.to_dict() for sc in scen]
+    plans = {k: v for k, v in old.get("plans", {}).items() if k not in dropped}
+    plans.update(new_plans)
+    pdoc = plans_document(plans)
+    doc["plan_file"] = {
+        "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
+        "sha256": pdoc["sha256"],
+    }
+    doc["tiers"] = list(TIERS)
+    gen["n_per_task"]["moving_blocking"] = count
+    gen["moving_blocking"] = GENERATOR["moving_blocking"]
+    _replace_tier_report(doc, "moving_blocking", part)
+    return doc, pdoc, plan_path, seconds
+
+
 def extend_random_trajectory(
     path: Path, n: int | None = None, log: Any = None,
 ) -> tuple[dict[str, Any], dict[str, Any], Path, dict[str, Any]]:
@@ -1111,15 +1365,7 @@ def extend_random_trajectory(
     ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
     doc = _read_json(path, "scenario file")
     gen = doc["generator"]
-    plan_path = Path(ts.plan_file) if ts.plan_file else path.parent / "planned" / (
-        "planned_self_motion.json"
-    )
-    old = _read_json(plan_path, "plan file") if ts.plan_file else plans_document({})
-    if {k: v for k, v in old.items() if k not in ("plans", "sha256")} != {
-        k: v for k, v in plans_document({}).items() if k not in ("plans", "sha256")
-    }:
-        raise TierFileError(f"plan file {plan_path}: its basis differs from this planner's; "
-                            "regenerate the whole set")
+    plan_path, old = _plan_basis_document(ts, path)
     count = int(GENERATOR["n_per_task"]["random_trajectory"] if n is None else n)
     scen, new_plans, part = random_trajectory_tier(int(gen["seed"]), tuple(gen["tasks"]), count, log)
     seconds = part.pop("seconds")
@@ -1188,31 +1434,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extend-random-trajectory", type=Path, default=None, metavar="FILE",
                     help="redraw only the random_trajectory tier of the set FILE and its plans, "
                     "in place (every other entry and plan kept as it is)")
+    ap.add_argument("--extend-moving-blocking", type=Path, default=None, metavar="FILE",
+                    help="(re)draw only the moving_blocking tier of the set FILE and its plans, "
+                    "in place (every other entry and plan kept as it is)")
     ap.add_argument("--thesis-trade", action="store_true",
                     help="with --check: run the thesis methods on the thesis task's blocking tier")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    modes = [x for x in (args.out, args.check, args.extend_moving, args.extend_random_trajectory)
-             if x is not None]
+    modes = [x for x in (args.out, args.check, args.extend_moving, args.extend_random_trajectory,
+                         args.extend_moving_blocking) if x is not None]
     if len(modes) != 1:
-        print("error: give exactly one of --out FILE, --check FILE, --extend-moving FILE or "
-              "--extend-random-trajectory FILE", file=sys.stderr)
+        print("error: give exactly one of --out FILE, --check FILE, --extend-moving FILE, "
+              "--extend-random-trajectory FILE or --extend-moving-blocking FILE", file=sys.stderr)
         return 2
-    if args.extend_random_trajectory is not None:
+    extension = {"random_trajectory": (args.extend_random_trajectory, extend_random_trajectory),
+                 "moving_blocking": (args.extend_moving_blocking, extend_moving_blocking)}
+    for tier, (target, extend) in extension.items():
+        if target is None:
+            continue
         if args.n is not None and not 1 <= args.n <= 100:
             print(f"error: --n must be in [1, 100], got {args.n}", file=sys.stderr)
             return 2
         t0 = time.perf_counter()
-        target = args.extend_random_trajectory
         try:
-            doc, pdoc, plan_path, seconds = extend_random_trajectory(target, args.n, log=print)
+            doc, pdoc, plan_path, seconds = extend(target, args.n, log=print)
             _write_extended(target, doc, pdoc, plan_path)
         except TierFileError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        part = {k: {kk: vv for kk, vv in v.items() if kk.startswith("random_trajectory")}
+        part = {k: {kk: vv for kk, vv in v.items() if kk.startswith(tier)}
                 for k, v in doc["report"].items() if isinstance(v, dict) and k != "drop_reasons"}
         part = {k: v for k, v in part.items() if v}
         print(json.dumps({**part, "seconds": seconds}, indent=1))
