@@ -1,9 +1,10 @@
 """``python -m leaderboard.acceptance``: the learned agents on the held-out tiers (issue 14 item 3).
 
 On the version-2 scenario set (``leaderboard/scenarios_v2.json``, loaded and verified by
-:func:`leaderboard.tiers.load_tier_set`), position task, every tier the set has for it
-(``nominal``, ``near``, ``mismatch``, ``blocking``; ``moving_obstacle`` when present), through
-the public env API:
+:func:`leaderboard.tiers.load_tier_set`), position task, the tiers of :data:`ACCEPTANCE_TIERS`
+the set has for it (``nominal``, ``near``, ``mismatch``, ``blocking``, ``moving_obstacle``;
+not the tiers added to the set after the acceptance was stated, ``random_trajectory`` and
+``moving_blocking``: ``--tiers`` names them), through the public env API:
 
 * the learned agents (one checkpoint per training seed, grouped by algorithm) and the base
   controller (``smc_mdi1``, zero self-motion) in the agents' own interface (their
@@ -66,13 +67,16 @@ import numpy as np
 from puma_gym.task.trajectory import trajectory_from_dict
 
 __all__ = [
-    "THESIS_METHODS", "REFERENCE_TIERS", "success", "run_batched", "run_single", "acceptance",
+    "THESIS_METHODS", "REFERENCE_TIERS", "ACCEPTANCE_TIERS", "success", "run_batched", "run_single", "acceptance",
     "summarise", "verdict", "main",
 ]
 
 THESIS_METHODS: tuple[str, ...] = ("repulsive_forces", "repulsive_torques", "repulsive_velocity")
 REFERENCE_TIERS: tuple[str, ...] = ("blocking", "moving_obstacle")
 """The tiers the thesis methods and the planned reference are run on, and the acceptance's."""
+ACCEPTANCE_TIERS: tuple[str, ...] = ("nominal", "near", "mismatch", "blocking", "moving_obstacle")
+"""The tiers run by default (the acceptance as stated before the evaluation): a tier added to
+the set later (``moving_blocking``) does not join it silently."""
 POOLED = "+".join(REFERENCE_TIERS)
 TASK = "position"
 BOOTSTRAP_REPS = 2000
@@ -231,8 +235,8 @@ def acceptance(
     log: Any = None,
 ) -> dict[str, Any]:
     """The acceptance statistics (module docstring). ``groups``: name -> checkpoint folders
-    (one per training seed); ``tiers``: the tiers to run (default every tier of the set for
-    the position task); ``reuse``: a previous result of this function on the same scenario
+    (one per training seed); ``tiers``: the tiers to run (default :data:`ACCEPTANCE_TIERS`,
+    those the set has for the position task); ``reuse``: a previous result of this function on the same scenario
     set, whose rows (base controller, references, groups) are taken instead of being run
     again when they cover the scenarios needed (its scenario-set hash must match)."""
     from agents.loading import load_agent
@@ -241,7 +245,8 @@ def acceptance(
 
     say = log or (lambda *_: None)
     ts = load_tier_set(scenario_file)
-    scen = [s for s in ts.scenarios if s.task == TASK and (tiers is None or s.tier in tiers)]
+    wanted = ACCEPTANCE_TIERS if tiers is None else tuple(tiers)
+    scen = [s for s in ts.scenarios if s.task == TASK and s.tier in wanted]
     by_tier: dict[str, list[Any]] = {}
     for s in scen:
         by_tier.setdefault(s.tier, []).append(s)
@@ -453,7 +458,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m leaderboard.acceptance", description=__doc__.split("\n")[0])
     ap.add_argument("--group", action="append", metavar="NAME=DIR[,DIR...]", required=True,
                     help="a group of checkpoints (one per training seed), e.g. sac=agents/checkpoints/sac_redundant_s0,...")
-    ap.add_argument("--tiers", default=None, help="comma-separated tiers (default: all of the set)")
+    ap.add_argument("--tiers", default=None, help="comma-separated tiers (default: "
+                    f"{','.join(ACCEPTANCE_TIERS)})")
     ap.add_argument("--no-references", action="store_true", help="skip the thesis methods and the planned reference")
     ap.add_argument("--json", type=Path, default=None, help="write the rows and the summary here")
     ap.add_argument("--reuse", type=Path, default=None, metavar="JSON",
