@@ -102,6 +102,18 @@ TRAJ_OUT_OF_REACH = {
          "field 'proof' is required"),
         ({"proof": {"plan": "x"}}, "field 'proof' belongs to the blocking tier only"),
         ({"tier": "nominal", "mismatch": 0.1}, "field 'tier' 'nominal' is the thesis scenario"),
+        ({"tier": "moving_blocking"}, "tier 'moving_blocking' needs the field 'obstacle_path'"),
+        ({"tier": "moving_blocking", "task": "thesis", "obstacle_path": "REST_PATH"},
+         "field 'task': tier 'moving_blocking' is for the redundant tasks"),
+        ({"tier": "moving_blocking", "obstacle_path": "REST_PATH"},
+         "field 'proof' is required for tier 'moving_blocking'"),
+        ({"tier": "moving_blocking", "obstacle_path": "REST_PATH", "proof": {"plan": "x"}},
+         "field 'proof' lacks ['planned_min_clearance_m'"),
+        ({"tier": "moving_blocking", "obstacle_path": "REST_PATH",
+          "blocking": {"nominal_min_clearance_m": -0.02}},
+         "field 'blocking' does not belong to tier 'moving_blocking'"),
+        ({"tier": "moving_obstacle", "obstacle_path": "REST_PATH", "proof": {"plan": "x"}},
+         "field 'proof' belongs to the blocking tier only"),
     ],
 )
 def test_bad_scenario_field_is_refused_naming_scenario_and_field(
@@ -111,6 +123,10 @@ def test_bad_scenario_field_is_refused_naming_scenario_and_field(
     if entry.get("obstacle_centre") == "START":
         entry["obstacle_centre"] = _on_link2_at_start()
         entry["obstacle_radius"] = 0.03
+    if entry.get("obstacle_path") == "REST_PATH":  # a valid path: the sphere at rest at NEAR's
+        entry["obstacle_path"] = {"kind": "linear", "start": NEAR["obstacle_centre"],
+                                  "end": NEAR["obstacle_centre"], "t0": 0.0, "t1": 1.0,
+                                  "radius": params.OBSTACLE_RADIUS}
     if entry.get("obstacle_path") == "START_PATH":  # a path that starts inside link 2
         c = _on_link2_at_start()
         entry.update(obstacle_centre=c, obstacle_radius=0.03, obstacle_path={
@@ -399,7 +415,8 @@ def test_cli_generates_a_loadable_set(tmp_path: Path) -> None:
     end to end."""
     doc = _generate_small(tmp_path)
     ts = tiers.load_tier_set(tmp_path / "set.json")
-    assert {s.tier for s in ts.scenarios} == set(tiers.TIERS)
+    # moving_blocking is for the redundant tasks only (none here)
+    assert {s.tier for s in ts.scenarios} == set(tiers.TIERS) - {"moving_blocking"}
     assert doc["report"]["counts"] == {
         "near/thesis": 1, "mismatch/thesis": 1, "blocking/thesis": 1,
         "moving_obstacle/thesis": 1, "random_trajectory/thesis": 2,  # one path: near, blocking
@@ -485,3 +502,234 @@ def test_moving_candidate_paths_cross_link_3_and_respect_the_limits() -> None:
         assert worst < 0.01  # sampled every 50 ms: within 1 cm of the exact minimum (< 0)
         assert cand["nominal_min_clearance_m"] < 0.0
     assert accepted >= 3
+
+
+# ---------------------------------------------------------------------------------------
+# The moving-blocking tier
+# ---------------------------------------------------------------------------------------
+
+BASE_COMMIT = "c0cfd4a"
+"""The commit whose set ``--extend-moving-blocking`` extended into the shipped one."""
+
+
+def test_shipped_moving_blocking_tier_has_its_plans_and_is_held_out(shipped: tiers.TierSet) -> None:
+    """10 per redundant task, each with a verified plan of its own centre and path (the
+    loader's check, repeated here on the records), and held out from the training pool."""
+    from leaderboard.held_out import PoolHoldOut
+    from leaderboard.planned import load_plans
+
+    mb = shipped.tier("moving_blocking")
+    assert sorted({s.task for s in mb}) == ["position", "vertical_free"]
+    for task in ("position", "vertical_free"):
+        assert sum(s.task == task for s in mb) == 10
+    plans = load_plans(shipped.plan_file)
+    pool = PoolHoldOut()
+    for s in mb:
+        assert s.proof is not None and s.obstacle_path is not None and s.blocking is None
+        rec = plans[s.proof["plan"]].record
+        assert rec["obstacle_path"] == s.obstacle_path and rec["task"] == s.task
+        assert rec["verification"]["ok"] and rec["verification"]["min_clearance_m"] > 0
+        assert s.proof["verified_min_clearance_m"] == rec["verification"]["min_clearance_m"]
+        assert pool.problem(s.task, s.obstacle_centre, s.obstacle_path) is None, s.name
+
+
+def _moving_blocking_proof_replays(s: tiers.TierScenario, plan_file: str | None) -> None:
+    from leaderboard.planned import PlannedSelfMotionPolicy
+
+    kw = tiers._self_motion_kwargs(s)
+    kw["plant"] = tiers.GENERATOR["moving_obstacle"]["plant"]
+    assert tiers._zero_action_run(kw)[0] == "collision", s.name
+    v = planner.verify_plan(tiers._self_motion_kwargs(s), PlannedSelfMotionPolicy(plan_file))
+    assert v.ok and v.termination is None and v.min_clearance > 0.0, (s.name, v)
+
+
+def test_one_moving_blocking_scenario_collides_and_its_proof_replays(
+    shipped: tiers.TierSet,
+) -> None:
+    """Through the env: the base controller without avoidance collides with the moving
+    sphere; the shipped plan (found by the planned policy from the first observation)
+    clears it, task-exact, within the torque limits."""
+    s = next(s for s in shipped.tier("moving_blocking") if s.task == "position")
+    _moving_blocking_proof_replays(s, shipped.plan_file)
+
+
+@pytest.mark.slow
+def test_every_moving_blocking_scenario_collides_and_its_proof_replays(
+    shipped: tiers.TierSet,
+) -> None:
+    for s in shipped.tier("moving_blocking"):
+        _moving_blocking_proof_replays(s, shipped.plan_file)
+
+
+def _git_show(path: str) -> dict:
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(["git", "-C", str(root), "show", f"{BASE_COMMIT}:{path}"],
+                             capture_output=True, check=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        pytest.skip(f"git history with {BASE_COMMIT} not available")
+    return json.loads(out)
+
+
+def test_the_moving_blocking_extension_kept_every_other_entry_and_plan(
+    shipped: tiers.TierSet,
+) -> None:
+    """The shipped set is the set of BASE_COMMIT extended by --extend-moving-blocking: every
+    other scenario entry and plan byte for byte (as JSON values), the tier appended."""
+    old = _git_show("leaderboard/scenarios_v2.json")
+    old_plans = _git_show("leaderboard/planned/planned_self_motion.json")["plans"]
+    new = json.loads(SHIPPED.read_text())
+    assert [e for e in new["scenarios"] if e["tier"] != "moving_blocking"] == old["scenarios"]
+    assert new["scenarios"][: len(old["scenarios"])] == old["scenarios"]
+    new_plans = json.loads(Path(shipped.plan_file).read_text())["plans"]
+    assert {k: v for k, v in new_plans.items() if k in old_plans} == old_plans
+    added = set(new_plans) - set(old_plans)
+    assert added == {s.name for s in shipped.tier("moving_blocking")}
+    for key in ("near", "blocking", "moving_obstacle", "random_trajectory"):
+        assert new["generator"][key] == old["generator"][key]
+
+
+def test_extend_moving_blocking_swaps_only_its_tier(tmp_path: Path, monkeypatch) -> None:
+    """The extension on a set that already has the tier (the shipped one, copied): the tier
+    is replaced by the redrawn one (here a stand-in drawing one shipped scenario per task),
+    its old plans dropped, every other entry and plan kept, the result verifies."""
+    import shutil
+
+    shipped_ts = tiers.load_tier_set(SHIPPED)
+    (tmp_path / "planned").mkdir()
+    shutil.copy(SHIPPED, tmp_path / "set.json")
+    shutil.copy(shipped_ts.plan_file, tmp_path / "planned" / "planned_self_motion.json")
+    plans = json.loads(Path(shipped_ts.plan_file).read_text())["plans"]
+    keep = [s for s in shipped_ts.tier("moving_blocking") if s.name.endswith("-01")]
+
+    def stand_in(seed, tasks, n, log=None, runs=None, hold_out=None):
+        return keep, {s.name: plans[s.name] for s in keep}, {
+            "counts": {f"moving_blocking/{s.task}": 1 for s in keep}, "seconds": {}}
+
+    monkeypatch.setattr(tiers, "moving_blocking_tier", stand_in)
+    path = tmp_path / "set.json"
+    assert tiers.main(["--extend-moving-blocking", str(path), "--n", "1"]) == 0
+    after = json.loads(path.read_text())
+    before = json.loads(SHIPPED.read_text())
+    assert [e for e in after["scenarios"] if e["tier"] != "moving_blocking"] == [
+        e for e in before["scenarios"] if e["tier"] != "moving_blocking"]
+    assert [e["name"] for e in after["scenarios"] if e["tier"] == "moving_blocking"] == [
+        s.name for s in keep]
+    new_plans = json.loads((tmp_path / "planned" / "planned_self_motion.json").read_text())["plans"]
+    assert set(new_plans) == {k for k in plans if not k.startswith("moving_blocking")} | {
+        s.name for s in keep}
+    assert after["report"]["counts"]["moving_blocking/position"] == 1
+    tiers.load_tier_set(path)
+
+
+def _with_plan_file(
+    tmp_path: Path, entry: dict, plan_change: dict | None, name: str | None = None,
+) -> Path:
+    """A set of ``entry`` beside a plan file of the shipped plan ``name`` (default the one
+    ``entry`` names), with the record's keys ``plan_change`` replaced."""
+    from leaderboard.planned import plans_document
+
+    plans = json.loads(Path(tiers.load_tier_set(SHIPPED).plan_file).read_text())["plans"]
+    name = name or entry["proof"]["plan"]
+    rec = {**plans[name], **(plan_change or {})}
+    pdoc = plans_document({name: rec})
+    (tmp_path / "plans.json").write_text(json.dumps(pdoc))
+    doc = {"format": tiers.FORMAT, "description": "test", "scenarios": [entry],
+           "plan_file": {"path": "plans.json", "sha256": pdoc["sha256"]}}
+    doc["sha256"] = content_hash(doc)
+    p = tmp_path / "set.json"
+    p.write_text(json.dumps(doc))
+    return p
+
+
+def _shipped_entry(tier: str) -> dict:
+    doc = json.loads(SHIPPED.read_text())
+    return next(e for e in doc["scenarios"] if e["tier"] == tier and e["task"] == "position")
+
+
+@pytest.mark.parametrize(
+    ("entry_change", "plan_change", "needle"),
+    [
+        (None, None, None),  # the shipped entry and its plan load
+        ({"proof": "OTHER_PLAN"}, None, "plan 'nope' is not in the plan file"),
+        (None, {"task": "vertical_free"}, "is for another task or obstacle"),
+        (None, {"obstacle_centre": [0.0, -0.5, 0.2]}, "is for another task or obstacle"),
+        (None, {"obstacle_path": None}, "planned against another obstacle path"),
+        (None, "SHIFTED_PATH", "planned against another obstacle path"),
+    ],
+)
+def test_moving_blocking_plan_must_be_its_task_centre_and_path(
+    tmp_path: Path, entry_change, plan_change, needle,
+) -> None:
+    entry = copy.deepcopy(_shipped_entry("moving_blocking"))
+    name = entry["proof"]["plan"]
+    if entry_change is not None:
+        entry["proof"] = {**entry["proof"], "plan": "nope"}
+    if plan_change == "SHIFTED_PATH":  # same start, another end
+        path = copy.deepcopy(entry["obstacle_path"])
+        path["end"] = [v + 0.01 for v in path["end"]]
+        plan_change = {"obstacle_path": path}
+    p = _with_plan_file(tmp_path, entry, plan_change, name)
+    if needle is None:
+        assert [s.tier for s in tiers.load_tier_set(p).scenarios] == ["moving_blocking"]
+        return
+    with pytest.raises(tiers.TierFileError) as err:
+        tiers.load_tier_set(p)
+    msg = str(err.value)
+    assert f"scenario {entry['name']!r}: field 'proof'" in msg and needle in msg, msg
+
+
+def test_a_static_blocking_plan_with_an_obstacle_path_is_refused(tmp_path: Path) -> None:
+    entry = _shipped_entry("blocking")
+    mb = _shipped_entry("moving_blocking")
+    p = _with_plan_file(tmp_path, entry, {"obstacle_path": mb["obstacle_path"]})
+    with pytest.raises(tiers.TierFileError, match="planned against another obstacle path"):
+        tiers.load_tier_set(p)
+
+
+def test_moving_blocking_tier_is_appended_and_drawn_from_its_own_stream() -> None:
+    assert tiers.TIERS[-1] == "moving_blocking"
+    assert tiers.TIERS.index("moving_obstacle") == 5 and tiers.TIERS.index("random_trajectory") == 3
+    assert "moving_blocking" in tiers.GENERATED_TIERS
+
+
+def test_acceptance_default_tiers_leave_out_moving_blocking() -> None:
+    from leaderboard import acceptance
+
+    assert "moving_blocking" not in acceptance.ACCEPTANCE_TIERS
+    assert set(acceptance.REFERENCE_TIERS) <= set(acceptance.ACCEPTANCE_TIERS)
+
+
+@pytest.mark.slow
+def test_extend_moving_blocking_draws_the_shipped_tier_again(tmp_path: Path) -> None:
+    """The real extension on the shipped set without its tier (and its plans), 1 per task:
+    the first vertical_free scenario is the shipped one (the tier's own seeded stream;
+    vertical_free is drawn first), every other entry kept."""
+    import shutil
+
+    from leaderboard.planned import plans_document
+
+    ts = tiers.load_tier_set(SHIPPED)
+    doc = json.loads(SHIPPED.read_text())
+    pdoc = json.loads(Path(ts.plan_file).read_text())
+    pdoc = plans_document({k: v for k, v in pdoc["plans"].items()
+                           if not k.startswith("moving_blocking")})
+    doc["scenarios"] = [e for e in doc["scenarios"] if e["tier"] != "moving_blocking"]
+    doc["plan_file"] = {"path": "planned/planned_self_motion.json", "sha256": pdoc["sha256"]}
+    doc.pop("sha256")
+    doc["sha256"] = content_hash(doc)
+    (tmp_path / "planned").mkdir()
+    (tmp_path / "planned" / "planned_self_motion.json").write_text(json.dumps(pdoc))
+    path = tmp_path / "set.json"
+    path.write_text(json.dumps(doc))
+    assert tiers.main(["--extend-moving-blocking", str(path), "--n", "1"]) == 0
+    after = json.loads(path.read_text())
+    assert after["scenarios"][: len(doc["scenarios"])] == doc["scenarios"]
+    drawn = {e["name"]: e for e in after["scenarios"] if e["tier"] == "moving_blocking"}
+    shipped_vf = next(e for e in json.loads(SHIPPED.read_text())["scenarios"]
+                      if e["name"] == "moving_blocking-vertical_free-01")
+    assert drawn["moving_blocking-vertical_free-01"] == shipped_vf
+    assert "moving_blocking-position-01" in drawn
+    shutil.rmtree(tmp_path / "planned")
