@@ -2,9 +2,9 @@
 
 On the version-2 scenario set (``leaderboard/scenarios_v2.json``, loaded and verified by
 :func:`leaderboard.tiers.load_tier_set`), position task, the tiers of :data:`ACCEPTANCE_TIERS`
-the set has for it (``nominal``, ``near``, ``mismatch``, ``blocking``, ``moving_obstacle``;
-not the tiers added to the set after the acceptance was stated, ``random_trajectory`` and
-``moving_blocking``: ``--tiers`` names them), through the public env API:
+the set has for it (``nominal``, ``near``, ``mismatch``, ``blocking``, ``random_trajectory``,
+``moving_obstacle``: every tier the set had before ``moving_blocking``, which ``--tiers``
+names), through the public env API:
 
 * the learned agents (one checkpoint per training seed, grouped by algorithm) and the base
   controller (``smc_mdi1``, zero self-motion) in the agents' own interface (their
@@ -74,9 +74,11 @@ __all__ = [
 THESIS_METHODS: tuple[str, ...] = ("repulsive_forces", "repulsive_torques", "repulsive_velocity")
 REFERENCE_TIERS: tuple[str, ...] = ("blocking", "moving_obstacle")
 """The tiers the thesis methods and the planned reference are run on, and the acceptance's."""
-ACCEPTANCE_TIERS: tuple[str, ...] = ("nominal", "near", "mismatch", "blocking", "moving_obstacle")
-"""The tiers run by default (the acceptance as stated before the evaluation): a tier added to
-the set later (``moving_blocking``) does not join it silently."""
+ACCEPTANCE_TIERS: tuple[str, ...] = (
+    "nominal", "near", "mismatch", "blocking", "random_trajectory", "moving_obstacle",
+)
+"""The tiers run by default (every tier of the set before ``moving_blocking``): a tier added
+to the set later does not join the acceptance silently."""
 POOLED = "+".join(REFERENCE_TIERS)
 TASK = "position"
 BOOTSTRAP_REPS = 2000
