@@ -32,7 +32,14 @@ Tiers (docs/SCENARIOS.md states each generator and its parameters):
   reachable on their IK branch and torque-feasible with the base controller), each with a
   ``near`` and a ``blocking`` obstacle on its own nominal run (the blocking one with a proof
   on a redundant task, its plan carrying the trajectory). Its own generator ``(seed, 3)``.
-  ``python -m leaderboard.tiers --extend-random-trajectory FILE`` redraws only this tier.
+  ``python -m leaderboard.tiers --extend-random-trajectory FILE`` redraws only this tier;
+* ``moving_blocking`` (redundant tasks): the ``moving_obstacle`` path draw with the blocking
+  tier's 1-3 cm crossing depth, kept only when it is held out from the agents' training pool
+  (:mod:`leaderboard.held_out`), the planner finds a self-motion against the moving sphere
+  (``planner.path_centres``), the base controller without avoidance collides and the plan
+  passes the env verification; each scenario carries its ``proof``, its plan the
+  ``obstacle_path`` (:func:`moving_blocking_tier`). Its own generator ``(seed, 6)``;
+  ``python -m leaderboard.tiers --extend-moving-blocking FILE`` (re)draws only this tier.
 
 Every scenario's ``trajectory`` (an embedded ``puma_gym.trajectory`` document) is checked
 reachable on its IK branch. ``obstacle_path`` (a
