@@ -35,7 +35,10 @@ What differs from the evaluation tiers, and why:
   (``leaderboard/scenarios_v2.json``) of the same task, and every moving path is held out
   from every moving scenario of the evaluation set by :data:`MIN_PATH_DISTANCE_TO_EVAL`
   (:func:`path_distance`: the largest distance between the two sphere centres at the same
-  time over the episode; checked at generation and by ``--check``).
+  time over the episode; checked at generation and by ``--check``). The rules live in
+  :mod:`leaderboard.held_out`; a tier drawn after the pool (``moving_blocking``,
+  :data:`HELD_OUT_FROM_THE_POOL`) holds itself out from the pool and is left out of the
+  pool's draw (so the procedure still gives the shipped pool), not out of ``--check``.
 
 The file (format :data:`POOL_FORMAT`) holds ``entries`` (name, tier, ``options``: the env's
 reset options ``obstacle_centre``, ``obstacle_radius``, for ``mismatch`` ``payload`` and
@@ -109,19 +112,29 @@ GENERATOR: dict[str, Any] = GENERATORS[2]
 """The current procedure (version 2, :data:`DEFAULT_POOL`)."""
 
 
-def _eval_centres(task: str) -> np.ndarray:
+HELD_OUT_FROM_THE_POOL: tuple[str, ...] = ("moving_blocking",)
+"""Evaluation tiers drawn after the pool and held out from it by their own generator
+(:class:`leaderboard.held_out.PoolHoldOut`): left out of the pool's draw, so that the stated
+procedure still gives the shipped pool (its recorded path distances are to the tiers it was
+drawn against); :func:`check_pool` still compares the pool with every scenario."""
+
+
+def _eval_centres(task: str, every_tier: bool = True) -> np.ndarray:
     from leaderboard.tiers import load_tier_set
 
     ts = load_tier_set(check_plans=False)
-    return np.array([s.obstacle_centre for s in ts.scenarios if s.task == task], dtype=float)
+    return np.array([s.obstacle_centre for s in ts.scenarios if s.task == task
+                     and (every_tier or s.tier not in HELD_OUT_FROM_THE_POOL)], dtype=float)
 
 
-def _eval_paths(task: str) -> list[dict[str, Any]]:
-    """The obstacle paths of the evaluation set's moving scenarios of ``task``."""
+def _eval_paths(task: str, every_tier: bool = True) -> list[dict[str, Any]]:
+    """The obstacle paths of the evaluation set's moving scenarios of ``task`` (without the
+    tiers of :data:`HELD_OUT_FROM_THE_POOL` unless ``every_tier``)."""
     from leaderboard.tiers import load_tier_set
 
     ts = load_tier_set(check_plans=False)
-    return [dict(s.obstacle_path) for s in ts.scenarios if s.task == task and s.obstacle_path]
+    return [dict(s.obstacle_path) for s in ts.scenarios if s.task == task and s.obstacle_path
+            and (every_tier or s.tier not in HELD_OUT_FROM_THE_POOL)]
 
 
 def _moving_entries(
@@ -142,7 +155,7 @@ def _moving_entries(
     rng = np.random.default_rng([int(gen["seed"]), tiers.TIERS.index("moving_obstacle")])
     tool = params.DEFAULT_TOOL_LENGTH
     duration = float(thesis_trajectory().duration)
-    eval_paths = _eval_paths(str(gen["task"]))
+    eval_paths = _eval_paths(str(gen["task"]), every_tier=False)
     times = _episode_times()
     out: list[dict[str, Any]] = []
     draws = runs = 0
@@ -202,7 +215,7 @@ def generate_pool(gen: dict[str, Any] | None = None, log: Any = None) -> dict[st
     tool = params.DEFAULT_TOOL_LENGTH
     radius = float(params.OBSTACLE_RADIUS)
     run = tiers._run_geometry(task, tool)
-    held_out = _eval_centres(task)
+    held_out = _eval_centres(task, every_tier=False)
     entries: list[dict[str, Any]] = []
     report: dict[str, Any] = {"counts": {}, "dropped": Counter(), "seconds": {}}
 

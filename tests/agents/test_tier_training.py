@@ -73,7 +73,7 @@ def test_the_pool_covers_the_tiers_and_is_held_out_from_the_evaluation_set() -> 
     eval_centres = np.array([s.obstacle_centre for s in ts.scenarios if s.task == "position"])
     eval_paths = [MovingObstacle.from_dict(s.obstacle_path) for s in ts.scenarios
                   if s.task == "position" and s.obstacle_path is not None]
-    assert len(eval_paths) == 10
+    assert len(eval_paths) == 20  # moving_obstacle and moving_blocking (held out by its draw)
     t = np.arange(0.0, 8.0 + 1e-9, 0.01)  # a finer grid than path_distance's 0.04 s
     for e in doc["entries"]:
         if e["tier"] == "nominal":
