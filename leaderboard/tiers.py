@@ -1328,31 +1328,8 @@ def extend_moving_blocking(
     are the entries a full regeneration gives); the tier's plans are added to the plan file,
     whose new hash the set records; generator record (``tiers`` too), report and hash
     updated. Nothing is written here."""
-    from leaderboard.planned import plans_document
-
-    ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
-    doc = _read_json(path, "scenario file")
-    gen = doc["generator"]
-    plan_path, old = _plan_basis_document(ts, path)
-    count = int(GENERATOR["n_per_task"]["moving_blocking"] if n is None else n)
-    scen, new_plans, part = moving_blocking_tier(int(gen["seed"]), tuple(gen["tasks"]), count, log)
-    seconds = part.pop("seconds")
-    dropped = {e["proof"]["plan"] for e in doc["scenarios"]
-               if e.get("tier") == "moving_blocking" and e.get("proof")}
-    kept = [e for e in doc["scenarios"] if e.get("tier") != "moving_blocking"]
-    doc["scenarios"] = kept + [sc.to_dict() for sc in scen]
-    plans = {k: v for k, v in old.get("plans", {}).items() if k not in dropped}
-    plans.update(new_plans)
-    pdoc = plans_document(plans)
-    doc["plan_file"] = {
-        "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
-        "sha256": pdoc["sha256"],
-    }
-    doc["tiers"] = list(TIERS)
-    gen["n_per_task"]["moving_blocking"] = count
-    gen["moving_blocking"] = GENERATOR["moving_blocking"]
-    _replace_tier_report(doc, "moving_blocking", part)
-    return doc, pdoc, plan_path, seconds
+    return _extend_proved_tier(path, "moving_blocking", moving_blocking_tier, n, log,
+                               record_tiers=True)
 
 
 def extend_random_trajectory(
@@ -1367,18 +1344,29 @@ def extend_random_trajectory(
     entries a full regeneration gives); the tier's blocking proofs are added to the plan
     file, whose new hash the set records; generator record, report and hash updated.
     Nothing is written here."""
+    return _extend_proved_tier(path, "random_trajectory", random_trajectory_tier, n, log,
+                               record_tiers=False)
+
+
+def _extend_proved_tier(
+    path: Path, tier: str, draw: Any, n: int | None, log: Any, record_tiers: bool,
+) -> tuple[dict[str, Any], dict[str, Any], Path, dict[str, Any]]:
+    """The shared body of the extensions of a tier with plans: redraw ``tier`` with
+    ``draw(seed, tasks, n, log) -> (scenarios, plans, report part with "seconds")``, keep
+    every other entry and plan, swap the tier's plans in the plan file and re-hash
+    (``record_tiers``: also record the current :data:`TIERS` in the set)."""
     from leaderboard.planned import plans_document
 
     ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
     doc = _read_json(path, "scenario file")
     gen = doc["generator"]
     plan_path, old = _plan_basis_document(ts, path)
-    count = int(GENERATOR["n_per_task"]["random_trajectory"] if n is None else n)
-    scen, new_plans, part = random_trajectory_tier(int(gen["seed"]), tuple(gen["tasks"]), count, log)
+    count = int(GENERATOR["n_per_task"][tier] if n is None else n)
+    scen, new_plans, part = draw(int(gen["seed"]), tuple(gen["tasks"]), count, log)
     seconds = part.pop("seconds")
     dropped = {e["proof"]["plan"] for e in doc["scenarios"]
-               if e.get("tier") == "random_trajectory" and e.get("proof")}
-    kept = [e for e in doc["scenarios"] if e.get("tier") != "random_trajectory"]
+               if e.get("tier") == tier and e.get("proof")}
+    kept = [e for e in doc["scenarios"] if e.get("tier") != tier]
     doc["scenarios"] = kept + [sc.to_dict() for sc in scen]
     plans = {k: v for k, v in old.get("plans", {}).items() if k not in dropped}
     plans.update(new_plans)
@@ -1387,9 +1375,11 @@ def extend_random_trajectory(
         "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
         "sha256": pdoc["sha256"],
     }
-    gen["n_per_task"]["random_trajectory"] = count
-    gen["random_trajectory"] = GENERATOR["random_trajectory"]
-    _replace_tier_report(doc, "random_trajectory", part)
+    if record_tiers:
+        doc["tiers"] = list(TIERS)
+    gen["n_per_task"][tier] = count
+    gen[tier] = GENERATOR[tier]
+    _replace_tier_report(doc, tier, part)
     return doc, pdoc, plan_path, seconds
 
 
