@@ -816,6 +816,24 @@ _MOVING_DROP_REASONS = {
 }
 
 
+def _moving_description(task: str, cand: dict[str, Any]) -> str:
+    """The description of a moving-obstacle scenario drawn by :func:`_moving_candidate`."""
+    return (
+        f"{task} task, the sphere crosses link 3's path at t = {cand['t_c']} s, peak speed "
+        f"{cand['peak_speed_m_s']} m/s, nominal-run clearance "
+        f"{100 * cand['nominal_min_clearance_m']:.1f} cm"
+    )
+
+
+def _base_collides(scen: TierScenario, plant: str) -> bool:
+    """Whether the base controller without avoidance (zero self-motion) collides in the env
+    on ``scen`` (plant ``plant``): the moving tiers' acceptance test."""
+    kw = _self_motion_kwargs(scen)
+    kw["plant"] = plant
+    term, _ = _zero_action_run(kw)
+    return term == "collision"
+
+
 def moving_tier(
     seed: int, tasks: tuple[str, ...], n: int, log: Any = None,
     runs: dict[str, dict[str, np.ndarray]] | None = None,
@@ -852,15 +870,10 @@ def moving_tier(
                 name=name, tier="moving_obstacle", task=task,
                 obstacle_centre=tuple(float(v) for v in start),  # type: ignore[arg-type]
                 obstacle_radius=float(spec["radius"]), obstacle_path=spec,
-                description=f"{task} task, the sphere crosses link 3's path at t = "
-                f"{cand['t_c']} s, peak speed {cand['peak_speed_m_s']} m/s, nominal-run "
-                f"clearance {100 * cand['nominal_min_clearance_m']:.1f} cm",
+                description=_moving_description(task, cand),
             )
             n_runs += 1
-            kw = _self_motion_kwargs(scen)
-            kw["plant"] = cfg["plant"]
-            term, clear = _zero_action_run(kw)
-            if term != "collision":
+            if not _base_collides(scen, cfg["plant"]):
                 drops["no collision"] += 1
                 continue
             got += 1
@@ -958,16 +971,10 @@ def moving_blocking_tier(
                 name=name, tier="moving_blocking", task=task,
                 obstacle_centre=start, obstacle_radius=radius,  # type: ignore[arg-type]
                 obstacle_path=spec,
-                description=f"{task} task, the sphere crosses link 3's path at t = "
-                f"{cand['t_c']} s, peak speed {cand['peak_speed_m_s']} m/s, nominal-run "
-                f"clearance {100 * cand['nominal_min_clearance_m']:.1f} cm; a planned "
-                "self-motion clears it",
+                description=_moving_description(task, cand) + "; a planned self-motion clears it",
             )
             n_runs += 1
-            kw = _self_motion_kwargs(scen)
-            kw["plant"] = cfg["plant"]
-            term, _ = _zero_action_run(kw)
-            if term != "collision":
+            if not _base_collides(scen, cfg["plant"]):
                 drops["no collision"] += 1
                 continue
             rec: dict[str, Any] = {
