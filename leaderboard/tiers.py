@@ -699,7 +699,6 @@ def _judge_blocking(
     the scenario's trajectory that passes the dynamic verification. The plan record embeds
     the trajectory document when the scenario has one (the replay rebuilds its nominal
     run from it)."""
-    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
 
     task = cand.task
     if task not in REDUNDANT_TASKS:
@@ -719,29 +718,50 @@ def _judge_blocking(
         return None, None, "no plan"
     if not _collides(cand):
         return None, None, "no collision"
-    rec: dict[str, Any] = {
-        "task": task, "obstacle_centre": list(centre), "obstacle_radius": radius,
-        "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
-        "planned_min_clearance_m": round(res.min_clearance, 5),
-        "planned_max_speed_rad_s": round(res.max_speed, 4),
-        "evaluations": res.evaluations,
-    }
-    if cand.trajectory is not None:
-        rec["trajectory"] = cand.trajectory
-    with tempfile.TemporaryDirectory() as tmp:
-        one = Path(tmp) / "plan.json"
-        one.write_text(json.dumps(plans_document({cand.name: rec})))
-        ver = planner.verify_plan(_self_motion_kwargs(cand), PlannedSelfMotionPolicy(one))
+    extra = {} if cand.trajectory is None else {"trajectory": cand.trajectory}
+    rec = plan_record(task, centre, radius, tool, res, **extra)
+    ver = verify_record(cand, rec)
     if not ver.ok:
         say(f"  {label}: verification failed {ver.to_dict()}")
         return None, None, "verification"
     rec["verification"] = ver.to_dict()
-    return TierScenario(**{**asdict(cand), "proof": {
-        "plan": cand.name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
+    return _with_proof(cand, rec), rec, None
+
+
+def plan_record(
+    task: str, centre: Any, radius: float, tool: float, res: Any, **extra: Any
+) -> dict[str, Any]:
+    """The plan file's record of the planner result ``res`` for an obstacle (centre m,
+    radius m) on ``task`` with tool length ``tool`` (m); ``extra``: the trajectory or the
+    obstacle path the plan was made on (the replay rebuilds its nominal run from them)."""
+    return {
+        "task": task, "obstacle_centre": list(centre), "obstacle_radius": radius,
+        "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
+        "planned_min_clearance_m": round(res.min_clearance, 5),
+        "planned_max_speed_rad_s": round(res.max_speed, 4),
+        "evaluations": res.evaluations, **extra,
+    }
+
+
+def verify_record(scen: TierScenario, rec: dict[str, Any]) -> Any:
+    """:func:`planner.verify_plan` of the plan ``rec`` replayed on ``scen`` (through a
+    one-plan file, as the shipped reference reads it)."""
+    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
+
+    with tempfile.TemporaryDirectory() as tmp:
+        one = Path(tmp) / "plan.json"
+        one.write_text(json.dumps(plans_document({scen.name: rec})))
+        return planner.verify_plan(_self_motion_kwargs(scen), PlannedSelfMotionPolicy(one))
+
+
+def _with_proof(scen: TierScenario, rec: dict[str, Any]) -> TierScenario:
+    """``scen`` with its ``proof`` field from the verified plan record ``rec``."""
+    return TierScenario(**{**asdict(scen), "proof": {
+        "plan": scen.name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
         "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
         "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
         "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
-    }}), rec, None
+    }})
 
 
 def _moving_candidate(
@@ -921,7 +941,6 @@ def moving_blocking_tier(
     plan passes :func:`planner.verify_plan` in the scenario's env. Its own generator,
     ``np.random.default_rng([seed, 6])`` (6: the tier's index in :data:`TIERS`)."""
     from leaderboard.held_out import PoolHoldOut
-    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
     from puma_gym.task.obstacle import MovingObstacle
     from puma_gym.task.trajectory import thesis_trajectory
 
@@ -977,17 +996,8 @@ def moving_blocking_tier(
             if not _base_collides(scen, cfg["plant"]):
                 drops["no collision"] += 1
                 continue
-            rec: dict[str, Any] = {
-                "task": task, "obstacle_centre": list(start), "obstacle_radius": radius,
-                "tool_length": tool, "coef": np.round(res.coef, 6).tolist(),
-                "planned_min_clearance_m": round(res.min_clearance, 5),
-                "planned_max_speed_rad_s": round(res.max_speed, 4),
-                "evaluations": res.evaluations, "obstacle_path": dict(spec),
-            }
-            with tempfile.TemporaryDirectory() as tmp:
-                one = Path(tmp) / "plan.json"
-                one.write_text(json.dumps(plans_document({name: rec})))
-                ver = planner.verify_plan(_self_motion_kwargs(scen), PlannedSelfMotionPolicy(one))
+            rec = plan_record(task, start, radius, tool, res, obstacle_path=dict(spec))
+            ver = verify_record(scen, rec)
             if not ver.ok:
                 drops["verification"] += 1
                 say(f"  {task} candidate {n_plans}: verification failed {ver.to_dict()}")
@@ -995,12 +1005,7 @@ def moving_blocking_tier(
             rec["verification"] = ver.to_dict()
             got += 1
             plans[name] = rec
-            out.append(TierScenario(**{**asdict(scen), "proof": {
-                "plan": name, "planned_min_clearance_m": rec["planned_min_clearance_m"],
-                "verified_min_clearance_m": rec["verification"]["min_clearance_m"],
-                "verified_max_position_error_m": rec["verification"]["max_position_error_m"],
-                "verified_max_torque_ratio": rec["verification"]["max_torque_ratio"],
-            }}))
+            out.append(_with_proof(scen, rec))
             say(f"  {name}: accepted ({draws} draws, {n_plans} plans, {n_runs} env runs)")
         key = f"moving_blocking/{task}"
         report["counts"][key] = got

@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,7 +31,6 @@ import numpy as np
 
 def _judge(scen: Any, evaluations: int, seed: int) -> dict[str, Any]:
     from leaderboard import planner, tiers
-    from leaderboard.planned import PlannedSelfMotionPolicy, plans_document
     from puma_gym.task.obstacle import MovingObstacle
 
     t0 = time.perf_counter()
@@ -48,18 +45,8 @@ def _judge(scen: Any, evaluations: int, seed: int) -> dict[str, Any]:
     )
     verified = None
     if res.found:
-        rec = {
-            "task": scen.task, "obstacle_centre": list(scen.obstacle_centre),
-            "obstacle_radius": radius, "tool_length": float(scen.tool_length),
-            "coef": np.round(res.coef, 6).tolist(),
-            "planned_min_clearance_m": round(res.min_clearance, 5),
-            "planned_max_speed_rad_s": round(res.max_speed, 4), "evaluations": res.evaluations,
-        }
-        with tempfile.TemporaryDirectory() as tmp:
-            one = Path(tmp) / "plan.json"
-            one.write_text(json.dumps(plans_document({scen.name: rec})))
-            ver = planner.verify_plan(tiers._self_motion_kwargs(scen), PlannedSelfMotionPolicy(one))
-        verified = ver.ok
+        rec = tiers.plan_record(scen.task, scen.obstacle_centre, radius, float(scen.tool_length), res)
+        verified = tiers.verify_record(scen, rec).ok
     return {
         "name": scen.name, "nominal_min_clearance_m": round(zero, 4), "found": res.found,
         "planned_min_clearance_m": round(res.min_clearance, 4), "evaluations": res.evaluations,
