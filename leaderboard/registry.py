@@ -157,12 +157,13 @@ def env_space_shapes(
     env_id: str, task: str, moving: bool = False
 ) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """(observation shape, action shape) of the env ``env_id`` on ``task`` (the env's own
-    ``puma_gym.envs.observation.env_spaces``; the spaces do not depend on the action mode;
-    ``moving``: an env made with ``moving_obstacle=True``, 3 entries longer)."""
-    from puma_gym.envs.observation import env_spaces
+    ``puma_gym.envs.observation.ObservationLayout``; the shapes do not depend on the action
+    mode, the trajectory or the bounds; ``moving``: an env made with ``moving_obstacle=True``,
+    3 entries longer; actions are always 6 torques or self-motion inputs)."""
+    from puma_gym.envs.observation import ObservationLayout
+    from puma_gym.robot.kinematics import task_dim
 
-    obs, act = env_spaces(task, moving)
-    return tuple(obs.shape or ()), tuple(act.shape or ())
+    return (ObservationLayout(task_dim(task), moving).size,), (6,)
 
 
 _REGISTRY: dict[str, AgentSpec] = {}

@@ -249,7 +249,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         )
         # ---- spaces (those of the single env)
         self.single_observation_space, self.single_action_space = env_spaces(
-            self.task, self.moving_obstacle
+            self.task, self.moving_obstacle, self.trajectory, cfg.tool_length, self.dt
         )
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
@@ -320,6 +320,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             ramp=cfg.self_motion_hold == "first_order",
             stack=single.build_stack(cfg) if self.action_mode == "self_motion" else None,
             moving=cfg.moving_obstacle,
+            angle_rate_bound=obs_mod.ANGLE_RATE_BOUND / obs_mod.ANGLE_ERROR_RATE_SCALE,
         )
 
     # ------------------------------------------------------------------ properties

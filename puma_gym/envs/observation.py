@@ -8,6 +8,7 @@ env, the baselines and the leaderboard all read it from here.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,7 +16,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from puma_gym.robot.kinematics import task_dim
+from puma_gym.envs import scenario as sc
+from puma_gym.plant.base import Plant
+from puma_gym.robot.kinematics import reach_bound, task_dim
+from puma_gym.robot.params import LINK_CAPSULE_RADIUS
+from puma_gym.task.obstacle import MAX_OBSTACLE_SPEED
+from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "ObservationLayout",
@@ -25,6 +31,8 @@ __all__ = [
     "TASK_INDEX",
     "observation_table",
     "env_spaces",
+    "observation_bounds",
+    "ANGLE_RATE_BOUND",
 ]
 
 # Observation scales: each block is divided by its scale so that typical values are O(1).
@@ -156,12 +164,91 @@ def observation_divisor(
     )
 
 
-def env_spaces(task: str, moving: bool = False) -> tuple[spaces.Box, spaces.Box]:
-    """The single env's observation space (the layout of ``task``, float64, unbounded;
-    ``moving``: with the obstacle velocity) and action space (6 entries in [-1, 1],
-    float32); the batched env batches these."""
-    size = ObservationLayout(task_dim(task), moving).size
-    obs = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
+ANGLE_RATE_BOUND = 1.0e6
+"""rad/s: the Euler-angle entries of ``task_error_rate`` are saturated at +-this bound.
+
+The only observed quantity that the physics does not bound: Euler rates are E^-1 w, and
+E^-1 grows as 1/|sin(beta)| near the ZYZ singularity. Every other block has a bound the
+env guarantees (:func:`observation_bounds`); with |qd| < ``Plant.DIVERGENCE_BOUND`` the
+angular velocity is below 6e4 rad/s, so the saturation acts only within |sin(beta)| < 0.06
+at that (divergent) speed, and within 1e-6 of the singularity at 1 rad/s: in no state a
+controlled run reaches (the thesis path keeps beta near pi/2)."""
+
+
+def observation_bounds(
+    task: str,
+    moving: bool,
+    trajectory: Trajectory,
+    tool_length: float,
+    control_dt: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The declared (low, high) of every observation entry, scaled like the observation.
+
+    Each bound is one the env guarantees (raw units; ``R`` = :func:`reach_bound`, the
+    largest distance from the base origin to any point of the arm or the tool):
+
+    * q, qd: +-``Plant.DIVERGENCE_BOUND`` (rad, rad/s): a state beyond it ends the
+      episode as diverged and the last state within it is observed;
+    * task error: position +-(R + the trajectory's |X_d|), angles wrapped to [-pi, pi];
+    * task error rate: position +-(|Xd_dot| + 6 * 2R * the qd bound) (a column of J_v is
+      z_j x (p - o_j), at most 2R long); Euler angles +-:data:`ANGLE_RATE_BOUND`
+      (saturated: the one block the physics does not bound);
+    * X_d: the trajectory's :meth:`~puma_gym.task.trajectory.Trajectory.extents`;
+    * obstacle centre: the workspace (``scenario.WORKSPACE_HALF_WIDTH``, validated for
+      every centre; a moving centre checked every ``PATH_CHECK_DT`` s may pass it between
+      checks by its speed times that step, and runs up to one control step past the end);
+      velocity: ``MAX_OBSTACLE_SPEED`` per axis;
+    * D2, D3: R + |centre| (both points are in those balls); clearances: at least minus
+      (largest radius + largest capsule radius), at most D;
+    * phase: [0, 1 + control_dt / duration] (the last step ends before duration + dt/2);
+    * payload: ``scenario.PAYLOAD_BOUNDS``.
+    """
+    m = task_dim(task)
+    reach = reach_bound(tool_length)
+    q_bound = float(Plant.DIVERGENCE_BOUND)
+    xd_abs, xd_dot_abs = trajectory.extents()
+    idx = TASK_INDEX[task]
+    xd_abs, xd_dot_abs = xd_abs[idx], xd_dot_abs[idx]
+    centre = sc.WORKSPACE_HALF_WIDTH + MAX_OBSTACLE_SPEED * (sc.PATH_CHECK_DT + control_dt)
+    distance = reach + math.sqrt(3.0) * centre
+    deepest = sc.OBSTACLE_RADIUS_BOUNDS[1] + max(LINK_CAPSULE_RADIUS.values())
+    err = np.concatenate([reach + xd_abs[:3], np.full(m - 3, np.pi)])
+    rate = np.concatenate(
+        [xd_dot_abs[:3] + 6.0 * 2.0 * reach * q_bound, np.full(m - 3, ANGLE_RATE_BOUND)]
+    )
+    high = np.concatenate(
+        [
+            np.full(12, q_bound),
+            err,
+            rate,
+            xd_abs,
+            np.full(3, centre),
+            np.full(3 if moving else 0, MAX_OBSTACLE_SPEED),
+            np.full(4, distance),
+            [trajectory.duration + control_dt, sc.PAYLOAD_BOUNDS[1]],
+        ]
+    )
+    low = -high
+    n_before = 12 + 3 * m + 3 + (3 if moving else 0)
+    low[n_before : n_before + 2] = 0.0  # D2, D3
+    low[n_before + 2 : n_before + 4] = -deepest  # clearances
+    low[-2:] = 0.0  # t, payload
+    div = observation_divisor(task, trajectory.duration, moving)
+    return low / div, high / div
+
+
+def env_spaces(
+    task: str,
+    moving: bool,
+    trajectory: Trajectory,
+    tool_length: float,
+    control_dt: float,
+) -> tuple[spaces.Box, spaces.Box]:
+    """The single env's observation space (the layout of ``task``, float64, within
+    :func:`observation_bounds`; ``moving``: with the obstacle velocity) and action space
+    (6 entries in [-1, 1], float32); the batched env batches these."""
+    low, high = observation_bounds(task, moving, trajectory, tool_length, control_dt)
+    obs = spaces.Box(low, high, dtype=np.float64)
     return obs, spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
 

@@ -42,6 +42,8 @@ from puma_gym.envs.measure import (
     with_rate,
 )
 from puma_gym.envs.observation import (
+    ANGLE_ERROR_RATE_SCALE,
+    ANGLE_RATE_BOUND,
     ObservationLayout,
     decode_observation,
     env_spaces,
@@ -126,10 +128,15 @@ class Puma560AvoidEnv(gym.Env):
 
     ## Observation space
 
-    ``Box(-inf, inf, (N,), float64)``, N = 21 + 3 m (m = task dimension: 5 for
+    ``Box(low, high, (N,), float64)``, N = 21 + 3 m (m = task dimension: 5 for
     ``"thesis"``/``"vertical_free"``, 3 for ``"position"``; 24 + 3 m with
-    ``moving_obstacle=True``, which adds the ``obstacle_velocity`` block), blocks in this
-    order:
+    ``moving_obstacle=True``, which adds the ``obstacle_velocity`` block). The bounds are
+    finite, each one the env guarantees (:func:`~puma_gym.envs.observation.observation_bounds`:
+    the divergence bound for q and qd, the arm's reach, the trajectory's extents, the
+    workspace); the one quantity the physics does not bound, the Euler-angle error rate
+    near the ZYZ singularity, is saturated at ``ANGLE_RATE_BOUND`` (1e6 rad/s). float64,
+    not float32: float32 quantises q to ~6e-8 rad, the size of the SMC laws' tracking
+    error (docs/notes/observation_dtype.md). Blocks in this order:
 
     {OBSERVATION_TABLE}
 
@@ -326,7 +333,14 @@ class Puma560AvoidEnv(gym.Env):
             self.task, self.trajectory.duration, self.moving_obstacle
         )
         self._fast_measure = make_fast_measure(self.trajectory, self.task, self.tool_length)
-        self.observation_space, self.action_space = env_spaces(self.task, self.moving_obstacle)
+        self.observation_space, self.action_space = env_spaces(
+            self.task, self.moving_obstacle, self.trajectory, self.tool_length, self.control_dt
+        )
+        # the Euler-angle entries of the error rate, saturated at their declared bound
+        # (observation.ANGLE_RATE_BOUND: the one block the physics does not bound)
+        m = task_dim(self.task)
+        self._angle_rate = slice(12 + m + 3, 12 + 2 * m) if m > 3 else None
+        self._angle_rate_bound = ANGLE_RATE_BOUND / ANGLE_ERROR_RATE_SCALE
 
         # ---- plant and control stack
         self._plant: Plant = make_plant(
@@ -620,7 +634,12 @@ class Puma560AvoidEnv(gym.Env):
                 (m.D2, m.D3, clear[2], clear[3], m.t, self.payload),
             )
         )
-        return np.divide(raw, self._obs_divisor, out=raw)
+        obs = np.divide(raw, self._obs_divisor, out=raw)
+        if self._angle_rate is not None:
+            v = obs[self._angle_rate]
+            b = self._angle_rate_bound
+            np.minimum(np.maximum(v, -b, out=v), b, out=v)
+        return obs
 
     def decode_observation(self, obs: NDArray[np.float64]) -> dict[str, Any]:
         """Invert the observation scaling for the blocks a controller needs."""

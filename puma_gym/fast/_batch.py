@@ -76,6 +76,7 @@ CFG_LAYOUT = Layout("Cfg", [
     ("MAX_POS_ERR", 1), ("MAX_ANG_ERR", 1), ("DIV_PENALTY", 1), ("DIV_BOUND", 1),
     ("TL", 6),  # torque limits (N m)
     ("CAPSULE", 2),  # capsule radii of links 2, 3 (m)
+    ("ANG_RATE_OBS", 1),  # the observed Euler-angle error rates' saturation (scaled units)
 ])
 ENV_LAYOUT = Layout("Env", [
     ("CENTRE", 3), ("RADIUS", 1),  # this episode's obstacle (m)
@@ -217,9 +218,12 @@ def _observe_env(icfg, cfg, div, x, k, envp, rec, obs):
     for j in range(12):
         obs[p] = x[j] / div[p]
         p += 1
+    sat = cfg[C.ANG_RATE_OBS]
     for off in (R.MEAS + M.E, R.MEAS + M.E_RATE, R.MEAS + M.X_D):
         for j in range(m):
             obs[p] = rec[off + j] / div[p]
+            if off == R.MEAS + M.E_RATE and j >= 3:  # observation.ANGLE_RATE_BOUND
+                obs[p] = min(max(obs[p], -sat), sat)
             p += 1
     for j in range(3):
         obs[p] = envp[E.CENTRE + j] / div[p]

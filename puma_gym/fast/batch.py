@@ -75,6 +75,8 @@ class BatchConfig:
     ramp: bool = False
     stack: Any = None
     moving: bool = False  # moving obstacle: paths per env, velocity observed after the centre
+    angle_rate_bound: float = np.inf  # saturation of the observed Euler-angle error rates
+    # (scaled, as the observation: observation.ANGLE_RATE_BOUND / ANGLE_ERROR_RATE_SCALE)
 
 
 class BatchKernelError(RuntimeError):
@@ -132,6 +134,7 @@ class BatchKernel:
         fc[c.DIV_BOUND] = cfg.divergence_bound
         CFG_LAYOUT.view(fc, "TL")[:] = cfg.torque_limits
         CFG_LAYOUT.view(fc, "CAPSULE")[:] = cfg.capsule_radii
+        fc[c.ANG_RATE_OBS] = cfg.angle_rate_bound
         self.icfg, self.cfg = ic, fc
         self.div = np.ascontiguousarray(cfg.obs_divisor, dtype=np.float64)
         size = 21 + 3 * m + (3 if cfg.moving else 0)

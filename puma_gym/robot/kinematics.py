@@ -58,6 +58,7 @@ __all__ = [
     "TaskState",
     "as_joint_vector",
     "mdh_transform",
+    "reach_bound",
     "frames",
     "joint_origins",
     "tool_pose",
@@ -252,6 +253,15 @@ def frames(q: ArrayLike, tool_length: float = DEFAULT_TOOL_LENGTH) -> NDArray[np
 def joint_origins(q: ArrayLike, tool_length: float = DEFAULT_TOOL_LENGTH) -> NDArray[np.float64]:
     """Origins O_0..O_6 and the tool point O_T in the base frame (m), shape (8, 3)."""
     return frames(q, tool_length)[:, :3, 3].copy()
+
+
+def reach_bound(tool_length: float = DEFAULT_TOOL_LENGTH) -> float:
+    """An upper bound (m) of the distance from the base origin to any joint origin, to
+    any point of a link and to the tool point, over every q: frame i's origin is frame
+    i-1's plus ``a_{i-1}`` along one unit axis and ``d_i`` along another, and the tool point
+    is O_6 plus ``tool_length`` along z6, so the triangle inequality gives sum |a| + sum |d|
+    + tool_length (tested against random configurations)."""
+    return float(np.abs(MDH_A_PREV).sum() + np.abs(MDH_D).sum() + abs(float(tool_length)))
 
 
 def tool_pose(q: ArrayLike, tool_length: float = DEFAULT_TOOL_LENGTH) -> NDArray[np.float64]:

@@ -634,6 +634,36 @@ class Trajectory:
         )
         return out[0], out[1], out[2]
 
+    def extents(
+        self, subdivisions: int = 32
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Upper bounds of ``|X_d(t)|`` and ``|Xd_dot(t)|`` (6,) over all t (m, rad; per s).
+
+        Rigorous, from the polynomial pieces: each piece is cut into ``subdivisions`` equal
+        intervals, the quintic is re-expanded about each interval's start (exact Taylor
+        shift), and on an interval of length h, sum_k c_k s^k satisfies |x(s)| <= sum_k
+        |c_k| h^k and |x'(s)| <= sum_k k |c_k| h^(k-1) (triangle inequality); the held
+        start and end values are included. The bound tends to the true maximum as the
+        intervals shrink (tested against dense sampling: never below a sample, within a
+        few per cent of the sampled maximum).
+        """
+        ends = np.append(self._breaks[1:], self._duration)
+        n = int(subdivisions)
+        k = np.arange(6)
+        binom = np.array([[math.comb(i, m) for i in range(6)] for m in range(6)], float)
+        x = np.maximum(np.abs(self._start[0]), np.abs(self._end[0]))
+        v = np.zeros(6)
+        for b, e, coef in zip(self._breaks, ends, self._coef):
+            h = (e - b) / n
+            s0 = h * np.arange(n)  # interval starts on this piece
+            # shift[j, m, i] = C(i, m) s0_j^(i - m) for i >= m: Taylor coefficients at s0_j
+            expo = k[None, :] - k[:, None]  # i - m
+            shift = np.where(expo >= 0, binom * s0[:, None, None] ** np.maximum(expo, 0), 0.0)
+            c = np.abs(shift @ coef)  # (n, 6 powers, 6 coordinates)
+            x = np.maximum(x, (h**k @ c).max(axis=0))
+            v = np.maximum(v, ((k * h ** np.maximum(k - 1, 0)) @ c).max(axis=0))
+        return x, v
+
     def sample_many(
         self, times: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
