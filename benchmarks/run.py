@@ -538,12 +538,49 @@ def bench_vector(t: Table, s: Settings) -> None:
         )
         return row
 
-    def batched_row(n_envs: int, mode: str = "torque") -> Row:
+    def mj_floor_row(n_envs: int) -> Row:
+        """N bare ``mujoco.mj_step`` calls from Python on N mjData of the project model, one
+        after the other: the reference of the MuJoCo batched rows (issue 16: at least 0.8x
+        its rate)."""
+        import mujoco
+
+        from puma_gym.plant.mujoco_plant import MujocoPlant
+        from puma_gym.robot.params import TORQUE_LIMITS
+
+        plants = [MujocoPlant() for _ in range(n_envs)]
+        pairs = [(p.model, p.data) for p in plants]
+        tl = np.asarray(TORQUE_LIMITS, dtype=np.float64)
+        k = {"k": 0}
+        step = mujoco.mj_step
+
+        def run(n: int) -> None:
+            j = k["k"]
+            for _ in range(n):
+                tau = actions[j % len(actions)] * tl
+                for m, d in pairs:
+                    d.ctrl[:] = tau
+                    step(m, d)
+                j += 1
+                if j % 500 == 0:
+                    for p in plants:
+                        p.reset(np.zeros(6))
+            k["k"] = j
+
+        steps = max(20, s.block // n_envs)
+        row = time_blocks(run, Settings(steps, max(3, s.repeats // 2), 5), steps_per_call=n_envs)
+        row.rate = 1e6 / row.us
+        floor[-n_envs] = row.rate
+        row.note = f"reference: {n_envs} bare mujoco.mj_step calls from Python (one thread)"
+        return row
+
+    def batched_row(n_envs: int, mode: str = "torque", plant: str = "analytic") -> Row:
         import numba
 
         from puma_gym.envs.batched import make_batched_env
 
         kw: dict[str, Any] = {"num_envs": n_envs}
+        if plant != "analytic":
+            kw["plant"] = plant
         if mode == "self_motion":
             kw["action_mode"] = "self_motion"
         venv = make_batched_env(**kw)
@@ -560,8 +597,10 @@ def bench_vector(t: Table, s: Settings) -> None:
             if row.spread is not None:
                 row.spread = (row.spread[0] / rep, row.spread[1] / rep)
             row.note += f"; smc_mdi1 + clik stack, {rep} inner steps per env.step"
-        if n_envs in floor and row.rate:
-            row.note += f"; {row.rate / floor[n_envs]:.2f}x the floor's rate"
+        ref = -n_envs if plant == "mujoco" else n_envs
+        if ref in floor and row.rate:
+            what = "N bare mj_step calls'" if plant == "mujoco" else "the floor's"
+            row.note += f"; {row.rate / floor[ref]:.2f}x {what} rate"
         return row
 
     t.guarded(sec, "compiled plant floor N=64", lambda: floor_row(64))
@@ -569,6 +608,12 @@ def bench_vector(t: Table, s: Settings) -> None:
         t.guarded(sec, f"batched env N={n}", lambda n=n: batched_row(n))
     t.guarded(
         sec, "batched env N=64 self-motion", lambda: batched_row(64, "self_motion")
+    )
+    t.guarded(sec, "N=64 bare mj_step calls", lambda: mj_floor_row(64))
+    t.guarded(sec, "batched env N=64 MuJoCo", lambda: batched_row(64, plant="mujoco"))
+    t.guarded(
+        sec, "batched env N=64 MuJoCo self-motion",
+        lambda: batched_row(64, "self_motion", "mujoco"),
     )
 
 

@@ -1,9 +1,10 @@
-"""``BatchedPuma560AvoidEnv``: N copies of ``Puma560Avoid-v0`` (analytic plant) stepped together.
+"""``BatchedPuma560AvoidEnv``: N copies of ``Puma560Avoid-v0`` stepped together.
 
 A :class:`gymnasium.vector.VectorEnv` whose N environments are stepped by one compiled call
 (:class:`puma_gym.fast.batch.BatchKernel`, a numba kernel looping over the envs with
 ``prange``): per env the command (torque, or the fused control stack of the self-motion
-mode), the closed-form plant's RK4, the measurement, the reward terms and the observation,
+mode), the plant step (the closed-form plant's RK4, or MuJoCo's ``mj_step`` called from the
+kernel on each env's own ``MujocoPlant``), the measurement, the reward terms and the observation,
 with the same compiled pieces the single env runs. This module keeps what is Gymnasium:
 validation (:class:`~puma_gym.envs.config.EnvConfig`, as the single env's), scenario draws
 (:class:`~puma_gym.envs.scenario.ScenarioSampler`, the single env's), autoreset and the info
@@ -18,7 +19,8 @@ dicts.
     venv = BatchedSB3VecEnv(num_envs=64, action_mode="self_motion")  # for SB3 (PPO, SAC)
 
 Semantics are those of ``gymnasium.vector.SyncVectorEnv`` over N
-``Puma560AvoidEnv(plant="analytic", **kwargs)`` (tested in ``tests/envs/test_batched.py``):
+``Puma560AvoidEnv(**kwargs)`` (tested in ``tests/envs/test_batched.py``,
+``tests/envs/test_make_vec.py`` and ``tests/fast/test_mujoco_kernel.py``):
 the same observation layout, action scaling and clipping, reward terms, cost, termination
 and truncation rules and info keys (as arrays over envs, with the ``_key`` masks of
 gymnasium's vector info), the same per-env scenario draws (obstacle offset and radius,
@@ -28,17 +30,22 @@ default, ``SAME_STEP`` on request).
 
 Differences from ``SyncVectorEnv`` of single envs:
 
-* numbers agree to rounding (the plant's RK4 and the control stack are the same
-  expressions as the single env's numpy plant and compiled stack; the rewards and
-  observations differ in the last bits where numpy sums in another order);
+* MuJoCo plant: the same episodes bit for bit (the same ``mj_step`` on the same inputs;
+  the friction law, the divergence check and the obstacle's mocap body as
+  ``MujocoPlant``); ``mujoco_warnings`` as ``SyncVectorEnv`` batches the single env's
+  dicts; the warning text of a step run in parallel (N >= 16) is dropped
+  (``puma_gym.fast._mujoco.quiet_mujoco_warnings``);
+* analytic plant: numbers agree to rounding (the plant's RK4 and the control stack are the
+  same expressions as the single env's numpy plant and compiled stack; the rewards and
+  observations differ in the last bits where numpy sums in another order); divergence: a
+  state non-finite or beyond ``DIVERGENCE_BOUND``, or a mass matrix that is not positive
+  definite at an RK4 stage (the scalar plant's arithmetic failure); ``mujoco_warnings``
+  is ``{}``;
 * the info arrays of one step are views of one copy of the kernel's record (not
   C-contiguous), and all ``_key`` masks of one info dict are one shared array;
-  ``mujoco_warnings`` is always ``{}``;
-* divergence: a state non-finite or beyond ``DIVERGENCE_BOUND``, or a mass matrix that is
-  not positive definite at an RK4 stage (the scalar plant's arithmetic failure);
 * extra: ``set_state(q, qd, mask)`` (tests and diagnostics), ``full_info=False`` (skip the
   info dict);
-* supported: ``plant="analytic"``; ``action_mode="torque"`` (any task, any
+* supported: either plant (the consistent reading); ``action_mode="torque"`` (any task, any
   ``action_repeat``); ``action_mode="self_motion"`` with ``base_controller`` one of
   ``"smc_mdi1"``, ``"casif1"``, ``"casif2"``, ``reference_mode="clik"``, ``avoidance="none"``
   (:data:`BATCHED_SELF_MOTION`) and ``task="thesis"`` or ``"position"`` (the residual
@@ -49,23 +56,23 @@ Differences from ``SyncVectorEnv`` of single envs:
 "vector_entry_point"``) calls :func:`make_vector_env`, which resolves ``kwargs`` with
 :class:`~puma_gym.envs.config.EnvConfig` as ``gym.make`` does and returns
 
-* this env when ``plant="analytic"`` is asked for and the configuration is one it
-  implements (above; no ``render_mode``, the env checker off as registered,
-  ``max_episode_steps`` at or beyond the horizon, autoreset ``NEXT_STEP`` or
-  ``SAME_STEP``): ``gym.make``'s episodes to rounding (the differences above);
-* otherwise (the default MuJoCo plant, rendering, avoidance, other base controllers,
-  readings, a shorter ``max_episode_steps``, autoreset ``DISABLED``) a
-  ``gymnasium.vector.SyncVectorEnv`` of N ``gym.make(id, **kwargs)``: the same code path,
-  so the same episodes bit for bit and the same errors (tested in
-  ``tests/envs/test_make_vec.py``).
+* this env when the configuration is one it implements (above: either plant; no
+  ``render_mode``, the env checker off as registered, ``max_episode_steps`` at or beyond
+  the horizon, autoreset ``NEXT_STEP`` or ``SAME_STEP``): ``gym.make``'s episodes, bit
+  for bit on MuJoCo and to rounding on the analytic plant;
+* otherwise (rendering, avoidance, other base controllers, readings, a shorter
+  ``max_episode_steps``, autoreset ``DISABLED``) a ``gymnasium.vector.SyncVectorEnv`` of N
+  ``gym.make(id, **kwargs)``: the same code path, so the same episodes bit for bit and the
+  same errors (tested in ``tests/envs/test_make_vec.py``).
 
 ``vectorization_mode="sync"`` / ``"async"`` are gymnasium's own (single envs always).
 ``make_batched_env`` builds this env whatever the plant keyword says (``plant`` defaults to
 ``"analytic"`` here), for benchmarks and direct use.
 
 Cost: ``make bench`` (section "Vector env") rows ``batched env N=...`` in inner steps per
-second, beside the floor row ``compiled plant floor N=64`` (N bare compiled RK4 steps) and
-``SyncVectorEnv`` of single envs, all measured in the same run.
+second, beside the floor rows ``compiled plant floor N=64`` (N bare compiled RK4 steps) and
+``N bare mj_step`` (the MuJoCo rows' reference) and ``SyncVectorEnv`` of single envs, all
+measured in the same run.
 """
 
 from __future__ import annotations
@@ -118,8 +125,8 @@ _REC = REC_LAYOUT
 # plain-int offsets for the per-step Python code (IntEnum lookups cost ~0.2 us each)
 _REC_SLICES = {k: REC_LAYOUT.slice(k) for k in REC_LAYOUT.widths}
 _M_E, _M_D2, _M_D3 = (MEASURE_LAYOUT.offset[k] for k in ("E", "D2", "D3"))
-_R_CLEARANCE, _R_COST, _R_N_DONE, _R_REWARD, _R_CODE = (
-    REC_LAYOUT.offset[k] for k in ("CLEARANCE", "COST", "N_DONE", "REWARD", "CODE")
+_R_CLEARANCE, _R_COST, _R_N_DONE, _R_REWARD, _R_CODE, _R_MJ_WARN = (
+    REC_LAYOUT.offset[k] for k in ("CLEARANCE", "COST", "N_DONE", "REWARD", "CODE", "MJ_WARN")
 )
 
 
@@ -155,7 +162,7 @@ def _trajectory_table(trajectory: Trajectory, dt: float, task: str) -> tuple[Arr
 
 
 class BatchedPuma560AvoidEnv(VectorEnv):
-    """N ``Puma560Avoid-v0`` environments on the analytic plant, stepped as one batch.
+    """N ``Puma560Avoid-v0`` environments stepped as one compiled batch (either plant).
 
     Args:
         num_envs: N >= 1.
@@ -200,8 +207,6 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         else:
             kwargs.setdefault("plant", "analytic")
             cfg = EnvConfig.from_kwargs("BatchedPuma560AvoidEnv", **kwargs)
-        if cfg.plant != "analytic":
-            raise NotImplementedError("BatchedPuma560AvoidEnv runs the analytic plant only")
         if cfg.render_mode is not None:
             raise NotImplementedError("BatchedPuma560AvoidEnv does not render")
         if not cfg.reading.is_consistent:
@@ -263,6 +268,17 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
         self._kernel = BatchKernel(n, self._kernel_config(cfg))
+        # the MuJoCo plant: one MujocoPlant per env (its own mjModel, for the per-env
+        # mismatch), stepped by the kernel through its mjData (puma_gym.fast._mujoco)
+        self._plants: list[Any] = []
+        if cfg.plant == "mujoco":
+            for i in range(n):
+                plant = make_plant(
+                    "mujoco", dt=cfg.control_dt, payload=cfg.payload,
+                    tool_length=cfg.tool_length, reading=cfg.reading,
+                )
+                self._plants.append(plant)
+                self._kernel.attach_mujoco(i, plant)
         self._mask_keys: tuple[str, ...] | None = None
 
     def _kernel_config(self, cfg: EnvConfig) -> BatchConfig:
@@ -287,8 +303,11 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             raise NotImplementedError(f"unexpected observation layout {[k for k, _ in order]}")
         for key, sl in order:
             div[sl] = scales[key]
+        # the integration settings (substeps, friction switches) of the plant the single env
+        # builds; on MuJoCo each env then gets its own plant (attach_mujoco)
         plant = make_plant(
-            "analytic", dt=cfg.control_dt, payload=cfg.payload, tool_length=cfg.tool_length
+            cfg.plant, dt=cfg.control_dt, payload=cfg.payload, tool_length=cfg.tool_length,
+            reading=cfg.reading,
         )
         w = self.reward_weights
         return BatchConfig(
@@ -314,13 +333,17 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             divergence_bound=float(DIVERGENCE_BOUND),
             substeps=int(getattr(plant, "substeps", 1)),
             friction=bool(plant.friction),
-            wrist_friction=bool(getattr(getattr(plant, "model", None), "wrist_friction", False)),
+            wrist_friction=bool(
+                getattr(plant, "wrist_friction", False)
+                or getattr(getattr(plant, "model", None), "wrist_friction", False)
+            ),
             action_mode=self.action_mode,
             self_motion_scale=float(cfg.self_motion_scale),
             ramp=cfg.self_motion_hold == "first_order",
             stack=single.build_stack(cfg) if self.action_mode == "self_motion" else None,
             moving=cfg.moving_obstacle,
             angle_rate_bound=obs_mod.ANGLE_RATE_BOUND / obs_mod.ANGLE_ERROR_RATE_SCALE,
+            plant=cfg.plant,
         )
 
     # ------------------------------------------------------------------ properties
@@ -595,7 +618,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             "obstacle_centre": self._obstacle_now("CENTRE", self._centre),
             "obstacle_velocity": self._obstacle_now("VELOCITY", None),
             "obstacle_radius": self._radius.copy(),
-            "mujoco_warnings": {},
+            "mujoco_warnings": self._mujoco_warnings(rec),
             "inner_max_abs_tau": rec[:, sl["EX_TAU"]],
             "inner_max_abs_task_error": ex_err[:, :m],
             "inner_min_D2": ex_d[:, 0],
@@ -610,6 +633,24 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         for key in keys:
             info[key] = ones
         return info
+
+    def _mujoco_warnings(self, rec: Arr) -> dict[str, Any]:
+        """MuJoCo's warning counts since each env's reset, as ``SyncVectorEnv`` batches the
+        single env's dicts: ``{name: counts (N,), "_name": envs that have it}``; ``{}``
+        when no env has a warning (always on the analytic plant)."""
+        counts = rec[:, _R_MJ_WARN]
+        if not self._plants or not counts.any():
+            return {}
+        n = self.num_envs
+        out: dict[str, Any] = {}
+        for i in np.flatnonzero(counts):
+            for name, c in self._plants[i].warnings().items():
+                if name not in out:
+                    out[name] = np.zeros(n, dtype=np.int64)
+                    out["_" + name] = np.zeros(n, dtype=bool)
+                out[name][i] = c
+                out["_" + name][i] = True
+        return out
 
     def _obstacle_now(self, name: str, static: Arr | None) -> Arr:
         """(N, 3) obstacle centre (m) or velocity (m/s) now: the kernel's per-env values with
@@ -662,7 +703,7 @@ def make_batched_env(
     num_envs: int = 64, max_episode_steps: int | None = None, **kwargs: Any
 ) -> BatchedPuma560AvoidEnv:
     """``BatchedPuma560AvoidEnv(num_envs, **kwargs)`` (:func:`make_vector_env` returns it
-    for the analytic plant where it applies).
+    where it applies).
 
     ``gym.make_vec`` passes the spec's ``max_episode_steps`` (the default horizon): each env
     truncates at its horizon itself, so a limit at or beyond it changes nothing; a shorter
@@ -694,17 +735,18 @@ def make_vector_env(env_id: str, num_envs: int = 1, **kwargs: Any) -> VectorEnv:
     ``disable_env_checker``) plus ``autoreset_mode`` (default ``NEXT_STEP``) and
     ``full_info`` (default True; False only for the batched env). Returns
 
-    * :class:`BatchedPuma560AvoidEnv` (through :func:`make_batched_env`) when
-      ``plant="analytic"`` is asked for and the batch implements the configuration (no
-      ``render_mode``, the consistent reading, the supported self-motion stacks, the env
-      checker disabled as the ids register it, ``max_episode_steps`` at or beyond the
-      horizon, autoreset ``NEXT_STEP`` or ``SAME_STEP``): the episodes of ``gym.make``
-      to rounding (``tests/envs/test_batched.py``);
+    * :class:`BatchedPuma560AvoidEnv` (through :func:`make_batched_env`) when the batch
+      implements the configuration (either plant; no ``render_mode``, the consistent
+      reading, the supported self-motion stacks, the env checker disabled as the ids
+      register it, ``max_episode_steps`` at or beyond the horizon, autoreset ``NEXT_STEP``
+      or ``SAME_STEP``): the episodes of ``gym.make`` bit for bit on MuJoCo (the same
+      ``mj_step`` on the same inputs; tested) and to rounding on the analytic plant
+      (``tests/envs/test_batched.py``);
     * else ``gymnasium.vector.SyncVectorEnv`` over N ``gym.make(env_id, **kwargs)``: the
       same code path as ``gym.make``, so the same episodes bit for bit, every keyword
       (rendering, ``rgb_array_list``, a shorter ``max_episode_steps``) and the same errors
       (an unknown keyword names itself and ``env_id``). The default plant is MuJoCo, as
-      ``gym.make``'s.
+      ``gym.make``'s; ``vectorization_mode="sync"`` always gives this.
     """
     if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)):
         raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -718,7 +760,7 @@ def make_vector_env(env_id: str, num_envs: int = 1, **kwargs: Any) -> VectorEnv:
             cfg: EnvConfig | None = EnvConfig.from_kwargs("Puma560AvoidEnv", **kwargs)
         except (TypeError, ValueError):
             cfg = None  # gym.make below raises its own error (naming the id)
-        if cfg is not None and cfg.plant == "analytic":
+        if cfg is not None:
             try:
                 return make_batched_env(
                     int(num_envs),

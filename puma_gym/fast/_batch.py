@@ -1,10 +1,11 @@
-"""One compiled env step for N analytic-plant environments (``numba.prange`` over envs).
+"""One compiled env step for N environments (``numba.prange`` over envs), on either plant.
 
-Per env and inner step, the same sequence as ``Puma560AvoidEnv.step`` on the analytic
-plant: the command (torque mode: ``a * torque_limits``; self-motion mode: the fused control
-stack :func:`puma_gym.fast._stack.stack_step_packed` with the action as extra self-motion),
-clipping, the plant's RK4 (:func:`rk4`: the closed-form model of
-:func:`puma_gym.fast._ctrl.mass_and_bias`, solved by :func:`~puma_gym.fast._ctrl.mass_solve`),
+Per env and inner step, the same sequence as ``Puma560AvoidEnv.step``: the command (torque
+mode: ``a * torque_limits``; self-motion mode: the fused control stack
+:func:`puma_gym.fast._stack.stack_step_packed` with the action as extra self-motion),
+clipping, the plant step (analytic: :func:`rk4`, the closed-form model of
+:func:`puma_gym.fast._ctrl.mass_and_bias` solved by :func:`~puma_gym.fast._ctrl.mass_solve`;
+MuJoCo: :func:`puma_gym.fast._mujoco.mujoco_step`, ``mj_step`` on the env's own mjData),
 divergence, the measurement (:func:`puma_gym.fast.measure.measure_core`: task error, D2,
 D3; capsule clearances), the reward terms, the cost, the inner-step extrema and the
 collision / tracking terminations; after the inner steps, the averaged reward, the
@@ -24,6 +25,9 @@ Buffers (all named by a :class:`~puma_gym.fast.layout.Layout`; env i is row i):
   ``_stack.FF_LAYOUT``), the reference state ``rs`` (N, ``_ref.STATE``) and buffer
   ``buf`` (N, ``_ref.BUF``), ``sst`` (N, 2): [started, t_prev (s)]; ``theta`` (N, 6, W):
   the controller's adaptive state (CASIF: ``kernel_state`` rows, reset with the env);
+* MuJoCo plant: ``mj`` (N, ``_mujoco.MJ_LAYOUT``) int64 addresses of each env's mjData
+  buffers and ``mjf`` (N, ``_mujoco.FRICTION_SIZE``) its friction law (unused, zeros, on
+  the analytic plant);
 * out: ``rec`` (N, :data:`REC_LAYOUT`) and ``obs`` (N, obs).
 """
 
@@ -46,6 +50,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from puma_gym.fast import _stack
 from puma_gym.fast._ctrl import MP_SIZE, mass_and_bias, mass_solve
 from puma_gym.fast._kin import OK
+from puma_gym.fast._mujoco import mujoco_step, set_obstacle_centre, warning_count
 from puma_gym.fast._path import PATH_LAYOUT, path_position, path_velocity
 from puma_gym.fast._ref import RS
 from puma_gym.fast.layout import Layout
@@ -58,6 +63,8 @@ __all__ = [
 
 MODE_TORQUE = 0
 MODE_SELF_MOTION = 1
+PLANT_ANALYTIC = 0
+PLANT_MUJOCO = 1
 COLLISION, DIVERGED, TRACKING = 1, 2, 3  # termination codes (0: none)
 ERR_STACK = 100  # rec STATUS = ERR_STACK + the stack's status: the stack step failed
 ERR_RATE = 200  # rec STATUS = ERR_RATE + status: the task Jacobian of the error rate failed
@@ -67,6 +74,7 @@ ICFG_LAYOUT = Layout("ICfg", [
     ("RAMP", 1),  # self-motion hold "first_order": the action is ramped over the step
     ("K_LAST", 1),  # the last row of the trajectory tables
     ("MOVING", 1),  # moving obstacle: follow envp PATH, observe its velocity
+    ("PLANT", 1),  # PLANT_ANALYTIC (the closed-form RK4) or PLANT_MUJOCO (mj_step, _mujoco)
 ])
 CFG_LAYOUT = Layout("Cfg", [
     ("DT", 1), ("T_END", 1),  # control step (s); truncation at k dt >= T_END
@@ -94,6 +102,7 @@ REC_LAYOUT = Layout("Rec", [
     ("MEAS", MEASURE_LAYOUT.size),  # measurement of the current state
     ("CLEAR", 2), ("CLEARANCE", 1), ("POS_ERR", 1),
     ("STATUS", 1),  # 0, or ERR_STACK / ERR_RATE + a kernel status
+    ("MJ_WARN", 1),  # MuJoCo plant: the sum of mjData's warning counters since reset
 ])
 IC = ICFG_LAYOUT.at
 C = CFG_LAYOUT.at
@@ -267,7 +276,7 @@ def _reward_terms(icfg, cfg, rec, tau, terms):
 
 @njit(cache=True)
 def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev, z_prev,
-              envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+              envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
     """One env step of env i (see the module docstring)."""
     r = rec[i]
     for j in range(R.SIZE):
@@ -345,8 +354,11 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
                 break
             for j in range(6):
                 r[R.TAU + j] = tau[j]
-            ok = rk4(x, tau, dt / icfg[IC.SUBSTEPS], icfg[IC.SUBSTEPS],
-                     envp[i, E.PLANT:E.PLANT + MP_SIZE], new)
+            if icfg[IC.PLANT] == PLANT_MUJOCO:  # mj_step on env i's own mjData
+                ok = mujoco_step(mj[i], mjf[i], tau, cfg[C.DIV_BOUND], new)
+            else:
+                ok = rk4(x, tau, dt / icfg[IC.SUBSTEPS], icfg[IC.SUBSTEPS],
+                         envp[i, E.PLANT:E.PLANT + MP_SIZE], new)
             if ok:
                 bound = cfg[C.DIV_BOUND]
                 for j in range(12):
@@ -361,6 +373,8 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
             kk[i] += 1
             if icfg[IC.MOVING] != 0:
                 move_obstacle(envp[i], kk[i] * dt, ff[i], sm_mode)
+                if icfg[IC.PLANT] == PLANT_MUJOCO:  # the MuJoCo scene follows (mocap body)
+                    set_obstacle_centre(mj[i], envp[i, E.CENTRE:E.CENTRE + 3])
             last = rr == repeat - 1  # the last planned inner step: measure the rate too
             st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], last, r)
             fresh = last and st == OK
@@ -411,6 +425,8 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
         r[R.REWARD] = r[R.TERMS] + r[R.TERMS + 1] + r[R.TERMS + 2]
     r[R.CODE] = code
     r[R.N_DONE] = n_done
+    if icfg[IC.PLANT] == PLANT_MUJOCO:
+        r[R.MJ_WARN] = warning_count(mj[i])
     if not fresh:
         st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], True, r)
         if st != OK and r[R.STATUS] == 0.0:
@@ -428,22 +444,22 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
 
 @njit(cache=True, parallel=True)
 def batch_step(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev, z_prev,
-               envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+               envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
     """One env step of every env (``skip[i]``: env i was reset for this step and only
     reports its observation); see the module docstring for the buffers."""
     for i in prange(state.shape[0]):
         _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
-                  z_prev, envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
+                  z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
 
 
 @njit(cache=True)
 def batch_step_serial(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
-                      z_prev, envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+                      z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
     """:func:`batch_step` on the calling thread (small N: a parallel region's fork and
     join cost more than the envs' work, and far more on a machine shared with other jobs)."""
     for i in range(state.shape[0]):
         _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
-                  z_prev, envp, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
+                  z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
 
 
 PARALLEL_MIN_ENVS = 16

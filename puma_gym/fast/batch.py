@@ -1,7 +1,9 @@
 """Python side of the compiled N-env step (:mod:`puma_gym.fast._batch`): :class:`BatchKernel`.
 
 ``BatchKernel`` owns the per-env buffers (state, clock, scenario, control-stack packs) and
-steps all N environments of the analytic plant with one compiled call. It knows nothing of
+steps all N environments with one compiled call, on the analytic plant or on MuJoCo (each
+env's ``MujocoPlant``, attached with :meth:`BatchKernel.attach_mujoco`, stepped by
+``mj_step`` from the kernel). It knows nothing of
 Gymnasium: the env classes validate their arguments, draw the scenarios, build the info
 dicts and hand the kernel plain numbers. :class:`puma_gym.envs.batched.BatchedPuma560AvoidEnv`
 runs on it (N >= 1); the single env is N = 1 of the same kernel.
@@ -29,6 +31,7 @@ from numpy.typing import NDArray
 from puma_gym.fast import _batch, _ref, _stack
 from puma_gym.fast._batch import CFG_LAYOUT, ENV_LAYOUT, ICFG_LAYOUT, REC_LAYOUT
 from puma_gym.fast._kin import TASK_IDS, TASK_M
+from puma_gym.fast._mujoco import FRICTION_SIZE, MJ_LAYOUT, mujoco_row, quiet_mujoco_warnings
 from puma_gym.fast._path import pack_path
 
 __all__ = ["BatchConfig", "BatchKernel", "BatchKernelError", "ENV_LAYOUT", "REC_LAYOUT"]
@@ -75,6 +78,7 @@ class BatchConfig:
     ramp: bool = False
     stack: Any = None
     moving: bool = False  # moving obstacle: paths per env, velocity observed after the centre
+    plant: str = "analytic"  # or "mujoco": each env's MujocoPlant, attached by attach_mujoco
     angle_rate_bound: float = np.inf  # saturation of the observed Euler-angle error rates
     # (scaled, as the observation: observation.ANGLE_RATE_BOUND / ANGLE_ERROR_RATE_SCALE)
 
@@ -91,7 +95,7 @@ class BatchKernelError(RuntimeError):
 
 
 class BatchKernel:
-    """Buffers and compiled step of N analytic-plant envs (see the module docstring)."""
+    """Buffers and compiled step of N envs (see the module docstring)."""
 
     def __init__(self, n: int, config: BatchConfig) -> None:
         n = int(n)
@@ -116,6 +120,10 @@ class BatchKernel:
         ic[at.RAMP] = 1 if (sm and cfg.ramp) else 0
         ic[at.K_LAST] = cfg.xd_tab.shape[0] - 1
         ic[at.MOVING] = 1 if cfg.moving else 0
+        if cfg.plant not in ("analytic", "mujoco"):
+            raise ValueError(f"plant must be 'analytic' or 'mujoco', got {cfg.plant!r}")
+        mujoco_plant = cfg.plant == "mujoco"
+        ic[at.PLANT] = _batch.PLANT_MUJOCO if mujoco_plant else _batch.PLANT_ANALYTIC
         fc = CFG_LAYOUT.zeros()
         c = CFG_LAYOUT.at
         fc[c.DT] = cfg.control_dt
@@ -149,6 +157,11 @@ class BatchKernel:
         self.tau_prev = np.zeros((n, 6))
         self.z_prev = np.zeros((n, 6))
         self.envp = np.zeros((n, ENV_LAYOUT.size))
+        # MuJoCo plant: each env's mjData addresses and friction (attach_mujoco); a row of
+        # zeros would be a null pointer, so step() refuses until every env is attached
+        self.mj = np.zeros((n, MJ_LAYOUT.size), dtype=np.int64)
+        self.mjf = np.zeros((n, FRICTION_SIZE))
+        self._plants: list[Any] = [None] * n if mujoco_plant else []
         self.rec = np.zeros((n, REC_LAYOUT.size))
         self.obs = np.zeros((n, self.div.size))
         # the controller's adaptive state per env (CASIF's kernel_state; else unused)
@@ -269,14 +282,34 @@ class BatchKernel:
             1.0 if cfg.wrist_friction else 0.0, plant_payload, cfg.tool_length,
             0.0,  # load6: the batched env runs the consistent reading only
         )
+        plant = self._plants[i] if self._plants else None
+        if plant is not None:  # the MuJoCo plant's model, as the single env's reset does
+            plant.set_mismatch(mass_scale=mass_scale, friction_scale=friction_scale)
+            plant.payload = plant_payload
+            plant.set_obstacle(centre, radius)
+            self.mjf[i] = mujoco_row(plant)[1]
         if self._stack_template is not None and self.icfg[ICFG_LAYOUT.at.MODE] != 0:
             self._load_stack(i, np.array(centre, dtype=np.float64), float(radius), float(payload))
+
+    def attach_mujoco(self, i: int, plant: Any) -> None:
+        """Step env i on ``plant`` (a :class:`~puma_gym.plant.mujoco_plant.MujocoPlant`
+        owned by the caller; ``plant="mujoco"`` configs): its addresses and its current
+        friction (call again after ``plant.set_mismatch``). The state is the plant's."""
+        if not self._plants:
+            raise RuntimeError("attach_mujoco needs a BatchConfig with plant='mujoco'")
+        self.mj[i], self.mjf[i] = mujoco_row(plant)
+        self._plants[i] = plant  # keeps the mjData (whose addresses the row holds) alive
+        self.state[i, :6] = plant.data.qpos
+        self.state[i, 6:] = plant.data.qvel
 
     def reset_envs(self, idx: Sequence[int] | NDArray[np.intp]) -> None:
         """Put envs ``idx`` at the start state (q0 at rest, clock 0; their stacks were
         reset by :meth:`set_scenario`)."""
         self.state[idx, :6] = self.q0
         self.state[idx, 6:] = 0.0
+        if self._plants:  # the mjData too: clock, warnings, applied forces, state
+            for i in np.atleast_1d(np.arange(self.n)[idx]):
+                self._plants[i].reset(self.q0, np.zeros(6))
         self.k[idx] = 0
         self.tau_prev[idx] = 0.0
         self.z_prev[idx] = 0.0
@@ -285,6 +318,9 @@ class BatchKernel:
         """Joint state (N, 6) q (rad), qd (rad/s) of the envs in ``sel`` (clock kept)."""
         self.state[sel, :6] = q[sel]
         self.state[sel, 6:] = qd[sel]
+        for i in np.flatnonzero(sel) if self._plants else ():
+            self._plants[i].data.qpos[:] = q[i]
+            self._plants[i].data.qvel[:] = qd[i]
         self.observe(sel)
 
     def observe(self, sel: NDArray[np.bool_]) -> None:
@@ -303,12 +339,19 @@ class BatchKernel:
         (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`."""
         if skip is None:
             skip = self._no_skip
-        self._step_fn(
+        args = (
             self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, skip,
-            self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.ii, self.ff,
-            self.rs, self.buf, self.sst, self.tb, self.tc, self.tse, self._theta,
-            self.rec, self.obs,
+            self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.mj, self.mjf,
+            self.ii, self.ff, self.rs, self.buf, self.sst, self.tb, self.tc, self.tse,
+            self._theta, self.rec, self.obs,
         )
+        if self._plants:
+            if any(p is None for p in self._plants):
+                raise RuntimeError("BatchKernel.step: attach_mujoco() every env first")
+            with quiet_mujoco_warnings(self._step_fn is _batch.batch_step):
+                self._step_fn(*args)
+        else:
+            self._step_fn(*args)
         self._check()
 
     def _check(self) -> None:

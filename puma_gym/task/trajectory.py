@@ -653,7 +653,7 @@ class Trajectory:
         binom = np.array([[math.comb(i, m) for i in range(6)] for m in range(6)], float)
         x = np.maximum(np.abs(self._start[0]), np.abs(self._end[0]))
         v = np.zeros(6)
-        for b, e, coef in zip(self._breaks, ends, self._coef):
+        for b, e, coef in zip(self._breaks, ends, self._coef, strict=True):
             h = (e - b) / n
             s0 = h * np.arange(n)  # interval starts on this piece
             # shift[j, m, i] = C(i, m) s0_j^(i - m) for i >= m: Taylor coefficients at s0_j

@@ -347,7 +347,9 @@ def test_reset_seeds_options_and_mask() -> None:
 
 def test_unsupported_configurations_raise() -> None:
     with pytest.raises(NotImplementedError):
-        BatchedPuma560AvoidEnv(2, plant="mujoco")
+        BatchedPuma560AvoidEnv(2, plant="mujoco", render_mode="rgb_array")
+    with pytest.raises(NotImplementedError):
+        BatchedPuma560AvoidEnv(2, plant="mujoco", reading="thesis")
     with pytest.raises(ValueError, match="unknown keyword"):
         BatchedPuma560AvoidEnv(2, not_a_kwarg=1)
 

@@ -2,8 +2,8 @@
 
 The registered vector entry point (``puma_gym.envs.batched.make_vector_env``) returns a
 ``SyncVectorEnv`` of ``gym.make`` envs (the same code path: compared bit for bit) unless
-``plant="analytic"`` is asked for in a configuration the compiled batch implements; then
-it returns ``BatchedPuma560AvoidEnv``, compared to rounding with the tolerance of
+the compiled batch implements the configuration; then it returns
+``BatchedPuma560AvoidEnv``: bit for bit on MuJoCo, and on the analytic plant to rounding with the tolerance of
 ``tests/envs/test_batched.py`` (``RTOL = 1e-9``, ``ATOL = 1e-10``): the batch evaluates the
 same closed forms with other associations of the floating-point sums (~1e-16 relative per
 operation), the observation's scaling by 1e-3 m turns that into ~1e-13, and 50 steps do
@@ -66,12 +66,14 @@ def vector_rollout(venv: Any, seeds: list[int], actions: np.ndarray) -> list:
     return rows
 
 
-def compare(env_id: str, n_steps: int, exact: bool, **kw: Any) -> Any:
-    """make_vec(env_id, num_envs=2, **kw) vs gym.make(env_id, **kw) on seeds 3, 4 with
-    seeded random actions; returns the vector env's type."""
+def compare(env_id: str, n_steps: int, exact: bool, mode: str | None = None, **kw: Any) -> Any:
+    """make_vec(env_id, num_envs=2, **kw) (``mode``: its ``vectorization_mode``) vs
+    gym.make(env_id, **kw) on seeds 3, 4 with seeded random actions; returns the vector
+    env's type."""
     rng = np.random.default_rng(0)
     actions = (0.05 * rng.standard_normal((n_steps, 2, 6))).astype(np.float32)
-    venv = gym.make_vec(env_id, num_envs=2, **kw)
+    extra = {} if mode is None else {"vectorization_mode": mode}
+    venv = gym.make_vec(env_id, num_envs=2, **extra, **kw)
     kind = type(venv)
     got = vector_rollout(venv, [3, 4], actions)
     want = single_rollouts(env_id, [3, 4], actions, **kw)
@@ -90,8 +92,11 @@ def compare(env_id: str, n_steps: int, exact: bool, **kw: Any) -> Any:
 # ------------------------------------------------------------------ both plants
 @pytest.mark.parametrize("env_id", [TORQUE, SM])
 def test_default_plant_is_mujoco_and_bitwise_equal_to_make(env_id: str) -> None:
-    """No plant keyword: MuJoCo, as gym.make (the old entry point ran the analytic plant)."""
+    """No plant keyword: MuJoCo, as gym.make (the old entry point ran the analytic plant),
+    in the compiled batch (mj_step from the kernel): the same episodes bit for bit."""
     kind = compare(env_id, 50, exact=True, trajectory=SHORT, mismatch=0.1)
+    assert kind is BatchedPuma560AvoidEnv
+    kind = compare(env_id, 50, exact=True, mode="sync", trajectory=SHORT, mismatch=0.1)
     assert kind is gym.vector.SyncVectorEnv
 
 
@@ -121,14 +126,16 @@ def test_shorter_episode_limit_and_autoreset_modes() -> None:
         truncs = [venv.step(np.zeros((2, 6)))[3].tolist() for _ in range(3)]
         assert truncs == [[False, False], [False, False], [True, True]]
     same = AutoresetMode.SAME_STEP
-    for plant, kind in (("analytic", BatchedPuma560AvoidEnv), ("mujoco", gym.vector.SyncVectorEnv)):
+    for plant, kind in (("analytic", BatchedPuma560AvoidEnv), ("mujoco", BatchedPuma560AvoidEnv)):
         venv = gym.make_vec(SM, num_envs=2, trajectory=SHORT, plant=plant, autoreset_mode=same)
         assert type(venv) is kind and venv.metadata["autoreset_mode"] is same
     venv = gym.make_vec(TORQUE, num_envs=2, trajectory=SHORT, plant="analytic",
                         autoreset_mode=AutoresetMode.DISABLED)
     assert type(venv) is gym.vector.SyncVectorEnv
-    with pytest.raises(ValueError, match="full_info"):
-        gym.make_vec(TORQUE, num_envs=2, trajectory=SHORT, full_info=False)
+    with pytest.raises(ValueError, match="full_info"):  # single envs always give the info
+        gym.make_vec(TORQUE, num_envs=2, trajectory=SHORT, full_info=False,
+                     render_mode="rgb_array")
+    assert gym.make_vec(TORQUE, num_envs=2, trajectory=SHORT, full_info=False).full_info is False
     assert gym.make_vec(TORQUE, num_envs=2, trajectory=SHORT, plant="analytic",
                         full_info=False).full_info is False
 
