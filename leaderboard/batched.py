@@ -173,6 +173,7 @@ class _AnyStackBatch:
     @staticmethod
     def make(n: int, cfg: Any) -> Any:
         from puma_gym.envs.batched import BatchedPuma560AvoidEnv
+        from puma_gym.envs.compiled import kernel_config
         from puma_gym.envs.scenario import ScenarioSampler
         from puma_gym.fast.batch import BatchKernel
 
@@ -184,7 +185,7 @@ class _AnyStackBatch:
             return env
         env.config = cfg
         env._scenario = ScenarioSampler(cfg)
-        env._kernel = BatchKernel(n, env._kernel_config(cfg))
+        env._kernel = BatchKernel(n, kernel_config(cfg))
         return env
 
 

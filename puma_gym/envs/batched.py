@@ -79,7 +79,6 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping, Sequence
-from functools import lru_cache
 from typing import Any
 
 import gymnasium as gym
@@ -88,21 +87,27 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
-from puma_gym.envs import observation as obs_mod
-from puma_gym.envs import puma560_avoid as single
+from puma_gym.envs.compiled import (
+    BATCHED_SELF_MOTION,
+    kernel_config,
+    trajectory_table,
+    unsupported,
+)
 from puma_gym.envs.config import EnvConfig
-from puma_gym.envs.observation import TASK_INDEX, ObservationLayout, env_spaces, error_scales
+from puma_gym.envs.measure import COST_MARGIN
+from puma_gym.envs.observation import ObservationLayout, env_spaces
 from puma_gym.envs.scenario import ScenarioSampler
 from puma_gym.fast._batch import COLLISION, DIVERGED, TRACKING
-from puma_gym.fast.batch import ENV_LAYOUT, REC_LAYOUT, BatchConfig, BatchKernel, BatchKernelError
+from puma_gym.fast.batch import ENV_LAYOUT, REC_LAYOUT, BatchKernel, BatchKernelError
 from puma_gym.fast.measure import MEASURE_LAYOUT
 from puma_gym.plant import make_plant
 from puma_gym.plant.base import Plant
-from puma_gym.robot.kinematics import EulerSingularityError
-from puma_gym.robot.params import LINK_CAPSULE_RADIUS, TORQUE_LIMITS
-from puma_gym.task.trajectory import Trajectory
+from puma_gym.robot.kinematics import EulerSingularityError, task_dim
+from puma_gym.robot.params import TORQUE_LIMITS
 
-__all__ = ["BatchedPuma560AvoidEnv", "make_batched_env", "make_vector_env"]  # BatchedSB3VecEnv: batched_sb3
+__all__ = [
+    "BATCHED_SELF_MOTION", "BatchedPuma560AvoidEnv", "make_batched_env", "make_vector_env",
+]  # BatchedSB3VecEnv: batched_sb3
 
 Arr = NDArray[np.float64]
 
@@ -112,14 +117,6 @@ _TERMINATIONS = np.array([None, None, None, None], dtype=object)
 _TERMINATIONS[[COLLISION, DIVERGED, TRACKING]] = ["collision", "diverged", "tracking"]
 DIVERGENCE_BOUND = Plant.DIVERGENCE_BOUND
 """Joint states (rad, rad/s) at or beyond this magnitude count as divergence (as the plants)."""
-BATCHED_SELF_MOTION: dict[str, tuple[str, ...]] = {
-    "base_controller": ("smc_mdi1", "casif1", "casif2"),
-    "reference_mode": ("clik",),
-    "avoidance": ("none",),
-}
-"""The self-motion configurations the batched env implements (the single capability check:
-its constructor raises NotImplementedError otherwise, and :func:`make_vector_env` then
-falls back to single envs)."""
 _M = MEASURE_LAYOUT.at
 _REC = REC_LAYOUT
 # plain-int offsets for the per-step Python code (IntEnum lookups cost ~0.2 us each)
@@ -128,37 +125,6 @@ _M_E, _M_D2, _M_D3 = (MEASURE_LAYOUT.offset[k] for k in ("E", "D2", "D3"))
 _R_CLEARANCE, _R_COST, _R_N_DONE, _R_REWARD, _R_CODE, _R_MJ_WARN = (
     REC_LAYOUT.offset[k] for k in ("CLEARANCE", "COST", "N_DONE", "REWARD", "CODE", "MJ_WARN")
 )
-
-
-@lru_cache(maxsize=8)
-def _trajectory_table(trajectory: Trajectory, dt: float, task: str) -> tuple[Arr, Arr, Arr, int]:
-    """(X_d, Xd_dot, Xdd_d) of ``task`` at t = k dt for k = 0..k_end (rows k), and k_end,
-    the first step index with ``k dt >= duration - dt / 2`` (the truncation step)."""
-    t_end = trajectory.duration - 0.5 * dt
-    k_end = max(int(t_end / dt) - 2, 0)
-    while k_end * dt < t_end:
-        k_end += 1
-    idx = TASK_INDEX[task]
-    try:  # the single env measures with the same compiled sampler: the same bits here
-        from puma_gym.fast.measure import sample_grid
-    except ImportError:  # no numba: the single env samples with numpy too
-        grid = None
-    else:
-        grid = sample_grid(trajectory, dt, k_end + 1)  # None unless a plain Trajectory
-    if grid is not None:
-        ix = np.asarray(idx)
-        out = tuple(np.ascontiguousarray(grid[:, off + ix]) for off in (0, 6, 12))
-    else:
-        xs, vs, acs = [], [], []
-        for k in range(k_end + 1):
-            x, v, a = trajectory.sample(k * dt)
-            xs.append(x[idx])
-            vs.append(v[idx])
-            acs.append(a[idx])
-        out = tuple(np.ascontiguousarray(np.array(z)) for z in (xs, vs, acs))
-    for a in out:
-        a.setflags(write=False)
-    return out[0], out[1], out[2], k_end
 
 
 class BatchedPuma560AvoidEnv(VectorEnv):
@@ -207,25 +173,11 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         else:
             kwargs.setdefault("plant", "analytic")
             cfg = EnvConfig.from_kwargs("BatchedPuma560AvoidEnv", **kwargs)
-        if cfg.render_mode is not None:
-            raise NotImplementedError("BatchedPuma560AvoidEnv does not render")
-        if not cfg.reading.is_consistent:
-            raise NotImplementedError(
-                f"BatchedPuma560AvoidEnv runs the consistent reading only, got {cfg.reading.name!r}"
-            )
+        why = unsupported(cfg)
+        if why is not None:
+            raise NotImplementedError(f"BatchedPuma560AvoidEnv: {why}")
         self.config = cfg
         self._scenario = ScenarioSampler(cfg)
-        if cfg.action_mode == "self_motion":
-            if cfg.task not in ("thesis", "position"):
-                raise NotImplementedError(
-                    f"self_motion mode is batched for task 'thesis' or 'position', got {cfg.task!r}"
-                )
-            for name, want in BATCHED_SELF_MOTION.items():
-                got = getattr(cfg, name)
-                if got not in want:
-                    raise NotImplementedError(
-                        f"self_motion mode is batched for {name} in {want} only, got {got!r}"
-                    )
         self.kwargs = dict(kwargs)
         n = self.num_envs = int(num_envs)
         self.autoreset_mode = mode
@@ -237,7 +189,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
 
         # ---- configuration
         self.task = cfg.task
-        self.m = single.task_dim(self.task)
+        self.m = task_dim(self.task)
         self.tool_length = cfg.tool_length
         self.action_mode = cfg.action_mode
         self.dt = cfg.control_dt
@@ -249,7 +201,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self.observation_layout = ObservationLayout(self.m, self.moving_obstacle)
         self._q0 = np.array(cfg.q0, dtype=np.float64)
         self._t_end = self.duration - 0.5 * self.dt
-        self._xd_tab, self._xdd_tab, self._xddd_tab, self._k_end = _trajectory_table(
+        self._xd_tab, self._xdd_tab, self._xddd_tab, self._k_end = trajectory_table(
             self.trajectory, self.dt, self.task
         )
         # ---- spaces (those of the single env)
@@ -267,7 +219,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._radius = np.full(n, float(cfg.obstacle_radius))
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
-        self._kernel = BatchKernel(n, self._kernel_config(cfg))
+        self._kernel = BatchKernel(n, kernel_config(cfg))
         # the MuJoCo plant: one MujocoPlant per env (its own mjModel, for the per-env
         # mismatch), stepped by the kernel through its mjData (puma_gym.fast._mujoco)
         self._plants: list[Any] = []
@@ -280,71 +232,6 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 self._plants.append(plant)
                 self._kernel.attach_mujoco(i, plant)
         self._mask_keys: tuple[str, ...] | None = None
-
-    def _kernel_config(self, cfg: EnvConfig) -> BatchConfig:
-        """The compiled step's configuration, read from the validated ``cfg`` (the plant's
-        integration settings from the analytic plant the single env builds for it)."""
-        layout = self.observation_layout
-        m = self.m
-        err, rate = error_scales(self.task)
-        desired = np.array([obs_mod.POSITION_SCALE] * 3 + [obs_mod.ANGLE_SCALE] * (m - 3))
-        scales: dict[str, Any] = {
-            "q": obs_mod.Q_SCALE, "qd": obs_mod.QD_SCALE, "task_error": err,
-            "task_error_rate": rate, "task_desired": desired,
-            "obstacle_centre": obs_mod.POSITION_SCALE,
-            **({"obstacle_velocity": obs_mod.VELOCITY_SCALE} if cfg.moving_obstacle else {}),
-            "distances": obs_mod.DISTANCE_SCALE,
-            "clearance": obs_mod.DISTANCE_SCALE, "phase": self.duration,
-            "payload": obs_mod.PAYLOAD_SCALE,
-        }
-        div = np.empty(layout.size)
-        order = list(layout.slices().items())
-        if [k for k, _ in order] != list(scales):  # the kernel writes the blocks in this order
-            raise NotImplementedError(f"unexpected observation layout {[k for k, _ in order]}")
-        for key, sl in order:
-            div[sl] = scales[key]
-        # the integration settings (substeps, friction switches) of the plant the single env
-        # builds; on MuJoCo each env then gets its own plant (attach_mujoco)
-        plant = make_plant(
-            cfg.plant, dt=cfg.control_dt, payload=cfg.payload, tool_length=cfg.tool_length,
-            reading=cfg.reading,
-        )
-        w = self.reward_weights
-        return BatchConfig(
-            task=self.task,
-            tool_length=float(self.tool_length),
-            control_dt=float(self.dt),
-            action_repeat=int(self.action_repeat),
-            t_end=float(self._t_end),
-            xd_tab=self._xd_tab,
-            xdd_tab=self._xdd_tab,
-            obs_divisor=div,
-            reward_weights=(float(w["tracking"]), float(w["effort"]), float(w["clearance"])),
-            torque_limits=_TL,
-            capsule_radii=(float(LINK_CAPSULE_RADIUS[2]), float(LINK_CAPSULE_RADIUS[3])),
-            q0=self._q0,
-            pos_error_scale=obs_mod.POS_ERROR_SCALE,
-            angle_error_scale=obs_mod.ANGLE_ERROR_SCALE,
-            clearance_margin=float(cfg.clearance_margin),
-            cost_margin=single.COST_MARGIN,
-            max_position_error=single.MAX_POSITION_ERROR,
-            max_angle_error=single.MAX_ANGLE_ERROR,
-            divergence_penalty=single.DIVERGENCE_PENALTY,
-            divergence_bound=float(DIVERGENCE_BOUND),
-            substeps=int(getattr(plant, "substeps", 1)),
-            friction=bool(plant.friction),
-            wrist_friction=bool(
-                getattr(plant, "wrist_friction", False)
-                or getattr(getattr(plant, "model", None), "wrist_friction", False)
-            ),
-            action_mode=self.action_mode,
-            self_motion_scale=float(cfg.self_motion_scale),
-            ramp=cfg.self_motion_hold == "first_order",
-            stack=single.build_stack(cfg) if self.action_mode == "self_motion" else None,
-            moving=cfg.moving_obstacle,
-            angle_rate_bound=obs_mod.ANGLE_RATE_BOUND / obs_mod.ANGLE_ERROR_RATE_SCALE,
-            plant=cfg.plant,
-        )
 
     # ------------------------------------------------------------------ properties
     @property
@@ -560,7 +447,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         rec[:, at.EX_D] = meas[:, _M.D2]
         rec[:, at.EX_D + 1] = meas[:, _M.D3]
         rec[:, at.EX_D + 2] = rec[:, at.CLEARANCE]
-        rec[:, at.COST] = rec[:, at.CLEARANCE] < single.COST_MARGIN
+        rec[:, at.COST] = rec[:, at.CLEARANCE] < COST_MARGIN
         n = self.num_envs
         return self._info(rec, np.zeros(n, dtype=np.int8), np.zeros(n, dtype=bool))
 

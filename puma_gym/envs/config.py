@@ -355,6 +355,16 @@ class EnvConfig:
         "",
         f"None, or 1 to {sc.POOL_MAX_SIZE} dicts",
     )
+    step_kernel: bool = _kw(
+        True,
+        "run each env.step as one compiled call (mj_step, control stack, measurement, "
+        "reward in one numba kernel) on the MuJoCo plant where the kernel implements the "
+        "configuration (puma_gym.envs.compiled.unsupported); False: the Python step loop "
+        "around the same compiled pieces (the reference the tests compare it with; the "
+        "same episodes bit for bit)",
+        allowed="True, False",
+        shown="True",
+    )
     # ---- derived at construction (not arguments)
     q0: NDArray[np.float64] = field(init=False, repr=False)
     reachability: ReachabilityReport = field(init=False, repr=False)
@@ -480,6 +490,9 @@ class EnvConfig:
         if not isinstance(self.moving_obstacle, (bool, np.bool_)):
             raise ValueError(f"moving_obstacle must be True or False, got {self.moving_obstacle!r}")
         put("moving_obstacle", bool(self.moving_obstacle))
+        if not isinstance(self.step_kernel, (bool, np.bool_)):
+            raise ValueError(f"step_kernel must be True or False, got {self.step_kernel!r}")
+        put("step_kernel", bool(self.step_kernel))
         # ---- the scenario pool (after everything its entries are checked against)
         put("scenario_pool", sc.check_scenario_pool(self.scenario_pool, self))
 

@@ -39,10 +39,22 @@ __all__ = [
     "update_extrema",
     "step_info",
     "CLEARANCE_MARGIN",
+    "COST_MARGIN",
+    "MAX_POSITION_ERROR",
+    "MAX_ANGLE_ERROR",
+    "DIVERGENCE_PENALTY",
 ]
 
 CLEARANCE_MARGIN = 0.10
 """Clearance (m) below which the clearance reward term becomes negative."""
+COST_MARGIN = 0.05
+"""Clearance (m) below which ``info["cost"]`` is 1 (a safety-gymnasium style cost)."""
+MAX_POSITION_ERROR = 0.05
+"""Tracking bound (m): a position error beyond it terminates the episode."""
+MAX_ANGLE_ERROR = 0.5
+"""Tracking bound (rad): an orientation error beyond it terminates the episode."""
+DIVERGENCE_PENALTY = 100.0
+"""Tracking-term penalty (times ``w_tracking``) of a step that ends in divergence."""
 
 
 @dataclass(slots=True)

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from puma_gym.envs import scenario as _scenario_module
+from puma_gym.envs.compiled import build_stack, kernel_config, unsupported
 from puma_gym.envs.config import (
     ACTION_MODES,
     CONTROLLERS,
@@ -32,6 +33,10 @@ from puma_gym.envs.config import (
     thesis_payload,
 )
 from puma_gym.envs.measure import (
+    COST_MARGIN,
+    DIVERGENCE_PENALTY,
+    MAX_ANGLE_ERROR,
+    MAX_POSITION_ERROR,
     Measurement,
     extrema_of,
     make_fast_measure,
@@ -57,9 +62,11 @@ from puma_gym.envs.scenario import (
     obstacle_placement_problem,
     start_configuration,
 )
+from puma_gym.fast.batch import REC_LAYOUT, BatchKernel, BatchKernelError
+from puma_gym.fast.measure import MEASURE_LAYOUT
 from puma_gym.plant import make_plant
 from puma_gym.plant.base import Plant, PlantDiverged
-from puma_gym.robot.kinematics import task_dim
+from puma_gym.robot.kinematics import EulerSingularityError, task_dim
 from puma_gym.robot.params import TORQUE_LIMITS
 from puma_gym.task.obstacle import MovingObstacle, Obstacle
 
@@ -81,16 +88,25 @@ __all__ = [
     "thesis_payload",
 ]
 
-COST_MARGIN = 0.05
-"""Clearance (m) below which ``info["cost"]`` is 1 (a safety-gymnasium style cost)."""
-MAX_POSITION_ERROR = 0.05
-"""Tracking bound (m): a position error beyond it terminates the episode."""
-MAX_ANGLE_ERROR = 0.5
-"""Tracking bound (rad): an orientation error beyond it terminates the episode."""
-DIVERGENCE_PENALTY = 100.0
-"""Tracking-term penalty (times ``w_tracking``) of a step that ends in divergence."""
 HUMAN_RENDER_FPS = 50.0
 """Frames per second of simulated time shown by ``render_mode="human"``."""
+
+
+# the kernel's record and measurement offsets as plain ints (_step_compiled reads ~30 of
+# them per step; an IntEnum attribute costs ~0.2 us, a dict lookup at import nothing)
+_RO, _MO = REC_LAYOUT.offset, MEASURE_LAYOUT.offset
+_R_N_DONE, _R_CODE, _R_MEAS, _R_CLEAR, _R_CLEARANCE, _R_TERMS = (
+    _RO[k] for k in ("N_DONE", "CODE", "MEAS", "CLEAR", "CLEARANCE", "TERMS")
+)
+_R_TAU, _R_TAU_CMD, _R_COST, _R_SELF_MOTION, _R_REWARD = (
+    _RO[k] for k in ("TAU", "TAU_CMD", "COST", "SELF_MOTION", "REWARD")
+)
+_R_EX_TAU, _R_EX_ERR, _R_EX_D, _R_EX_DTAU = (_RO[k] for k in ("EX_TAU", "EX_ERR", "EX_D", "EX_DTAU"))
+_M_X_D, _M_XD_DOT, _M_E, _M_E_RATE, _M_D2, _M_D3 = (
+    _MO[k] for k in ("X_D", "XD_DOT", "E", "E_RATE", "D2", "D3")
+)
+_MEAS_SIZE = MEASURE_LAYOUT.size
+_TERM_NAMES = ("tracking", "effort", "clearance")  # the kernel's TERMS order
 
 
 class Puma560AvoidEnv(gym.Env):
@@ -353,6 +369,15 @@ class Puma560AvoidEnv(gym.Env):
         self._stack: Any = None
         if self.action_mode == "self_motion":
             self._stack = build_stack(cfg)
+        # ---- one compiled call per env.step on MuJoCo: N = 1 of the batched env's kernel
+        # (mj_step, stack, measurement, reward, extrema in numba; the plant's mjData is
+        # stepped in place, so rendering and plant.q see every step)
+        self._kernel: Any = None
+        if cfg.step_kernel and self.plant_name == "mujoco" and unsupported(cfg, rendering=True) is None:
+            self._kernel = BatchKernel(1, kernel_config(cfg, self._stack))
+            self._kernel.attach_mujoco(0, self._plant)
+            self._kernel_action = np.zeros((1, 6))
+            self._term_of_code = (None, "collision", "diverged", "tracking")
 
         # ---- per-episode state
         self.obstacle = Obstacle(self.nominal_obstacle_centre, self.obstacle_radius)
@@ -404,6 +429,12 @@ class Puma560AvoidEnv(gym.Env):
             if sc.path is not None:  # (the avoidance may still hold the last episode's centre)
                 self._stack.move_obstacle(self.obstacle.centre)
             self._stack.reset(self._q0)
+        if self._kernel is not None:  # the kernel's episode: scenario, stack packs, clock
+            self._kernel.set_scenario(
+                0, centre, radius, payload, mismatch["mass"], mismatch["friction"],
+                plant.payload, sc.path,
+            )  # fmt: skip
+            self._kernel.reset_envs([0])
         self._t = 0.0
         self._tau_prev = np.zeros(6)
         self._z_prev = np.zeros(6)
@@ -458,6 +489,8 @@ class Puma560AvoidEnv(gym.Env):
                 "Puma560AvoidEnv: call reset() before step() (and after an episode ends)"
             )
         a, clipped = self._check_action(action)
+        if self._kernel is not None:
+            return self._step_compiled(a, clipped)
         plant, stack = self._plant, self._stack
         dt = self.control_dt
         t_end = self.trajectory.duration - 0.5 * dt
@@ -582,6 +615,71 @@ class Puma560AvoidEnv(gym.Env):
         if self.render_mode == "human":
             self._render_human_throttled()
         return self._observation(measure), reward, terminated, truncated, info
+
+    def _step_compiled(
+        self, a: NDArray[np.float64], clipped: bool
+    ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
+        """:meth:`step` as one call of the compiled kernel (N = 1): the same inner steps,
+        reward, extrema, terminations and info as the Python loop below it, bit for bit
+        (``tests/envs/test_step_kernel.py``)."""
+        kern, plant = self._kernel, self._plant
+        # the plant's state and clock are the truth (a caller may have reset it since)
+        kern.state[0, :6] = plant.data.qpos  # type: ignore[attr-defined]
+        kern.state[0, 6:] = plant.data.qvel  # type: ignore[attr-defined]
+        kern.k[0] = plant.steps  # type: ignore[attr-defined]
+        self._kernel_action[0] = a
+        try:
+            kern.step(self._kernel_action)
+        except BatchKernelError as exc:
+            if exc.kind == "rate":  # as the Python path's measurement raises it
+                raise EulerSingularityError(str(exc)) from None
+            raise
+        rec = kern.rec[0]
+        n_done = int(rec[_R_N_DONE])
+        plant.advance_clock(n_done)  # type: ignore[attr-defined]
+        self._t = plant.t
+        if self.obstacle_path is not None:
+            self._move_obstacle(self._t)
+        termination = self._term_of_code[int(rec[_R_CODE])]
+        m = self.observation_layout.m
+        meas = rec[_R_MEAS : _R_MEAS + _MEAS_SIZE]
+        state = kern.state[0]
+        measure = Measurement(
+            q=state[:6].copy(), qd=state[6:].copy(), t=self._t,
+            X_d=meas[_M_X_D : _M_X_D + m].copy(), Xd_dot=meas[_M_XD_DOT : _M_XD_DOT + m].copy(),
+            task_error=meas[_M_E : _M_E + m].copy(), D2=float(meas[_M_D2]),
+            D3=float(meas[_M_D3]),
+            clearance_links={2: float(rec[_R_CLEAR]), 3: float(rec[_R_CLEAR + 1])},
+            clearance=float(rec[_R_CLEARANCE]),
+            task_error_rate=meas[_M_E_RATE : _M_E_RATE + m].copy(),
+        )  # fmt: skip
+        terms = dict(zip(_TERM_NAMES, rec[_R_TERMS : _R_TERMS + 3].tolist(), strict=True))
+        terms = {k: terms[k] for k in self.reward_weights}
+        tau = rec[_R_TAU : _R_TAU + 6].copy()
+        extrema = {
+            "inner_max_abs_tau": rec[_R_EX_TAU : _R_EX_TAU + 6].copy(),
+            "inner_max_abs_task_error": rec[_R_EX_ERR : _R_EX_ERR + m].copy(),
+            "inner_min_D2": float(rec[_R_EX_D]),
+            "inner_min_D3": float(rec[_R_EX_D + 1]),
+            "inner_min_clearance": float(rec[_R_EX_D + 2]),
+            "inner_abs_dtau_sum": rec[_R_EX_DTAU : _R_EX_DTAU + 6].copy(),
+            "inner_steps": n_done,
+        }
+        self._tau_prev = tau if n_done else self._tau_prev
+        self._z_prev = kern.z_prev[0].copy()
+        self._last = measure
+        self._data_fresh = False
+        terminated = termination is not None
+        truncated = (not terminated) and self._t >= self.trajectory.duration - 0.5 * self.control_dt
+        if terminated or truncated:
+            self._needs_reset = True
+        info = self._info(
+            measure, tau, rec[_R_TAU_CMD : _R_TAU_CMD + 6].copy(), terms, float(rec[_R_COST]),
+            termination, clipped, rec[_R_SELF_MOTION : _R_SELF_MOTION + 6].copy(), extrema,
+        )  # fmt: skip
+        if self.render_mode == "human":
+            self._render_human_throttled()
+        return kern.obs[0].copy(), float(rec[_R_REWARD]), terminated, truncated, info
 
     # ------------------------------------------------------------------ moving obstacle
     def _move_obstacle(self, t: float) -> None:
@@ -733,29 +831,6 @@ class Puma560AvoidEnv(gym.Env):
         state = self.__dict__.copy()
         state["_renderer"] = None  # OpenGL contexts and viewer windows are process-local
         return state  # (a MuJoCo plant re-points its views at its MjData when unpickled)
-
-
-def build_stack(cfg: EnvConfig) -> Any:
-    """The self-motion mode's control stack of ``cfg`` (its base controller, avoidance and
-    reference on the nominal scenario and the config's reading), on the compiled path unless
-    the reading has no kernel (see :func:`puma_gym.control.make_stack`)."""
-    from puma_gym.control import make_stack  # lazy: keeps gym.make light in torque mode
-
-    stack = make_stack(
-        cfg.base_controller,
-        avoidance=cfg.avoidance,
-        task=cfg.task,
-        tool_length=cfg.tool_length,
-        trajectory=cfg.trajectory,
-        payload=cfg.payload,
-        obstacle=Obstacle(cfg.obstacle_centre, cfg.obstacle_radius),
-        reference_mode=cfg.reference_mode,
-        ik_branch=cfg.ik_branch,
-        avoidance_params=cfg.avoidance_params,
-        reading=cfg.reading,
-        **cfg.controller_params,
-    )
-    return stack
 
 
 _ENV_PARAMETERS = EnvConfig.keywords()

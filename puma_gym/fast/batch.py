@@ -291,6 +291,17 @@ class BatchKernel:
         if self._stack_template is not None and self.icfg[ICFG_LAYOUT.at.MODE] != 0:
             self._load_stack(i, np.array(centre, dtype=np.float64), float(radius), float(payload))
 
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["mj"] = np.zeros_like(self.mj)  # addresses are process-local: re-made on load
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        for i, plant in enumerate(self._plants):  # the unpickled plants' new mjData
+            if plant is not None:
+                self.mj[i] = mujoco_row(plant)[0]
+
     def attach_mujoco(self, i: int, plant: Any) -> None:
         """Step env i on ``plant`` (a :class:`~puma_gym.plant.mujoco_plant.MujocoPlant`
         owned by the caller; ``plant="mujoco"`` configs): its addresses and its current

@@ -410,6 +410,17 @@ class MujocoPlant(Plant):
         own ``data.time`` accumulates ``dt`` and may differ in the last bits)."""
         return self._steps * self.dt
 
+    @property
+    def steps(self) -> int:
+        """Steps since the last :meth:`reset` (``t = steps * dt``)."""
+        return self._steps
+
+    def advance_clock(self, steps: int) -> None:
+        """Count ``steps`` steps that a caller made on :attr:`data` itself (the compiled
+        kernel, :func:`puma_gym.fast._mujoco.mujoco_step`, runs this plant's step there):
+        :attr:`t` follows them."""
+        self._steps += int(steps)
+
     # ---------------------------------------------------------------- MuJoCo extras
     def forward(self) -> None:
         """Recompute MuJoCo's derived quantities (poses, M, bias, ...) at the current state.
