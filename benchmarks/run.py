@@ -390,17 +390,19 @@ def bench_env(t: Table, s: Settings) -> None:
     sec = "env.step (gym.make, MuJoCo plant, default rates; resets excluded)"
 
     def torque_row(numpy_paths: bool) -> Row:
-        env = gym.make("Puma560Avoid-v0")
+        env = gym.make("Puma560Avoid-v0", step_kernel=not numpy_paths)
         if numpy_paths:
             _numpy_paths(env.unwrapped)
         row = _env_row(env, _recorded_actions(), s, 1)
         row.note = "torque mode, action_repeat 1: per env.step = per inner step" + (
-            "; numpy measurement (reference)" if numpy_paths else "; default (compiled measurement)"
+            "; numpy measurement in the Python step loop (reference)" if numpy_paths
+            else "; default (one compiled call per env.step: step_kernel)"
         )
         return row
 
-    def self_motion_row(avoidance: str, numpy_paths: bool) -> Row:
-        env = gym.make("Puma560AvoidSelfMotion-v0", avoidance=avoidance)
+    def self_motion_row(avoidance: str, numpy_paths: bool, python_loop: bool = False) -> Row:
+        kernel = not (numpy_paths or python_loop)
+        env = gym.make("Puma560AvoidSelfMotion-v0", avoidance=avoidance, step_kernel=kernel)
         if numpy_paths:
             _numpy_paths(env.unwrapped)
         rep = int(env.unwrapped.action_repeat)
@@ -410,8 +412,13 @@ def bench_env(t: Table, s: Settings) -> None:
         row.note = (
             f"self-motion mode, smc_mdi1/{avoidance}, clik ref, zero action; per inner step "
             f"(env.step = {rep} inner steps = {per_call:.0f} us)"
-            + ("; numpy stack and measurement (reference)" if numpy_paths
-               else "; default (compiled stack and measurement)")
+            + ("; numpy stack and measurement in the Python step loop (reference)"
+               if numpy_paths
+               else "; compiled stack and measurement in the Python step loop "
+               "(step_kernel=False)" if python_loop
+               else "; default: " + ("one compiled call per env.step (step_kernel)"
+                                     if env.unwrapped._kernel is not None
+                                     else "compiled stack and measurement, Python step loop"))
         )
         return row
 
@@ -460,6 +467,10 @@ def bench_env(t: Table, s: Settings) -> None:
             f"Puma560AvoidSelfMotion-v0 {av}, numpy paths",
             lambda a=av: self_motion_row(a, True),
         )
+    t.guarded(
+        sec, "Puma560AvoidSelfMotion-v0 none, Python step loop",
+        lambda: self_motion_row("none", False, python_loop=True),
+    )
 
 
 def bench_vector(t: Table, s: Settings) -> None:

@@ -50,22 +50,30 @@ BATCHED_SELF_MOTION: dict[str, tuple[str, ...]] = {
 ``position``); :func:`unsupported` is the one capability check."""
 
 
-def unsupported(cfg: EnvConfig, *, rendering: bool = False) -> str | None:
+def unsupported(cfg: EnvConfig, *, batched: bool = True) -> str | None:
     """Why the kernel cannot run ``cfg`` (a sentence), or None if it can: the consistent
-    reading, torque mode (any task) or a :data:`BATCHED_SELF_MOTION` stack on the thesis or
-    position task, and no ``render_mode`` unless ``rendering`` (the single env on MuJoCo
-    renders the plant the kernel steps)."""
-    if cfg.render_mode is not None and not rendering:
+    reading; torque mode (any task) or the self-motion mode with the clik reference on the
+    thesis or position task.
+
+    ``batched=True`` (the batched env): also no ``render_mode`` and only the
+    :data:`BATCHED_SELF_MOTION` stacks, the ones whose batched episodes are tested against
+    single envs (to rounding on the analytic plant; widening the list would change what
+    ``gym.make_vec`` and the leaderboard route to the batch). ``batched=False`` (the single
+    env on MuJoCo, which renders the plant the kernel steps): every controller and
+    avoidance method (each of the 28 held bit for bit to the Python step loop)."""
+    if batched and cfg.render_mode is not None:
         return "the batched env does not render"
     if not cfg.reading.is_consistent:
         return f"the kernel runs the consistent reading only, got {cfg.reading.name!r}"
     if cfg.action_mode == "self_motion":
         if cfg.task not in ("thesis", "position"):
             return f"self_motion mode is compiled for task 'thesis' or 'position', got {cfg.task!r}"
-        for name, want in BATCHED_SELF_MOTION.items():
+        if cfg.reference_mode != "clik":
+            return f"self_motion mode is compiled for reference_mode 'clik', got {cfg.reference_mode!r}"
+        for name, want in BATCHED_SELF_MOTION.items() if batched else ():
             got = getattr(cfg, name)
             if got not in want:
-                return f"self_motion mode is compiled for {name} in {want} only, got {got!r}"
+                return f"self_motion mode is batched for {name} in {want} only, got {got!r}"
     return None
 
 

@@ -373,7 +373,7 @@ class Puma560AvoidEnv(gym.Env):
         # (mj_step, stack, measurement, reward, extrema in numba; the plant's mjData is
         # stepped in place, so rendering and plant.q see every step)
         self._kernel: Any = None
-        if cfg.step_kernel and self.plant_name == "mujoco" and unsupported(cfg, rendering=True) is None:
+        if cfg.step_kernel and self.plant_name == "mujoco" and unsupported(cfg, batched=False) is None:
             self._kernel = BatchKernel(1, kernel_config(cfg, self._stack))
             self._kernel.attach_mujoco(0, self._plant)
             self._kernel_action = np.zeros((1, 6))

@@ -12,6 +12,8 @@ import pytest
 
 import baselines
 import puma_gym  # noqa: F401  (registers the ids)
+from puma_gym.avoidance import AVOIDANCE_METHODS
+from puma_gym.control import CONTROLLER_NAMES
 from tests.envs._helpers import SHORT
 
 
@@ -94,13 +96,26 @@ def test_compiled_step_is_the_python_step_bit_for_bit(kw, policy, steps, poke) -
         _same(g, w, f"row {k}")
 
 
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+@pytest.mark.parametrize("avoidance", AVOIDANCE_METHODS)
+def test_every_thesis_stack_in_the_compiled_self_motion_step(controller, avoidance) -> None:
+    """All 7 controllers x 4 avoidance methods: the compiled step is the Python loop's."""
+    kw = {"action_mode": "self_motion", "trajectory": SHORT, "action_repeat": 10,
+          "base_controller": controller, "avoidance": avoidance}  # fmt: skip
+    assert gym.make("Puma560Avoid-v0", **kw).unwrapped._kernel is not None
+    got = _episode(kw, _random(1.0), 25)
+    want = _episode({**kw, "step_kernel": False}, _random(1.0), 25)
+    for k, (g, w) in enumerate(zip(got, want, strict=True)):
+        _same(g, w, f"row {k}")
+
+
 @pytest.mark.parametrize(
     "kw",
     [
         {"plant": "analytic"},
         {"step_kernel": False},
         {"reading": "thesis"},
-        {"action_mode": "self_motion", "avoidance": "repulsive_forces"},
+        {"action_mode": "self_motion", "reference_mode": "thesis"},
         {"action_mode": "self_motion", "task": "vertical_free"},
     ],
 )
