@@ -234,6 +234,15 @@ def update_extrema(
     ex["inner_steps"] += 1
 
 
+_SATURATION = TORQUE_LIMITS - 1e-12
+"""|tau| at or beyond this (N m) is reported as saturated (the limit, less rounding)."""
+
+
+def _f(v: Any) -> Any:
+    """A Python float as numpy float64; anything else unchanged."""
+    return np.float64(v) if type(v) is float else v
+
+
 def step_info(
     m: Measurement,
     tau: NDArray[np.float64],
@@ -254,6 +263,9 @@ def step_info(
     action was clipped, the self-motion velocity (rad/s), the inner-step extrema and the
     episode's scenario (its ``centre``: the obstacle's now) and the obstacle's velocity
     (m/s, base frame; None: at rest). Every array is a copy (the caller may keep it)."""
+    # Scalars as numpy float64 (a subclass of float, so JSON and arithmetic are unchanged):
+    # readers that ask every info value for its ``.dtype`` (TorchRL's default_info_dict_reader)
+    # can then read them. (_f converts exactly the Python floats, once, where they are put.)
     tau = np.array(tau, dtype=np.float64)
     info = {
         "q": m.q.copy(),
@@ -261,33 +273,27 @@ def step_info(
         "tau": tau,
         "tau_cmd": np.array(tau_cmd, dtype=np.float64),
         "task_error": m.task_error.copy(),
-        "D2": m.D2,
-        "D3": m.D3,
-        "clearance": m.clearance,
+        "D2": _f(m.D2),
+        "D3": _f(m.D3),
+        "clearance": _f(m.clearance),
         "clearance_links": dict(m.clearance_links),
-        "cost": cost,
-        "t": m.t,
+        "cost": _f(cost),
+        "t": _f(m.t),
         "reward_terms": dict(terms),
         "termination": termination,
         "diverged": termination == "diverged",
-        "action_clipped": clipped,
-        "saturated": np.abs(tau) >= TORQUE_LIMITS - 1e-12,
+        "action_clipped": _f(clipped),
+        "saturated": np.abs(tau) >= _SATURATION,
         "self_motion": np.array(self_motion, dtype=np.float64),
         "mismatch": dict(scenario.mismatch),
-        "payload": scenario.payload,
+        "payload": _f(scenario.payload),
         "obstacle_centre": scenario.centre.copy(),
         "obstacle_velocity": (
             np.zeros(3) if obstacle_velocity is None else np.array(obstacle_velocity, dtype=float)
         ),
-        "obstacle_radius": scenario.radius,
+        "obstacle_radius": _f(scenario.radius),
         "mujoco_warnings": mujoco_warnings,
     }
     for k, v in extrema.items():
-        info[k] = v.copy() if isinstance(v, np.ndarray) else v
-    # Scalars as numpy float64 (a subclass of float, so JSON and arithmetic are unchanged):
-    # readers that ask every info value for its ``.dtype`` (TorchRL's default_info_dict_reader)
-    # can then read them.
-    for k, v in info.items():
-        if type(v) is float:
-            info[k] = np.float64(v)
+        info[k] = v.copy() if isinstance(v, np.ndarray) else _f(v)
     return info

@@ -101,7 +101,9 @@ _R_N_DONE, _R_CODE, _R_MEAS, _R_CLEAR, _R_CLEARANCE, _R_TERMS = (
 _R_TAU, _R_TAU_CMD, _R_COST, _R_SELF_MOTION, _R_REWARD = (
     _RO[k] for k in ("TAU", "TAU_CMD", "COST", "SELF_MOTION", "REWARD")
 )
-_R_EX_TAU, _R_EX_ERR, _R_EX_D, _R_EX_DTAU = (_RO[k] for k in ("EX_TAU", "EX_ERR", "EX_D", "EX_DTAU"))
+_R_EX_TAU, _R_EX_ERR, _R_EX_D, _R_EX_DTAU, _R_MJ_WARN = (
+    _RO[k] for k in ("EX_TAU", "EX_ERR", "EX_D", "EX_DTAU", "MJ_WARN")
+)
 _M_X_D, _M_XD_DOT, _M_E, _M_E_RATE, _M_D2, _M_D3 = (
     _MO[k] for k in ("X_D", "XD_DOT", "E", "E_RATE", "D2", "D3")
 )
@@ -377,7 +379,12 @@ class Puma560AvoidEnv(gym.Env):
             self._kernel = BatchKernel(1, kernel_config(cfg, self._stack))
             self._kernel.attach_mujoco(0, self._plant)
             self._kernel_action = np.zeros((1, 6))
+            self._kernel_step = self._kernel.stepper(self._kernel_action)
             self._term_of_code = (None, "collision", "diverged", "tracking")
+            self._task_m = task_dim(self.task)
+            self._t_end = self.trajectory.duration - 0.5 * self.control_dt
+            # the kernel's terms are (tracking, effort, clearance); info keeps the weights' order
+            self._terms_reordered = list(self.reward_weights) != list(_TERM_NAMES)
 
         # ---- per-episode state
         self.obstacle = Obstacle(self.nominal_obstacle_centre, self.obstacle_radius)
@@ -624,62 +631,70 @@ class Puma560AvoidEnv(gym.Env):
         (``tests/envs/test_step_kernel.py``)."""
         kern, plant = self._kernel, self._plant
         # the plant's state and clock are the truth (a caller may have reset it since)
-        kern.state[0, :6] = plant.data.qpos  # type: ignore[attr-defined]
-        kern.state[0, 6:] = plant.data.qvel  # type: ignore[attr-defined]
-        kern.k[0] = plant.steps  # type: ignore[attr-defined]
+        state = kern.state[0]
+        state[:6] = plant.data.qpos  # type: ignore[attr-defined]
+        state[6:] = plant.data.qvel  # type: ignore[attr-defined]
+        k0 = plant.steps  # type: ignore[attr-defined]
+        kern.k[0] = k0
         self._kernel_action[0] = a
         try:
-            kern.step(self._kernel_action)
+            self._kernel_step()
         except BatchKernelError as exc:
             if exc.kind == "rate":  # as the Python path's measurement raises it
                 raise EulerSingularityError(str(exc)) from None
             raise
-        rec = kern.rec[0]
-        n_done = int(rec[_R_N_DONE])
+        # one private copy of the record: every array below is a view of it (the next
+        # step overwrites the kernel's record, not this copy), step_info copies what it keeps
+        rec = kern.rec[0].copy()
+        vals = rec.tolist()
+        n_done = int(vals[_R_N_DONE])
         plant.advance_clock(n_done)  # type: ignore[attr-defined]
-        self._t = plant.t
+        self._t = (k0 + n_done) * self.control_dt  # = plant.t (steps * dt), without its lookups
         if self.obstacle_path is not None:
             self._move_obstacle(self._t)
-        termination = self._term_of_code[int(rec[_R_CODE])]
-        m = self.observation_layout.m
+        termination = self._term_of_code[int(vals[_R_CODE])]
+        m = self._task_m
         meas = rec[_R_MEAS : _R_MEAS + _MEAS_SIZE]
-        state = kern.state[0]
+        x = state.copy()
+        c2, c3 = vals[_R_CLEAR], vals[_R_CLEAR + 1]
         measure = Measurement(
-            q=state[:6].copy(), qd=state[6:].copy(), t=self._t,
-            X_d=meas[_M_X_D : _M_X_D + m].copy(), Xd_dot=meas[_M_XD_DOT : _M_XD_DOT + m].copy(),
-            task_error=meas[_M_E : _M_E + m].copy(), D2=float(meas[_M_D2]),
-            D3=float(meas[_M_D3]),
-            clearance_links={2: float(rec[_R_CLEAR]), 3: float(rec[_R_CLEAR + 1])},
-            clearance=float(rec[_R_CLEARANCE]),
-            task_error_rate=meas[_M_E_RATE : _M_E_RATE + m].copy(),
+            q=x[:6], qd=x[6:], t=self._t,
+            X_d=meas[_M_X_D : _M_X_D + m], Xd_dot=meas[_M_XD_DOT : _M_XD_DOT + m],
+            task_error=meas[_M_E : _M_E + m], D2=vals[_R_MEAS + _M_D2],
+            D3=vals[_R_MEAS + _M_D3], clearance_links={2: c2, 3: c3},
+            clearance=vals[_R_CLEARANCE], task_error_rate=meas[_M_E_RATE : _M_E_RATE + m],
         )  # fmt: skip
-        terms = dict(zip(_TERM_NAMES, rec[_R_TERMS : _R_TERMS + 3].tolist(), strict=True))
-        terms = {k: terms[k] for k in self.reward_weights}
-        tau = rec[_R_TAU : _R_TAU + 6].copy()
+        t0 = _R_TERMS
+        terms = {"tracking": vals[t0], "effort": vals[t0 + 1], "clearance": vals[t0 + 2]}
+        if self._terms_reordered:
+            terms = {k: terms[k] for k in self.reward_weights}
+        tau = rec[_R_TAU : _R_TAU + 6]
         extrema = {
-            "inner_max_abs_tau": rec[_R_EX_TAU : _R_EX_TAU + 6].copy(),
-            "inner_max_abs_task_error": rec[_R_EX_ERR : _R_EX_ERR + m].copy(),
-            "inner_min_D2": float(rec[_R_EX_D]),
-            "inner_min_D3": float(rec[_R_EX_D + 1]),
-            "inner_min_clearance": float(rec[_R_EX_D + 2]),
-            "inner_abs_dtau_sum": rec[_R_EX_DTAU : _R_EX_DTAU + 6].copy(),
+            "inner_max_abs_tau": rec[_R_EX_TAU : _R_EX_TAU + 6],
+            "inner_max_abs_task_error": rec[_R_EX_ERR : _R_EX_ERR + m],
+            "inner_min_D2": vals[_R_EX_D],
+            "inner_min_D3": vals[_R_EX_D + 1],
+            "inner_min_clearance": vals[_R_EX_D + 2],
+            "inner_abs_dtau_sum": rec[_R_EX_DTAU : _R_EX_DTAU + 6],
             "inner_steps": n_done,
         }
-        self._tau_prev = tau if n_done else self._tau_prev
+        if n_done:
+            self._tau_prev = tau
         self._z_prev = kern.z_prev[0].copy()
         self._last = measure
         self._data_fresh = False
         terminated = termination is not None
-        truncated = (not terminated) and self._t >= self.trajectory.duration - 0.5 * self.control_dt
+        truncated = (not terminated) and self._t >= self._t_end
         if terminated or truncated:
             self._needs_reset = True
         info = self._info(
-            measure, tau, rec[_R_TAU_CMD : _R_TAU_CMD + 6].copy(), terms, float(rec[_R_COST]),
-            termination, clipped, rec[_R_SELF_MOTION : _R_SELF_MOTION + 6].copy(), extrema,
+            measure, tau, rec[_R_TAU_CMD : _R_TAU_CMD + 6], terms, vals[_R_COST],
+            termination, clipped, rec[_R_SELF_MOTION : _R_SELF_MOTION + 6], extrema,
+            warned=vals[_R_MJ_WARN] != 0.0,
         )  # fmt: skip
         if self.render_mode == "human":
             self._render_human_throttled()
-        return kern.obs[0].copy(), float(rec[_R_REWARD]), terminated, truncated, info
+        return kern.obs[0].copy(), vals[_R_REWARD], terminated, truncated, info
 
     # ------------------------------------------------------------------ moving obstacle
     def _move_obstacle(self, t: float) -> None:
@@ -743,10 +758,13 @@ class Puma560AvoidEnv(gym.Env):
         """Invert the observation scaling for the blocks a controller needs."""
         return decode_observation(obs, self.task, self.trajectory.duration)
 
-    def _info(self, m: Measurement, *args: Any, **kwargs: Any) -> dict[str, Any]:
-        """:func:`~puma_gym.envs.measure.step_info` of measurement ``m`` in this episode."""
+    def _info(
+        self, m: Measurement, *args: Any, warned: bool | None = None, **kwargs: Any
+    ) -> dict[str, Any]:
+        """:func:`~puma_gym.envs.measure.step_info` of measurement ``m`` in this episode
+        (``warned``: whether MuJoCo counted a warning since reset, when the caller knows)."""
         sc = Scenario(self.obstacle.centre, self.payload, self.mismatch, self.obstacle.radius)
-        warnings = self._mujoco_warnings()
+        warnings = self._mujoco_warnings() if warned is None or warned else {}
         return step_info(
             m, *args, **kwargs, scenario=sc, mujoco_warnings=warnings,
             obstacle_velocity=self._obstacle_velocity(m.t),
@@ -830,7 +848,13 @@ class Puma560AvoidEnv(gym.Env):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None  # OpenGL contexts and viewer windows are process-local
+        state.pop("_kernel_step", None)  # a closure over the kernel's buffers: re-made
         return state  # (a MuJoCo plant re-points its views at its MjData when unpickled)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self._kernel is not None:
+            self._kernel_step = self._kernel.stepper(self._kernel_action)
 
 
 _ENV_PARAMETERS = EnvConfig.keywords()

@@ -21,7 +21,7 @@ Usage (what an env does)::
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -364,6 +364,33 @@ class BatchKernel:
         else:
             self._step_fn(*args)
         self._check()
+
+    def stepper(self, actions: Arr) -> Callable[[], None]:
+        """A no-argument :meth:`step` with ``actions`` (N, 6) C-contiguous float64, an array
+        the caller keeps and refills (no env skipped): the buffers are bound once, so a
+        call costs the compiled step and a status test (the single env's hot path)."""
+        if actions.shape != (self.n, 6) or actions.dtype != np.float64:
+            raise ValueError(f"actions must be a ({self.n}, 6) float64 array")
+        args = (
+            self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, self._no_skip,
+            self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.mj, self.mjf,
+            self.ii, self.ff, self.rs, self.buf, self.sst, self.tb, self.tc, self.tse,
+            self._theta, self.rec, self.obs,
+        )
+        fn = self._step_fn
+        status = self.rec[:, REC_LAYOUT.at.STATUS]
+        quiet = bool(self._plants) and fn is _batch.batch_step
+
+        def step() -> None:
+            if quiet:
+                with quiet_mujoco_warnings():
+                    fn(*args)
+            else:
+                fn(*args)
+            if status.any():
+                self._check()
+
+        return step
 
     def _check(self) -> None:
         status = self.rec[:, REC_LAYOUT.at.STATUS]
