@@ -206,8 +206,10 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         )
         # ---- spaces (those of the single env)
         self.single_observation_space, self.single_action_space = env_spaces(
-            self.task, self.moving_obstacle, self.trajectory, cfg.tool_length, self.dt
+            self.task, self.moving_obstacle, self.trajectory, cfg.tool_length, self.dt,
+            cfg.observation_dtype,
         )
+        self._obs_dtype = np.dtype(cfg.observation_dtype)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
 
@@ -321,7 +323,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._autoreset[mask] = False
         self._needs_reset = False
         self._observe(mask)
-        obs = self._kernel.obs.copy()
+        obs = self._kernel.obs.astype(self._obs_dtype)
         info: dict[str, Any] = {}
         if self.full_info:
             info = self._reset_info()
@@ -346,7 +348,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             self._kernel.set_state(qa, qda, sel)
         except BatchKernelError as exc:  # the single env raises this from its measurement
             raise EulerSingularityError(str(exc)) from None
-        return self._kernel.obs.copy()
+        return self._kernel.obs.astype(self._obs_dtype)
 
     def _observe(self, sel: NDArray[np.bool_]) -> None:
         try:
@@ -392,7 +394,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 raise EulerSingularityError(str(exc)) from None
             raise
         rec = kern.rec.copy()  # one copy per step: every info array is a view of it
-        obs = kern.obs.copy()
+        obs = kern.obs.astype(self._obs_dtype)
         reward = rec[:, _R_REWARD].copy()
         code = rec[:, _R_CODE].astype(np.int8)
         terminated = code != 0

@@ -106,6 +106,10 @@ class UnknownKeywordError(TypeError, ValueError):
     of every other bad argument of the env)."""
 
 
+OBSERVATION_DTYPES = ("float64", "float32")
+"""The observation dtypes an env can give (``observation_dtype``)."""
+
+
 def check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     """``value`` if it is one of ``allowed``; else ValueError with a suggestion."""
     if not isinstance(value, str) or value not in allowed:
@@ -355,6 +359,13 @@ class EnvConfig:
         "",
         f"None, or 1 to {sc.POOL_MAX_SIZE} dicts",
     )
+    observation_dtype: str = _kw(
+        "float64",
+        "dtype of the observations and of the observation space; float32 quantises q to "
+        "~1e-7 rad, which costs the thesis controllers about 10 % of their tracking accuracy "
+        "(docs/notes/observation_dtype.md)",
+        allowed="float64, float32",
+    )
     step_kernel: bool = _kw(
         True,
         "run each env.step as one compiled call (mj_step, control stack, measurement, "
@@ -490,6 +501,9 @@ class EnvConfig:
         if not isinstance(self.moving_obstacle, (bool, np.bool_)):
             raise ValueError(f"moving_obstacle must be True or False, got {self.moving_obstacle!r}")
         put("moving_obstacle", bool(self.moving_obstacle))
+        put("observation_dtype", check_choice(
+            "observation_dtype", self.observation_dtype, OBSERVATION_DTYPES
+        ))  # fmt: skip
         if not isinstance(self.step_kernel, (bool, np.bool_)):
             raise ValueError(f"step_kernel must be True or False, got {self.step_kernel!r}")
         put("step_kernel", bool(self.step_kernel))

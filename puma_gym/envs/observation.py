@@ -243,12 +243,15 @@ def env_spaces(
     trajectory: Trajectory,
     tool_length: float,
     control_dt: float,
+    dtype: str = "float64",
 ) -> tuple[spaces.Box, spaces.Box]:
-    """The single env's observation space (the layout of ``task``, float64, within
+    """The single env's observation space (the layout of ``task``, ``dtype``, within
     :func:`observation_bounds`; ``moving``: with the obstacle velocity) and action space
-    (6 entries in [-1, 1], float32); the batched env batches these."""
+    (6 entries in [-1, 1], float32); the batched env batches these. In float32 the bounds
+    are rounded to nearest like the values, so a value within them stays within them."""
     low, high = observation_bounds(task, moving, trajectory, tool_length, control_dt)
-    obs = spaces.Box(low, high, dtype=np.float64)
+    dt = np.dtype(dtype)
+    obs = spaces.Box(low.astype(dt), high.astype(dt), dtype=dt)
     return obs, spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
 

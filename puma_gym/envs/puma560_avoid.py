@@ -152,9 +152,10 @@ class Puma560AvoidEnv(gym.Env):
     finite, each one the env guarantees (:func:`~puma_gym.envs.observation.observation_bounds`:
     the divergence bound for q and qd, the arm's reach, the trajectory's extents, the
     workspace); the one quantity the physics does not bound, the Euler-angle error rate
-    near the ZYZ singularity, is saturated at ``ANGLE_RATE_BOUND`` (1e6 rad/s). float64,
-    not float32: float32 quantises q to ~6e-8 rad, the size of the SMC laws' tracking
-    error (docs/notes/observation_dtype.md). Blocks in this order:
+    near the ZYZ singularity, is saturated at ``ANGLE_RATE_BOUND`` (1e6 rad/s). float64 by
+    default: float32 quantises q to ~1e-7 rad, the size of the SMC laws' tracking error
+    (docs/notes/observation_dtype.md); ``observation_dtype="float32"`` on request. Blocks
+    in this order:
 
     {OBSERVATION_TABLE}
 
@@ -352,8 +353,10 @@ class Puma560AvoidEnv(gym.Env):
         )
         self._fast_measure = make_fast_measure(self.trajectory, self.task, self.tool_length)
         self.observation_space, self.action_space = env_spaces(
-            self.task, self.moving_obstacle, self.trajectory, self.tool_length, self.control_dt
+            self.task, self.moving_obstacle, self.trajectory, self.tool_length, self.control_dt,
+            cfg.observation_dtype,
         )
+        self._obs_dtype = np.dtype(cfg.observation_dtype)
         # the Euler-angle entries of the error rate, saturated at their declared bound
         # (observation.ANGLE_RATE_BOUND: the one block the physics does not bound)
         m = task_dim(self.task)
@@ -694,7 +697,7 @@ class Puma560AvoidEnv(gym.Env):
         )  # fmt: skip
         if self.render_mode == "human":
             self._render_human_throttled()
-        return kern.obs[0].copy(), vals[_R_REWARD], terminated, truncated, info
+        return kern.obs[0].astype(self._obs_dtype), vals[_R_REWARD], terminated, truncated, info
 
     # ------------------------------------------------------------------ moving obstacle
     def _move_obstacle(self, t: float) -> None:
@@ -752,7 +755,7 @@ class Puma560AvoidEnv(gym.Env):
             v = obs[self._angle_rate]
             b = self._angle_rate_bound
             np.minimum(np.maximum(v, -b, out=v), b, out=v)
-        return obs
+        return obs if self._obs_dtype == np.float64 else obs.astype(self._obs_dtype)
 
     def decode_observation(self, obs: NDArray[np.float64]) -> dict[str, Any]:
         """Invert the observation scaling for the blocks a controller needs."""

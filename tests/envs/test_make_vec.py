@@ -185,6 +185,7 @@ NON_DEFAULT: dict[str, tuple[str, dict[str, Any]]] = {
     "render_every": (TORQUE, {"render_every": 5}),
     "reading": (TORQUE, {"reading": "thesis"}),
     "step_kernel": (TORQUE, {"step_kernel": False}),
+    "observation_dtype": (TORQUE, {"observation_dtype": "float32"}),
     # gym.make's own keywords and render-mode wrapper
     "rgb_array_list": (TORQUE, {"render_mode": "rgb_array_list", "width": 64, "height": 48}),
     "max_episode_steps": (TORQUE, {"max_episode_steps": 2}),

@@ -160,3 +160,34 @@ def test_euler_rate_entries_saturate_at_their_bound_single_and_batched() -> None
     bobs = benv.set_state(q[None], qd[None])
     assert abs(bobs[0][s][3]) == bound
     np.testing.assert_allclose(bobs[0], obs, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("env_id", puma_gym.ENV_IDS)
+def test_float32_observations_on_request(env_id: str) -> None:
+    """observation_dtype="float32": the space and every observation are float32 (the
+    float64 values rounded), check_env stays silent, and make_vec (the compiled batch)
+    gives the same float32 observations as gym.make."""
+    env = gym.make(env_id, observation_dtype="float32", trajectory=SHORT)
+    assert env.observation_space.dtype == np.float32
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    assert [str(w.message) for w in caught] == []
+    ref = gym.make(env_id, trajectory=SHORT)
+    venv = gym.make_vec(env_id, num_envs=1, observation_dtype="float32", trajectory=SHORT)
+    obs, _ = env.reset(seed=1)
+    obs64, _ = ref.reset(seed=1)
+    vobs, _ = venv.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+        assert np.array_equal(obs, obs64.astype(np.float32)) and np.array_equal(vobs[0], obs)
+        a = rng.uniform(-0.2, 0.2, 6).astype(np.float32)
+        obs, *_ = env.step(a)
+        obs64, *_ = ref.step(a)
+        vobs, *_ = venv.step(a[None])
+
+
+def test_observation_dtype_is_checked() -> None:
+    with pytest.raises(ValueError, match="observation_dtype"):
+        gym.make("Puma560Avoid-v0", observation_dtype="float16")

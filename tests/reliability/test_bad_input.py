@@ -110,6 +110,10 @@ case("env-typo-key", ENV, "obstacle_center=(...)", env_kw(obstacle_center=(0, 0,
      names=("'obstacle_center'", "did you mean 'obstacle_centre'"))
 case("env-plant-type", ENV, "plant=3", env_kw(plant=3), names=("plant", "mujoco", "analytic"))
 case("env-plant-value", ENV, "plant='bullet'", env_kw(plant="bullet"), names=("plant", "mujoco"))
+case("env-observation-dtype", ENV, "observation_dtype='float16'",
+     env_kw(observation_dtype="float16"), names=("observation_dtype", "float32"))
+case("env-step-kernel-str", ENV, "step_kernel='yes'", env_kw(step_kernel="yes"),
+     names=("step_kernel", "True or False"))
 case("env-task-typo", ENV, "task='thesiss'", env_kw(task="thesiss"),
      names=("task", "did you mean 'thesis'"))
 case("env-tool-str", ENV, "tool_length='a'", env_kw(tool_length="a"), names=("tool_length", "[0, 1]"))
