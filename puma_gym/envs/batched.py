@@ -442,7 +442,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         at = _REC.at
         m = self.m
         for name in ("TAU", "TAU_CMD", "TERMS", "CODE", "N_DONE", "EX_TAU", "EX_DTAU",
-                     "SELF_MOTION"):
+                     "SELF_MOTION", "MJ_WARN"):  # (a reset plant has no warning yet)
             _REC.view(rec, name)[:] = 0.0
         meas = _REC.view(rec, "MEAS")
         rec[:, at.EX_ERR : at.EX_ERR + m] = np.abs(meas[:, _M.E : _M.E + m])
@@ -560,7 +560,7 @@ def _mask_info(info: dict[str, Any], mask: NDArray[np.bool_]) -> dict[str, Any]:
         if isinstance(value, dict):
             out[key] = _mask_info(value, mask)
         elif isinstance(key, str) and key.startswith("_"):
-            out[key] = mask.copy()
+            out[key] = mask & np.asarray(value, dtype=bool)  # envs that have the key and are in mask
         else:
             v = np.array(value, copy=True)
             if v.dtype == object:
@@ -568,6 +568,9 @@ def _mask_info(info: dict[str, Any], mask: NDArray[np.bool_]) -> dict[str, Any]:
             else:
                 v[~mask] = 0
             out[key] = v
+    for key in [k for k in out if isinstance(k, str) and k.startswith("_")]:
+        if not out[key].any() and key[1:] in out:  # no env in mask reports it (a MuJoCo
+            del out[key], out[key[1:]]  # warning of another env): as gymnasium, no key
     return out
 
 
@@ -578,13 +581,26 @@ def _merge_info(
     out: dict[str, Any] = {}
     for key, value in step_info.items():
         if isinstance(value, dict):
-            out[key] = _merge_info(value, reset_info[key], mask)
+            out[key] = _merge_info(value, reset_info.get(key, {}), mask)
         elif isinstance(key, str) and key.startswith("_"):
             out[key] = value
+        elif key not in reset_info:
+            # a key the reset envs do not report (a MuJoCo warning counted before their
+            # episode ended): as SyncVectorEnv, those envs drop out of its mask, and the key
+            # goes when no env reports it any more
+            keep = np.asarray(step_info.get(f"_{key}", np.ones(mask.shape, bool))) & ~mask
+            if keep.any():
+                v = np.array(value, copy=True)
+                v[mask] = 0
+                out[key] = v
+                out[f"_{key}"] = keep
         else:
             v = np.array(value, copy=True)
             v[mask] = reset_info[key][mask]
             out[key] = v
+    for key in [k for k in out if isinstance(k, str) and k.startswith("_")]:
+        if key[1:] not in out and key[1:] in step_info:
+            del out[key]  # its key was dropped above
     return out
 
 

@@ -197,7 +197,8 @@ def observation_bounds(
     * obstacle centre: the workspace (``scenario.WORKSPACE_HALF_WIDTH``, validated for
       every centre; a moving centre checked every ``PATH_CHECK_DT`` s may pass it between
       checks by its speed times that step, and runs up to one control step past the end);
-      velocity: ``MAX_OBSTACLE_SPEED`` per axis;
+      velocity: ``MAX_OBSTACLE_SPEED`` (+ 1e-9 m/s for the accepted tolerance and
+      rounding) per axis;
     * D2, D3: R + |centre| (both points are in those balls); clearances: at least minus
       (largest radius + largest capsule radius), at most D;
     * phase: [0, 1 + control_dt / duration] (the last step ends before duration + dt/2);
@@ -223,7 +224,8 @@ def observation_bounds(
             rate,
             xd_abs,
             np.full(3, centre),
-            np.full(3 if moving else 0, MAX_OBSTACLE_SPEED),
+            # (a path is accepted up to MAX_OBSTACLE_SPEED + 1e-12, plus rounding)
+            np.full(3 if moving else 0, MAX_OBSTACLE_SPEED + 1e-9),
             np.full(4, distance),
             [trajectory.duration + control_dt, sc.PAYLOAD_BOUNDS[1]],
         ]

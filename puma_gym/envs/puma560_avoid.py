@@ -62,6 +62,8 @@ from puma_gym.envs.scenario import (
     obstacle_placement_problem,
     start_configuration,
 )
+from puma_gym.fast._batch import DIVERGED as _DIVERGED
+from puma_gym.fast._mujoco import mujoco_row
 from puma_gym.fast.batch import REC_LAYOUT, BatchKernel, BatchKernelError
 from puma_gym.fast.measure import MEASURE_LAYOUT
 from puma_gym.plant import make_plant
@@ -378,7 +380,12 @@ class Puma560AvoidEnv(gym.Env):
         # (mj_step, stack, measurement, reward, extrema in numba; the plant's mjData is
         # stepped in place, so rendering and plant.q see every step)
         self._kernel: Any = None
-        if cfg.step_kernel and self.plant_name == "mujoco" and unsupported(cfg, batched=False) is None:
+        if (
+            cfg.step_kernel
+            and self.plant_name == "mujoco"
+            and unsupported(cfg, batched=False) is None
+            and (self._stack is None or self._stack.fast)  # not controller_params backend=numpy
+        ):
             self._kernel = BatchKernel(1, kernel_config(cfg, self._stack))
             self._kernel.attach_mujoco(0, self._plant)
             self._kernel_action = np.zeros((1, 6))
@@ -388,6 +395,8 @@ class Puma560AvoidEnv(gym.Env):
             self._t_end = self.trajectory.duration - 0.5 * self.control_dt
             # the kernel's terms are (tracking, effort, clearance); info keeps the weights' order
             self._terms_reordered = list(self.reward_weights) != list(_TERM_NAMES)
+            self._kernel_friction: tuple[Any, bool] = (None, True)  # what mjf was made of
+            self._kernel_clock = 0  # the plant's step count the kernel left (self-motion)
 
         # ---- per-episode state
         self.obstacle = Obstacle(self.nominal_obstacle_centre, self.obstacle_radius)
@@ -440,6 +449,8 @@ class Puma560AvoidEnv(gym.Env):
                 self._stack.move_obstacle(self.obstacle.centre)
             self._stack.reset(self._q0)
         if self._kernel is not None:  # the kernel's episode: scenario, stack packs, clock
+            self._kernel_friction = (None, True)
+            self._kernel_clock = 0
             self._kernel.set_scenario(
                 0, centre, radius, payload, mismatch["mass"], mismatch["friction"],
                 plant.payload, sc.path,
@@ -633,12 +644,24 @@ class Puma560AvoidEnv(gym.Env):
         reward, extrema, terminations and info as the Python loop below it, bit for bit
         (``tests/envs/test_step_kernel.py``)."""
         kern, plant = self._kernel, self._plant
-        # the plant's state and clock are the truth (a caller may have reset it since)
+        # the plant's state, clock and friction law are the truth (a caller may change
+        # them between steps: MujocoPlant allows friction and mismatch changes any time)
         state = kern.state[0]
         state[:6] = plant.data.qpos  # type: ignore[attr-defined]
         state[6:] = plant.data.qvel  # type: ignore[attr-defined]
         k0 = plant.steps  # type: ignore[attr-defined]
+        if self._stack is not None and k0 != self._kernel_clock:
+            raise RuntimeError(
+                f"Puma560AvoidEnv: the plant was stepped or reset outside env.step (its clock "
+                f"is at step {k0}, the episode at step {self._kernel_clock}); the compiled "
+                "step's control stack cannot follow that: call env.reset(), or make the env "
+                "with step_kernel=False"
+            )
         kern.k[0] = k0
+        friction = (plant._friction_terms, plant.friction)  # type: ignore[attr-defined]
+        if friction[0] is not self._kernel_friction[0] or friction[1] != self._kernel_friction[1]:
+            kern.mjf[0] = mujoco_row(plant)[1]
+            self._kernel_friction = friction
         self._kernel_action[0] = a
         try:
             self._kernel_step()
@@ -652,10 +675,16 @@ class Puma560AvoidEnv(gym.Env):
         vals = rec.tolist()
         n_done = int(vals[_R_N_DONE])
         plant.advance_clock(n_done)  # type: ignore[attr-defined]
+        self._kernel_clock = k0 + n_done
+        code = int(vals[_R_CODE])
+        if code == _DIVERGED and math.isfinite(sum(vals[_R_TAU_CMD : _R_TAU_CMD + 6])):
+            # the plant diverged (not the command): the kernel restored its last state, as
+            # MujocoPlant.step does; the plant's flag and clock say so too
+            plant.note_divergence()  # type: ignore[attr-defined]
         self._t = (k0 + n_done) * self.control_dt  # = plant.t (steps * dt), without its lookups
         if self.obstacle_path is not None:
             self._move_obstacle(self._t)
-        termination = self._term_of_code[int(vals[_R_CODE])]
+        termination = self._term_of_code[code]
         m = self._task_m
         meas = rec[_R_MEAS : _R_MEAS + _MEAS_SIZE]
         x = state.copy()
@@ -806,7 +835,9 @@ class Puma560AvoidEnv(gym.Env):
 
     @property
     def stack(self) -> Any:
-        """The self-motion mode's control stack (``None`` in torque mode)."""
+        """The self-motion mode's control stack (``None`` in torque mode). On the compiled
+        step (``step_kernel``, MuJoCo) it holds the configuration and the kernel holds its
+        state: its reference is not advanced by ``env.step``."""
         return self._stack
 
     # ------------------------------------------------------------------ rendering

@@ -32,8 +32,10 @@ import contextlib
 import ctypes
 import functools
 import os
+import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -226,6 +228,10 @@ def mujoco_row(plant: object) -> tuple[np.ndarray, np.ndarray]:
 
 
 
+_QUIET_LOCK = threading.Lock()
+_QUIET_STATE: dict[str, Any] = {"depth": 0, "saved": None}
+
+
 @functools.cache
 def _silent_handler() -> object:
     """A C warning handler (a numba ``cfunc``) that drops the text: the counts stay in
@@ -255,9 +261,19 @@ def quiet_mujoco_warnings(active: bool = True) -> Iterator[None]:
         return
     import mujoco
 
-    old = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(_silent_handler())
+    # the handler is process-wide: with several threads stepping parallel batches, the
+    # first one in installs the silent handler and the last one out restores the saved one
+    # (one thread restoring it while another's workers still run would abort the process)
+    with _QUIET_LOCK:
+        if _QUIET_STATE["depth"] == 0:
+            _QUIET_STATE["saved"] = mujoco.get_mju_user_warning()
+            mujoco.set_mju_user_warning(_silent_handler())
+        _QUIET_STATE["depth"] += 1
     try:
         yield
     finally:
-        mujoco.set_mju_user_warning(old)
+        with _QUIET_LOCK:
+            _QUIET_STATE["depth"] -= 1
+            if _QUIET_STATE["depth"] == 0:
+                mujoco.set_mju_user_warning(_QUIET_STATE["saved"])
+                _QUIET_STATE["saved"] = None

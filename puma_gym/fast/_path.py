@@ -76,7 +76,8 @@ def path_velocity(pp, t, out):
             for j in range(3):
                 out[j] = 0.0
             return
-        ds = 30.0 * u * u * (1.0 - u) ** 2 / h
+        w = 1.0 - u  # (the expressions of MovingObstacle.velocity, bit for bit)
+        ds = 30.0 * u * u * (w * w) / h
         for j in range(3):
             out[j] = ds * (pp[P.END + j] - pp[P.START + j])
     else:

@@ -421,6 +421,13 @@ class MujocoPlant(Plant):
         :attr:`t` follows them."""
         self._steps += int(steps)
 
+    def note_divergence(self) -> None:
+        """Record a divergence that a caller stepping :attr:`data` itself detected and
+        undid (the compiled kernel restores the last state, as :meth:`step` does): the
+        ``diverged`` flag, and MuJoCo's clock one step back as :meth:`step` leaves it."""
+        self.diverged = True
+        self.data.time = float(self.data.time) - self.dt
+
     # ---------------------------------------------------------------- MuJoCo extras
     def forward(self) -> None:
         """Recompute MuJoCo's derived quantities (poses, M, bias, ...) at the current state.

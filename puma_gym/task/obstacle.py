@@ -973,7 +973,9 @@ class MovingObstacle:
         if self.kind == "linear":
             assert self.end is not None
             u = min(max((t - self.t0) / (self.t1 - self.t0), 0.0), 1.0)
-            s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+            # products, not u**3: the compiled kernel (fast/_path.py) computes the same
+            # expressions, so the two give the same centre bit for bit
+            s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
             return self.start + s * (self.end - self.start)
         assert self.amplitude is not None
         w = 2.0 * math.pi / self.period
@@ -988,7 +990,8 @@ class MovingObstacle:
             u = (t - self.t0) / h
             if u <= 0.0 or u >= 1.0:
                 return np.zeros(3)
-            ds = 30.0 * u * u * (1.0 - u) ** 2 / h
+            w = 1.0 - u
+            ds = 30.0 * u * u * (w * w) / h
             return ds * (self.end - self.start)
         assert self.amplitude is not None
         w = 2.0 * math.pi / self.period

@@ -191,3 +191,20 @@ def test_float32_observations_on_request(env_id: str) -> None:
 def test_observation_dtype_is_checked() -> None:
     with pytest.raises(ValueError, match="observation_dtype"):
         gym.make("Puma560Avoid-v0", observation_dtype="float16")
+
+
+def test_a_path_at_the_speed_limit_stays_inside_the_velocity_bound() -> None:
+    """A periodic path whose peak speed is MAX_OBSTACLE_SPEED exactly: its velocity can be
+    0.30000000000000004 m/s by rounding, still inside the box (found by review)."""
+    from puma_gym.task.obstacle import MAX_OBSTACLE_SPEED, MovingObstacle
+
+    env = gym.make("Puma560Avoid-v0", moving_obstacle=True, trajectory=SHORT)
+    period = 2.0
+    amp = MAX_OBSTACLE_SPEED * period / (2.0 * np.pi)
+    path = MovingObstacle("periodic", (0.0, -0.75, -0.2), 0.05, amplitude=(amp, 0.0, 0.0),
+                          period=period, phase=0.0)  # fmt: skip
+    obs, _ = env.reset(seed=0, options={"obstacle_path": path.to_dict()})
+    assert env.observation_space.contains(obs)
+    for _ in range(50):
+        obs, *_ = env.step(np.zeros(6, dtype=np.float32))
+        assert env.observation_space.contains(obs)

@@ -117,6 +117,7 @@ def test_every_thesis_stack_in_the_compiled_self_motion_step(controller, avoidan
         {"reading": "thesis"},
         {"action_mode": "self_motion", "reference_mode": "thesis"},
         {"action_mode": "self_motion", "task": "vertical_free"},
+        {"action_mode": "self_motion", "controller_params": {"backend": "numpy"}},
     ],
 )
 def test_configurations_the_kernel_lacks_run_the_python_step(kw: dict) -> None:
@@ -142,3 +143,69 @@ def test_the_compiled_step_renders_the_state_it_stepped() -> None:
         frames.append(env.render())
         env.close()
     assert np.array_equal(frames[0], frames[1])
+
+
+def test_a_friction_change_between_steps_reaches_the_compiled_step() -> None:
+    """MujocoPlant allows its friction to be switched at any time: the compiled step takes
+    the change at the next env.step, as the Python loop (found by review)."""
+    rows = []
+    for flag in (True, False):
+        env = gym.make("Puma560Avoid-v0", trajectory=SHORT, step_kernel=flag)
+        policy = baselines.make("smc_mdi1", trajectory=SHORT)  # holds the arm on the path
+        obs, _ = env.reset(seed=0)
+        policy.reset()
+        out = []
+        for k in range(60):
+            if k == 20:
+                env.unwrapped.plant.friction = False
+            if k == 40:
+                env.unwrapped.plant.friction = True
+            step = env.step(policy.predict(obs)[0])
+            obs = step[0]
+            out.append(step)
+            if step[2] or step[3]:
+                break
+        rows.append(out)
+    assert len(rows[0]) > 40  # the changes happened inside the episode
+    _same(rows[0], rows[1], "friction")
+
+
+def test_the_compiled_self_motion_step_refuses_a_plant_clock_changed_outside() -> None:
+    """In the self-motion mode the kernel holds the stack's state: a plant stepped or reset
+    by the caller between steps is refused with what to do (the Python loop's stack
+    raised or silently used another clock)."""
+    env = gym.make("Puma560Avoid-v0", action_mode="self_motion", trajectory=SHORT,
+                   action_repeat=10)  # fmt: skip
+    env.reset(seed=0)
+    env.step(np.zeros(6, dtype=np.float32))
+    env.unwrapped.plant.step(np.zeros(6))
+    with pytest.raises(RuntimeError, match="step_kernel=False"):
+        env.step(np.zeros(6, dtype=np.float32))
+    env.reset(seed=0)  # a reset starts a clean episode
+    env.step(np.zeros(6, dtype=np.float32))
+
+
+def test_a_divergence_leaves_the_plant_as_the_python_loop_does() -> None:
+    """A physical divergence (no tool, no payload, joint 6 at full torque for 20 s): the
+    same termination, plant flag, step count and MuJoCo clock on both paths."""
+    from tests.envs._helpers import short_trajectory
+
+    traj = short_trajectory(duration=20.0, dx=0.0)
+    kw = {"task": "position", "tool_length": 0.0, "payload": 0.0, "trajectory": traj,
+          "action_repeat": 3}  # fmt: skip
+    seen = []
+    for flag in (True, False):
+        policy = baselines.make("smc_mdi1", task="position", tool_length=0.0, trajectory=traj,
+                                control_dt=3e-3)  # fmt: skip
+        policy.reset()
+        env = gym.make("Puma560Avoid-v0", **kw, step_kernel=flag, max_episode_steps=10**6)
+        obs, _ = env.reset(seed=0)
+        while True:
+            a = policy.predict(obs)[0].copy()
+            a[5] = 1.0
+            obs, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+        plant = env.unwrapped.plant
+        seen.append((info["termination"], plant.diverged, plant.steps, plant.data.time))
+    assert seen[0] == seen[1] and seen[0][0] == "diverged"

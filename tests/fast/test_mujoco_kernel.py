@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -123,3 +124,65 @@ def test_a_mujoco_warning_on_a_worker_thread_is_counted_without_crashing() -> No
         [sys.executable, "-c", _WORKER_WARNING], capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
+
+
+_TWO_THREADS = textwrap.dedent(
+    """
+    import threading, time, numpy as np, mujoco
+    from puma_gym.envs.batched import BatchedPuma560AvoidEnv
+    from tests.envs._helpers import SHORT
+    n = 20
+    a = BatchedPuma560AvoidEnv(n, plant="mujoco", trajectory=SHORT)
+    b = BatchedPuma560AvoidEnv(n, plant="mujoco", trajectory=SHORT)
+    a.reset(seed=0); b.reset(seed=0)
+    before = mujoco.get_mju_user_warning()
+    stop = time.time() + 8.0
+    def warn():
+        while time.time() < stop:
+            a._plants[n - 1].data.qfrc_applied[5] = 1e300  # a warning on a worker, every step
+            a.step(np.zeros((n, 6)))
+    def plain():
+        while time.time() < stop:
+            b.step(np.zeros((n, 6)))
+    ts = [threading.Thread(target=f) for f in (warn, plain)]
+    [t.start() for t in ts]; [t.join() for t in ts]
+    assert mujoco.get_mju_user_warning() is before
+    print("ok")
+    """
+)
+
+
+def test_two_threads_stepping_parallel_mujoco_batches_keep_the_process_alive() -> None:
+    """The silent handler is installed by the first parallel step in and restored by the
+    last one out (an unlocked swap aborted the process when two threads stepped batches:
+    found by review); afterwards the process's own handler is back."""
+    done = subprocess.run(
+        [sys.executable, "-c", _TWO_THREADS], capture_output=True, text=True, timeout=300,
+        cwd=str(Path(__file__).resolve().parents[2]),
+    )
+    assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
+
+
+def test_same_step_autoreset_reports_a_warning_as_sync_vector_env() -> None:
+    """An episode ending after a MuJoCo warning: final_info's warning counts and masks are
+    those of SyncVectorEnv (the merge raised KeyError: found by review)."""
+    from gymnasium.vector import AutoresetMode
+
+    infos = []
+    same = AutoresetMode.SAME_STEP
+    for mode in ("vector_entry_point", "sync"):
+        extra = (
+            {"autoreset_mode": same} if mode != "sync"
+            else {"vector_kwargs": {"autoreset_mode": same}}
+        )
+        venv = gym.make_vec("Puma560Avoid-v0", num_envs=2, vectorization_mode=mode,
+                            trajectory=SHORT, **extra)  # fmt: skip
+        venv.reset(seed=0)
+        plant = venv._plants[1] if mode != "sync" else venv.envs[1].unwrapped.plant
+        plant.data.qfrc_applied[5] = 1e300
+        _, _, term, _, info = venv.step(np.zeros((2, 6)))
+        assert term.tolist() == [False, True]
+        w = info["final_info"]["mujoco_warnings"]
+        infos.append({k: np.asarray(v).tolist() for k, v in w.items()})
+        assert info["mujoco_warnings"] == {}
+    assert infos[0] == infos[1] == {"mjWARN_BADQACC": [0, 1], "_mjWARN_BADQACC": [False, True]}
