@@ -97,7 +97,7 @@ from puma_gym.envs.config import EnvConfig
 from puma_gym.envs.measure import COST_MARGIN
 from puma_gym.envs.observation import ObservationLayout, env_spaces
 from puma_gym.envs.scenario import ScenarioSampler
-from puma_gym.fast._batch import COLLISION, DIVERGED, TRACKING
+from puma_gym.fast._batch import DIVERGED, TERMINATION_NAMES
 from puma_gym.fast.batch import ENV_LAYOUT, REC_LAYOUT, BatchKernel, BatchKernelError
 from puma_gym.fast.measure import MEASURE_LAYOUT
 from puma_gym.plant import make_plant
@@ -113,8 +113,7 @@ Arr = NDArray[np.float64]
 
 _TL = np.asarray(TORQUE_LIMITS, dtype=np.float64)  # (6,)
 _SAT = _TL - 1e-12
-_TERMINATIONS = np.array([None, None, None, None], dtype=object)
-_TERMINATIONS[[COLLISION, DIVERGED, TRACKING]] = ["collision", "diverged", "tracking"]
+_TERMINATIONS = np.array(TERMINATION_NAMES, dtype=object)
 DIVERGENCE_BOUND = Plant.DIVERGENCE_BOUND
 """Joint states (rad, rad/s) at or beyond this magnitude count as divergence (as the plants)."""
 _M = MEASURE_LAYOUT.at

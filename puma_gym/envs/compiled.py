@@ -43,11 +43,11 @@ Arr = NDArray[np.float64]
 
 BATCHED_SELF_MOTION: dict[str, tuple[str, ...]] = {
     "base_controller": ("smc_mdi1", "casif1", "casif2"),
-    "reference_mode": ("clik",),
     "avoidance": ("none",),
 }
-"""The self-motion configurations the kernel implements (with task ``thesis`` or
-``position``); :func:`unsupported` is the one capability check."""
+"""The self-motion stacks the batched env runs (with task ``thesis`` or ``position`` and
+the clik reference, as every compiled self-motion step); :func:`unsupported` is the one
+capability check."""
 
 
 def unsupported(cfg: EnvConfig, *, batched: bool = True) -> str | None:

@@ -63,6 +63,7 @@ from puma_gym.envs.scenario import (
     start_configuration,
 )
 from puma_gym.fast._batch import DIVERGED as _DIVERGED
+from puma_gym.fast._batch import TERMINATION_NAMES
 from puma_gym.fast._mujoco import mujoco_row
 from puma_gym.fast.batch import REC_LAYOUT, BatchKernel, BatchKernelError
 from puma_gym.fast.measure import MEASURE_LAYOUT
@@ -390,7 +391,6 @@ class Puma560AvoidEnv(gym.Env):
             self._kernel.attach_mujoco(0, self._plant)
             self._kernel_action = np.zeros((1, 6))
             self._kernel_step = self._kernel.stepper(self._kernel_action)
-            self._term_of_code = (None, "collision", "diverged", "tracking")
             self._task_m = task_dim(self.task)
             self._t_end = self.trajectory.duration - 0.5 * self.control_dt
             # the kernel's terms are (tracking, effort, clearance); info keeps the weights' order
@@ -684,7 +684,7 @@ class Puma560AvoidEnv(gym.Env):
         self._t = (k0 + n_done) * self.control_dt  # = plant.t (steps * dt), without its lookups
         if self.obstacle_path is not None:
             self._move_obstacle(self._t)
-        termination = self._term_of_code[code]
+        termination = TERMINATION_NAMES[code]
         m = self._task_m
         meas = rec[_R_MEAS : _R_MEAS + _MEAS_SIZE]
         x = state.copy()

@@ -66,6 +66,8 @@ MODE_SELF_MOTION = 1
 PLANT_ANALYTIC = 0
 PLANT_MUJOCO = 1
 COLLISION, DIVERGED, TRACKING = 1, 2, 3  # termination codes (0: none)
+TERMINATION_NAMES: tuple[str | None, ...] = (None, "collision", "diverged", "tracking")
+"""``info["termination"]`` of each termination code (indexed by the code)."""
 ERR_STACK = 100  # rec STATUS = ERR_STACK + the stack's status: the stack step failed
 ERR_RATE = 200  # rec STATUS = ERR_RATE + status: the task Jacobian of the error rate failed
 

@@ -348,21 +348,7 @@ class BatchKernel:
         (the env validates and clips); ``skip`` (N,) bool: the envs reset for this step
         (they ignore their action and report their reset state). Results in :attr:`rec`
         (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`."""
-        if skip is None:
-            skip = self._no_skip
-        args = (
-            self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, skip,
-            self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.mj, self.mjf,
-            self.ii, self.ff, self.rs, self.buf, self.sst, self.tb, self.tc, self.tse,
-            self._theta, self.rec, self.obs,
-        )
-        if self._plants:
-            if any(p is None for p in self._plants):
-                raise RuntimeError("BatchKernel.step: attach_mujoco() every env first")
-            with quiet_mujoco_warnings(self._step_fn is _batch.batch_step):
-                self._step_fn(*args)
-        else:
-            self._step_fn(*args)
+        self._run(self._step_args(actions, self._no_skip if skip is None else skip))
         self._check()
 
     def stepper(self, actions: Arr) -> Callable[[], None]:
@@ -371,26 +357,35 @@ class BatchKernel:
         call costs the compiled step and a status test (the single env's hot path)."""
         if actions.shape != (self.n, 6) or actions.dtype != np.float64:
             raise ValueError(f"actions must be a ({self.n}, 6) float64 array")
-        args = (
-            self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, self._no_skip,
-            self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.mj, self.mjf,
-            self.ii, self.ff, self.rs, self.buf, self.sst, self.tb, self.tc, self.tse,
-            self._theta, self.rec, self.obs,
-        )
-        fn = self._step_fn
+        args = self._step_args(actions, self._no_skip)
         status = self.rec[:, REC_LAYOUT.at.STATUS]
-        quiet = bool(self._plants) and fn is _batch.batch_step
 
         def step() -> None:
-            if quiet:
-                with quiet_mujoco_warnings():
-                    fn(*args)
-            else:
-                fn(*args)
+            self._run(args)
             if status.any():
                 self._check()
 
         return step
+
+    def _step_args(self, actions: Arr, skip: NDArray[np.bool_]) -> tuple[Any, ...]:
+        """The compiled step's arguments: the actions, the skip mask and every buffer."""
+        if self._plants and any(p is None for p in self._plants):
+            raise RuntimeError("BatchKernel.step: attach_mujoco() every env first")
+        return (
+            self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, skip,
+            self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.mj, self.mjf,
+            self.ii, self.ff, self.rs, self.buf, self.sst, self.tb, self.tc, self.tse,
+            self._theta, self.rec, self.obs,
+        )
+
+    def _run(self, args: tuple[Any, ...]) -> None:
+        """The compiled step on ``args``; a parallel MuJoCo step with MuJoCo's warning text
+        silenced (:func:`~puma_gym.fast._mujoco.quiet_mujoco_warnings` says why)."""
+        if self._plants and self._step_fn is _batch.batch_step:
+            with quiet_mujoco_warnings():
+                self._step_fn(*args)
+        else:
+            self._step_fn(*args)
 
     def _check(self) -> None:
         status = self.rec[:, REC_LAYOUT.at.STATUS]

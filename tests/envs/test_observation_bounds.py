@@ -199,11 +199,12 @@ def test_a_path_at_the_speed_limit_stays_inside_the_velocity_bound() -> None:
     from puma_gym.task.obstacle import MAX_OBSTACLE_SPEED, MovingObstacle
 
     env = gym.make("Puma560Avoid-v0", moving_obstacle=True, trajectory=SHORT)
-    period = 2.0
-    amp = MAX_OBSTACLE_SPEED * period / (2.0 * np.pi)
-    path = MovingObstacle("periodic", (0.0, -0.75, -0.2), 0.05, amplitude=(amp, 0.0, 0.0),
-                          period=period, phase=0.0)  # fmt: skip
-    obs, _ = env.reset(seed=0, options={"obstacle_path": path.to_dict()})
+    amp = 0.06344381865479004  # (the review's case: its velocity at t = 0 rounds up)
+    path = MovingObstacle("periodic", (0.3, 0.25, 0.3), 0.08, amplitude=(amp, 0.0, 0.0),
+                          period=2.0 * np.pi * amp / MAX_OBSTACLE_SPEED)  # fmt: skip
+    assert path.max_speed == MAX_OBSTACLE_SPEED
+    obs, info = env.reset(seed=0, options={"obstacle_path": path.to_dict()})
+    assert info["obstacle_velocity"][0] > MAX_OBSTACLE_SPEED  # the case this test is for
     assert env.observation_space.contains(obs)
     for _ in range(50):
         obs, *_ = env.step(np.zeros(6, dtype=np.float32))
