@@ -17,6 +17,8 @@ env's ``base_controller`` in its ``"self_motion"`` action mode.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,7 @@ from puma_gym.control import (
     make_controller,
     make_stack,
 )
+from puma_gym.control.base import StackOutput
 from puma_gym.envs.observation import decode_observation
 from puma_gym.plant.base import validate_dt
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, TORQUE_LIMITS
@@ -91,7 +94,13 @@ class BaselinePolicy:
         self._decode = decode_observation
         self._ready = False
         self._started = False
-        self.last_output: Any = None
+        self._last_output: Callable[[], StackOutput] | None = None
+
+    @property
+    def last_output(self) -> StackOutput | None:
+        """The control stack's full output of the last :meth:`predict` (torques and their
+        parts, N m; the reference), None before the first; built when read."""
+        return None if self._last_output is None else self._last_output()
 
     def reset(self, seed: int | None = None) -> None:
         """Start a new episode (the controllers are deterministic: ``seed`` is unused)."""
@@ -117,7 +126,10 @@ class BaselinePolicy:
             if obs.shape[0] != 1:
                 raise ValueError("BaselinePolicy drives one env; got a batch of observations")
             obs = obs[0]
-        if not np.all(np.isfinite(obs)):
+        # finite unless the sum of squares is not (NaN, inf, or an overflow: then the
+        # entry-wise test decides)
+        fast_finite = obs.ndim == 1 and math.isfinite(obs.dot(obs))
+        if not fast_finite and not np.all(np.isfinite(obs)):
             bad = np.flatnonzero(~np.isfinite(obs)).tolist()
             raise ValueError(
                 f"{self.name}: observation must be finite, got NaN/inf at indices {bad[:10]}"
@@ -136,9 +148,12 @@ class BaselinePolicy:
             self.stack.set_nominal_payload(d["payload"])  # build (6 us of validation)
         else:
             self.stack.set_scenario(Obstacle(centre, current.radius), d["payload"])
-        out = self.stack.step(d["t"], d["q"], d["qd"], self.control_dt)
-        self.last_output = out
-        action = np.clip(out.tau_cmd / TORQUE_LIMITS, -1.0, 1.0)
+        tau_cmd, self._last_output = self.stack.step_deferred(
+            d["t"], d["q"], d["qd"], self.control_dt
+        )
+        action = tau_cmd / TORQUE_LIMITS
+        np.maximum(action, -1.0, out=action)  # np.clip's result, at half its Python cost
+        np.minimum(action, 1.0, out=action)
         return action, state
 
 

@@ -18,6 +18,7 @@ acceleration (``J A^-1 N^T tau = 0``) and cannot disturb the tool. The thesis's 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -269,6 +270,37 @@ class ControlStack:
             extra_self_motion_rate = as_joint_vector(
                 extra_self_motion_rate, "extra_self_motion_rate"
             )
+        out = self._step(t, q, qd, dt, extra_self_motion, extra_self_motion_rate)
+        assert isinstance(out, StackOutput)  # (raw=False)
+        return out
+
+    def step_deferred(
+        self, t: float, q: NDArray[np.float64], qd: NDArray[np.float64], dt: float
+    ) -> tuple[NDArray[np.float64], Callable[[], StackOutput]]:
+        """:meth:`step` (no extra self-motion) for a caller that needs the commanded torque
+        (N m) now and the rest of the output only sometimes: ``(tau_cmd, output)``, where
+        ``output()`` returns the StackOutput :meth:`step` would have (the same arrays). On
+        the compiled path the output's objects are built only when ``output`` is called
+        (a policy's ``predict``, which returns only the torque)."""
+        out = self._step(t, q, qd, dt, None, None, raw=not self._projects())
+        if isinstance(out, StackOutput):
+            return out.tau_cmd, lambda: out
+        kernel, t = self._kernel, float(t)
+        assert kernel is not None  # (only the kernel returns its raw vector)
+        return kernel.tau_cmd_of(out), lambda: kernel.output_of(out, t)
+
+    def _step(
+        self,
+        t: float,
+        q: NDArray[np.float64],
+        qd: NDArray[np.float64],
+        dt: float,
+        extra_self_motion: NDArray[np.float64] | None,
+        extra_self_motion_rate: NDArray[np.float64] | None,
+        raw: bool = False,
+    ) -> StackOutput | NDArray[np.float64]:
+        """:meth:`step` on validated inputs; ``raw``: the kernel's output vector where the
+        step ran entirely in the kernel (:meth:`StackKernel.output_of` makes its output)."""
         kernel = self._kernel
         if kernel is not None:
             if not kernel.current():
@@ -277,7 +309,12 @@ class ControlStack:
                 started = kernel.started
                 kernel = self._kernel = StackKernel(self)
                 kernel.started = started
-            out = kernel.step(t, q, qd, dt, extra_self_motion, extra_rate=extra_self_motion_rate)
+            out = kernel.step(
+                t, q, qd, dt, extra_self_motion, extra_rate=extra_self_motion_rate,
+                lean="raw" if raw else False,
+            )  # fmt: skip
+            if isinstance(out, np.ndarray):
+                return out
             if out is not None:
                 if self._projects():  # no kernel for the projection: numpy around it
                     tau_avoid = self._project(q, out.tau_avoid)

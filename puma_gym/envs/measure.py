@@ -257,43 +257,56 @@ def step_info(
     scenario: Scenario,
     mujoco_warnings: dict[str, int],
     obstacle_velocity: NDArray[np.float64] | None = None,
+    owned: bool = False,
 ) -> dict[str, Any]:
     """The env's ``info`` (the keys of its docstring) after a reset or step: measurement
     ``m``, applied and commanded torque (N m), reward terms, cost, termination, whether the
     action was clipped, the self-motion velocity (rad/s), the inner-step extrema and the
     episode's scenario (its ``centre``: the obstacle's now) and the obstacle's velocity
-    (m/s, base frame; None: at rest). Every array is a copy (the caller may keep it)."""
+    (m/s, base frame; None: at rest). Every array is a copy (the caller may keep it):
+    made here, or, with ``owned``, by the caller, who passes float64 arrays that nothing
+    else refers to (the compiled step: views of one private copy of its record)."""
     # Scalars as numpy float64 (a subclass of float, so JSON and arithmetic are unchanged):
     # readers that ask every info value for its ``.dtype`` (TorchRL's default_info_dict_reader)
-    # can then read them. (_f converts exactly the Python floats, once, where they are put.)
-    tau = np.array(tau, dtype=np.float64)
+    # can then read them. (_f converts exactly the Python floats, once, where they are put;
+    # an ``owned`` caller passes the measurement's, the cost's and the extrema's scalars as
+    # float64 already, and the velocity as a fresh array.)
+    q, qd, error = m.q, m.qd, m.task_error
+    D2, D3, clearance, t = m.D2, m.D3, m.clearance, m.t
+    if not owned:
+        q, qd, error = q.copy(), qd.copy(), error.copy()
+        tau = np.array(tau, dtype=np.float64)
+        tau_cmd = np.array(tau_cmd, dtype=np.float64)
+        self_motion = np.array(self_motion, dtype=np.float64)
+        extrema = {k: v.copy() if isinstance(v, np.ndarray) else _f(v) for k, v in extrema.items()}
+        D2, D3, clearance, t, cost = _f(D2), _f(D3), _f(clearance), _f(t), _f(cost)
+        obstacle_velocity = (
+            np.zeros(3) if obstacle_velocity is None else np.array(obstacle_velocity, dtype=float)
+        )
     info = {
-        "q": m.q.copy(),
-        "qd": m.qd.copy(),
+        "q": q,
+        "qd": qd,
         "tau": tau,
-        "tau_cmd": np.array(tau_cmd, dtype=np.float64),
-        "task_error": m.task_error.copy(),
-        "D2": _f(m.D2),
-        "D3": _f(m.D3),
-        "clearance": _f(m.clearance),
+        "tau_cmd": tau_cmd,
+        "task_error": error,
+        "D2": D2,
+        "D3": D3,
+        "clearance": clearance,
         "clearance_links": dict(m.clearance_links),
-        "cost": _f(cost),
-        "t": _f(m.t),
+        "cost": cost,
+        "t": t,
         "reward_terms": dict(terms),
         "termination": termination,
         "diverged": termination == "diverged",
-        "action_clipped": _f(clipped),
+        "action_clipped": clipped,
         "saturated": np.abs(tau) >= _SATURATION,
-        "self_motion": np.array(self_motion, dtype=np.float64),
+        "self_motion": self_motion,
         "mismatch": dict(scenario.mismatch),
         "payload": _f(scenario.payload),
         "obstacle_centre": scenario.centre.copy(),
-        "obstacle_velocity": (
-            np.zeros(3) if obstacle_velocity is None else np.array(obstacle_velocity, dtype=float)
-        ),
+        "obstacle_velocity": obstacle_velocity,
         "obstacle_radius": _f(scenario.radius),
         "mujoco_warnings": mujoco_warnings,
     }
-    for k, v in extrema.items():
-        info[k] = v.copy() if isinstance(v, np.ndarray) else _f(v)
+    info.update(extrema)
     return info

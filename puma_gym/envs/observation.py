@@ -258,21 +258,38 @@ def env_spaces(
 
 
 @functools.cache
-def _decode_plans(m: int) -> dict[int, tuple[bool, dict[str, slice]]]:
-    """Observation size -> (moving layout?, block slices) for a task of dimension ``m``:
-    computed once per ``m`` (a policy decodes every step; the layout never changes).
-    Read-only: callers must not modify the returned dicts."""
-    return {
-        ObservationLayout(m, mv).size: (mv, ObservationLayout(m, mv).slices())
-        for mv in (False, True)
-    }
+def _decode_plans(m: int) -> dict[int, tuple[bool, dict[str, slice], NDArray[np.float64]]]:
+    """Observation size -> (moving layout?, block slices, per-entry decode scale) for a task
+    of dimension ``m``: computed once per ``m`` (a policy decodes every step; the layout
+    never changes). The scale is that of each entry the decoder reads (1 elsewhere; the
+    phase's, the trajectory's duration, is applied by the caller). Read-only: callers
+    must not modify what is returned."""
+    plans = {}
+    for mv in (False, True):
+        layout = ObservationLayout(m, mv)
+        s = layout.slices()
+        scale = np.ones(layout.size)
+        for name, value in (
+            ("q", Q_SCALE),
+            ("qd", QD_SCALE),
+            ("obstacle_centre", POSITION_SCALE),
+            ("payload", PAYLOAD_SCALE),
+        ):
+            scale[s[name]] = value
+        if mv:
+            scale[s["obstacle_velocity"]] = VELOCITY_SCALE
+        scale.flags.writeable = False
+        plans[layout.size] = (mv, s, scale)
+    return plans
 
 
 def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> dict[str, Any]:
     """Joint state (rad, rad/s), time (s), obstacle centre (m), obstacle velocity (m/s;
     zero in the layout without it) and nominal payload (N) from an observation of a
     ``task`` env whose trajectory lasts ``duration`` seconds. Both layouts are read (that
-    of ``moving_obstacle=True`` is 3 entries longer, so the size tells them apart)."""
+    of ``moving_obstacle=True`` is 3 entries longer, so the size tells them apart).
+    The arrays are views of one fresh array (one multiplication: a policy decodes every
+    step), each entry the same product as ``obs[block] * SCALE``."""
     obs = np.asarray(obs, dtype=np.float64)
     plans = _decode_plans(task_dim(task))
     if obs.ndim != 1 or obs.shape[0] not in plans:
@@ -280,13 +297,13 @@ def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> 
             f"observation must have shape ({min(plans)},) or ({max(plans)},) (moving "
             f"obstacle) for task {task!r}, got {obs.shape}"
         )
-    moving, s = plans[obs.shape[0]]
-    velocity = obs[s["obstacle_velocity"]] * VELOCITY_SCALE if moving else np.zeros(3)
+    moving, s, scale = plans[obs.shape[0]]
+    raw = obs * scale
     return {
-        "q": obs[s["q"]] * Q_SCALE,
-        "qd": obs[s["qd"]] * QD_SCALE,
-        "t": float(obs[s["phase"]][0]) * duration,
-        "obstacle_centre": obs[s["obstacle_centre"]] * POSITION_SCALE,
-        "obstacle_velocity": velocity,
-        "payload": float(obs[s["payload"]][0]) * PAYLOAD_SCALE,
+        "q": raw[s["q"]],
+        "qd": raw[s["qd"]],
+        "t": float(obs[s["phase"].start]) * duration,
+        "obstacle_centre": raw[s["obstacle_centre"]],
+        "obstacle_velocity": raw[s["obstacle_velocity"]] if moving else np.zeros(3),
+        "payload": float(raw[s["payload"].start]),
     }

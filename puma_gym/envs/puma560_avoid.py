@@ -390,7 +390,7 @@ class Puma560AvoidEnv(gym.Env):
             self._kernel = BatchKernel(1, kernel_config(cfg, self._stack))
             self._kernel.attach_mujoco(0, self._plant)
             self._kernel_action = np.zeros((1, 6))
-            self._kernel_step = self._kernel.stepper(self._kernel_action)
+            self._bind_kernel()
             self._task_m = task_dim(self.task)
             self._t_end = self.trajectory.duration - 0.5 * self.control_dt
             # the kernel's terms are (tracking, effort, clearance); info keeps the weights' order
@@ -646,9 +646,8 @@ class Puma560AvoidEnv(gym.Env):
         kern, plant = self._kernel, self._plant
         # the plant's state, clock and friction law are the truth (a caller may change
         # them between steps: MujocoPlant allows friction and mismatch changes any time)
-        state = kern.state[0]
-        state[:6] = plant.data.qpos  # type: ignore[attr-defined]
-        state[6:] = plant.data.qvel  # type: ignore[attr-defined]
+        state = self._kernel_state
+        np.concatenate(self._plant_state, out=state)  # (qpos, qvel) of the plant's MjData
         k0 = plant.steps  # type: ignore[attr-defined]
         if self._stack is not None and k0 != self._kernel_clock:
             raise RuntimeError(
@@ -670,8 +669,10 @@ class Puma560AvoidEnv(gym.Env):
                 raise EulerSingularityError(str(exc)) from None
             raise
         # one private copy of the record: every array below is a view of it (the next
-        # step overwrites the kernel's record, not this copy), step_info copies what it keeps
-        rec = kern.rec[0].copy()
+        # step overwrites the kernel's record, not this copy). The info owns these views
+        # (step_info(owned=True) copies nothing); self._last shares them, which is safe
+        # because the compiled step never reads self._last (it reads the plant's state).
+        rec = self._kernel_rec.copy()
         vals = rec.tolist()
         n_done = int(vals[_R_N_DONE])
         plant.advance_clock(n_done)  # type: ignore[attr-defined]
@@ -681,20 +682,21 @@ class Puma560AvoidEnv(gym.Env):
             # the plant diverged (not the command): the kernel restored its last state, as
             # MujocoPlant.step does; the plant's flag and clock say so too
             plant.note_divergence()  # type: ignore[attr-defined]
-        self._t = (k0 + n_done) * self.control_dt  # = plant.t (steps * dt), without its lookups
+        f64 = np.float64  # info's scalars are numpy float64 (step_info says why)
+        self._t = t = (k0 + n_done) * self.control_dt  # = plant.t, without its lookups
         if self.obstacle_path is not None:
-            self._move_obstacle(self._t)
+            self._move_obstacle(t)
         termination = TERMINATION_NAMES[code]
         m = self._task_m
         meas = rec[_R_MEAS : _R_MEAS + _MEAS_SIZE]
         x = state.copy()
-        c2, c3 = vals[_R_CLEAR], vals[_R_CLEAR + 1]
         measure = Measurement(
-            q=x[:6], qd=x[6:], t=self._t,
+            q=x[:6], qd=x[6:], t=f64(t),
             X_d=meas[_M_X_D : _M_X_D + m], Xd_dot=meas[_M_XD_DOT : _M_XD_DOT + m],
-            task_error=meas[_M_E : _M_E + m], D2=vals[_R_MEAS + _M_D2],
-            D3=vals[_R_MEAS + _M_D3], clearance_links={2: c2, 3: c3},
-            clearance=vals[_R_CLEARANCE], task_error_rate=meas[_M_E_RATE : _M_E_RATE + m],
+            task_error=meas[_M_E : _M_E + m], D2=f64(vals[_R_MEAS + _M_D2]),
+            D3=f64(vals[_R_MEAS + _M_D3]),
+            clearance_links={2: vals[_R_CLEAR], 3: vals[_R_CLEAR + 1]},
+            clearance=f64(vals[_R_CLEARANCE]), task_error_rate=meas[_M_E_RATE : _M_E_RATE + m],
         )  # fmt: skip
         t0 = _R_TERMS
         terms = {"tracking": vals[t0], "effort": vals[t0 + 1], "clearance": vals[t0 + 2]}
@@ -704,29 +706,38 @@ class Puma560AvoidEnv(gym.Env):
         extrema = {
             "inner_max_abs_tau": rec[_R_EX_TAU : _R_EX_TAU + 6],
             "inner_max_abs_task_error": rec[_R_EX_ERR : _R_EX_ERR + m],
-            "inner_min_D2": vals[_R_EX_D],
-            "inner_min_D3": vals[_R_EX_D + 1],
-            "inner_min_clearance": vals[_R_EX_D + 2],
+            "inner_min_D2": f64(vals[_R_EX_D]),
+            "inner_min_D3": f64(vals[_R_EX_D + 1]),
+            "inner_min_clearance": f64(vals[_R_EX_D + 2]),
             "inner_abs_dtau_sum": rec[_R_EX_DTAU : _R_EX_DTAU + 6],
             "inner_steps": n_done,
         }
         if n_done:
-            self._tau_prev = tau
-        self._z_prev = kern.z_prev[0].copy()
+            self._tau_prev = tau.copy()  # (the info owns tau)
+        self._z_prev = self._kernel_z_prev.copy()
         self._last = measure
         self._data_fresh = False
         terminated = termination is not None
-        truncated = (not terminated) and self._t >= self._t_end
+        truncated = (not terminated) and t >= self._t_end
         if terminated or truncated:
             self._needs_reset = True
-        info = self._info(
-            measure, tau, rec[_R_TAU_CMD : _R_TAU_CMD + 6], terms, vals[_R_COST],
+        warned = vals[_R_MJ_WARN] != 0.0
+        info = step_info(
+            measure, tau, rec[_R_TAU_CMD : _R_TAU_CMD + 6], terms, f64(vals[_R_COST]),
             termination, clipped, rec[_R_SELF_MOTION : _R_SELF_MOTION + 6], extrema,
-            warned=vals[_R_MJ_WARN] != 0.0,
+            scenario=self._scenario_now(), owned=True,
+            mujoco_warnings=self._mujoco_warnings() if warned else {},
+            obstacle_velocity=self._obstacle_velocity(t),
         )  # fmt: skip
         if self.render_mode == "human":
             self._render_human_throttled()
-        return kern.obs[0].astype(self._obs_dtype), vals[_R_REWARD], terminated, truncated, info
+        return (
+            self._kernel_obs.astype(self._obs_dtype),
+            vals[_R_REWARD],
+            terminated,
+            truncated,
+            info,
+        )
 
     # ------------------------------------------------------------------ moving obstacle
     def _move_obstacle(self, t: float) -> None:
@@ -795,12 +806,19 @@ class Puma560AvoidEnv(gym.Env):
     ) -> dict[str, Any]:
         """:func:`~puma_gym.envs.measure.step_info` of measurement ``m`` in this episode
         (``warned``: whether MuJoCo counted a warning since reset, when the caller knows)."""
-        sc = Scenario(self.obstacle.centre, self.payload, self.mismatch, self.obstacle.radius)
         warnings = self._mujoco_warnings() if warned is None or warned else {}
         return step_info(
-            m, *args, **kwargs, scenario=sc, mujoco_warnings=warnings,
+            m,
+            *args,
+            **kwargs,
+            scenario=self._scenario_now(),
+            mujoco_warnings=warnings,
             obstacle_velocity=self._obstacle_velocity(m.t),
         )
+
+    def _scenario_now(self) -> Scenario:
+        """This episode's scenario with the obstacle where it is now (for ``info``)."""
+        return Scenario(self.obstacle.centre, self.payload, self.mismatch, self.obstacle.radius)
 
     def _mujoco_warnings(self) -> dict[str, int]:
         """The MuJoCo plant's warning counts since reset ({} when none, or another plant)."""
@@ -882,14 +900,38 @@ class Puma560AvoidEnv(gym.Env):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None  # OpenGL contexts and viewer windows are process-local
-        state.pop("_kernel_step", None)  # a closure over the kernel's buffers: re-made
+        for key in _KERNEL_BINDINGS:  # views and a closure over the kernel's buffers: re-made
+            state.pop(key, None)
         return state  # (a MuJoCo plant re-points its views at its MjData when unpickled)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         if self._kernel is not None:
-            self._kernel_step = self._kernel.stepper(self._kernel_action)
+            self._bind_kernel()
 
+    def _bind_kernel(self) -> None:
+        """The compiled step's bound stepper and its views of the kernel's and the plant's
+        buffers (made once: each lookup costs a view per step; re-made after unpickling,
+        which copies views as separate arrays)."""
+        kern = self._kernel
+        self._kernel_step = kern.stepper(self._kernel_action)
+        self._kernel_state = kern.state[0]
+        self._kernel_rec = kern.rec[0]
+        self._kernel_obs = kern.obs[0]
+        self._kernel_z_prev = kern.z_prev[0]
+        data = self._plant.data  # type: ignore[attr-defined]
+        self._plant_state = (data.qpos, data.qvel)
+
+
+_KERNEL_BINDINGS = (
+    "_kernel_step",
+    "_kernel_state",
+    "_kernel_rec",
+    "_kernel_obs",
+    "_kernel_z_prev",
+    "_plant_state",
+)
+"""What :meth:`Puma560AvoidEnv._bind_kernel` makes (not pickled: re-made on unpickling)."""
 
 _ENV_PARAMETERS = EnvConfig.keywords()
 

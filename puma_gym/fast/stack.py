@@ -9,7 +9,7 @@ the numpy path, which raises it (or, if it succeeds, is used).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -92,12 +92,20 @@ class StackKernel:
         return out if st == 0 else None
 
     def step(
-        self, t: float, q: np.ndarray, qd: np.ndarray, dt: float, extra: np.ndarray | None,
-        lean: bool = False, extra_rate: np.ndarray | None = None,
+        self,
+        t: float,
+        q: np.ndarray,
+        qd: np.ndarray,
+        dt: float,
+        extra: np.ndarray | None,
+        lean: bool | Literal["raw"] = False,
+        extra_rate: np.ndarray | None = None,
     ) -> Any:
-        """One control step; returns a StackOutput (``lean``: only tau_cmd), or None to ask
-        for the numpy path. ``extra`` (rad/s) and ``extra_rate`` (rad/s^2): the extra
-        self-motion velocity and its derivative (ControlStack.step)."""
+        """One control step; returns a StackOutput (``lean``: only tau_cmd; ``lean="raw"``:
+        a private copy of the kernel's output vector, whose StackOutput :meth:`output_of`
+        makes, or a StackOutput where the step needed numpy pieces), or None to ask for the
+        numpy path. ``extra`` (rad/s) and ``extra_rate`` (rad/s^2): the extra self-motion
+        velocity and its derivative (ControlStack.step)."""
         gen = self.reference
         ctrl = self.controller
         ck = self.cpack.kind
@@ -164,18 +172,14 @@ class StackKernel:
         self.started = True
         O = _stack.O  # noqa: N806 (the output layout's offsets)
         if lean and st == 0 and ck != CTRL_NONE and ak >= 0:
-            r = out[0 : O.X_D].copy()
+            r = out.copy() if lean == "raw" else out[0 : O.X_D].copy()
             if ck == CTRL_SMC:
                 ctrl.last_S = r[O.S : O.S + 6]
             elif ck == CTRL_CASIF:
                 ctrl.last_s = r[O.S : O.S + 6]
-            return r[O.TAU_CMD : O.TAU_CMD + 6]
+            return r if lean == "raw" else r[O.TAU_CMD : O.TAU_CMD + 6]
         r = out.copy()  # one copy; every result below is a view of it
-        m = self.rm
-        ref = Reference(
-            t, r[O.X_D : O.X_D + m], r[O.XD_DOT : O.XD_DOT + m], r[O.XDD_D : O.XDD_D + m],
-            r[O.Q_D : O.Q_D + 6], r[O.QD_D : O.QD_D + 6], r[O.QDD_D : O.QDD_D + 6],
-        )
+        ref = self._reference_of(r, t)
         if st != 0 or ck == CTRL_NONE or ak < 0:
             if st != 0 or ck == CTRL_NONE:
                 tau_task = np.asarray(ctrl.compute(qv, qdv, ref, dt), dtype=np.float64)
@@ -198,9 +202,41 @@ class StackKernel:
             ctrl.last_S = r[O.S : O.S + 6]
         elif ck == CTRL_CASIF and st == 0:
             ctrl.last_s = r[O.S : O.S + 6]
-        if lean:
+        if lean is True:
             return tau_cmd
         return StackOutput(tau_cmd, tau_task, tau_avoid, r[O.QS_DOT : O.QS_DOT + 6], ref)
+
+    def _reference_of(self, r: np.ndarray, t: float) -> Reference:
+        """The Reference at time ``t`` (s) in output vector ``r`` (views of it)."""
+        O, m = _stack.O, self.rm  # noqa: N806
+        return Reference(
+            t,
+            r[O.X_D : O.X_D + m],
+            r[O.XD_DOT : O.XD_DOT + m],
+            r[O.XDD_D : O.XDD_D + m],
+            r[O.Q_D : O.Q_D + 6],
+            r[O.QD_D : O.QD_D + 6],
+            r[O.QDD_D : O.QDD_D + 6],
+        )
+
+    @staticmethod
+    def tau_cmd_of(r: np.ndarray) -> np.ndarray:
+        """The commanded torque (N m) in output vector ``r`` (a view of it)."""
+        O = _stack.O  # noqa: N806
+        return r[O.TAU_CMD : O.TAU_CMD + 6]
+
+    def output_of(self, r: np.ndarray, t: float) -> StackOutput:
+        """The StackOutput of a step that returned ``r`` (``step(.., lean="raw")`` at time
+        ``t``, s) when that step ran entirely in the kernel: the same arrays (views of r)
+        that the step would have returned."""
+        O = _stack.O  # noqa: N806
+        return StackOutput(
+            r[O.TAU_CMD : O.TAU_CMD + 6],
+            r[O.TAU_TASK : O.TAU_TASK + 6],
+            r[O.TAU_AVOID : O.TAU_AVOID + 6],
+            r[O.QS_DOT : O.QS_DOT + 6],
+            self._reference_of(r, t),
+        )
 
 
 def pack_stack(

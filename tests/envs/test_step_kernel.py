@@ -209,3 +209,35 @@ def test_a_divergence_leaves_the_plant_as_the_python_loop_does() -> None:
         plant = env.unwrapped.plant
         seen.append((info["termination"], plant.diverged, plant.steps, plant.data.time))
     assert seen[0] == seen[1] and seen[0][0] == "diverged"
+
+
+def test_info_arrays_are_the_callers_to_keep_and_write() -> None:
+    """The compiled step's info arrays are views of one private copy of the kernel's
+    record (step_info(owned=True)): a caller who keeps them sees them unchanged by later
+    steps, and one who writes into all of them changes nothing of the episode."""
+    runs = []
+    for scribble in (False, True):
+        env = gym.make("Puma560Avoid-v0", trajectory=SHORT)
+        policy = baselines.make("smc_mdi1", trajectory=SHORT)
+        obs, _ = env.reset(seed=0)
+        policy.reset()
+        kept, rows = [], []
+        for _ in range(40):
+            obs, reward, term, trunc, info = env.step(policy.predict(obs)[0])
+            rows.append((obs.copy(), reward, {k: np.copy(v) for k, v in info.items()
+                                              if isinstance(v, np.ndarray)}))
+            kept.append(info)
+            if scribble:
+                for v in info.values():
+                    if isinstance(v, np.ndarray):
+                        v[...] = 7  # every array of this step's info, written over
+        if not scribble:  # what was kept is what was returned, after 40 more steps
+            for info, (_, _, arrays) in zip(kept, rows, strict=True):
+                for k, v in arrays.items():
+                    assert np.array_equal(info[k], v), k
+        runs.append(rows)
+        env.close()
+    for (o1, r1, a1), (o2, r2, a2) in zip(*runs, strict=True):
+        assert np.array_equal(o1, o2) and r1 == r2
+        for k in a1:
+            assert np.array_equal(a1[k], a2[k]), k
