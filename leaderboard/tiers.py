@@ -175,6 +175,17 @@ GENERATOR: dict[str, Any] = {
         "max_runs_per_task": 40,
         "pool_file": "agents/pools/train_pool_v2.json",
     },
+    "blocking_extension": {
+        # the blocking tier of these tasks grown to this many scenarios: the same placement
+        # draw and judgement, from the tier's own generator default_rng([seed, 2]), held
+        # out from the training pool (drawn after it); the acceptance of issue 14 needs
+        # about 18 proved position scenarios to separate an agent from the repulsive
+        # velocity (docs/notes/agents_results.md, section 0.3)
+        "n_per_task": {"position": 20},
+        "max_placements_per_task": 80,
+        "max_draws_per_task": 4000,
+        "pool_file": "agents/pools/train_pool_v2.json",
+    },
     "random_trajectory": {
         # n_per_task["random_trajectory"] counts kept tool paths; each gives 2 scenarios
         "tasks": ["thesis", "position", "vertical_free"],
@@ -1107,6 +1118,120 @@ def random_trajectory_tier(
     return out, plans, report
 
 
+def blocking_extension(
+    seed: int, tasks: tuple[str, ...], have: dict[str, int], log: Any = None,
+    runs: dict[str, dict[str, np.ndarray]] | None = None, hold_out: Any = None,
+) -> tuple[list[TierScenario], dict[str, dict[str, Any]], dict[str, Any]]:
+    """More ``blocking`` scenarios for the tasks of ``GENERATOR["blocking_extension"]``
+    among ``tasks``: each grown from ``have[task]`` (its main draw's count) to the
+    extension's count, named on from there (``blocking-position-10``, ...). The blocking
+    tier's placement draw (:func:`_blocking_candidate`, ``GENERATOR["blocking"]``) and
+    judgement (:func:`_judge_blocking`: the base controller collides, a verified plan), from
+    its own generator ``np.random.default_rng([seed, 2])`` (2: the tier's index in
+    :data:`TIERS`; the main draw's stream is untouched), and held out from the agents'
+    training pool (``hold_out``: a :class:`leaderboard.held_out.PoolHoldOut`, default the
+    extension's ``pool_file``), which was drawn before these scenarios existed.
+    Returns (scenarios, plan records by name, report part with ``names``: the extension's
+    scenarios, which a redraw replaces)."""
+    from leaderboard.held_out import PoolHoldOut
+
+    ext = GENERATOR["blocking_extension"]
+    cfg = {**GENERATOR["blocking"], "max_placements_per_task": ext["max_placements_per_task"],
+           "max_draws_per_task": ext["max_draws_per_task"]}
+    if hold_out is None:
+        hold_out = PoolHoldOut(Path(__file__).resolve().parents[1] / ext["pool_file"])
+    rng = np.random.default_rng([int(seed), TIERS.index("blocking")])
+    say = log or (lambda *_: None)
+    tool = params.DEFAULT_TOOL_LENGTH
+    out: list[TierScenario] = []
+    plans: dict[str, dict[str, Any]] = {}
+    report: dict[str, Any] = {"counts": {}, "dropped": {}, "draws": {}, "placements": {},
+                              "names": {}, "seconds": {}}
+    for task in (t for t in ext["n_per_task"] if t in tasks):
+        t0 = time.perf_counter()
+        run = (runs or {}).get(task) or _run_geometry(task, tool)
+        got = start = int(have.get(task, 0))
+        tries = draws = 0
+        drops: Counter[str] = Counter()
+        names: list[str] = []
+        while (got < int(ext["n_per_task"][task]) and tries < cfg["max_placements_per_task"]
+               and draws < cfg["max_draws_per_task"]):
+            draws += 1
+            placement, why = _blocking_candidate(rng, run, cfg, tool)
+            if placement is None:
+                drops[str(why)] += 1
+                continue
+            why = hold_out.problem(task, placement["centre"], None)
+            if why is not None:
+                drops[str(why)] += 1
+                continue
+            tries += 1
+            name = f"blocking-{task}-{got + 1:02d}"
+            judged, rec, why = _judge_blocking(
+                _blocking_scenario(name, "blocking", task, placement, float(cfg["radius_m"])),
+                rng, cfg, say, label=f"{task} extension candidate {tries}",
+            )
+            if judged is None:
+                drops[str(why)] += 1
+                continue
+            if rec is not None:
+                plans[name] = rec
+            got += 1
+            names.append(name)
+            out.append(judged)
+            say(f"  {name}: accepted (extension: {tries} placements, {draws} draws)")
+        key = f"blocking_extension/{task}"
+        report["counts"][key] = got - start
+        report["dropped"].update({f"{key}: {k}": v for k, v in sorted(drops.items())})
+        report["draws"][key] = draws
+        report["placements"][key] = tries
+        report["names"][key] = names
+        report["seconds"][key] = round(time.perf_counter() - t0, 1)
+    return out, plans, report
+
+
+def _main_blocking_counts(doc: dict[str, Any]) -> dict[str, int]:
+    """Per task, the blocking scenarios of the main draw (the report's ``blocking/<task>``)."""
+    counts = doc.get("report", {}).get("counts", {})
+    return {k.split("/", 1)[1]: int(v) for k, v in counts.items() if k.startswith("blocking/")}
+
+
+def extend_blocking(
+    path: Path, log: Any = None,
+) -> tuple[dict[str, Any], dict[str, Any], Path, dict[str, Any]]:
+    """The ``blocking`` tier of the verified set at ``path`` grown by
+    :func:`blocking_extension` (seed and tasks from the file's generator record): (the
+    set's document, its new plan file's document, the plan file's path, the wall times s).
+    A previous extension's scenarios and plans are replaced; every other entry and plan is
+    kept as it is (the extension has its own generator: these are the entries a full
+    regeneration gives). Nothing is written here."""
+    from leaderboard.planned import plans_document
+
+    ts = load_tier_set(path)
+    doc = _read_json(path, "scenario file")
+    gen = doc["generator"]
+    plan_path, old = _plan_basis_document(ts, path)
+    report = doc.setdefault("report", {})
+    previous = {n for names in report.get("names", {}).values() for n in names}
+    scen, new_plans, part = blocking_extension(
+        int(gen["seed"]), tuple(gen["tasks"]), _main_blocking_counts(doc), log
+    )
+    seconds = part.pop("seconds")
+    doc["scenarios"] = [e for e in doc["scenarios"] if e.get("name") not in previous] + [
+        sc.to_dict() for sc in scen
+    ]
+    plans = {k: v for k, v in old.get("plans", {}).items() if k not in previous}
+    plans.update(new_plans)
+    pdoc = plans_document(plans)
+    doc["plan_file"] = {
+        "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
+        "sha256": pdoc["sha256"],
+    }
+    gen["blocking_extension"] = GENERATOR["blocking_extension"]
+    _replace_tier_report(doc, "blocking_extension", part)
+    return doc, pdoc, plan_path, seconds
+
+
 def _first_blocking_placement(
     rng: np.random.Generator, run: dict[str, np.ndarray], bcfg: dict[str, Any], tool: float,
     drops: Counter[str], max_draws: int = 200,
@@ -1236,6 +1361,13 @@ def generate(
     )
     scen.extend(mb)
     plans.update(mb_plans)
+    _merge_report(report, part)
+    # ---- the blocking tier's extension (its own generator; held out from the pool)
+    have = {k.split("/", 1)[1]: v for k, v in report["counts"].items()
+            if k.startswith("blocking/")}
+    more, more_plans, part = blocking_extension(seed, tasks, have, log, runs)
+    scen.extend(more)
+    plans.update(more_plans)
     _merge_report(report, part)
     doc = {
         "format": FORMAT,
@@ -1446,6 +1578,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extend-moving-blocking", type=Path, default=None, metavar="FILE",
                     help="(re)draw only the moving_blocking tier of the set FILE and its plans, "
                     "in place (every other entry and plan kept as it is)")
+    ap.add_argument("--extend-blocking", type=Path, default=None, metavar="FILE",
+                    help="(re)draw only the blocking tier's extension of the set FILE and its "
+                    "plans, in place (every other entry and plan kept as it is)")
     ap.add_argument("--thesis-trade", action="store_true",
                     help="with --check: run the thesis methods on the thesis task's blocking tier")
     try:
@@ -1453,13 +1588,20 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:
         return int(exc.code or 0)
     modes = [x for x in (args.out, args.check, args.extend_moving, args.extend_random_trajectory,
-                         args.extend_moving_blocking) if x is not None]
+                         args.extend_moving_blocking, args.extend_blocking) if x is not None]
     if len(modes) != 1:
         print("error: give exactly one of --out FILE, --check FILE, --extend-moving FILE, "
-              "--extend-random-trajectory FILE or --extend-moving-blocking FILE", file=sys.stderr)
+              "--extend-random-trajectory FILE, --extend-moving-blocking FILE or "
+              "--extend-blocking FILE", file=sys.stderr)
+        return 2
+    if args.extend_blocking is not None and args.n is not None:
+        print("error: --n does not apply to --extend-blocking (its counts are "
+              "GENERATOR['blocking_extension']['n_per_task'])", file=sys.stderr)
         return 2
     extension = {"random_trajectory": (args.extend_random_trajectory, extend_random_trajectory),
-                 "moving_blocking": (args.extend_moving_blocking, extend_moving_blocking)}
+                 "moving_blocking": (args.extend_moving_blocking, extend_moving_blocking),
+                 "blocking_extension": (args.extend_blocking,
+                                        lambda target, n, log: extend_blocking(target, log))}
     for tier, (target, extend) in extension.items():
         if target is None:
             continue

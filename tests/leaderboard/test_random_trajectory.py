@@ -234,7 +234,9 @@ def test_existing_scenarios_and_plans_are_those_before_the_tier(shipped: tiers.T
     assert not any(e["tier"] == "random_trajectory" for e in old["scenarios"])
     new = json.loads(tiers.DEFAULT_OUT.read_text())
     later = ("random_trajectory", "moving_blocking")  # moving_blocking: appended after it
-    assert [e for e in new["scenarios"] if e["tier"] not in later] == old["scenarios"]
+    grown = {n for names in new["report"].get("names", {}).values() for n in names}
+    assert [e for e in new["scenarios"] if e["tier"] not in later
+            and e["name"] not in grown] == old["scenarios"]  # (and the blocking extension)
     old_p = show("leaderboard/planned/planned_self_motion.json")
     new_p = json.loads(Path(shipped.plan_file or "").read_text())
     assert {k: new_p["plans"][k] for k in old_p["plans"]} == old_p["plans"]

@@ -581,14 +581,104 @@ def test_the_moving_blocking_extension_kept_every_other_entry_and_plan(
     old = _git_show("leaderboard/scenarios_v2.json")
     old_plans = _git_show("leaderboard/planned/planned_self_motion.json")["plans"]
     new = json.loads(SHIPPED.read_text())
-    assert [e for e in new["scenarios"] if e["tier"] != "moving_blocking"] == old["scenarios"]
+    later = _extension_names(new)  # appended after this extension (the blocking one)
+    assert [e for e in new["scenarios"] if e["tier"] != "moving_blocking"
+            and e["name"] not in later] == old["scenarios"]
     assert new["scenarios"][: len(old["scenarios"])] == old["scenarios"]
     new_plans = json.loads(Path(shipped.plan_file).read_text())["plans"]
     assert {k: v for k, v in new_plans.items() if k in old_plans} == old_plans
-    added = set(new_plans) - set(old_plans)
+    added = set(new_plans) - set(old_plans) - later
     assert added == {s.name for s in shipped.tier("moving_blocking")}
     for key in ("near", "blocking", "moving_obstacle", "random_trajectory"):
         assert new["generator"][key] == old["generator"][key]
+
+
+def _extension_names(doc: dict) -> set[str]:
+    """The names of the blocking tier's extension in a set document (its report)."""
+    return {n for names in doc.get("report", {}).get("names", {}).values() for n in names}
+
+
+BLOCKING_EXTENSION_BASE = "fa00f01efcde287e9710ab824fc17d7d2950827d"
+"""The commit before ``--extend-blocking`` grew the shipped set's blocking tier."""
+
+
+def test_the_blocking_extension_kept_every_other_entry_and_plan(
+    shipped: tiers.TierSet,
+) -> None:
+    """The shipped set is BLOCKING_EXTENSION_BASE's extended by --extend-blocking: every
+    other entry and plan unchanged, the extension's 11 position scenarios appended, each
+    named on from the main draw's 9, proved (a verified plan) and held out from the
+    training pool that was drawn before them."""
+    import subprocess
+
+    from leaderboard.held_out import PoolHoldOut
+
+    def show(rel: str) -> dict:
+        try:
+            out = subprocess.run(["git", "show", f"{BLOCKING_EXTENSION_BASE}:{rel}"],
+                                 cwd=Path(__file__).resolve().parents[2], check=True,
+                                 capture_output=True, text=True, timeout=30).stdout
+        except (OSError, subprocess.SubprocessError):
+            pytest.skip("the commit before the extension is not in this checkout's history")
+        return json.loads(out)
+
+    old = show("leaderboard/scenarios_v2.json")
+    old_plans = show("leaderboard/planned/planned_self_motion.json")["plans"]
+    new = json.loads(SHIPPED.read_text())
+    names = _extension_names(new)
+    assert sorted(names) == [f"blocking-position-{k:02d}" for k in range(10, 21)]
+    assert [e for e in new["scenarios"] if e["name"] not in names] == old["scenarios"]
+    new_plans = json.loads(Path(shipped.plan_file).read_text())["plans"]
+    assert {k: v for k, v in new_plans.items() if k not in names} == old_plans
+    hold = PoolHoldOut()
+    for s in shipped.tier("blocking"):
+        if s.name in names:
+            assert s.task == "position" and s.proof and s.name in new_plans
+            assert new_plans[s.name]["verification"]["ok"] is True
+            assert hold.problem(s.task, s.obstacle_centre, None) is None
+    assert len([s for s in shipped.tier("blocking") if s.task == "position"]) == 20
+    assert new["generator"]["blocking_extension"] == tiers.GENERATOR["blocking_extension"]
+
+
+def test_extend_blocking_swaps_only_its_extension(tmp_path: Path, monkeypatch) -> None:
+    """--extend-blocking on the shipped set (copied), with a stand-in drawing 2 of the
+    extension's scenarios: the previous extension's entries and plans are replaced, the main
+    draw's blocking scenarios and every other entry and plan kept, the result verifies;
+    --n is refused for it (exit 2, nothing written)."""
+    import shutil
+
+    shipped_ts = tiers.load_tier_set(SHIPPED)
+    (tmp_path / "planned").mkdir()
+    shutil.copy(SHIPPED, tmp_path / "set.json")
+    shutil.copy(shipped_ts.plan_file, tmp_path / "planned" / "planned_self_motion.json")
+    plans = json.loads(Path(shipped_ts.plan_file).read_text())["plans"]
+    before = json.loads(SHIPPED.read_text())
+    names = _extension_names(before)
+    keep = [s for s in shipped_ts.tier("blocking") if s.name in names][:2]
+    seen = {}
+
+    def stand_in(seed, tasks, have, log=None, runs=None, hold_out=None):
+        seen["have"] = dict(have)
+        return keep, {s.name: plans[s.name] for s in keep}, {
+            "counts": {"blocking_extension/position": 2},
+            "names": {"blocking_extension/position": [s.name for s in keep]}, "seconds": {}}
+
+    monkeypatch.setattr(tiers, "blocking_extension", stand_in)
+    path = tmp_path / "set.json"
+    assert tiers.main(["--extend-blocking", str(path), "--n", "3"]) == 2
+    assert path.read_text() == SHIPPED.read_text()
+    assert tiers.main(["--extend-blocking", str(path)]) == 0
+    assert seen["have"] == {"thesis": 10, "vertical_free": 10, "position": 9}
+    after = json.loads(path.read_text())
+    assert [e for e in after["scenarios"] if e["name"] not in names] == [
+        e for e in before["scenarios"] if e["name"] not in names]
+    assert [e["name"] for e in after["scenarios"] if e["name"] in names] == [
+        s.name for s in keep]
+    new_plans = json.loads((tmp_path / "planned" / "planned_self_motion.json").read_text())["plans"]
+    assert set(new_plans) == (set(plans) - names) | {s.name for s in keep}
+    assert after["report"]["counts"]["blocking_extension/position"] == 2
+    assert after["report"]["counts"]["blocking/position"] == 9
+    tiers.load_tier_set(path)
 
 
 def test_extend_moving_blocking_swaps_only_its_tier(tmp_path: Path, monkeypatch) -> None:
