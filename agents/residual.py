@@ -45,6 +45,10 @@ only). Per env step, from the inner-step extrema the env reports:
   controller and toward smooth self-motion (a jump of the null-space input is an
   unmodelled reference acceleration: the CLIK reference omits d(N z)/dt, and the tracking
   error it causes grows with the jump);
+* ``tracking_bound = -w_eb * min(1, max(0, e / e_bound - 1))``, e_bound = 5 mm (the
+  acceptance's success bound on the tool position error): 0 within the bound, the full
+  weight at twice it; the log term alone makes a lost tool cheap next to the clearance
+  term (weight 0 by default: the session-3 agents trained without it);
 * ``termination = -w_term`` once, at a terminal state (``info["termination"]``: collision,
   lost tracking, divergence; not at the time limit): every other term is <= 0, so without
   it a collision that ends the episode early would be the cheapest way out of a blocking
@@ -152,14 +156,16 @@ class RewardConfig:
     w_action: float = 0.01
     w_action_rate: float = 0.1
     w_termination: float = 0.0  # once, at a terminal state (collision, tracking, diverged)
+    w_tracking_bound: float = 0.0  # per step, beyond the success bound (module docstring)
+    tracking_bound: float = 5.0e-3  # m: the success criterion's tool position bound
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"reward {f.name} must be a finite number >= 0, got {v!r}")
-        if self.clearance_margin <= 0 or self.tracking_ref <= 0:
-            raise ValueError("reward clearance_margin and tracking_ref must be > 0")
+        if self.clearance_margin <= 0 or self.tracking_ref <= 0 or self.tracking_bound <= 0:
+            raise ValueError("reward clearance_margin, tracking_ref and tracking_bound must be > 0")
         if not 0.0 < self.torque_threshold < 1.0:
             raise ValueError(
                 f"reward torque_threshold must be in (0, 1), got {self.torque_threshold!r}"
@@ -214,6 +220,8 @@ class ResidualReward(gym.Wrapper):
         return {
             "clearance": -c.w_clearance * max(0.0, 1.0 - clear / c.clearance_margin) ** 2,
             "tracking": -c.w_tracking * float(np.log1p(e_pos / c.tracking_ref)),
+            "tracking_bound": -c.w_tracking_bound
+            * min(1.0, max(0.0, e_pos / c.tracking_bound - 1.0)),
             "torque": -c.w_torque * float(np.sum(over)),
             "joint_range": -c.w_joint_range * excess / 0.1,
             "action": -c.w_action * float(np.mean(a**2))

@@ -81,6 +81,7 @@ _META_KEYS = {
     "train_episode_s",
     "n_envs",
     "scenario_pool",
+    "normalize",
 }
 
 
@@ -236,6 +237,29 @@ def _sb3_kwargs(algo: str, hp: dict[str, Any]) -> dict[str, Any]:
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
     return kwargs
+
+
+def _normalize_setting(raw: Any, n_envs: int) -> dict[str, bool] | None:
+    """rl-baselines3-zoo's ``normalize`` key, reward normalisation only: None (absent or
+    false), else ``{"norm_obs": False, "norm_reward": True}``. Observation normalisation is
+    refused: a checkpoint is its policy weights alone (``agents.loading`` reads no running
+    statistics), so the policy must see the env's own observation."""
+    if raw is None or raw is False:
+        return None
+    if raw is True:
+        raise ConfigError(
+            "normalize: true would normalise observations, which a shipped checkpoint cannot "
+            "reproduce (no statistics are saved); use normalize: {norm_obs: false, "
+            "norm_reward: true}"
+        )
+    if not isinstance(raw, dict) or set(raw) != {"norm_obs", "norm_reward"} or raw[
+        "norm_obs"] is not False or raw["norm_reward"] is not True:
+        raise ConfigError(
+            f"normalize must be {{norm_obs: false, norm_reward: true}} (or false), got {raw!r}"
+        )
+    if n_envs < 2:
+        raise ConfigError("normalize needs the batched env (n_envs > 1)")
+    return {"norm_obs": False, "norm_reward": True}
 
 
 def _policy_kwargs(raw: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -461,6 +485,12 @@ def train(
                 episode_s=episode_s,
             )
         )
+    norm = _normalize_setting(hp.get("normalize"), n_envs)
+    if norm is not None:  # rewards scaled by a running return std (training only)
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        env = VecNormalize(env, norm_obs=False, norm_reward=True,
+                           gamma=float(sb3_kw.get("gamma", 0.99)))
     cls = _algo_class(algo)
     model = cls(
         hp.get("policy", "MlpPolicy"),
@@ -530,6 +560,7 @@ def train(
         "policy_kwargs": policy_kw_json,
         "hyperparams": json.loads(json.dumps({k: v for k, v in sb3_kw.items()}, default=list)),
         "reward": reward.to_dict(),
+        **({"normalize": norm} if norm is not None else {}),
         "seed": int(seed),
         "timesteps": n_timesteps,
         "env_steps": int(model.num_timesteps),

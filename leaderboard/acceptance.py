@@ -73,7 +73,9 @@ __all__ = [
 
 THESIS_METHODS: tuple[str, ...] = ("repulsive_forces", "repulsive_torques", "repulsive_velocity")
 REFERENCE_TIERS: tuple[str, ...] = ("blocking", "moving_obstacle")
-"""The tiers the thesis methods and the planned reference are run on, and the acceptance's."""
+"""The tiers the thesis methods and the planned reference are run on, and the acceptance's
+(the session-4 statement; ``--verdict-tiers`` names others, e.g. the session-6 statement
+``blocking,moving_blocking``: docs/notes/agents_results.md, section 0.4)."""
 ACCEPTANCE_TIERS: tuple[str, ...] = (
     "nominal", "near", "mismatch", "blocking", "random_trajectory", "moving_obstacle",
 )
@@ -235,12 +237,14 @@ def acceptance(
     references: bool = True,
     reuse: Mapping[str, Any] | None = None,
     log: Any = None,
+    verdict_tiers: Sequence[str] = REFERENCE_TIERS,
 ) -> dict[str, Any]:
     """The acceptance statistics (module docstring). ``groups``: name -> checkpoint folders
     (one per training seed); ``tiers``: the tiers to run (default :data:`ACCEPTANCE_TIERS`,
     those the set has for the position task); ``reuse``: a previous result of this function on the same scenario
     set, whose rows (base controller, references, groups) are taken instead of being run
-    again when they cover the scenarios needed (its scenario-set hash must match)."""
+    again when they cover the scenarios needed (its scenario-set hash must match);
+    ``verdict_tiers``: the tiers of the references and the verdict (each must be run)."""
     from agents.loading import load_agent
     from leaderboard.planned import PlannedSelfMotionPolicy
     from leaderboard.tiers import _self_motion_kwargs, load_tier_set
@@ -248,6 +252,9 @@ def acceptance(
     say = log or (lambda *_: None)
     ts = load_tier_set(scenario_file)
     wanted = ACCEPTANCE_TIERS if tiers is None else tuple(tiers)
+    missing = [t for t in verdict_tiers if t not in wanted]
+    if missing:
+        raise ValueError(f"verdict tiers {missing} are not among the tiers run {list(wanted)}")
     scen = [s for s in ts.scenarios if s.task == TASK and s.tier in wanted]
     by_tier: dict[str, list[Any]] = {}
     for s in scen:
@@ -303,7 +310,7 @@ def acceptance(
         out["rows"]["base"] = [run_batched(_Zero(), interface, base_scen)]
         out["seconds"]["base"] = round(time.perf_counter() - t0, 1)
         out["interfaces"]["base"] = interface
-    ref_scen = [s for t in REFERENCE_TIERS for s in by_tier.get(t, []) if runnable(interface, s)]
+    ref_scen = [s for t in verdict_tiers for s in by_tier.get(t, []) if runnable(interface, s)]
     if references and ref_scen:
         for method in THESIS_METHODS:
             if covered(method, ref_scen):
@@ -319,7 +326,7 @@ def acceptance(
             prows: list[dict[str, Any]] = []
             for s in ref_scen:  # the proof's replay; no proof (moving): zero self-motion
                 kw = {**_self_motion_kwargs(s), "plant": "analytic"}
-                if s.tier == "blocking":
+                if s.proof:  # blocking, moving_blocking
                     prows.append(run_single(planned, kw, s))
                 else:
                     prows.append(run_single(_Zero(), kw, s))
@@ -327,7 +334,8 @@ def acceptance(
             out["seconds"]["planned"] = round(time.perf_counter() - t0, 1)
             say(f"planned: {sum(r['success'] for r in prows)}/{len(ref_scen)}")
     groups_all = [g for g in out["rows"] if g not in ("base", "planned", *THESIS_METHODS)]
-    out["summary"] = summarise(out["rows"], by_tier, names, groups_all)
+    out["verdict_tiers"] = list(verdict_tiers)
+    out["summary"] = summarise(out["rows"], by_tier, names, groups_all, verdict_tiers)
     return out
 
 
@@ -358,8 +366,9 @@ def _covers(runs: Sequence[Sequence[Mapping[str, Any]]], wanted: Sequence[str]) 
 def summarise(
     rows: Mapping[str, Any], by_tier: Mapping[str, Sequence[Any]], names: Sequence[str],
     groups: Sequence[str],
+    verdict_tiers: Sequence[str] = REFERENCE_TIERS,
 ) -> dict[str, Any]:
-    """Success rates per tier; paired differences per tier of :data:`REFERENCE_TIERS` and on
+    """Success rates per tier; paired differences per tier of ``verdict_tiers`` and on
     them pooled (``vs[tier][group]``; ``blocking_vs`` = ``vs["blocking"]``); tracking ratios
     (all cells where the base controller succeeds, and per tier); :func:`verdict`."""
     summ: dict[str, Any] = {"success_rate": {}, "vs": {}, "tracking": {}}
@@ -368,9 +377,9 @@ def summarise(
             t: float(_success_matrix(runs, [s.name for s in v]).mean())
             for t, v in by_tier.items() if _covers(runs, [s.name for s in v])
         }
-    sets = {t: [s.name for s in by_tier[t]] for t in REFERENCE_TIERS if by_tier.get(t)}
+    sets = {t: [s.name for s in by_tier[t]] for t in verdict_tiers if by_tier.get(t)}
     if len(sets) > 1:
-        sets[POOLED] = [n for t in REFERENCE_TIERS for n in sets.get(t, [])]
+        sets["+".join(verdict_tiers)] = [n for t in verdict_tiers for n in sets.get(t, [])]
     for tier, wanted in sets.items():
         summ["vs"][tier] = {g: _paired(rows, g, wanted) for g in groups if _covers(rows[g], wanted)}
     summ["blocking_vs"] = summ["vs"].get("blocking", {})
@@ -388,7 +397,7 @@ def summarise(
                     per_tier.setdefault(tier_of.get(r["scenario"], "?"), []).append(x)
         summ["tracking"][g] = {**_ratio_stats(ratios),
                                "per_tier": {t: _ratio_stats(v) for t, v in per_tier.items()}}
-    summ["verdict"] = {g: verdict(summ, g) for g in groups}
+    summ["verdict"] = {g: verdict(summ, g, verdict_tiers) for g in groups}
     return summ
 
 
@@ -403,15 +412,17 @@ def _ratio_stats(ratios: Sequence[float]) -> dict[str, Any]:
     }
 
 
-def verdict(summ: Mapping[str, Any], g: str) -> dict[str, Any]:
-    """The acceptance of group ``g`` (module docstring): per tier of :data:`REFERENCE_TIERS`
+def verdict(
+    summ: Mapping[str, Any], g: str, verdict_tiers: Sequence[str] = REFERENCE_TIERS
+) -> dict[str, Any]:
+    """The acceptance of group ``g`` (module docstring): per tier of ``verdict_tiers``
     whether every paired-difference CI to the base controller and the thesis methods is above
     zero (and which are not), the tracking criterion, and ``pass`` (None if a tier or a
     reference is missing)."""
     out: dict[str, Any] = {"tiers": {}}
     complete = True
     ok = True
-    for tier in REFERENCE_TIERS:
+    for tier in verdict_tiers:
         d = summ["vs"].get(tier, {}).get(g)
         refs = [f"{g} - {r}" for r in ("base", *THESIS_METHODS)]
         if d is None or any(k not in d for k in refs):
@@ -462,6 +473,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="a group of checkpoints (one per training seed), e.g. sac=agents/checkpoints/sac_redundant_s0,...")
     ap.add_argument("--tiers", default=None, help="comma-separated tiers (default: "
                     f"{','.join(ACCEPTANCE_TIERS)})")
+    ap.add_argument("--verdict-tiers", default=",".join(REFERENCE_TIERS),
+                    help="comma-separated tiers of the references and the verdict, among those "
+                    f"run (default: {','.join(REFERENCE_TIERS)})")
     ap.add_argument("--no-references", action="store_true", help="skip the thesis methods and the planned reference")
     ap.add_argument("--json", type=Path, default=None, help="write the rows and the summary here")
     ap.add_argument("--reuse", type=Path, default=None, metavar="JSON",
@@ -483,9 +497,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: --reuse {args.reuse} is larger than 64 MiB", file=sys.stderr)
             return 2
         reuse = json.loads(args.reuse.read_text())
-    res = acceptance(groups, tiers=None if args.tiers is None else args.tiers.split(","),
-                     references=not args.no_references, reuse=reuse,
-                     log=lambda m: print(m, file=sys.stderr, flush=True))
+    try:
+        res = acceptance(groups, tiers=None if args.tiers is None else args.tiers.split(","),
+                         references=not args.no_references, reuse=reuse,
+                         log=lambda m: print(m, file=sys.stderr, flush=True),
+                         verdict_tiers=[t for t in args.verdict_tiers.split(",") if t])
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(format_summary(res["summary"]))
     print(f"seconds: {res['seconds']}")
     if args.json is not None:

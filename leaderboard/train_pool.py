@@ -104,10 +104,24 @@ GENERATORS: dict[int, dict[str, Any]] = {
         "blocking_solvable_only": False,
         "max_moving_runs": 60,
     },
+    3: {
+        "seed": 1014,
+        "task": "position",
+        "n": {"nominal": 1, "near": 24, "mismatch": 24, "blocking": 48, "moving_obstacle": 24},
+        "max_blocking_placements": 150,
+        "blocking_solvable_only": False,
+        "max_moving_runs": 60,
+        # the moving entries as the moving_blocking tier draws them (a 1-3 cm crossing: the
+        # moving tier's 2-6 cm has no scenario a self-motion provably clears), from that
+        # tier's stream index with the pool's seed, held out from every evaluation tier
+        "moving": {"stream": "moving_blocking", "overrides": {"penetration_m": [0.01, 0.03]},
+                   "held_out_from_every_tier": True},
+    },
 }
 """The stated, seeded procedures of the pool versions (module docstring); the tier
 parameters are ``leaderboard.tiers.GENERATOR``'s, recorded in the file. Version 2 is
-version 1 plus 24 moving-obstacle entries."""
+version 1 plus 24 moving-obstacle entries; version 3 is version 2's static entries (the
+same draws) plus 24 moving entries crossing link 3's path 1-3 cm deep (``moving``)."""
 GENERATOR: dict[str, Any] = GENERATORS[2]
 """The current procedure (version 2, :data:`DEFAULT_POOL`)."""
 
@@ -151,11 +165,16 @@ def _moving_entries(
     if n == 0:
         return []
     t0 = time.perf_counter()
-    cfg = tiers.GENERATOR["moving_obstacle"]
-    rng = np.random.default_rng([int(gen["seed"]), tiers.TIERS.index("moving_obstacle")])
+    how = gen.get("moving", {})  # version 3: another stream and crossing depth
+    cfg = {**tiers.GENERATOR["moving_obstacle"], **how.get("overrides", {})}
+    stream = tiers.TIERS.index(how.get("stream", "moving_obstacle"))
+    rng = np.random.default_rng([int(gen["seed"]), stream])
     tool = params.DEFAULT_TOOL_LENGTH
     duration = float(thesis_trajectory().duration)
-    eval_paths = _eval_paths(str(gen["task"]), every_tier=False)
+    every = bool(how.get("held_out_from_every_tier", False))
+    eval_paths = _eval_paths(str(gen["task"]), every_tier=every)
+    if every:
+        held_out = _eval_centres(str(gen["task"]), every_tier=True)
     times = _episode_times()
     out: list[dict[str, Any]] = []
     draws = runs = 0
@@ -298,7 +317,8 @@ def generate_pool(gen: dict[str, Any] | None = None, log: Any = None) -> dict[st
         "min_distance_to_eval_m": MIN_DISTANCE_TO_EVAL,
     }
     if moving:
-        record["tiers"]["moving_obstacle"] = tiers.GENERATOR["moving_obstacle"]
+        record["tiers"]["moving_obstacle"] = {
+            **tiers.GENERATOR["moving_obstacle"], **gen.get("moving", {}).get("overrides", {})}
         record["min_path_distance_to_eval_m"] = MIN_PATH_DISTANCE_TO_EVAL
     doc = {
         "format": POOL_FORMAT,

@@ -66,7 +66,8 @@ def test_training_reward_is_the_sum_of_its_terms(env) -> None:
     env.reset(seed=0)
     obs, r, term, trunc, info = env.step(np.full(6, 0.2, dtype=np.float32))
     terms = info["train_reward_terms"]
-    assert set(terms) == {"clearance", "tracking", "torque", "joint_range", "action", "termination"}
+    assert set(terms) == {"clearance", "tracking", "tracking_bound", "torque", "joint_range",
+                          "action", "termination"}
     assert r == pytest.approx(sum(terms.values()))
     assert all(v <= 0.0 for v in terms.values())
 
@@ -95,6 +96,22 @@ def test_reward_terms_values() -> None:
 
     info["inner_max_abs_tau"] = np.asarray(TORQUE_LIMITS, dtype=float).copy()
     assert wrapper.terms(np.zeros(6), info)["torque"] == pytest.approx(-6.0)
+
+
+@pytest.mark.parametrize(("e_pos", "want"), [(4.9e-3, 0.0), (5e-3, 0.0), (7.5e-3, -5.0),
+                                             (1e-2, -10.0), (0.3, -10.0)])
+def test_tracking_bound_term(e_pos: float, want: float) -> None:
+    """0 within the 5 mm success bound, linear to the full weight at twice it, capped."""
+    wrapper = ResidualReward.__new__(ResidualReward)
+    wrapper.config = RewardConfig(w_tracking_bound=10.0)
+    wrapper._a_prev = np.zeros(6)
+    info = {"clearance": 0.3, "inner_max_abs_task_error": np.array([0.6 * e_pos, 0.8 * e_pos, 0.0]),
+            "inner_max_abs_tau": np.zeros(6), "q": np.zeros(6), "task_error": np.zeros(3),
+            "tau": np.zeros(6)}
+    assert wrapper.terms(np.zeros(6), info)["tracking_bound"] == pytest.approx(want, abs=1e-12)
+    assert RewardConfig().w_tracking_bound == 0.0  # off unless asked (the shipped agents)
+    with pytest.raises(ValueError, match="tracking_bound must be > 0"):
+        RewardConfig(tracking_bound=0.0)
 
 
 def test_reward_config_rejects_bad_values() -> None:
@@ -136,3 +153,19 @@ def test_self_motion_moves_links_not_the_task() -> None:
     assert moved > 0.01, f"O3 moved only {moved * 100:.2f} cm"
     assert worst < 1e-5, f"self-motion added {worst * 1e3:.4f} mm of tracking error"
     assert not np.allclose(info["q"], q_start)
+
+
+def test_normalize_setting_is_reward_only() -> None:
+    """agents.train's ``normalize`` (rl-baselines3-zoo's key): reward normalisation only;
+    observation normalisation, other shapes and the single env are refused, naming it."""
+    from agents.train import ConfigError, _normalize_setting
+
+    want = {"norm_obs": False, "norm_reward": True}
+    assert _normalize_setting(None, 32) is None and _normalize_setting(False, 32) is None
+    assert _normalize_setting(dict(want), 32) == want
+    for bad in (True, {"norm_obs": True, "norm_reward": True}, {"norm_reward": True}, "yes",
+                {"norm_obs": False, "norm_reward": True, "clip_obs": 5}):
+        with pytest.raises(ConfigError, match="normalize"):
+            _normalize_setting(bad, 32)
+    with pytest.raises(ConfigError, match="normalize needs the batched env"):
+        _normalize_setting(dict(want), 1)
