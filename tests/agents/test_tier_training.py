@@ -396,3 +396,46 @@ def test_verdict_needs_every_ci_above_zero_on_each_acceptance_tier() -> None:
     # a tier missing for the group: no verdict
     rows4 = {**rows, "sac": [[r for r in run if not r["scenario"].startswith("moving")] for run in agent]}
     assert summarise(rows4, scen, names, ["sac"])["verdict"]["sac"]["pass"] is None
+
+
+def test_verdict_tiers_are_a_parameter_and_must_be_run() -> None:
+    """The session-6 statement's verdict tiers (blocking, moving_blocking): the verdict and
+    the pooled tier follow them; the CLI refuses a verdict tier that is not run (exit 2)."""
+    from leaderboard.acceptance import main, verdict
+
+    class S:
+        def __init__(self, name: str, tier: str) -> None:
+            self.name, self.tier = name, tier
+
+    tiers_ = ("blocking", "moving_blocking")
+    scen = {t: [S(f"{t}{i}", t) for i in range(3)] for t in ("near", *tiers_)}
+    names = [s.name for v in scen.values() for s in v]
+    row = lambda n, ok, e=1e-3: {"scenario": n, "success": ok, "max_pos_err_m": e}  # noqa: E731
+    rows = {"sac": [[row(n, True) for n in names] for _ in range(3)],
+            "base": [[row(n, n.startswith("near")) for n in names]],
+            "planned": [[row(n, True) for n in names]],
+            **{m: [[row(n, n.startswith("near")) for n in names]] for m in THESIS_METHODS}}
+    summ = summarise(rows, scen, names, ["sac"], tiers_)
+    assert summ["verdict"]["sac"]["pass"] is True
+    assert set(summ["verdict"]["sac"]["tiers"]) == set(tiers_)
+    assert summ["vs"]["blocking+moving_blocking"]["sac"]["scenarios"] == 6
+    assert verdict(summ, "sac")["pass"] is None  # the default tiers (moving_obstacle) lack rows
+    assert main(["--group", "x=agents/checkpoints/sac_tiers_s0", "--tiers", "blocking",
+                 "--verdict-tiers", "blocking,moving_blocking"]) == 2
+
+
+def test_the_version_3_pool_is_version_2_static_plus_moving_blocking_draws() -> None:
+    """--version 3 redraws the shipped v3 file: v2's static entries unchanged, 24 moving
+    entries whose crossing depth is the moving_blocking tier's, held out from every tier."""
+    v3_path = POOL_DIR / "train_pool_v3.json"
+    v3 = json.loads(v3_path.read_text())
+    again = generate_pool(GENERATORS[3])
+    for key in ("entries", "generator", "format"):
+        assert again[key] == v3[key], key
+    v2 = json.loads(DEFAULT_POOL.read_text())
+    static = [e for e in v2["entries"] if e["tier"] != "moving_obstacle"]
+    assert v3["entries"][: len(static)] == static
+    moving = v3["entries"][len(static):]
+    assert len(moving) == 24 and all(e["tier"] == "moving_obstacle" for e in moving)
+    assert v3["generator"]["tiers"]["moving_obstacle"]["penetration_m"] == [0.01, 0.03]
+    check_pool(v3_path)  # held out: centres and paths, every evaluation tier
