@@ -8,12 +8,14 @@ an agent could reach, against each reference, from the stored acceptance rows
 (docs/notes/agents/acceptance_tiers_v2.json). If the oracle cannot pass, no agent can on
 this tier set, whatever it learns.
 
-    python tools/acceptance_power.py
+    python tools/acceptance_power.py                       # the session-4 rows and tiers
+    python tools/acceptance_power.py ROWS.json blocking,moving_blocking   # another run's
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +25,14 @@ from leaderboard.acceptance import THESIS_METHODS, _ci, _success_matrix
 ROWS = Path(__file__).resolve().parents[1] / "docs/notes/agents/acceptance_tiers_v2.json"
 
 
-def main() -> None:
-    data = json.loads(ROWS.read_text())
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    path = Path(argv[0]) if argv else ROWS
+    if path.stat().st_size > 64 << 20:
+        raise SystemExit(f"error: {path} is larger than 64 MiB")
+    data = json.loads(path.read_text())
     rows, tiers = data["rows"], data["tiers"]
-    for tier in ("blocking", "moving_obstacle"):
+    for tier in (argv[1].split(",") if len(argv) > 1 else ("blocking", "moving_obstacle")):
         wanted = list(tiers[tier])
         planned = _success_matrix(rows["planned"], wanted)
         print(f"{tier} ({len(wanted)} scenarios): planned success {planned.mean():.2f}")
