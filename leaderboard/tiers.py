@@ -1205,7 +1205,6 @@ def extend_blocking(
     A previous extension's scenarios and plans are replaced; every other entry and plan is
     kept as it is (the extension has its own generator: these are the entries a full
     regeneration gives). Nothing is written here."""
-    from leaderboard.planned import plans_document
 
     ts = load_tier_set(path)
     doc = _read_json(path, "scenario file")
@@ -1217,16 +1216,8 @@ def extend_blocking(
         int(gen["seed"]), tuple(gen["tasks"]), _main_blocking_counts(doc), log
     )
     seconds = part.pop("seconds")
-    doc["scenarios"] = [e for e in doc["scenarios"] if e.get("name") not in previous] + [
-        sc.to_dict() for sc in scen
-    ]
-    plans = {k: v for k, v in old.get("plans", {}).items() if k not in previous}
-    plans.update(new_plans)
-    pdoc = plans_document(plans)
-    doc["plan_file"] = {
-        "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
-        "sha256": pdoc["sha256"],
-    }
+    pdoc = _swap_entries(doc, path, plan_path, old, lambda e: e.get("name") not in previous,
+                         previous, scen, new_plans)
     gen["blocking_extension"] = GENERATOR["blocking_extension"]
     _replace_tier_report(doc, "blocking_extension", part)
     return doc, pdoc, plan_path, seconds
@@ -1499,7 +1490,6 @@ def _extend_proved_tier(
     ``draw(seed, tasks, n, log) -> (scenarios, plans, report part with "seconds")``, keep
     every other entry and plan, swap the tier's plans in the plan file and re-hash
     (``record_tiers``: also record the current :data:`TIERS` in the set)."""
-    from leaderboard.planned import plans_document
 
     ts = load_tier_set(path)  # a valid set (raises TierFileError naming the problem)
     doc = _read_json(path, "scenario file")
@@ -1510,8 +1500,26 @@ def _extend_proved_tier(
     seconds = part.pop("seconds")
     dropped = {e["proof"]["plan"] for e in doc["scenarios"]
                if e.get("tier") == tier and e.get("proof")}
-    kept = [e for e in doc["scenarios"] if e.get("tier") != tier]
-    doc["scenarios"] = kept + [sc.to_dict() for sc in scen]
+    pdoc = _swap_entries(doc, path, plan_path, old, lambda e: e.get("tier") != tier, dropped,
+                         scen, new_plans)
+    if record_tiers:
+        doc["tiers"] = list(TIERS)
+    gen["n_per_task"][tier] = count
+    gen[tier] = GENERATOR[tier]
+    _replace_tier_report(doc, tier, part)
+    return doc, pdoc, plan_path, seconds
+
+
+def _swap_entries(
+    doc: dict[str, Any], path: Path, plan_path: Path, old: dict[str, Any], keep: Any,
+    dropped: set[str], scen: list[TierScenario], new_plans: dict[str, Any],
+) -> dict[str, Any]:
+    """An extension's swap in the set document ``doc`` (file ``path``): the entries ``keep``
+    accepts, then ``scen``; the old plan file's plans but ``dropped``, then ``new_plans``;
+    the set's record of the new plan file (at ``plan_path``). Returns the plan document."""
+    from leaderboard.planned import plans_document
+
+    doc["scenarios"] = [e for e in doc["scenarios"] if keep(e)] + [sc.to_dict() for sc in scen]
     plans = {k: v for k, v in old.get("plans", {}).items() if k not in dropped}
     plans.update(new_plans)
     pdoc = plans_document(plans)
@@ -1519,12 +1527,7 @@ def _extend_proved_tier(
         "path": os.path.relpath(plan_path.resolve(), path.resolve().parent),
         "sha256": pdoc["sha256"],
     }
-    if record_tiers:
-        doc["tiers"] = list(TIERS)
-    gen["n_per_task"][tier] = count
-    gen[tier] = GENERATOR[tier]
-    _replace_tier_report(doc, tier, part)
-    return doc, pdoc, plan_path, seconds
+    return pdoc
 
 
 def _write_extended(target: Path, doc: dict[str, Any], pdoc: dict[str, Any], plan_path: Path) -> None:

@@ -104,19 +104,14 @@ GENERATORS: dict[int, dict[str, Any]] = {
         "blocking_solvable_only": False,
         "max_moving_runs": 60,
     },
-    3: {
-        "seed": 1014,
-        "task": "position",
-        "n": {"nominal": 1, "near": 24, "mismatch": 24, "blocking": 48, "moving_obstacle": 24},
-        "max_blocking_placements": 150,
-        "blocking_solvable_only": False,
-        "max_moving_runs": 60,
-        # the moving entries as the moving_blocking tier draws them (a 1-3 cm crossing: the
-        # moving tier's 2-6 cm has no scenario a self-motion provably clears), from that
-        # tier's stream index with the pool's seed, held out from every evaluation tier
-        "moving": {"stream": "moving_blocking", "overrides": {"penetration_m": [0.01, 0.03]},
-                   "held_out_from_every_tier": True},
-    },
+}
+GENERATORS[3] = {
+    **GENERATORS[2],
+    # the moving entries as the moving_blocking tier draws them (a 1-3 cm crossing: the
+    # moving tier's 2-6 cm has no scenario a self-motion provably clears), from that
+    # tier's stream index with the pool's seed, held out from every evaluation tier
+    "moving": {"stream": "moving_blocking", "overrides": {"penetration_m": [0.01, 0.03]},
+               "held_out_from_every_tier": True},
 }
 """The stated, seeded procedures of the pool versions (module docstring); the tier
 parameters are ``leaderboard.tiers.GENERATOR``'s, recorded in the file. Version 2 is
