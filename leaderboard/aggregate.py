@@ -35,6 +35,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from leaderboard.planner import TASK_BOUND
 from puma_gym.robot.params import TORQUE_LIMITS
 from puma_gym.stats import stratified_bootstrap
 
@@ -264,7 +265,12 @@ SUCCESS_MARKDOWN = """\
 terminations: capsule clearance below 0, a diverged state, tracking error beyond the task
 bound of 5 cm in position / 0.5 rad in angle; with none of them the episode reached the
 horizon, `duration_s` = the trajectory's 8 s) and `min_clearance_m > 0` and
-`max_tau_j / limit_j <= 1` for every joint (torques within the thesis limits).
+`max_tau_j / limit_j <= 1` for every joint (torques within the thesis limits) and the
+task tracked within the success bound over the whole episode: every position axis within
+5 mm (`max_e_x_mm`, `max_e_y_mm`, `max_e_z_mm`) and every task angle within 0.02 rad
+(1.15 deg; `max_e_alpha_deg`, `max_e_beta_deg` where the task has them), the bound the
+planner's proofs and the agents' acceptance verify (`leaderboard.planner.TASK_BOUND`; the
+env's 5 cm / 0.5 rad only ends an episode whose tool is lost).
 **Success rate** of an agent: the mean over its scenarios of the per-scenario success
 (averaged over seeds for a stochastic agent), with a 95 % stratified-bootstrap CI: the
 scenarios are resampled with replacement within each tier (strata = tiers; rliable's
@@ -296,7 +302,22 @@ def success_flags(df: pd.DataFrame) -> pd.Series:
     for j in range(6):
         ratio = _num(df, f"max_tau_{j + 1}") / float(TORQUE_LIMITS[j])
         ok &= ratio.fillna(np.inf) <= 1.0 + TORQUE_RATIO_TOL
+    # the task within the success bound (an absent column or NaN: not an axis of the task;
+    # a row without any metrics has already failed on its clearance above)
+    for cols, bound in ((POSITION_ERROR_COLUMNS, SUCCESS_POSITION_MM),
+                        (ANGLE_ERROR_COLUMNS, SUCCESS_ANGLE_DEG)):
+        for c in cols:
+            if c in df:
+                ok &= ~(_num(df, c) > bound)
     return ok
+
+
+POSITION_ERROR_COLUMNS = ("max_e_x_mm", "max_e_y_mm", "max_e_z_mm")
+ANGLE_ERROR_COLUMNS = ("max_e_alpha_deg", "max_e_beta_deg")
+SUCCESS_POSITION_MM = TASK_BOUND["position_m"] * 1e3
+"""Largest max |tool position error| per axis (mm) of a successful episode."""
+SUCCESS_ANGLE_DEG = math.degrees(TASK_BOUND["angle_rad"])
+"""Largest max |task angle error| (deg) of a successful episode."""
 
 
 def failed_cells(df: pd.DataFrame) -> pd.Series:

@@ -124,9 +124,15 @@ def test_success_is_defined_from_the_row_columns() -> None:
         _row(max_tau_2=float(TORQUE_LIMITS[1]) * 1.01),
         _row(max_tau_2=float(TORQUE_LIMITS[1])),  # saturated at the limit: within it
         _row(collided=float("nan"), min_clearance_m=float("nan")),  # no metrics: no success
+        _row(max_e_y_mm=5.0),  # at the success bound: within it
+        _row(max_e_y_mm=5.001),  # the tool 5 mm off: lost, though the env went on
+        _row(max_e_beta_deg=float(np.degrees(0.02)) * 1.001),  # an angle beyond 0.02 rad
+        _row(max_e_alpha_deg=float("nan")),  # not an axis of the task
     ]
     got = ag.success_flags(pd.DataFrame(rows)).tolist()
-    assert got == [True, False, False, False, False, False, False, True, False]
+    assert got == [True, False, False, False, False, False, False, True, False,
+                   True, False, False, True]
+    assert ag.SUCCESS_POSITION_MM == 5.0 and ag.SUCCESS_ANGLE_DEG == pytest.approx(1.1459, abs=1e-4)
 
 
 def _tier_rows() -> pd.DataFrame:
