@@ -649,6 +649,103 @@ def bench_peer(t: Table, s: Settings) -> None:
 
     t.guarded(sec, "Reacher-v5 env.step", reacher)
 
+    # ---- the two goals as paired ratios: alternating blocks of the two loops, the ratio
+    # per pair of blocks, its median (a shared machine's load drifts between the rows
+    # above; within a pair of adjacent 200-step blocks it is nearly the same for both)
+    def paired(name: str, ours: Callable[[int], float], peer: Callable[[int], float],
+               what: str, goal: str) -> Row:
+        block, rounds = (50, 20) if s.quick else (200, 60)
+        ours(block), peer(block)  # warm-up
+        ratios, ours_us = [], []
+        for _ in range(rounds):
+            a, b = ours(block), peer(block)
+            ratios.append(a / b)
+            ours_us.append(a / block * 1e6)
+        qs = statistics.quantiles(ratios, n=4)
+        return Row(sec, name, us=statistics.median(ours_us), note=(
+            f"{statistics.median(ratios):.2f}x {what} (median of {rounds} pairs of alternating "
+            f"{block}-step blocks; quartiles {qs[0]:.2f}-{qs[2]:.2f}); goal: {goal}"))
+
+    def steps_of(env: Any, actions: np.ndarray) -> Callable[[int], float]:
+        state = {"k": 0}
+        env.reset(seed=0)
+
+        def run(n: int) -> float:
+            spent, k = 0.0, state["k"]
+            for _ in range(n):
+                t0 = time.perf_counter()
+                _, _, term, trunc, _ = env.step(actions[k % len(actions)])
+                spent += time.perf_counter() - t0
+                k += 1
+                if term or trunc:
+                    env.reset()
+                    k = 0
+            state["k"] = k
+            return spent
+
+        return run
+
+    def readme_loop() -> Callable[[int], float]:
+        import baselines
+
+        env = gym.make("Puma560Avoid-v0")
+        policy = baselines.make("smc_mdi1", avoidance="repulsive_velocity")
+        state: dict[str, Any] = {}
+
+        def restart() -> None:
+            state["obs"], _ = env.reset(seed=0)
+            policy.reset()
+
+        restart()
+
+        def run(n: int) -> float:
+            spent = 0.0
+            for _ in range(n):
+                t0 = time.perf_counter()
+                action, _ = policy.predict(state["obs"])
+                state["obs"], _, term, trunc, _ = env.step(action)
+                spent += time.perf_counter() - t0
+                if term or trunc:
+                    restart()
+            return spent
+
+        return run
+
+    def bare_mj_step() -> Callable[[int], float]:
+        import mujoco
+
+        from puma_gym.plant.mujoco_plant import load_model
+
+        m = load_model()
+        d = mujoco.MjData(m)
+        q0 = _q0()
+
+        def run(n: int) -> float:
+            d.qpos[:6] = q0
+            d.qvel[:] = 0.0
+            d.qfrc_applied[:6] = _HOLD()
+            t0 = time.perf_counter()
+            for _ in range(n):
+                mujoco.mj_step(m, d)
+            return time.perf_counter() - t0
+
+        return run
+
+    def reacher_steps() -> Callable[[int], float]:
+        env = gym.make("Reacher-v5")
+        env.action_space.seed(0)
+        return steps_of(env, np.array([env.action_space.sample() for _ in range(1000)]))
+
+    import puma_gym  # noqa: F401 - registers the ids
+
+    t.guarded(sec, "README loop / bare mj_step, paired", lambda: paired(
+        "README loop / bare mj_step, paired", readme_loop(), bare_mj_step(),
+        "a bare mj_step (project model, RK4)", "at most 4x (issue 16)"))
+    t.guarded(sec, "torque env.step / Reacher-v5 env.step, paired", lambda: paired(
+        "torque env.step / Reacher-v5 env.step, paired",
+        steps_of(gym.make("Puma560Avoid-v0"), _recorded_actions()), reacher_steps(),
+        "a Reacher-v5 env.step", "below 1x (issue 16)"))
+
 
 # ------------------------------------------------------------------------------ rendering
 def _frame_seconds(make: Callable[[], Any], frames: int) -> float:
