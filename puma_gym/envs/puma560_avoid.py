@@ -488,9 +488,7 @@ class Puma560AvoidEnv(gym.Env):
             and action.dtype.itemsize <= 8  # (a longdouble may overflow float64)
         ):
             arr = action.astype(np.float64)  # fast path: a float array (the usual case)
-            # |a|^2 <= 1 bounds every entry (a quarter of the max's cost); else the max
-            # decides; both prove finiteness (NaN compares False, and max propagates it)
-            if arr.dot(arr) <= 1.0 or np.abs(arr).max() <= 1.0:
+            if np.abs(arr).max() <= 1.0:  # also proves finiteness (max propagates NaN)
                 return arr, False
         arr = np.asarray(action)
         if arr.shape != (6,):
