@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -165,6 +166,26 @@ def fake_evaluator(monkeypatch: pytest.MonkeyPatch) -> str:
     monkeypatch.delenv("PUMA_FAKE_SYNC", raising=False)
     _CALLS["n"] = 0
     return FAKE_EVALUATOR
+
+
+@pytest.fixture
+def sigint_deliverable() -> Any:
+    """SIGINT as a fresh interpreter has it, for the tests that send it: not blocked in this
+    thread's signal mask (a thread or child started here inherits the mask) and handled by
+    ``default_int_handler`` (a child inherits an ignored SIGINT, and Python then leaves it
+    ignored). A suite started in the background by a non-interactive shell (``make test &``,
+    ``nohup ... &``) inherits SIGINT ignored (POSIX: asynchronous commands without job
+    control): the fresh-clone check of session 6, started so, failed both Ctrl-C tests at
+    once. Restored after."""
+    import signal
+
+    blocked = signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 @pytest.fixture(scope="session")

@@ -231,7 +231,9 @@ def test_html_page_in_headless_chromium(page_run: Path, tmp_path: Path) -> None:
     assert shot.exists() and shot.stat().st_size > 20_000
 
 
-def test_sigint_during_a_parallel_run_then_resume(tmp_path: Path, fake_evaluator: str) -> None:
+def test_sigint_during_a_parallel_run_then_resume(
+    tmp_path: Path, fake_evaluator: str, sigint_deliverable: None
+) -> None:
     """Ctrl-C (SIGINT to the process group) during a --jobs 2 run: a complete CSV of the
     cells done, exit status 130; --resume then gives the uninterrupted run's CSV."""
     import os
@@ -242,7 +244,7 @@ def test_sigint_during_a_parallel_run_then_resume(tmp_path: Path, fake_evaluator
     out, ref = tmp_path / "run", tmp_path / "ref"
     sel = ["--quick", "--agent", "smc_mdi1/*", "--agent", "casif1/*", "--agent", "trivial/*"]
     sel += ["--no-figures", "--no-progress", "--reps", "50", "--evaluator", FAKE_EVALUATOR]
-    env = {**os.environ, "PUMA_FAKE_SLEEP": "0.15"}
+    env = {**os.environ, "PUMA_FAKE_SLEEP": "0.3"}  # 11 cells: ~1.7 s at 2 jobs, time to land
     root = Path(__file__).resolve().parents[2]
     proc = subprocess.Popen(
         [sys.executable, "-m", "leaderboard", *sel, "--out", str(out), "--jobs", "2"],

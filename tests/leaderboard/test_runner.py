@@ -193,7 +193,8 @@ def test_canonical_values_and_trace_downsampling(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_just_after_the_csv_replace_keeps_row_and_trace(
-    tmp_path: Path, fake_evaluator: str, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, fake_evaluator: str, monkeypatch: pytest.MonkeyPatch,
+    sigint_deliverable: None,
 ) -> None:
     """Regression (CI, stop 19): a SIGINT landing between the CSV's ``os.replace`` and the
     end of recording made the rollback delete the trace file the CSV on disk already named,
