@@ -374,6 +374,38 @@ def _env_row(env: Any, actions: np.ndarray, s: Settings, inner: int) -> Row:
     return row
 
 
+def _readme_loop() -> Callable[[int], float]:
+    """``run(n)``: n iterations of the README's loop as written (default arguments,
+    ``policy.predict`` + ``env.step``); returns their seconds (resets excluded)."""
+    import gymnasium as gym
+
+    import baselines
+    import puma_gym  # noqa: F401 - registers the ids
+
+    env = gym.make("Puma560Avoid-v0")
+    policy = baselines.make("smc_mdi1", avoidance="repulsive_velocity")
+    state: dict[str, Any] = {}
+
+    def restart() -> None:
+        state["obs"], _ = env.reset(seed=0)
+        policy.reset()
+
+    restart()
+
+    def run(n: int) -> float:
+        spent = 0.0
+        for _ in range(n):
+            t0 = time.perf_counter()
+            action, _ = policy.predict(state["obs"])
+            state["obs"], _, term, trunc, _ = env.step(action)
+            spent += time.perf_counter() - t0
+            if term or trunc:
+                restart()
+        return spent
+
+    return run
+
+
 def _numpy_paths(env: Any) -> None:
     """Put an env on its pure-numpy paths (the tested ground truth): numpy measurement and,
     in self-motion mode, the numpy control stack."""
@@ -424,30 +456,7 @@ def bench_env(t: Table, s: Settings) -> None:
 
     def readme_loop_row() -> Row:
         """The README's loop as written: default arguments, policy.predict + env.step."""
-        import baselines
-
-        env = gym.make("Puma560Avoid-v0")
-        policy = baselines.make("smc_mdi1", avoidance="repulsive_velocity")
-        state: dict[str, Any] = {}
-
-        def restart() -> None:
-            state["obs"], _ = env.reset(seed=0)
-            policy.reset()
-
-        restart()
-
-        def run(n: int) -> float:
-            spent = 0.0
-            for _ in range(n):
-                t0 = time.perf_counter()
-                action, _ = policy.predict(state["obs"])
-                state["obs"], _, term, trunc, _ = env.step(action)
-                spent += time.perf_counter() - t0
-                if term or trunc:
-                    restart()
-            return spent
-
-        row = time_calls(run, s)
+        row = time_calls(_readme_loop(), s)
         row.note = (
             "README loop: gym.make('Puma560Avoid-v0') + baselines.make('smc_mdi1', "
             "avoidance='repulsive_velocity'), policy.predict + env.step, default arguments "
@@ -685,32 +694,6 @@ def bench_peer(t: Table, s: Settings) -> None:
 
         return run
 
-    def readme_loop() -> Callable[[int], float]:
-        import baselines
-
-        env = gym.make("Puma560Avoid-v0")
-        policy = baselines.make("smc_mdi1", avoidance="repulsive_velocity")
-        state: dict[str, Any] = {}
-
-        def restart() -> None:
-            state["obs"], _ = env.reset(seed=0)
-            policy.reset()
-
-        restart()
-
-        def run(n: int) -> float:
-            spent = 0.0
-            for _ in range(n):
-                t0 = time.perf_counter()
-                action, _ = policy.predict(state["obs"])
-                state["obs"], _, term, trunc, _ = env.step(action)
-                spent += time.perf_counter() - t0
-                if term or trunc:
-                    restart()
-            return spent
-
-        return run
-
     def bare_mj_step() -> Callable[[int], float]:
         import mujoco
 
@@ -739,7 +722,7 @@ def bench_peer(t: Table, s: Settings) -> None:
     import puma_gym  # noqa: F401 - registers the ids
 
     t.guarded(sec, "README loop / bare mj_step, paired", lambda: paired(
-        "README loop / bare mj_step, paired", readme_loop(), bare_mj_step(),
+        "README loop / bare mj_step, paired", _readme_loop(), bare_mj_step(),
         "a bare mj_step (project model, RK4)", "at most 4x (issue 16)"))
     t.guarded(sec, "torque env.step / Reacher-v5 env.step, paired", lambda: paired(
         "torque env.step / Reacher-v5 env.step, paired",
