@@ -45,10 +45,12 @@ only). Per env step, from the inner-step extrema the env reports:
   controller and toward smooth self-motion (a jump of the null-space input is an
   unmodelled reference acceleration: the CLIK reference omits d(N z)/dt, and the tracking
   error it causes grows with the jump);
-* ``tracking_bound = -w_eb * min(1, max(0, e / e_bound - 1))``, e_bound = 5 mm (the
-  acceptance's success bound on the tool position error): 0 within the bound, the full
-  weight at twice it; the log term alone makes a lost tool cheap next to the clearance
-  term (weight 0 by default: the session-3 agents trained without it);
+* ``tracking_bound = -w_eb * min(1, max(0, e / e_bound - 1))``, e_bound = 5 mm, e the
+  tracking term's error (the norm of the per-axis inner-step maxima): 0 within the bound,
+  the full weight at twice it; the acceptance bounds each axis at 5 mm, so this is at least
+  as strict (up to sqrt(3) on an error spread over the three axes); the log term alone
+  makes a lost tool cheap next to the clearance term (weight 0 by default: the session-3
+  agents trained without it);
 * ``termination = -w_term`` once, at a terminal state (``info["termination"]``: collision,
   lost tracking, divergence; not at the time limit): every other term is <= 0, so without
   it a collision that ends the episode early would be the cheapest way out of a blocking

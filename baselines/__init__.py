@@ -17,8 +17,6 @@ env's ``base_controller`` in its ``"self_motion"`` action mode.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +32,7 @@ from puma_gym.control import (
     make_stack,
 )
 from puma_gym.control.base import StackOutput
+from puma_gym.control.stack import DeferredOutput
 from puma_gym.envs.observation import decode_observation
 from puma_gym.plant.base import validate_dt
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, TORQUE_LIMITS
@@ -94,7 +93,7 @@ class BaselinePolicy:
         self._decode = decode_observation
         self._ready = False
         self._started = False
-        self._last_output: Callable[[], StackOutput] | None = None
+        self._last_output: DeferredOutput | None = None
 
     @property
     def last_output(self) -> StackOutput | None:
@@ -128,8 +127,7 @@ class BaselinePolicy:
             obs = obs[0]
         # finite unless the sum of squares is not (NaN, inf, or an overflow: then the
         # entry-wise test decides)
-        fast_finite = obs.ndim == 1 and math.isfinite(obs.dot(obs))
-        if not fast_finite and not np.all(np.isfinite(obs)):
+        if not np.isfinite(obs).all():  # (the method: np.all's wrapper costs 0.8 us more)
             bad = np.flatnonzero(~np.isfinite(obs)).tolist()
             raise ValueError(
                 f"{self.name}: observation must be finite, got NaN/inf at indices {bad[:10]}"

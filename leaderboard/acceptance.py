@@ -252,6 +252,9 @@ def acceptance(
     say = log or (lambda *_: None)
     ts = load_tier_set(scenario_file)
     wanted = ACCEPTANCE_TIERS if tiers is None else tuple(tiers)
+    if not verdict_tiers or len(set(verdict_tiers)) != len(verdict_tiers):
+        raise ValueError(f"verdict tiers must name at least one tier, each once, got "
+                         f"{list(verdict_tiers)}")
     missing = [t for t in verdict_tiers if t not in wanted]
     if missing:
         raise ValueError(f"verdict tiers {missing} are not among the tiers run {list(wanted)}")

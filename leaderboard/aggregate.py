@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from leaderboard.planner import TASK_BOUND
+from puma_gym.metrics import TASK_AXES
 from puma_gym.robot.params import TORQUE_LIMITS
 from puma_gym.stats import stratified_bootstrap
 
@@ -302,18 +303,27 @@ def success_flags(df: pd.DataFrame) -> pd.Series:
     for j in range(6):
         ratio = _num(df, f"max_tau_{j + 1}") / float(TORQUE_LIMITS[j])
         ok &= ratio.fillna(np.inf) <= 1.0 + TORQUE_RATIO_TOL
-    # the task within the success bound (an absent column or NaN: not an axis of the task;
-    # a row without any metrics has already failed on its clearance above)
-    for cols, bound in ((POSITION_ERROR_COLUMNS, SUCCESS_POSITION_MM),
-                        (ANGLE_ERROR_COLUMNS, SUCCESS_ANGLE_DEG)):
-        for c in cols:
-            if c in df:
-                ok &= ~(_num(df, c) > bound)
+    # every axis of the row's task within the success bound (NaN there: no success; the
+    # other tasks' columns are NaN and not read; a task axis without a CSV column, the
+    # vertical_free task's gamma, cannot be checked: metrics.ERROR_COLUMNS has none)
+    task = df["task"].astype(str) if "task" in df else pd.Series("", index=df.index)
+    known = task.isin(list(TASK_AXES))
+    for name, axes in (*TASK_AXES.items(), ("", ("x", "y", "z", "alpha", "beta"))):
+        rows = (task == name) if name else ~known  # no task named: every column it has
+        if not rows.any():
+            continue
+        for axis in axes:
+            col, bound = (
+                (f"max_e_{axis}_mm", SUCCESS_POSITION_MM) if axis in ("x", "y", "z")
+                else (f"max_e_{axis}_deg", SUCCESS_ANGLE_DEG)
+            )
+            if col in df:
+                value = _num(df, col)
+                within = (value <= bound) if name else ~(value > bound)
+                ok &= ~rows | within
     return ok
 
 
-POSITION_ERROR_COLUMNS = ("max_e_x_mm", "max_e_y_mm", "max_e_z_mm")
-ANGLE_ERROR_COLUMNS = ("max_e_alpha_deg", "max_e_beta_deg")
 SUCCESS_POSITION_MM = TASK_BOUND["position_m"] * 1e3
 """Largest max |tool position error| per axis (mm) of a successful episode."""
 SUCCESS_ANGLE_DEG = math.degrees(TASK_BOUND["angle_rad"])

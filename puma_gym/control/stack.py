@@ -18,7 +18,6 @@ acceleration (``J A^-1 N^T tau = 0``) and cannot disturb the tool. The thesis's 
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -75,6 +74,30 @@ def validate_backend(value: Any) -> str:
     if not isinstance(value, str) or value not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {value!r}")
     return value
+
+
+class DeferredOutput:
+    """One control step's StackOutput, made when called (:meth:`ControlStack.step_deferred`):
+    either the output itself, or the compiled kernel and its raw output vector at time ``t``
+    (s). A plain object, so that a policy holding one pickles and deep-copies."""
+
+    __slots__ = ("_out", "_kernel", "_raw", "_t")
+
+    def __init__(
+        self, out: StackOutput | None, kernel: Any = None, raw: Any = None, t: float = 0.0
+    ) -> None:
+        self._out, self._kernel, self._raw, self._t = out, kernel, raw, t
+
+    def __getstate__(self) -> tuple[Any, ...]:
+        return (self._out, self._kernel, self._raw, self._t)
+
+    def __setstate__(self, state: tuple[Any, ...]) -> None:
+        self._out, self._kernel, self._raw, self._t = state
+
+    def __call__(self) -> StackOutput:
+        if self._out is not None:
+            return self._out
+        return self._kernel.output_of(self._raw, self._t)
 
 
 class ControlStack:
@@ -276,7 +299,7 @@ class ControlStack:
 
     def step_deferred(
         self, t: float, q: NDArray[np.float64], qd: NDArray[np.float64], dt: float
-    ) -> tuple[NDArray[np.float64], Callable[[], StackOutput]]:
+    ) -> tuple[NDArray[np.float64], DeferredOutput]:
         """:meth:`step` (no extra self-motion) for a caller that needs the commanded torque
         (N m) now and the rest of the output only sometimes: ``(tau_cmd, output)``, where
         ``output()`` returns the StackOutput :meth:`step` would have (the same arrays). On
@@ -284,10 +307,10 @@ class ControlStack:
         (a policy's ``predict``, which returns only the torque)."""
         out = self._step(t, q, qd, dt, None, None, raw=not self._projects())
         if isinstance(out, StackOutput):
-            return out.tau_cmd, lambda: out
-        kernel, t = self._kernel, float(t)
+            return out.tau_cmd, DeferredOutput(out)
+        kernel = self._kernel
         assert kernel is not None  # (only the kernel returns its raw vector)
-        return kernel.tau_cmd_of(out), lambda: kernel.output_of(out, t)
+        return kernel.tau_cmd_of(out), DeferredOutput(None, kernel, out, float(t))
 
     def _step(
         self,

@@ -422,6 +422,9 @@ def test_verdict_tiers_are_a_parameter_and_must_be_run() -> None:
     assert verdict(summ, "sac")["pass"] is None  # the default tiers (moving_obstacle) lack rows
     assert main(["--group", "x=agents/checkpoints/sac_tiers_s0", "--tiers", "blocking",
                  "--verdict-tiers", "blocking,moving_blocking"]) == 2
+    for bad in ("", ",", "blocking,blocking"):  # none, or one twice (review)
+        assert main(["--group", "x=agents/checkpoints/sac_tiers_s0", "--tiers", "blocking",
+                     "--verdict-tiers", bad]) == 2
 
 
 def test_the_version_3_pool_is_version_2_static_plus_moving_blocking_draws() -> None:

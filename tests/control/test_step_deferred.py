@@ -101,3 +101,40 @@ def test_decode_is_the_block_wise_products(task: str, moving: bool) -> None:
     assert d["t"] == float(obs[s["phase"]][0]) * 8.0 and type(d["t"]) is float
     assert d["payload"] == float(obs[s["payload"]][0]) * PAYLOAD_SCALE
     assert type(d["payload"]) is float
+
+
+def test_a_policy_pickles_and_copies_after_predict() -> None:
+    """The deferred output is a plain object (found by review: a closure made the policy
+    unpicklable once it had predicted, and a deep copy shared the original's output)."""
+    import copy
+    import pickle
+
+    env = gym.make("Puma560Avoid-v0")
+    policy = baselines.make("smc_mdi1", avoidance="repulsive_velocity")
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    policy.predict(obs)
+    for clone in (pickle.loads(pickle.dumps(policy)), copy.deepcopy(policy)):
+        _equal(_fields(clone.last_output), _fields(policy.last_output))
+        assert not np.shares_memory(clone.last_output.tau_cmd, policy.last_output.tau_cmd)
+        a, _ = clone.predict(obs * 1.0)  # the clone steps on by itself
+        assert a.shape == (6,)
+
+
+def test_predict_on_a_huge_finite_observation_does_not_warn() -> None:
+    """The finiteness check cannot overflow (found by review: a dot-product fast path
+    warned on a finite 1e200 entry, an error under -W error)."""
+    import warnings
+
+    env = gym.make("Puma560Avoid-v0")
+    policy = baselines.make("smc_mdi1")
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    big = obs.copy()
+    big[-1] = 1e200  # the payload entry: finite, absurd
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            policy.predict(big)
+        except ValueError:
+            pass  # refused by the stack (a payload out of range) is fine; a warning is not

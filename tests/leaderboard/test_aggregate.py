@@ -127,11 +127,14 @@ def test_success_is_defined_from_the_row_columns() -> None:
         _row(max_e_y_mm=5.0),  # at the success bound: within it
         _row(max_e_y_mm=5.001),  # the tool 5 mm off: lost, though the env went on
         _row(max_e_beta_deg=float(np.degrees(0.02)) * 1.001),  # an angle beyond 0.02 rad
-        _row(max_e_alpha_deg=float("nan")),  # not an axis of the task
+        _row(task="position", max_e_alpha_deg=float("nan")),  # not an axis of the task
+        _row(task="position", max_e_alpha_deg=9.0),  # another task's column: not read
+        _row(task="thesis", max_e_alpha_deg=float("nan")),  # a thesis axis without a value
+        _row(task="thesis", max_e_x_mm=float("nan")),
     ]
     got = ag.success_flags(pd.DataFrame(rows)).tolist()
     assert got == [True, False, False, False, False, False, False, True, False,
-                   True, False, False, True]
+                   True, False, False, True, True, False, False]
     assert ag.SUCCESS_POSITION_MM == 5.0 and ag.SUCCESS_ANGLE_DEG == pytest.approx(1.1459, abs=1e-4)
 
 
