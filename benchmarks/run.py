@@ -153,11 +153,7 @@ def bench_mujoco(t: Table, s: Settings) -> None:
         if integrator is not None:
             m.opt.integrator = getattr(mujoco.mjtIntegrator, integrator)
         d = mujoco.MjData(m)
-        d.qpos[:6] = q0
-        mujoco.mj_forward(m, d)
-        # held by the closed-form gravity torque (not MuJoCo's exact bias, which would leave
-        # the state at rest with denormal velocities, slow arithmetic that no episode has)
-        d.qfrc_applied[:6] = _HOLD()
+        _held_at_start(m, d)
         step = mujoco.mj_step
 
         def run(n: int) -> None:
@@ -180,9 +176,7 @@ def bench_mujoco(t: Table, s: Settings) -> None:
         t.base_name = "bare mj_step"
         m = load_model()
         d = mujoco.MjData(m)
-        d.qpos[:6] = q0
-        mujoco.mj_forward(m, d)
-        d.qfrc_applied[:6] = _HOLD()
+        _held_at_start(m, d)
 
         def probe() -> None:
             laps = []
@@ -340,6 +334,18 @@ def bench_inner(t: Table, s: Settings) -> None:
                 )
 
 
+def _held_at_start(m: Any, d: Any) -> None:
+    """Put MjData ``d`` of model ``m`` at the start pose, at rest, held by the closed-form
+    gravity torque (not MuJoCo's exact bias, which would leave the state at rest with
+    denormal velocities, slow arithmetic that no episode has)."""
+    import mujoco
+
+    d.qpos[:6] = _q0()
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    d.qfrc_applied[:6] = _HOLD()
+
+
 def _recorded_actions() -> np.ndarray:
     from puma_gym.robot.params import TORQUE_LIMITS
 
@@ -350,7 +356,10 @@ def _recorded_actions() -> np.ndarray:
     return np.repeat(tau / np.asarray(TORQUE_LIMITS), 8, axis=0)
 
 
-def _env_row(env: Any, actions: np.ndarray, s: Settings, inner: int) -> Row:
+def _env_steps(env: Any, actions: np.ndarray) -> Callable[[int], float]:
+    """``run(n)``: n ``env.step`` calls replaying ``actions`` cyclically (from a reset with
+    seed 0; an episode's end resets and restarts the actions); returns their seconds, the
+    resets excluded."""
     state = {"k": 0}
     env.reset(seed=0)
     n_act = len(actions)
@@ -370,8 +379,11 @@ def _env_row(env: Any, actions: np.ndarray, s: Settings, inner: int) -> Row:
         state["k"] = k
         return spent
 
-    row = time_calls(run, s, steps_per_call=inner)
-    return row
+    return run
+
+
+def _env_row(env: Any, actions: np.ndarray, s: Settings, inner: int) -> Row:
+    return time_calls(_env_steps(env, actions), s, steps_per_call=inner)
 
 
 def _readme_loop() -> Callable[[int], float]:
@@ -675,25 +687,6 @@ def bench_peer(t: Table, s: Settings) -> None:
             f"{statistics.median(ratios):.2f}x {what} (median of {rounds} pairs of alternating "
             f"{block}-step blocks; quartiles {qs[0]:.2f}-{qs[2]:.2f}); goal: {goal}"))
 
-    def steps_of(env: Any, actions: np.ndarray) -> Callable[[int], float]:
-        state = {"k": 0}
-        env.reset(seed=0)
-
-        def run(n: int) -> float:
-            spent, k = 0.0, state["k"]
-            for _ in range(n):
-                t0 = time.perf_counter()
-                _, _, term, trunc, _ = env.step(actions[k % len(actions)])
-                spent += time.perf_counter() - t0
-                k += 1
-                if term or trunc:
-                    env.reset()
-                    k = 0
-            state["k"] = k
-            return spent
-
-        return run
-
     def bare_mj_step() -> Callable[[int], float]:
         import mujoco
 
@@ -701,12 +694,9 @@ def bench_peer(t: Table, s: Settings) -> None:
 
         m = load_model()
         d = mujoco.MjData(m)
-        q0 = _q0()
 
         def run(n: int) -> float:
-            d.qpos[:6] = q0
-            d.qvel[:] = 0.0
-            d.qfrc_applied[:6] = _HOLD()
+            _held_at_start(m, d)
             t0 = time.perf_counter()
             for _ in range(n):
                 mujoco.mj_step(m, d)
@@ -717,7 +707,7 @@ def bench_peer(t: Table, s: Settings) -> None:
     def reacher_steps() -> Callable[[int], float]:
         env = gym.make("Reacher-v5")
         env.action_space.seed(0)
-        return steps_of(env, np.array([env.action_space.sample() for _ in range(1000)]))
+        return _env_steps(env, np.array([env.action_space.sample() for _ in range(1000)]))
 
     import puma_gym  # noqa: F401 - registers the ids
 
@@ -726,7 +716,7 @@ def bench_peer(t: Table, s: Settings) -> None:
         "a bare mj_step (project model, RK4)", "at most 4x (issue 16)"))
     t.guarded(sec, "torque env.step / Reacher-v5 env.step, paired", lambda: paired(
         "torque env.step / Reacher-v5 env.step, paired",
-        steps_of(gym.make("Puma560Avoid-v0"), _recorded_actions()), reacher_steps(),
+        _env_steps(gym.make("Puma560Avoid-v0"), _recorded_actions()), reacher_steps(),
         "a Reacher-v5 env.step", "below 1x (issue 16)"))
 
 

@@ -712,8 +712,8 @@ class Puma560AvoidEnv(gym.Env):
             "inner_abs_dtau_sum": rec[_R_EX_DTAU : _R_EX_DTAU + 6],
             "inner_steps": n_done,
         }
-        if n_done:
-            self._tau_prev = tau.copy()  # (the info owns tau)
+        # (the previous torque lives in the kernel, kern.tau_prev: self._tau_prev is the
+        # Python loop's, which this path never reads)
         self._z_prev = self._kernel_z_prev.copy()
         self._last = measure
         self._data_fresh = False
