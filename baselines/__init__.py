@@ -88,6 +88,7 @@ class BaselinePolicy:
             trajectory=self.trajectory,
             reference_mode=reference_mode,
             ik_branch=ik_branch,
+            control_dt=self.control_dt,
             **params,
         )
         self._decode = decode_observation

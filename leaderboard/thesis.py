@@ -85,18 +85,23 @@ def compare_with_thesis(rows: list[dict[str, Any]], plant: str) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def run_reading_cell(cell: Cell, reading: Reading) -> tuple[dict[str, Any], pd.DataFrame | None]:
+def run_reading_cell(
+    cell: Cell, reading: Reading, policy_delay: float | None = None
+) -> tuple[dict[str, Any], pd.DataFrame | None]:
     """Run one thesis cell under ``reading`` through the public API, ``gym.make(...,
     reading=reading)`` + ``baselines.make(..., reading=reading)`` and ``env.step`` (the
     leaderboard's episode loop and metrics), returning (row, traces). The stacks run on
     their default backend: compiled for the consistent reading, numpy for a reading without
-    a kernel (:func:`puma_gym.control.make_stack`).
+    a kernel (:func:`puma_gym.control.make_stack`). ``policy_delay`` (s, optional): give
+    the policy the env's trajectory that much late (a
+    :class:`~puma_gym.task.trajectory.DelayedTrajectory`; ``tools/thesis_readings.py --lag``).
     """
     import gymnasium as gym
 
     import baselines
     from leaderboard.evaluate import QUICK_DURATION_S
     from puma_gym.rollout import run_episode
+    from puma_gym.task.trajectory import DelayedTrajectory
 
     env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.make_kwargs(), reading=reading)
     try:
@@ -106,7 +111,11 @@ def run_reading_cell(cell: Cell, reading: Reading) -> tuple[dict[str, Any], pd.D
             cell.agent.avoidance,
             task=base.task,
             tool_length=base.tool_length,
-            trajectory=base.trajectory,
+            trajectory=(
+                base.trajectory
+                if policy_delay is None
+                else DelayedTrajectory(base.trajectory, policy_delay)
+            ),
             control_dt=base.control_dt * base.action_repeat,
             reading=reading,
         )

@@ -29,6 +29,14 @@ Fields (the first value of each is the consistent one):
   the method-2 torque along the thesis path equals the smallest switching gain of the
   thesis's SMC laws, MDI's K = 4 N m: the thesis's tracking is unchanged under method 2,
   which needs avoidance torques the sliding-mode switch dominates).
+* ``reference_timing``: ``"same_period"`` (the law at t_k tracks the reference of t_k) or
+  ``"one_period_late"`` (it tracks the reference of t_{k-1}: one control period of delay on
+  the reference path of a sampled-data loop, e.g. a reference block whose output reaches
+  the law through a unit delay; the env still measures the error against the reference of
+  t_k). The thesis's errors are about the same for every law and gain (MDI, lambda = 750,
+  and MDD2, lambda = 75: e_x 0.093-0.096 mm), which a one-period lag gives: it adds about
+  ``h |Xd_dot|`` to any law's own error. The stack's reference generator is given a
+  :class:`~puma_gym.task.trajectory.DelayedTrajectory` (``make_stack(..., control_dt=)``).
 * ``solver``: ``"fixed_step"`` (1 kHz control, RK4 / MuJoCo step, boundary-layer
   switching D11) or ``"variable_step"`` (the thesis's continuous-time simulation: the laws
   evaluated inside a variable-step solver with ``sign()``; only in
@@ -49,6 +57,7 @@ __all__ = ["READING_NAMES", "Reading", "coerce_reading", "method2_gain_scale"]
 PayloadJacobian = Literal["geometric", "annex3_indexing"]
 ReferenceJacobian = Literal["euler_task", "geometric_rows"]
 Method2Gain = Literal["method1_scale", "below_switching_gain"]
+ReferenceTiming = Literal["same_period", "one_period_late"]
 Solver = Literal["fixed_step", "variable_step"]
 TrajectoryExtent = Literal["calibrated", "figure_2_4"]
 
@@ -56,11 +65,12 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "payload_jacobian": ("geometric", "annex3_indexing"),
     "reference_jacobian": ("euler_task", "geometric_rows"),
     "method2_gain": ("method1_scale", "below_switching_gain"),
+    "reference_timing": ("same_period", "one_period_late"),
     "solver": ("fixed_step", "variable_step"),
     "trajectory_extent": ("calibrated", "figure_2_4"),
 }
 
-_KERNEL_FIELDS = frozenset({"payload_jacobian", "method2_gain"})
+_KERNEL_FIELDS = frozenset({"payload_jacobian", "method2_gain", "reference_timing"})
 """The fields whose non-consistent value the compiled stack implements (Reading.has_kernel)."""
 
 READING_NAMES = ("consistent", "thesis")
@@ -79,6 +89,7 @@ class Reading:
     payload_jacobian: PayloadJacobian = "geometric"
     reference_jacobian: ReferenceJacobian = "euler_task"
     method2_gain: Method2Gain = "method1_scale"
+    reference_timing: ReferenceTiming = "same_period"
     solver: Solver = "fixed_step"
     trajectory_extent: TrajectoryExtent = "calibrated"
 
@@ -102,6 +113,7 @@ class Reading:
                 name="thesis",
                 payload_jacobian="annex3_indexing",
                 method2_gain="below_switching_gain",
+                reference_timing="one_period_late",
             )
         raise ValueError(f"reading must be one of {list(READING_NAMES)} or a Reading, got {name!r}")
 
@@ -114,8 +126,9 @@ class Reading:
     def has_kernel(self) -> bool:
         """True if the compiled control stack (:mod:`puma_gym.fast`) implements this
         reading: it differs from the consistent one at most in ``payload_jacobian`` (a flag
-        of the packed nominal model) and ``method2_gain`` (a gain given to the avoidance at
-        construction). ``reference_jacobian="geometric_rows"`` has the numpy path only."""
+        of the packed nominal model), ``method2_gain`` (a gain given to the avoidance at
+        construction) and ``reference_timing`` (a delayed trajectory given to the reference
+        generator, which the compiled reference samples through Python). ``reference_jacobian="geometric_rows"`` has the numpy path only."""
         return set(self.differences()) <= _KERNEL_FIELDS
 
     def check_runtime(self, where: str) -> Reading:

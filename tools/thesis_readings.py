@@ -8,7 +8,12 @@
     writes ``results/readings/<NAME>_<plant>.csv`` (one row per cell and reading; the
     comparison with the thesis is ``leaderboard.thesis.compare_with_thesis``).
     Experiments: ``method2`` (the 7 repulsive-torque cells, H1 alone vs H1 + H4),
-    ``reference_jacobian`` (H1 + H3; ``--agents smc_mdi1/none`` is the run quoted).
+    ``reference_jacobian`` (H1 + H3; ``--agents smc_mdi1/none`` is the run quoted),
+    ``reference_timing`` (all 28 cells: H1 + H4, H6 alone, H1 + H4 + H6 = "thesis").
+``python tools/thesis_readings.py --lag 0.5e-3,1e-3,2e-3 [--plant ...]``
+    H6's sensitivity to the size of the lag: the 28 cells under H1 + H4 with the policy
+    given the trajectory each delay late (a ``DelayedTrajectory``; the control period
+    stays 1 ms, so 1e-3 is the thesis reading itself).
 ``python tools/thesis_readings.py --h1-columns`` / ``--h3-mismatch`` / ``--extent``
     H3's velocity-reference inconsistency; H5's stretched path against the torque limits.
 ``python tools/thesis_readings.py --count CSV...``
@@ -37,9 +42,12 @@ from puma_gym.readings import Reading  # noqa: E402
 H1 = Reading(name="H1", payload_jacobian="annex3_indexing")
 H1_H4 = replace(H1, name="H1+H4", method2_gain="below_switching_gain")
 H1_H3 = replace(H1, name="H1+H3", reference_jacobian="geometric_rows")
+H6 = Reading(name="H6", reference_timing="one_period_late")
+H1_H4_H6 = replace(H1_H4, name="H1+H4+H6", reference_timing="one_period_late")
 EXPERIMENTS = {
     "method2": ([H1, H1_H4], lambda a: a.endswith("/repulsive_torques")),
     "reference_jacobian": ([H1_H3], lambda a: True),
+    "reference_timing": ([H1_H4, H6, H1_H4_H6], lambda a: True),
 }
 
 
@@ -127,11 +135,11 @@ def h3_mismatch(duration: float = 3.0, dt: float = 1e-3) -> str:
     return "\n".join(out)
 
 
-def _run(args: tuple[str, str, Reading]) -> dict:
-    plant, agent, reading = args
+def _run(args: tuple[str, str, Reading, float]) -> dict:
+    plant, agent, reading, lag = args
     cell = {c.agent.name: c for c in thesis_cells(plant)}[agent]
-    row, _ = run_reading_cell(cell, reading)
-    row["reading"] = reading.name
+    row, _ = run_reading_cell(cell, reading, policy_delay=lag or None)
+    row["reading"] = reading.name if not lag else f"{reading.name}, policy {lag * 1e3:g} ms late"
     row["plant"] = plant
     print(f"{plant} {reading.name} {agent}: {row.get('status')} t_end={row.get('final_t_s')}", flush=True)
     return row
@@ -159,7 +167,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--agents", default=None, help="comma-separated subset of the experiment's cells")
     ap.add_argument("--out", type=Path, default=Path("results/readings"))
+    ap.add_argument(
+        "--lag", default=None, help="H6 sensitivity: comma-separated policy delays (s), e.g. 0.5e-3,2e-3"
+    )
     args = ap.parse_args(argv)
+    lags: list[float] = []
+    if args.lag is not None:
+        try:
+            lags = [float(v) for v in args.lag.split(",")]
+        except ValueError:
+            ap.error(f"--lag must be comma-separated delays in s, got {args.lag!r}")
+        if not all(0.0 < v <= 0.1 for v in lags):
+            ap.error(f"--lag delays must be in (0, 0.1] s, got {args.lag!r}")
     if args.method2_peak:
         print(f"method 2 open-loop peak along the thesis path: {method2_peak():.2f} N m")
     if args.h1_columns:
@@ -168,24 +187,31 @@ def main(argv: list[str] | None = None) -> int:
         print(h3_mismatch())
     if args.extent:
         print(extent_experiment())
-    if args.experiment:
-        readings, which = EXPERIMENTS[args.experiment]
+    if args.experiment or lags:
+        if args.experiment:
+            readings, which = EXPERIMENTS[args.experiment]
+            jobs_of = [(r, 0.0) for r in readings]
+            name = args.experiment
+        else:
+            which = lambda a: True  # noqa: E731 - every cell
+            jobs_of = [(H1_H4, lag) for lag in lags]
+            name = "lag"
         agents = [c.agent.name for c in thesis_cells(args.plant) if which(c.agent.name)]
         if args.agents:
             agents = [a for a in agents if a in set(args.agents.split(","))]
-        jobs = [(args.plant, a, r) for r in readings for a in agents]
+        jobs = [(args.plant, a, r, lag) for r, lag in jobs_of for a in agents]
         with Pool(args.jobs) as pool:
             rows = pool.map(_run, jobs, chunksize=1)
         df = pd.DataFrame(rows)
         args.out.mkdir(parents=True, exist_ok=True)
         tag = "" if not args.agents else "_subset"
-        path = args.out / f"{args.experiment}_{args.plant}{tag}.csv"
+        path = args.out / f"{name}_{args.plant}{tag}.csv"
         df.to_csv(path, index=False)
-        for name, sub in df.groupby("reading", sort=False):
+        for label, sub in df.groupby("reading", sort=False):
             cmp = compare_with_thesis(sub.to_dict("records"), args.plant)
             cmp = cmp[cmp["avoidance"].isin(sub["agent"].str.split("/").str[1])]
             cmp = cmp[[f"{c}/{a}" in set(sub["agent"]) for c, a in zip(cmp.controller, cmp.avoidance, strict=True)]]
-            print(name, count(cmp))
+            print(label, count(cmp))
         print(f"wrote {path}")
     return 0
 

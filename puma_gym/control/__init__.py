@@ -30,13 +30,18 @@ from puma_gym.control.reference import MODES as REFERENCE_MODES
 from puma_gym.control.reference import JointReferenceGenerator
 from puma_gym.control.smc import CONTROLLERS as _SMC
 from puma_gym.control.stack import BACKENDS, ControlStack, validate_backend
-from puma_gym.plant.base import validate_payload
+from puma_gym.plant.base import validate_dt, validate_payload
 from puma_gym.readings import Reading, coerce_reading, method2_gain_scale
 from puma_gym.robot.dynamics import ClosedFormModel
 from puma_gym.robot.ik import IKBranch
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH
 from puma_gym.task.obstacle import Obstacle
-from puma_gym.task.trajectory import Trajectory, load_trajectory, thesis_trajectory
+from puma_gym.task.trajectory import (
+    DelayedTrajectory,
+    Trajectory,
+    load_trajectory,
+    thesis_trajectory,
+)
 
 __all__ = [
     "AVOIDANCE_NAMES",
@@ -204,6 +209,7 @@ def make_stack(
     avoidance_projection: str = "none",
     backend: str | None = None,
     reading: Reading | str | None = None,
+    control_dt: float | None = None,
     **controller_params: Any,
 ) -> _Stack:
     """Reference generator + controller + avoidance for one scenario (see ControlStack).
@@ -215,7 +221,11 @@ def make_stack(
 
     ``reading`` (:mod:`puma_gym.readings`, default ``"consistent"``): the thesis reading's
     switches that concern the control stack (nominal payload Jacobian, method-2 gain,
-    reference Jacobian).
+    reference Jacobian, reference timing).
+
+    ``control_dt`` (s): the period at which the stack will be stepped; needed only by
+    ``reading.reference_timing="one_period_late"`` (the reference generator then sees the
+    trajectory ``control_dt`` late), a ValueError if that reading is given without it.
     """
     rd = coerce_reading(reading).check_runtime("make_stack")
     if backend is None:
@@ -232,6 +242,13 @@ def make_stack(
         except ValueError as exc:
             raise ValueError(f"ik_branch: {exc}") from None
     traj = as_trajectory(trajectory)
+    if rd.reference_timing == "one_period_late":
+        if control_dt is None:
+            raise ValueError(
+                "make_stack: reading.reference_timing='one_period_late' needs control_dt, "
+                "the period (s) at which the stack is stepped"
+            )
+        traj = DelayedTrajectory(traj, validate_dt(control_dt, "control_dt"))
     ctrl = make_controller(
         controller,
         task=task,

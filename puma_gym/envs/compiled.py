@@ -126,6 +126,7 @@ def build_stack(cfg: EnvConfig) -> Any:
         ik_branch=cfg.ik_branch,
         avoidance_params=cfg.avoidance_params,
         reading=cfg.reading,
+        control_dt=cfg.control_dt,  # the self-motion stack steps at every inner step
         **cfg.controller_params,
     )
     return stack

@@ -87,6 +87,7 @@ from puma_gym.robot.params import (
 from puma_gym.userfiles import read_user_json
 
 __all__ = [
+    "DelayedTrajectory",
     "FORMAT",
     "FORMAT_VERSION",
     "COORDINATES",
@@ -742,6 +743,71 @@ class Trajectory:
             f"Trajectory(duration={self._duration} s, {self._position_t.size} waypoints, "
             f"alpha/beta/gamma knots {[self._angles[n][0].size for n in _ANGLES]})"
         )
+
+
+class DelayedTrajectory(Trajectory):
+    """``trajectory`` seen ``delay`` seconds late: ``sample(t)`` is ``trajectory.sample(t -
+    delay)`` (the start held for the first ``delay`` s), same duration, knots and metadata.
+
+    The thesis reading ``reference_timing="one_period_late"`` (:mod:`puma_gym.readings`)
+    gives it to a control stack's reference generator, so the laws track the reference of
+    the previous control period while the env measures the error against the true one.
+    Not a file format: :meth:`to_dict` (and so ``save``) raises, equality and the hash
+    include the delay. A subclass, so the compiled samplers (which read only a plain
+    :class:`Trajectory`'s polynomial) fall back to :meth:`sample`.
+    """
+
+    __slots__ = ("_delay",)
+    _delay: float
+
+    def __init__(self, trajectory: Trajectory, delay: float) -> None:
+        if not isinstance(trajectory, Trajectory) or isinstance(trajectory, DelayedTrajectory):
+            raise ValueError(f"trajectory must be a plain Trajectory, got {trajectory!r}")
+        d = _finite_number(delay, "delay")
+        if not 0.0 < d <= 0.1:
+            raise ValueError(f"delay must be in (0, 0.1] s, got {delay!r}")
+        object.__setattr__(self, "_delay", d)
+        src = trajectory
+        super().__init__(
+            src._duration,
+            src._position_t,
+            src._position_xyz,
+            alpha=src._angles["alpha"],
+            beta=src._angles["beta"],
+            gamma=src._angles["gamma"],
+            description=src._description,
+            ik_branch=src._ik_branch,
+            provenance=src._provenance,
+        )
+
+    @property
+    def delay(self) -> float:
+        """s: how late the underlying trajectory is seen."""
+        return self._delay
+
+    def sample(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The underlying trajectory's ``(X_d, Xd_dot, Xdd_d)`` at ``t - delay``."""
+        return super().sample(float(t) - self._delay)
+
+    def sample_many(self, times: ArrayLike) -> tuple[NDArray[np.float64], ...]:  # type: ignore[override]
+        """:meth:`Trajectory.sample_many` at ``times - delay``."""
+        return super().sample_many(np.asarray(times, dtype=np.float64) - self._delay)
+
+    def to_dict(self) -> dict[str, Any]:
+        raise TypeError("a DelayedTrajectory is a view for a control stack, not a file format")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, DelayedTrajectory):
+            return False if isinstance(other, Trajectory) else NotImplemented
+        return self._delay == other._delay and super().to_dict() == Trajectory.to_dict(other)
+
+    def __hash__(self) -> int:
+        return hash((self._delay, json.dumps(Trajectory.to_dict(self))))
+
+    def __repr__(self) -> str:
+        return f"DelayedTrajectory({super().__repr__()}, delay={self._delay} s)"
 
 
 _NUMBER_LIST = re.compile(r"\[\s*((?:-?[0-9][0-9.eE+-]*,?\s*)+)\]")

@@ -57,8 +57,10 @@ def test_stack_equals_numpy(controller, avoidance, reading):
     a = make_stack(controller, avoidance)
     q0 = a.reference.reset().q_d
     ob = _obstacle_near_arm(q0)
-    a = make_stack(controller, avoidance, obstacle=ob, backend="numpy", reading=reading)
-    b = make_stack(controller, avoidance, obstacle=ob, reading=reading)  # default: compiled
+    a = make_stack(
+        controller, avoidance, obstacle=ob, backend="numpy", reading=reading, control_dt=DT
+    )
+    b = make_stack(controller, avoidance, obstacle=ob, reading=reading, control_dt=DT)  # compiled
     assert a.backend == "numpy" and not a.reference.fast
     assert b.backend == "compiled" and b.fast and b.reference.fast
     a.reset(q0)

@@ -33,6 +33,7 @@ def test_named_readings_and_validation() -> None:
     assert thesis.differences() == {
         "payload_jacobian": "annex3_indexing",
         "method2_gain": "below_switching_gain",
+        "reference_timing": "one_period_late",
     }
     assert coerce_reading(None) == Reading.named("consistent")
     assert coerce_reading("thesis") == thesis
@@ -124,8 +125,11 @@ def test_consistent_reading_is_bit_for_bit_the_default() -> None:
 def test_thesis_reading_runs_compiled_and_sets_the_nominal_model() -> None:
     """The thesis reading (H1 + H4) has a kernel; H3 (geometric rows) has the numpy path
     only, and asking for the compiled one is refused naming the reading."""
-    stack = baselines.make_stack("smc_mdi1", reading="thesis")
+    with pytest.raises(ValueError, match="needs control_dt"):
+        baselines.make_stack("smc_mdi1", reading="thesis")  # one_period_late needs the period
+    stack = baselines.make_stack("smc_mdi1", reading="thesis", control_dt=1e-3)
     assert stack.controller.model.payload_jacobian == "annex3_indexing"
+    assert stack.reference.trajectory.delay == 1e-3
     assert stack.backend == "compiled" and Reading.named("thesis").has_kernel
     rows = Reading(name="rows", reference_jacobian="geometric_rows")
     assert not rows.has_kernel
@@ -230,3 +234,59 @@ def test_the_thesis_reading_through_the_public_api() -> None:
     assert row0["status"] == "ok" and row0["max_tau_6"] < 1e-6
     with pytest.raises(ValueError, match="reading"):
         gym.make("Puma560Avoid-v0", reading="thesys")
+
+
+def test_delayed_trajectory_is_the_trajectory_seen_late() -> None:
+    """DelayedTrajectory.sample(t) is the plain trajectory's sample at t - delay (the start
+    held before it), bit for bit; it is not a file format and compares with its delay."""
+    import copy
+    import pickle
+
+    from puma_gym.task.trajectory import DelayedTrajectory, thesis_trajectory
+
+    plain = thesis_trajectory()
+    late = DelayedTrajectory(plain, 1e-3)
+    for t in (0.0, 5e-4, 1e-3, 2.5, 7.9995, 8.0, 8.0005, 9.0):
+        for got, want in zip(late.sample(t), plain.sample(t - 1e-3), strict=True):
+            assert np.array_equal(got, want), t
+    ts = np.linspace(0.0, 8.01, 301)
+    for got, want in zip(late.sample_many(ts), plain.sample_many(ts - 1e-3), strict=True):
+        assert np.array_equal(got, want)
+    assert late != plain and plain != late and late == DelayedTrajectory(plain, 1e-3)
+    assert late != DelayedTrajectory(plain, 2e-3)
+    assert hash(late) == hash(DelayedTrajectory(plain, 1e-3))
+    assert pickle.loads(pickle.dumps(late)) == late == copy.deepcopy(late)
+    with pytest.raises(TypeError, match="not a file format"):
+        late.to_json()
+    for bad in (0.0, -1e-3, 0.2, float("nan")):
+        with pytest.raises(ValueError, match="delay"):
+            DelayedTrajectory(plain, bad)
+    with pytest.raises(ValueError, match="plain Trajectory"):
+        DelayedTrajectory(late, 1e-3)
+
+
+def test_one_period_late_reference_adds_the_kinematic_lag() -> None:
+    """H6 against an independent computation: with ``reference_timing="one_period_late"``
+    the law tracks X_d(t - h), so the measured error is the consistent run's own error plus
+    X_d(t) - X_d(t - h), computed here from the trajectory alone (h = 1 ms, analytic
+    plant, smc_mdi1, 0.5 s). Tolerance: the law does not respond to a shifted reference
+    exactly as to the true one while the arm breaks away from rest against Coulomb friction
+    (measured: 3.0 % of the lag's peak at 26-35 ms), so 5 % of the peak over the whole
+    window and 1 % after the first 0.1 s (measured 0.5 %)."""
+    from leaderboard.thesis import run_reading_cell, thesis_cells
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    cell = next(c for c in thesis_cells("analytic", quick=True) if c.agent.name == "smc_mdi1/none")
+    row, late = run_reading_cell(cell, Reading(name="h6", reference_timing="one_period_late"))
+    row0, base = run_reading_cell(cell, Reading.named("consistent"))
+    assert row["status"] == row0["status"] == "ok"
+    traj = thesis_trajectory()
+    t = late["t"].to_numpy()
+    assert np.array_equal(t, base["t"].to_numpy())
+    lag = np.array([traj.sample(x)[0][:3] - traj.sample(x - 1e-3)[0][:3] for x in t]) * 1e3
+    for i, axis in enumerate("xyz"):
+        got = late[f"e_{axis}_mm"].to_numpy() - base[f"e_{axis}_mm"].to_numpy()
+        peak = np.max(np.abs(lag[:, 0]))
+        assert np.max(np.abs(got - lag[:, i])) <= 0.05 * peak, axis
+        assert np.max(np.abs(got - lag[:, i])[t > 0.1]) <= 0.01 * peak, axis
+    assert row["max_e_x_mm"] > 5 * row0["max_e_x_mm"]  # the lag dominates the law's error

@@ -1069,6 +1069,39 @@ case("stack-rate-thesis-mode", STACK, "extra_self_motion_rate with reference_mod
 case("reference-rate-thesis-mode", STACK, "JointReferenceGenerator(mode='thesis').step(qs_ddot=...)",
      reference_step_thesis_with_rate, names=("qs_ddot", "clik"))
 
+
+def stack_late_reference(**kw: Any) -> Callable[[Path], Any]:
+    """make_stack under the H6 reading (reference_timing='one_period_late') with ``kw``."""
+
+    def run(_tmp: Path) -> Any:
+        import baselines
+        from puma_gym.readings import Reading
+
+        return baselines.make_stack(
+            "smc_mdi1", trajectory=SHORT, reading=Reading(reference_timing="one_period_late"), **kw
+        )
+
+    return run
+
+
+def delayed_trajectory(delay: Any) -> Callable[[Path], Any]:
+    def run(_tmp: Path) -> Any:
+        from puma_gym.task.trajectory import DelayedTrajectory
+
+        return DelayedTrajectory(SHORT, delay)
+
+    return run
+
+
+case("stack-late-reference-no-period", STACK, "reading.reference_timing='one_period_late', no control_dt",
+     stack_late_reference(), names=("control_dt", "one_period_late"))
+case("stack-late-reference-bad-period", STACK, "reading.reference_timing='one_period_late', control_dt=0",
+     stack_late_reference(control_dt=0.0), names="control_dt")
+case("trajectory-delay-negative", STACK, "DelayedTrajectory(trajectory, -1e-3)",
+     delayed_trajectory(-1e-3), names=("delay", "(0, 0.1]"))
+case("trajectory-delay-str", STACK, "DelayedTrajectory(trajectory, '1ms')",
+     delayed_trajectory("1ms"), names="delay")
+
 # ----------------------------------------------------------------------------- files read from users
 FILES = "files read from users"
 ZIP_BOMB_LB = (
