@@ -33,10 +33,12 @@ Fields (the first value of each is the consistent one):
   ``"one_period_late"`` (it tracks the reference of t_{k-1}: one control period of delay on
   the reference path of a sampled-data loop, e.g. a reference block whose output reaches
   the law through a unit delay; the env still measures the error against the reference of
-  t_k). The thesis's errors are about the same for every law and gain (MDI, lambda = 750,
-  and MDD2, lambda = 75: e_x 0.093-0.096 mm), which a one-period lag gives: it adds about
-  ``h |Xd_dot|`` to any law's own error. The stack's reference generator is given a
-  :class:`~puma_gym.task.trajectory.DelayedTrajectory` (``make_stack(..., control_dt=)``).
+  t_k). It adds about ``h |Xd_dot|`` to a law's own error, whatever its gains: the thesis's
+  high-gain laws share an error level that their gains do not explain (MDI, lambda = 750,
+  and MDD2, lambda = 75: e_x 0.092-0.096 mm); CASIF1's smaller e_alpha is the one table
+  against it (docs/REPRODUCTION.md, row H6, with the caveats). The stack's reference
+  generator is given a :class:`~puma_gym.task.trajectory.DelayedTrajectory`
+  (``make_stack(..., control_dt=)``).
 * ``solver``: ``"fixed_step"`` (1 kHz control, RK4 / MuJoCo step, boundary-layer
   switching D11) or ``"variable_step"`` (the thesis's continuous-time simulation: the laws
   evaluated inside a variable-step solver with ``sign()``; only in

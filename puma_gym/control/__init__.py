@@ -223,9 +223,10 @@ def make_stack(
     switches that concern the control stack (nominal payload Jacobian, method-2 gain,
     reference Jacobian, reference timing).
 
-    ``control_dt`` (s): the period at which the stack will be stepped; needed only by
-    ``reading.reference_timing="one_period_late"`` (the reference generator then sees the
-    trajectory ``control_dt`` late), a ValueError if that reading is given without it.
+    ``control_dt`` (s, in (0, 0.1], checked whenever given): the period at which the stack
+    will be stepped; used only by ``reading.reference_timing="one_period_late"`` (the
+    reference generator then sees the trajectory ``control_dt`` late), a ValueError if that
+    reading is given without it.
     """
     rd = coerce_reading(reading).check_runtime("make_stack")
     if backend is None:
@@ -242,13 +243,19 @@ def make_stack(
         except ValueError as exc:
             raise ValueError(f"ik_branch: {exc}") from None
     traj = as_trajectory(trajectory)
+    period = None if control_dt is None else validate_dt(control_dt, "control_dt")
     if rd.reference_timing == "one_period_late":
-        if control_dt is None:
+        if period is None:
             raise ValueError(
                 "make_stack: reading.reference_timing='one_period_late' needs control_dt, "
                 "the period (s) at which the stack is stepped"
             )
-        traj = DelayedTrajectory(traj, validate_dt(control_dt, "control_dt"))
+        if not isinstance(traj, Trajectory):
+            raise ValueError(
+                "make_stack: reading.reference_timing='one_period_late' delays a "
+                f"puma_gym Trajectory, got a {type(traj).__name__} as trajectory"
+            )
+        traj = DelayedTrajectory(traj, period)
     ctrl = make_controller(
         controller,
         task=task,

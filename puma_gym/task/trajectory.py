@@ -752,21 +752,28 @@ class DelayedTrajectory(Trajectory):
     The thesis reading ``reference_timing="one_period_late"`` (:mod:`puma_gym.readings`)
     gives it to a control stack's reference generator, so the laws track the reference of
     the previous control period while the env measures the error against the true one.
-    Not a file format: :meth:`to_dict` (and so ``save``) raises, equality and the hash
-    include the delay. A subclass, so the compiled samplers (which read only a plain
-    :class:`Trajectory`'s polynomial) fall back to :meth:`sample`.
+    :meth:`sample` and :meth:`sample_many` call the wrapped object's own, so a subclass's
+    override (or another delay) is kept; the other methods are the knots' polynomial. Not
+    a file format: :meth:`to_dict` (and so ``save``) raises; equality and the hash are the
+    wrapped trajectory's and the delay. A subclass, so the compiled samplers (which read
+    only a plain :class:`Trajectory`'s polynomial) fall back to :meth:`sample`.
     """
 
-    __slots__ = ("_delay",)
+    __slots__ = ("_delay", "_inner")
     _delay: float
+    _inner: Trajectory
 
     def __init__(self, trajectory: Trajectory, delay: float) -> None:
-        if not isinstance(trajectory, Trajectory) or isinstance(trajectory, DelayedTrajectory):
-            raise ValueError(f"trajectory must be a plain Trajectory, got {trajectory!r}")
+        if not isinstance(trajectory, Trajectory):
+            raise ValueError(
+                "trajectory must be a puma_gym.task.trajectory.Trajectory (or a subclass), "
+                f"got {type(trajectory).__name__}"
+            )
         d = _finite_number(delay, "delay")
         if not 0.0 < d <= 0.1:
             raise ValueError(f"delay must be in (0, 0.1] s, got {delay!r}")
         object.__setattr__(self, "_delay", d)
+        object.__setattr__(self, "_inner", trajectory)
         src = trajectory
         super().__init__(
             src._duration,
@@ -782,18 +789,25 @@ class DelayedTrajectory(Trajectory):
 
     @property
     def delay(self) -> float:
-        """s: how late the underlying trajectory is seen."""
+        """s: how late the wrapped trajectory is seen."""
         return self._delay
+
+    @property
+    def wrapped(self) -> Trajectory:
+        """The trajectory seen late."""
+        return self._inner
 
     def sample(
         self, t: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """The underlying trajectory's ``(X_d, Xd_dot, Xdd_d)`` at ``t - delay``."""
-        return super().sample(float(t) - self._delay)
+        """The wrapped trajectory's ``(X_d, Xd_dot, Xdd_d)`` at ``t - delay``."""
+        return self._inner.sample(float(t) - self._delay)
 
-    def sample_many(self, times: ArrayLike) -> tuple[NDArray[np.float64], ...]:  # type: ignore[override]
-        """:meth:`Trajectory.sample_many` at ``times - delay``."""
-        return super().sample_many(np.asarray(times, dtype=np.float64) - self._delay)
+    def sample_many(  # type: ignore[override]
+        self, times: ArrayLike
+    ) -> tuple[NDArray[np.float64], ...]:
+        """The wrapped trajectory's :meth:`~Trajectory.sample_many` at ``times - delay``."""
+        return self._inner.sample_many(np.asarray(times, dtype=np.float64) - self._delay)
 
     def to_dict(self) -> dict[str, Any]:
         raise TypeError("a DelayedTrajectory is a view for a control stack, not a file format")
@@ -801,13 +815,13 @@ class DelayedTrajectory(Trajectory):
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, DelayedTrajectory):
             return False if isinstance(other, Trajectory) else NotImplemented
-        return self._delay == other._delay and super().to_dict() == Trajectory.to_dict(other)
+        return self._delay == other._delay and self._inner == other._inner
 
     def __hash__(self) -> int:
-        return hash((self._delay, json.dumps(Trajectory.to_dict(self))))
+        return hash((self._delay, hash(self._inner)))
 
     def __repr__(self) -> str:
-        return f"DelayedTrajectory({super().__repr__()}, delay={self._delay} s)"
+        return f"DelayedTrajectory({self._inner!r}, delay={self._delay} s)"
 
 
 _NUMBER_LIST = re.compile(r"\[\s*((?:-?[0-9][0-9.eE+-]*,?\s*)+)\]")

@@ -261,8 +261,38 @@ def test_delayed_trajectory_is_the_trajectory_seen_late() -> None:
     for bad in (0.0, -1e-3, 0.2, float("nan")):
         with pytest.raises(ValueError, match="delay"):
             DelayedTrajectory(plain, bad)
-    with pytest.raises(ValueError, match="plain Trajectory"):
-        DelayedTrajectory(late, 1e-3)
+    twice = DelayedTrajectory(late, 2e-3)  # the wrapped object's own sample: delays add
+    for got, want in zip(twice.sample(1.0), plain.sample(1.0 - 3e-3), strict=True):
+        assert np.array_equal(got, want)
+    with pytest.raises(ValueError, match="Trajectory"):
+        DelayedTrajectory(object(), 1e-3)  # type: ignore[arg-type]
+
+
+def test_delayed_trajectory_keeps_a_subclass_sample() -> None:
+    """A Trajectory subclass that overrides sample() is seen late, not replaced by its knots'
+    polynomial (review of 928ee27: the first version rebuilt it from the knots)."""
+    from puma_gym.task.trajectory import DelayedTrajectory, thesis_trajectory
+
+    class Raised(type(thesis_trajectory())):  # type: ignore[misc]
+        __slots__ = ()
+
+        def sample(self, t):  # noqa: ANN001, ANN202 - the test's override
+            x, v, a = super().sample(t)
+            x[2] += 0.01
+            return x, v, a
+
+    base = thesis_trajectory()
+    raised = Raised(
+        base.duration, *base.position_knots, alpha=base.angle_knots("alpha"),
+        beta=base.angle_knots("beta"), gamma=base.angle_knots("gamma"),
+    )
+    late = DelayedTrajectory(raised, 1e-3)
+    assert late.sample(2.0)[0][2] == raised.sample(2.0 - 1e-3)[0][2]
+    assert late.sample(2.0)[0][2] == base.sample(2.0 - 1e-3)[0][2] + 0.01
+    stack = baselines.make_stack("smc_mdi1", trajectory=raised, reading="thesis", control_dt=1e-3)
+    assert stack.reference.trajectory.wrapped is raised
+    with pytest.raises(ValueError, match="control_dt"):  # checked under every reading
+        baselines.make_stack("smc_mdi1", control_dt=-1.0)
 
 
 def test_one_period_late_reference_adds_the_kinematic_lag() -> None:

@@ -1071,15 +1071,15 @@ case("reference-rate-thesis-mode", STACK, "JointReferenceGenerator(mode='thesis'
 
 
 def stack_late_reference(**kw: Any) -> Callable[[Path], Any]:
-    """make_stack under the H6 reading (reference_timing='one_period_late') with ``kw``."""
+    """make_stack under the H6 reading (reference_timing='one_period_late') with ``kw``
+    (``reading=`` in ``kw`` replaces it)."""
 
     def run(_tmp: Path) -> Any:
         import baselines
         from puma_gym.readings import Reading
 
-        return baselines.make_stack(
-            "smc_mdi1", trajectory=SHORT, reading=Reading(reference_timing="one_period_late"), **kw
-        )
+        args: dict[str, Any] = {"reading": Reading(reference_timing="one_period_late"), **kw}
+        return baselines.make_stack("smc_mdi1", trajectory=SHORT, **args)
 
     return run
 
@@ -1097,6 +1097,8 @@ case("stack-late-reference-no-period", STACK, "reading.reference_timing='one_per
      stack_late_reference(), names=("control_dt", "one_period_late"))
 case("stack-late-reference-bad-period", STACK, "reading.reference_timing='one_period_late', control_dt=0",
      stack_late_reference(control_dt=0.0), names="control_dt")
+case("stack-control-dt-negative", STACK, "make_stack(..., control_dt=-1.0), consistent reading",
+     stack_late_reference(reading=None, control_dt=-1.0), names="control_dt")
 case("trajectory-delay-negative", STACK, "DelayedTrajectory(trajectory, -1e-3)",
      delayed_trajectory(-1e-3), names=("delay", "(0, 0.1]"))
 case("trajectory-delay-str", STACK, "DelayedTrajectory(trajectory, '1ms')",
