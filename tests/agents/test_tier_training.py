@@ -341,17 +341,19 @@ def test_summary_pairs_scenarios_and_signs_the_differences() -> None:
 @pytest.mark.slow  # ~3-6 min on the shared machine: 9 blocking episodes per policy
 def test_acceptance_runs_through_the_public_api() -> None:
     """The acceptance on the blocking tier with one shipped checkpoint: the base controller
-    collides on every blocking scenario, the planned reference succeeds on at least 8 of the
-    9 (its proofs were verified on MuJoCo; on the analytic plant blocking-position-07 reaches
-    a torque limit, max |tau| / limit = 1.0, in the session-5 run), and the batched run
-    equals the single env's."""
+    collides on every blocking scenario, the planned reference succeeds on at least 8 in 9
+    of them (its proofs were verified on MuJoCo; on the analytic plant blocking-position-07
+    reaches a torque limit, max |tau| / limit = 1.0, in the session-5 run), and the batched
+    run equals the single env's."""
     from agents import CHECKPOINT_DIR
     from agents.loading import load_agent
     from leaderboard.acceptance import acceptance, run_batched, run_single
 
     ckpt = sorted(p for p in CHECKPOINT_DIR.iterdir() if p.name.startswith("sac_redundant"))[0]
-    res = acceptance({"sac": [ckpt]}, tiers=("blocking",))
+    # the verdict on the one tier run (0202b3c refuses verdict tiers that were not run)
+    res = acceptance({"sac": [ckpt]}, tiers=("blocking",), verdict_tiers=("blocking",))
     assert res["summary"]["success_rate"]["base"]["blocking"] == 0.0
+    # 19 of the 20 position scenarios since the extension (agents_results.md 0.5: 0.95)
     assert res["summary"]["success_rate"]["planned"]["blocking"] >= 8 / 9
     agent = load_agent(ckpt, task="position")
     blk = [s for s in load_tier_set().scenarios if s.task == "position" and s.tier == "blocking"]
