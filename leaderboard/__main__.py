@@ -567,11 +567,14 @@ def report(
     with_figures: bool = True,
     timings: dict[str, float] | None = None,
     clips: bool = False,
+    jobs: int = 1,
 ) -> tuple[Any, list[Path], dict[str, Any], Any]:
     """Aggregate the CSV in ``out_dir`` and write the report files (with ``clips``, first
     the clips of results/clips/, which the page shows: leaderboard.clips). Returns the
     score aggregate, the files written, the per-task tier rankings ({} without tier rows)
-    and the rows. ``timings`` (s, filled in): how long the parts took, shown in the report."""
+    and the rows. ``timings`` (s, filled in): how long the parts took, shown in the report.
+    ``jobs``: worker processes for the tier rankings' bootstraps (the same numbers for any
+    value)."""
     timings = timings if timings is not None else {}
     import pandas as pd
 
@@ -582,7 +585,7 @@ def report(
     df = pd.read_csv(out_dir / CSV_NAME, keep_default_na=True)
     prov = runner.read_json(out_dir / JSON_NAME)
     t0 = time.perf_counter()
-    tiers = task_rankings(df, reps=reps)
+    tiers = task_rankings(df, reps=reps, jobs=jobs)
     if tiers:
         for task, parts in tiers.items():
             atomic_write_text(out_dir / f"ranking_{task}.csv", parts["ranking"].to_csv(index=False))
@@ -715,6 +718,7 @@ def _run_and_report(
             with_figures=not args.no_figures,
             timings=timings,
             clips=clips,
+            jobs=args.jobs if args.executor == "process" else 1,
         )
     except (RuntimeError, OSError, ResumeError) as exc:
         reason = f"report: {exc}"

@@ -364,14 +364,15 @@ def _strata(sc: pd.DataFrame, cols: tuple[str, ...]) -> list[np.ndarray]:
 
 
 def task_rankings(
-    df: pd.DataFrame, reps: int = BOOTSTRAP_REPS, seed: int = 0
+    df: pd.DataFrame, reps: int = BOOTSTRAP_REPS, seed: int = 0, jobs: int = 1
 ) -> dict[str, dict[str, pd.DataFrame]]:
     """Per task variant of the rows that carry a ``tier``: ``{"ranking": one row per agent
     (success rate and IQMs with CIs, P(improvement) over the base, rank), "tiers": success
     rate per agent and tier with CI}``. Agents are ranked by success rate (ties: higher CI
-    lower bound, then min clearance IQM, then name)."""
-    from puma_gym.stats import probability_of_improvement, tier_bootstrap
+    lower bound, then min clearance IQM, then name).
 
+    ``jobs``: worker processes for the agents' bootstraps (each bootstrap seeds its own
+    resampling, so the result is the same for any ``jobs``; tested); 1 runs them here."""
     if df.empty or "tier" not in df:
         return {}
     df = df[df["tier"].notna() & (df["tier"].astype(str) != "")].copy()
@@ -385,45 +386,80 @@ def task_rankings(
     for c in ("clearance_m", "track_err_mm", "torque_ratio"):
         df[c] = scores[c]
     df.loc[df["success"].isna(), "success"] = 0.0
-    out: dict[str, dict[str, pd.DataFrame]] = {}
+    jobs_in: list[tuple[str, str, pd.DataFrame, pd.DataFrame, bool, int, int]] = []
     for task, tg in df.groupby("task", sort=False):
         base = BASE_AGENTS.get(str(task))
         base_rows = tg[tg["agent"] == base] if base is not None else tg.iloc[0:0]
-        records, tier_records = [], []
         for agent, g in tg.groupby("agent", sort=False):
-            sc = _scenario_table(g)
-            pt, ci = tier_bootstrap(_strata(sc, TIER_CHANNELS), lambda *xs: _tier_iqm(
-                np.concatenate(xs, axis=0)), reps=reps, seed=seed)
-            rec: dict[str, object] = {
-                "agent": str(agent),
-                "kind": g["kind"].iloc[0] if "kind" in g else "",
-                "task": str(task),
-                "n_cells": int(len(g)),
-                "n_scenarios": int(g["scenario"].nunique()),
-                "n_seeds": int(g["seed"].nunique()),
-                "n_success": int(g["success"].sum()),
-                "n_failed": int(g["failed"].sum()),
-            }
-            for c, name in enumerate(TIER_CHANNELS):
-                rec[f"{name}_iqm"] = float(pt[c])
-                rec[f"{name}_lo"] = float(ci[0, c])
-                rec[f"{name}_hi"] = float(ci[1, c])
-            rec.update(_improvement(g, base_rows, agent == base, reps, seed,
-                                    probability_of_improvement, tier_bootstrap))
-            records.append(rec)
-            for tier, tsc in sc.groupby("tier", sort=False):
-                tp, tci = tier_bootstrap([tsc[["success"]].to_numpy(dtype=float)],
-                                         lambda x: np.array([np.mean(x)]), reps=reps, seed=seed)
-                tier_records.append({"agent": str(agent), "tier": str(tier),
-                                     "n_scenarios": int(len(tsc)), "success": float(tp[0]),
-                                     "lo": float(tci[0, 0]), "hi": float(tci[1, 0])})
+            jobs_in.append((str(task), str(agent), g, base_rows, agent == base, reps, seed))
+    if jobs > 1 and len(jobs_in) > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn: the parent may hold OpenMP threads (numba), which fork does not survive
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            results = list(pool.map(_agent_ranking, jobs_in, chunksize=4))
+    else:
+        results = [_agent_ranking(j) for j in jobs_in]
+    out: dict[str, dict[str, pd.DataFrame]] = {}
+    for task in dict.fromkeys(j[0] for j in jobs_in):
+        records = [r for j, (r, _) in zip(jobs_in, results, strict=True) if j[0] == task]
+        tier_records = [t for j, (_, ts) in zip(jobs_in, results, strict=True) if j[0] == task
+                        for t in ts]
         rank = pd.DataFrame(records).sort_values(
             ["success_iqm", "success_lo", "clearance_m_iqm", "agent"],
             ascending=[False, False, False, True], na_position="last",
         ).reset_index(drop=True)
         rank.insert(0, "rank", range(1, len(rank) + 1))
-        out[str(task)] = {"ranking": rank, "tiers": pd.DataFrame(tier_records)}
+        out[task] = {"ranking": rank, "tiers": pd.DataFrame(tier_records)}
     return out
+
+
+def _agent_ranking(
+    job: tuple[str, str, pd.DataFrame, pd.DataFrame, bool, int, int],
+) -> tuple[dict[str, object], list[dict[str, object]]]:
+    """One agent's ranking row and per-tier rows (``task_rankings``; module level, so a
+    worker process can run it)."""
+    from puma_gym.stats import probability_of_improvement, tier_bootstrap
+
+    task, agent, g, base_rows, is_base, reps, seed = job
+    sc = _scenario_table(g)
+    pt, ci = tier_bootstrap(_strata(sc, TIER_CHANNELS), _tier_iqm_of_strata, reps=reps, seed=seed)
+    rec: dict[str, object] = {
+        "agent": agent,
+        "kind": g["kind"].iloc[0] if "kind" in g else "",
+        "task": task,
+        "n_cells": int(len(g)),
+        "n_scenarios": int(g["scenario"].nunique()),
+        "n_seeds": int(g["seed"].nunique()),
+        "n_success": int(g["success"].sum()),
+        "n_failed": int(g["failed"].sum()),
+    }
+    for c, name in enumerate(TIER_CHANNELS):
+        rec[f"{name}_iqm"] = float(pt[c])
+        rec[f"{name}_lo"] = float(ci[0, c])
+        rec[f"{name}_hi"] = float(ci[1, c])
+    rec.update(_improvement(g, base_rows, is_base, reps, seed,
+                            probability_of_improvement, tier_bootstrap))
+    tier_records: list[dict[str, object]] = []
+    for tier, tsc in sc.groupby("tier", sort=False):
+        tp, tci = tier_bootstrap([tsc[["success"]].to_numpy(dtype=float)], _mean_of,
+                                 reps=reps, seed=seed)
+        tier_records.append({"agent": agent, "tier": str(tier),
+                             "n_scenarios": int(len(tsc)), "success": float(tp[0]),
+                             "lo": float(tci[0, 0]), "hi": float(tci[1, 0])})
+    return rec, tier_records
+
+
+def _tier_iqm_of_strata(*xs: np.ndarray) -> np.ndarray:
+    """The ranking's statistic on the resampled strata (tier_bootstrap's layout)."""
+    return _tier_iqm(np.concatenate(xs, axis=0))
+
+
+def _mean_of(x: np.ndarray) -> np.ndarray:
+    """The per-tier success statistic: the mean, as a 1-entry array."""
+    return np.array([np.mean(x)])
 
 
 def _improvement(

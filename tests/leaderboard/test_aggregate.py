@@ -175,5 +175,17 @@ def test_task_rankings_rank_each_task_apart_with_tier_strata() -> None:
     assert row["lo"] < row["success"] < row["hi"]
 
 
+def test_task_rankings_are_the_same_in_worker_processes() -> None:
+    """``jobs=2`` runs the agents' bootstraps in spawned workers; each bootstrap seeds its
+    own resampling, so every number equals the serial run's bit for bit."""
+    rows = _tier_rows()
+    serial = ag.task_rankings(rows, reps=200)
+    parallel = ag.task_rankings(rows, reps=200, jobs=2)
+    assert list(serial) == list(parallel)
+    for task in serial:
+        for part in ("ranking", "tiers"):
+            pd.testing.assert_frame_equal(serial[task][part], parallel[task][part], check_exact=True)
+
+
 def test_rows_without_tier_are_not_ranked_per_task() -> None:
     assert ag.task_rankings(pd.DataFrame([_row(task="thesis")])) == {}
