@@ -126,8 +126,6 @@ class BaselinePolicy:
             if obs.shape[0] != 1:
                 raise ValueError("BaselinePolicy drives one env; got a batch of observations")
             obs = obs[0]
-        # finite unless the sum of squares is not (NaN, inf, or an overflow: then the
-        # entry-wise test decides)
         if not np.isfinite(obs).all():  # (the method: np.all's wrapper costs 0.8 us more)
             bad = np.flatnonzero(~np.isfinite(obs)).tolist()
             raise ValueError(

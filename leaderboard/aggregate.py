@@ -393,12 +393,9 @@ def task_rankings(
         for agent, g in tg.groupby("agent", sort=False):
             jobs_in.append((str(task), str(agent), g, base_rows, agent == base, reps, seed))
     if jobs > 1 and len(jobs_in) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from leaderboard.runner import worker_pool  # the cells' pool (dies with this process)
 
-        # spawn: the parent may hold OpenMP threads (numba), which fork does not survive
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with worker_pool(jobs) as pool:
             results = list(pool.map(_agent_ranking, jobs_in, chunksize=4))
     else:
         results = [_agent_ranking(j) for j in jobs_in]

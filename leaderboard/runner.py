@@ -1041,6 +1041,13 @@ def _pool(ctx: Any, workers: int) -> ProcessPoolExecutor:
     )
 
 
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """``workers`` spawned worker processes that die with this process (:func:`_worker_init`);
+    spawned, not forked: the parent may hold OpenMP threads (numba), which fork does not
+    survive."""
+    return _pool(multiprocessing.get_context("spawn"), workers)
+
+
 def _run_pool(todo: list[list[Cell]], cfg: RunConfig, record: Callable[..., None]) -> None:
     """Run the units ``todo`` on a pool of ``cfg.jobs`` spawned worker processes.
 

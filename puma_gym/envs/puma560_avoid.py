@@ -721,13 +721,10 @@ class Puma560AvoidEnv(gym.Env):
         truncated = (not terminated) and t >= self._t_end
         if terminated or truncated:
             self._needs_reset = True
-        warned = vals[_R_MJ_WARN] != 0.0
-        info = step_info(
+        info = self._info(
             measure, tau, rec[_R_TAU_CMD : _R_TAU_CMD + 6], terms, f64(vals[_R_COST]),
             termination, clipped, rec[_R_SELF_MOTION : _R_SELF_MOTION + 6], extrema,
-            scenario=self._scenario_now(), owned=True,
-            mujoco_warnings=self._mujoco_warnings() if warned else {},
-            obstacle_velocity=self._obstacle_velocity(t),
+            warned=vals[_R_MJ_WARN] != 0.0, owned=True,
         )  # fmt: skip
         if self.render_mode == "human":
             self._render_human_throttled()
