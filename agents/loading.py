@@ -320,7 +320,27 @@ def check_config(cfg: Any, source: str, error: Error = CheckpointError) -> dict[
     if cfg.get("policy_kwargs") is not None:
         algo = str(cfg.get("algo") or "").upper() or None
         _check_policy_kwargs(cfg["policy_kwargs"], algo, source, error)
+    if cfg.get("action_gate") is not None:
+        _config_gate(cfg, source, error)
     return cfg
+
+
+def _config_gate(cfg: Mapping[str, Any], source: str, error: Error = CheckpointError) -> Any:
+    """The checkpoint's ``action_gate`` as a ProximityGate (its ``task`` must be the
+    interface's), or None; raises ``error`` naming the field."""
+    raw = cfg.get("action_gate")
+    if raw is None:
+        return None
+    from agents.gate import ProximityGate
+
+    try:
+        gate = ProximityGate.from_dict(raw)
+    except (TypeError, ValueError) as exc:
+        raise error(f"{source}: action_gate: {exc}") from None
+    task = (cfg.get("env_kwargs") or {}).get("task")
+    if task is not None and gate.task != task:
+        raise error(f"{source}: action_gate task {gate.task!r} is not env_kwargs.task {task!r}")
+    return gate
 
 
 def read_config(path: str | Path) -> dict[str, Any]:
@@ -512,6 +532,9 @@ class ResidualAgent:
     env_id: str | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     stochastic: bool = False
+    gate: Any = None
+    """An :class:`agents.gate.ProximityGate` (config.json ``action_gate``) the network's
+    action is multiplied by, or None."""
 
     def reset(self, seed: int | None = None) -> None:
         """Stateless policy: nothing to reset (kept for the leaderboard's policy protocol)."""
@@ -543,6 +566,10 @@ class ResidualAgent:
                 f"{bad[:10]}{' ...' if len(bad) > 10 else ''}"
             )
         action, _ = self.policy.predict(obs, deterministic=deterministic)
+        if self.gate is not None:
+            from agents.gate import gate_action
+
+            return gate_action(self.gate, obs, action), state
         action = np.asarray(action, dtype=np.float32)
         return action, state
 
@@ -750,4 +777,5 @@ def load_agent(
         env_id=cfg.get("env_id"),
         env_kwargs=env_kwargs,
         stochastic=bool(cfg.get("stochastic", False)),
+        gate=_config_gate(cfg, f"checkpoint config for {model_path}"),
     )

@@ -309,6 +309,7 @@ def make_vec_env(
     reward: RewardConfig | Mapping[str, Any] | None = None,
     env_overrides: Mapping[str, Any] | None = None,
     scenario_pool: Sequence[Mapping[str, Any]] | None = None,
+    gate: Any = None,
 ) -> Any:
     """``n_envs`` copies of the self-motion env of preset ``task`` on the analytic plant,
     stepped as one batch (:class:`puma_gym.envs.batched_sb3.BatchedSB3VecEnv`), with the
@@ -317,9 +318,13 @@ def make_vec_env(
 
     ``scenario_pool``: reset-option mappings drawn uniformly per episode (the training
     distribution over the tiers, :mod:`agents.train_scenarios`, drawn by :mod:`leaderboard.train_pool`); it replaces
-    :data:`TRAIN_RANDOMISATION` (``randomise`` is then ignored)."""
+    :data:`TRAIN_RANDOMISATION` (``randomise`` is then ignored). ``gate``: an
+    :class:`agents.gate.ProximityGate` the policy's actions are multiplied by (per env, from
+    the observation the action answers), as a gated agent's ``predict`` does; the reward's
+    action terms see the gated action, the one the env runs."""
     from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
+    from agents.gate import gate_action
     from puma_gym.envs.batched_sb3 import BatchedSB3VecEnv
 
     _preset(task)
@@ -359,7 +364,28 @@ def make_vec_env(
             self._a_prev[np.asarray(dones, dtype=bool)] = 0.0
             return obs, rewards, dones, infos
 
-    return VecMonitor(VecResidualReward(venv))
+    class VecGate(VecEnvWrapper):
+        """Multiplies each env's action by ``gate`` of the observation it answers."""
+
+        def __init__(self, venv: Any) -> None:
+            super().__init__(venv)
+            self._obs: np.ndarray | None = None
+
+        def reset(self) -> Any:
+            self._obs = self.venv.reset()
+            return self._obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            assert self._obs is not None, "step before reset"
+            self.venv.step_async(gate_action(gate, self._obs, actions))
+
+        def step_wait(self) -> Any:
+            obs, rewards, dones, infos = self.venv.step_wait()
+            self._obs = obs  # SB3 VecEnvs auto-reset: obs is the next episode's first
+            return obs, rewards, dones, infos
+
+    wrapped = VecResidualReward(venv)
+    return VecMonitor(wrapped if gate is None else VecGate(wrapped))
 
 
 # ------------------------------------------------------------------------- zero init

@@ -52,6 +52,7 @@ from agents.evaluate import (
     evaluate_policy_batched,
     trajectory_hash,
 )
+from agents.gate import gate_action
 from agents.residual import (
     TASK_PRESETS,
     TRAIN_RANDOMISATION,
@@ -82,6 +83,7 @@ _META_KEYS = {
     "n_envs",
     "scenario_pool",
     "normalize",
+    "action_gate",
 }
 
 
@@ -322,8 +324,10 @@ class _EvalCallback:
                 log: Any,
                 reward: Any = None,
                 save_path: Any = None,
+                gate: Any = None,
             ):
                 super().__init__()
+                self.gate = gate
                 self.reward = reward
                 self.save_path = save_path
                 self.best: dict[str, Any] | None = None
@@ -340,7 +344,7 @@ class _EvalCallback:
                 if not self.scenarios:
                     return
                 preset = TASK_PRESETS[self.task]
-                policy = _PolicyView(self.model)
+                policy = _PolicyView(self.model, self.gate)
                 if self.plant == "analytic" and _batched_supported(self.env_kwargs):
                     rows = evaluate_policy_batched(
                         policy, self.env_kwargs, self.scenarios, reward=self.reward
@@ -404,15 +408,34 @@ class _EvalCallback:
 
 
 class _PolicyView:
-    """``predict`` of an SB3 model, deterministic, for the evaluation loop."""
+    """``predict`` of an SB3 model, deterministic (and gated, as the loaded agent is), for
+    the evaluation loop."""
 
-    def __init__(self, model: Any) -> None:
+    def __init__(self, model: Any, gate: Any = None) -> None:
         self.model = model
+        self.gate = gate
 
     def predict(
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ):
-        return self.model.predict(obs, deterministic=True)
+        action, state = self.model.predict(obs, deterministic=True)
+        if self.gate is not None:
+            action = gate_action(self.gate, obs, action)
+        return action, state
+
+
+def _gate(raw: Any, task: str) -> Any:
+    """The hyperparameters' ``action_gate`` mapping as a ProximityGate (None if absent)."""
+    if raw is None:
+        return None
+    from agents.gate import ProximityGate
+
+    if not isinstance(raw, dict) or "task" in raw:
+        raise ConfigError(f"action_gate must be a mapping of the gate's lengths (no 'task'), got {raw!r}")
+    try:
+        return ProximityGate.from_dict({**raw, "task": agent_env_kwargs(task)["task"]})
+    except ValueError as exc:
+        raise ConfigError(f"action_gate: {exc}") from None
 
 
 def train(
@@ -467,12 +490,15 @@ def train(
         raise ConfigError("n_envs > 1 trains on the batched env, which has the analytic plant only")
     episode_s = hp.get("train_episode_s") if n_envs == 1 else None
     pool = _scenario_pool(hp.get("scenario_pool")) if randomise else None
+    gate = _gate(hp.get("action_gate"), task)
+    if gate is not None and n_envs == 1:
+        raise ConfigError("action_gate trains on the batched env (n_envs > 1) only")
     if pool is not None and n_envs == 1:
         raise ConfigError("scenario_pool trains on the batched env (n_envs > 1) only")
     if n_envs > 1:
         env = make_vec_env(
             task, n_envs, randomise=randomise, reward=reward, env_overrides=env_over,
-            scenario_pool=None if pool is None else pool[0],
+            scenario_pool=None if pool is None else pool[0], gate=gate,
         )
     else:
         env = Monitor(
@@ -515,7 +541,8 @@ def train(
     interface = agent_env_kwargs(task, **env_over)
     log = {"t0": time.perf_counter()}
     callback = _EvalCallback(
-        task, plant, interface, n_eval, freq, log, reward=reward, save_path=out_dir / "model.zip"
+        task, plant, interface, n_eval, freq, log, reward=reward, save_path=out_dir / "model.zip",
+        gate=gate,
     )
     wall0 = time.perf_counter()
     model.learn(total_timesteps=n_timesteps, progress_bar=progress, callback=callback)
@@ -561,6 +588,7 @@ def train(
         "hyperparams": json.loads(json.dumps({k: v for k, v in sb3_kw.items()}, default=list)),
         "reward": reward.to_dict(),
         **({"normalize": norm} if norm is not None else {}),
+        **({"action_gate": gate.to_dict()} if gate is not None else {}),
         "seed": int(seed),
         "timesteps": n_timesteps,
         "env_steps": int(model.num_timesteps),

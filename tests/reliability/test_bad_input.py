@@ -982,6 +982,20 @@ case("model-config-not-json", MODEL, "config.json = '{'",
 case("model-config-list", MODEL, "config.json = []",
      safe_load(lambda t: write_ckpt(t, "cfglist", config="[]")), CheckpointError,
      names=("config.json", "JSON object"))
+case("model-gate-order", MODEL, "action_gate={'open_m': 0.01, 'full_m': 0.05}",
+     safe_load(lambda t: write_ckpt(t, "gateorder", config={
+         **json.loads((checkpoint() / "config.json").read_text()),
+         "action_gate": {"open_m": 0.01, "full_m": 0.05}})),
+     CheckpointError, names=("config.json", "action_gate", "open_m must be above full_m"))
+case("model-gate-key", MODEL, "action_gate={'width': 3}",
+     safe_load(lambda t: write_ckpt(t, "gatekey", config={
+         **json.loads((checkpoint() / "config.json").read_text()), "action_gate": {"width": 3}})),
+     CheckpointError, names=("config.json", "action_gate", "unknown keys ['width']"))
+case("model-gate-task", MODEL, "action_gate task 'position' on a thesis-task interface",
+     safe_load(lambda t: write_ckpt(t, "gatetask", config={
+         **json.loads((checkpoint() / "config.json").read_text()),
+         "action_gate": {"task": "position"}})),
+     CheckpointError, names=("config.json", "action_gate task 'position'", "env_kwargs.task 'thesis'"))
 case("model-algo", MODEL, "algo='XYZ'", safe_load(lambda t: write_ckpt(t, "algo", config={"algo": "XYZ"})),
      CheckpointError, names=("algo 'XYZ'", "PPO", "SAC"))
 case("model-not-zip", MODEL, "model.zip = 'hello'",

@@ -1,0 +1,87 @@
+"""Candidates for a fourth retraining, on the training pool (docs/notes/agents_results.md 0.6).
+
+    python tools/agents_pool_candidates.py [CHECKPOINT ...]             # ~40 s + 10 s per checkpoint
+    python tools/agents_pool_candidates.py --eval-tracking              # method 3 on the set's tracking tiers
+
+On the entries of ``agents/pools/train_pool_v3.json`` (the training distribution, not held
+out) of the tiers blocking, moving_obstacle, near and mismatch: the base controller (zero
+self-motion), the repulsive velocity in the agents' stack with a zero residual, and each
+checkpoint (its own interface, gate included); successes (``leaderboard.acceptance.success``),
+collisions and tracking (cells within 1.1 times the base controller's max tool position
+error, where it succeeds). ``--eval-tracking``: the base controller and the repulsive
+velocity on the evaluation set's nominal, near, mismatch and random_trajectory tiers
+(position task), no agent.
+
+The batched kernel runs the repulsive velocity's self-motion stack (the single env's
+compiled stack, held bit for bit to the Python loop) but the batched env lists only
+``avoidance="none"`` (``puma_gym.envs.compiled.BATCHED_SELF_MOTION``: what it routes to the
+batch is tested against single envs); this script widens that list in its own process and
+first checks its two first scenarios against the single env (the same rows, or it stops).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+INTERFACE_FROM = Path(__file__).resolve().parents[1] / "agents/checkpoints/sac_v3_s0"
+POOL = Path(__file__).resolve().parents[1] / "agents/pools/train_pool_v3.json"
+TIERS = ("blocking", "moving_obstacle", "near", "mismatch")
+
+
+def _summary(who: str, rows: list[dict], base: list[dict], tiers: list[str]) -> str:
+    per = []
+    for t in dict.fromkeys(tiers):
+        sel = [(r, b) for r, b, tt in zip(rows, base, tiers, strict=True) if tt == t]
+        ok = sum(r["success"] for r, _ in sel)
+        col = sum(r["termination"] == "collision" for r, _ in sel)
+        rat = [r["max_pos_err_m"] / b["max_pos_err_m"] for r, b in sel if b["success"]]
+        w = f", tracking {sum(x <= 1.1 for x in rat)}/{len(rat)} (max {max(rat):.3g})" if rat else ""
+        per.append(f"{t} {ok}/{len(sel)} (collisions {col}){w}")
+    return f"{who}: " + "; ".join(per)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from puma_gym.envs import compiled
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("checkpoints", nargs="*", type=Path)
+    ap.add_argument("--eval-tracking", action="store_true")
+    args = ap.parse_args(argv)
+    compiled.BATCHED_SELF_MOTION["avoidance"] = ("none", "repulsive_velocity")
+    from agents.loading import load_agent
+    from leaderboard.acceptance import _Zero, run_batched, run_single
+    from leaderboard.tiers import load_tier_set
+    from leaderboard.train_pool import check_pool
+
+    kw = json.loads((INTERFACE_FROM / "config.json").read_text())["env_kwargs"]
+    rv = {**kw, "avoidance": "repulsive_velocity"}
+    if args.eval_tracking:
+        scen = [s for s in load_tier_set(None).scenarios if s.task == "position"
+                and s.tier in ("nominal", "near", "mismatch", "random_trajectory")]
+        names, options, tiers = scen, None, [s.tier for s in scen]
+    else:
+        entries = [e for e in check_pool(POOL)["entries"] if e["tier"] in TIERS]
+        names = [SimpleNamespace(name=e["name"]) for e in entries]
+        options = [e["options"] for e in entries]
+        tiers = [e["tier"] for e in entries]
+    base = run_batched(_Zero(), kw, names, options)
+    rows = run_batched(_Zero(), rv, names, options)
+    if args.eval_tracking:  # the widened batch against the single env on two scenarios
+        for s, r in list(zip(names, rows, strict=True))[:2]:
+            single = run_single(_Zero(), {**rv, "plant": "analytic"}, s)
+            if any(single[k] != r[k] for k in ("max_pos_err_m", "min_clearance_m", "success")):
+                raise SystemExit(f"batched method 3 differs from the single env on {s.name}")
+    print(_summary("base controller", base, base, tiers), flush=True)
+    print(_summary("repulsive velocity", rows, base, tiers), flush=True)
+    for path in args.checkpoints:
+        agent = load_agent(path, task="position")
+        print(_summary(str(path), run_batched(agent, dict(agent.env_kwargs), names, options),
+                       base, tiers), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
