@@ -2,6 +2,7 @@
 
     python tools/agents_pool_candidates.py [CHECKPOINT ...]             # ~40 s + 10 s per checkpoint
     python tools/agents_pool_candidates.py --eval-tracking              # method 3 on the set's tracking tiers
+    python tools/agents_pool_candidates.py --scripted 8 --gate 0.2,0.08 # a scripted policy, ~25 s
 
 On the entries of ``agents/pools/train_pool_v3.json`` (the training distribution, not held
 out) of the tiers blocking, moving_obstacle, near and mismatch: the base controller (zero
@@ -10,7 +11,12 @@ checkpoint (its own interface, gate included); successes (``leaderboard.acceptan
 collisions and tracking (cells within 1.1 times the base controller's max tool position
 error, where it succeeds). ``--eval-tracking``: the base controller and the repulsive
 velocity on the evaluation set's nominal, near, mismatch and random_trajectory tiers
-(position task), no agent.
+(position task), no agent. ``--scripted GAIN`` (with ``--gate OPEN,FULL`` or without): a
+scripted policy instead of checkpoints, method 3's null-space direction computed from the
+observation (``RepulsiveVelocity(energy_term=False).velocity`` at the observed q and
+obstacle, position-task Jacobian) times GAIN, sent through the action channel (divided by
+``self_motion_scale``, clipped to [-1, 1]) and gated by ``agents.gate.ProximityGate``
+(horizon 0.5 s, 6 samples).
 
 The batched kernel runs the repulsive velocity's self-motion stack (the single env's
 compiled stack, held bit for bit to the Python loop) but the batched env lists only
@@ -43,12 +49,48 @@ def _summary(who: str, rows: list[dict], base: list[dict], tiers: list[str]) -> 
     return f"{who}: " + "; ".join(per)
 
 
+class ScriptedRepulsion:
+    """The ``--scripted`` policy (module docstring): observation in, action out."""
+
+    def __init__(self, gain: float, gate: object | None, scale: float) -> None:
+        from puma_gym.envs.observation import ObservationLayout, observation_divisor
+
+        self.gain, self.gate, self.scale = gain, gate, scale
+        self.s = ObservationLayout(3, True).slices()
+        self.div = observation_divisor("position", 1.0, True)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN201
+        import numpy as np
+
+        from puma_gym.avoidance.repulsive_velocity import RepulsiveVelocity
+        from puma_gym.robot.kinematics import geometric_jacobian
+        from puma_gym.robot.params import LINK_CAPSULE_RADIUS
+        from puma_gym.task.obstacle import Obstacle
+
+        o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        raw = o * self.div
+        g = self.gate(o) if self.gate is not None else np.ones(len(o))
+        out = np.zeros((len(o), 6), dtype=np.float32)
+        for i in np.flatnonzero(g > 0):
+            q = raw[i, self.s["q"]]
+            d3, c3 = raw[i, self.s["distances"]][1], raw[i, self.s["clearance"]][1]
+            method = RepulsiveVelocity(Obstacle(raw[i, self.s["obstacle_centre"]],
+                                                d3 - c3 - LINK_CAPSULE_RADIUS[3]), energy_term=False)
+            qs = method.velocity(q, geometric_jacobian(q)[:3]) * self.gain
+            out[i] = np.clip(g[i] * qs / self.scale, -1.0, 1.0)
+        return out, state
+
+
 def main(argv: list[str] | None = None) -> int:
     from puma_gym.envs import compiled
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("checkpoints", nargs="*", type=Path)
     ap.add_argument("--eval-tracking", action="store_true")
+    ap.add_argument("--scripted", type=float, default=None, metavar="GAIN")
+    ap.add_argument("--gate", default=None, metavar="OPEN,FULL")
+    ap.add_argument("--horizon", default=0.5, type=float)
+    ap.add_argument("--samples", default=6, type=int)
     args = ap.parse_args(argv)
     compiled.BATCHED_SELF_MOTION["avoidance"] = ("none", "repulsive_velocity")
     from agents.loading import load_agent
@@ -76,6 +118,17 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"batched method 3 differs from the single env on {s.name}")
     print(_summary("base controller", base, base, tiers), flush=True)
     print(_summary("repulsive velocity", rows, base, tiers), flush=True)
+    if args.scripted is not None:
+        from agents.gate import ProximityGate
+
+        gate = None
+        if args.gate is not None:
+            op, full = (float(x) for x in args.gate.split(","))
+            hz, ns = (float(args.horizon), int(args.samples))
+            gate = ProximityGate(open_m=op, full_m=full, horizon_s=hz, samples=ns)
+        pol = ScriptedRepulsion(args.scripted, gate, float(kw["self_motion_scale"]))
+        print(_summary(f"scripted gain {args.scripted:g} gate {args.gate}",
+                       run_batched(pol, kw, names, options), base, tiers), flush=True)
     for path in args.checkpoints:
         agent = load_agent(path, task="position")
         print(_summary(str(path), run_batched(agent, dict(agent.env_kwargs), names, options),
