@@ -15,9 +15,10 @@ a gated agent stays a policy: observation in, action out):
   controller's episode, bit for bit) while every predicted clearance is above ``open_m``,
   fully open at or below ``full_m``, linear between.
 
-The geometry is the thesis's closed form (:func:`puma_gym.task.obstacle._arm_geometry`,
-links 2-3 as segments O2-O3 and O3-O4), vectorised over envs and instants here; tested
-against :func:`puma_gym.task.obstacle.capsule_clearance`.
+The geometry is the core's vectorised capsule clearance
+(:func:`puma_gym.task.obstacle.link_points`, :func:`~puma_gym.task.obstacle.segment_distances`:
+links 2-3 as segments O2-O3 and O3-O4) over envs and instants; tested against
+:func:`puma_gym.task.obstacle.capsule_clearance`.
 """
 
 from __future__ import annotations
@@ -31,41 +32,12 @@ from numpy.typing import NDArray
 
 from puma_gym.envs.observation import ObservationLayout, observation_divisor
 from puma_gym.robot.kinematics import task_dim
-from puma_gym.robot.params import LINK_CAPSULE_RADIUS, MDH_A_PREV, MDH_D
+from puma_gym.robot.params import LINK_CAPSULE_RADIUS
+from puma_gym.task.obstacle import link_points, segment_distances
 
 __all__ = ["ProximityGate", "gate_action", "predicted_clearance"]
 
 Arr = NDArray[np.float64]
-
-_A2 = float(MDH_A_PREV[2])
-_A3 = float(MDH_A_PREV[3])
-_D2 = float(MDH_D[1])
-_D3 = float(MDH_D[2])
-_D4 = float(MDH_D[3])
-
-
-def _origins(q: Arr) -> tuple[Arr, Arr, Arr]:
-    """O2, O3, O4 (m, base frame), each (..., 3), of joint angles ``q`` (..., 6) (rad)."""
-    c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
-    c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
-    c23, s23 = np.cos(q[..., 1] + q[..., 2]), np.sin(q[..., 1] + q[..., 2])
-    off = _D2 + _D3
-    zero = np.zeros_like(c1)
-    o2 = np.stack([-s1 * _D2, c1 * _D2, zero], axis=-1)
-    o3 = np.stack([c1 * c2 * _A2 - s1 * off, s1 * c2 * _A2 + c1 * off, -s2 * _A2], axis=-1)
-    r4 = c23 * _A3 + s23 * _D4 + c2 * _A2
-    o4 = np.stack([c1 * r4 - s1 * off, s1 * r4 + c1 * off, c23 * _D4 - s23 * _A3 - s2 * _A2], axis=-1)
-    return o2, o3, o4
-
-
-def _segment_distance(a: Arr, b: Arr, c: Arr) -> Arr:
-    """Distance (m) from points ``c`` to segments a-b, all (..., 3) (the thesis's 3.4-3.8)."""
-    seg = b - a
-    den = np.einsum("...i,...i->...", seg, seg)
-    lam = np.clip(-np.einsum("...i,...i->...", a - c, seg) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    n = a + lam[..., None] * seg
-    return np.linalg.norm(n - c, axis=-1)
-
 
 def predicted_clearance(
     q: Arr, qd: Arr, centre: Arr, velocity: Arr, radius: Arr, taus: Arr
@@ -77,9 +49,9 @@ def predicted_clearance(
     t = np.asarray(taus, dtype=np.float64)[None, :, None]  # (1, K, 1)
     qs = q[:, None, :] + qd[:, None, :] * t  # (N, K, 6)
     cs = centre[:, None, :] + velocity[:, None, :] * t  # (N, K, 3)
-    o2, o3, o4 = _origins(qs)
-    c2 = _segment_distance(o2, o3, cs) - LINK_CAPSULE_RADIUS[2]
-    c3 = _segment_distance(o3, o4, cs) - LINK_CAPSULE_RADIUS[3]
+    o2, o3, o4 = link_points(qs)
+    c2 = segment_distances(o2, o3, cs) - LINK_CAPSULE_RADIUS[2]
+    c3 = segment_distances(o3, o4, cs) - LINK_CAPSULE_RADIUS[3]
     return np.min(np.minimum(c2, c3), axis=1) - radius
 
 

@@ -50,6 +50,7 @@ from scipy.interpolate import BSpline
 from puma_gym.robot import params
 from puma_gym.robot.ik import branch_of, null_space_projector
 from puma_gym.robot.kinematics import frames, task_jacobian
+from puma_gym.task.obstacle import link_clearances, link_points, segment_distances
 from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
@@ -189,43 +190,9 @@ def nominal_run(
 # --------------------------------------------------------------------------------------
 
 
-def _link_points(q: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-    """O2, O3, O4 (n, 3) of joint angles q (n, 6): the closed forms of obstacle._arm_geometry."""
-    a2, a3 = float(params.MDH_A_PREV[2]), float(params.MDH_A_PREV[3])
-    d2, d3, d4 = float(params.MDH_D[1]), float(params.MDH_D[2]), float(params.MDH_D[3])
-    c1, s1 = np.cos(q[:, 0]), np.sin(q[:, 0])
-    c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])
-    c23, s23 = np.cos(q[:, 1] + q[:, 2]), np.sin(q[:, 1] + q[:, 2])
-    off = d2 + d3
-    o2 = np.stack([-s1 * d2, c1 * d2, np.zeros_like(c1)], axis=1)
-    o3 = np.stack([c1 * c2 * a2 - s1 * off, s1 * c2 * a2 + c1 * off, -s2 * a2], axis=1)
-    r4 = c23 * a3 + s23 * d4 + c2 * a2
-    o4 = np.stack([c1 * r4 - s1 * off, s1 * r4 + c1 * off, c23 * d4 - s23 * a3 - s2 * a2], axis=1)
-    return o2, o3, o4
-
-
-def _segment_distance(
-    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    seg = b - a
-    lam = np.clip(-np.einsum("ij,ij->i", a - c, seg) / np.einsum("ij,ij->i", seg, seg), 0.0, 1.0)
-    return np.linalg.norm(a + lam[:, None] * seg - c, axis=1)
-
-
-def link_clearances(
-    q: NDArray[np.float64], centre: Any, radius: float
-) -> NDArray[np.float64]:
-    """Capsule clearance (m) of links 2 and 3, shape (n, 2), for joint angles q (n, 6) and
-    an obstacle sphere (centre m base frame, radius m); equal to
-    :func:`puma_gym.task.obstacle.capsule_clearance` row by row (tested)."""
-    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    c = np.broadcast_to(np.asarray(centre, dtype=np.float64), (len(q), 3))
-    o2, o3, o4 = _link_points(q)
-    r2, r3 = params.LINK_CAPSULE_RADIUS[2], params.LINK_CAPSULE_RADIUS[3]
-    return np.stack(
-        [_segment_distance(o2, o3, c) - r2 - radius, _segment_distance(o3, o4, c) - r3 - radius],
-        axis=1,
-    )
+# one home in the core (puma_gym.task.obstacle); the planner's names kept for its callers
+_link_points = link_points
+_segment_distance = segment_distances
 
 
 def path_centres(path: Any, nominal: NominalRun) -> NDArray[np.float64]:

@@ -59,6 +59,9 @@ __all__ = [
     "link_closest_points",
     "link_distances",
     "capsule_clearance",
+    "link_points",
+    "segment_distances",
+    "link_clearances",
     "cone_sphere_coefficient",
     "cone_sphere_distance",
     "cone_sphere_gradient",
@@ -385,6 +388,51 @@ def capsule_clearance(
             )
     d2, d3 = link_distances(q, obs, tool_length)
     return {2: d2 - float(radii[2]) - obs.radius, 3: d3 - float(radii[3]) - obs.radius}
+
+
+# --------------------------------------------------------------------------------------
+# Vectorised capsule clearance (the twin of capsule_clearance, for many configurations)
+# --------------------------------------------------------------------------------------
+
+
+def link_points(q: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """O2, O3, O4 (m, base frame), each (..., 3), of joint angles ``q`` (..., 6) (rad): the
+    closed forms of :func:`_arm_geometry`, vectorised (the planner's and the agents' gate's
+    geometry; tested against :func:`capsule_clearance`)."""
+    c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
+    c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
+    c23, s23 = np.cos(q[..., 1] + q[..., 2]), np.sin(q[..., 1] + q[..., 2])
+    off = _D2 + _D3
+    o2 = np.stack([-s1 * _D2, c1 * _D2, np.zeros_like(c1)], axis=-1)
+    o3 = np.stack([c1 * c2 * _A2 - s1 * off, s1 * c2 * _A2 + c1 * off, -s2 * _A2], axis=-1)
+    r4 = c23 * _A3 + s23 * _D4 + c2 * _A2
+    o4 = np.stack([c1 * r4 - s1 * off, s1 * r4 + c1 * off, c23 * _D4 - s23 * _A3 - s2 * _A2], axis=-1)
+    return o2, o3, o4
+
+
+def segment_distances(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Distance (m) from points ``c`` to segments ``a``-``b``, all (..., 3) (the thesis's
+    3.4-3.8, vectorised; the segments have nonzero length: links 2-3 do)."""
+    seg = b - a
+    lam = np.clip(-np.einsum("...i,...i->...", a - c, seg) / np.einsum("...i,...i->...", seg, seg),
+                  0.0, 1.0)
+    return np.linalg.norm(a + lam[..., None] * seg - c, axis=-1)
+
+
+def link_clearances(q: ArrayLike, centre: ArrayLike, radius: ArrayLike) -> NDArray[np.float64]:
+    """Capsule clearance (m) of links 2 and 3, shape (n, 2), for joint angles ``q`` (n, 6)
+    (rad) and obstacle spheres: ``centre`` (m, base frame) (3,) or one per row (n, 3),
+    ``radius`` (m) a scalar or (n,). Row by row equal to :func:`capsule_clearance` (tested)."""
+    qa = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    c = np.broadcast_to(np.asarray(centre, dtype=np.float64), (len(qa), 3))
+    r = np.asarray(radius, dtype=np.float64)
+    o2, o3, o4 = link_points(qa)
+    r2, r3 = LINK_CAPSULE_RADIUS[2], LINK_CAPSULE_RADIUS[3]
+    return np.stack(
+        [segment_distances(o2, o3, c) - r2 - r, segment_distances(o3, o4, c) - r3 - r], axis=1
+    )
 
 
 # --------------------------------------------------------------------------------------

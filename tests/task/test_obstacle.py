@@ -508,3 +508,20 @@ def test_ellipsoid_validation() -> None:
         point_ellipsoid_closest(np.ones(3), "e")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="length"):
         thesis_ellipsoid_semi_axes(0.0, 0.1, 0.1)
+
+
+def test_vectorised_link_clearances_equal_capsule_clearance_row_by_row() -> None:
+    # Same closed forms (vectorised vs scalar floats): equal to rounding, 1e-12 m.
+    from puma_gym.task.obstacle import link_clearances
+
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-3.0, 3.0, (100, 6))
+    centres = rng.uniform(-0.8, 0.8, (100, 3))
+    radii = rng.uniform(0.02, 0.2, 100)
+    got = link_clearances(q, centres, radii)
+    want = np.array([[*capsule_clearance(q[i], Obstacle(centres[i], radii[i])).values()]
+                     for i in range(100)])
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
+    one = link_clearances(q, centres[0], 0.1)  # one sphere for every row
+    want1 = np.array([[*capsule_clearance(qi, Obstacle(centres[0], 0.1)).values()] for qi in q])
+    np.testing.assert_allclose(one, want1, rtol=0.0, atol=1e-12)
