@@ -16,7 +16,7 @@ Buffers (all named by a :class:`~puma_gym.fast.layout.Layout`; env i is row i):
 * ``icfg`` int64 :data:`ICFG_LAYOUT`, ``cfg`` float64 :data:`CFG_LAYOUT`: the shared
   configuration; ``div`` (obs,): the observation divisors; ``xd_tab``, ``xdd_tab``
   (K, m): X_d and Xd_dot at t = k dt (the env's trajectory table);
-* per env: ``state`` (N, 12) q, qd; ``k`` (N,) step counter; ``tau_prev``, ``z_prev``
+* per env: ``state`` (N, 12) q, qd (MuJoCo: read from the env's mjData first); ``k`` (N,) step counter; ``tau_prev``, ``z_prev``
   (N, 6); ``envp`` (N, :data:`ENV_LAYOUT`) obstacle, payload and the plant's model
   parameters, and with a moving obstacle its path (``_path.PATH_LAYOUT``) and current
   velocity (the centre and velocity are evaluated at t = k dt after every plant step, so
@@ -50,7 +50,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from puma_gym.fast import _stack
 from puma_gym.fast._ctrl import MP_SIZE, mass_and_bias, mass_solve
 from puma_gym.fast._kin import OK
-from puma_gym.fast._mujoco import mujoco_step, set_obstacle_centre, warning_count
+from puma_gym.fast._mujoco import mujoco_step, read_state, set_obstacle_centre, warning_count
 from puma_gym.fast._path import PATH_LAYOUT, path_position, path_velocity
 from puma_gym.fast._ref import RS
 from puma_gym.fast.layout import Layout
@@ -286,6 +286,8 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
     for j in range(3):
         r[R.EX_D + j] = np.inf
     x = state[i]
+    if icfg[IC.PLANT] == PLANT_MUJOCO:  # the plant's state is the truth (a caller may move
+        read_state(mj[i], x)  # it between steps): its mjData's, equal to x unless moved
     m = icfg[IC.M]
     dt = cfg[C.DT]
     t_end = cfg[C.T_END]

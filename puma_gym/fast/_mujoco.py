@@ -47,7 +47,7 @@ from puma_gym.fast.layout import Layout
 
 __all__ = [
     "MJ_LAYOUT", "FRICTION_SIZE", "mujoco_functions", "mujoco_row", "mujoco_step",
-    "quiet_mujoco_warnings", "set_obstacle_centre", "warning_count",
+    "quiet_mujoco_warnings", "read_state", "set_obstacle_centre", "warning_count",
 ]
 
 MJ_LAYOUT = Layout("Mj", [
@@ -152,6 +152,17 @@ def mujoco_step(row, fric, tau, bound, out):
         out[j] = qpos[j]
         out[6 + j] = qvel[j]
     return True
+
+
+@njit(cache=True)
+def read_state(row, x):
+    """The env's joint state from its mjData: ``x[:6] = qpos``, ``x[6:12] = qvel`` (the
+    plant's state is the truth: a caller may move the plant between steps)."""
+    qpos = _view(row[J.QPOS], 6)
+    qvel = _view(row[J.QVEL], 6)
+    for j in range(6):
+        x[j] = qpos[j]
+        x[6 + j] = qvel[j]
 
 
 @njit(cache=True)

@@ -34,7 +34,9 @@ from puma_gym.fast._kin import TASK_IDS, TASK_M
 from puma_gym.fast._mujoco import FRICTION_SIZE, MJ_LAYOUT, mujoco_row, quiet_mujoco_warnings
 from puma_gym.fast._path import pack_path
 
-__all__ = ["BatchConfig", "BatchKernel", "BatchKernelError", "ENV_LAYOUT", "REC_LAYOUT"]
+__all__ = [
+    "BatchConfig", "BatchKernel", "BatchKernelError", "ENV_LAYOUT", "REC_LAYOUT", "entry_point",
+]
 
 Arr = NDArray[np.float64]
 
@@ -351,17 +353,26 @@ class BatchKernel:
         self._run(self._step_args(actions, self._no_skip if skip is None else skip))
         self._check()
 
-    def stepper(self, actions: Arr) -> Callable[[], None]:
+    def stepper(self, actions: Arr, checked: bool = True) -> Callable[[], None]:
         """A no-argument :meth:`step` with ``actions`` (N, 6) C-contiguous float64, an array
-        the caller keeps and refills (no env skipped): the buffers are bound once, so a
-        call costs the compiled step and a status test (the single env's hot path)."""
+        the caller keeps and refills (no env skipped): the buffers are bound once and the
+        compiled function's entry point for their types is looked up once (no per-call
+        type matching of the 25 arguments), so a call costs the compiled step and a status
+        test (the single env's hot path). ``checked=False``: no status test; the caller
+        reads ``STATUS`` of :attr:`rec` and calls :meth:`check` when it is not zero."""
         if actions.shape != (self.n, 6) or actions.dtype != np.float64:
             raise ValueError(f"actions must be a ({self.n}, 6) float64 array")
         args = self._step_args(actions, self._no_skip)
+        fn = self._step_fn
+        if self._plants and fn is _batch.batch_step:  # (parallel MuJoCo: warnings silenced)
+            return lambda: self.step(actions)
+        call = entry_point(fn, args)
+        if not checked:
+            return lambda: call(*args)
         status = self.rec[:, REC_LAYOUT.at.STATUS]
 
         def step() -> None:
-            self._run(args)
+            call(*args)
             if status.any():
                 self._check()
 
@@ -387,6 +398,11 @@ class BatchKernel:
         else:
             self._step_fn(*args)
 
+    def check(self) -> None:
+        """Raise :class:`BatchKernelError` if the last step or observation reported a
+        failed compiled piece in some env (``STATUS`` of :attr:`rec`); else nothing."""
+        self._check()
+
     def _check(self) -> None:
         status = self.rec[:, REC_LAYOUT.at.STATUS]
         if status.any():
@@ -405,6 +421,19 @@ class BatchKernel:
     def field(self, name: str) -> Arr:
         """The (N, width) view of one :data:`REC_LAYOUT` field of :attr:`rec`."""
         return REC_LAYOUT.view(self.rec, name)
+
+
+def entry_point(fn: Any, args: tuple[Any, ...]) -> Callable[..., Any]:
+    """The compiled overload of the numba function ``fn`` for the types of ``args``
+    (compiled or loaded from the cache now if needed), callable with arguments of exactly
+    those types: a caller whose arguments are fixed buffers skips the dispatcher's per-call
+    type matching (about 40 ns an argument). ``fn`` itself when it is not a numba
+    dispatcher (``NUMBA_DISABLE_JIT``)."""
+    compile_ = getattr(fn, "compile", None)
+    typeof = getattr(fn, "typeof_pyval", None)
+    if compile_ is None or typeof is None:
+        return fn  # type: ignore[no-any-return]
+    return compile_(tuple(typeof(a) for a in args))  # type: ignore[no-any-return]
 
 
 def _stack_packs(
