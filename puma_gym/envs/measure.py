@@ -265,7 +265,8 @@ def step_info(
     episode's scenario (its ``centre``: the obstacle's now) and the obstacle's velocity
     (m/s, base frame; None: at rest). Every array is a copy (the caller may keep it):
     made here, or, with ``owned``, by the caller, who passes float64 arrays that nothing
-    else refers to (the compiled step: views of one private copy of its record)."""
+    else refers to and a ``terms`` dict of its own (the compiled step: views of one private
+    copy of its record)."""
     # Scalars as numpy float64 (a subclass of float, so JSON and arithmetic are unchanged):
     # readers that ask every info value for its ``.dtype`` (TorchRL's default_info_dict_reader)
     # can then read them. (_f converts exactly the Python floats, once, where they are put;
@@ -295,7 +296,7 @@ def step_info(
         "clearance_links": dict(m.clearance_links),
         "cost": cost,
         "t": t,
-        "reward_terms": dict(terms),
+        "reward_terms": terms if owned else dict(terms),
         "termination": termination,
         "diverged": termination == "diverged",
         "action_clipped": clipped,

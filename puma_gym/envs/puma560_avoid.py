@@ -104,13 +104,12 @@ _R_N_DONE, _R_CODE, _R_MEAS, _R_CLEAR, _R_CLEARANCE, _R_TERMS = (
 _R_TAU, _R_TAU_CMD, _R_COST, _R_SELF_MOTION, _R_REWARD = (
     _RO[k] for k in ("TAU", "TAU_CMD", "COST", "SELF_MOTION", "REWARD")
 )
-_R_EX_TAU, _R_EX_ERR, _R_EX_D, _R_EX_DTAU, _R_MJ_WARN = (
-    _RO[k] for k in ("EX_TAU", "EX_ERR", "EX_D", "EX_DTAU", "MJ_WARN")
+_R_EX_TAU, _R_EX_ERR, _R_EX_D, _R_EX_DTAU, _R_MJ_WARN, _R_STATUS = (
+    _RO[k] for k in ("EX_TAU", "EX_ERR", "EX_D", "EX_DTAU", "MJ_WARN", "STATUS")
 )
 _M_X_D, _M_XD_DOT, _M_E, _M_E_RATE, _M_D2, _M_D3 = (
     _MO[k] for k in ("X_D", "XD_DOT", "E", "E_RATE", "D2", "D3")
 )
-_MEAS_SIZE = MEASURE_LAYOUT.size
 _TERM_NAMES = ("tracking", "effort", "clearance")  # the kernel's TERMS order
 
 
@@ -487,9 +486,15 @@ class Puma560AvoidEnv(gym.Env):
             and action.dtype.kind == "f"
             and action.dtype.itemsize <= 8  # (a longdouble may overflow float64)
         ):
-            arr = action.astype(np.float64)  # fast path: a float array (the usual case)
-            if np.abs(arr).max() <= 1.0:  # also proves finiteness (max propagates NaN)
-                return arr, False
+            # fast path: a float array within [-1, 1] (the usual case). Python comparisons
+            # of its 6 entries (False for NaN: proves finiteness too) cost a third of
+            # np.abs(arr).max(), a numpy reduction
+            a0, a1, a2, a3, a4, a5 = action.tolist()
+            if (
+                -1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0
+                and -1.0 <= a3 <= 1.0 and -1.0 <= a4 <= 1.0 and -1.0 <= a5 <= 1.0
+            ):  # fmt: skip
+                return action.astype(np.float64), False
         arr = np.asarray(action)
         if arr.shape != (6,):
             raise ValueError(f"action must have shape (6,), got shape {arr.shape}")
@@ -645,9 +650,8 @@ class Puma560AvoidEnv(gym.Env):
         (``tests/envs/test_step_kernel.py``)."""
         kern, plant = self._kernel, self._plant
         # the plant's state, clock and friction law are the truth (a caller may change
-        # them between steps: MujocoPlant allows friction and mismatch changes any time)
-        state = self._kernel_state
-        np.concatenate(self._plant_state, out=state)  # (qpos, qvel) of the plant's MjData
+        # them between steps: MujocoPlant allows friction and mismatch changes any time);
+        # the kernel reads the state from the plant's MjData itself
         k0 = plant.steps  # type: ignore[attr-defined]
         if self._stack is not None and k0 != self._kernel_clock:
             raise RuntimeError(
@@ -662,18 +666,20 @@ class Puma560AvoidEnv(gym.Env):
             kern.mjf[0] = mujoco_row(plant)[1]
             self._kernel_friction = friction
         self._kernel_action[0] = a
-        try:
-            self._kernel_step()
-        except BatchKernelError as exc:
-            if exc.kind == "rate":  # as the Python path's measurement raises it
-                raise EulerSingularityError(str(exc)) from None
-            raise
+        self._kernel_step()  # (unchecked: STATUS is tested below, in the record's floats)
         # one private copy of the record: every array below is a view of it (the next
         # step overwrites the kernel's record, not this copy). The info owns these views
         # (step_info(owned=True) copies nothing); self._last shares them, which is safe
         # because the compiled step never reads self._last (it reads the plant's state).
         rec = self._kernel_rec.copy()
         vals = rec.tolist()
+        if vals[_R_STATUS] != 0.0:  # a compiled piece failed: nothing below has changed
+            try:
+                kern.check()
+            except BatchKernelError as exc:
+                if exc.kind == "rate":  # as the Python path's measurement raises it
+                    raise EulerSingularityError(str(exc)) from None
+                raise
         n_done = int(vals[_R_N_DONE])
         plant.advance_clock(n_done)  # type: ignore[attr-defined]
         self._kernel_clock = k0 + n_done
@@ -688,15 +694,14 @@ class Puma560AvoidEnv(gym.Env):
             self._move_obstacle(t)
         termination = TERMINATION_NAMES[code]
         m = self._task_m
-        meas = rec[_R_MEAS : _R_MEAS + _MEAS_SIZE]
-        x = state.copy()
+        x = self._kernel_state.copy()
+        e = _R_MEAS + _M_E
         measure = Measurement(
-            q=x[:6], qd=x[6:], t=f64(t),
-            X_d=meas[_M_X_D : _M_X_D + m], Xd_dot=meas[_M_XD_DOT : _M_XD_DOT + m],
-            task_error=meas[_M_E : _M_E + m], D2=f64(vals[_R_MEAS + _M_D2]),
-            D3=f64(vals[_R_MEAS + _M_D3]),
-            clearance_links={2: vals[_R_CLEAR], 3: vals[_R_CLEAR + 1]},
-            clearance=f64(vals[_R_CLEARANCE]), task_error_rate=meas[_M_E_RATE : _M_E_RATE + m],
+            x[:6], x[6:], f64(t), rec[_R_MEAS + _M_X_D : _R_MEAS + _M_X_D + m],
+            rec[_R_MEAS + _M_XD_DOT : _R_MEAS + _M_XD_DOT + m], rec[e : e + m],
+            f64(vals[_R_MEAS + _M_D2]), f64(vals[_R_MEAS + _M_D3]),
+            {2: vals[_R_CLEAR], 3: vals[_R_CLEAR + 1]}, f64(vals[_R_CLEARANCE]),
+            rec[_R_MEAS + _M_E_RATE : _R_MEAS + _M_E_RATE + m],
         )  # fmt: skip
         t0 = _R_TERMS
         terms = {"tracking": vals[t0], "effort": vals[t0 + 1], "clearance": vals[t0 + 2]}
@@ -713,8 +718,10 @@ class Puma560AvoidEnv(gym.Env):
             "inner_steps": n_done,
         }
         # (the previous torque lives in the kernel, kern.tau_prev: self._tau_prev is the
-        # Python loop's, which this path never reads)
-        self._z_prev = self._kernel_z_prev.copy()
+        # Python loop's, which this path never reads; so is self._z_prev, which the kernel
+        # changes in the self-motion mode only: torque mode leaves it at reset's zeros)
+        if self._stack is not None:
+            self._z_prev = self._kernel_z_prev.copy()
         self._last = measure
         self._data_fresh = False
         terminated = termination is not None
@@ -799,23 +806,33 @@ class Puma560AvoidEnv(gym.Env):
         return decode_observation(obs, self.task, self.trajectory.duration)
 
     def _info(
-        self, m: Measurement, *args: Any, warned: bool | None = None, **kwargs: Any
+        self,
+        m: Measurement,
+        tau: NDArray[np.float64],
+        tau_cmd: NDArray[np.float64],
+        terms: dict[str, float],
+        cost: float,
+        termination: str | None,
+        clipped: bool,
+        self_motion: NDArray[np.float64],
+        extrema: dict[str, Any],
+        *,
+        warned: bool | None = None,
+        owned: bool = False,
     ) -> dict[str, Any]:
         """:func:`~puma_gym.envs.measure.step_info` of measurement ``m`` in this episode
-        (``warned``: whether MuJoCo counted a warning since reset, when the caller knows)."""
+        (``warned``: whether MuJoCo counted a warning since reset, when the caller knows;
+        ``owned``: as step_info's)."""
         warnings = self._mujoco_warnings() if warned is None or warned else {}
+        obstacle = self.obstacle
+        path = self.obstacle_path
         return step_info(
-            m,
-            *args,
-            **kwargs,
-            scenario=self._scenario_now(),
+            m, tau, tau_cmd, terms, cost, termination, clipped, self_motion, extrema,
+            scenario=Scenario(obstacle.centre, self.payload, self.mismatch, obstacle.radius),
             mujoco_warnings=warnings,
-            obstacle_velocity=self._obstacle_velocity(m.t),
-        )
-
-    def _scenario_now(self) -> Scenario:
-        """This episode's scenario with the obstacle where it is now (for ``info``)."""
-        return Scenario(self.obstacle.centre, self.payload, self.mismatch, self.obstacle.radius)
+            obstacle_velocity=np.zeros(3) if path is None else path.velocity(m.t),
+            owned=owned,
+        )  # fmt: skip
 
     def _mujoco_warnings(self) -> dict[str, int]:
         """The MuJoCo plant's warning counts since reset ({} when none, or another plant)."""
@@ -907,17 +924,14 @@ class Puma560AvoidEnv(gym.Env):
             self._bind_kernel()
 
     def _bind_kernel(self) -> None:
-        """The compiled step's bound stepper and its views of the kernel's and the plant's
-        buffers (made once: each lookup costs a view per step; re-made after unpickling,
+        """The compiled step's bound stepper and its views of the kernel's buffers (made once: each lookup costs a view per step; re-made after unpickling,
         which copies views as separate arrays)."""
         kern = self._kernel
-        self._kernel_step = kern.stepper(self._kernel_action)
+        self._kernel_step = kern.stepper(self._kernel_action, checked=False)
         self._kernel_state = kern.state[0]
         self._kernel_rec = kern.rec[0]
         self._kernel_obs = kern.obs[0]
         self._kernel_z_prev = kern.z_prev[0]
-        data = self._plant.data  # type: ignore[attr-defined]
-        self._plant_state = (data.qpos, data.qvel)
 
 
 _KERNEL_BINDINGS = (
@@ -926,7 +940,6 @@ _KERNEL_BINDINGS = (
     "_kernel_rec",
     "_kernel_obs",
     "_kernel_z_prev",
-    "_plant_state",
 )
 """What :meth:`Puma560AvoidEnv._bind_kernel` makes (not pickled: re-made on unpickling)."""
 
