@@ -17,6 +17,7 @@ env's ``base_controller`` in its ``"self_motion"`` action mode.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +34,7 @@ from puma_gym.control import (
 )
 from puma_gym.control.base import StackOutput
 from puma_gym.control.stack import DeferredOutput
-from puma_gym.envs.observation import decode_observation
+from puma_gym.envs.observation import StateDecoder
 from puma_gym.plant.base import validate_dt
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, TORQUE_LIMITS
 from puma_gym.task.obstacle import Obstacle
@@ -91,7 +92,8 @@ class BaselinePolicy:
             control_dt=self.control_dt,
             **params,
         )
-        self._decode = decode_observation
+        # decode_observation's q, qd, t, centre and payload, with its layouts looked up once
+        self._decode_state = StateDecoder(task)
         self._ready = False
         self._started = False
         self._last_output: DeferredOutput | None = None
@@ -126,7 +128,9 @@ class BaselinePolicy:
             if obs.shape[0] != 1:
                 raise ValueError("BaselinePolicy drives one env; got a batch of observations")
             obs = obs[0]
-        if not np.isfinite(obs).all():  # (the method: np.all's wrapper costs 0.8 us more)
+        # a finite sum (Python floats: no overflow warning) proves every entry finite; a
+        # non-finite one (inf, NaN, or huge finite entries) or another shape: the exact test
+        if (obs.ndim != 1 or not math.isfinite(sum(obs.tolist()))) and not np.isfinite(obs).all():
             bad = np.flatnonzero(~np.isfinite(obs)).tolist()
             raise ValueError(
                 f"{self.name}: observation must be finite, got NaN/inf at indices {bad[:10]}"
@@ -134,20 +138,20 @@ class BaselinePolicy:
             )
         if episode_start is not None and bool(np.any(episode_start)):
             self._started = False
-        d = self._decode(obs, self.task, self.trajectory.duration)
+        decode = self._decode_state
+        if decode.task != self.task:
+            decode = self._decode_state = StateDecoder(self.task)
+        q, qd, t, centre, payload = decode(obs, self.trajectory.duration)
         if not self._started:
-            self.stack.reset(d["q"])
+            self.stack.reset(q)
             self._started = True
         current = self.stack._obstacle
         assert current is not None  # make_stack always sets the scenario's obstacle
-        centre = d["obstacle_centre"]
-        if centre.tolist() == current.centre.tolist():  # the same obstacle: no Obstacle to
-            self.stack.set_nominal_payload(d["payload"])  # build (6 us of validation)
+        if centre.tolist() == list(current._c):  # the same obstacle (its centre's floats):
+            self.stack.set_nominal_payload(payload)  # no Obstacle to build (6 us)
         else:
-            self.stack.set_scenario(Obstacle(centre, current.radius), d["payload"])
-        tau_cmd, self._last_output = self.stack.step_deferred(
-            d["t"], d["q"], d["qd"], self.control_dt
-        )
+            self.stack.set_scenario(Obstacle(centre, current.radius), payload)
+        tau_cmd, self._last_output = self.stack.step_deferred(t, q, qd, self.control_dt)
         action = tau_cmd / TORQUE_LIMITS
         np.maximum(action, -1.0, out=action)  # np.clip's result, at half its Python cost
         np.minimum(action, 1.0, out=action)

@@ -25,6 +25,7 @@ from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
     "ObservationLayout",
+    "StateDecoder",
     "decode_observation",
     "observation_divisor",
     "error_scales",
@@ -307,3 +308,35 @@ def decode_observation(obs: NDArray[np.float64], task: str, duration: float) -> 
         "obstacle_velocity": raw[s["obstacle_velocity"]] if moving else np.zeros(3),
         "payload": float(raw[s["payload"].start]),
     }
+
+
+class StateDecoder:
+    """:func:`decode_observation`'s joint state, time, obstacle centre and payload as a
+    tuple, for the observations of a ``task`` env: ``decoder(obs, duration) -> (q, qd, t,
+    obstacle_centre, payload)`` (rad, rad/s, s, m, N; ``duration``: the trajectory's, s),
+    each value the same bits as decode_observation's (the same products, views of one
+    fresh array). For a policy that decodes every step: the layouts are looked up once
+    and no dict is built. ``obs`` must be a float64 array (``np.asarray(obs, float64)``);
+    a wrong shape raises decode_observation's ``ValueError``."""
+
+    def __init__(self, task: str) -> None:
+        self.task = task
+        self._plans = {
+            size: (scale, s["q"], s["qd"], s["phase"].start, s["obstacle_centre"],
+                   s["payload"].start)
+            for size, (_, s, scale) in _decode_plans(task_dim(task)).items()
+        }  # fmt: skip
+
+    def __call__(
+        self, obs: NDArray[np.float64], duration: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], float, NDArray[np.float64], float]:
+        plan = self._plans.get(obs.shape[0]) if obs.ndim == 1 else None
+        if plan is None:
+            decode_observation(obs, self.task, duration)  # raises its shape error
+            raise AssertionError("unreachable: decode_observation accepted the shape")
+        scale, s_q, s_qd, i_phase, s_centre, i_payload = plan
+        raw = obs * scale
+        return (
+            raw[s_q], raw[s_qd], float(obs[i_phase]) * duration, raw[s_centre],
+            float(raw[i_payload]),
+        )  # fmt: skip
