@@ -480,6 +480,10 @@ class Puma560AvoidEnv(gym.Env):
 
     @staticmethod
     def _check_action(action: Any) -> tuple[NDArray[np.float64], bool]:
+        """The validated action as float64 within [-1, 1] (clipped) and whether it was
+        clipped; ValueError for a wrong shape, a non-numeric dtype or NaN/inf. An in-range
+        float64 array is returned itself, not copied: step only reads it (the kernel's
+        buffer and the Python loop's products are copies) and keeps nothing of it."""
         if (
             type(action) is np.ndarray
             and action.shape == (6,)
@@ -494,7 +498,7 @@ class Puma560AvoidEnv(gym.Env):
                 -1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0
                 and -1.0 <= a3 <= 1.0 and -1.0 <= a4 <= 1.0 and -1.0 <= a5 <= 1.0
             ):  # fmt: skip
-                return action.astype(np.float64), False
+                return action.astype(np.float64, copy=False), False
         arr = np.asarray(action)
         if arr.shape != (6,):
             raise ValueError(f"action must have shape (6,), got shape {arr.shape}")

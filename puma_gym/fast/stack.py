@@ -264,9 +264,11 @@ _F64 = np.dtype(np.float64)
 def _joint(x: Any, name: str) -> np.ndarray:
     """as_joint_vector with a fast path for a finite float64 (6,) array (no copy; a
     strided one is made contiguous). Its tests are ordered cheapest first (the dtype by
-    identity: any other float64 dtype object takes the exact test below)."""
+    identity: any other float64 dtype object takes the exact test below); a finite sum
+    of the Python floats proves every entry finite (no numpy call, no overflow warning;
+    a non-finite sum, also of huge finite entries, goes to the exact test)."""
     if type(x) is np.ndarray and x.shape == (6,) and (x.dtype is _F64 or x.dtype == _F64):
-        if math.isfinite(x.dot(x)):
+        if math.isfinite(sum(x.tolist())):
             return x if x.flags.c_contiguous else np.ascontiguousarray(x)
     from puma_gym.robot.kinematics import as_joint_vector
 
