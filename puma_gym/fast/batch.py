@@ -432,8 +432,8 @@ def entry_point(fn: Any, args: tuple[Any, ...]) -> Callable[..., Any]:
     compile_ = getattr(fn, "compile", None)
     typeof = getattr(fn, "typeof_pyval", None)
     if compile_ is None or typeof is None:
-        return fn  # type: ignore[no-any-return]
-    return compile_(tuple(typeof(a) for a in args))  # type: ignore[no-any-return]
+        return fn
+    return compile_(tuple(typeof(a) for a in args))
 
 
 def _stack_packs(
