@@ -153,8 +153,15 @@ class BaselinePolicy:
             self.stack.set_scenario(Obstacle(centre, current.radius), payload)
         tau_cmd, self._last_output = self.stack.step_deferred(t, q, qd, self.control_dt)
         action = tau_cmd / TORQUE_LIMITS
-        np.maximum(action, -1.0, out=action)  # np.clip's result, at half its Python cost
-        np.minimum(action, 1.0, out=action)
+        a0, a1, a2, a3, a4, a5 = action.tolist()
+        if not (
+            -1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0
+            and -1.0 <= a3 <= 1.0 and -1.0 <= a4 <= 1.0 and -1.0 <= a5 <= 1.0
+        ):  # fmt: skip
+            # saturate (NaN fails the tests above and stays NaN): np.clip's result, at
+            # half its Python cost; within [-1, 1] it would return the same bits
+            np.maximum(action, -1.0, out=action)
+            np.minimum(action, 1.0, out=action)
         return action, state
 
 

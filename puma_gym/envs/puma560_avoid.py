@@ -409,6 +409,8 @@ class Puma560AvoidEnv(gym.Env):
         self._tau_prev = np.zeros(6)
         self._z_prev = np.zeros(6)
         self._last: Measurement | None = None
+        # (obstacle, payload, mismatch, Scenario of them): _info's scenario, made on change
+        self._info_scenario: tuple[Any, ...] = (None, None, None, None)
         self._human_frame_t = -np.inf
         self._human_wall = 0.0
 
@@ -828,11 +830,17 @@ class Puma560AvoidEnv(gym.Env):
         (``warned``: whether MuJoCo counted a warning since reset, when the caller knows;
         ``owned``: as step_info's)."""
         warnings = self._mujoco_warnings() if warned is None or warned else {}
-        obstacle = self.obstacle
+        obstacle, payload, mismatch = self.obstacle, self.payload, self.mismatch
+        # the scenario now, made again only when one of its parts was replaced (the
+        # obstacle is immutable; step_info copies the mismatch dict and the centre)
+        made = self._info_scenario
+        if made[0] is not obstacle or made[1] is not payload or made[2] is not mismatch:
+            sc = Scenario(obstacle.centre, payload, mismatch, obstacle.radius)
+            made = self._info_scenario = (obstacle, payload, mismatch, sc)
         path = self.obstacle_path
         return step_info(
             m, tau, tau_cmd, terms, cost, termination, clipped, self_motion, extrema,
-            scenario=Scenario(obstacle.centre, self.payload, self.mismatch, obstacle.radius),
+            scenario=made[3],
             mujoco_warnings=warnings,
             obstacle_velocity=np.zeros(3) if path is None else path.velocity(m.t),
             owned=owned,
@@ -923,6 +931,7 @@ class Puma560AvoidEnv(gym.Env):
         return state  # (a MuJoCo plant re-points its views at its MjData when unpickled)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        state.setdefault("_info_scenario", (None, None, None, None))  # (older pickles)
         self.__dict__.update(state)
         if self._kernel is not None:
             self._bind_kernel()
