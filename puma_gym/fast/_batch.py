@@ -45,6 +45,11 @@ from numba import njit, prange
 # 30x slower (390 us instead of 13 us per env step at load 20 on 2 cores). Passive waiting
 # costs a thread wake-up per step instead. Set before the OpenMP runtime starts (the first
 # parallel call); an explicit OMP_WAIT_POLICY (e.g. "active" on a dedicated machine) wins.
+# Measured again in session 8 (docs/notes/bench_results.txt): a bounded spin
+# (GOMP_SPINCOUNT=100000) takes one N = 64 batched env from 259k to 368k inner steps/s on
+# the idle 2-core VM, but `make leaderboard` (2 worker processes, 2 numba threads each)
+# from 246 s to 635 s: passive stays the default; a single batched env on an otherwise idle
+# machine can set OMP_WAIT_POLICY=active.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from puma_gym.fast import _stack
