@@ -290,6 +290,25 @@ def bench_pieces(t: Table, s: Settings) -> None:
         t.guarded(sec, f"avoidance {name}, fast", lambda n=name: avoidance_row(n, True))
 
 
+def _paired(sec: str, name: str, ours: Callable[[int], float], peer: Callable[[int], float],
+            what: str, goal: str, s: Settings) -> Row:
+    """A goal as a paired ratio: alternating blocks of the two loops (each callable runs n
+    steps and returns its seconds), the ratio per pair of blocks, its median (a shared
+    machine's load drifts between separate rows; within a pair of adjacent 200-step blocks
+    it is nearly the same for both)."""
+    block, rounds = (50, 20) if s.quick else (200, 60)
+    ours(block), peer(block)  # warm-up
+    ratios, ours_us = [], []
+    for _ in range(rounds):
+        a, b = ours(block), peer(block)
+        ratios.append(a / b)
+        ours_us.append(a / block * 1e6)
+    qs = statistics.quantiles(ratios, n=4)
+    return Row(sec, name, us=statistics.median(ours_us), note=(
+        f"{statistics.median(ratios):.2f}x {what} (median of {rounds} pairs of alternating "
+        f"{block}-step blocks; quartiles {qs[0]:.2f}-{qs[2]:.2f}); goal: {goal}"))
+
+
 def bench_inner(t: Table, s: Settings) -> None:
     sec = "Inner step: plant + reference + controller + avoidance (MuJoCo plant, closed loop)"
 
@@ -332,6 +351,23 @@ def bench_inner(t: Table, s: Settings) -> None:
                     f"{ctrl}/{av}, {tag}",
                     lambda c=ctrl, a=av, f=fast: inner_row(c, a, "thesis", f),
                 )
+
+    def timed(ctrl: str) -> Callable[[int], float]:
+        loop = ClosedLoop(ctrl, "repulsive_velocity", mode="thesis", fast=True, lean=True)
+
+        def run(n: int) -> float:
+            t0 = time.perf_counter()
+            loop.run(n)
+            return time.perf_counter() - t0
+
+        return run
+
+    for ctrl in ("casif1", "casif2"):  # goal 3 as a paired ratio (single rows drift here)
+        name = f"CASIF STACK {ctrl} / SMC STACK smc_mdi1, paired"
+        t.guarded(sec, name, lambda c=ctrl, nm=name: _paired(
+            sec, nm, timed(c), timed("smc_mdi1"),
+            "the smc_mdi1 stack's inner step (repulsive_velocity, thesis ref, fast, torque())",
+            "at most 1x (issue 16)", s))
 
 
 def _held_at_start(m: Any, d: Any) -> None:
@@ -670,22 +706,9 @@ def bench_peer(t: Table, s: Settings) -> None:
 
     t.guarded(sec, "Reacher-v5 env.step", reacher)
 
-    # ---- the two goals as paired ratios: alternating blocks of the two loops, the ratio
-    # per pair of blocks, its median (a shared machine's load drifts between the rows
-    # above; within a pair of adjacent 200-step blocks it is nearly the same for both)
     def paired(name: str, ours: Callable[[int], float], peer: Callable[[int], float],
                what: str, goal: str) -> Row:
-        block, rounds = (50, 20) if s.quick else (200, 60)
-        ours(block), peer(block)  # warm-up
-        ratios, ours_us = [], []
-        for _ in range(rounds):
-            a, b = ours(block), peer(block)
-            ratios.append(a / b)
-            ours_us.append(a / block * 1e6)
-        qs = statistics.quantiles(ratios, n=4)
-        return Row(sec, name, us=statistics.median(ours_us), note=(
-            f"{statistics.median(ratios):.2f}x {what} (median of {rounds} pairs of alternating "
-            f"{block}-step blocks; quartiles {qs[0]:.2f}-{qs[2]:.2f}); goal: {goal}"))
+        return _paired(sec, name, ours, peer, what, goal, s)
 
     def bare_mj_step() -> Callable[[int], float]:
         import mujoco
