@@ -23,6 +23,7 @@ links 2-3 as segments O2-O3 and O3-O4) over envs and instants; tested against
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -53,6 +54,18 @@ def predicted_clearance(
     c2 = segment_distances(o2, o3, cs) - LINK_CAPSULE_RADIUS[2]
     c3 = segment_distances(o3, o4, cs) - LINK_CAPSULE_RADIUS[3]
     return np.min(np.minimum(c2, c3), axis=1) - radius
+
+
+@functools.cache
+def _layouts(task: str) -> dict[int, tuple[bool, dict[str, slice], Arr]]:
+    """Observation size -> (moving layout?, block slices, divisors) of ``task``'s two
+    layouts (looked up once: the gate runs at every env step)."""
+    m = task_dim(task)
+    return {
+        ObservationLayout(m, mv).size: (mv, ObservationLayout(m, mv).slices(),
+                                        observation_divisor(task, 1.0, mv))
+        for mv in (False, True)
+    }
 
 
 @dataclass(frozen=True)
@@ -96,13 +109,12 @@ class ProximityGate:
         """g (N,) in [0, 1] for observations (N, D) or (D,) (then shape (1,)) of the
         ``moving_obstacle=True`` layout (the obstacle velocity observed) or the static one."""
         o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        m = task_dim(self.task)
-        sizes = {ObservationLayout(m, mv).size: mv for mv in (False, True)}
-        if o.ndim != 2 or o.shape[1] not in sizes:
-            raise ValueError(f"gate: observations must have {sorted(sizes)} entries, got shape {np.shape(obs)}")
-        moving = sizes[o.shape[1]]
-        s = ObservationLayout(m, moving).slices()
-        raw = o * observation_divisor(self.task, 1.0, moving)
+        plans = _layouts(self.task)
+        plan = plans.get(o.shape[1]) if o.ndim == 2 else None
+        if plan is None:
+            raise ValueError(f"gate: observations must have {sorted(plans)} entries, got shape {np.shape(obs)}")
+        moving, s, divisor = plan
+        raw = o * divisor
         q, qd = raw[:, s["q"]], raw[:, s["qd"]]
         centre = raw[:, s["obstacle_centre"]]
         vel = raw[:, s["obstacle_velocity"]] if moving else np.zeros_like(centre)

@@ -50,7 +50,7 @@ from scipy.interpolate import BSpline
 from puma_gym.robot import params
 from puma_gym.robot.ik import branch_of, null_space_projector
 from puma_gym.robot.kinematics import frames, task_jacobian
-from puma_gym.task.obstacle import link_clearances, link_points, segment_distances
+from puma_gym.task.obstacle import link_clearances  # the vectorised clearance's one home
 from puma_gym.task.trajectory import Trajectory
 
 __all__ = [
@@ -188,11 +188,6 @@ def nominal_run(
 # --------------------------------------------------------------------------------------
 # Geometry: vectorised capsule clearance (the twin of obstacle.capsule_clearance)
 # --------------------------------------------------------------------------------------
-
-
-# one home in the core (puma_gym.task.obstacle); the planner's names kept for its callers
-_link_points = link_points
-_segment_distance = segment_distances
 
 
 def path_centres(path: Any, nominal: NominalRun) -> NDArray[np.float64]:

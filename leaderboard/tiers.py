@@ -76,6 +76,7 @@ from leaderboard.random_trajectory import (
 from leaderboard.scenarios import RANGES as V1_RANGES
 from leaderboard.scenarios import _nominal_scenarios, content_hash
 from puma_gym.robot import params
+from puma_gym.task.obstacle import link_points, segment_distances
 
 if TYPE_CHECKING:
     from puma_gym.task.trajectory import Trajectory
@@ -572,14 +573,14 @@ def _run_geometry(
     """Nominal run (base controller, zero self-motion; along ``trajectory``, None: the
     thesis's) and its link / tool points (m, base frame) at the env-step instants."""
     nom = planner.nominal_run(task, tool_length, trajectory)
-    o2, o3, o4 = planner._link_points(np.asarray(nom.q_d))
+    o2, o3, o4 = link_points(np.asarray(nom.q_d))
     return {"q": np.asarray(nom.q_d), "t": np.asarray(nom.t), "o2": o2, "o3": o3, "o4": o4,
             "tool": np.asarray(nom.tool[:, :3, 3])}
 
 
 def _thesis_distance_min(run: dict[str, np.ndarray], centre: np.ndarray) -> float:
-    d2 = planner._segment_distance(run["o2"], run["o3"], np.broadcast_to(centre, run["o2"].shape))
-    d3 = planner._segment_distance(run["o3"], run["o4"], np.broadcast_to(centre, run["o3"].shape))
+    d2 = segment_distances(run["o2"], run["o3"], np.broadcast_to(centre, run["o2"].shape))
+    d3 = segment_distances(run["o3"], run["o4"], np.broadcast_to(centre, run["o3"].shape))
     return float(min(d2.min(), d3.min()))
 
 

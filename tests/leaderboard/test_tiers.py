@@ -17,6 +17,7 @@ import pytest
 from leaderboard import planner, tiers
 from leaderboard.scenarios import content_hash
 from puma_gym.robot import params
+from puma_gym.task.obstacle import link_points
 
 SHIPPED = tiers.DEFAULT_OUT
 
@@ -47,7 +48,7 @@ def test_a_valid_minimal_file_loads(tmp_path: Path) -> None:
 # base column (its radial distance 0.256 m > 0.2 + 0.03 m), inside link 2's capsule
 def _on_link2_at_start() -> list[float]:
     q0 = planner.nominal_run("position").q_d[0]
-    o2 = planner._link_points(q0[None])[0][0]
+    o2 = link_points(q0[None])[0][0]
     return [round(float(v), 4) for v in 1.05 * o2]
 
 
