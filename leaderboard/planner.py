@@ -39,7 +39,7 @@ tracked by the base controller exactly as without it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
@@ -47,9 +47,16 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline
 
+from baselines.nominal import BASE_CONTROLLER, STEP_DT, NominalRun, nominal_run  # re-exported
 from puma_gym.robot import params
-from puma_gym.robot.ik import branch_of, null_space_projector
-from puma_gym.robot.kinematics import frames, task_jacobian
+from puma_gym.robot.ik import (
+    arm_ik_batch,
+    branch_of,
+    null_space_projector,
+    unwrap_to,
+    wrist_ik_batch,
+)
+from puma_gym.robot.kinematics import axis_rotations, task_jacobian
 from puma_gym.task.obstacle import link_clearances  # the vectorised clearance's one home
 from puma_gym.task.trajectory import Trajectory
 
@@ -76,8 +83,6 @@ __all__ = [
     "verify_plan",
 ]
 
-BASE_CONTROLLER = "smc_mdi1"
-"""The base controller of every blocking proof (the issue's reference controller)."""
 
 OFFSET_AXES: dict[str, tuple[str, ...]] = {"position": ("x", "y"), "vertical_free": ("z",)}
 """Base-frame rotation axes of the plan's orientation offset, per redundant task."""
@@ -85,8 +90,6 @@ OFFSET_AXES: dict[str, tuple[str, ...]] = {"position": ("x", "y"), "vertical_fre
 N_COEF = 8
 """Control points per offset angle (the first two are fixed at 0: N_COEF - 2 free)."""
 
-STEP_DT = 0.01
-"""Env-step period (s) of the self-motion env (control_dt 1 ms x action_repeat 10)."""
 
 PLAN_INTERFACE: dict[str, Any] = {
     "action_repeat": 10,
@@ -124,65 +127,6 @@ TASK_BOUND: dict[str, float] = {"position_m": 0.005, "angle_rad": 0.02}
 error 0.02 rad over the episode (the base controller's own nominal run stays below 1 mm)."""
 
 _WRIST_MARGIN = 0.1  # rad: a plan with |sin q5| below sin(0.1) is refused (wrist singularity)
-
-
-# --------------------------------------------------------------------------------------
-# Nominal run (the base controller's joint reference with zero self-motion)
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class NominalRun:
-    """The base controller's CLIK joint reference at the env-step instants.
-
-    ``t`` (n,) s; ``q_d`` (n, 6) rad; ``tool`` (n, 4, 4) the tool pose of ``q_d`` (m,
-    base frame). With a zero self-motion input the reference does not depend on the plant;
-    the arm's measured q in the env follows it to < 1e-6 rad (tests/leaderboard/test_tiers.py).
-    """
-
-    task: str
-    tool_length: float
-    t: NDArray[np.float64]
-    q_d: NDArray[np.float64]
-    tool: NDArray[np.float64] = field(repr=False)
-
-
-@lru_cache(maxsize=32)
-def nominal_run(
-    task: str, tool_length: float = params.DEFAULT_TOOL_LENGTH, trajectory: Trajectory | None = None
-) -> NominalRun:
-    """Roll out the env's reference generator (clik mode) with zero input along
-    ``trajectory`` (None: the thesis trajectory, exactly as before the argument existed).
-    Cached per (task, tool length, trajectory): a Trajectory hashes by its content."""
-    from baselines import make_stack
-    from puma_gym.envs.puma560_avoid import start_configuration
-    from puma_gym.task.trajectory import thesis_trajectory
-
-    traj = thesis_trajectory() if trajectory is None else trajectory
-    stack = make_stack(
-        BASE_CONTROLLER, task=task, tool_length=tool_length, reference_mode="clik",
-        trajectory=traj,  # make_stack's default is this same thesis_trajectory() object
-    )
-    ref = stack.reference
-    try:
-        ref.fast = True
-    except ImportError:  # pragma: no cover - numba is a core dependency
-        pass
-    ref.reset(start_configuration(traj, tool_length))
-    dt = 1.0e-3
-    n_inner = int(round(traj.duration / dt))
-    repeat = int(round(STEP_DT / dt))
-    qs = [ref.q_d]
-    for k in range(1, n_inner + 1):
-        ref.step(k * dt, dt)
-        if k % repeat == 0:
-            qs.append(ref.q_d)
-    q_d = np.array(qs)
-    t = STEP_DT * np.arange(len(q_d))
-    tool = np.array([frames(q, tool_length)[7] for q in q_d])
-    for a in (t, q_d, tool):
-        a.setflags(write=False)
-    return NominalRun(task, float(tool_length), t, q_d, tool)
 
 
 # --------------------------------------------------------------------------------------
@@ -230,17 +174,6 @@ def offset_angles(coef: NDArray[np.float64], n: int, duration: float) -> NDArray
     return _basis_cached(n, float(duration)) @ full.T
 
 
-def _rot(axis: str, a: NDArray[np.float64]) -> NDArray[np.float64]:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    rows = {
-        "x": [[o, z, z], [z, c, -s], [z, s, c]],
-        "y": [[c, z, s], [z, o, z], [-s, z, c]],
-        "z": [[c, -s, z], [s, c, z], [z, z, o]],
-    }[axis]
-    return np.moveaxis(np.array(rows), -1, 0)  # (n, 3, 3)
-
-
 def _offset_rotations(task: str, coef: NDArray[np.float64], n: int, duration: float) -> tuple[
     NDArray[np.float64], NDArray[np.float64]
 ]:
@@ -250,57 +183,8 @@ def _offset_rotations(task: str, coef: NDArray[np.float64], n: int, duration: fl
     ang = offset_angles(coef, n, duration)
     rot = np.broadcast_to(np.eye(3), (n, 3, 3))
     for j in sorted(range(len(axes)), key=lambda i: "zxy".index(axes[i]), reverse=True):
-        rot = _rot(axes[j], ang[:, j]) @ rot  # Rz Rx Ry, applied in that order from the left
+        rot = axis_rotations(axes[j], ang[:, j]) @ rot  # Rz Rx Ry, applied in that order from the left
     return rot, ang
-
-
-def _arm_ik(pw: NDArray[np.float64], shoulder: str, elbow: str) -> NDArray[np.float64]:
-    """q1..q3 (n, 3) rad placing the wrist centre at ``pw`` (n, 3) m on one shoulder/elbow
-    branch: the closed form of ``puma_gym.robot.ik._arm``, vectorised (tested against
-    ``ik_pose``). Unreachable points give NaN."""
-    a2, a3, d4 = float(params.MDH_A_PREV[2]), float(params.MDH_A_PREV[3]), float(params.MDH_D[3])
-    d = float(params.MDH_D[1] + params.MDH_D[2])
-    rho = math.hypot(a3, d4)
-    psi = math.atan2(a3, d4)
-    px, py, pz = pw[:, 0], pw[:, 1], pw[:, 2]
-    sk = 1.0 if shoulder == "left" else -1.0
-    with np.errstate(invalid="ignore"):
-        k = sk * np.sqrt(px * px + py * py - d * d)
-        q1 = np.arctan2(k * py - d * px, k * px + d * py)
-        sin_e = (k * k + pz * pz - (a2 * a2 + a3 * a3 + d4 * d4)) / (2.0 * a2 * rho)
-        t = np.arcsin(np.where(np.abs(sin_e) <= 1.0, sin_e, np.nan))
-    e = math.pi - t if (elbow == "up") == (sk > 0.0) else t
-    q3 = e - psi
-    c3, s3 = np.cos(q3), np.sin(q3)
-    big_a = a2 + a3 * c3 + d4 * s3
-    big_b = d4 * c3 - a3 * s3
-    q2 = np.arctan2(big_b * k - big_a * pz, big_a * k + big_b * pz)
-    return np.stack([q1, q2, q3], axis=1)
-
-
-def _unwrap_to(q: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64]:
-    return ref + (q - ref + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def _wrist_ik(rot: NDArray[np.float64], arm: NDArray[np.float64], flip: bool) -> NDArray[np.float64]:
-    """q4..q6 (n, 3) rad for tool rotations ``rot`` (n, 3, 3) given q1..q3 ``arm`` (n, 3):
-    the closed form of ``puma_gym.robot.ik._wrist`` (no-flip, then the flip identity
-    q4 + pi, -q5, q6 + pi), vectorised (tested against ``ik_pose``)."""
-    c1, s1 = np.cos(arm[:, 0]), np.sin(arm[:, 0])
-    c23, s23 = np.cos(arm[:, 1] + arm[:, 2]), np.sin(arm[:, 1] + arm[:, 2])
-    x3 = np.stack([c1 * c23, s1 * c23, -s23], axis=1)
-    y3 = np.stack([-c1 * s23, -s1 * s23, -c23], axis=1)
-    z3 = np.stack([-s1, c1, np.zeros_like(c1)], axis=1)
-    r13, r23, r33 = (np.einsum("ij,ij->i", u, rot[:, :, 2]) for u in (x3, y3, z3))
-    n1, n2, n3 = (np.einsum("ij,ij->i", u, rot[:, :, 0]) for u in (x3, y3, z3))
-    s5 = np.hypot(r13, r33)
-    q5 = np.arctan2(s5, -r23)
-    q4 = np.arctan2(r33, r13)
-    c4, s4, c5, sn5 = np.cos(q4), np.sin(q4), np.cos(q5), np.sin(q5)
-    q6 = np.arctan2(-s4 * n1 + c4 * n3, c4 * c5 * n1 + sn5 * n2 + s4 * c5 * n3)
-    if flip:
-        q4, q5, q6 = q4 + np.pi, -q5, q6 + np.pi
-    return np.stack([q4, q5, q6], axis=1)
 
 
 def planned_path(nominal: NominalRun, coef: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -313,9 +197,9 @@ def planned_path(nominal: NominalRun, coef: NDArray[np.float64]) -> NDArray[np.f
     r_plan = rot @ nominal.tool[:, :3, :3]
     pw = nominal.tool[:, :3, 3] - nominal.tool_length * r_plan[:, :, 2]
     b = branch_of(nominal.q_d[0])
-    arm = _arm_ik(pw, b.shoulder, b.elbow)
-    wrist = _wrist_ik(r_plan, arm, b.wrist == "flip")
-    q = _unwrap_to(np.concatenate([arm, wrist], axis=1), nominal.q_d)
+    arm = arm_ik_batch(pw, b.shoulder, b.elbow)
+    wrist = wrist_ik_batch(r_plan, arm, b.wrist == "flip")
+    q = unwrap_to(np.concatenate([arm, wrist], axis=1), nominal.q_d)
     # unwrap along time too (a wrist angle may drift by more than pi from the nominal)
     q[:, 3:] = np.unwrap(q[:, 3:], axis=0)
     return q

@@ -97,6 +97,9 @@ __all__ = [
     "ik_all",
     "ik_pose",
     "ik_nearest",
+    "arm_ik_batch",
+    "wrist_ik_batch",
+    "unwrap_to",
     "ik_task",
     "task_pose",
     "pseudo_inverse",
@@ -400,6 +403,61 @@ def ik_nearest(T_tool: ArrayLike, tool_length: float, q_ref: ArrayLike) -> NDArr
             best, best_d = ref + dq, d
     assert best is not None
     return best
+
+
+# ----------------------------------------------------------------------------------------
+# Vectorised closed form (many poses at once, one branch)
+# ----------------------------------------------------------------------------------------
+
+
+def arm_ik_batch(pw: NDArray[np.float64], shoulder: str, elbow: str) -> NDArray[np.float64]:
+    """q1..q3 (n, 3) rad placing the wrist centre at ``pw`` (n, 3) m on one shoulder/elbow
+    branch: the closed form of :func:`_arm`, vectorised (the planner's and the foresight gate's;
+    tested against :func:`ik_pose`). Unreachable points give NaN."""
+    a2, a3, d4 = float(MDH_A_PREV[2]), float(MDH_A_PREV[3]), float(MDH_D[3])
+    d = float(MDH_D[1] + MDH_D[2])
+    rho = math.hypot(a3, d4)
+    psi = math.atan2(a3, d4)
+    px, py, pz = pw[:, 0], pw[:, 1], pw[:, 2]
+    sk = 1.0 if shoulder == "left" else -1.0
+    with np.errstate(invalid="ignore"):
+        k = sk * np.sqrt(px * px + py * py - d * d)
+        q1 = np.arctan2(k * py - d * px, k * px + d * py)
+        sin_e = (k * k + pz * pz - (a2 * a2 + a3 * a3 + d4 * d4)) / (2.0 * a2 * rho)
+        t = np.arcsin(np.where(np.abs(sin_e) <= 1.0, sin_e, np.nan))
+    e = math.pi - t if (elbow == "up") == (sk > 0.0) else t
+    q3 = e - psi
+    c3, s3 = np.cos(q3), np.sin(q3)
+    big_a = a2 + a3 * c3 + d4 * s3
+    big_b = d4 * c3 - a3 * s3
+    q2 = np.arctan2(big_b * k - big_a * pz, big_a * k + big_b * pz)
+    return np.stack([q1, q2, q3], axis=1)
+
+
+def unwrap_to(q: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``q`` (rad) shifted by multiples of 2 pi to within pi of ``ref`` (same shape)."""
+    return ref + (q - ref + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def wrist_ik_batch(rot: NDArray[np.float64], arm: NDArray[np.float64], flip: bool) -> NDArray[np.float64]:
+    """q4..q6 (n, 3) rad for tool rotations ``rot`` (n, 3, 3) given q1..q3 ``arm`` (n, 3):
+    the closed form of :func:`_wrist` (no-flip, then the flip identity q4 + pi, -q5,
+    q6 + pi), vectorised (tested against :func:`ik_pose`)."""
+    c1, s1 = np.cos(arm[:, 0]), np.sin(arm[:, 0])
+    c23, s23 = np.cos(arm[:, 1] + arm[:, 2]), np.sin(arm[:, 1] + arm[:, 2])
+    x3 = np.stack([c1 * c23, s1 * c23, -s23], axis=1)
+    y3 = np.stack([-c1 * s23, -s1 * s23, -c23], axis=1)
+    z3 = np.stack([-s1, c1, np.zeros_like(c1)], axis=1)
+    r13, r23, r33 = (np.einsum("ij,ij->i", u, rot[:, :, 2]) for u in (x3, y3, z3))
+    n1, n2, n3 = (np.einsum("ij,ij->i", u, rot[:, :, 0]) for u in (x3, y3, z3))
+    s5 = np.hypot(r13, r33)
+    q5 = np.arctan2(s5, -r23)
+    q4 = np.arctan2(r33, r13)
+    c4, s4, c5, sn5 = np.cos(q4), np.sin(q4), np.cos(q5), np.sin(q5)
+    q6 = np.arctan2(-s4 * n1 + c4 * n3, c4 * c5 * n1 + sn5 * n2 + s4 * c5 * n3)
+    if flip:
+        q4, q5, q6 = q4 + np.pi, -q5, q6 + np.pi
+    return np.stack([q4, q5, q6], axis=1)
 
 
 # ----------------------------------------------------------------------------------------

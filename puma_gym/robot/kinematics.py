@@ -51,6 +51,7 @@ from puma_gym.robot.params import (
 )
 
 __all__ = [
+    "axis_rotations",
     "TOOL_FRAME",
     "TASKS",
     "EULER_SINGULARITY_TOL",
@@ -396,6 +397,20 @@ def rotation_y(theta: float) -> NDArray[np.float64]:
     """Rotation matrix Ry(theta) (3x3), theta in rad."""
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def axis_rotations(axis: str, a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotations (n, 3, 3) by the angles ``a`` (n,) rad about the base axis ``axis``
+    (``"x"``, ``"y"`` or ``"z"``): the vectorised :func:`rotation_z` / :func:`rotation_y`
+    and their x twin (the planner's orientation offsets, the foresight gate's)."""
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    rows = {
+        "x": [[o, z, z], [z, c, -s], [z, s, c]],
+        "y": [[c, z, s], [z, o, z], [-s, z, c]],
+        "z": [[c, -s, z], [s, c, z], [z, z, o]],
+    }[axis]
+    return np.moveaxis(np.array(rows), -1, 0)  # (n, 3, 3)
 
 
 def _euler_unchecked(R: NDArray[np.float64]) -> NDArray[np.float64]:

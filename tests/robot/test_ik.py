@@ -400,3 +400,43 @@ def test_self_motion_reach_stops_at_workspace_boundary() -> None:
 def test_bad_inputs_raise_value_error_naming_parameter(call, name: str) -> None:
     with pytest.raises(ValueError, match=rf"\b{name}\b"):
         call()
+
+
+@pytest.mark.parametrize("branch", ik.ALL_BRANCHES, ids=str)
+def test_batch_ik_matches_the_scalar_closed_form_on_every_branch(branch: ik.IKBranch) -> None:
+    """arm_ik_batch + wrist_ik_batch (the vectorised closed form) give ik_pose's solution on
+    each branch for random reachable poses, and forward kinematics of the result (an
+    independent computation) reproduces the pose: rounding only (1e-9 rad / 1e-12 m, the
+    closed forms' conditioning away from the wrist singularity)."""
+    rng = np.random.default_rng(7)
+    q = rng.uniform(-np.pi, np.pi, (40, 6))
+    q[:, 4] = rng.uniform(0.3, 2.8, 40) * rng.choice([-1.0, 1.0], 40)  # away from S5 = 0
+    poses = np.array([kin.tool_pose(qi, 0.056) for qi in q])
+    pw = poses[:, :3, 3] - 0.056 * poses[:, :3, 2]
+    arm = ik.arm_ik_batch(pw, branch.shoulder, branch.elbow)
+    ok = np.all(np.isfinite(arm), axis=1)
+    assert ok.sum() > 20  # most random poses are reachable on every branch
+    wrist = ik.wrist_ik_batch(poses[:, :3, :3], arm, branch.wrist == "flip")
+    got = np.concatenate([arm, wrist], axis=1)
+    for i in np.flatnonzero(ok):
+        ref = ik.ik_pose(poses[i], 0.056, branch)
+        assert np.max(np.abs(ik.unwrap_to(got[i], ref) - ref)) < 1e-9
+        assert np.allclose(kin.tool_pose(got[i], 0.056), poses[i], atol=1e-12)
+
+
+def test_unwrap_to_shifts_by_whole_turns_to_within_pi() -> None:
+    ref = np.array([0.0, 3.0, -3.0])
+    q = np.array([2 * np.pi + 0.1, -3.0, 3.0])
+    out = ik.unwrap_to(q, ref)
+    assert np.allclose(out, [0.1, 2 * np.pi - 3.0, 3.0 - 2 * np.pi])
+    assert np.allclose(np.cos(out), np.cos(q)) and np.allclose(np.sin(out), np.sin(q))
+
+
+def test_axis_rotations_are_the_scalar_rotations() -> None:
+    a = np.array([0.3, -1.2, 2.5])
+    for i, ang in enumerate(a):
+        assert np.allclose(kin.axis_rotations("z", a)[i], kin.rotation_z(ang), atol=1e-15)
+        assert np.allclose(kin.axis_rotations("y", a)[i], kin.rotation_y(ang), atol=1e-15)
+        rx = kin.axis_rotations("x", a)[i]
+        assert np.allclose(rx @ rx.T, np.eye(3), atol=1e-15) and np.allclose(rx[:, 0], [1, 0, 0])
+        assert np.allclose(rx @ [0, 1, 0], [0, np.cos(ang), np.sin(ang)], atol=1e-15)
