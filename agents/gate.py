@@ -15,6 +15,18 @@ a gated agent stays a policy: observation in, action out):
   controller's episode, bit for bit) while every predicted clearance is above ``open_m``,
   fully open at or below ``full_m``, linear between.
 
+:class:`ForesightGate` predicts further ahead and along the path the arm will actually
+follow (docs/notes/agents_results.md, section 0.7): on the thesis path, the base
+controller's nominal run (:func:`baselines.nominal.nominal_run`) is where the arm goes with
+a zero input, and a self-motion so far shows as a tilt of the tool's approach axis about
+the tool point, which a zero input roughly keeps. The predicted wrist centres are the
+nominal future tool points minus l6 times the nominal future approach axes turned by the
+current tilt (the planner's orientation offset, rotations about base x then y), links 2-3
+follow by the closed-form arm IK on the nominal run's branch, and the obstacle moves on at
+its observed velocity. Off the thesis path (the observed X_d is not the thesis path's at
+the observed phase: a ``random_trajectory`` scenario) nothing is predicted and the gate
+stays closed: the base controller's episode.
+
 The geometry is the core's vectorised capsule clearance
 (:func:`puma_gym.task.obstacle.link_points`, :func:`~puma_gym.task.obstacle.segment_distances`:
 links 2-3 as segments O2-O3 and O3-O4) over envs and instants; tested against
@@ -26,17 +38,17 @@ from __future__ import annotations
 import functools
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from puma_gym.envs.observation import ObservationLayout, observation_divisor
-from puma_gym.robot.kinematics import task_dim
-from puma_gym.robot.params import LINK_CAPSULE_RADIUS
+from puma_gym.robot.kinematics import axis_rotations, task_dim
+from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, LINK_CAPSULE_RADIUS
 from puma_gym.task.obstacle import link_points, segment_distances
 
-__all__ = ["ProximityGate", "gate_action", "predicted_clearance"]
+__all__ = ["ForesightGate", "ProximityGate", "gate_action", "gate_from_dict", "predicted_clearance"]
 
 Arr = NDArray[np.float64]
 
@@ -78,55 +90,208 @@ class ProximityGate:
     horizon_s: float = 0.3
     samples: int = 4
     task: str = "position"
+    kind: ClassVar[str] = "proximity"
 
     def __post_init__(self) -> None:
-        for name in ("open_m", "full_m", "horizon_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise ValueError(f"gate {name} must be a finite number, got {v!r}")
-        if not self.open_m > self.full_m:
-            raise ValueError(f"gate open_m must be above full_m (m), got {self.open_m!r} <= {self.full_m!r}")
-        if self.horizon_s < 0.0:
-            raise ValueError(f"gate horizon_s must be >= 0 (s), got {self.horizon_s!r}")
-        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or not 1 <= self.samples <= 50:
-            raise ValueError(f"gate samples must be an integer in 1..50, got {self.samples!r}")
-        task_dim(self.task)  # raises on an unknown task
+        _check_gate(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ProximityGate:
         """From a ``config.json`` / hyperparameter mapping (unknown keys refused by name)."""
-        if not isinstance(data, Mapping):
-            raise ValueError(f"gate must be a mapping of {sorted(asdict(cls()))}, got {data!r}")
-        unknown = sorted(set(data) - set(asdict(cls())))
-        if unknown:
-            raise ValueError(f"gate: unknown keys {unknown}; allowed {sorted(asdict(cls()))}")
-        return cls(**dict(data))
+        return cls(**_gate_fields(cls, data))
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return asdict(self)  # no "kind": the format of the checkpoints gated so far
 
     def __call__(self, obs: Any) -> Arr:
         """g (N,) in [0, 1] for observations (N, D) or (D,) (then shape (1,)) of the
         ``moving_obstacle=True`` layout (the obstacle velocity observed) or the static one."""
-        o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        plans = _layouts(self.task)
-        plan = plans.get(o.shape[1]) if o.ndim == 2 else None
-        if plan is None:
-            raise ValueError(f"gate: observations must have {sorted(plans)} entries, got shape {np.shape(obs)}")
-        moving, s, divisor = plan
-        raw = o * divisor
+        raw, s, vel, radius = _decoded(self.task, obs)
         q, qd = raw[:, s["q"]], raw[:, s["qd"]]
-        centre = raw[:, s["obstacle_centre"]]
-        vel = raw[:, s["obstacle_velocity"]] if moving else np.zeros_like(centre)
-        d3 = raw[:, s["distances"]][:, 1]
-        clear3 = raw[:, s["clearance"]][:, 1]
-        radius = d3 - clear3 - LINK_CAPSULE_RADIUS[3]
         taus = np.linspace(0.0, self.horizon_s, self.samples)
-        c = predicted_clearance(q, qd, centre, vel, radius, taus)
-        return np.clip((self.open_m - c) / (self.open_m - self.full_m), 0.0, 1.0)
+        c = predicted_clearance(q, qd, raw[:, s["obstacle_centre"]], vel, radius, taus)
+        return _ramp(self, c)
 
 
-def gate_action(gate: ProximityGate, obs: Any, action: Any) -> NDArray[np.float32]:
+def _check_gate(gate: Any) -> None:
+    """The checks both gates share (their lengths, horizon, samples and task), by name."""
+    for name in ("open_m", "full_m", "horizon_s"):
+        v = getattr(gate, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ValueError(f"gate {name} must be a finite number, got {v!r}")
+    if not gate.open_m > gate.full_m:
+        raise ValueError(f"gate open_m must be above full_m (m), got {gate.open_m!r} <= {gate.full_m!r}")
+    if gate.horizon_s < 0.0:
+        raise ValueError(f"gate horizon_s must be >= 0 (s), got {gate.horizon_s!r}")
+    if isinstance(gate.samples, bool) or not isinstance(gate.samples, int) or not 1 <= gate.samples <= 50:
+        raise ValueError(f"gate samples must be an integer in 1..50, got {gate.samples!r}")
+    task_dim(gate.task)  # raises on an unknown task
+
+
+def _gate_fields(cls: Any, data: Any) -> dict[str, Any]:
+    """``data`` as keyword arguments of gate class ``cls`` (unknown keys refused by name)."""
+    allowed = sorted(asdict(cls()))
+    if not isinstance(data, Mapping):
+        raise ValueError(f"gate must be a mapping of {allowed}, got {data!r}")
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise ValueError(f"gate: unknown keys {unknown}; allowed {allowed}")
+    return dict(data)
+
+
+def _decoded(task: str, obs: Any) -> tuple[Arr, dict[str, slice], Arr, Arr]:
+    """(raw observations (N, D) in SI units (the phase block: t / duration), the layout's
+    slices, the obstacle velocity (N, 3) (zeros in the static layout), the obstacle radius
+    (N,) m recovered from the observed distance and clearance of link 3)."""
+    o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+    plans = _layouts(task)
+    plan = plans.get(o.shape[1]) if o.ndim == 2 else None
+    if plan is None:
+        raise ValueError(f"gate: observations must have {sorted(plans)} entries, got shape {np.shape(obs)}")
+    moving, s, divisor = plan
+    raw = o * divisor
+    vel = raw[:, s["obstacle_velocity"]] if moving else np.zeros((len(raw), 3))
+    radius = raw[:, s["distances"]][:, 1] - raw[:, s["clearance"]][:, 1] - LINK_CAPSULE_RADIUS[3]
+    return raw, s, vel, radius
+
+
+def _ramp(gate: Any, c: Arr) -> Arr:
+    """g = clip((open_m - c) / (open_m - full_m), 0, 1) of predicted clearances c (m)."""
+    return np.clip((gate.open_m - c) / (gate.open_m - gate.full_m), 0.0, 1.0)
+
+
+@functools.cache
+def _thesis_future(tool_length: float) -> tuple[Any, Any, Arr, Any]:
+    """(thesis trajectory, its nominal run, the nominal approach axes (n, 3), the run's IK
+    branch) for the foresight gate, computed once per tool length."""
+    from baselines.nominal import nominal_run
+    from puma_gym.robot.ik import branch_of
+    from puma_gym.task.trajectory import thesis_trajectory
+
+    nom = nominal_run("position", float(tool_length))
+    approach = np.ascontiguousarray(nom.tool[:, :3, 2])
+    return thesis_trajectory(), nom, approach, branch_of(nom.q_d[0])
+
+
+def approach_tilt(n: Arr, m: Arr) -> tuple[Arr, Arr]:
+    """Angles (a, b) (N,) rad with ``Rx(a) Ry(b) n = m`` for unit vectors n, m (N, 3): the
+    planner's orientation offset (rotations about base x then y) that turns the nominal
+    approach axis n into the measured one m; the root with b nearest 0 (b = a = 0 for
+    m = n). Where no rotation of this form reaches m (|m_x| > |(n_x, n_z)|), b is the
+    nearest (m_x clipped)."""
+    rho = np.hypot(n[:, 0], n[:, 2])
+    phi = np.arctan2(n[:, 2], n[:, 0])
+    ac = np.arccos(np.clip(m[:, 0] / np.maximum(rho, 1e-12), -1.0, 1.0))
+    b1, b2 = phi + ac, phi - ac
+    wrap = lambda x: (x + np.pi) % (2.0 * np.pi) - np.pi  # noqa: E731
+    b = np.where(np.abs(wrap(b1)) <= np.abs(wrap(b2)), wrap(b1), wrap(b2))
+    wy = n[:, 1]
+    wz = -n[:, 0] * np.sin(b) + n[:, 2] * np.cos(b)
+    a = np.arctan2(wy * m[:, 2] - wz * m[:, 1], wy * m[:, 1] + wz * m[:, 2])
+    return a, b
+
+
+@dataclass(frozen=True)
+class ForesightGate:
+    """The gate along the thesis path's nominal future (module docstring): closed (exactly
+    0) while the predicted clearance over ``horizon_s`` s (``samples`` instants) stays above
+    ``open_m``, fully open at or below ``full_m``, linear between; closed off the thesis
+    path (observed X_d more than ``path_tolerance_m`` from the thesis path's at the
+    observed phase). Lengths in m; position task only (its self-motion moves the wrist
+    centre on its sphere about the tool point)."""
+
+    open_m: float = 0.08
+    full_m: float = 0.02
+    horizon_s: float = 1.5
+    samples: int = 31
+    path_tolerance_m: float = 1.0e-3
+    tool_length: float = DEFAULT_TOOL_LENGTH
+    task: str = "position"
+    kind: ClassVar[str] = "foresight"
+
+    def __post_init__(self) -> None:
+        _check_gate(self)
+        if self.task != "position":
+            raise ValueError(f"foresight gate task must be 'position' (the thesis path's self-motion model), got {self.task!r}")
+        for name in ("path_tolerance_m", "tool_length"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0):
+                raise ValueError(f"gate {name} must be a positive finite number (m), got {v!r}")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ForesightGate:
+        """From a ``config.json`` / hyperparameter mapping (unknown keys refused by name)."""
+        return cls(**_gate_fields(cls, data))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, **asdict(self)}
+
+    def predicted_clearance(self, obs: Any) -> tuple[Arr, NDArray[np.bool_]]:
+        """(the smallest predicted capsule clearance (N,) m of links 2-3 over the horizon,
+        on-path mask (N,)) for observations (N, D) or (D,); off the path the clearance is
+        +inf. An unreachable predicted wrist centre counts as -1 m (the gate opens)."""
+        from baselines.nominal import STEP_DT
+        from puma_gym.robot.ik import arm_ik_batch
+
+        raw, s, vel, radius = _decoded(self.task, obs)
+        traj, nom, approach, branch = _thesis_future(self.tool_length)
+        n_env = len(raw)
+        t = raw[:, s["phase"]][:, 0] * traj.duration
+        x_thesis = traj.sample_many(np.clip(t, 0.0, traj.duration))[0][:, :3]
+        on_path = np.linalg.norm(raw[:, s["task_desired"]] - x_thesis, axis=1) <= self.path_tolerance_m
+        out = np.full(n_env, np.inf)
+        if not on_path.any():
+            return out, on_path
+        i = np.flatnonzero(on_path)
+        q = raw[i][:, s["q"]]
+        last = len(nom.t) - 1
+        k0 = np.clip(np.rint(t[i] / STEP_DT).astype(np.int64), 0, last)
+        _, _, o4 = link_points(q)
+        m = x_thesis[i] - o4  # the tool point tracks X_d to micrometres
+        m /= np.linalg.norm(m, axis=1, keepdims=True)
+        a, b = approach_tilt(approach[k0], m)
+        taus = np.linspace(0.0, self.horizon_s, self.samples)
+        tt = np.clip(t[i][:, None] + taus[None, :], 0.0, traj.duration)  # (n, J)
+        kk = np.clip(np.rint(tt / STEP_DT).astype(np.int64), 0, last)
+        p_future = traj.sample_many(tt.ravel())[0][:, :3].reshape(len(i), len(taus), 3)
+        rot = axis_rotations("x", a) @ axis_rotations("y", b)  # (n, 3, 3)
+        ax = np.einsum("nij,nkj->nki", rot, approach[kk])  # turned nominal approach axes
+        pw = p_future - self.tool_length * ax
+        arm = arm_ik_batch(pw.reshape(-1, 3), branch.shoulder, branch.elbow)
+        qp = np.concatenate([arm, np.zeros_like(arm)], axis=1).reshape(len(i), len(taus), 6)
+        o2, o3, o4f = link_points(qp)
+        cs = raw[i][:, None, s["obstacle_centre"]] + vel[i][:, None, :] * taus[None, :, None]
+        c2 = segment_distances(o2, o3, cs) - LINK_CAPSULE_RADIUS[2]
+        c3 = segment_distances(o3, o4f, cs) - LINK_CAPSULE_RADIUS[3]
+        c = np.minimum(c2, c3) - radius[i][:, None]
+        out[i] = np.where(np.isfinite(c), c, -1.0).min(axis=1)
+        return out, on_path
+
+    def __call__(self, obs: Any) -> Arr:
+        """g (N,) in [0, 1] for observations (N, D) or (D,) (then shape (1,)), either
+        layout (a static obstacle: zero velocity)."""
+        c, _ = self.predicted_clearance(obs)
+        return _ramp(self, c)
+
+
+GATES: dict[str, Any] = {"proximity": ProximityGate, "foresight": ForesightGate}
+"""The gate kinds of ``action_gate`` (``config.json``, ``--hp``): its ``kind`` key, default
+``"proximity"`` (the format of the checkpoints gated before the foresight gate)."""
+
+
+def gate_from_dict(data: Mapping[str, Any]) -> ProximityGate | ForesightGate:
+    """The gate of an ``action_gate`` mapping: ``kind`` (default ``"proximity"``) picks the
+    class, the other keys are its fields (unknown kinds and keys refused by name)."""
+    if not isinstance(data, Mapping):
+        raise ValueError(f"gate must be a mapping with a 'kind' in {sorted(GATES)}, got {data!r}")
+    kind = data.get("kind", "proximity")
+    if kind not in GATES:
+        raise ValueError(f"gate kind must be one of {sorted(GATES)}, got {kind!r}")
+    gate: ProximityGate | ForesightGate = GATES[kind].from_dict({k: v for k, v in data.items() if k != "kind"})
+    return gate
+
+
+def gate_action(gate: ProximityGate | ForesightGate, obs: Any, action: Any) -> NDArray[np.float32]:
     """``action`` (6,) or (N, 6), clipped to [-1, 1], times ``gate(obs)`` (float32, the
     shape of ``action``): what a gated agent's ``predict`` returns and the batched training
     env runs."""

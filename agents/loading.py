@@ -326,15 +326,16 @@ def check_config(cfg: Any, source: str, error: Error = CheckpointError) -> dict[
 
 
 def _config_gate(cfg: Mapping[str, Any], source: str, error: Error = CheckpointError) -> Any:
-    """The checkpoint's ``action_gate`` as a ProximityGate (its ``task`` must be the
+    """The checkpoint's ``action_gate`` as a gate (:func:`agents.gate.gate_from_dict`: a
+    ProximityGate, or the ForesightGate of ``kind: foresight``; its ``task`` must be the
     interface's), or None; raises ``error`` naming the field."""
     raw = cfg.get("action_gate")
     if raw is None:
         return None
-    from agents.gate import ProximityGate
+    from agents.gate import gate_from_dict
 
     try:
-        gate = ProximityGate.from_dict(raw)
+        gate = gate_from_dict(raw)
     except (TypeError, ValueError) as exc:
         raise error(f"{source}: action_gate: {exc}") from None
     task = (cfg.get("env_kwargs") or {}).get("task")
@@ -533,8 +534,8 @@ class ResidualAgent:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     stochastic: bool = False
     gate: Any = None
-    """An :class:`agents.gate.ProximityGate` (config.json ``action_gate``) the network's
-    action is multiplied by, or None."""
+    """An :class:`agents.gate.ProximityGate` or :class:`agents.gate.ForesightGate`
+    (config.json ``action_gate``) the network's action is multiplied by, or None."""
 
     def reset(self, seed: int | None = None) -> None:
         """Stateless policy: nothing to reset (kept for the leaderboard's policy protocol)."""

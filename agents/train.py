@@ -425,15 +425,16 @@ class _PolicyView:
 
 
 def _gate(raw: Any, task: str) -> Any:
-    """The hyperparameters' ``action_gate`` mapping as a ProximityGate (None if absent)."""
+    """The hyperparameters' ``action_gate`` mapping as a gate (None if absent): a
+    ProximityGate, or a ForesightGate with ``kind: foresight`` (:func:`agents.gate.gate_from_dict`)."""
     if raw is None:
         return None
-    from agents.gate import ProximityGate
+    from agents.gate import gate_from_dict
 
     if not isinstance(raw, dict) or "task" in raw:
         raise ConfigError(f"action_gate must be a mapping of the gate's lengths (no 'task'), got {raw!r}")
     try:
-        return ProximityGate.from_dict({**raw, "task": agent_env_kwargs(task)["task"]})
+        return gate_from_dict({**raw, "task": agent_env_kwargs(task)["task"]})
     except ValueError as exc:
         raise ConfigError(f"action_gate: {exc}") from None
 

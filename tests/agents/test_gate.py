@@ -130,6 +130,7 @@ def test_a_gated_checkpoint_records_and_applies_its_gate(gated_checkpoint: Path)
         ({"open_m": 0.01, "full_m": 0.05}, "action_gate: gate open_m"),
         ({"open_m": 0.05, "task": "thesis"}, "action_gate task 'thesis' is not env_kwargs.task"),
         ([1, 2], "action_gate: gate must be a mapping"),
+        ({"kind": "oracle"}, "action_gate: gate kind must be one of ['foresight', 'proximity']"),
     ],
 )
 def test_a_bad_gate_in_config_json_is_refused_naming_it(
@@ -144,8 +145,27 @@ def test_a_bad_gate_in_config_json_is_refused_naming_it(
     cfg = json.loads((bad / "config.json").read_text())
     cfg["action_gate"] = gate
     (bad / "config.json").write_text(json.dumps(cfg))
-    with pytest.raises(CheckpointError, match=message.replace("(", r"\(")):
+    with pytest.raises(CheckpointError, match=message.replace("(", r"\(").replace("[", r"\[")):
         load_agent(bad)
+
+
+def test_a_foresight_gate_in_config_json_is_loaded_and_applied(gated_checkpoint: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from agents.gate import ForesightGate
+    from agents.loading import load_agent
+
+    ckpt = tmp_path / "foresight"
+    shutil.copytree(gated_checkpoint, ckpt)
+    cfg = json.loads((ckpt / "config.json").read_text())
+    cfg["action_gate"] = {"kind": "foresight", "open_m": 0.3, "full_m": 0.1, "task": "position"}
+    (ckpt / "config.json").write_text(json.dumps(cfg))
+    agent = load_agent(ckpt, task="position")
+    assert agent.gate == ForesightGate(open_m=0.3, full_m=0.1)
+    obs, _ = _env_obs(20)
+    raw, _ = agent.policy.predict(obs, deterministic=True)
+    got, _ = agent.predict(obs)
+    np.testing.assert_array_equal(got, gate_action(agent.gate, obs, raw))
 
 
 def test_a_gate_on_the_single_env_is_refused(tmp_path: Path) -> None:
@@ -155,3 +175,124 @@ def test_a_gate_on_the_single_env_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="action_gate trains on the batched env"):
         train("sac", "redundant", 8, seed=0, out=tmp_path / "x", progress=False,
               eval_scenarios=0, overrides={"n_envs": 1, "action_gate": {"open_m": 0.05}})
+
+
+# ---------------------------------------------------------------------------------------
+# The foresight gate
+# ---------------------------------------------------------------------------------------
+
+POOL_V3 = Path(__file__).resolve().parents[2] / "agents/pools/train_pool_v3.json"
+
+
+def _near_options(k: int) -> dict:
+    entries = [e for e in json.loads(POOL_V3.read_text())["entries"] if e["tier"] == "near"]
+    return entries[k]["options"]
+
+
+def _zero_then(actions: dict[int, np.ndarray], options: dict, steps: int = 200):
+    """Observations and clearances (the env's own, info) of one episode of the agents'
+    interface: the actions at the given steps, zero otherwise."""
+    import gymnasium as gym
+
+    import puma_gym
+
+    env = gym.make("Puma560AvoidRedundant-v0", moving_obstacle=True, **puma_gym.SELF_MOTION_INTERFACE)
+    obs, info = env.reset(seed=0, options=options)
+    o, c = [obs], [info["clearance"]]
+    for k in range(steps):
+        obs, _, term, trunc, info = env.step(actions.get(k, np.zeros(6, np.float32)))
+        o.append(obs)
+        c.append(info["clearance"])
+        if term or trunc:
+            break
+    env.close()
+    return np.array(o), np.array(c)
+
+
+@pytest.mark.parametrize("k", [0, 5])
+def test_foresight_prediction_is_the_zero_input_future(k: int) -> None:
+    """With a zero input the arm follows the nominal run, so the gate's predicted clearance
+    over the next 1.2 s (31 instants 40 ms apart: the env steps) is the minimum of the
+    clearances the env then reports at those steps. Measured 2.0e-7 m (float32
+    observations of q and X_d); bound 1e-5 m."""
+    from agents.gate import ForesightGate
+
+    gate = ForesightGate(horizon_s=1.2, samples=31)
+    obs, clear = _zero_then({}, _near_options(k))
+    pred, on_path = gate.predicted_clearance(obs)
+    assert on_path.all()
+    for i in range(0, len(obs) - 31, 10):
+        assert abs(pred[i] - clear[i : i + 31].min()) < 1e-5, i
+
+
+def test_foresight_prediction_after_a_self_motion_is_within_its_model_error() -> None:
+    """After a self-motion (0.6 s of a constant action) the gate holds the arm's tilt of
+    the approach axis; a zero input's CLIK reference does not keep it exactly, so the
+    prediction is a model, not the future: measured within 9.2 mm of the env's clearances
+    over 1.2 s on three near entries; bound 2 cm (a quarter of the default open_m)."""
+    from agents.gate import ForesightGate
+
+    gate = ForesightGate(horizon_s=1.2, samples=31)
+    push = {k: np.array([0.3, -0.2, 0.2, 0.5, 0.3, -0.4], np.float32) for k in range(10, 25)}
+    obs, clear = _zero_then(push, _near_options(0))
+    pred, _ = gate.predicted_clearance(obs)
+    err = [abs(pred[i] - clear[i : i + 31].min()) for i in range(30, len(obs) - 31, 5)]
+    assert max(err) < 0.02
+
+
+def test_approach_tilt_recovers_the_planners_offset() -> None:
+    """The tilt the gate reads from a configuration is the planner's orientation offset
+    (rotations about base x then y) that produced it: planned paths with known offsets,
+    the tilt of their wrist centres' approach axes against the nominal run's, to 1e-9 rad."""
+    from agents.gate import approach_tilt
+    from leaderboard import planner
+    from puma_gym.robot.kinematics import tool_pose
+    from puma_gym.task.obstacle import link_points
+
+    nom = planner.nominal_run("position")
+    coef = np.array([[0.1, 0.3, -0.2, 0.4, 0.1, -0.3], [-0.2, 0.2, 0.3, -0.1, 0.2, 0.1]])
+    q = planner.planned_path(nom, coef)
+    _, ang = planner._offset_rotations("position", coef, len(nom.t), float(nom.t[-1]))
+    ks = np.arange(0, len(q), 37)
+    p = np.array([tool_pose(q[k], nom.tool_length)[:3, 3] for k in ks])
+    _, _, o4 = link_points(q[ks])
+    m = (p - o4) / np.linalg.norm(p - o4, axis=1, keepdims=True)
+    a, b = approach_tilt(nom.tool[ks, :3, 2], m)
+    assert np.allclose(a, ang[ks, 0], atol=1e-9) and np.allclose(b, ang[ks, 1], atol=1e-9)
+
+
+def test_foresight_gate_closes_off_the_thesis_path_and_opens_before_a_collision() -> None:
+    from agents.gate import ForesightGate
+
+    gate = ForesightGate()
+    obs, clear = _zero_then({}, _near_options(0), steps=5)
+    from puma_gym.envs.observation import ObservationLayout
+
+    s = ObservationLayout(3, True).slices()
+    off = obs.copy()
+    off[:, s["task_desired"]] += 0.002  # X_d 2 mm (divisor 1 m) off the thesis path
+    c, on_path = gate.predicted_clearance(off)
+    assert not on_path.any() and np.all(np.isinf(c)) and np.all(gate(off) == 0.0)
+    # the same observations on the path, with the obstacle (radius recovered from the
+    # observed distance and clearance) grown past the predicted clearance: fully open
+    grown = obs.copy()
+    grown[:, s["clearance"]] -= 0.5 / 0.4  # radius + 0.5 m (distance divisor 0.4 m)
+    assert np.all(gate(grown) == 1.0) and np.all(gate(obs) == 0.0)
+
+
+def test_foresight_gate_bad_input_names_the_field() -> None:
+    from agents.gate import ForesightGate, gate_from_dict
+
+    with pytest.raises(ValueError, match="task must be 'position'"):
+        ForesightGate(task="vertical_free")
+    with pytest.raises(ValueError, match="path_tolerance_m must be a positive"):
+        ForesightGate(path_tolerance_m=0.0)
+    with pytest.raises(ValueError, match="gate kind must be one of"):
+        gate_from_dict({"kind": "oracle"})
+    with pytest.raises(ValueError, match=r"unknown keys \['samplez'\]"):
+        gate_from_dict({"kind": "foresight", "samplez": 3})
+    with pytest.raises(ValueError, match="open_m must be above full_m"):
+        gate_from_dict({"kind": "foresight", "open_m": 0.01, "full_m": 0.02})
+    g = gate_from_dict({"kind": "foresight", "horizon_s": 1.0})
+    assert isinstance(g, ForesightGate) and gate_from_dict(g.to_dict()) == g
+    assert type(gate_from_dict({"open_m": 0.1})) is ProximityGate  # the default kind

@@ -991,6 +991,10 @@ case("model-gate-key", MODEL, "action_gate={'width': 3}",
      safe_load(lambda t: write_ckpt(t, "gatekey", config={
          **json.loads((checkpoint() / "config.json").read_text()), "action_gate": {"width": 3}})),
      CheckpointError, names=("config.json", "action_gate", "unknown keys ['width']"))
+case("model-gate-kind", MODEL, "action_gate={'kind': 'oracle'}",
+     safe_load(lambda t: write_ckpt(t, "gatekind", config={
+         **json.loads((checkpoint() / "config.json").read_text()), "action_gate": {"kind": "oracle"}})),
+     CheckpointError, names=("config.json", "action_gate", "gate kind must be one of", "foresight"))
 case("model-gate-task", MODEL, "action_gate task 'position' on a thesis-task interface",
      safe_load(lambda t: write_ckpt(t, "gatetask", config={
          **json.loads((checkpoint() / "config.json").read_text()),
