@@ -76,7 +76,7 @@ def nominal_run(
         if k % repeat == 0:
             qs.append(ref.q_d)
     q_d = np.array(qs)
-    t = STEP_DT * np.arange(len(q_d))
+    t = STEP_DT * np.arange(len(q_d), dtype=np.float64)
     tool = np.array([frames(q, tool_length)[7] for q in q_d])
     for a in (t, q_d, tool):
         a.setflags(write=False)
