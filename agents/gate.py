@@ -48,7 +48,10 @@ from puma_gym.robot.kinematics import axis_rotations, task_dim
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, LINK_CAPSULE_RADIUS
 from puma_gym.task.obstacle import link_points, segment_distances
 
-__all__ = ["ForesightGate", "ProximityGate", "gate_action", "gate_from_dict", "predicted_clearance"]
+__all__ = [
+    "ForesightGate", "ProximityGate", "gate_action", "gate_from_dict", "predicted_clearance",
+    "repulsion_prior",
+]
 
 Arr = NDArray[np.float64]
 
@@ -198,7 +201,12 @@ class ForesightGate:
     ``open_m``, fully open at or below ``full_m``, linear between; closed off the thesis
     path (observed X_d more than ``path_tolerance_m`` from the thesis path's at the
     observed phase). Lengths in m; position task only (its self-motion moves the wrist
-    centre on its sphere about the tool point)."""
+    centre on its sphere about the tool point).
+
+    ``prior_gain`` > 0 adds a scripted prior to the residual before gating:
+    :func:`repulsion_prior` (method 3's null-space direction times ``prior_gain``, in
+    action units of ``self_motion_scale`` rad/s), so that a gated agent's action is
+    ``g * clip(prior + residual, -1, 1)`` (:func:`gate_action`); 0 (default): no prior."""
 
     open_m: float = 0.08
     full_m: float = 0.02
@@ -206,6 +214,8 @@ class ForesightGate:
     samples: int = 31
     path_tolerance_m: float = 1.0e-3
     tool_length: float = DEFAULT_TOOL_LENGTH
+    prior_gain: float = 0.0
+    self_motion_scale: float = 0.5
     task: str = "position"
     kind: ClassVar[str] = "foresight"
 
@@ -213,10 +223,13 @@ class ForesightGate:
         _check_gate(self)
         if self.task != "position":
             raise ValueError(f"foresight gate task must be 'position' (the thesis path's self-motion model), got {self.task!r}")
-        for name in ("path_tolerance_m", "tool_length"):
+        for name, unit in (("path_tolerance_m", "m"), ("tool_length", "m"), ("self_motion_scale", "rad/s")):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0):
-                raise ValueError(f"gate {name} must be a positive finite number (m), got {v!r}")
+                raise ValueError(f"gate {name} must be a positive finite number ({unit}), got {v!r}")
+        v = self.prior_gain
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"gate prior_gain must be a finite number >= 0, got {v!r}")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ForesightGate:
@@ -273,6 +286,35 @@ class ForesightGate:
         c, _ = self.predicted_clearance(obs)
         return _ramp(self, c)
 
+    def prior_action(self, obs: Any, active: NDArray[np.bool_]) -> Arr:
+        """The scripted prior (N, 6) in action units where ``active`` (zeros elsewhere and
+        for ``prior_gain`` 0)."""
+        o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        if self.prior_gain == 0.0:
+            return np.zeros((len(o), 6))
+        return repulsion_prior(o, self.task, self.prior_gain, self.self_motion_scale, active)
+
+
+def repulsion_prior(obs: Any, task: str, gain: float, scale: float, active: NDArray[np.bool_]) -> Arr:
+    """Method 3's self-motion direction from the observation, as an action (N, 6): the
+    thesis's repulsive velocity (:class:`puma_gym.avoidance.repulsive_velocity.RepulsiveVelocity`,
+    without its energy term) at the observed q and obstacle (its radius recovered from the
+    observed distance and clearance of link 3), with the position-task Jacobian, times
+    ``gain``, over ``scale`` (rad/s per action unit), not clipped (the caller clips the
+    action it makes of it); rows not ``active`` are zero. The scripted policies of
+    docs/notes/agents_results.md 0.6-0.7."""
+    from puma_gym.avoidance.repulsive_velocity import RepulsiveVelocity
+    from puma_gym.robot.kinematics import geometric_jacobian
+    from puma_gym.task.obstacle import Obstacle
+
+    raw, s, _, radius = _decoded(task, obs)
+    out = np.zeros((len(raw), 6))
+    for i in np.flatnonzero(active):
+        q = raw[i, s["q"]]
+        method = RepulsiveVelocity(Obstacle(raw[i, s["obstacle_centre"]], float(radius[i])), energy_term=False)
+        out[i] = method.velocity(q, geometric_jacobian(q)[:3]) * gain / scale
+    return out
+
 
 GATES: dict[str, Any] = {"proximity": ProximityGate, "foresight": ForesightGate}
 """The gate kinds of ``action_gate`` (``config.json``, ``--hp``): its ``kind`` key, default
@@ -294,8 +336,12 @@ def gate_from_dict(data: Mapping[str, Any]) -> ProximityGate | ForesightGate:
 def gate_action(gate: ProximityGate | ForesightGate, obs: Any, action: Any) -> NDArray[np.float32]:
     """``action`` (6,) or (N, 6), clipped to [-1, 1], times ``gate(obs)`` (float32, the
     shape of ``action``): what a gated agent's ``predict`` returns and the batched training
-    env runs."""
+    env runs. A gate with a prior (``ForesightGate.prior_gain`` > 0) adds it first:
+    ``g * clip(prior + action, -1, 1)``."""
     a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
     g = gate(obs)
-    out = g[:, None] * np.atleast_2d(a)
+    a2 = np.atleast_2d(a)
+    if getattr(gate, "prior_gain", 0.0):
+        a2 = np.clip(a2 + gate.prior_action(obs, g > 0.0), -1.0, 1.0)
+    out = g[:, None] * a2
     return out.reshape(a.shape).astype(np.float32)

@@ -341,6 +341,10 @@ def _config_gate(cfg: Mapping[str, Any], source: str, error: Error = CheckpointE
     task = (cfg.get("env_kwargs") or {}).get("task")
     if task is not None and gate.task != task:
         raise error(f"{source}: action_gate task {gate.task!r} is not env_kwargs.task {task!r}")
+    scale = (cfg.get("env_kwargs") or {}).get("self_motion_scale")
+    if getattr(gate, "prior_gain", 0.0) and scale is not None and gate.self_motion_scale != scale:
+        raise error(f"{source}: action_gate self_motion_scale {gate.self_motion_scale!r} is not "
+                    f"env_kwargs.self_motion_scale {scale!r} (the prior's action units)")
     return gate
 
 

@@ -433,8 +433,15 @@ def _gate(raw: Any, task: str) -> Any:
 
     if not isinstance(raw, dict) or "task" in raw:
         raise ConfigError(f"action_gate must be a mapping of the gate's lengths (no 'task'), got {raw!r}")
+    kw = agent_env_kwargs(task)
+    fields = {**raw, "task": kw["task"]}
+    if raw.get("kind") == "foresight":  # the prior's action units are the interface's
+        if raw.get("self_motion_scale", kw["self_motion_scale"]) != kw["self_motion_scale"]:
+            raise ConfigError(f"action_gate self_motion_scale must be the interface's "
+                              f"{kw['self_motion_scale']!r} rad/s, got {raw['self_motion_scale']!r}")
+        fields["self_motion_scale"] = kw["self_motion_scale"]
     try:
-        return gate_from_dict({**raw, "task": agent_env_kwargs(task)["task"]})
+        return gate_from_dict(fields)
     except ValueError as exc:
         raise ConfigError(f"action_gate: {exc}") from None
 

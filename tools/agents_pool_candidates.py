@@ -3,6 +3,8 @@
     python tools/agents_pool_candidates.py [CHECKPOINT ...]             # ~40 s + 10 s per checkpoint
     python tools/agents_pool_candidates.py --eval-tracking              # method 3 on the set's tracking tiers
     python tools/agents_pool_candidates.py --scripted 8 --gate 0.2,0.08 # a scripted policy, ~25 s
+    python tools/agents_pool_candidates.py --scripted 16 --gate 0.08,0.02 --gate-kind foresight \
+        --horizon 1.5 --samples 31                                     # foresight-gated, ~40 s
 
 On the entries of ``agents/pools/train_pool_v3.json`` (the training distribution, not held
 out) of the tiers blocking, moving_obstacle, near and mismatch: the base controller (zero
@@ -16,7 +18,8 @@ scripted policy instead of checkpoints, method 3's null-space direction computed
 observation (``RepulsiveVelocity(energy_term=False).velocity`` at the observed q and
 obstacle, position-task Jacobian) times GAIN, sent through the action channel (divided by
 ``self_motion_scale``, clipped to [-1, 1]) and gated by ``agents.gate.ProximityGate``
-(horizon 0.5 s, 6 samples).
+(horizon 0.5 s, 6 samples) or, with ``--gate-kind foresight``, ``agents.gate.ForesightGate``
+(the clearance predicted along the thesis path's nominal future; section 0.7).
 
 The batched kernel runs the repulsive velocity's self-motion stack (the single env's
 compiled stack, held bit for bit to the Python loop) but the batched env lists only
@@ -50,35 +53,32 @@ def _summary(who: str, rows: list[dict], base: list[dict], tiers: list[str]) -> 
 
 
 class ScriptedRepulsion:
-    """The ``--scripted`` policy (module docstring): observation in, action out."""
+    """The ``--scripted`` policy (module docstring): observation in, action out. With a
+    proximity gate or none: ``clip(g * prior, -1, 1)`` (section 0.6's rows); with a
+    foresight gate the prior is the gate's own (``prior_gain``) and the action is what a
+    prior-plus-residual agent with a zero residual sends, ``g * clip(prior, -1, 1)``
+    (:func:`agents.gate.gate_action`; section 0.7)."""
 
     def __init__(self, gain: float, gate: object | None, scale: float) -> None:
-        from puma_gym.envs.observation import ObservationLayout, observation_divisor
+        from agents.gate import ForesightGate
 
-        self.gain, self.gate, self.scale = gain, gate, scale
-        self.s = ObservationLayout(3, True).slices()
-        self.div = observation_divisor("position", 1.0, True)
+        self.gain, self.scale = gain, scale
+        self.gate = gate
+        if isinstance(gate, ForesightGate):  # the same gate, carrying the prior
+            fields = {k: v for k, v in gate.to_dict().items() if k != "kind"}
+            self.gate = ForesightGate(**{**fields, "prior_gain": gain, "self_motion_scale": scale})
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN201
         import numpy as np
 
-        from puma_gym.avoidance.repulsive_velocity import RepulsiveVelocity
-        from puma_gym.robot.kinematics import geometric_jacobian
-        from puma_gym.robot.params import LINK_CAPSULE_RADIUS
-        from puma_gym.task.obstacle import Obstacle
+        from agents.gate import ForesightGate, gate_action, repulsion_prior
 
         o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        raw = o * self.div
+        if isinstance(self.gate, ForesightGate):
+            return gate_action(self.gate, o, np.zeros((len(o), 6))), state
         g = self.gate(o) if self.gate is not None else np.ones(len(o))
-        out = np.zeros((len(o), 6), dtype=np.float32)
-        for i in np.flatnonzero(g > 0):
-            q = raw[i, self.s["q"]]
-            d3, c3 = raw[i, self.s["distances"]][1], raw[i, self.s["clearance"]][1]
-            method = RepulsiveVelocity(Obstacle(raw[i, self.s["obstacle_centre"]],
-                                                d3 - c3 - LINK_CAPSULE_RADIUS[3]), energy_term=False)
-            qs = method.velocity(q, geometric_jacobian(q)[:3]) * self.gain
-            out[i] = np.clip(g[i] * qs / self.scale, -1.0, 1.0)
-        return out, state
+        prior = repulsion_prior(o, "position", self.gain, self.scale, g > 0)
+        return np.clip(g[:, None] * prior, -1.0, 1.0).astype(np.float32), state
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gate", default=None, metavar="OPEN,FULL")
     ap.add_argument("--horizon", default=0.5, type=float)
     ap.add_argument("--samples", default=6, type=int)
+    ap.add_argument("--gate-kind", default="proximity", choices=("proximity", "foresight"))
     args = ap.parse_args(argv)
     compiled.BATCHED_SELF_MOTION["avoidance"] = ("none", "repulsive_velocity")
     from agents.loading import load_agent
@@ -119,15 +120,16 @@ def main(argv: list[str] | None = None) -> int:
     print(_summary("base controller", base, base, tiers), flush=True)
     print(_summary("repulsive velocity", rows, base, tiers), flush=True)
     if args.scripted is not None:
-        from agents.gate import ProximityGate
+        from agents.gate import gate_from_dict
 
         gate = None
         if args.gate is not None:
             op, full = (float(x) for x in args.gate.split(","))
-            hz, ns = (float(args.horizon), int(args.samples))
-            gate = ProximityGate(open_m=op, full_m=full, horizon_s=hz, samples=ns)
+            gate = gate_from_dict({"kind": args.gate_kind, "open_m": op, "full_m": full,
+                                   "horizon_s": float(args.horizon), "samples": int(args.samples)})
         pol = ScriptedRepulsion(args.scripted, gate, float(kw["self_motion_scale"]))
-        print(_summary(f"scripted gain {args.scripted:g} gate {args.gate}",
+        label = f"{args.gate} {args.gate_kind} {args.horizon:g} s" if gate is not None else "none"
+        print(_summary(f"scripted gain {args.scripted:g} gate {label}",
                        run_batched(pol, kw, names, options), base, tiers), flush=True)
     for path in args.checkpoints:
         agent = load_agent(path, task="position")

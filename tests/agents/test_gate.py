@@ -131,6 +131,8 @@ def test_a_gated_checkpoint_records_and_applies_its_gate(gated_checkpoint: Path)
         ({"open_m": 0.05, "task": "thesis"}, "action_gate task 'thesis' is not env_kwargs.task"),
         ([1, 2], "action_gate: gate must be a mapping"),
         ({"kind": "oracle"}, "action_gate: gate kind must be one of ['foresight', 'proximity']"),
+        ({"kind": "foresight", "prior_gain": 2.0, "self_motion_scale": 0.25, "task": "position"},
+         "action_gate self_motion_scale 0.25 is not env_kwargs.self_motion_scale 0.5"),
     ],
 )
 def test_a_bad_gate_in_config_json_is_refused_naming_it(
@@ -296,3 +298,38 @@ def test_foresight_gate_bad_input_names_the_field() -> None:
     g = gate_from_dict({"kind": "foresight", "horizon_s": 1.0})
     assert isinstance(g, ForesightGate) and gate_from_dict(g.to_dict()) == g
     assert type(gate_from_dict({"open_m": 0.1})) is ProximityGate  # the default kind
+
+
+def test_the_prior_is_method_3s_direction_and_a_closed_gate_still_gives_zero() -> None:
+    """ForesightGate(prior_gain=k): where the gate is open the action is g * clip(prior +
+    residual, -1, 1) with prior = the thesis's repulsive velocity (no energy term) at the
+    env's true q and obstacle, times k, over the action scale; where it is closed, exactly
+    zero whatever the residual. The prior reads q (float32 in the observation) and the
+    radius from the observed distance and clearance: 1e-5 of an action unit."""
+    import gymnasium as gym
+
+    import puma_gym
+    from agents.gate import ForesightGate
+    from puma_gym.avoidance.repulsive_velocity import RepulsiveVelocity
+    from puma_gym.robot.kinematics import geometric_jacobian
+    from puma_gym.task.obstacle import Obstacle
+
+    env = gym.make("Puma560AvoidRedundant-v0", moving_obstacle=True, **puma_gym.SELF_MOTION_INTERFACE)
+    obs, info = env.reset(seed=0, options=_near_options(0))
+    for _ in range(60):
+        obs, _, _, _, info = env.step(np.zeros(6, np.float32))
+    env.close()
+    scale = puma_gym.SELF_MOTION_INTERFACE["self_motion_scale"]
+    gate = ForesightGate(open_m=5.0, full_m=4.0, prior_gain=3.0, self_motion_scale=scale)  # open
+    method = RepulsiveVelocity(Obstacle(info["obstacle_centre"], info["obstacle_radius"]), energy_term=False)
+    want = method.velocity(info["q"], geometric_jacobian(info["q"])[:3]) * 3.0 / scale
+    got = gate.prior_action(obs, np.array([True]))[0]
+    assert np.max(np.abs(got - want)) < 1e-5 and np.max(np.abs(want)) > 1e-3
+    residual = np.full(6, 0.2)
+    np.testing.assert_allclose(gate_action(gate, obs, residual), np.clip(got + 0.2, -1, 1), atol=1e-6)
+    closed = ForesightGate(open_m=-1.0, full_m=-2.0, prior_gain=3.0)
+    assert np.all(gate_action(closed, obs, residual) == 0.0)
+    with pytest.raises(ValueError, match="prior_gain must be a finite number >= 0"):
+        ForesightGate(prior_gain=-1.0)
+    with pytest.raises(ValueError, match=r"self_motion_scale must be a positive finite number \(rad/s\)"):
+        ForesightGate(self_motion_scale=0.0)
