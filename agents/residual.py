@@ -319,9 +319,10 @@ def make_vec_env(
     ``scenario_pool``: reset-option mappings drawn uniformly per episode (the training
     distribution over the tiers, :mod:`agents.train_scenarios`, drawn by :mod:`leaderboard.train_pool`); it replaces
     :data:`TRAIN_RANDOMISATION` (``randomise`` is then ignored). ``gate``: an
-    :class:`agents.gate.ProximityGate` the policy's actions are multiplied by (per env, from
-    the observation the action answers), as a gated agent's ``predict`` does; the reward's
-    action terms see the gated action, the one the env runs."""
+    :class:`agents.gate.ProximityGate` or :class:`agents.gate.ForesightGate` the policy's
+    actions are multiplied by (per env, from the observation the action answers; a foresight
+    gate's prior is added first, :func:`agents.gate.gate_action`), as a gated agent's
+    ``predict`` does; the reward's action terms see the gated action, the one the env runs."""
     from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
     from agents.gate import gate_action
