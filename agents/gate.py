@@ -233,7 +233,12 @@ class ForesightGate:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ForesightGate:
-        """From a ``config.json`` / hyperparameter mapping (unknown keys refused by name)."""
+        """From a ``config.json`` / hyperparameter mapping, :meth:`to_dict`'s included (its
+        ``kind`` must be ``"foresight"``; unknown keys refused by name)."""
+        if isinstance(data, Mapping) and "kind" in data:
+            if data["kind"] != cls.kind:
+                raise ValueError(f"gate kind must be {cls.kind!r} here, got {data['kind']!r}")
+            data = {k: v for k, v in data.items() if k != "kind"}
         return cls(**_gate_fields(cls, data))
 
     def to_dict(self) -> dict[str, Any]:
@@ -241,17 +246,22 @@ class ForesightGate:
 
     def predicted_clearance(self, obs: Any) -> tuple[Arr, NDArray[np.bool_]]:
         """(the smallest predicted capsule clearance (N,) m of links 2-3 over the horizon,
-        on-path mask (N,)) for observations (N, D) or (D,); off the path the clearance is
-        +inf. An unreachable predicted wrist centre counts as -1 m (the gate opens)."""
+        on-path mask (N,)) for observations (N, D) or (D,); off the path, or for an
+        observation with a non-finite entry, the clearance is +inf (the gate stays closed).
+        Instants whose predicted wrist centre is out of reach are left out of the minimum."""
         from baselines.nominal import STEP_DT
         from puma_gym.robot.ik import arm_ik_batch
 
         raw, s, vel, radius = _decoded(self.task, obs)
         traj, nom, approach, branch = _thesis_future(self.tool_length)
         n_env = len(raw)
-        t = raw[:, s["phase"]][:, 0] * traj.duration
+        # an observation with a non-finite entry predicts nothing: closed, as off the path
+        finite = np.all(np.isfinite(raw), axis=1) & np.isfinite(radius) & np.all(np.isfinite(vel), axis=1)
+        t = np.where(finite, raw[:, s["phase"]][:, 0] * traj.duration, 0.0)
         x_thesis = traj.sample_many(np.clip(t, 0.0, traj.duration))[0][:, :3]
-        on_path = np.linalg.norm(raw[:, s["task_desired"]] - x_thesis, axis=1) <= self.path_tolerance_m
+        x_d = raw[:, s["task_desired"]]
+        on_path = finite & (np.linalg.norm(np.where(finite[:, None], x_d, np.inf) - x_thesis, axis=1)
+                            <= self.path_tolerance_m)
         out = np.full(n_env, np.inf)
         if not on_path.any():
             return out, on_path
@@ -260,7 +270,7 @@ class ForesightGate:
         last = len(nom.t) - 1
         k0 = np.clip(np.rint(t[i] / STEP_DT).astype(np.int64), 0, last)
         _, _, o4 = link_points(q)
-        m = x_thesis[i] - o4  # the tool point tracks X_d to micrometres
+        m = (x_d[i] - raw[i][:, s["task_error"]]) - o4  # the tool point X = X_d - e
         m /= np.linalg.norm(m, axis=1, keepdims=True)
         a, b = approach_tilt(approach[k0], m)
         taus = np.linspace(0.0, self.horizon_s, self.samples)
@@ -277,7 +287,9 @@ class ForesightGate:
         c2 = segment_distances(o2, o3, cs) - LINK_CAPSULE_RADIUS[2]
         c3 = segment_distances(o3, o4f, cs) - LINK_CAPSULE_RADIUS[3]
         c = np.minimum(c2, c3) - radius[i][:, None]
-        out[i] = np.where(np.isfinite(c), c, -1.0).min(axis=1)
+        # an instant whose predicted wrist centre is out of reach (NaN from the IK) is left
+        # out: the held-tilt model has no arm there; every instant out of reach: +inf (closed)
+        out[i] = np.where(np.isfinite(c), c, np.inf).min(axis=1)
         return out, on_path
 
     def __call__(self, obs: Any) -> Arr:
@@ -327,7 +339,7 @@ def gate_from_dict(data: Mapping[str, Any]) -> ProximityGate | ForesightGate:
     if not isinstance(data, Mapping):
         raise ValueError(f"gate must be a mapping with a 'kind' in {sorted(GATES)}, got {data!r}")
     kind = data.get("kind", "proximity")
-    if kind not in GATES:
+    if not isinstance(kind, str) or kind not in GATES:
         raise ValueError(f"gate kind must be one of {sorted(GATES)}, got {kind!r}")
     gate: ProximityGate | ForesightGate = GATES[kind].from_dict({k: v for k, v in data.items() if k != "kind"})
     return gate

@@ -440,6 +440,11 @@ def _gate(raw: Any, task: str) -> Any:
             raise ConfigError(f"action_gate self_motion_scale must be the interface's "
                               f"{kw['self_motion_scale']!r} rad/s, got {raw['self_motion_scale']!r}")
         fields["self_motion_scale"] = kw["self_motion_scale"]
+        from puma_gym.robot.params import DEFAULT_TOOL_LENGTH
+
+        l6 = kw.get("tool_length", DEFAULT_TOOL_LENGTH)  # the prediction's wrist geometry
+        if raw.get("tool_length", l6) != l6:
+            raise ConfigError(f"action_gate tool_length must be the interface's {l6!r} m, got {raw['tool_length']!r}")
     try:
         return gate_from_dict(fields)
     except ValueError as exc:

@@ -133,6 +133,8 @@ def test_a_gated_checkpoint_records_and_applies_its_gate(gated_checkpoint: Path)
         ({"kind": "oracle"}, "action_gate: gate kind must be one of ['foresight', 'proximity']"),
         ({"kind": "foresight", "prior_gain": 2.0, "self_motion_scale": 0.25, "task": "position"},
          "action_gate self_motion_scale 0.25 is not env_kwargs.self_motion_scale 0.5"),
+        ({"kind": "foresight", "tool_length": 0.07, "task": "position"},
+         "action_gate tool_length 0.07 is not the interface's tool_length"),
     ],
 )
 def test_a_bad_gate_in_config_json_is_refused_naming_it(
@@ -215,8 +217,8 @@ def _zero_then(actions: dict[int, np.ndarray], options: dict, steps: int = 200):
 def test_foresight_prediction_is_the_zero_input_future(k: int) -> None:
     """With a zero input the arm follows the nominal run, so the gate's predicted clearance
     over the next 1.2 s (31 instants 40 ms apart: the env steps) is the minimum of the
-    clearances the env then reports at those steps. Measured 2.0e-7 m (float32
-    observations of q and X_d); bound 1e-5 m."""
+    clearances the env then reports at those steps. Measured 2.0e-7 m (the plant follows
+    the CLIK reference to ~1e-6 rad, the prediction is the reference); bound 1e-5 m."""
     from agents.gate import ForesightGate
 
     gate = ForesightGate(horizon_s=1.2, samples=31)
@@ -230,8 +232,9 @@ def test_foresight_prediction_is_the_zero_input_future(k: int) -> None:
 def test_foresight_prediction_after_a_self_motion_is_within_its_model_error() -> None:
     """After a self-motion (0.6 s of a constant action) the gate holds the arm's tilt of
     the approach axis; a zero input's CLIK reference does not keep it exactly, so the
-    prediction is a model, not the future: measured within 9.2 mm of the env's clearances
-    over 1.2 s on three near entries; bound 2 cm (a quarter of the default open_m)."""
+    prediction is a model, not the future: measured 7.6-9.2 mm from the env's clearances
+    over 1.2 s on near entries 0-5 (this test runs entry 0); bound 2 cm (a quarter of the
+    default open_m)."""
     from agents.gate import ForesightGate
 
     gate = ForesightGate(horizon_s=1.2, samples=31)
@@ -304,8 +307,9 @@ def test_the_prior_is_method_3s_direction_and_a_closed_gate_still_gives_zero() -
     """ForesightGate(prior_gain=k): where the gate is open the action is g * clip(prior +
     residual, -1, 1) with prior = the thesis's repulsive velocity (no energy term) at the
     env's true q and obstacle, times k, over the action scale; where it is closed, exactly
-    zero whatever the residual. The prior reads q (float32 in the observation) and the
-    radius from the observed distance and clearance: 1e-5 of an action unit."""
+    zero whatever the residual. The prior reads q and the obstacle from the (float64)
+    observation, the radius recovered from the observed distance and clearance: measured
+    8.9e-16 of an action unit; bound 1e-10 (rounding of the recovered radius)."""
     import gymnasium as gym
 
     import puma_gym
@@ -324,12 +328,32 @@ def test_the_prior_is_method_3s_direction_and_a_closed_gate_still_gives_zero() -
     method = RepulsiveVelocity(Obstacle(info["obstacle_centre"], info["obstacle_radius"]), energy_term=False)
     want = method.velocity(info["q"], geometric_jacobian(info["q"])[:3]) * 3.0 / scale
     got = gate.prior_action(obs, np.array([True]))[0]
-    assert np.max(np.abs(got - want)) < 1e-5 and np.max(np.abs(want)) > 1e-3
+    assert np.max(np.abs(got - want)) < 1e-10 and np.max(np.abs(want)) > 1e-3
     residual = np.full(6, 0.2)
-    np.testing.assert_allclose(gate_action(gate, obs, residual), np.clip(got + 0.2, -1, 1), atol=1e-6)
+    np.testing.assert_allclose(gate_action(gate, obs, residual), np.clip(got + 0.2, -1, 1), atol=1e-6)  # float32 out
     closed = ForesightGate(open_m=-1.0, full_m=-2.0, prior_gain=3.0)
     assert np.all(gate_action(closed, obs, residual) == 0.0)
     with pytest.raises(ValueError, match="prior_gain must be a finite number >= 0"):
         ForesightGate(prior_gain=-1.0)
     with pytest.raises(ValueError, match=r"self_motion_scale must be a positive finite number \(rad/s\)"):
         ForesightGate(self_motion_scale=0.0)
+
+
+def test_foresight_gate_stays_closed_on_non_finite_observations_and_refuses_a_bad_kind() -> None:
+    """A NaN or inf anywhere in an observation predicts nothing (closed, as off the path),
+    the other rows of the batch are unaffected; a kind that is not a string is refused by
+    name; ForesightGate.from_dict reads its own to_dict."""
+    from agents.gate import ForesightGate, gate_from_dict
+
+    gate = ForesightGate(open_m=5.0, full_m=4.0)  # open wherever it predicts
+    obs, _ = _zero_then({}, _near_options(0), steps=3)
+    bad = obs.copy()
+    bad[1, 0] = np.nan
+    bad[2, 31] = np.inf  # the phase
+    g = gate(bad)
+    assert g[0] == 1.0 and g[1] == 0.0 and g[2] == 0.0 and g[3] == 1.0
+    with pytest.raises(ValueError, match="gate kind must be one of"):
+        gate_from_dict({"kind": ["foresight"]})
+    assert ForesightGate.from_dict(gate.to_dict()) == gate
+    with pytest.raises(ValueError, match="gate kind must be 'foresight' here"):
+        ForesightGate.from_dict({"kind": "proximity"})
