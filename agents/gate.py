@@ -43,8 +43,9 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from puma_gym import SELF_MOTION_INTERFACE
 from puma_gym.envs.observation import ObservationLayout, observation_divisor
-from puma_gym.robot.kinematics import axis_rotations, task_dim
+from puma_gym.robot.kinematics import axis_rotations, task_dim, wrap_angle
 from puma_gym.robot.params import DEFAULT_TOOL_LENGTH, LINK_CAPSULE_RADIUS
 from puma_gym.task.obstacle import link_points, segment_distances
 
@@ -185,9 +186,8 @@ def approach_tilt(n: Arr, m: Arr) -> tuple[Arr, Arr]:
     rho = np.hypot(n[:, 0], n[:, 2])
     phi = np.arctan2(n[:, 2], n[:, 0])
     ac = np.arccos(np.clip(m[:, 0] / np.maximum(rho, 1e-12), -1.0, 1.0))
-    b1, b2 = phi + ac, phi - ac
-    wrap = lambda x: (x + np.pi) % (2.0 * np.pi) - np.pi  # noqa: E731
-    b = np.where(np.abs(wrap(b1)) <= np.abs(wrap(b2)), wrap(b1), wrap(b2))
+    b1, b2 = np.asarray(wrap_angle(phi + ac)), np.asarray(wrap_angle(phi - ac))
+    b = np.where(np.abs(b1) <= np.abs(b2), b1, b2)
     wy = n[:, 1]
     wz = -n[:, 0] * np.sin(b) + n[:, 2] * np.cos(b)
     a = np.arctan2(wy * m[:, 2] - wz * m[:, 1], wy * m[:, 1] + wz * m[:, 2])
@@ -215,7 +215,7 @@ class ForesightGate:
     path_tolerance_m: float = 1.0e-3
     tool_length: float = DEFAULT_TOOL_LENGTH
     prior_gain: float = 0.0
-    self_motion_scale: float = 0.5
+    self_motion_scale: float = float(SELF_MOTION_INTERFACE["self_motion_scale"])  # the agents' interface
     task: str = "position"
     kind: ClassVar[str] = "foresight"
 
