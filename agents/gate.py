@@ -353,7 +353,7 @@ def gate_action(gate: ProximityGate | ForesightGate, obs: Any, action: Any) -> N
     a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
     g = gate(obs)
     a2 = np.atleast_2d(a)
-    if getattr(gate, "prior_gain", 0.0):
+    if isinstance(gate, ForesightGate) and gate.prior_gain:
         a2 = np.clip(a2 + gate.prior_action(obs, g > 0.0), -1.0, 1.0)
     out = g[:, None] * a2
     return out.reshape(a.shape).astype(np.float32)

@@ -332,7 +332,7 @@ def _config_gate(cfg: Mapping[str, Any], source: str, error: Error = CheckpointE
     raw = cfg.get("action_gate")
     if raw is None:
         return None
-    from agents.gate import gate_from_dict
+    from agents.gate import ForesightGate, gate_from_dict
 
     try:
         gate = gate_from_dict(raw)
@@ -341,7 +341,7 @@ def _config_gate(cfg: Mapping[str, Any], source: str, error: Error = CheckpointE
     task = (cfg.get("env_kwargs") or {}).get("task")
     if task is not None and gate.task != task:
         raise error(f"{source}: action_gate task {gate.task!r} is not env_kwargs.task {task!r}")
-    if hasattr(gate, "tool_length"):  # the foresight gate's wrist geometry is the env's
+    if isinstance(gate, ForesightGate):  # the foresight gate's wrist geometry is the env's
         from puma_gym.robot.params import DEFAULT_TOOL_LENGTH
 
         l6 = (cfg.get("env_kwargs") or {}).get("tool_length", DEFAULT_TOOL_LENGTH)
@@ -349,7 +349,7 @@ def _config_gate(cfg: Mapping[str, Any], source: str, error: Error = CheckpointE
             raise error(f"{source}: action_gate tool_length {gate.tool_length!r} is not the "
                         f"interface's tool_length {l6!r} m")
     scale = (cfg.get("env_kwargs") or {}).get("self_motion_scale")
-    if getattr(gate, "prior_gain", 0.0) and scale is not None and gate.self_motion_scale != scale:
+    if isinstance(gate, ForesightGate) and gate.prior_gain and scale is not None and gate.self_motion_scale != scale:
         raise error(f"{source}: action_gate self_motion_scale {gate.self_motion_scale!r} is not "
                     f"env_kwargs.self_motion_scale {scale!r} (the prior's action units)")
     return gate
