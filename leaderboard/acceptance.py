@@ -1,6 +1,7 @@
 """``python -m leaderboard.acceptance``: the learned agents on the held-out tiers (issue 14 item 3).
 
-On the version-2 scenario set (``leaderboard/scenarios_v2.json``, loaded and verified by
+On a version-2 scenario set (default ``leaderboard/scenarios_v2.json``; ``--scenarios`` a
+retraining's fresh verdict draw, :mod:`leaderboard.verdict_set`; loaded and verified by
 :func:`leaderboard.tiers.load_tier_set`), position task, the tiers of :data:`ACCEPTANCE_TIERS`
 the set has for it (``nominal``, ``near``, ``mismatch``, ``blocking``, ``random_trajectory``,
 ``moving_obstacle``: every tier the set had before ``moving_blocking``, which ``--tiers``
@@ -67,7 +68,7 @@ import numpy as np
 from puma_gym.task.trajectory import trajectory_from_dict
 
 __all__ = [
-    "THESIS_METHODS", "REFERENCE_TIERS", "ACCEPTANCE_TIERS", "success", "run_batched", "run_single", "acceptance",
+    "PriorOnly", "THESIS_METHODS", "REFERENCE_TIERS", "ACCEPTANCE_TIERS", "success", "run_batched", "run_single", "acceptance",
     "summarise", "verdict", "main",
 ]
 
@@ -213,6 +214,37 @@ def run_single(policy: Any, env_kwargs: Mapping[str, Any], scen: Any) -> dict[st
                 v.max_torque_ratio, v.t_end)
 
 
+class PriorOnly:
+    """The scripted prior of a gate alone: what a prior-plus-residual agent behind ``gate`` (an
+    :class:`agents.gate.ForesightGate` with ``prior_gain``) sends with a zero residual,
+    ``g * clip(prior, -1, 1)`` (:func:`agents.gate.gate_action`), in the agents' interface
+    (``env_kwargs``: :data:`puma_gym.SELF_MOTION_INTERFACE`, the position task, the obstacle
+    velocity observed). The row that says what the learned residual adds to its prior."""
+
+    def __init__(self, gate: Any) -> None:
+        import puma_gym
+        from agents.gate import ForesightGate
+
+        if not isinstance(gate, ForesightGate) or not gate.prior_gain:
+            raise ValueError("a prior row needs a foresight gate with prior_gain > 0, got "
+                             f"{getattr(gate, 'to_dict', lambda: gate)()!r}")
+        if gate.task != TASK:
+            raise ValueError(f"a prior row's gate task must be {TASK!r}, got {gate.task!r}")
+        self.gate = gate
+        self.env_kwargs: dict[str, Any] = {"action_mode": "self_motion",
+                                           **puma_gym.SELF_MOTION_INTERFACE,
+                                           "task": TASK, "moving_obstacle": True}
+        if gate.self_motion_scale != self.env_kwargs["self_motion_scale"]:
+            raise ValueError(f"a prior row's gate self_motion_scale must be the interface's "
+                             f"{self.env_kwargs['self_motion_scale']}, got {gate.self_motion_scale}")
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        from agents.gate import gate_action
+
+        o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        return gate_action(self.gate, o, np.zeros((len(o), 6))), state
+
+
 class _Zero:
     def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         return np.zeros(np.shape(obs)[:-1] + (6,), dtype=np.float32), state
@@ -230,7 +262,7 @@ def _ci(matrix: np.ndarray, seed: int = 0) -> dict[str, float]:
 
 
 def acceptance(
-    groups: Mapping[str, Sequence[str | Path]],
+    groups: Mapping[str, Sequence[str | Path | PriorOnly]],
     *,
     tiers: Sequence[str] | None = None,
     scenario_file: str | Path | None = None,
@@ -291,8 +323,8 @@ def acceptance(
                 continue
         t0 = time.perf_counter()
         rows = []
-        for p in paths:
-            agent = load_agent(p, task=TASK)
+        for p in paths:  # a checkpoint folder, or a loaded policy (PriorOnly)
+            agent = p if isinstance(p, PriorOnly) else load_agent(p, task=TASK)
             kw = dict(agent.env_kwargs)
             if interface is None or (kw.get("moving_obstacle") is True
                                      and interface.get("moving_obstacle") is not True):
@@ -472,25 +504,52 @@ def format_summary(summ: Mapping[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m leaderboard.acceptance", description=__doc__.split("\n")[0])
-    ap.add_argument("--group", action="append", metavar="NAME=DIR[,DIR...]", required=True,
+    ap.add_argument("--group", action="append", metavar="NAME=DIR[,DIR...]", default=[],
                     help="a group of checkpoints (one per training seed), e.g. sac=agents/checkpoints/sac_redundant_s0,...")
+    ap.add_argument("--prior", action="append", metavar="NAME=GATE", default=[],
+                    help="a row of a foresight gate's scripted prior alone (zero residual), GATE "
+                    "its action_gate mapping, e.g. 'prior={kind: foresight, open_m: 0.08, "
+                    "full_m: 0.02, horizon_s: 1.5, samples: 31, prior_gain: 16.0}'")
     ap.add_argument("--tiers", default=None, help="comma-separated tiers (default: "
                     f"{','.join(ACCEPTANCE_TIERS)})")
     ap.add_argument("--verdict-tiers", default=",".join(REFERENCE_TIERS),
                     help="comma-separated tiers of the references and the verdict, among those "
                     f"run (default: {','.join(REFERENCE_TIERS)})")
+    ap.add_argument("--scenarios", type=Path, default=None, metavar="FILE",
+                    help="the scenario set (default: leaderboard/scenarios_v2.json; a retraining's "
+                    "fresh verdict draw: leaderboard/verdict/verdict_v<N>.json, "
+                    "leaderboard.verdict_set)")
     ap.add_argument("--no-references", action="store_true", help="skip the thesis methods and the planned reference")
     ap.add_argument("--json", type=Path, default=None, help="write the rows and the summary here")
     ap.add_argument("--reuse", type=Path, default=None, metavar="JSON",
                     help="take the rows of a previous --json run (same scenario set) instead of running them")
     args = ap.parse_args(argv)
-    groups: dict[str, list[str]] = {}
+    groups: dict[str, list[Any]] = {}
     for item in args.group:
         name, sep, dirs = item.partition("=")
         if not sep or not name or not dirs:
             print(f"error: --group expects NAME=DIR[,DIR...], got {item!r}", file=sys.stderr)
             return 2
         groups[name] = [d for d in dirs.split(",") if d]
+    for item in args.prior:
+        name, sep, raw = item.partition("=")
+        try:
+            import yaml
+
+            from agents.gate import gate_from_dict
+
+            if not sep or not name or name in groups:
+                raise ValueError("expects a new NAME=GATE")
+            spec = yaml.safe_load(raw)
+            if not isinstance(spec, dict):
+                raise ValueError(f"GATE must be a mapping, got {spec!r:.60}")
+            groups[name] = [PriorOnly(gate_from_dict({"task": TASK, **spec}))]
+        except (ValueError, TypeError, yaml.YAMLError) as exc:
+            print(f"error: --prior {item!r}: {exc}", file=sys.stderr)
+            return 2
+    if not groups:
+        print("error: give at least one --group or --prior", file=sys.stderr)
+        return 2
     import torch
 
     torch.set_num_threads(1)
@@ -502,10 +561,11 @@ def main(argv: list[str] | None = None) -> int:
         reuse = json.loads(args.reuse.read_text())
     try:
         res = acceptance(groups, tiers=None if args.tiers is None else args.tiers.split(","),
+                         scenario_file=args.scenarios,
                          references=not args.no_references, reuse=reuse,
                          log=lambda m: print(m, file=sys.stderr, flush=True),
                          verdict_tiers=[t for t in args.verdict_tiers.split(",") if t])
-    except ValueError as exc:
+    except ValueError as exc:  # TierFileError included
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(format_summary(res["summary"]))

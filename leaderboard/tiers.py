@@ -934,10 +934,17 @@ _MOVING_BLOCKING_DROP_REASONS = {
 }
 
 
+def _stream_key(seed: int, tier: str, draw: int | None) -> list[int]:
+    """The generator key of a tier's own draw: ``[seed, TIERS.index(tier)]`` (the shipped
+    set's), with a fresh verdict draw's number appended (:mod:`leaderboard.verdict_set`)."""
+    key = [int(seed), TIERS.index(tier)]
+    return key if draw is None else [*key, int(draw)]
+
+
 def moving_blocking_tier(
     seed: int, tasks: tuple[str, ...], n: int, log: Any = None,
     runs: dict[str, dict[str, np.ndarray]] | None = None,
-    hold_out: Any = None,
+    hold_out: Any = None, draw: int | None = None,
 ) -> tuple[list[TierScenario], dict[str, dict[str, Any]], dict[str, Any]]:
     """The ``moving_blocking`` tier for the tasks of ``GENERATOR["moving_blocking"]["tasks"]``
     among ``tasks``, ``n`` per task: (scenarios, plan records by name, report part).
@@ -951,7 +958,9 @@ def moving_blocking_tier(
     from the tier's generator for every candidate that gets this far), (a) the base
     controller without avoidance collides in the env (the moving tier's plant) and (c) the
     plan passes :func:`planner.verify_plan` in the scenario's env. Its own generator,
-    ``np.random.default_rng([seed, 6])`` (6: the tier's index in :data:`TIERS`)."""
+    ``np.random.default_rng([seed, 6])`` (6: the tier's index in :data:`TIERS`);
+    ``draw`` (a fresh verdict draw, :mod:`leaderboard.verdict_set`) appends itself to that
+    key: ``default_rng([seed, 6, draw])``, a stream independent of the shipped tier's."""
     from leaderboard.held_out import PoolHoldOut
     from puma_gym.task.obstacle import MovingObstacle
     from puma_gym.task.trajectory import thesis_trajectory
@@ -960,7 +969,7 @@ def moving_blocking_tier(
     cfg = {**GENERATOR["moving_obstacle"], **own}
     if hold_out is None:
         hold_out = PoolHoldOut(Path(__file__).resolve().parents[1] / own["pool_file"])
-    rng = np.random.default_rng([int(seed), TIERS.index("moving_blocking")])
+    rng = np.random.default_rng(_stream_key(seed, "moving_blocking", draw))
     say = log or (lambda *_: None)
     duration = thesis_trajectory().duration
     tool = params.DEFAULT_TOOL_LENGTH
@@ -1122,6 +1131,8 @@ def random_trajectory_tier(
 def blocking_extension(
     seed: int, tasks: tuple[str, ...], have: dict[str, int], log: Any = None,
     runs: dict[str, dict[str, np.ndarray]] | None = None, hold_out: Any = None,
+    draw: int | None = None, n_per_task: dict[str, int] | None = None,
+    max_placements_per_task: int | None = None,
 ) -> tuple[list[TierScenario], dict[str, dict[str, Any]], dict[str, Any]]:
     """More ``blocking`` scenarios for the tasks of ``GENERATOR["blocking_extension"]``
     among ``tasks``: each grown from ``have[task]`` (its main draw's count) to the
@@ -1133,29 +1144,35 @@ def blocking_extension(
     training pool (``hold_out``: a :class:`leaderboard.held_out.PoolHoldOut`, default the
     extension's ``pool_file``), which was drawn before these scenarios existed.
     Returns (scenarios, plan records by name, report part with ``names``: the extension's
-    scenarios, which a redraw replaces)."""
+    scenarios, which a redraw replaces). A fresh verdict draw (:mod:`leaderboard.verdict_set`)
+    passes ``draw`` (the generator becomes ``default_rng([seed, 2, draw])``), its own
+    ``n_per_task`` and ``max_placements_per_task`` (default the extension's)."""
     from leaderboard.held_out import PoolHoldOut
 
     ext = GENERATOR["blocking_extension"]
-    cfg = {**GENERATOR["blocking"], "max_placements_per_task": ext["max_placements_per_task"],
+    counts = dict(ext["n_per_task"] if n_per_task is None else n_per_task)
+    cfg = {**GENERATOR["blocking"],
+           "max_placements_per_task": int(ext["max_placements_per_task"]
+                                          if max_placements_per_task is None
+                                          else max_placements_per_task),
            "max_draws_per_task": ext["max_draws_per_task"]}
     if hold_out is None:
         hold_out = PoolHoldOut(Path(__file__).resolve().parents[1] / ext["pool_file"])
-    rng = np.random.default_rng([int(seed), TIERS.index("blocking")])
+    rng = np.random.default_rng(_stream_key(seed, "blocking", draw))
     say = log or (lambda *_: None)
     tool = params.DEFAULT_TOOL_LENGTH
     out: list[TierScenario] = []
     plans: dict[str, dict[str, Any]] = {}
     report: dict[str, Any] = {"counts": {}, "dropped": {}, "draws": {}, "placements": {},
                               "names": {}, "seconds": {}}
-    for task in (t for t in ext["n_per_task"] if t in tasks):
+    for task in (t for t in counts if t in tasks):
         t0 = time.perf_counter()
         run = (runs or {}).get(task) or _run_geometry(task, tool)
         got = start = int(have.get(task, 0))
         tries = draws = 0
         drops: Counter[str] = Counter()
         names: list[str] = []
-        while (got < int(ext["n_per_task"][task]) and tries < cfg["max_placements_per_task"]
+        while (got < int(counts[task]) and tries < cfg["max_placements_per_task"]
                and draws < cfg["max_draws_per_task"]):
             draws += 1
             placement, why = _blocking_candidate(rng, run, cfg, tool)
