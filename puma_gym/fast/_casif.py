@@ -170,11 +170,14 @@ def casif_compute(q, qd, q_d, qd_d, dt, ci, st, tau, s_out):
     m_tot = m0 * m1
     if st[0, J.BUILT] == 0.0:
         _build(st, ci, q_d)
-    mu0 = np.empty(MAX_SETS)
-    mu1 = np.empty(MAX_SETS)
-    w = np.empty((6, m_tot))
-    step = np.empty(6)
-    step_phi = np.empty(6)
+    # one scratch allocation (an allocation costs about as much as a joint's memberships):
+    # the two membership rows, the current joint's regressor row, the projection's steps
+    buf = np.empty(2 * MAX_SETS + m_tot + 12)
+    mu0 = buf[:MAX_SETS]
+    mu1 = buf[MAX_SETS:2 * MAX_SETS]
+    w = buf[2 * MAX_SETS:2 * MAX_SETS + m_tot]
+    step = buf[2 * MAX_SETS + m_tot:2 * MAX_SETS + m_tot + 6]
+    step_phi = buf[2 * MAX_SETS + m_tot + 6:]
     leak = st[0, J.LEAK]
     sw_kind = ci[CI.SWITCH]
     for i in range(6):
@@ -185,15 +188,15 @@ def casif_compute(q, qd, q_d, qd_d, dt, ci, st, tau, s_out):
         _memberships(r, ci, 1, qd[i], mu1)
         for a in range(m0):
             for b in range(m1):
-                w[i, a * m1 + b] = mu0[a] * mu1[b]
+                w[a * m1 + b] = mu0[a] * mu1[b]
         fuzzy = 0.0
         if law == LAW_CASIF1:
             for k in range(m_tot):
-                fuzzy += w[i, k] * r[THETA + k]
+                fuzzy += w[k] * r[THETA + k]
             u = fuzzy + (0.5 * r[J.F] + r[J.KS]) * s + r[J.SW] * _switch(sw_kind, s, r[J.PHI])
         else:
             for k in range(m_tot):
-                fuzzy += w[i, k] * (r[THETA + k] + r[THETA + m_tot + k])
+                fuzzy += w[k] * (r[THETA + k] + r[THETA + m_tot + k])
             u = fuzzy + r[J.SW] * _switch(sw_kind, s, r[J.PHI]) + r[J.KS] * s
         tau[i] = u
         # adaptation (explicit Euler), after the torque is formed
@@ -210,7 +213,7 @@ def casif_compute(q, qd, q_d, qd_d, dt, ci, st, tau, s_out):
         if law == LAW_CASIF1:
             st_i = (dt * r[J.ETA]) * s
             for k in range(m_tot):
-                r[THETA + k] += st_i * w[i, k]
+                r[THETA + k] += st_i * w[k]
             r[J.F] += (0.5 * dt) * r[J.RATE2] * (s * s)
             r[J.SW] += (dt * r[J.RATE_SW]) * abs(s)
             step[i] = abs(st_i)
@@ -219,8 +222,8 @@ def casif_compute(q, qd, q_d, qd_d, dt, ci, st, tau, s_out):
             st_i = r[J.ETA] * ds
             sp_i = r[J.RATE2] * ds
             for k in range(m_tot):
-                r[THETA + k] += st_i * w[i, k]
-                r[THETA + m_tot + k] += sp_i * w[i, k]
+                r[THETA + k] += st_i * w[k]
+                r[THETA + m_tot + k] += sp_i * w[k]
             r[J.SW] += (dt * r[J.RATE_SW]) * abs(s)
             step[i] = abs(st_i)
             step_phi[i] = abs(sp_i)
