@@ -238,6 +238,9 @@ class PriorOnly:
             raise ValueError(f"a prior row's gate self_motion_scale must be the interface's "
                              f"{self.env_kwargs['self_motion_scale']}, got {gate.self_motion_scale}")
 
+    def __repr__(self) -> str:
+        return f"PriorOnly(prior_gain={self.gate.prior_gain:g})"
+
     def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         from agents.gate import gate_action
 
@@ -357,7 +360,7 @@ def acceptance(
             say(f"{method}: {sum(r['success'] for r in out['rows'][method][0])}/{len(ref_scen)}")
         if not covered("planned", ref_scen):
             t0 = time.perf_counter()
-            planned = PlannedSelfMotionPolicy()
+            planned = PlannedSelfMotionPolicy(ts.plan_file)  # the set's own proofs
             prows: list[dict[str, Any]] = []
             for s in ref_scen:  # the proof's replay; no proof (moving): zero self-motion
                 kw = {**_self_motion_kwargs(s), "plant": "analytic"}

@@ -189,3 +189,31 @@ def test_acceptance_cli_refuses_a_bad_prior(argv: list[str], needle: str, capsys
 
     assert acceptance.main(argv) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_acceptance_replays_the_proofs_of_the_set_it_is_given(monkeypatch) -> None:
+    """On a verdict draw the planned reference replays that draw's plans (its own plan file),
+    not the shipped set's (the first acceptance run on draw 4 stopped at 'no unique plan')."""
+    from leaderboard import acceptance, planned
+
+    seen: list[object] = []
+
+    class Recorder:
+        def __init__(self, plan_file=None) -> None:  # noqa: ANN001
+            seen.append(plan_file)
+
+    def fake_run(policy, kw, scen):  # noqa: ANN001, ANN202
+        return acceptance._row(scen.name, None, 0.01, 1e-6, 0.5, 8.0)
+
+    monkeypatch.setattr(planned, "PlannedSelfMotionPolicy", Recorder)
+    monkeypatch.setattr(acceptance, "run_single", fake_run)
+    monkeypatch.setattr(acceptance, "run_batched",
+                        lambda pol, kw, scen, options=None: [fake_run(pol, kw, s) for s in scen])
+    from agents.gate import gate_from_dict
+
+    out = acceptance.acceptance(
+        {"prior": [acceptance.PriorOnly(gate_from_dict({"task": "position", **GATE}))]},
+        tiers=["blocking"], verdict_tiers=["blocking"], scenario_file=SHIPPED,
+    )
+    assert seen == [tiers.load_tier_set(SHIPPED).plan_file]
+    assert out["scenario_set_sha256"] == tiers.load_tier_set(SHIPPED).sha256
