@@ -944,7 +944,7 @@ def _stream_key(seed: int, tier: str, draw: int | None) -> list[int]:
 def moving_blocking_tier(
     seed: int, tasks: tuple[str, ...], n: int, log: Any = None,
     runs: dict[str, dict[str, np.ndarray]] | None = None,
-    hold_out: Any = None, draw: int | None = None,
+    hold_out: Any = None, draw: int | None = None, budget_scale: int = 1,
 ) -> tuple[list[TierScenario], dict[str, dict[str, Any]], dict[str, Any]]:
     """The ``moving_blocking`` tier for the tasks of ``GENERATOR["moving_blocking"]["tasks"]``
     among ``tasks``, ``n`` per task: (scenarios, plan records by name, report part).
@@ -960,13 +960,17 @@ def moving_blocking_tier(
     plan passes :func:`planner.verify_plan` in the scenario's env. Its own generator,
     ``np.random.default_rng([seed, 6])`` (6: the tier's index in :data:`TIERS`);
     ``draw`` (a fresh verdict draw, :mod:`leaderboard.verdict_set`) appends itself to that
-    key: ``default_rng([seed, 6, draw])``, a stream independent of the shipped tier's."""
+    key: ``default_rng([seed, 6, draw])``, a stream independent of the shipped tier's, and
+    may scale the draw, planner and env-run caps by ``budget_scale`` (a larger tier)."""
     from leaderboard.held_out import PoolHoldOut
     from puma_gym.task.obstacle import MovingObstacle
     from puma_gym.task.trajectory import thesis_trajectory
 
     own = GENERATOR["moving_blocking"]
     cfg = {**GENERATOR["moving_obstacle"], **own}
+    if budget_scale != 1:
+        for cap in ("max_draws_per_task", "max_plans_per_task", "max_runs_per_task"):
+            cfg[cap] = int(own[cap]) * int(budget_scale)
     if hold_out is None:
         hold_out = PoolHoldOut(Path(__file__).resolve().parents[1] / own["pool_file"])
     rng = np.random.default_rng(_stream_key(seed, "moving_blocking", draw))

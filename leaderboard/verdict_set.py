@@ -76,15 +76,25 @@ def _rel(path: Path) -> str:
 
 def draw_verdict_set(
     draw: int, pool_file: str | Path, source: str | Path = DEFAULT_OUT, log: Any = None,
+    tiers: tuple[str, ...] = VERDICT_TIERS, n_blocking: int = N_BLOCKING,
+    n_moving_blocking: int = N_MOVING_BLOCKING,
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """(the set's document without ``plan_file``/``sha256``, its plan records by name, the
     wall times s) of verdict draw ``draw`` (an integer >= 1, the stream key appended to the
     shipped set's seed and tier index), held out from the training pool ``pool_file``, the
-    kept tiers taken from the verified set ``source``. TierFileError names a bad file."""
+    kept tiers taken from the verified set ``source``. ``tiers``: the verdict tiers drawn (a
+    power extension may draw one alone), ``n_blocking`` / ``n_moving_blocking`` their sizes
+    (1-100; the caps of the draw grow with them). TierFileError names a bad file."""
     from leaderboard.held_out import PoolHoldOut
 
     if isinstance(draw, bool) or not isinstance(draw, int) or draw < 1:
         raise ValueError(f"draw must be an integer >= 1, got {draw!r}")
+    if not tiers or len(set(tiers)) != len(tiers) or any(t not in VERDICT_TIERS for t in tiers):
+        raise ValueError(f"tiers must name verdict tiers of {list(VERDICT_TIERS)}, each once, "
+                         f"got {list(tiers)}")
+    for name, n in (("n_blocking", n_blocking), ("n_moving_blocking", n_moving_blocking)):
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100:
+            raise ValueError(f"{name} must be an integer in [1, 100], got {n!r}")
     src_path = Path(source)
     src = load_tier_set(src_path)
     src_doc = _read_json(src_path, "scenario file")
@@ -102,29 +112,37 @@ def draw_verdict_set(
         if plan is not None:
             plans[plan] = src_plans[plan]
     seconds: dict[str, Any] = {}
-    t0 = time.perf_counter()
-    block, bplans, bpart = blocking_extension(
-        seed, (TASK,), {TASK: 0}, log, hold_out=hold_out, draw=draw,
-        n_per_task={TASK: N_BLOCKING}, max_placements_per_task=MAX_BLOCKING_PLACEMENTS,
-    )
-    seconds["blocking"] = round(time.perf_counter() - t0, 1)
-    t0 = time.perf_counter()
-    moving, mplans, mpart = moving_blocking_tier(
-        seed, (TASK,), N_MOVING_BLOCKING, log, hold_out=hold_out, draw=draw,
-    )
-    seconds["moving_blocking"] = round(time.perf_counter() - t0, 1)
-    for part in (bpart, mpart):
+    block: list[Any] = []
+    moving: list[Any] = []
+    report: dict[str, Any] = {}
+    max_placements = MAX_BLOCKING_PLACEMENTS * -(-n_blocking // N_BLOCKING)
+    if "blocking" in tiers:
+        t0 = time.perf_counter()
+        block, bplans, report["blocking"] = blocking_extension(
+            seed, (TASK,), {TASK: 0}, log, hold_out=hold_out, draw=draw,
+            n_per_task={TASK: n_blocking}, max_placements_per_task=max_placements,
+        )
+        seconds["blocking"] = round(time.perf_counter() - t0, 1)
+        plans.update(bplans)
+    if "moving_blocking" in tiers:
+        t0 = time.perf_counter()
+        moving, mplans, report["moving_blocking"] = moving_blocking_tier(
+            seed, (TASK,), n_moving_blocking, log, hold_out=hold_out, draw=draw,
+            budget_scale=-(-n_moving_blocking // N_MOVING_BLOCKING),
+        )
+        seconds["moving_blocking"] = round(time.perf_counter() - t0, 1)
+        plans.update(mplans)
+    for part in report.values():
         part.pop("seconds", None)
-    plans.update(bplans)
-    plans.update(mplans)
     doc: dict[str, Any] = {
         "format": FORMAT,
         "description": (
-            f"Verdict draw {draw} (leaderboard/verdict_set.py): the {TASK} task's blocking "
-            f"({N_BLOCKING}) and moving_blocking ({N_MOVING_BLOCKING}) tiers drawn afresh, held "
-            f"out from the training pool {_rel(pool)}; the other tiers' {TASK} entries copied "
-            f"from {_rel(src_path)}. For leaderboard.acceptance --scenarios; the leaderboard does "
-            "not read it."
+            f"Verdict draw {draw} (leaderboard/verdict_set.py): the {TASK} task's "
+            + " and ".join(f"{t} ({n_blocking if t == 'blocking' else n_moving_blocking})"
+                           for t in tiers)
+            + f" drawn afresh, held out from the training pool {_rel(pool)}; the other tiers' "
+            f"{TASK} entries copied from {_rel(src_path)}. For leaderboard.acceptance "
+            "--scenarios; the leaderboard does not read it."
         ),
         "generator": {
             "seed": seed,
@@ -134,17 +152,19 @@ def draw_verdict_set(
             "tasks": [TASK],
             "source": {"path": _rel(src_path), "sha256": src.sha256},
             "pool_file": {"path": _rel(pool), "sha256": _pool_sha(pool)},
+            "verdict_tiers": list(tiers),
             "blocking": GENERATOR["blocking"],
-            "n_blocking": N_BLOCKING,
-            "max_blocking_placements": MAX_BLOCKING_PLACEMENTS,
+            "n_blocking": n_blocking if "blocking" in tiers else 0,
+            "max_blocking_placements": max_placements,
             "moving_obstacle": GENERATOR["moving_obstacle"],
             "moving_blocking": GENERATOR["moving_blocking"],
-            "n_moving_blocking": N_MOVING_BLOCKING,
+            "n_moving_blocking": n_moving_blocking if "moving_blocking" in tiers else 0,
+            "moving_blocking_budget_scale": -(-n_moving_blocking // N_MOVING_BLOCKING),
             "planner": src_doc["generator"].get("planner"),
         },
         "tiers": list(TIERS),
         "scenarios": kept + [s.to_dict() for s in block] + [s.to_dict() for s in moving],
-        "report": {"blocking": bpart, "moving_blocking": mpart},
+        "report": report,
     }
     return doc, plans, seconds
 
@@ -183,6 +203,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--source", type=Path, default=DEFAULT_OUT,
                     help="the set whose other tiers are copied (default: the shipped set)")
     ap.add_argument("--out", type=Path, required=True, help="the set file to write")
+    ap.add_argument("--tiers", default=",".join(VERDICT_TIERS),
+                    help=f"the verdict tiers to draw (default: {','.join(VERDICT_TIERS)})")
+    ap.add_argument("--n-blocking", type=int, default=N_BLOCKING)
+    ap.add_argument("--n-moving-blocking", type=int, default=N_MOVING_BLOCKING)
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:
@@ -193,8 +217,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     t0 = time.perf_counter()
     try:
-        doc, plans, seconds = draw_verdict_set(args.draw, args.pool, args.source, log=print)
-        for tier, n in (("blocking", N_BLOCKING), ("moving_blocking", N_MOVING_BLOCKING)):
+        chosen = tuple(t for t in args.tiers.split(",") if t)
+        doc, plans, seconds = draw_verdict_set(
+            args.draw, args.pool, args.source, log=print, tiers=chosen,
+            n_blocking=args.n_blocking, n_moving_blocking=args.n_moving_blocking,
+        )
+        for tier, n in (("blocking", args.n_blocking), ("moving_blocking", args.n_moving_blocking)):
+            if tier not in chosen:
+                continue
             got = sum(1 for e in doc["scenarios"] if e["tier"] == tier)
             if got < n:
                 print(f"error: draw {args.draw}: only {got} of {n} {tier} scenarios within the "
