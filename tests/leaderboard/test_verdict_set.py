@@ -217,3 +217,52 @@ def test_acceptance_replays_the_proofs_of_the_set_it_is_given(monkeypatch) -> No
     )
     assert seen == [tiers.load_tier_set(SHIPPED).plan_file]
     assert out["scenario_set_sha256"] == tiers.load_tier_set(SHIPPED).sha256
+
+
+DRAW5 = ROOT / "leaderboard" / "verdict" / "verdict_v5_moving.json"
+
+
+def test_the_moving_power_extension_is_a_new_held_out_draw_of_one_tier() -> None:
+    """Draw 5 (agents_results 0.10): 30 moving_blocking scenarios only, from its own stream,
+    held out from the v3 pool, none starting where a draw-4 or shipped one starts, the kept
+    tiers the shipped set's; one collides without avoidance and its plan clears it."""
+    ts = tiers.load_tier_set(DRAW5)
+    doc = json.loads(DRAW5.read_text())
+    assert doc["generator"]["draw"] == 5 and doc["generator"]["verdict_tiers"] == ["moving_blocking"]
+    moving = [s for s in ts.scenarios if s.tier == "moving_blocking"]
+    assert len(moving) == 30 and not [s for s in ts.scenarios if s.tier == "blocking"]
+    pool = PoolHoldOut(POOL_V3)
+    seen = [s.obstacle_centre for s in tiers.load_tier_set(SHIPPED).scenarios
+            if s.tier in verdict_set.VERDICT_TIERS]
+    seen += [s.obstacle_centre for s in tiers.load_tier_set().scenarios
+             if s.tier in verdict_set.VERDICT_TIERS]
+    old = np.array(seen, dtype=float)
+    for s in moving:
+        assert pool.problem(s.task, s.obstacle_centre, s.obstacle_path) is None, s.name
+        assert float(np.linalg.norm(old - np.asarray(s.obstacle_centre), axis=1).min()) > MIN_DISTANCE_TO_EVAL
+    src_doc = json.loads(tiers.DEFAULT_OUT.read_text())
+    kept = [e for e in src_doc["scenarios"]
+            if e["task"] == "position" and e["tier"] in verdict_set.KEPT_TIERS]
+    assert [e for e in doc["scenarios"] if e["tier"] in verdict_set.KEPT_TIERS] == kept
+    _collides_and_replays(moving[0], ts.plan_file)
+
+
+@pytest.mark.slow
+def test_every_scenario_of_the_moving_power_extension_collides_and_its_plan_clears_it() -> None:
+    ts = tiers.load_tier_set(DRAW5)
+    for s in ts.scenarios:
+        if s.tier == "moving_blocking":
+            _collides_and_replays(s, ts.plan_file)
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    ({"tiers": ()}, "tiers must name verdict tiers"),
+    ({"tiers": ("near",)}, "tiers must name verdict tiers"),
+    ({"tiers": ("blocking", "blocking")}, "tiers must name verdict tiers"),
+    ({"n_blocking": 0}, "n_blocking must be an integer in \\[1, 100\\]"),
+    ({"n_moving_blocking": 101}, "n_moving_blocking must be an integer in \\[1, 100\\]"),
+    ({"n_moving_blocking": 3.0}, "n_moving_blocking must be an integer"),
+])
+def test_a_bad_tier_choice_or_size_is_refused_naming_it(kwargs: dict, needle: str) -> None:
+    with pytest.raises(ValueError, match=needle):
+        verdict_set.draw_verdict_set(5, POOL_V3, **kwargs)
