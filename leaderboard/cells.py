@@ -382,9 +382,17 @@ class Scenario:
         return cls(**dict(data))
 
     def fingerprint(self) -> str:
-        """8 hex digits of the SHA-256 of the scenario's content (part of :attr:`Cell.key`)."""
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()[:8]
+        """8 hex digits of the SHA-256 of the scenario's content (part of :attr:`Cell.key`).
+
+        Memoised on the instance (a cell's key is asked for ~10 times per run and the
+        scenario's documents are serialised each time: 7 s of a 4,770-cell run); the
+        scenario is frozen and its documents are only ever copied, never edited in place."""
+        memo = self.__dict__.get("_fingerprint")
+        if memo is None:
+            text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+            memo = hashlib.sha256(text.encode()).hexdigest()[:8]
+            object.__setattr__(self, "_fingerprint", memo)
+        return str(memo)
 
 
 OWN_HORIZON = 2**31 - 1

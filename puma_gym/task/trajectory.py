@@ -69,7 +69,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any, Final
@@ -1043,6 +1043,18 @@ class ReachabilityReport:
     static_torque_ratio: float
 
 
+@lru_cache(maxsize=64)
+def _joint_path_on_grid(traj: Trajectory, l6: float, branch: str, n: int) -> JointPath:
+    """:func:`joint_path` on the grid ``linspace(0, duration, n + 1)`` (s), cached, arrays
+    read-only. :func:`check_reachable` asks for the same path once per payload and per caller
+    (the tier loader, the leaderboard's cell plan, every env built on a random tool path:
+    about 0.25 s each); the path does not depend on the payload."""
+    path = joint_path(traj, l6, branch, np.linspace(0.0, traj.duration, n + 1))
+    for arr in (path.t, path.q, path.qd, path.qdd):
+        arr.setflags(write=False)
+    return path
+
+
 def check_reachable(
     traj: Trajectory,
     tool_length: float = DEFAULT_TOOL_LENGTH,
@@ -1093,7 +1105,7 @@ def check_reachable(
     best_err: tuple[float, str] | None = None
     for cand in candidates:
         try:
-            path = joint_path(traj, l6, cand, ts)
+            path = _joint_path_on_grid(traj, l6, cand, n)
         except ValueError as exc:
             best_err = _keep_latest(best_err, _time_of(str(exc)), str(exc))
             continue

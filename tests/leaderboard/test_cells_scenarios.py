@@ -129,3 +129,17 @@ def test_select_scenarios() -> None:
     ]
     with pytest.raises(ValueError, match="unknown scenario 'thesys'.*did you mean thesis"):
         sc.select_scenarios(ss, "thesys")
+
+
+def test_the_memoised_fingerprint_is_the_content_hash() -> None:
+    """Scenario.fingerprint is memoised on the instance: it equals the hash a fresh copy
+    computes, and a changed scenario (dataclasses.replace) gets its own."""
+    import dataclasses
+
+    from leaderboard.scenarios import load_scenarios
+
+    s = load_scenarios().scenarios[0]
+    first = s.fingerprint()
+    assert s.fingerprint() == first
+    assert dataclasses.replace(s).fingerprint() == first
+    assert dataclasses.replace(s, mismatch=(s.mismatch or 0.0) + 0.01).fingerprint() != first
