@@ -350,6 +350,37 @@ def _tier_iqm(x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _tier_iqm_resamples(*xs: np.ndarray) -> np.ndarray:
+    """:func:`_tier_iqm_of_strata` on every resample at once (``xs``: ``(reps, n_s, 1, C)``
+    per stratum, tier_bootstrap's ``vectorized``): the same numbers, resample by resample
+    (rows with a NaN take the scalar :func:`iqm`)."""
+    x = np.concatenate(xs, axis=1)
+    reps = x.shape[0]
+    flat = x.reshape(reps, x.shape[1] * x.shape[2], -1)
+    n = flat.shape[1]
+    out = np.empty((reps, flat.shape[2]))
+    succ = flat[:, :, 0]
+    any_finite = np.isfinite(succ).any(axis=1)
+    out[:, 0] = np.nan
+    if any_finite.any():
+        out[any_finite, 0] = np.nanmean(succ[any_finite], axis=1)
+    k = int(0.25 * n)
+    for c in range(1, flat.shape[2]):
+        col = flat[:, :, c]
+        nan_rows = np.isnan(col).any(axis=1)
+        out[:, c] = np.sort(col, axis=1)[:, k : n - k].mean(axis=1)
+        for r in np.flatnonzero(nan_rows).tolist():
+            out[r, c] = iqm(col[r])
+    return out
+
+
+def _mean_resamples(*xs: np.ndarray) -> np.ndarray:
+    """The mean of the concatenated strata of every resample (``(reps, n_s, ...)`` each):
+    :func:`_mean_of` and the P(improvement) statistic, resample by resample."""
+    x = np.concatenate(xs, axis=1)
+    return x.reshape(x.shape[0], -1).mean(axis=1)[:, None]
+
+
 def _scenario_table(g: pd.DataFrame) -> pd.DataFrame:
     """Per scenario of one agent: tier, and the seed means of the tier channels."""
     return (
@@ -422,7 +453,8 @@ def _agent_ranking(
 
     task, agent, g, base_rows, is_base, reps, seed = job
     sc = _scenario_table(g)
-    pt, ci = tier_bootstrap(_strata(sc, TIER_CHANNELS), _tier_iqm_of_strata, reps=reps, seed=seed)
+    pt, ci = tier_bootstrap(_strata(sc, TIER_CHANNELS), _tier_iqm_of_strata, reps=reps, seed=seed,
+                            vectorized=_tier_iqm_resamples)
     rec: dict[str, object] = {
         "agent": agent,
         "kind": g["kind"].iloc[0] if "kind" in g else "",
@@ -442,7 +474,7 @@ def _agent_ranking(
     tier_records: list[dict[str, object]] = []
     for tier, tsc in sc.groupby("tier", sort=False):
         tp, tci = tier_bootstrap([tsc[["success"]].to_numpy(dtype=float)], _mean_of,
-                                 reps=reps, seed=seed)
+                                 reps=reps, seed=seed, vectorized=_mean_resamples)
         tier_records.append({"agent": agent, "tier": str(tier),
                              "n_scenarios": int(len(tsc)), "success": float(tp[0]),
                              "lo": float(tci[0, 0]), "hi": float(tci[1, 0])})
@@ -478,5 +510,5 @@ def _improvement(
     frame = pd.DataFrame(per, columns=["tier", "p"])
     strata = [t[["p"]].to_numpy(dtype=float) for _, t in frame.groupby("tier", sort=True)]
     pt, ci = boot(strata, lambda *xs: np.array([np.mean(np.concatenate(xs, axis=0))]),  # type: ignore[operator]
-                  reps=reps, seed=seed)
+                  reps=reps, seed=seed, vectorized=_mean_resamples)
     return {"poi": float(pt[0]), "poi_lo": float(ci[0, 0]), "poi_hi": float(ci[1, 0])}

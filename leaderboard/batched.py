@@ -6,7 +6,8 @@ machine). The batched env (:class:`puma_gym.envs.batched.BatchedPuma560AvoidEnv`
 plant) steps N episodes in one numba call; this module runs a group of cells of the same
 agent and env configuration in it, one env per cell, and returns one
 :class:`~leaderboard.cells.CellResult` per cell, with the metrics of the same
-:class:`~puma_gym.metrics.EpisodeRecorder` fed with each env's info.
+:class:`~puma_gym.metrics.EpisodeRecorder` numbers, recorded for all envs at once
+(:class:`~puma_gym.metrics.BatchEpisodeRecorder`).
 
 How each kind of agent runs in the batch:
 
@@ -201,19 +202,10 @@ def _make_env(n: int, kw: dict[str, Any]) -> Any:
     return BatchedPuma560AvoidEnv(n, config=cfg, full_info=True)
 
 
-def _env_info(info: dict[str, Any], i: int) -> dict[str, Any]:
-    """Env ``i``'s info of a vector info dict (gymnasium's ``_key`` masks dropped)."""
-    return {
-        k: v[i]
-        for k, v in info.items()
-        if not k.startswith("_") and isinstance(v, np.ndarray) and v.ndim >= 1
-    }
-
-
 def run_batch(cells: Sequence[Cell]) -> list[CellResult]:
     """Evaluate ``cells`` (all with the same :func:`batch_key`) in one batched env."""
     from leaderboard.registry import ZeroSelfMotionPolicy, load_policy
-    from puma_gym.metrics import EpisodeRecorder
+    from puma_gym.metrics import BatchEpisodeRecorder
 
     cells = list(cells)
     if not cells:
@@ -242,8 +234,9 @@ def run_batch(cells: Sequence[Cell]) -> list[CellResult]:
         else:
             policies = [load_policy(spec, seed=c.seed) for c in cells]
         seeds = [int(c.seed) for c in cells]
-        recorders = [EpisodeRecorder(task=env.task) for _ in cells]
+        recorder = BatchEpisodeRecorder(n, task=env.task)
         obs = np.zeros(env.observation_space.shape)
+        reset_infos = []
         for i, cell in enumerate(cells):
             _, options = _batch_kwargs(cell)
             if i > 0:
@@ -254,7 +247,8 @@ def run_batch(cells: Sequence[Cell]) -> list[CellResult]:
             obs[i] = o[i]
             if i == 0:
                 obs[:] = o
-            recorders[i].add(_env_info(info, i))
+            reset_infos.append(info)
+        recorder.add_per_env(reset_infos)  # env i's t = 0 sample: row i of its own reset
         for p, seed in zip(policies, seeds, strict=False):
             if hasattr(p, "reset"):
                 p.reset(seed=seed)
@@ -274,18 +268,17 @@ def run_batch(cells: Sequence[Cell]) -> list[CellResult]:
             start = np.zeros((1,), dtype=bool)
             actions[done] = 0.0
             obs, _, terminated, truncated, info = env.step(actions)
-            for i in np.flatnonzero(~done).tolist():
-                recorders[i].add(_env_info(info, i))
-                steps[i] += 1
+            recorder.add(info, active=~done)
+            steps[~done] += 1
             done |= np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
         wall = time.perf_counter() - t0
         out = []
         for i in range(n):
-            row: dict[str, Any] = recorders[i].summary()
+            row: dict[str, Any] = recorder.summary(i)
             row["episode_wall_s"] = wall / n
             row["env_steps"] = int(steps[i])
             row["batched"] = n
-            out.append(CellResult(row=row, traces=recorders[i].traces(), error=None))
+            out.append(CellResult(row=row, traces=recorder.traces(i), error=None))
         return out
     finally:
         env.close()

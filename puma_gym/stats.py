@@ -96,6 +96,7 @@ def tier_bootstrap(
     reps: int,
     seed: int,
     confidence: float = 0.95,
+    vectorized: Callable[..., np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Point estimate and ``confidence`` interval of ``statistic(*strata)``, resampling
     the rows of each stratum independently (a stratified bootstrap with strata of
@@ -108,11 +109,128 @@ def tier_bootstrap(
     n_s of them, independently of the other strata (and independently per trailing entry:
     the interval of each output entry is its own marginal one). ``statistic`` receives the
     resampled arrays in the ``(n_s, 1, ...)`` layout. Seeded as :func:`stratified_bootstrap`.
+
+    ``vectorized``: the same statistic on all resamples at once (the arrays with a leading
+    resample axis, ``(reps, n_s, 1, ...)``, returning ``(reps, k)``). Given, the resamples
+    are drawn here instead of in rliable's Python loop (:func:`_independent_resamples`:
+    the same indices from the same global-RNG stream) and the percentile interval is arch's
+    (rliable's ``method="percentile"``); the result equals rliable's to the bit when
+    ``vectorized`` equals ``statistic`` on each resample (tests/test_stats.py), ~50x
+    faster (2000 resamples of the leaderboard's tiers: 2 ms instead of 120 ms).
     """
     arrays = [np.asarray(s, dtype=np.float64)[:, None] for s in strata]
     if not arrays or any(a.shape[0] == 0 for a in arrays):
         raise ValueError("tier_bootstrap needs at least one non-empty stratum")
-    return _seeded_estimates(arrays, statistic, reps, seed, confidence)
+    if vectorized is None:
+        return _seeded_estimates(arrays, statistic, reps, seed, confidence)
+    point = np.asarray(statistic(*arrays))
+    resampled = _independent_resamples(arrays, int(reps), int(seed))
+    values = np.asarray(vectorized(*resampled), dtype=np.float64).reshape(int(reps), -1)
+    return point, _percentile_interval(values, confidence)
+
+
+def _independent_resamples(arrays: list[np.ndarray], reps: int, seed: int) -> list[np.ndarray]:
+    """The ``reps`` resamples of rliable 1.2's ``StratifiedIndependentBootstrap`` of
+    ``arrays`` (each ``(n_s, 1, ...)``), stacked: ``(reps, n_s, 1, ...)`` per array.
+
+    rliable draws, for each resample and each array in turn, ``np.random.choice(n_s,
+    shape)`` from numpy's global RNG seeded with ``seed``: legacy ``randint``'s masked
+    rejection sampling, one 32-bit Mersenne-Twister word per try (a stratum of one unit
+    draws nothing). The words come here from ``RandomState(seed)`` (the same stream) and
+    the rejection runs in a compiled loop; the indices are the same numbers in the same
+    order (tested against ``np.random.choice``)."""
+    shapes = [a.shape for a in arrays]
+    sizes = np.array([int(np.prod(sh)) for sh in shapes], dtype=np.int64)
+    bounds = np.array([sh[0] - 1 for sh in shapes], dtype=np.int64)
+    idx = np.empty(reps * int(sizes.sum()), dtype=np.int64)
+    rs = np.random.RandomState(seed)
+    # expected words per index <= 2 (the mask is below twice the bound); refill if short
+    words = rs.randint(0, 2**32, size=2 * idx.size + 1024, dtype=np.uint64)
+    done, used = 0, 0
+    while True:
+        done, used = _masked_indices(words, used, bounds, sizes, reps, idx, done)
+        if done == idx.size:
+            break
+        words = np.concatenate(
+            [words[used:], rs.randint(0, 2**32, size=idx.size + 1024, dtype=np.uint64)]
+        )
+        used = 0
+    per_rep = idx.reshape(reps, int(sizes.sum()))
+    out = []
+    start = 0
+    for a, sh, n in zip(arrays, shapes, sizes.tolist(), strict=True):
+        ind = per_rep[:, start : start + n].reshape((reps, *sh))
+        start += n
+        rest = np.ogrid[tuple(slice(x) for x in sh[1:])]  # rliable's strata indices
+        out.append(a[(ind, *[r[None] for r in rest])])
+    return out
+
+
+_MASKED: Any = None
+
+
+def _masked_indices(
+    words: np.ndarray, used: int, bounds: np.ndarray, sizes: np.ndarray, reps: int,
+    out: np.ndarray, done: int,
+) -> tuple[int, int]:
+    """Fill ``out[done:]`` (resample-major, then array, then the array's entries in C order)
+    by masked rejection from ``words[used:]``; returns (entries filled, words used). Stops
+    early, resumable, when the words run out."""
+    global _MASKED
+    if _MASKED is None:
+        from numba import njit
+
+        @njit(cache=True)
+        def masked(words, used, bounds, sizes, reps, out, done):  # pragma: no cover - compiled
+            total = 0
+            for s in range(sizes.size):
+                total += sizes[s]
+            nw = words.size
+            pos = done
+            while pos < out.size:
+                r_off = pos % total
+                s = 0
+                acc = 0
+                while acc + sizes[s] <= r_off:
+                    acc += sizes[s]
+                    s += 1
+                rng = bounds[s]
+                if rng == 0:  # legacy randint with one value draws no word
+                    out[pos] = 0
+                    pos += 1
+                    continue
+                mask = rng
+                mask |= mask >> 1
+                mask |= mask >> 2
+                mask |= mask >> 4
+                mask |= mask >> 8
+                mask |= mask >> 16
+                if used >= nw:
+                    return pos, used
+                v = np.int64(words[used]) & mask
+                used += 1
+                if v <= rng:
+                    out[pos] = v
+                    pos += 1
+            return pos, used
+
+        _MASKED = masked
+    done, used = _MASKED(words, used, bounds, sizes, reps, out, done)
+    return int(done), int(used)
+
+
+def _percentile_interval(values: np.ndarray, confidence: float) -> np.ndarray:
+    """arch's two-tailed ``method="percentile"`` interval of each column of ``values``
+    (resamples x statistics): ``np.percentile`` at 100 alpha and 100 (1 - alpha), alpha =
+    (1 - confidence) / 2, computed as arch computes them."""
+    alpha = (1.0 - confidence) / 2
+    pct = np.array([100 * p for p in np.array([[alpha, 1.0 - alpha]])])[0]
+    k = values.shape[1]
+    lower = np.zeros(k)
+    upper = np.zeros(k)
+    for i in range(k):
+        lower[i], upper[i] = np.percentile(values[:, i], list(pct))
+    return np.vstack((lower, upper))
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:

@@ -189,3 +189,33 @@ def test_task_rankings_are_the_same_in_worker_processes() -> None:
 
 def test_rows_without_tier_are_not_ranked_per_task() -> None:
     assert ag.task_rankings(pd.DataFrame([_row(task="thesis")])) == {}
+
+
+@pytest.mark.parametrize("with_nan", [False, True])
+def test_ranking_statistics_vectorized_equal_the_scalar_ones(with_nan: bool) -> None:
+    """The vectorised tier statistics (the ranking's fast bootstrap) are the scalar ones on
+    every resample, to the bit: success mean (NaN-aware), IQMs with NaN rows, the means."""
+    from leaderboard.aggregate import (
+        _mean_of,
+        _mean_resamples,
+        _tier_iqm_of_strata,
+        _tier_iqm_resamples,
+    )
+    from puma_gym.stats import _independent_resamples
+
+    rng = np.random.default_rng(9)
+    strata = []
+    for n in (1, 6, 20, 30):
+        a = rng.normal(size=(n, 1, 4))
+        a[:, 0, 0] = rng.integers(0, 2, size=n)
+        if with_nan:
+            a[rng.random(a.shape) < 0.15] = np.nan
+        strata.append(a)
+    res = _independent_resamples(strata, 50, 4)
+    vec = _tier_iqm_resamples(*res)
+    one = _mean_resamples(*[r[..., :1] for r in res])
+    for r in range(50):
+        want = _tier_iqm_of_strata(*[x[r] for x in res])
+        assert np.array_equal(vec[r], want, equal_nan=True)
+        cat = np.concatenate([x[r][..., :1] for x in res], axis=0)
+        assert np.array_equal(one[r], _mean_of(cat), equal_nan=True)
