@@ -435,10 +435,12 @@ def _plan_cells(
     in_plan: set[str] = set()
     skipped: dict[str, str] = {}
     tier_doc: dict[str, Any] | None = None
+    tier_set: Any = None
     for part in PLANS[args.plan]:
         plant = part.plant or args.plant
         if part.tiers is not None:
-            tier_set = _tier_set()
+            if tier_set is None:  # verified once (5 s), shared by the parts
+                tier_set = _tier_set()
             tier_doc = {"path": tier_set.path, "sha256": tier_set.sha256}
             scenarios = _tier_scenarios(part, plant, tier_set, skipped)
         else:

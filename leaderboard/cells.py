@@ -28,6 +28,7 @@ import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
+from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
@@ -187,10 +188,18 @@ def env_ready(kwargs: Mapping[str, Any]) -> dict[str, Any]:
     out = dict(kwargs)
     traj = out.get("trajectory")
     if isinstance(traj, Mapping):
-        from puma_gym.task.trajectory import trajectory_from_dict
-
-        out["trajectory"] = trajectory_from_dict(traj)
+        out["trajectory"] = _trajectory_of(json.dumps(traj, sort_keys=True))
     return out
+
+
+@lru_cache(maxsize=64)
+def _trajectory_of(doc_json: str) -> Any:
+    """The Trajectory of a document (one build per distinct path: a Trajectory is frozen,
+    so the envs of one path can share it; a build costs ~20 ms, and the plan's checks and
+    each batch build the envs of one path many times)."""
+    from puma_gym.task.trajectory import trajectory_from_dict
+
+    return trajectory_from_dict(json.loads(doc_json))
 
 
 def _check_trajectory(where: str, raw: Any) -> dict[str, Any]:

@@ -43,6 +43,7 @@ import sys
 import threading
 import time
 import traceback
+from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -308,6 +309,22 @@ def row_checksum(row: dict[str, str], traces_sha256: str | None) -> str:
     return sha256(doc.encode("utf-8")).hexdigest()
 
 
+_FIXED_LEAD = [*IDENTITY_COLUMNS, *METRIC_COLUMNS]
+_FIXED_TAIL = [*META_COLUMNS, CHECKSUM_COLUMN]
+_FIXED_COLUMNS = frozenset(_FIXED_LEAD) | frozenset(_FIXED_TAIL)
+
+
+def _csv_line(cols: list[str], row: dict[str, str]) -> str:
+    """One CSV line of ``row`` in ``cols`` (as ``csv.DictWriter`` writes it: "" for a
+    missing column; a column not in ``cols`` raises ValueError)."""
+    wrong = [k for k in row if k not in cols and k not in _FIXED_COLUMNS]
+    if wrong:
+        raise ValueError(f"dict contains fields not in fieldnames: {wrong}")
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow([row.get(c, "") for c in cols])
+    return buf.getvalue()
+
+
 def _csv_text(rows: list[dict[str, str]]) -> str:
     cols = _columns(rows)
     buf = io.StringIO()
@@ -528,10 +545,25 @@ class _Store:
         self.order = order
         self.rows: dict[str, dict[str, str]] = {}
         self.previous_order: dict[str, int] = {}
+        # the CSV is rewritten whole after every unit (atomic, so an interrupted run keeps a
+        # readable file): its column set and each row's rendered line are kept between
+        # writes, so a write costs O(rows) joins instead of O(rows x columns) formatting
+        self._extra: Counter[str] = Counter()
+        self._lines: dict[str, tuple[dict[str, str], str]] = {}
+        self._lines_cols: list[str] = []
+
+    def _put(self, key: str, row: dict[str, str] | None) -> None:
+        """Set (or, with None, remove) the row of ``key``, keeping the column count."""
+        old = self.rows.pop(key, None)
+        if old is not None:
+            self._extra.subtract(k for k in old if k not in _FIXED_COLUMNS)
+        if row is not None:
+            self.rows[key] = row
+            self._extra.update(k for k in row if k not in _FIXED_COLUMNS)
 
     def load(self, rows: list[dict[str, str]]) -> None:
         for i, r in enumerate(rows):
-            self.rows[r["key"]] = r
+            self._put(r["key"], r)
             self.previous_order[r["key"]] = i
 
     def _sorted(self) -> list[dict[str, str]]:
@@ -586,22 +618,34 @@ class _Store:
                     undo.append((key, before, None))
                 canon = _canonical(row)
                 canon[CHECKSUM_COLUMN] = row_checksum(canon, trace_sha)
-                self.rows[key] = canon
+                self._put(key, canon)
                 out.append(canon)
             self.write_csv()
         except BaseException:
             for key, before, trace_path in reversed(undo):
-                if before is None:
-                    self.rows.pop(key, None)
-                else:
-                    self.rows[key] = before
+                self._put(key, before)
                 if trace_path is not None and (before is None or not before.get("traces")):
                     _unlink_quietly(trace_path)
             raise
         return out
 
     def write_csv(self) -> None:
-        atomic_write_text(self.csv, _csv_text(self._sorted()))
+        atomic_write_text(self.csv, self._csv_text())
+
+    def _csv_text(self) -> str:
+        """:func:`_csv_text` of the sorted rows (the same text), from the kept lines."""
+        cols = _FIXED_LEAD + sorted(k for k, n in self._extra.items() if n > 0) + _FIXED_TAIL
+        if cols != self._lines_cols:
+            self._lines.clear()
+            self._lines_cols = cols
+        parts = [_csv_line(cols, {c: c for c in cols})]
+        for r in self._sorted():
+            kept = self._lines.get(r["key"])
+            if kept is None or kept[0] is not r:
+                kept = (r, _csv_line(cols, r))
+                self._lines[r["key"]] = kept
+            parts.append(kept[1])
+        return "".join(parts)
 
     def all_rows(self) -> list[dict[str, str]]:
         return self._sorted()
@@ -1024,20 +1068,44 @@ def start_parent_watchdog(parent_pid: int, interval_s: float = WATCHDOG_INTERVAL
     threading.Thread(target=watch, name="puma-gym-parent-watchdog", daemon=True).start()
 
 
-def _worker_init(parent_pid: int) -> None:
+def _worker_init(parent_pid: int, threads: int = 0) -> None:
     """Pool-worker initializer: the worker dies with the leaderboard process (issue 18 R7:
     a ``kill -9`` of the leaderboard left its ~270 MB workers, and through them the
     multiprocessing resource tracker, running). ``PR_SET_PDEATHSIG`` kills it at once on
-    Linux; the watchdog thread covers other systems and the moment before ``prctl``."""
+    Linux; the watchdog thread covers other systems and the moment before ``prctl``.
+
+    ``threads`` (> 0): the worker's share of the cores for numba's ``prange`` (the batched
+    env's kernel) and torch. Two workers on two cores each running two kernel threads made
+    the batched kernel 15 % slower than one thread each (measured, session 11)."""
     set_parent_death_signal()
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
         os._exit(70)
     start_parent_watchdog(parent_pid)
+    if threads > 0:
+        os.environ["OMP_NUM_THREADS"] = str(threads)  # torch, if it is imported later
+        try:
+            import numba
+
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        except ImportError:  # pragma: no cover - numba is a core dependency
+            pass
+        if "torch" in sys.modules:
+            sys.modules["torch"].set_num_threads(threads)
+
+
+def worker_threads(workers: int) -> int:
+    """Threads per worker so that ``workers`` processes share this machine's cores (>= 1)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return max(1, cores // max(1, int(workers)))
 
 
 def _pool(ctx: Any, workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+        max_workers=workers, mp_context=ctx, initializer=_worker_init,
+        initargs=(os.getpid(), worker_threads(workers)),
     )
 
 

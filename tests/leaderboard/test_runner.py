@@ -262,3 +262,29 @@ def test_resume_with_a_missing_trace_file_names_the_row(
         run_cells(
             cells, RunConfig(out_dir=tmp_path, jobs=1, progress=False, resume=True, traces="all")
         )
+
+
+def test_store_csv_text_is_the_reference_text(tmp_path: Path) -> None:
+    """The store's kept lines give the text of ``_csv_text`` of its sorted rows, through
+    adds, replacements, a row with a column no other row has, and its removal."""
+    from leaderboard import runner
+
+    base = {"agent": "a", "scenario": "s", "seed": "0", "status": "ok", "row_sha256": "x"}
+    rows = [{**base, "key": f"k{i}", "max_e_x_mm": str(i / 7)} for i in range(6)]
+    st = runner._Store(tmp_path, {r["key"]: 5 - i for i, r in enumerate(rows)})
+
+    def same() -> bool:
+        return st._csv_text() == runner._csv_text(st._sorted())
+
+    st.load(rows[:2])
+    assert same()
+    for r in rows[2:]:
+        st._put(r["key"], r)
+        assert same()
+    odd = {**rows[3], "extra_col": "1,2"}  # a quoted value in a column of its own
+    st._put(odd["key"], odd)
+    assert same() and "extra_col" in st._csv_text().splitlines()[0]
+    st._put(odd["key"], rows[3])
+    assert same() and "extra_col" not in st._csv_text().splitlines()[0]
+    st._put("k0", None)
+    assert same()
