@@ -602,8 +602,7 @@ def report(
     agg_sm = aggregate(sm, reps=reps) if not sm.empty else None
     if agg_sm is not None:
         atomic_write_text(out_dir / "summary_self_motion.csv", agg_sm.to_csv(index=False))
-    if timings.get("cells_s") is not None:
-        prov["timings_s"] = {k: round(v, 1) for k, v in timings.items()}
+    t_clips = time.perf_counter()
     if clips:  # before the page, which shows results/clips/ (leaderboard.clips)
         from leaderboard.clips import best_ranked_learned, render_clips
 
@@ -619,10 +618,16 @@ def report(
                          learned_source="best-ranked learned agent of the position task")
         else:
             render_clips(out_dir, agg)
+    if clips:
+        timings["clips_s"] = time.perf_counter() - t_clips
+    if timings.get("cells_s") is not None:  # the page shows them (the page's own time: the CLI)
+        prov["timings_s"] = {k: round(v, 1) for k, v in timings.items()}
+    t_page = time.perf_counter()
     rep = build_report(
         df, agg, prov, out_dir, with_figures=with_figures, agg_self_motion=agg_sm, tiers=tiers
     )
     written = write_report(rep, out_dir, publish_to=PUBLISHED if publish else None)
+    timings["page_s"] = time.perf_counter() - t_page
     return agg, written, tiers, df
 
 

@@ -729,11 +729,26 @@ def build_report(
             text=f"Machine: {machine.get('platform', '?')}, {machine.get('cpu_count', '?')} CPUs, "
             f"Python {machine.get('python', '?')}. Libraries: {libs}. Run wall time "
             f"{_num(provenance.get('wall_s')):.1f} s with {provenance.get('executor', '?')} x "
-            f"{provenance.get('jobs', '?')}. Full details: `leaderboard.json`. {REGENERATE}",
+            f"{provenance.get('jobs', '?')}.{_parts_text(provenance)} Full details: "
+            f"`leaderboard.json`. {REGENERATE}",
         )
     )
     header = " ".join(_header_lines(provenance, len(df)))
     return Report(sections=sections, figures=figures, header=header)
+
+
+def _parts_text(provenance: dict[str, Any]) -> str:
+    """" Time of the parts: plan 9.9 s, ..." from the provenance's ``timings_s`` ("" if
+    absent): how long each part of ``python -m leaderboard`` took before the page."""
+    parts = provenance.get("timings_s") or {}
+    if not isinstance(parts, dict) or not parts:
+        return ""
+    names = {"plan_s": "plan and checks", "cells_s": "cells", "aggregate_s": "rankings and "
+             "bootstraps", "clips_s": "clips"}
+    text = ", ".join(
+        f"{names.get(k, k)} {_num(v):.1f} s" for k, v in parts.items() if k in names
+    )
+    return f" Time of the parts: {text} (then the figures and this page)." if text else ""
 
 
 # ----------------------------------------------------------------------------- render
