@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from puma_gym.fast._kin import OK, jjt_chol, null_project
+from puma_gym.fast._kin import OK, jjt_chol, null_project_w
 from puma_gym.task.obstacle import _A2, _A3, _D2, _D3, _D4
 
 A2 = float(_A2)
@@ -137,10 +137,20 @@ def forces_torque(q, ap, tau):
             tau[j] += w0 * f0 + w1 * f1 + w2 * f2
 
 
+VELOCITY_WS = 72 + 17
+"""Scratch floats :func:`velocity_w` needs (its own, then null_project_w's)."""
+
+
 @njit(cache=True)
 def velocity(q, J, m, ap, qs):
     """RepulsiveVelocity.velocity (method 3) into qs (6,); status (J J^T singular)."""
-    ws = np.empty(72)  # one allocation for the temporaries (views below)
+    return velocity_w(q, J, m, ap, qs, np.empty(VELOCITY_WS))
+
+
+@njit(cache=True)
+def velocity_w(q, J, m, ap, qs, scratch):
+    """:func:`velocity` with its temporaries in ``scratch`` (>= VELOCITY_WS floats)."""
+    ws = scratch[0:72]  # the temporaries (views below)
     o = ws[0:12].reshape((4, 3))
     z = ws[12:21].reshape((3, 3))
     arm_geometry(q, o, z)
@@ -203,7 +213,7 @@ def velocity(q, J, m, ap, qs):
     zz = ws[66:72]
     for j in range(6):
         zz[j] = -grad[j]
-    null_project(J, L, m, zz, qs)
+    null_project_w(J, L, m, zz, qs, scratch[72:])
     xi = ap[9]
     sp = 0.0
     for j in range(6):

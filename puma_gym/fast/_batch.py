@@ -2,7 +2,7 @@
 
 Per env and inner step, the same sequence as ``Puma560AvoidEnv.step``: the command (torque
 mode: ``a * torque_limits``; self-motion mode: the fused control stack
-:func:`puma_gym.fast._stack.stack_step_packed` with the action as extra self-motion),
+:func:`puma_gym.fast._stack.stack_step_packed_w` with the action as extra self-motion),
 clipping, the plant step (analytic: :func:`rk4`, the closed-form model of
 :func:`puma_gym.fast._ctrl.mass_and_bias` solved by :func:`~puma_gym.fast._ctrl.mass_solve`;
 MuJoCo: :func:`puma_gym.fast._mujoco.mujoco_step`, ``mj_step`` on the env's own mjData),
@@ -28,7 +28,11 @@ Buffers (all named by a :class:`~puma_gym.fast.layout.Layout`; env i is row i):
 * MuJoCo plant: ``mj`` (N, ``_mujoco.MJ_LAYOUT``) int64 addresses of each env's mjData
   buffers and ``mjf`` (N, ``_mujoco.FRICTION_SIZE``) its friction law (unused, zeros, on
   the analytic plant);
-* out: ``rec`` (N, :data:`REC_LAYOUT`) and ``obs`` (N, obs).
+* out: ``rec`` (N, :data:`REC_LAYOUT`) and ``obs`` (N, obs);
+* ``scr`` (N, :data:`ENV_WS`): each env step's scratch. No piece of the step allocates: each
+  has a ``*_w`` variant taking its temporaries from the caller's scratch (the allocating
+  names stay for the single calls), so an inner step makes no heap allocation (there were
+  31, ~30 ns each, and allocations capped the threads' scaling).
 """
 
 from __future__ import annotations
@@ -59,7 +63,7 @@ from puma_gym.fast._mujoco import mujoco_step, read_state, set_obstacle_centre, 
 from puma_gym.fast._path import PATH_LAYOUT, path_position, path_velocity
 from puma_gym.fast._ref import RS
 from puma_gym.fast.layout import Layout
-from puma_gym.fast.measure import MEASURE_LAYOUT, measure_core
+from puma_gym.fast.measure import MEASURE_LAYOUT, MEASURE_WS, measure_core_w
 
 __all__ = [
     "CFG_LAYOUT", "ENV_LAYOUT", "ICFG_LAYOUT", "REC_LAYOUT", "batch_observe", "batch_plant_step",
@@ -135,12 +139,25 @@ def move_obstacle(envp, t, ff, sm_mode):
             ff[FFA + j] = envp[E.CENTRE + j]
 
 
+RK4_WS = 11 + 13 * 6
+"""Scratch floats :func:`rk4_w` needs."""
+_OWN_WS = 57 + _stack.OUT  # _env_step's own temporaries (cmd ... out)
+ENV_WS = _OWN_WS + max(_stack.STACK_WS, RK4_WS, MEASURE_WS, _stack.NULL_VELOCITY_WS)
+"""Scratch floats of one env step (:func:`_env_step`; the (N, ENV_WS) ``scr`` buffer)."""
+
+
 @njit(cache=True)
 def rk4(x, tau, h, substeps, mp, out):
     """``substeps`` classical RK4 steps of size h of the closed-form model ``mp`` (state x =
     (q, qd), torque held), as ``AnalyticPlant._rk4`` (same expressions); False if A(q) was not
     positive definite at a stage (the plant's arithmetic failure: divergence)."""
-    w = np.empty(11 + 13 * 6)  # one allocation for every temporary (views below)
+    return rk4_w(x, tau, h, substeps, mp, out, np.empty(RK4_WS))
+
+
+@njit(cache=True)
+def rk4_w(x, tau, h, substeps, mp, out, scratch):
+    """:func:`rk4` with its temporaries in ``scratch`` (>= RK4_WS floats)."""
+    w = scratch  # every temporary (views below)
     a = w[0:11]
     bias = w[11:17]
     b = w[17:23]
@@ -203,14 +220,15 @@ def rk4(x, tau, h, substeps, mp, out):
 
 
 @njit(cache=True)
-def _measure_env(icfg, cfg, xd_tab, xdd_tab, x, k, envp, rate, rec):
-    """Measurement of state x at step k into rec (MEAS, CLEAR, CLEARANCE, POS_ERR); status."""
+def _measure_env(icfg, cfg, xd_tab, xdd_tab, x, k, envp, rate, rec, ws):
+    """Measurement of state x at step k into rec (MEAS, CLEAR, CLEARANCE, POS_ERR); status.
+    ``ws``: scratch (>= MEASURE_WS floats)."""
     m = icfg[IC.M]
     row = min(k, icfg[IC.K_LAST])
     meas = rec[R.MEAS:R.MEAS + M.SIZE]
-    st = measure_core(
+    st = measure_core_w(
         x[0:6], x[6:12], xd_tab[row], xdd_tab[row], icfg[IC.TASK], m, cfg[C.L6],
-        envp[E.CENTRE:E.CENTRE + 3], rate, meas,
+        envp[E.CENTRE:E.CENTRE + 3], rate, meas, ws,
     )
     r = envp[E.RADIUS]
     c2 = meas[M.D2] - cfg[C.CAPSULE] - r
@@ -283,8 +301,9 @@ def _reward_terms(icfg, cfg, rec, tau, terms):
 
 @njit(cache=True)
 def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev, z_prev,
-              envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
-    """One env step of env i (see the module docstring)."""
+              envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs, scr):
+    """One env step of env i (see the module docstring); ``scr``: its scratch (>= ENV_WS
+    floats)."""
     r = rec[i]
     for j in range(R.SIZE):
         r[j] = 0.0
@@ -302,17 +321,23 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
     code = 0
     n_done = 0
     fresh = False  # rec holds the measurement (with the rate) of the current state
+    # the step's scratch (the caller's, kept between calls): this function's temporaries,
+    # then the pieces' (the stack, the plant, the measurement run one after the other from
+    # ``sub``); an allocation in every piece cost ~30 ns x 31 per inner step, and
+    # allocations limit the threads' scaling
+    sub = scr[_OWN_WS:]
     if not skip[i]:
         a = actions[i]
-        cmd = np.empty(6)
-        tau = np.empty(6)
-        z = np.empty(6)
-        z_target = np.empty(6)
-        z_from = np.empty(6)
-        ex = np.zeros(12)
-        out = np.empty(_stack.OUT)
-        new = np.empty(12)
-        terms = np.empty(3)
+        cmd = scr[0:6]
+        tau = scr[6:12]
+        z = scr[12:18]
+        z_target = scr[18:24]
+        z_from = scr[24:30]
+        ex = scr[30:42]
+        ex[:] = 0.0
+        new = scr[42:54]
+        terms = scr[54:57]
+        out = scr[57 : 57 + _stack.OUT]
         if sm_mode:
             for j in range(6):
                 z_target[j] = a[j] * cfg[C.SM_SCALE]
@@ -336,9 +361,9 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
                     h = 0.0
                 ii[i, II.SFLAGS] = 1 if sst[i, 0] != 0.0 else 0
                 ii[i, II.SFLAGS + 1] = 1
-                st = _stack.stack_step_packed(
+                st = _stack.stack_step_packed_w(
                     t, h, dt, x[0:6], x[6:12], ex, ii[i], ff[i], rs[i], buf[i], theta[i],
-                    tb, tc, tse, out,
+                    tb, tc, tse, out, sub,
                 )
                 if st != OK:
                     r[R.STATUS] = ERR_STACK + st
@@ -366,8 +391,8 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
             if icfg[IC.PLANT] == PLANT_MUJOCO:  # mj_step on env i's own mjData
                 ok = mujoco_step(mj[i], mjf[i], tau, cfg[C.DIV_BOUND], new)
             else:
-                ok = rk4(x, tau, dt / icfg[IC.SUBSTEPS], icfg[IC.SUBSTEPS],
-                         envp[i, E.PLANT:E.PLANT + MP_SIZE], new)
+                ok = rk4_w(x, tau, dt / icfg[IC.SUBSTEPS], icfg[IC.SUBSTEPS],
+                           envp[i, E.PLANT:E.PLANT + MP_SIZE], new, sub)
             if ok:
                 bound = cfg[C.DIV_BOUND]
                 for j in range(12):
@@ -385,7 +410,7 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
                 if icfg[IC.PLANT] == PLANT_MUJOCO:  # the MuJoCo scene follows (mocap body)
                     set_obstacle_centre(mj[i], envp[i, E.CENTRE:E.CENTRE + 3])
             last = rr == repeat - 1  # the last planned inner step: measure the rate too
-            st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], last, r)
+            st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], last, r, sub)
             fresh = last and st == OK
             _reward_terms(icfg, cfg, r, tau, terms)
             for j in range(3):
@@ -418,9 +443,9 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
                 if z[j] != 0.0:
                     moving = True
             if moving:  # info: the projection of the action at the final q_d
-                st = _stack.null_space_velocity(
+                st = _stack.null_space_velocity_w(
                     rs[i, RS.Q:RS.Q + 6], cfg[C.STACK_L6], ii[i, II.STASK], ii[i, II.SM], z,
-                    r[R.SELF_MOTION:R.SELF_MOTION + 6],
+                    r[R.SELF_MOTION:R.SELF_MOTION + 6], sub,
                 )
                 if st != OK:
                     r[R.STATUS] = ERR_STACK + st
@@ -437,7 +462,7 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
     if icfg[IC.PLANT] == PLANT_MUJOCO:
         r[R.MJ_WARN] = warning_count(mj[i])
     if not fresh:
-        st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], True, r)
+        st = _measure_env(icfg, cfg, xd_tab, xdd_tab, x, kk[i], envp[i], True, r, sub)
         if st != OK and r[R.STATUS] == 0.0:
             r[R.STATUS] = ERR_RATE + st
     if n_done == 0:  # no inner step: the extrema of the current measurement
@@ -453,22 +478,26 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
 
 @njit(cache=True, parallel=True)
 def batch_step(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev, z_prev,
-               envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+               envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs, scr):
     """One env step of every env (``skip[i]``: env i was reset for this step and only
-    reports its observation); see the module docstring for the buffers."""
+    reports its observation); see the module docstring for the buffers (``scr`` (N,
+    ENV_WS): each env step's scratch)."""
     for i in prange(state.shape[0]):
         _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
-                  z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
+                  z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs,
+                  scr[i])
 
 
 @njit(cache=True)
 def batch_step_serial(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
-                      z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs):
+                      z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs,
+                      scr):
     """:func:`batch_step` on the calling thread (small N: a parallel region's fork and
     join cost more than the envs' work, and far more on a machine shared with other jobs)."""
     for i in range(state.shape[0]):
         _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
-                  z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs)
+                  z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs,
+                  scr[i])
 
 
 PARALLEL_MIN_ENVS = 16
@@ -480,10 +509,11 @@ PARALLEL_MIN_ENVS = 16
 def batch_observe(icfg, cfg, div, xd_tab, xdd_tab, sel, state, kk, envp, rec, obs):
     """The measurement (with the rate) and observation of the envs in ``sel`` (after a
     reset or ``set_state``); rec's step fields are left as they are except STATUS."""
+    ws = np.empty(MEASURE_WS)
     for i in range(state.shape[0]):
         if sel[i]:
             r = rec[i]
-            st = _measure_env(icfg, cfg, xd_tab, xdd_tab, state[i], kk[i], envp[i], True, r)
+            st = _measure_env(icfg, cfg, xd_tab, xdd_tab, state[i], kk[i], envp[i], True, r, ws)
             r[R.STATUS] = 0.0 if st == OK else ERR_RATE + st
             _observe_env(icfg, cfg, div, state[i], kk[i], envp[i], r, obs[i])
 
@@ -494,8 +524,9 @@ def batch_plant_step(state, tau, h, substeps, mp, ok):
     advanced in place, torques (N, 6), model parameters mp (N, MP_SIZE)); ok[i]: A stayed SPD.
     No control, measurement or reward: the benchmark's lower bound per inner step."""
     for i in prange(state.shape[0]):
-        new = np.empty(12)
-        ok[i] = rk4(state[i], tau[i], h, substeps, mp[i], new)
+        w = np.empty(12 + RK4_WS)  # one allocation per env step, as batch_step makes
+        new = w[0:12]
+        ok[i] = rk4_w(state[i], tau[i], h, substeps, mp[i], new, w[12:])
         if ok[i]:
             for j in range(12):
                 state[i, j] = new[j]

@@ -29,7 +29,10 @@ from numba import njit
 from puma_gym.fast._kin import OK
 from puma_gym.fast.layout import Layout
 
-__all__ = ["CI_LAYOUT", "JOINT_LAYOUT", "MAX_SETS", "casif_compute", "row_width"]
+__all__ = [
+    "CASIF_WS", "CI_LAYOUT", "JOINT_LAYOUT", "MAX_SETS", "casif_compute", "casif_compute_w",
+    "row_width",
+]
 
 MAX_SETS = 16
 """Largest number of fuzzy sets per input the compiled kernel holds (more: numpy path)."""
@@ -158,8 +161,19 @@ def _switch(kind, s, phi):
     return 0.0 * s  # np.sign: 0 for 0, NaN for NaN
 
 
+CASIF_WS = 2 * MAX_SETS + MAX_SETS * MAX_SETS + 12
+"""Scratch floats :func:`casif_compute_w` needs (any number of sets the kernel holds)."""
+
+
 @njit(cache=True)
 def casif_compute(q, qd, q_d, qd_d, dt, ci, st, tau, s_out):
+    """:func:`casif_compute_w` with a scratch of its own."""
+    return casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out,
+                           np.empty(2 * MAX_SETS + ci[CI.N_SETS] * ci[CI.N_SETS + 1] + 12))
+
+
+@njit(cache=True)
+def casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out, scratch):
     """Joint torques (N m) into ``tau`` and S (rad/s) into ``s_out`` of CASIF1 (5.10) or
     CASIF2 (5.42) [+ K S], then one explicit Euler step of the adaptive laws into ``st``
     (see the module docstring); q, qd (rad, rad/s) measured, q_d, qd_d the joint reference,
@@ -170,9 +184,9 @@ def casif_compute(q, qd, q_d, qd_d, dt, ci, st, tau, s_out):
     m_tot = m0 * m1
     if st[0, J.BUILT] == 0.0:
         _build(st, ci, q_d)
-    # one scratch allocation (an allocation costs about as much as a joint's memberships):
-    # the two membership rows, the current joint's regressor row, the projection's steps
-    buf = np.empty(2 * MAX_SETS + m_tot + 12)
+    # the scratch (>= 2 MAX_SETS + M + 12 floats): the two membership rows, the current
+    # joint's regressor row, the projection's steps
+    buf = scratch
     mu0 = buf[:MAX_SETS]
     mu1 = buf[MAX_SETS:2 * MAX_SETS]
     w = buf[2 * MAX_SETS:2 * MAX_SETS + m_tot]

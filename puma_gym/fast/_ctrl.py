@@ -225,16 +225,27 @@ def _switch(s, kind, phi):
     return math.tanh(s / phi)
 
 
+SMC_WS = 29 + 30 + 24
+"""Scratch floats :func:`smc_compute_w` needs."""
+
+
 @njit(cache=True)
 def smc_compute(q, qd, q_d, qd_d, qdd_d, dt, cp, ci, mp, theta, tau, s_out):
     """SlidingModeController.compute (MDI1/2, MDD1/2); updates theta in place (adaptive)."""
+    return smc_compute_w(q, qd, q_d, qd_d, qdd_d, dt, cp, ci, mp, theta, tau, s_out,
+                         np.empty(SMC_WS))
+
+
+@njit(cache=True)
+def smc_compute_w(q, qd, q_d, qd_d, qdd_d, dt, cp, ci, mp, theta, tau, s_out, scratch):
+    """:func:`smc_compute` with its temporaries in ``scratch`` (>= SMC_WS floats)."""
     family = ci[0]
     kind = ci[1]
     has_phi = ci[2] != 0
     adaptive = ci[3] != 0
     reg = ci[4]
     c = cp[18]
-    ws = np.empty(29)  # one allocation for v, a, h0, adapt (views)
+    ws = scratch[0:29]  # v, a, h0, adapt (views)
     v = ws[0:6]
     for i in range(6):
         e = q_d[i] - q[i]
@@ -248,7 +259,7 @@ def smc_compute(q, qd, q_d, qd_d, qdd_d, dt, cp, ci, mp, theta, tau, s_out):
     adapt = ws[23:29]
     adapt[:] = 0.0
     if adaptive:
-        z = np.empty((6, 5))
+        z = scratch[29:59].reshape((6, 5))
         for i in range(6):
             if reg == 0:
                 z[i, 0] = 1.0
@@ -284,12 +295,13 @@ def smc_compute(q, qd, q_d, qd_d, qdd_d, dt, cp, ci, mp, theta, tau, s_out):
                 phi = max(cp[6 + i] * dt / (c * m), 1e-12)
             tau[i] = m * v[i] + h0[i] + adapt[i] + cp[6 + i] * _switch(s_out[i], kind, phi)
     else:
-        ainv_h = np.empty(6)
+        ainv_h = scratch[59:65]
         if not mass_solve(a, h0, ainv_h):
             return 4
-        unit = np.zeros(6)
-        col = np.empty(6)
-        g0 = np.empty(6)
+        unit = scratch[65:71]
+        unit[:] = 0.0
+        col = scratch[71:77]
+        g0 = scratch[77:83]
         for i in range(6):
             unit[i] = 1.0
             mass_solve(a, unit, col)

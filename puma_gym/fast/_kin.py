@@ -64,7 +64,7 @@ def wrap(x):
 @njit(cache=True)
 def fk(q, l6, fr):
     """kinematics.frames(q, l6) into fr (8, 4, 4)."""
-    loc = np.empty((4, 4))
+    loc = fr[7]  # the link transform's scratch: fr[7] (the tool frame) is written last
     for r in range(4):
         for c in range(4):
             fr[0, r, c] = 1.0 if r == c else 0.0
@@ -106,10 +106,20 @@ def _cr(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
+TOOL_KIN_WS = 144
+"""Scratch floats :func:`tool_kinematics_w` needs."""
+
+
 @njit(cache=True)
 def tool_kinematics(fr, qd, jac, twist, bias):
     """kinematics._tool_kinematics: geometric J (6, 6), twist J qd (6,), bias Jdot qd (6,)."""
-    ws = np.empty((8, 6, 3))  # one allocation for the eight (6, 3) temporaries
+    tool_kinematics_w(fr, qd, jac, twist, bias, np.empty(TOOL_KIN_WS))
+
+
+@njit(cache=True)
+def tool_kinematics_w(fr, qd, jac, twist, bias, scratch):
+    """:func:`tool_kinematics` with its temporaries in ``scratch`` (>= TOOL_KIN_WS floats)."""
+    ws = scratch[0:TOOL_KIN_WS].reshape((8, 6, 3))  # the eight (6, 3) temporaries
     z = ws[0]
     r = ws[1]
     w = ws[2]
@@ -267,10 +277,19 @@ def task_coordinates(fr, task, x):
 
 
 
+TASK_JAC_WS = 48
+"""Scratch floats :func:`task_jacobian_w` needs."""
+
+
 @njit(cache=True)
 def task_jacobian(fr, task, J):
     """kinematics.task_jacobian_from_frames into J (m, 6); status."""
-    ws = np.empty(48)
+    return task_jacobian_w(fr, task, J, np.empty(TASK_JAC_WS))
+
+
+@njit(cache=True)
+def task_jacobian_w(fr, task, J, ws):
+    """:func:`task_jacobian` with its temporaries in ``ws`` (>= TASK_JAC_WS floats)."""
     jg = ws[0:36].reshape((6, 6))
     geometric_jacobian(fr, jg)
     for k in range(3):
@@ -291,14 +310,23 @@ def task_jacobian(fr, task, J):
     return OK
 
 
+TASK_STATE_WS = 63 + TOOL_KIN_WS
+"""Scratch floats :func:`task_state_w` needs."""
+
+
 @njit(cache=True)
 def task_state(fr, qd, task, X, Xdot, J, Jdq):
     """kinematics.task_state_from_frames: X, X_dot, J, Jdot qd (m rows); status."""
-    ws = np.empty(63)
+    return task_state_w(fr, qd, task, X, Xdot, J, Jdq, np.empty(TASK_STATE_WS))
+
+
+@njit(cache=True)
+def task_state_w(fr, qd, task, X, Xdot, J, Jdq, ws):
+    """:func:`task_state` with its temporaries in ``ws`` (>= TASK_STATE_WS floats)."""
     jg = ws[0:36].reshape((6, 6))
     tw = ws[36:42]
     bi = ws[42:48]
-    tool_kinematics(fr, qd, jg, tw, bi)
+    tool_kinematics_w(fr, qd, jg, tw, bi, ws[63:])
     for k in range(3):
         X[k] = fr[7, k, 3]
         Xdot[k] = tw[k]
@@ -388,7 +416,12 @@ def chol_solve(L, m, b, x):
 @njit(cache=True)
 def pinv_apply(J, L, m, b, out):
     """out (6,) = J^T (J J^T)^-1 b (J+ b with the factor L)."""
-    y = np.empty(m)
+    pinv_apply_w(J, L, m, b, out, np.empty(m))
+
+
+@njit(cache=True)
+def pinv_apply_w(J, L, m, b, out, y):
+    """:func:`pinv_apply` with its temporary in ``y`` (>= m floats)."""
     chol_solve(L, m, b, y)
     for j in range(6):
         s = 0.0
@@ -397,10 +430,19 @@ def pinv_apply(J, L, m, b, out):
         out[j] = s
 
 
+NULL_PROJECT_WS = 17
+"""Scratch floats :func:`null_project_w` needs."""
+
+
 @njit(cache=True)
 def null_project(J, L, m, z, out):
     """out = (I - J+ J) z."""
-    ws = np.empty(12)
+    null_project_w(J, L, m, z, out, np.empty(NULL_PROJECT_WS))
+
+
+@njit(cache=True)
+def null_project_w(J, L, m, z, out, ws):
+    """:func:`null_project` with its temporaries in ``ws`` (>= NULL_PROJECT_WS floats)."""
     jz = ws[0:m]
     for k in range(m):
         s = 0.0
@@ -408,7 +450,7 @@ def null_project(J, L, m, z, out):
             s += J[k, j] * z[j]
         jz[k] = s
     tmp = ws[6:12]
-    pinv_apply(J, L, m, jz, tmp)
+    pinv_apply_w(J, L, m, jz, tmp, ws[12:17])
     for j in range(6):
         out[j] = z[j] - tmp[j]
 
@@ -538,10 +580,20 @@ def ik_solve(T, l6, shoulder, elbow, wrist, q4_hint, q):
     return OK
 
 
+IK_WS = 54
+"""Scratch floats :func:`ik_nearest_w` and :func:`ik_continuous_w` need."""
+
+
 @njit(cache=True)
 def ik_nearest(T, l6, q_ref, out):
     """ik.ik_nearest: the solution closest to q_ref, unwrapped about it; status."""
-    sols = np.empty((8, 6))
+    return ik_nearest_w(T, l6, q_ref, out, np.empty(IK_WS))
+
+
+@njit(cache=True)
+def ik_nearest_w(T, l6, q_ref, out, ws):
+    """:func:`ik_nearest` with its temporaries in ``ws`` (>= IK_WS floats)."""
+    sols = ws[0:48].reshape((8, 6))
     n = 0
     for s in range(2):
         for e in range(2):
@@ -551,7 +603,7 @@ def ik_nearest(T, l6, q_ref, out):
                     return st
                 n += 1
     best = math.inf
-    dq = np.empty(6)
+    dq = ws[48:54]
     for b in range(8):
         d = 0.0
         for j in range(6):
@@ -567,8 +619,14 @@ def ik_nearest(T, l6, q_ref, out):
 @njit(cache=True)
 def ik_continuous(T, l6, q_ref, out):
     """baselines.reference.ik_continuous: q_ref's branch, unwrapped; 8-branch fallback."""
+    return ik_continuous_w(T, l6, q_ref, out, np.empty(IK_WS))
+
+
+@njit(cache=True)
+def ik_continuous_w(T, l6, q_ref, out, ws):
+    """:func:`ik_continuous` with its temporaries in ``ws`` (>= IK_WS floats; the fallback
+    reuses them: the branch solution is no longer needed then)."""
     s, e, w = branch_code(q_ref)
-    ws = np.empty(12)
     q = ws[0:6]
     st = ik_solve(T, l6, s, e, w, 0.0, q)
     if st != OK:
@@ -579,7 +637,7 @@ def ik_continuous(T, l6, q_ref, out):
         dq[j] = wrap(q[j] - q_ref[j])
         big = max(big, abs(dq[j]))
     if big > _IK_CONTINUITY_TOL:
-        return ik_nearest(T, l6, q_ref, out)
+        return ik_nearest_w(T, l6, q_ref, out, ws)
     for j in range(6):
         out[j] = q_ref[j] + dq[j]
     return OK

@@ -27,18 +27,19 @@ from numba import njit
 
 from puma_gym.fast._kin import (
     OK,
+    TASK_JAC_WS,
     chol_solve,
     euler_fr,
     fk,
-    ik_continuous,
+    ik_continuous_w,
     jjt_chol,
-    null_project,
-    pinv_apply,
+    null_project_w,
+    pinv_apply_w,
     task_coordinates,
     task_error,
-    task_jacobian,
+    task_jacobian_w,
     task_pose,
-    task_state,
+    task_state_w,
 )
 from puma_gym.fast.layout import Layout
 
@@ -56,7 +57,12 @@ STATE_LAYOUT = Layout("RefState", [
 ])  # fmt: skip
 RS = STATE_LAYOUT.at
 STATE = STATE_LAYOUT.size
-WS = 341  # size of ref_core's workspace
+WS = 341  # ref_core's own temporaries
+_JDOT_WS = 200 + TASK_JAC_WS  # _jdot_t_y_w: qp, qm, fr, jp, jm, then task_jacobian_w's
+_NULL_WS = 27 + _JDOT_WS  # _null_term_w: y, z, jz, tmp, pinv's y, then _jdot_t_y_w's
+REF_WS = WS + _NULL_WS
+"""Scratch floats :func:`ref_core_w` needs (its own, then the largest of its callees':
+they run one after the other, each from ``ws[WS:]``)."""
 O_JC = int(RS.JC)  # the stack reads the cached Jacobian at this offset
 
 
@@ -113,8 +119,9 @@ def _free_euler(task, k):
 
 
 @njit(cache=True)
-def _jdot_t_y(q, qdot, y, task, m, l6, out):
-    """``Jdot(q, qdot)^T y`` by a central difference of J along qdot."""
+def _jdot_t_y_w(q, qdot, y, task, m, l6, out, ws):
+    """``Jdot(q, qdot)^T y`` by a central difference of J along qdot (temporaries in
+    ``ws``, >= _JDOT_WS floats)."""
     sp = 0.0
     for j in range(6):
         sp += qdot[j] * qdot[j]
@@ -124,20 +131,21 @@ def _jdot_t_y(q, qdot, y, task, m, l6, out):
     if speed == 0.0:
         return OK
     h = _JDOT_FD_STEP / speed
-    qp = np.empty(6)
-    qm = np.empty(6)
+    qp = ws[0:6]
+    qm = ws[6:12]
     for j in range(6):
         qp[j] = q[j] + h * qdot[j]
         qm[j] = q[j] - h * qdot[j]
-    fr = np.empty((8, 4, 4))
-    jp = np.empty((m, 6))
-    jm = np.empty((m, 6))
+    fr = ws[12:140].reshape((8, 4, 4))
+    jp = ws[140 : 140 + 6 * m].reshape((m, 6))
+    jm = ws[170 : 170 + 6 * m].reshape((m, 6))
+    sub = ws[200:]
     fk(qp, l6, fr)
-    st = task_jacobian(fr, task, jp)
+    st = task_jacobian_w(fr, task, jp, sub)
     if st != OK:
         return st
     fk(qm, l6, fr)
-    st = task_jacobian(fr, task, jm)
+    st = task_jacobian_w(fr, task, jm, sub)
     if st != OK:
         return st
     for j in range(6):
@@ -149,26 +157,27 @@ def _jdot_t_y(q, qdot, y, task, m, l6, out):
 
 
 @njit(cache=True)
-def _null_term(q, qdot, J, L, m, r, task, l6, out):
-    """``N Jdot^T (J J^T)^-1 r`` (zero for the thesis task)."""
+def _null_term_w(q, qdot, J, L, m, r, task, l6, out, ws):
+    """``N Jdot^T (J J^T)^-1 r`` (zero for the thesis task); temporaries in ``ws`` (>=
+    _NULL_WS floats)."""
     for j in range(6):
         out[j] = 0.0
     if task == 0:
         return OK
-    y = np.empty(m)
+    y = ws[0:m]
     chol_solve(L, m, r, y)
-    z = np.empty(6)
-    st = _jdot_t_y(q, qdot, y, task, m, l6, z)
+    z = ws[5:11]
+    st = _jdot_t_y_w(q, qdot, y, task, m, l6, z, ws[27:])
     if st != OK:
         return st
-    jz = np.empty(m)
+    jz = ws[11 : 11 + m]
     for k in range(m):
         s = 0.0
         for j in range(6):
             s += J[k, j] * z[j]
         jz[k] = s
-    tmp = np.empty(6)
-    pinv_apply(J, L, m, jz, tmp)
+    tmp = ws[16:22]
+    pinv_apply_w(J, L, m, jz, tmp, ws[22:27])
     for j in range(6):
         out[j] = z[j] - tmp[j]
     return OK
@@ -185,6 +194,12 @@ def _cache_jacobian(rs, J, m):
 @njit(cache=True)
 def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
     """One JointReferenceGenerator step (state committed only on success); status."""
+    return ref_core_w(t, h, ri, rf, rs, tb, tc, tse, fl, buf, np.empty(REF_WS))
+
+
+@njit(cache=True)
+def ref_core_w(t, h, ri, rf, rs, tb, tc, tse, fl, buf, scratch):
+    """:func:`ref_core` with every temporary in ``scratch`` (>= REF_WS floats)."""
     task = ri[0]
     mode = ri[1]
     fmode = ri[2]
@@ -193,7 +208,8 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
     l6 = rf[0]
     if fl[0] != 0:
         traj_sample(tb, tc, tse, rf[1], t, buf)
-    ws = np.empty(WS)  # one allocation for every temporary of the step (views below)
+    ws = scratch[0:WS]  # every temporary of the step (views below)
+    sub = scratch[WS:]  # the callees' (one after the other)
     x_d = ws[0:m]
     xd_dot = ws[5 : 5 + m]
     xdd_d = ws[10 : 10 + m]
@@ -265,7 +281,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
                 for k in range(nf):
                     free[k] = traj_free[k]
             task_pose(x_d, task, free, T)
-            st = ik_continuous(T, l6, q_pred, q)
+            st = ik_continuous_w(T, l6, q_pred, q, sub)
             if st != OK:
                 return st
             if task == 0 and fmode == 0:
@@ -277,20 +293,20 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
         if task == 0:
             euler_fr(fr, phi)
             free_prev = phi[2]
-        st = task_jacobian(fr, task, J)
+        st = task_jacobian_w(fr, task, J, sub)
         if st != OK:
             return st
         st = jjt_chol(J, m, L)
         if st != OK:
             return st
-        pinv_apply(J, L, m, xd_dot, qd0)
-        st = task_state(fr, qd0, task, X, Xdot, Jt, Jdq)
+        pinv_apply_w(J, L, m, xd_dot, qd0, sub)
+        st = task_state_w(fr, qd0, task, X, Xdot, Jt, Jdq, sub)
         if st != OK:
             return st
         for k in range(m):
             rhs[k] = xdd_d[k] - Jdq[k]
-        pinv_apply(J, L, m, rhs, qdd_out)
-        st = _null_term(q, qd0, J, L, m, xd_dot, task, l6, nt)
+        pinv_apply_w(J, L, m, rhs, qdd_out, sub)
+        st = _null_term_w(q, qd0, J, L, m, xd_dot, task, l6, nt, sub)
         if st != OK:
             return st
         for j in range(6):
@@ -313,7 +329,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             for j in range(6):
                 q[j] = rs[RS.Q + j]
         fk(q, l6, fr)
-        st = task_jacobian(fr, task, J)
+        st = task_jacobian_w(fr, task, J, sub)
         if st != OK:
             return st
         st = jjt_chol(J, m, L)
@@ -323,14 +339,14 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
         task_error(x_d, X, m, e)
         for k in range(m):
             r[k] = xd_dot[k] + rf[2 + k] * e[k]
-        pinv_apply(J, L, m, r, qd_out)
+        pinv_apply_w(J, L, m, r, qd_out, sub)
         if has_qs:
             for k in range(m):
                 s = 0.0
                 for j in range(6):
                     s += J[k, j] * qs[j]
                 jq[k] = s
-            pinv_apply(J, L, m, jq, tmp)
+            pinv_apply_w(J, L, m, jq, tmp, sub)
             for j in range(6):
                 qd_out[j] = qd_out[j] + qs[j] - tmp[j]
             for k in range(m):
@@ -338,7 +354,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
         else:
             for k in range(m):
                 rn[k] = r[k]
-        st = task_state(fr, qd_out, task, X, Xdot, Jt, Jdq)
+        st = task_state_w(fr, qd_out, task, X, Xdot, Jt, Jdq, sub)
         if st != OK:
             return st
         for k in range(m):
@@ -346,8 +362,8 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             for j in range(6):
                 s += J[k, j] * qd_out[j]
             rhs[k] = xdd_d[k] + rf[2 + k] * (xd_dot[k] - s) - Jdq[k]
-        pinv_apply(J, L, m, rhs, qdd_out)
-        st = _null_term(q, qd_out, J, L, m, rn, task, l6, nt)
+        pinv_apply_w(J, L, m, rhs, qdd_out, sub)
+        st = _null_term_w(q, qd_out, J, L, m, rn, task, l6, nt, sub)
         if st != OK:
             return st
         for j in range(6):
@@ -357,7 +373,7 @@ def ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf):
             if buf[O_QSD + j] != 0.0:
                 has_qsd = True
         if has_qsd:  # N qs_ddot
-            null_project(J, L, m, buf[O_QSD : O_QSD + 6], nqsd)
+            null_project_w(J, L, m, buf[O_QSD : O_QSD + 6], nqsd, sub)
             for j in range(6):
                 qdd_out[j] = qdd_out[j] + nqsd[j]
         for j in range(6):

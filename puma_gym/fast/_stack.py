@@ -20,13 +20,14 @@ from puma_gym.fast._avoid import (
     KIND_FORCES,
     KIND_TORQUES,
     KIND_VELOCITY,
+    VELOCITY_WS,
     forces_torque,
     torques_torque,
-    velocity,
+    velocity_w,
 )
-from puma_gym.fast._casif import casif_compute
-from puma_gym.fast._ctrl import MP_SIZE, ct_compute, smc_compute
-from puma_gym.fast._kin import OK, fk, jjt_chol, null_project, task_jacobian
+from puma_gym.fast._casif import CASIF_WS, casif_compute_w
+from puma_gym.fast._ctrl import MP_SIZE, SMC_WS, ct_compute, smc_compute_w
+from puma_gym.fast._kin import OK, TASK_JAC_WS, fk, jjt_chol, null_project_w, task_jacobian_w
 from puma_gym.fast._ref import (
     O_Q,
     O_QD,
@@ -36,8 +37,9 @@ from puma_gym.fast._ref import (
     O_XD,
     O_XDD,
     O_XDDD,
+    REF_WS,
     RS,
-    ref_core,
+    ref_core_w,
 )
 from puma_gym.fast.layout import Layout
 
@@ -64,6 +66,13 @@ FF_LAYOUT = Layout("FF", [
 FF = FF_LAYOUT.at
 
 
+STACK_WS = max(30 + 128 + max(TASK_JAC_WS, VELOCITY_WS), REF_WS, SMC_WS, CASIF_WS)
+"""Scratch floats :func:`stack_step_w` needs: the pieces run one after the other, each from
+the scratch's start (the avoidance velocity's J and frames, the reference's, the law's)."""
+NULL_VELOCITY_WS = 128 + 30 + 25 + max(TASK_JAC_WS, 17)
+"""Scratch floats :func:`null_space_velocity_w` needs."""
+
+
 @njit(cache=True)
 def stack_step(
     t, h, q, qd, dt, sflags, extra, stask, sm,
@@ -71,28 +80,42 @@ def stack_step(
     ck, cp, ci, mp, theta, ct_l6,
     ak, ap, out,
 ):
+    """:func:`stack_step_w` with a scratch of its own."""
+    return stack_step_w(
+        t, h, q, qd, dt, sflags, extra, stask, sm, ri, rf, rs, tb, tc, tse, fl, buf,
+        ck, cp, ci, mp, theta, ct_l6, ak, ap, out, np.empty(STACK_WS),
+    )
+
+
+@njit(cache=True)
+def stack_step_w(
+    t, h, q, qd, dt, sflags, extra, stask, sm,
+    ri, rf, rs, tb, tc, tse, fl, buf,
+    ck, cp, ci, mp, theta, ct_l6,
+    ak, ap, out, ws,
+):
     """sflags: [has_qref (use the reference's q as q_ref), has_extra, same_l6 (the stack's
     tool length is the reference's: the cached J(q_d) may be used)]; ``extra`` (12,): the
     extra self-motion velocity 0:6 (rad/s) and its time derivative 6:12 (rad/s^2, read
-    only by a clik reference), used when has_extra."""
+    only by a clik reference), used when has_extra. ``ws``: scratch, >= STACK_WS floats."""
     for j in range(OUT):
         out[j] = 0.0
     qs = out[O.QS_DOT:O.QS_DOT + 6]
     if ak == KIND_VELOCITY:
         qref = rs[RS.Q:RS.Q + 6] if sflags[0] != 0 else q
-        J = np.empty((sm, 6))
+        J = ws[0 : 6 * sm].reshape((sm, 6))
         if sflags[0] != 0 and rs[RS.JC_VALID] == 1.0 and stask == ri[0] and sflags[2] != 0:
             # J(q_d) of the previous reference step: the same numbers task_jacobian gives
             for k in range(sm):
                 for j in range(6):
                     J[k, j] = rs[RS.JC + 6 * k + j]
         else:
-            fr = np.empty((8, 4, 4))
+            fr = ws[30:158].reshape((8, 4, 4))
             fk(qref, rf[0], fr)
-            st = task_jacobian(fr, stask, J)
+            st = task_jacobian_w(fr, stask, J, ws[158:])
             if st != OK:
                 return 10 + st
-        st = velocity(qref, J, sm, ap, qs)
+        st = velocity_w(qref, J, sm, ap, qs, ws[158:])
         if st != OK:
             return 10 + st
     if sflags[1] != 0:
@@ -108,7 +131,7 @@ def stack_step(
         if qs[j] != 0.0:
             any_qs = True
     fl[2] = 1 if any_qs else 0
-    st = ref_core(t, h, ri, rf, rs, tb, tc, tse, fl, buf)
+    st = ref_core_w(t, h, ri, rf, rs, tb, tc, tse, fl, buf, ws)
     if st != OK:
         return 20 + st
     for j in range(O.SIZE - O.X_D):
@@ -116,9 +139,9 @@ def stack_step(
     tau = out[O.TAU_TASK:O.TAU_TASK + 6]
     m = ri[3]
     if ck == 1:
-        st = smc_compute(
+        st = smc_compute_w(
             q, qd, buf[O_Q:O_Q + 6], buf[O_QD:O_QD + 6], buf[O_QDD:O_QDD + 6], dt,
-            cp, ci, mp, theta, tau, out[O.S:O.S + 6],
+            cp, ci, mp, theta, tau, out[O.S:O.S + 6], ws,
         )
         if st != OK:
             return 30 + st
@@ -130,8 +153,9 @@ def stack_step(
         if st != OK:
             return 30 + st
     elif ck == 3:  # CASIF (pieces.CTRL_CASIF): ``theta`` is its (6, W) kernel_state
-        st = casif_compute(
+        st = casif_compute_w(
             q, qd, buf[O_Q:O_Q + 6], buf[O_QD:O_QD + 6], dt, ci, theta, tau, out[O.S:O.S + 6],
+            ws,
         )
         if st != OK:
             return 30 + st
@@ -147,28 +171,43 @@ def stack_step(
 
 @njit(cache=True)
 def stack_step_packed(t, h, dt, q, qd, extra, ii, ff, rs, buf, theta, tb, tc, tse, out):
-    """:func:`stack_step` with its small parameter arrays packed (fewer arguments to box):
-    ``ii`` int64 of :data:`II_LAYOUT`, ``ff`` float64 of :data:`FF_LAYOUT`."""
-    return stack_step(
+    """:func:`stack_step_packed_w` with a scratch of its own."""
+    return stack_step_packed_w(t, h, dt, q, qd, extra, ii, ff, rs, buf, theta, tb, tc, tse,
+                               out, np.empty(STACK_WS))
+
+
+@njit(cache=True)
+def stack_step_packed_w(t, h, dt, q, qd, extra, ii, ff, rs, buf, theta, tb, tc, tse, out, ws):
+    """:func:`stack_step_w` with its small parameter arrays packed (fewer arguments to box):
+    ``ii`` int64 of :data:`II_LAYOUT`, ``ff`` float64 of :data:`FF_LAYOUT`; ``ws`` the
+    scratch (>= STACK_WS floats)."""
+    return stack_step_w(
         t, h, q, qd, dt, ii[II.SFLAGS:II.SFLAGS + 3], extra, ii[II.STASK], ii[II.SM],
         ii[II.RI:II.RI + 5], ff[FF.RF:FF.RF + 7], rs, tb, tc, tse, ii[II.FL:II.FL + 3], buf,
         ii[II.CK], ff[FF.CP:FF.CP + 40], ii[II.CI:II.CI + 8], ff[FF.MP:FF.MP + MP_SIZE], theta,
-        ff[FF.CT_L6], ii[II.AK], ff[FF.AP:FF.AP + 20], out,
+        ff[FF.CT_L6], ii[II.AK], ff[FF.AP:FF.AP + 20], out, ws,
     )
 
 
 @njit(cache=True)
 def null_space_velocity(q, l6, task, m, z, out):
     """ControlStack.null_space_velocity: (I - J+ J) z with J the task Jacobian at q; status."""
-    fr = np.empty((8, 4, 4))
+    return null_space_velocity_w(q, l6, task, m, z, out, np.empty(NULL_VELOCITY_WS))
+
+
+@njit(cache=True)
+def null_space_velocity_w(q, l6, task, m, z, out, ws):
+    """:func:`null_space_velocity` with its temporaries in ``ws`` (>= NULL_VELOCITY_WS)."""
+    fr = ws[0:128].reshape((8, 4, 4))
     fk(q, l6, fr)
-    J = np.empty((m, 6))
-    st = task_jacobian(fr, task, J)
+    J = ws[128 : 128 + 6 * m].reshape((m, 6))
+    sub = ws[183:]
+    st = task_jacobian_w(fr, task, J, sub)
     if st != OK:
         return st
-    L = np.empty((m, m))
+    L = ws[158 : 158 + m * m].reshape((m, m))
     st = jjt_chol(J, m, L)
     if st != OK:
         return st
-    null_project(J, L, m, z, out)
+    null_project_w(J, L, m, z, out, sub)
     return OK

@@ -165,6 +165,7 @@ class BatchKernel:
         self.mjf = np.zeros((n, FRICTION_SIZE))
         self._plants: list[Any] = [None] * n if mujoco_plant else []
         self.rec = np.zeros((n, REC_LAYOUT.size))
+        self.scr = np.empty((n, _batch.ENV_WS))  # each env step's scratch (no allocation)
         self.obs = np.zeros((n, self.div.size))
         # the controller's adaptive state per env (CASIF's kernel_state; else unused)
         self._theta = np.zeros((n, 6, 5))
@@ -386,7 +387,7 @@ class BatchKernel:
             self.icfg, self.cfg, self.div, self.xd_tab, self.xdd_tab, actions, skip,
             self.state, self.k, self.tau_prev, self.z_prev, self.envp, self.mj, self.mjf,
             self.ii, self.ff, self.rs, self.buf, self.sst, self.tb, self.tc, self.tse,
-            self._theta, self.rec, self.obs,
+            self._theta, self.rec, self.obs, self.scr,
         )
 
     def _run(self, args: tuple[Any, ...]) -> None:

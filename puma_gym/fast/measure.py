@@ -20,12 +20,22 @@ from numba import njit
 
 from puma_gym.fast import _ref
 from puma_gym.fast._avoid import arm_geometry, segment
-from puma_gym.fast._kin import OK, TASK_IDS, TASK_M, fk, task_coordinates, task_error
-from puma_gym.fast._kin import task_jacobian as _task_jacobian
+from puma_gym.fast._kin import (
+    OK,
+    TASK_IDS,
+    TASK_JAC_WS,
+    TASK_M,
+    fk,
+    task_coordinates,
+    task_error,
+    task_jacobian_w,
+)
 from puma_gym.fast.layout import Layout
 from puma_gym.fast.reference import _trajectory_arrays
 
-__all__ = ["MEASURE_LAYOUT", "FastMeasure", "measure_core", "sample_grid"]
+__all__ = [
+    "MEASURE_LAYOUT", "MEASURE_WS", "FastMeasure", "measure_core", "measure_core_w", "sample_grid",
+]
 
 
 MEASURE_LAYOUT = Layout("Meas", [
@@ -37,25 +47,35 @@ MEASURE_LAYOUT = Layout("Meas", [
 M = MEASURE_LAYOUT.at
 
 
+MEASURE_WS = 128 + 5 + 5 + 30 + 12 + 9 + 3 + TASK_JAC_WS
+"""Scratch floats :func:`measure_core_w` needs."""
+
+
 @njit(cache=True)
 def measure_core(q, qd, xd, xd_dot, task, m, l6, c, rate, out):
     """The measurement of one state for the desired ``xd``, ``xd_dot`` (task coordinates,
     m entries) into ``out`` (:data:`MEASURE_LAYOUT`); the rate only with ``rate``; status."""
-    fr = np.empty((8, 4, 4))
+    return measure_core_w(q, qd, xd, xd_dot, task, m, l6, c, rate, out, np.empty(MEASURE_WS))
+
+
+@njit(cache=True)
+def measure_core_w(q, qd, xd, xd_dot, task, m, l6, c, rate, out, ws):
+    """:func:`measure_core` with its temporaries in ``ws`` (>= MEASURE_WS floats)."""
+    fr = ws[0:128].reshape((8, 4, 4))
     fk(q, l6, fr)
-    x = np.empty(m)
+    x = ws[128 : 128 + m]
     task_coordinates(fr, task, x)
     for k in range(m):
         out[M.X + k] = x[k]
         out[M.X_D + k] = xd[k]
         out[M.XD_DOT + k] = xd_dot[k]
-    e = np.empty(m)
+    e = ws[133 : 133 + m]
     task_error(xd, x, m, e)
     for k in range(m):
         out[M.E + k] = e[k]
     if rate:
-        J = np.empty((m, 6))
-        st = _task_jacobian(fr, task, J)
+        J = ws[138 : 138 + 6 * m].reshape((m, 6))
+        st = task_jacobian_w(fr, task, J, ws[192:])
         if st != OK:
             return st
         for k in range(m):
@@ -63,10 +83,10 @@ def measure_core(q, qd, xd, xd_dot, task, m, l6, c, rate, out):
             for j in range(6):
                 s += J[k, j] * qd[j]
             out[M.E_RATE + k] = xd_dot[k] - s
-    o = np.empty((4, 3))
-    z = np.empty((3, 3))
+    o = ws[168:180].reshape((4, 3))
+    z = ws[180:189].reshape((3, 3))
     arm_geometry(q, o, z)
-    n = np.empty(3)
+    n = ws[189:192]
     out[M.D2], _ = segment(o, 1, 2, c, n)
     out[M.D3], _ = segment(o, 2, 3, c, n)
     return OK

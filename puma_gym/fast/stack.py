@@ -46,6 +46,7 @@ class StackKernel:
         self.sm = int(TASK_M[self.stask])
         self.ct_l6 = float(getattr(self.cpack, "tool_length", 0.0))
         self.out = np.zeros(_stack.OUT)
+        self._ws = np.empty(_stack.STACK_WS)  # the kernel's scratch (no allocation per step)
         self.rm = int(self.reference.m)
         self.started = False
         # packed small arrays (see _stack.stack_step_packed); the writable ones are views
@@ -161,10 +162,10 @@ class StackKernel:
         if not rk.use_sampler:
             rk.prepare(t, None)
         out = self.out
-        st = _stack.stack_step_packed(
+        st = _stack.stack_step_packed_w(
             t, h, step_dt, qv, qdv, ex, self.ii, self.ff, rk.rs, rk.buf,
             _adaptive_state(ctrl, ck),
-            rk.tb, rk.tc, rk.tse, out,
+            rk.tb, rk.tc, rk.tse, out, self._ws,
         )
         if 0 < st < 30:
             return None
