@@ -38,7 +38,7 @@ REGENERATE = (
     "Regenerate with `make leaderboard` (= `python -m leaderboard --plan tiers --publish`: "
     "the thesis tables (28 baselines, thesis scenario, MuJoCo), then every agent on every "
     "scenario of its task in the tier set `leaderboard/scenarios_v2.json` (analytic plant, "
-    "batched), ranked per task by success rate; 4.5-5.5 min on 2 cores), which writes "
+    "batched), ranked per task by success rate; 3.5-4.5 min on 2 cores), which writes "
     "`results/LEADERBOARD.md`, `results/index.html`, the figures, the clips and this "
     "published copy (`leaderboard/LEADERBOARD.md`); `--plan thesis` is the leaderboard "
     "before the tiers, `make leaderboard-full` (= `python -m leaderboard`) the version-1 "
