@@ -1086,7 +1086,8 @@ def _worker_init(parent_pid: int, threads: int = 0) -> None:
         try:
             import numba
 
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            most = int(getattr(numba.config, "NUMBA_NUM_THREADS", threads))
+            numba.set_num_threads(max(1, min(threads, most)))
         except ImportError:  # pragma: no cover - numba is a core dependency
             pass
         if "torch" in sys.modules:

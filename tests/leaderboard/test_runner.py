@@ -288,3 +288,16 @@ def test_store_csv_text_is_the_reference_text(tmp_path: Path) -> None:
     assert same() and "extra_col" not in st._csv_text().splitlines()[0]
     st._put("k0", None)
     assert same()
+
+
+def test_worker_threads_share_the_cores() -> None:
+    """Pool workers get their share of the cores for numba/torch (at least one thread)."""
+    import os
+
+    from leaderboard.runner import worker_threads
+
+    cores = len(os.sched_getaffinity(0))
+    assert worker_threads(1) == cores
+    assert worker_threads(cores) == 1
+    assert worker_threads(10 * cores) == 1
+    assert worker_threads(0) == cores  # (a pool of no workers is not made; no division by 0)
