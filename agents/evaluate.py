@@ -234,22 +234,25 @@ def evaluate_policy_batched(
     Supported: the configurations the batched env supports (avoidance "none").
     ``reward`` (a ``RewardConfig`` or dict): also return each episode's training-reward
     return (``return``)."""
+    from agents.residual import joint_range_excess_rows
     from puma_gym.envs.batched import BatchedPuma560AvoidEnv
-    from puma_gym.metrics import EpisodeRecorder
+    from puma_gym.metrics import BatchEpisodeRecorder
 
     kw = {k: v for k, v in dict(env_kwargs).items() if k != "plant"}
     n = len(scenarios)
     env = BatchedPuma560AvoidEnv(n, plant="analytic", **kw)
     task = kw.get("task", "thesis")
-    recs = [EpisodeRecorder(task=task) for _ in range(n)]
+    recs = BatchEpisodeRecorder(n, task=task)  # one add per step for all envs
     t0 = time.perf_counter()
     obs, _ = env.reset(seed=seed)
+    reset_infos = []
     for i, sc in enumerate(scenarios):
         mask = np.zeros(n, dtype=bool)
         mask[i] = True
         obs_i, info = env.reset(options={**sc.options(), "reset_mask": mask})
         obs[i] = obs_i[i]
-        recs[i].add(_row(info, i))
+        reset_infos.append(info)
+    recs.add_per_env(reset_infos)  # env i's t = 0 sample: row i of its own reset
     scorer = None
     if reward is not None:
         from agents.residual import ResidualReward, RewardConfig
@@ -268,23 +271,24 @@ def evaluate_policy_batched(
         actions, _ = policy.predict(obs, deterministic=True)
         actions = np.broadcast_to(np.asarray(actions, dtype=np.float64), (n, 6))
         obs, _, term, trunc, info = env.step(actions)
-        for i in np.flatnonzero(running).tolist():
-            row_i = _row(info, i)
-            if scorer is not None:
+        if scorer is not None:
+            for i in np.flatnonzero(running).tolist():
                 scorer._a_prev = a_prev[i]
                 a_i = np.clip(actions[i], -1.0, 1.0)
-                returns[i] += sum(scorer.terms(a_i, row_i).values())
+                returns[i] += sum(scorer.terms(a_i, _row(info, i)).values())
                 a_prev[i] = a_i
-            recs[i].add(row_i)
-            excess[i] = max(excess[i], joint_range_excess(info["q"][i]))
-            steps[i] += 1
-            inner[i] += float(info["inner_steps"][i])
+        recs.add(info, active=running)
+        # fmax: Python's max(a, NaN) kept a, as the per-env loop did
+        ex = joint_range_excess_rows(np.asarray(info["q"], dtype=np.float64))
+        excess[running] = np.fmax(excess[running], ex[running])
+        steps[running] += 1
+        inner[running] += np.asarray(info["inner_steps"], dtype=np.float64)[running]
         running &= ~(term | trunc)
     env.close()
     wall = time.perf_counter() - t0
     rows = []
     for i, sc in enumerate(scenarios):
-        row = derived_metrics(recs[i].summary())
+        row = derived_metrics(recs.summary(i))
         row.update(
             env_steps=float(steps[i]),
             joint_range_excess_rad=float(excess[i]),

@@ -282,10 +282,16 @@ def make_env(
 def joint_range_excess(q: np.ndarray, margin: float = 0.0) -> float:
     """Sum over joints of how far ``q`` (rad) is outside the nominal PUMA 560 ranges (rad),
     each shrunk by ``margin`` (rad) at both ends."""
+    return float(joint_range_excess_rows(np.asarray(q)[None], margin)[0])
+
+
+def joint_range_excess_rows(q: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """:func:`joint_range_excess` of each row of ``q`` (N, 6) rad: (N,) (the same numbers:
+    a sum of six terms is the same sum in both layouts)."""
     from puma_gym.task.trajectory import NOMINAL_JOINT_LIMITS
 
     lo, hi = NOMINAL_JOINT_LIMITS[:, 0] + margin, NOMINAL_JOINT_LIMITS[:, 1] - margin
-    return float(np.sum(np.maximum(0.0, lo - q) + np.maximum(0.0, q - hi)))
+    return np.sum(np.maximum(0.0, lo - q) + np.maximum(0.0, q - hi), axis=-1)
 
 
 TRAIN_INFO_KEYS = (
