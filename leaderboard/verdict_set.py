@@ -151,7 +151,10 @@ def draw_verdict_set(
                         "moving_blocking": [seed, TIERS.index("moving_blocking"), draw]},
             "tasks": [TASK],
             "source": {"path": _rel(src_path), "sha256": src.sha256},
-            "pool_file": {"path": _rel(pool), "sha256": _pool_sha(pool)},
+            # sha256: the file's bytes (draws 4 and 5 recorded only this); pool_sha256: the
+            # pool's own content hash, the one a checkpoint's config.json records
+            "pool_file": {"path": _rel(pool), "sha256": _pool_sha(pool),
+                          "pool_sha256": _pool_content_sha(pool)},
             "verdict_tiers": list(tiers),
             "blocking": GENERATOR["blocking"],
             "n_blocking": n_blocking if "blocking" in tiers else 0,
@@ -167,6 +170,12 @@ def draw_verdict_set(
         "report": report,
     }
     return doc, plans, seconds
+
+
+def _pool_content_sha(pool: Path) -> str:
+    from agents.train_scenarios import pool_sha256
+
+    return pool_sha256(pool)
 
 
 def _pool_sha(pool: Path) -> str:
