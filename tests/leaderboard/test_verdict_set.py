@@ -46,7 +46,6 @@ def test_shipped_draw_has_the_stated_tiers_and_provenance(drawn: tiers.TierSet) 
     assert gen["draw"] == 4 and gen["source"]["sha256"] == src.sha256
     assert gen["pool_file"]["path"] == "agents/pools/train_pool_v3.json"
     assert gen["pool_file"]["sha256"] == hashlib.sha256(POOL_V3.read_bytes()).hexdigest()
-
     counts = {t: len([s for s in drawn.scenarios if s.tier == t]) for t in tiers.TIERS}
     assert counts["blocking"] == verdict_set.N_BLOCKING == 20
     assert counts["moving_blocking"] == verdict_set.N_MOVING_BLOCKING == 10
@@ -272,12 +271,9 @@ def test_a_bad_tier_choice_or_size_is_refused_naming_it(kwargs: dict, needle: st
 def test_a_new_draw_records_the_pools_content_hash() -> None:
     """Draws after 5 also record the pool's own content hash, the one every checkpoint's
     config.json names (draws 4 and 5 recorded only the file's bytes hash)."""
-    import json as _json
-
     from agents.train_scenarios import pool_sha256
-    from leaderboard import verdict_set
 
-    cfg = _json.loads((ROOT / "agents/checkpoints/sac_v4_s0/config.json").read_text())
+    cfg = json.loads((ROOT / "agents/checkpoints/sac_v4_s0/config.json").read_text())
     hp = next(a for a in cfg["command"] if a.startswith("scenario_pool="))
-    want = _json.loads(hp.split("=", 1)[1])["sha256"]
+    want = json.loads(hp.split("=", 1)[1])["sha256"]
     assert verdict_set._pool_content_sha(POOL_V3) == pool_sha256(POOL_V3) == want
