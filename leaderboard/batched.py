@@ -5,9 +5,9 @@ Python per inner step (8000 inner steps per episode, 2-5 s per cell on this proj
 machine). The batched env (:class:`puma_gym.envs.batched.BatchedPuma560AvoidEnv`, analytic
 plant) steps N episodes in one numba call; this module runs a group of cells of the same
 agent and env configuration in it, one env per cell, and returns one
-:class:`~leaderboard.cells.CellResult` per cell, with the metrics of the same
-:class:`~puma_gym.metrics.EpisodeRecorder` numbers, recorded for all envs at once
-(:class:`~puma_gym.metrics.BatchEpisodeRecorder`).
+:class:`~leaderboard.cells.CellResult` per cell, with the metrics an
+:class:`~puma_gym.metrics.EpisodeRecorder` fed with each env's info would give, recorded
+for all envs at once (:class:`~puma_gym.metrics.BatchEpisodeRecorder`).
 
 How each kind of agent runs in the batch:
 
