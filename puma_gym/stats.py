@@ -123,6 +123,8 @@ def tier_bootstrap(
         raise ValueError("tier_bootstrap needs at least one non-empty stratum")
     if vectorized is None:
         return _seeded_estimates(arrays, statistic, reps, seed, confidence)
+    if not 0.0 < confidence < 1.0:  # arch's check on rliable's path, the same message
+        raise ValueError(f"size must be strictly between 0 and 1 (confidence {confidence!r})")
     point = np.asarray(statistic(*arrays))
     resampled = _independent_resamples(arrays, int(reps), int(seed))
     values = np.asarray(vectorized(*resampled), dtype=np.float64).reshape(int(reps), -1)

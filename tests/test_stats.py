@@ -72,3 +72,16 @@ def test_vectorized_tier_bootstrap_equals_rliables(nan: bool) -> None:
     assert np.array_equal(p1, p2) and np.array_equal(ci1, ci2)
     _, ci3 = stats.tier_bootstrap(strata, stat, reps=300, seed=3, vectorized=vec)
     assert not np.array_equal(ci2, ci3)
+
+
+@pytest.mark.parametrize("confidence", [0.0, 1.0, 1.5])
+def test_vectorized_tier_bootstrap_refuses_a_bad_confidence(confidence: float) -> None:
+    """As rliable's path (arch): the interval's size must be strictly between 0 and 1."""
+    x = [np.arange(5.0)[:, None]]
+
+    def vec(*xs: np.ndarray) -> np.ndarray:
+        return np.concatenate(xs, axis=1).reshape(xs[0].shape[0], -1).mean(axis=1)[:, None]
+
+    with pytest.raises(ValueError, match="strictly between 0 and 1"):
+        stats.tier_bootstrap(x, lambda a: np.array([a.mean()]), reps=10, seed=0,
+                             confidence=confidence, vectorized=vec)
