@@ -21,7 +21,9 @@ Success is the leaderboard's: the 8 s horizon reached without collision, diverge
 tracking loss, every position axis within 5 mm, every torque below its limit.
 
 Usage: ``python tools/independent_blocking.py --placements 80 --dist A --out FILE.json``
-(about 10 s per kept placement on this project's machine). Writes one JSON document: the
+(about 10 s per kept placement on this project's machine); ``--proved``: keep drawing until
+``--placements`` of them are cleared by the planner (the solvable ones: the test that can
+tell agents from method 3), ``--stream K`` another seed stream for a parallel run. Writes one JSON document: the
 procedure's parameters, every placement with every outcome, and the summary it prints.
 """
 
@@ -87,10 +89,14 @@ def run_episode(env: Any, policy: Any, centre: np.ndarray) -> tuple[bool, dict[s
     return ok, s, np.array(qs)
 
 
-def draw_placements(n: int, dist: str, max_tries: int = 2000) -> tuple[list[dict[str, Any]], int]:
-    """``n`` placements where the base controller collides (see the module docstring)."""
+def draw_placements(
+    n: int, dist: str, max_tries: int = 2000, stream: int = 0, proved: bool = False
+) -> tuple[list[dict[str, Any]], int]:
+    """``n`` placements where the base controller collides (see the module docstring);
+    ``proved``: only those the planner clears (``n`` of them; the others are counted in
+    ``tries``). ``stream`` > 0 draws from ``[SEED, ord(dist), stream]`` (a parallel run)."""
     spec = DISTRIBUTIONS[dist]
-    rng = np.random.default_rng([SEED, ord(dist)])
+    rng = np.random.default_rng([SEED, ord(dist)] + ([stream] if stream else []))
     base = _env()
     _, _, qs = run_episode(base, None, base.unwrapped.nominal_obstacle_centre)
     o2, o3, o4 = link_points(qs)
@@ -112,9 +118,15 @@ def draw_placements(n: int, dist: str, max_tries: int = 2000) -> tuple[list[dict
             _, s, _ = run_episode(base, None, c)
         except ValueError:  # refused by the env (the arm at the start, the base, ...)
             continue
-        if s["collided"] == 1.0:
-            out.append({"centre": [round(float(x), 5) for x in c], "link": link,
-                        "env_step": k, "pen_cm": round(pen * 100, 2)})
+        if s["collided"] != 1.0:
+            continue
+        pl = {"centre": [round(float(x), 5) for x in c], "link": link, "env_step": k,
+              "pen_cm": round(pen * 100, 2)}
+        if proved:
+            if not plan_self_motion("position", c, OBSTACLE_RADIUS, seed=0).found:
+                continue
+            pl["planner_found"] = True
+        out.append(pl)
     return out, tries
 
 
@@ -123,6 +135,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--placements", type=int, default=40)
     ap.add_argument("--dist", choices=sorted(DISTRIBUTIONS), default="A")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--proved", action="store_true",
+                    help="keep only placements the planner clears (--placements of them)")
+    ap.add_argument("--stream", type=int, default=0, help="another seed stream (>= 1)")
+    ap.add_argument("--max-tries", type=int, default=2000)
     ap.add_argument("--summarize", action="store_true",
                     help="print the summary of an existing --out file (no episodes run)")
     args = ap.parse_args(argv)
@@ -137,19 +153,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --out {args.out} exists (a check is written once)", file=sys.stderr)
         return 2
     t0 = time.time()
-    placements, tries = draw_placements(args.placements, args.dist)
+    placements, tries = draw_placements(args.placements, args.dist, args.max_tries,
+                                        args.stream, args.proved)
     base = _env()
     method3 = _env("repulsive_velocity")
     agents = {n: load_agent(ROOT / "agents/checkpoints" / n, env=base) for n in AGENTS}
     for pl in placements:
         c = np.array(pl["centre"])
-        pl["planner_found"] = bool(plan_self_motion("position", c, OBSTACLE_RADIUS, seed=0).found)
+        if "planner_found" not in pl:
+            pl["planner_found"] = bool(plan_self_motion("position", c, OBSTACLE_RADIUS, seed=0).found)
         pl["repulsive_velocity"] = run_episode(method3, None, c)[0]
         for name, ag in agents.items():
             pl[name] = run_episode(base, ag, c)[0]
         print(json.dumps(pl), flush=True)
     summary = _summary(placements)
-    doc = {"procedure": {"seed": [SEED, ord(args.dist)], "distribution": args.dist,
+    seed = [SEED, ord(args.dist)] + ([args.stream] if args.stream else [])
+    doc = {"procedure": {"seed": seed, "distribution": args.dist, "proved_only": args.proved,
                          **DISTRIBUTIONS[args.dist], "tries": tries,
                          "wall_s": round(time.time() - t0, 1)},
            "summary": summary, "placements": placements}
