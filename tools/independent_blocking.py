@@ -143,7 +143,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="print the summary of an existing --out file (no episodes run)")
     args = ap.parse_args(argv)
     if args.summarize:
-        doc = json.loads(args.out.read_text()[:10_000_000])
+        if not args.out.is_file() or args.out.stat().st_size > 10_000_000:
+            print(f"error: --out {args.out}: not a file of at most 10 MB", file=sys.stderr)
+            return 2
+        doc = json.loads(args.out.read_text())
         print(json.dumps(_summary(doc["placements"]), indent=1))
         return 0
     if args.placements < 1:
