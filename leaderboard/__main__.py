@@ -602,10 +602,10 @@ def report(
     agg_sm = aggregate(sm, reps=reps) if not sm.empty else None
     if agg_sm is not None:
         atomic_write_text(out_dir / "summary_self_motion.csv", agg_sm.to_csv(index=False))
-    t_clips = time.perf_counter()
     if clips:  # before the page, which shows results/clips/ (leaderboard.clips)
         from leaderboard.clips import best_ranked_learned, render_clips
 
+        t_clips = time.perf_counter()
         # the tiers plan ranks the learned agents per task (the aggregate above holds only
         # the thesis-scenario cells): the clip shows the position task's best-ranked one
         best = (
@@ -618,7 +618,6 @@ def report(
                          learned_source="best-ranked learned agent of the position task")
         else:
             render_clips(out_dir, agg)
-    if clips:
         timings["clips_s"] = time.perf_counter() - t_clips
     if timings.get("cells_s") is not None:  # the page shows them (the page's own time: the CLI)
         prov["timings_s"] = {k: round(v, 1) for k, v in timings.items()}

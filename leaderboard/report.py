@@ -746,7 +746,7 @@ def _parts_text(provenance: dict[str, Any]) -> str:
     names = {"plan_s": "plan and checks", "cells_s": "cells", "aggregate_s": "rankings and "
              "bootstraps", "clips_s": "clips"}
     text = ", ".join(
-        f"{names.get(k, k)} {_num(v):.1f} s" for k, v in parts.items() if k in names
+        f"{names[k]} {_num(v):.1f} s" for k, v in parts.items() if k in names
     )
     return f" Time of the parts: {text} (then the figures and this page)." if text else ""
 

@@ -286,13 +286,16 @@ def _canonical(row: dict[str, Any]) -> dict[str, str]:
     return {str(k): _fmt(v) for k, v in row.items()}
 
 
+_FIXED_LEAD = [*IDENTITY_COLUMNS, *METRIC_COLUMNS]
+_FIXED_TAIL = [*META_COLUMNS, CHECKSUM_COLUMN]
+_FIXED_COLUMNS = frozenset(_FIXED_LEAD) | frozenset(_FIXED_TAIL)
+
+
 def _columns(rows: Iterable[dict[str, str]]) -> list[str]:
-    fixed = [*IDENTITY_COLUMNS, *METRIC_COLUMNS]
-    meta = [*META_COLUMNS, CHECKSUM_COLUMN]
     extra: set[str] = set()
     for r in rows:
-        extra.update(k for k in r if k not in fixed and k not in meta)
-    return fixed + sorted(extra) + meta
+        extra.update(k for k in r if k not in _FIXED_COLUMNS)
+    return _FIXED_LEAD + sorted(extra) + _FIXED_TAIL
 
 
 _UNCHECKED = frozenset({CHECKSUM_COLUMN, "wall_s"})
@@ -309,15 +312,10 @@ def row_checksum(row: dict[str, str], traces_sha256: str | None) -> str:
     return sha256(doc.encode("utf-8")).hexdigest()
 
 
-_FIXED_LEAD = [*IDENTITY_COLUMNS, *METRIC_COLUMNS]
-_FIXED_TAIL = [*META_COLUMNS, CHECKSUM_COLUMN]
-_FIXED_COLUMNS = frozenset(_FIXED_LEAD) | frozenset(_FIXED_TAIL)
-
-
 def _csv_line(cols: list[str], row: dict[str, str]) -> str:
     """One CSV line of ``row`` in ``cols`` (as ``csv.DictWriter`` writes it: "" for a
     missing column; a column not in ``cols`` raises ValueError)."""
-    wrong = [k for k in row if k not in cols and k not in _FIXED_COLUMNS]
+    wrong = sorted(set(row) - set(cols))
     if wrong:
         raise ValueError(f"dict contains fields not in fieldnames: {wrong}")
     buf = io.StringIO()

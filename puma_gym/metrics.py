@@ -103,6 +103,14 @@ def _sample(info: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
+def _stack_samples(samples: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
+    """Recorded samples as arrays over the steps (field -> (T, ...)); the one place both
+    recorders and :func:`summarize_episode` turn samples into columns."""
+    if not samples:
+        raise ValueError("summarize_episode needs at least one recorded step")
+    return {f: np.stack([s[f] for s in samples]) for f in _FIELDS}
+
+
 class EpisodeRecorder:
     """Accumulates per-step ``info`` dicts of one episode and summarises them."""
 
@@ -119,9 +127,7 @@ class EpisodeRecorder:
 
     def columns(self) -> dict[str, np.ndarray]:
         """The recorded samples as arrays over the steps (field -> (T, ...))."""
-        if not self._rows:
-            raise ValueError("summarize_episode needs at least one recorded step")
-        return {f: np.array([r[f] for r in self._rows]) for f in _FIELDS}
+        return _stack_samples(self._rows)
 
     def summary(self) -> dict[str, float]:
         """The table quantities of the episode (see the module docstring)."""
@@ -187,7 +193,7 @@ class BatchEpisodeRecorder:
         if k == 0:
             raise ValueError("summarize_episode needs at least one recorded step")
         if self._stacked is None:
-            self._stacked = {f: np.stack([s[f] for s in self._steps]) for f in _FIELDS}
+            self._stacked = _stack_samples(self._steps)
         return {f: np.ascontiguousarray(v[:k, i]) for f, v in self._stacked.items()}
 
     def summary(self, i: int) -> dict[str, float]:
@@ -227,9 +233,7 @@ def summarize_episode(
     rows: list[dict[str, Any]], axes: tuple[str, ...], d0: float
 ) -> dict[str, float]:
     """Summarise recorded samples (dicts of the :data:`_FIELDS`, one per step)."""
-    if not rows:
-        raise ValueError("summarize_episode needs at least one recorded step")
-    return summarize_columns({f: np.array([r[f] for r in rows]) for f in _FIELDS}, axes, d0)
+    return summarize_columns(_stack_samples(rows), axes, d0)
 
 
 def summarize_columns(

@@ -226,7 +226,7 @@ def _percentile_interval(values: np.ndarray, confidence: float) -> np.ndarray:
     (resamples x statistics): ``np.percentile`` at 100 alpha and 100 (1 - alpha), alpha =
     (1 - confidence) / 2, computed as arch computes them."""
     alpha = (1.0 - confidence) / 2
-    pct = np.array([100 * p for p in np.array([[alpha, 1.0 - alpha]])])[0]
+    pct = 100 * np.array([alpha, 1.0 - alpha])
     k = values.shape[1]
     lower = np.zeros(k)
     upper = np.zeros(k)

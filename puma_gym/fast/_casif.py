@@ -168,8 +168,7 @@ CASIF_WS = 2 * MAX_SETS + MAX_SETS * MAX_SETS + 12
 @njit(cache=True)
 def casif_compute(q, qd, q_d, qd_d, dt, ci, st, tau, s_out):
     """:func:`casif_compute_w` with a scratch of its own."""
-    return casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out,
-                           np.empty(2 * MAX_SETS + ci[CI.N_SETS] * ci[CI.N_SETS + 1] + 12))
+    return casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out, np.empty(CASIF_WS))
 
 
 @njit(cache=True)
@@ -186,12 +185,11 @@ def casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out, scratch):
         _build(st, ci, q_d)
     # the scratch (>= 2 MAX_SETS + M + 12 floats): the two membership rows, the current
     # joint's regressor row, the projection's steps
-    buf = scratch
-    mu0 = buf[:MAX_SETS]
-    mu1 = buf[MAX_SETS:2 * MAX_SETS]
-    w = buf[2 * MAX_SETS:2 * MAX_SETS + m_tot]
-    step = buf[2 * MAX_SETS + m_tot:2 * MAX_SETS + m_tot + 6]
-    step_phi = buf[2 * MAX_SETS + m_tot + 6:]
+    mu0 = scratch[:MAX_SETS]
+    mu1 = scratch[MAX_SETS:2 * MAX_SETS]
+    w = scratch[2 * MAX_SETS:2 * MAX_SETS + m_tot]
+    step = scratch[2 * MAX_SETS + m_tot:2 * MAX_SETS + m_tot + 6]
+    step_phi = scratch[2 * MAX_SETS + m_tot + 6:]
     leak = st[0, J.LEAK]
     sw_kind = ci[CI.SWITCH]
     for i in range(6):

@@ -1049,10 +1049,7 @@ def _joint_path_on_grid(traj: Trajectory, l6: float, branch: str, n: int) -> Joi
     read-only. :func:`check_reachable` asks for the same path once per payload and per caller
     (the tier loader, the leaderboard's cell plan, every env built on a random tool path:
     about 0.25 s each); the path does not depend on the payload."""
-    path = joint_path(traj, l6, branch, np.linspace(0.0, traj.duration, n + 1))
-    for arr in (path.t, path.q, path.qd, path.qdd):
-        arr.setflags(write=False)
-    return path
+    return joint_path(traj, l6, branch, np.linspace(0.0, traj.duration, n + 1))
 
 
 def check_reachable(
