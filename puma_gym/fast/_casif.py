@@ -1,6 +1,9 @@
 """Compiled CASIF1 / CASIF2 step (thesis ch. 5): the law, the fuzzy regressor and one explicit
-Euler step of the adaptive laws, the same expressions in the same order as the numpy
-reference :mod:`puma_gym.control.casif` (and :class:`puma_gym.control.fuzzy.FuzzySystem`).
+Euler step of the adaptive laws, the expressions of the numpy reference
+:mod:`puma_gym.control.casif` (and :class:`puma_gym.control.fuzzy.FuzzySystem`) evaluated
+faster: the Gaussian memberships by a vectorised exponential (:func:`exp_nonpositive`), the
+normalisation by one reciprocal per joint. The two agree to a few ulps per step
+(tests/fast/test_casif.py holds them to 1e-9 relative, the tolerance of every kernel test).
 
 State and parameters live in one float64 array ``st`` of shape (6, W), one row per joint
 (the laws are decentralised: joint i reads only row i, except the theta projection's test,
@@ -31,7 +34,7 @@ from puma_gym.fast.layout import Layout
 
 __all__ = [
     "CASIF_WS", "CI_LAYOUT", "JOINT_LAYOUT", "MAX_SETS", "casif_compute", "casif_compute_w",
-    "row_width",
+    "exp_nonpositive", "row_width",
 ]
 
 MAX_SETS = 16
@@ -128,24 +131,75 @@ def _build(st, ci, q_d):
         r[J.F] = r[J.F0]
 
 
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 split in two (Cody-Waite): n ln2_hi is exact
+_LN2_LO = 1.90821492927058770002e-10
+_EXP_FLOOR = -708.0  # below it e^x is subnormal (< 2.2e-308): taken as 0
+
+
+@njit(cache=True, fastmath={"contract"})
+def exp_nonpositive(x, out, bits):
+    """``out[i] = e^x[i]`` for ``x[i] <= 0``, within 1 ulp of ``math.exp`` (0 below -708,
+    NaN for NaN); ``bits``: an int64 scratch of x's size; ``out`` must not overlap ``x``
+    (an aliased loop stays scalar and is slower than libm).
+
+    Why not ``math.exp``: a loop of libm calls cannot be vectorised, and the 60 Gaussian
+    memberships of a CASIF step were a third of the law's cost. This loop is arithmetic only
+    (range reduction by ln 2 with a two-part constant, a degree-13 Taylor polynomial on
+    |r| <= ln2 / 2 whose truncation error is below 2e-17, 2^n from its exponent bits), which
+    the compiler vectorises. tests/fast/test_casif.py holds it to ``np.exp``."""
+    size = x.size
+    for i in range(size):
+        v = x[i]
+        vc = v if v > _EXP_FLOOR else _EXP_FLOOR
+        n = math.floor(vc * 1.4426950408889634 + 0.5)  # 1 / ln 2
+        r = (vc - n * _LN2_HI) - n * _LN2_LO
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        out[i] = p if v >= _EXP_FLOOR else (0.0 if v < _EXP_FLOOR else v)  # v: NaN
+        bits[i] = (np.int64(n) + 1023) << 52  # the float64 2^n, n >= -1021
+    scale = bits[:size].view(np.float64)
+    for i in range(size):
+        out[i] *= scale[i]
+
+
 @njit(cache=True)
-def _memberships(r, ci, j, x, mu):
-    """Normalised memberships of input j at x (FuzzySystem.regressor, one joint)."""
-    m = ci[CI.N_SETS + j]
-    c0 = J.CENTRES + MAX_SETS * j
-    xc = min(max(x, r[c0]), r[c0 + m - 1])  # shoulders: clipped to the outer centres
-    inv = r[J.INV + j]
-    tot = 0.0
-    for k in range(m):
-        z = (xc - r[c0 + k]) * inv
-        if ci[CI.SHAPE] == SHAPE_GAUSSIAN:
-            v = math.exp(-(z * z))
-        else:
-            v = max(1.0 - abs(z), 0.0)
-        mu[k] = v
-        tot += v
-    for k in range(m):
-        mu[k] = mu[k] / tot
+def _memberships(st, ci, q, qd, mu, z2, bits):
+    """Memberships, not normalised, of both inputs of every joint (FuzzySystem.regressor)
+    into ``mu``: joint i's n_sets[0] sets of q_i from i (n_sets[0] + n_sets[1]), then its
+    n_sets[1] sets of qd_i. The inputs are clipped to the outer centres (shoulders). All 12
+    inputs at once, so that the Gaussians' exponentials run as one vectorised loop; ``z2``
+    and ``bits`` are its scratch."""
+    gauss = ci[CI.SHAPE] == SHAPE_GAUSSIAN
+    m0 = ci[CI.N_SETS]
+    per = m0 + ci[CI.N_SETS + 1]
+    for i in range(6):
+        for j in range(2):
+            m = ci[CI.N_SETS + j]
+            c0 = J.CENTRES + MAX_SETS * j
+            x = q[i] if j == 0 else qd[i]
+            xc = min(max(x, st[i, c0]), st[i, c0 + m - 1])
+            inv = st[i, J.INV + j]
+            o = i * per + j * m0
+            for k in range(m):
+                z = (xc - st[i, c0 + k]) * inv
+                if gauss:
+                    z2[o + k] = -(z * z)
+                else:
+                    mu[o + k] = max(1.0 - abs(z), 0.0)
+    if gauss:  # out of place: aliased arrays would keep the loop scalar
+        exp_nonpositive(z2[:6 * per], mu[:6 * per], bits)
 
 
 @njit(cache=True)
@@ -161,7 +215,7 @@ def _switch(kind, s, phi):
     return 0.0 * s  # np.sign: 0 for 0, NaN for NaN
 
 
-CASIF_WS = 2 * MAX_SETS + MAX_SETS * MAX_SETS + 12
+CASIF_WS = 36 * MAX_SETS + MAX_SETS * MAX_SETS + 12
 """Scratch floats :func:`casif_compute_w` needs (any number of sets the kernel holds)."""
 
 
@@ -183,71 +237,85 @@ def casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out, scratch):
     m_tot = m0 * m1
     if st[0, J.BUILT] == 0.0:
         _build(st, ci, q_d)
-    # the scratch (>= 2 MAX_SETS + M + 12 floats): the two membership rows, the current
-    # joint's regressor row, the projection's steps
-    mu0 = scratch[:MAX_SETS]
-    mu1 = scratch[MAX_SETS:2 * MAX_SETS]
-    w = scratch[2 * MAX_SETS:2 * MAX_SETS + m_tot]
-    step = scratch[2 * MAX_SETS + m_tot:2 * MAX_SETS + m_tot + 6]
-    step_phi = scratch[2 * MAX_SETS + m_tot + 6:]
+    # the scratch: the memberships (up to 12 MAX_SETS, laid out as _memberships says), the
+    # current joint's regressor row, the projection's steps, -z^2 of the Gaussian sets and
+    # the exponent bits of their exponentials
+    mu = scratch[:12 * MAX_SETS]
+    per = m0 + m1
+    o = 12 * MAX_SETS
+    w = scratch[o:o + m_tot]
+    step = scratch[o + m_tot:o + m_tot + 6]
+    step_phi = scratch[o + m_tot + 6:o + m_tot + 12]
+    o += m_tot + 12
+    z2 = scratch[o:o + 12 * MAX_SETS]
+    bits = scratch[o + 12 * MAX_SETS:o + 24 * MAX_SETS].view(np.int64)
+    _memberships(st, ci, q, qd, mu, z2, bits)
     leak = st[0, J.LEAK]
     sw_kind = ci[CI.SWITCH]
+    # st[i, X], not a row view r = st[i]: each view costs a reference count, ~8 % of the step
     for i in range(6):
-        r = st[i]
-        s = (qd_d[i] - qd[i]) + r[J.LAM] * (q_d[i] - q[i])
+        s = (qd_d[i] - qd[i]) + st[i, J.LAM] * (q_d[i] - q[i])
         s_out[i] = s
-        _memberships(r, ci, 0, q[i], mu0)
-        _memberships(r, ci, 1, qd[i], mu1)
+        o0 = i * per  # joint i's memberships of q_i, then of qd_i at o1
+        o1 = i * per + m0
+        tot0 = 0.0
         for a in range(m0):
+            tot0 += mu[o0 + a]
+        tot1 = 0.0
+        for b in range(m1):
+            tot1 += mu[o1 + b]
+        norm = 1.0 / (tot0 * tot1)  # w_k = mu0_a mu1_b / (sum mu0 sum mu1)
+        for a in range(m0):
+            na = mu[o0 + a] * norm
             for b in range(m1):
-                w[a * m1 + b] = mu0[a] * mu1[b]
+                w[a * m1 + b] = na * mu[o1 + b]
         fuzzy = 0.0
         if law == LAW_CASIF1:
             for k in range(m_tot):
-                fuzzy += w[k] * r[THETA + k]
-            u = fuzzy + (0.5 * r[J.F] + r[J.KS]) * s + r[J.SW] * _switch(sw_kind, s, r[J.PHI])
+                fuzzy += w[k] * st[i, THETA + k]
+            sw = st[i, J.SW] * _switch(sw_kind, s, st[i, J.PHI])
+            u = fuzzy + (0.5 * st[i, J.F] + st[i, J.KS]) * s + sw
         else:
             for k in range(m_tot):
-                fuzzy += w[k] * (r[THETA + k] + r[THETA + m_tot + k])
-            u = fuzzy + r[J.SW] * _switch(sw_kind, s, r[J.PHI]) + r[J.KS] * s
+                fuzzy += w[k] * (st[i, THETA + k] + st[i, THETA + m_tot + k])
+            u = fuzzy + st[i, J.SW] * _switch(sw_kind, s, st[i, J.PHI]) + st[i, J.KS] * s
         tau[i] = u
         # adaptation (explicit Euler), after the torque is formed
         if leak > 0.0:  # sigma-modification at the old values, rate capped at 1/dt
             c = min(dt * leak, 1.0)
             for k in range(m_tot):
-                r[THETA + k] -= c * (r[THETA + k] - r[J.THETA0])
+                st[i, THETA + k] -= c * (st[i, THETA + k] - st[i, J.THETA0])
             if law == LAW_CASIF1:
-                r[J.F] -= c * (r[J.F] - r[J.F0])
+                st[i, J.F] -= c * (st[i, J.F] - st[i, J.F0])
             else:
                 for k in range(m_tot):
-                    r[THETA + m_tot + k] -= c * (r[THETA + m_tot + k] - 0.0)
-            r[J.SW] -= c * (r[J.SW] - r[J.SW0])
+                    st[i, THETA + m_tot + k] -= c * (st[i, THETA + m_tot + k] - 0.0)
+            st[i, J.SW] -= c * (st[i, J.SW] - st[i, J.SW0])
         if law == LAW_CASIF1:
-            st_i = (dt * r[J.ETA]) * s
+            dtheta = (dt * st[i, J.ETA]) * s
             for k in range(m_tot):
-                r[THETA + k] += st_i * w[k]
-            r[J.F] += (0.5 * dt) * r[J.RATE2] * (s * s)
-            r[J.SW] += (dt * r[J.RATE_SW]) * abs(s)
-            step[i] = abs(st_i)
+                st[i, THETA + k] += dtheta * w[k]
+            st[i, J.F] += (0.5 * dt) * st[i, J.RATE2] * (s * s)
+            st[i, J.SW] += (dt * st[i, J.RATE_SW]) * abs(s)
+            step[i] = abs(dtheta)
         else:
             ds = dt * s
-            st_i = r[J.ETA] * ds
-            sp_i = r[J.RATE2] * ds
+            dtheta = st[i, J.ETA] * ds
+            dtheta_phi = st[i, J.RATE2] * ds
             for k in range(m_tot):
-                r[THETA + k] += st_i * w[k]
-                r[THETA + m_tot + k] += sp_i * w[k]
-            r[J.SW] += (dt * r[J.RATE_SW]) * abs(s)
-            step[i] = abs(st_i)
-            step_phi[i] = abs(sp_i)
+                st[i, THETA + k] += dtheta * w[k]
+                st[i, THETA + m_tot + k] += dtheta_phi * w[k]
+            st[i, J.SW] += (dt * st[i, J.RATE_SW]) * abs(s)
+            step[i] = abs(dtheta)
+            step_phi[i] = abs(dtheta_phi)
     if ci[CI.PROJECT] != 0:
         _project(st, m_tot, THETA, J.BOUND, step)
         if law == LAW_CASIF2:
             _project(st, m_tot, THETA + m_tot, J.BOUND_PHI, step_phi)
         for i in range(6):
-            r = st[i]
-            r[J.SW] = min(r[J.SW], r[J.SW_MAX])
+            st[i, J.SW] = min(st[i, J.SW], st[i, J.SW_MAX])
             if law == LAW_CASIF1:
-                r[J.F] = min(r[J.F], r[J.F_MAX])
+                st[i, J.F] = min(st[i, J.F], st[i, J.F_MAX])
     return OK
 
 

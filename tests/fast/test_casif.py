@@ -1,12 +1,12 @@
 """The compiled CASIF1/CASIF2 kernel (puma_gym.fast._casif) equals the numpy reference
 (puma_gym.control.casif) per step and over whole closed-loop rollouts.
 
-Per step the kernel evaluates the same expressions in the same order as the numpy code, so
-the torques, S and the whole adaptive state agree to rounding: ``close`` of
-``tests/fast/test_kernels`` (rtol 1e-9 of the largest entry, atol 1e-12), the tolerance of
-every SMC agreement test in ``tests/fast``. (Measured: bit-identical on this machine; the
-tolerance leaves room for another libm's exp and another summation order of the 25-term
-fuzzy dot product, ~1e-16 relative.)
+Per step the kernel evaluates the numpy code's expressions, two of them in another way (the
+Gaussians by its own vectorised exponential, within 1 ulp of ``np.exp``; the normalisation by
+one reciprocal per joint), so the torques, S and the whole adaptive state agree to rounding:
+``close`` of ``tests/fast/test_kernels`` (rtol 1e-9 of the largest entry, atol 1e-12), the
+tolerance of every SMC agreement test in ``tests/fast``. (Measured: a few ulps per step,
+~1e-15 relative; the tolerance leaves room for the adaptation to carry them along.)
 """
 
 from __future__ import annotations
@@ -72,6 +72,30 @@ def _assert_same(a, b, k):
         np.abs(a.kernel_state - b.kernel_state) > 1e-12))
     for key, val in a.adaptive_state().items():
         assert close(val, b.adaptive_state()[key]), (k, key)
+
+
+def test_exp_nonpositive_is_within_one_ulp_of_numpy():
+    """The kernel's exponential against ``np.exp``: within 1 ulp (its range reduction and
+    degree-13 polynomial are accurate to ~2e-17 relative, then one rounding of the product
+    by 2^n) on every magnitude a membership can take, exact at 0, 0 where e^x is subnormal
+    (below -708), NaN for NaN; in place it is slower (a scalar loop), not wrong."""
+    rng = np.random.default_rng(5)
+    x = np.concatenate([
+        -rng.uniform(0.0, 708.0, 200_000), -rng.uniform(0.0, 2.0, 100_000),
+        -np.logspace(-300, 2.85, 2000), [0.0, -0.0, -1e-300, -0.5 * np.log(2.0), -708.0],
+    ])
+    out = np.empty_like(x)
+    _casif.exp_nonpositive(x, out, np.empty(x.size, dtype=np.int64))
+    ref = np.exp(x)
+    assert np.all(np.abs(out - ref) <= np.spacing(ref)), np.max(np.abs(out - ref) / np.spacing(ref))
+    assert out[-5] == 1.0 and out[-4] == 1.0
+    special = np.array([-708.5, -745.2, -1e5, -np.inf, np.nan])
+    res = np.empty(5)
+    _casif.exp_nonpositive(special, res, np.empty(5, dtype=np.int64))
+    assert np.array_equal(res[:4], np.zeros(4)) and np.isnan(res[4])
+    inplace = x[:100].copy()
+    _casif.exp_nonpositive(inplace, inplace, np.empty(100, dtype=np.int64))
+    assert np.array_equal(inplace, out[:100])
 
 
 @pytest.mark.parametrize(("cls", "kw"), CONFIGS)
