@@ -268,6 +268,8 @@ def bench_pieces(t: Table, s: Settings) -> None:
     for name in CONTROLLERS:
         t.guarded(sec, f"controller {name}, numpy", lambda n=name: controller_row(n, False))
         t.guarded(sec, f"controller {name}, fast", lambda n=name: controller_row(n, True))
+    for name in CONTROLLERS[1:]:  # issue 16 goal 3: the CASIF law beside the SMC laws
+        t.guarded(sec, f"compiled law {name} alone", lambda n=name: _law_kernel_row(n, s))
 
     def avoidance_row(name: str, fast: bool) -> Row:
         rec = recorded_states()
@@ -288,6 +290,60 @@ def bench_pieces(t: Table, s: Settings) -> None:
     for name in AVOIDANCE:
         t.guarded(sec, f"avoidance {name}, numpy", lambda n=name: avoidance_row(n, False))
         t.guarded(sec, f"avoidance {name}, fast", lambda n=name: avoidance_row(n, True))
+
+
+def _law_kernel_row(name: str, s: Settings) -> Row:
+    """One compiled law (an SMC or CASIF kernel) called from a compiled loop over the recorded
+    states: the law's own cost, without the Python call that the "fast" controller rows pay.
+    The loop's own overhead (slicing the state, the call) is in every row alike."""
+    from numba import njit
+
+    from baselines import make_controller
+    from puma_gym.fast import _casif, _ctrl
+    from puma_gym.fast.pieces import CTRL_CASIF, CTRL_SMC, ControllerPack
+    from puma_gym.fast.stack import _adaptive_state
+
+    rec = recorded_states()
+    states = np.array([
+        np.concatenate([q, qd, ref.q_d, ref.qd_d, ref.qdd_d]) for q, qd, ref, _ in rec
+    ])
+    ctrl = make_controller(name, payload=_payload(name))
+    ctrl.reset()
+    pack = ControllerPack(ctrl)
+    if pack.kind not in (CTRL_SMC, CTRL_CASIF):
+        raise RuntimeError(f"{name} has no SMC or CASIF kernel")
+    casif = pack.kind == CTRL_CASIF
+    theta = _adaptive_state(ctrl, pack.kind)
+    ws = np.empty(_casif.CASIF_WS if casif else _ctrl.SMC_WS)
+    tau, s_out = np.empty(6), np.empty(6)
+
+    @njit
+    def smc_loop(x, k0, n, cp, ci, mp, theta, tau, s_out, ws):  # pragma: no cover - compiled
+        for j in range(n):
+            r = x[(k0 + j) % x.shape[0]]
+            _ctrl.smc_compute_w(r[0:6], r[6:12], r[12:18], r[18:24], r[24:30], DT, cp, ci, mp,
+                                theta, tau, s_out, ws)
+
+    @njit
+    def casif_loop(x, k0, n, ci, st, tau, s_out, ws):  # pragma: no cover - compiled
+        for j in range(n):
+            r = x[(k0 + j) % x.shape[0]]
+            _casif.casif_compute_w(r[0:6], r[6:12], r[12:18], r[18:24], DT, ci, st, tau, s_out,
+                                   ws)
+
+    pos = {"k": 0}
+
+    def run(n: int) -> None:
+        if casif:
+            casif_loop(states, pos["k"], n, pack.ci, theta, tau, s_out, ws)
+        else:
+            smc_loop(states, pos["k"], n, pack.cp, pack.ci, pack.mp, theta, tau, s_out, ws)
+        pos["k"] = (pos["k"] + n) % states.shape[0]
+
+    run(2)  # compiles
+    row = time_blocks(run, s)
+    row.note = "the compiled law called from a compiled loop over recorded states (goal 3)"
+    return row
 
 
 def _paired(sec: str, name: str, ours: Callable[[int], float], peer: Callable[[int], float],
@@ -362,12 +418,15 @@ def bench_inner(t: Table, s: Settings) -> None:
 
         return run
 
-    for ctrl in ("casif1", "casif2"):  # goal 3 as a paired ratio (single rows drift here)
-        name = f"CASIF STACK {ctrl} / SMC STACK smc_mdi1, paired"
-        t.guarded(sec, name, lambda c=ctrl, nm=name: _paired(
-            sec, nm, timed(c), timed("smc_mdi1"),
-            "the smc_mdi1 stack's inner step (repulsive_velocity, thesis ref, fast, torque())",
-            "at most 1x (issue 16)", s))
+    # goal 3 as paired ratios (single rows drift here), against the cheapest SMC stack and
+    # the dearest: "at most the SMC stacks' cost" read strictly and leniently
+    for ctrl in ("casif1", "casif2"):
+        for smc in ("smc_mdi1", "smc_mdd2"):
+            name = f"CASIF STACK {ctrl} / SMC STACK {smc}, paired"
+            t.guarded(sec, name, lambda c=ctrl, sm=smc, nm=name: _paired(
+                sec, nm, timed(c), timed(sm),
+                f"the {sm} stack's inner step (repulsive_velocity, thesis ref, fast, torque())",
+                "at most 1x (issue 16)", s))
 
 
 def _held_at_start(m: Any, d: Any) -> None:
@@ -641,7 +700,9 @@ def bench_vector(t: Table, s: Settings) -> None:
         row.note = f"reference: {n_envs} bare mujoco.mj_step calls from Python (one thread)"
         return row
 
-    def batched_row(n_envs: int, mode: str = "torque", plant: str = "analytic") -> Row:
+    def batched_row(
+        n_envs: int, mode: str = "torque", plant: str = "analytic", full_info: bool = True
+    ) -> Row:
         import numba
 
         from puma_gym.envs.batched import make_batched_env
@@ -649,6 +710,8 @@ def bench_vector(t: Table, s: Settings) -> None:
         kw: dict[str, Any] = {"num_envs": n_envs}
         if plant != "analytic":
             kw["plant"] = plant
+        if not full_info:
+            kw["full_info"] = False
         if mode == "self_motion":
             kw["action_mode"] = "self_motion"
         venv = make_batched_env(**kw)
@@ -674,6 +737,9 @@ def bench_vector(t: Table, s: Settings) -> None:
     t.guarded(sec, "compiled plant floor N=64", lambda: floor_row(64))
     for n in (1, 8, 64):
         t.guarded(sec, f"batched env N={n}", lambda n=n: batched_row(n))
+    t.guarded(  # the same step without the per-env info dict (a training loop's choice)
+        sec, "batched env N=64 full_info=False", lambda: batched_row(64, full_info=False)
+    )
     t.guarded(
         sec, "batched env N=64 self-motion", lambda: batched_row(64, "self_motion")
     )

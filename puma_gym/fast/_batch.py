@@ -54,7 +54,18 @@ from numba import njit, prange
 # the idle 2-core VM, but `make leaderboard` (2 worker processes, 2 numba threads each)
 # from 246 s to 635 s: passive stays the default; a single batched env on an otherwise idle
 # machine can set OMP_WAIT_POLICY=active.
+# Session 12: passive waiting alone puts a wake-up of the worker thread in every step, and on
+# this VM a wake-up is most of a 64-env step (a bare prange fork/join: 2 us when the worker
+# spins, ~60 us when it sleeps). GOMP_SPINCOUNT bounds a spin before the passive wait: 1,000
+# turns (tens of us; 1/300 of GNU OpenMP's own default) cover the gap between two env.step calls
+# of a vector loop, then the thread sleeps as before. Measured (N = 64 batched env, inner
+# steps/s, runs alternated): idle 280-380k passive, 450-475k with 1,000 turns; beside two
+# CPU hogs 120-220k passive, 140-200k with 1,000 turns, 75-200k with 10,000 (longer spins
+# hold a core the other jobs need). `make leaderboard` runs one numba thread per worker
+# (leaderboard.runner), so no team waits there. An explicit GOMP_SPINCOUNT (0: passive at
+# once) wins; docs/notes/bench_results.txt "Session 12" has the runs.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+os.environ.setdefault("GOMP_SPINCOUNT", "1000")
 
 from puma_gym.fast import _stack
 from puma_gym.fast._ctrl import MP_SIZE, mass_and_bias, mass_solve
