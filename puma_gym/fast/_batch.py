@@ -63,7 +63,10 @@ from numba import njit, prange
 # CPU hogs 120-220k passive, 140-200k with 1,000 turns, 75-200k with 10,000 (longer spins
 # hold a core the other jobs need). `make leaderboard` runs one numba thread per worker
 # (leaderboard.runner), so no team waits there. An explicit GOMP_SPINCOUNT (0: passive at
-# once) wins; docs/notes/bench_results.txt "Session 12" has the runs.
+# once) wins; docs/notes/bench_results.txt "Session 12" has the runs. Both settings act only if
+# GNU OpenMP starts after this import: torch loads its own libgomp at `import torch` (which
+# numba then shares), so a process that imports torch first, as agents.train does, keeps
+# OpenMP's defaults (active spin) unless the variables are set in its environment.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 os.environ.setdefault("GOMP_SPINCOUNT", "1000")
 

@@ -2,7 +2,7 @@
 Euler step of the adaptive laws, the expressions of the numpy reference
 :mod:`puma_gym.control.casif` (and :class:`puma_gym.control.fuzzy.FuzzySystem`) evaluated
 faster: the Gaussian memberships by a vectorised exponential (:func:`exp_nonpositive`), the
-normalisation by one reciprocal per joint. The two agree to a few ulps per step
+normalisation by one reciprocal per input. The two agree to a few ulps per step
 (tests/fast/test_casif.py holds them to 1e-9 relative, the tolerance of every kernel test).
 
 State and parameters live in one float64 array ``st`` of shape (6, W), one row per joint
@@ -133,14 +133,16 @@ def _build(st, ci, q_d):
 
 _LN2_HI = 6.93147180369123816490e-01  # ln 2 split in two (Cody-Waite): n ln2_hi is exact
 _LN2_LO = 1.90821492927058770002e-10
-_EXP_FLOOR = -708.0  # below it e^x is subnormal (< 2.2e-308): taken as 0
+_EXP_FLOOR = -708.0  # e^-708 = 3.3e-308, near the subnormals: below, taken as 0 (2^n is
+# then built from exponent bits; _TOT_MIN sends such memberships to the direct formula)
+_TOT_MIN = 1e-300  # membership sums below it: the reference's arithmetic (see _direct)
 
 
 @njit(cache=True, fastmath={"contract"})
 def exp_nonpositive(x, out, bits):
     """``out[i] = e^x[i]`` for ``x[i] <= 0``, within 1 ulp of ``math.exp`` (0 below -708,
-    NaN for NaN); ``bits``: an int64 scratch of x's size; ``out`` must not overlap ``x``
-    (an aliased loop stays scalar and is slower than libm).
+    NaN for NaN); ``bits``: an int64 scratch of x's size. ``out`` may be ``x``, but give it
+    another array: the compiler keeps an aliased loop scalar, slower than libm's ``exp``.
 
     Why not ``math.exp``: a loop of libm calls cannot be vectorised, and the 60 Gaussian
     memberships of a CASIF step were a third of the law's cost. This loop is arithmetic only
@@ -200,6 +202,26 @@ def _memberships(st, ci, q, qd, mu, z2, bits):
                     mu[o + k] = max(1.0 - abs(z), 0.0)
     if gauss:  # out of place: aliased arrays would keep the loop scalar
         exp_nonpositive(z2[:6 * per], mu[:6 * per], bits)
+
+
+@njit(cache=True)
+def _direct(st, ci, i, x, j, mu, o):
+    """Normalised memberships of joint i's input j at x into mu[o:o+m] by the reference's own
+    arithmetic (libm ``exp``, one division per membership): the fallback for sets so narrow
+    (``crossing`` of 1e-150 and below) that an input's memberships all fall near or below the
+    subnormals, where one reciprocal of their sum would overflow."""
+    m = ci[CI.N_SETS + j]
+    c0 = J.CENTRES + MAX_SETS * j
+    xc = min(max(x, st[i, c0]), st[i, c0 + m - 1])
+    inv = st[i, J.INV + j]
+    tot = 0.0
+    for k in range(m):
+        z = (xc - st[i, c0 + k]) * inv
+        v = math.exp(-(z * z)) if ci[CI.SHAPE] == SHAPE_GAUSSIAN else max(1.0 - abs(z), 0.0)
+        mu[o + k] = v
+        tot += v
+    for k in range(m):
+        mu[o + k] = mu[o + k] / tot
 
 
 @njit(cache=True)
@@ -264,9 +286,21 @@ def casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out, scratch):
         tot1 = 0.0
         for b in range(m1):
             tot1 += mu[o1 + b]
-        norm = 1.0 / (tot0 * tot1)  # w_k = mu0_a mu1_b / (sum mu0 sum mu1)
+        # w_k = (mu0_a / sum mu0) (mu1_b / sum mu1), by one reciprocal per input
+        if tot0 > _TOT_MIN:
+            inv0 = 1.0 / tot0
+        else:
+            _direct(st, ci, i, q[i], 0, mu, o0)
+            inv0 = 1.0
+        if tot1 > _TOT_MIN:
+            inv1 = 1.0 / tot1
+        else:
+            _direct(st, ci, i, qd[i], 1, mu, o1)
+            inv1 = 1.0
+        for b in range(m1):
+            mu[o1 + b] *= inv1
         for a in range(m0):
-            na = mu[o0 + a] * norm
+            na = mu[o0 + a] * inv0
             for b in range(m1):
                 w[a * m1 + b] = na * mu[o1 + b]
         fuzzy = 0.0

@@ -3,7 +3,7 @@
 
 Per step the kernel evaluates the numpy code's expressions, two of them in another way (the
 Gaussians by its own vectorised exponential, within 1 ulp of ``np.exp``; the normalisation by
-one reciprocal per joint), so the torques, S and the whole adaptive state agree to rounding:
+one reciprocal per input), so the torques, S and the whole adaptive state agree to rounding:
 ``close`` of ``tests/fast/test_kernels`` (rtol 1e-9 of the largest entry, atol 1e-12), the
 tolerance of every SMC agreement test in ``tests/fast``. (Measured: a few ulps per step,
 ~1e-15 relative; the tolerance leaves room for the adaptation to carry them along.)
@@ -96,6 +96,29 @@ def test_exp_nonpositive_is_within_one_ulp_of_numpy():
     inplace = x[:100].copy()
     _casif.exp_nonpositive(inplace, inplace, np.empty(100, dtype=np.int64))
     assert np.array_equal(inplace, out[:100])
+
+
+@pytest.mark.parametrize("crossing", [1e-150, 1e-165, 1e-300])
+@pytest.mark.parametrize("cls", [CASIF1, CASIF2])
+def test_kernel_equals_numpy_with_nearly_disjoint_sets(cls, crossing):
+    """Sets so narrow that every membership of an input midway between two centres is near
+    or below the subnormals (e^-z^2 with z^2 > 700): the kernel's fast normalisation (one
+    reciprocal of the sum) would overflow there, so it takes the reference's arithmetic and
+    stays finite and equal to numpy (a review found NaN and ZeroDivisionError before)."""
+    fz = FuzzySystem(
+        np.stack([Q_D0 - 1.0, -np.ones(6)], axis=1), np.stack([Q_D0 + 1.0, np.ones(6)], axis=1),
+        n_sets=(5, 5), crossing=crossing,
+    )
+    a, b, fb = _pair(cls, {"fuzzy": fz})
+    ref = _ref(0.0, Q_D0, np.zeros(6))
+    q = Q_D0 - 1.0 + 0.25  # midway between the first two centres (spacing 0.5)
+    qd = np.full(6, -0.75)
+    with np.errstate(all="ignore"):
+        for k in range(3):
+            ta = a.compute(q, qd, ref, DT)
+            tb = fb.compute(q, qd, ref, DT)
+            assert np.all(np.isfinite(tb)) and close(ta, tb), (k, ta, tb)
+            _assert_same(a, b, k)
 
 
 @pytest.mark.parametrize(("cls", "kw"), CONFIGS)
