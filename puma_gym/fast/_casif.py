@@ -135,7 +135,7 @@ _LN2_HI = 6.93147180369123816490e-01  # ln 2 split in two (Cody-Waite): n ln2_hi
 _LN2_LO = 1.90821492927058770002e-10
 _EXP_FLOOR = -708.0  # e^-708 = 3.3e-308, near the subnormals: below, taken as 0 (2^n is
 # then built from exponent bits; _TOT_MIN sends such memberships to the direct formula)
-_TOT_MIN = 1e-300  # membership sums below it: the reference's arithmetic (see _direct)
+_TOT_MIN = 1e-300  # membership sums below it: the reference's arithmetic (see _divided)
 
 
 @njit(cache=True, fastmath={"contract"})
@@ -205,21 +205,17 @@ def _memberships(st, ci, q, qd, mu, z2, bits):
 
 
 @njit(cache=True)
-def _direct(st, ci, i, x, j, mu, o):
-    """Normalised memberships of joint i's input j at x into mu[o:o+m] by the reference's own
-    arithmetic (libm ``exp``, one division per membership): the fallback for sets so narrow
-    (``crossing`` of 1e-150 and below) that an input's memberships all fall near or below the
-    subnormals, where one reciprocal of their sum would overflow."""
-    m = ci[CI.N_SETS + j]
-    c0 = J.CENTRES + MAX_SETS * j
-    xc = min(max(x, st[i, c0]), st[i, c0 + m - 1])
-    inv = st[i, J.INV + j]
+def _divided(ci, mu, z2, o, m):
+    """Normalise mu[o:o+m] by the reference's own arithmetic (libm ``exp`` of the stored -z^2
+    for Gaussian sets, then one division per membership): the fallback for sets so narrow
+    (``crossing`` of about 1e-150 and below) that an input's memberships all fall near or
+    below the subnormals, where one reciprocal of their sum would overflow."""
+    if ci[CI.SHAPE] == SHAPE_GAUSSIAN:
+        for k in range(m):
+            mu[o + k] = math.exp(z2[o + k])
     tot = 0.0
     for k in range(m):
-        z = (xc - st[i, c0 + k]) * inv
-        v = math.exp(-(z * z)) if ci[CI.SHAPE] == SHAPE_GAUSSIAN else max(1.0 - abs(z), 0.0)
-        mu[o + k] = v
-        tot += v
+        tot += mu[o + k]
     for k in range(m):
         mu[o + k] = mu[o + k] / tot
 
@@ -290,12 +286,12 @@ def casif_compute_w(q, qd, q_d, qd_d, dt, ci, st, tau, s_out, scratch):
         if tot0 > _TOT_MIN:
             inv0 = 1.0 / tot0
         else:
-            _direct(st, ci, i, q[i], 0, mu, o0)
+            _divided(ci, mu, z2, o0, m0)
             inv0 = 1.0
         if tot1 > _TOT_MIN:
             inv1 = 1.0 / tot1
         else:
-            _direct(st, ci, i, qd[i], 1, mu, o1)
+            _divided(ci, mu, z2, o1, m1)
             inv1 = 1.0
         for b in range(m1):
             mu[o1 + b] *= inv1
