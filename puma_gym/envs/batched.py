@@ -41,8 +41,9 @@ Differences from ``SyncVectorEnv`` of single envs:
   state non-finite or beyond ``DIVERGENCE_BOUND``, or a mass matrix that is not positive
   definite at an RK4 stage (the scalar plant's arithmetic failure); ``mujoco_warnings``
   is ``{}``;
-* the info arrays of one step are views of one copy of the kernel's record (not
-  C-contiguous), and all ``_key`` masks of one info dict are one shared array;
+* the info arrays of one step are views of one copy of the kernel's record or of one copy
+  of the envs' scenario values (not C-contiguous), and all ``_key`` masks of one info dict
+  are one shared array;
 * extra: ``set_state(q, qd, mask)`` (tests and diagnostics), ``full_info=False`` (skip the
   info dict);
 * supported: either plant (the consistent reading); ``action_mode="torque"`` (any task, any
@@ -97,13 +98,26 @@ from puma_gym.envs.config import EnvConfig
 from puma_gym.envs.measure import COST_MARGIN
 from puma_gym.envs.observation import ObservationLayout, env_spaces
 from puma_gym.envs.scenario import ScenarioSampler
-from puma_gym.fast._batch import DIVERGED, TERMINATION_NAMES
-from puma_gym.fast.batch import ENV_LAYOUT, REC_LAYOUT, BatchKernel, BatchKernelError
+from puma_gym.fast._batch import (
+    ACTIONS_BEYOND,
+    ACTIONS_IN_RANGE,
+    DIVERGED,
+    SUMMARY_DONE,
+    SUMMARY_STATUS,
+    TERMINATION_NAMES,
+    action_status,
+)
+from puma_gym.fast.batch import (
+    ENV_LAYOUT,
+    REC_LAYOUT,
+    BatchKernel,
+    BatchKernelError,
+    entry_point,
+)
 from puma_gym.fast.measure import MEASURE_LAYOUT
 from puma_gym.plant import make_plant
 from puma_gym.plant.base import Plant
 from puma_gym.robot.kinematics import EulerSingularityError, task_dim
-from puma_gym.robot.params import TORQUE_LIMITS
 
 __all__ = [
     "BATCHED_SELF_MOTION", "BatchedPuma560AvoidEnv", "make_batched_env", "make_vector_env",
@@ -111,8 +125,6 @@ __all__ = [
 
 Arr = NDArray[np.float64]
 
-_TL = np.asarray(TORQUE_LIMITS, dtype=np.float64)  # (6,)
-_SAT = _TL - 1e-12
 _TERMINATIONS = np.array(TERMINATION_NAMES, dtype=object)
 DIVERGENCE_BOUND = Plant.DIVERGENCE_BOUND
 """Joint states (rad, rad/s) at or beyond this magnitude count as divergence (as the plants)."""
@@ -121,9 +133,20 @@ _REC = REC_LAYOUT
 # plain-int offsets for the per-step Python code (IntEnum lookups cost ~0.2 us each)
 _REC_SLICES = {k: REC_LAYOUT.slice(k) for k in REC_LAYOUT.widths}
 _M_E, _M_D2, _M_D3 = (MEASURE_LAYOUT.offset[k] for k in ("E", "D2", "D3"))
-_R_CLEARANCE, _R_COST, _R_N_DONE, _R_REWARD, _R_CODE, _R_MJ_WARN = (
-    REC_LAYOUT.offset[k] for k in ("CLEARANCE", "COST", "N_DONE", "REWARD", "CODE", "MJ_WARN")
+_R_CLEARANCE, _R_COST, _R_N_DONE, _R_REWARD, _R_CODE, _R_MJ_WARN, _R_T, _R_TRUNC = (
+    REC_LAYOUT.offset[k]
+    for k in ("CLEARANCE", "COST", "N_DONE", "REWARD", "CODE", "MJ_WARN", "T", "TRUNC")
 )
+_S_TAU, _S_TAU_CMD, _S_CLEAR, _S_TERMS, _S_EX_D, _S_EX_TAU, _S_EX_DTAU = (
+    _REC_SLICES[k] for k in ("TAU", "TAU_CMD", "CLEAR", "TERMS", "EX_D", "EX_TAU", "EX_DTAU")
+)
+_S_SAT, _S_SELF_MOTION = _REC_SLICES["SAT"], _REC_SLICES["SELF_MOTION"]
+_R_E = REC_LAYOUT.offset["MEAS"] + _M_E  # the task error's columns in the record
+_R_D2, _R_D3 = (REC_LAYOUT.offset["MEAS"] + k for k in (_M_D2, _M_D3))
+_R_EX_ERR = REC_LAYOUT.offset["EX_ERR"]
+_ENV_CENTRE, _ENV_VELOCITY = ENV_LAYOUT.slice("CENTRE"), ENV_LAYOUT.slice("VELOCITY")
+# the per-episode scenario values of the info dict, one (N, 8) buffer (one copy per step)
+_EP_MISMATCH, _EP_PAYLOAD, _EP_CENTRE, _EP_RADIUS = slice(0, 3), 3, slice(4, 7), 7
 
 
 class BatchedPuma560AvoidEnv(VectorEnv):
@@ -214,13 +237,27 @@ class BatchedPuma560AvoidEnv(VectorEnv):
 
         # ---- the compiled N-env step and its buffers (puma_gym.fast.batch)
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._centre = np.tile(cfg.obstacle_centre, (n, 1))
-        self._payload = np.full(n, cfg.payload)
-        self._mismatch = np.ones((n, 3))  # mass, friction, payload
-        self._radius = np.full(n, float(cfg.obstacle_radius))
+        # each env's scenario, as the info dict reports it: views of one buffer, which
+        # _info copies once per step
+        self._episode = np.zeros((n, 8))
+        self._mismatch = self._episode[:, _EP_MISMATCH]  # mass, friction, payload
+        self._mismatch[:] = 1.0
+        self._payload = self._episode[:, _EP_PAYLOAD]
+        self._payload[:] = cfg.payload
+        self._centre = self._episode[:, _EP_CENTRE]
+        self._centre[:] = cfg.obstacle_centre
+        self._radius = self._episode[:, _EP_RADIUS]
+        self._radius[:] = float(cfg.obstacle_radius)
         self._autoreset = np.zeros(n, dtype=bool)
+        self._any_autoreset = False  # self._autoreset.any(), kept (a numpy any() is ~1 us)
         self._needs_reset = True
         self._kernel = BatchKernel(n, kernel_config(cfg))
+        # the compiled step's own action and skip buffers, bound once (step() copies the
+        # caller's actions in; BatchKernel.bind says what binding saves)
+        self._actions = np.zeros((n, 6))
+        self._skip = np.zeros(n, dtype=bool)
+        self._bound: tuple[Any, Any, Any] | None = None  # (step, step with skip, check)
+        self._all_envs = np.ones(n, dtype=bool)  # the info's "_key" masks (copied per step)
         # the MuJoCo plant: one MujocoPlant per env (its own mjModel, for the per-env
         # mismatch), stepped by the kernel through its mjData (puma_gym.fast._mujoco)
         self._plants: list[Any] = []
@@ -320,6 +357,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 raise ValueError("the first reset must reset every env")
         self._reset_envs(mask, seeds, options)
         self._autoreset[mask] = False
+        self._any_autoreset = bool(self._autoreset.any())
         self._needs_reset = False
         self._observe(mask)
         obs = self._kernel.obs.astype(self._obs_dtype)
@@ -355,53 +393,78 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         except BatchKernelError as exc:  # the single env raises this from its measurement
             raise EulerSingularityError(str(exc)) from None
 
-    def _check_actions(self, actions: Any) -> tuple[Arr, NDArray[np.bool_]]:
+    def _calls(self) -> tuple[Any, Any, Any]:
+        """The bound compiled calls: the step without and with the skip mask, the action
+        check (made on first use: they hold entry points, which do not pickle)."""
+        if self._bound is None:
+            kern = self._kernel
+            self._bound = (
+                kern.bind(self._actions),
+                kern.bind(self._actions, self._skip),
+                entry_point(action_status, (self._actions,)),
+            )
+        return self._bound
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_bound"] = None
+        return state
+
+    def _load_actions(self, actions: Any, check: Any) -> NDArray[np.bool_] | None:
+        """Validate ``actions`` (N, 6), copy them into the kernel's buffer and clip them to
+        [-1, 1]; returns the envs whose action was clipped, or None when none was."""
         arr = np.asarray(actions)
         n = self.num_envs
         if arr.shape != (n, 6):
             raise ValueError(f"actions must have shape ({n}, 6), got shape {arr.shape}")
         if arr.dtype.kind not in "fiu":
             raise ValueError(f"actions must be real numbers (float or int), got dtype {arr.dtype}")
-        a = np.array(arr, dtype=np.float64, order="C")  # (N, 6), a copy
-        if -1.0 <= a.min() and a.max() <= 1.0:  # the usual case; also proves finiteness
-            return a, np.zeros(n, dtype=bool)
-        fin = np.isfinite(a).all(axis=1)
-        if not fin.all():
-            bad = np.flatnonzero(~fin)
+        a = self._actions
+        np.copyto(a, arr, casting="unsafe")  # (any real dtype, as np.asarray(float64) would)
+        st = check(a)
+        if st == ACTIONS_IN_RANGE:  # the usual case
+            return None
+        if st != ACTIONS_BEYOND:
+            bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
             raise ValueError(f"actions must be finite (envs {bad.tolist()})")
         clipped = np.asarray((np.abs(a) > 1.0).any(axis=1), dtype=bool)
         np.clip(a, -1.0, 1.0, out=a)
-        return a, clipped
+        return clipped
 
     def step(
         self, actions: Any
     ) -> tuple[Arr, Arr, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("BatchedPuma560AvoidEnv: call reset() before step()")
-        a, clipped = self._check_actions(actions)
-        reset_now = self._autoreset
-        any_reset = bool(reset_now.any())
-        if any_reset:
-            reset_now = reset_now.copy()
-            self._reset_envs(reset_now)
-            clipped &= ~reset_now
+        step_all, step_skip, check = self._bound or self._calls()
+        clipped = self._load_actions(actions, check)
         kern = self._kernel
-        try:
-            kern.step(a, reset_now)
-        except BatchKernelError as exc:
-            if exc.kind == "rate":  # the single env raises this from its measurement
-                raise EulerSingularityError(str(exc)) from None
-            raise
+        if self._any_autoreset:
+            reset_now = self._autoreset.copy()
+            self._reset_envs(reset_now)
+            if clipped is not None:
+                clipped &= ~reset_now
+            np.copyto(self._skip, reset_now)
+            summary = step_skip()
+        else:
+            summary = step_all()
+        if summary & SUMMARY_STATUS:
+            try:
+                kern.check()
+            except BatchKernelError as exc:
+                if exc.kind == "rate":  # the single env raises this from its measurement
+                    raise EulerSingularityError(str(exc)) from None
+                raise
         rec = kern.rec.copy()  # one copy per step: every info array is a view of it
         obs = kern.obs.astype(self._obs_dtype)
         reward = rec[:, _R_REWARD].copy()
-        code = rec[:, _R_CODE].astype(np.int8)
-        terminated = code != 0
-        truncated = ~terminated & (kern.k * self.dt >= self._t_end)
+        terminated = rec[:, _R_CODE].astype(bool)  # (codes 0..3; faster than != 0)
+        truncated = rec[:, _R_TRUNC].astype(bool)  # the kernel's: not terminated, k dt >= t_end
+        any_done = bool(summary & SUMMARY_DONE)
         info: dict[str, Any] = {}
         if self.full_info:
-            info = self._info(rec, code, clipped)
-        return self._finish(obs, reward, terminated, truncated, info)
+            info = self._info(rec, any_done, clipped)
+        return self._finish(obs, reward, terminated, truncated, info, any_done)
 
     def _finish(
         self,
@@ -410,11 +473,17 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         terminated: NDArray[np.bool_],
         truncated: NDArray[np.bool_],
         info: dict[str, Any],
+        any_done: bool,
     ) -> tuple[Arr, Arr, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Autoreset bookkeeping (NEXT_STEP: flag; SAME_STEP: reset now, final_obs/info)."""
         n = self.num_envs
+        if not any_done:
+            if self._any_autoreset:
+                self._autoreset = np.zeros(n, dtype=bool)
+                self._any_autoreset = False
+            return obs, reward, terminated, truncated, info
         done = terminated | truncated
-        if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
             final_obs = np.full(n, None, dtype=object)
             for i in np.flatnonzero(done):
                 final_obs[i] = obs[i]
@@ -430,8 +499,10 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             info["final_info"] = final_info
             info["_final_info"] = done.copy()
             self._autoreset = np.zeros(n, dtype=bool)
+            self._any_autoreset = False
         else:
             self._autoreset = done
+            self._any_autoreset = True
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ info
@@ -441,7 +512,7 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         at = _REC.at
         m = self.m
         for name in ("TAU", "TAU_CMD", "TERMS", "CODE", "N_DONE", "EX_TAU", "EX_DTAU",
-                     "SELF_MOTION", "MJ_WARN"):  # (a reset plant has no warning yet)
+                     "SELF_MOTION", "MJ_WARN", "TRUNC", "SAT"):  # (a reset plant has no warning)
             _REC.view(rec, name)[:] = 0.0
         meas = _REC.view(rec, "MEAS")
         rec[:, at.EX_ERR : at.EX_ERR + m] = np.abs(meas[:, _M.E : _M.E + m])
@@ -449,38 +520,55 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         rec[:, at.EX_D + 1] = meas[:, _M.D3]
         rec[:, at.EX_D + 2] = rec[:, at.CLEARANCE]
         rec[:, at.COST] = rec[:, at.CLEARANCE] < COST_MARGIN
-        n = self.num_envs
-        return self._info(rec, np.zeros(n, dtype=np.int8), np.zeros(n, dtype=bool))
+        rec[:, at.T] = self._kernel.k * self.dt
+        return self._info(rec, False, None)
 
     def _info(
-        self, rec: Arr, code: NDArray[np.int8], clipped: NDArray[np.bool_]
+        self, rec: Arr, any_done: bool, clipped: NDArray[np.bool_] | None
     ) -> dict[str, Any]:
-        """The single env's info keys as (N, ...) arrays (views of ``rec``, this step's copy
-        of the kernel's record) with gymnasium's ``_key`` masks."""
+        """The single env's info keys as (N, ...) arrays with gymnasium's ``_key`` masks:
+        views of ``rec`` (this step's copy of the kernel's record) and of one copy of the
+        scenario buffer. ``any_done``: some env terminated (else no termination code is
+        read); ``clipped``: the envs whose action was clipped (None: none).
+
+        This runs at every step of a vector loop, so it is written for speed: each numpy
+        call costs about a microsecond whatever its size, and a step whose Python outlasts
+        the OpenMP worker's spin (``puma_gym.fast._batch``) pays the worker's wake-up."""
         n = self.num_envs
         m = self.m
-        ones = np.ones(n, dtype=bool)
-        kern = self._kernel
-        sl = _REC_SLICES
-        meas = rec[:, sl["MEAS"]]
-        tau = rec[:, sl["TAU"]]
-        clear = rec[:, sl["CLEAR"]]
-        terms = rec[:, sl["TERMS"]]
-        ex_d = rec[:, sl["EX_D"]]
-        ex_err = rec[:, sl["EX_ERR"]]
-        state = kern.state.copy()
+        ones = self._all_envs.copy()  # (np.ones: 4x the time of a copy)
+        tau = rec[:, _S_TAU]
+        clear = rec[:, _S_CLEAR]
+        terms = rec[:, _S_TERMS]
+        ex_d = rec[:, _S_EX_D]
+        state = self._kernel.state.copy()
+        ep = self._episode.copy()
+        if any_done:
+            code = rec[:, _R_CODE].astype(np.int8)
+            termination = _TERMINATIONS[code]
+            diverged = code == DIVERGED
+        else:
+            termination = np.empty(n, dtype=object)  # (None everywhere: no termination)
+            diverged = np.zeros(n, dtype=bool)
+        if self.moving_obstacle:
+            envp = self._kernel.envp
+            centre = envp[:, _ENV_CENTRE].copy()
+            velocity = envp[:, _ENV_VELOCITY].copy()
+        else:
+            centre = ep[:, _EP_CENTRE]
+            velocity = np.zeros((n, 3))
         info: dict[str, Any] = {
             "q": state[:, :6],
             "qd": state[:, 6:],
             "tau": tau,
-            "tau_cmd": rec[:, sl["TAU_CMD"]],
-            "task_error": meas[:, _M_E : _M_E + m],
-            "D2": meas[:, _M_D2],
-            "D3": meas[:, _M_D3],
+            "tau_cmd": rec[:, _S_TAU_CMD],
+            "task_error": rec[:, _R_E : _R_E + m],
+            "D2": rec[:, _R_D2],
+            "D3": rec[:, _R_D3],
             "clearance": rec[:, _R_CLEARANCE],
             "clearance_links": {2: clear[:, 0], 3: clear[:, 1], "_2": ones, "_3": ones},
             "cost": rec[:, _R_COST],
-            "t": kern.k * self.dt,
+            "t": rec[:, _R_T],
             "reward_terms": {
                 "tracking": terms[:, 0],
                 "effort": terms[:, 1],
@@ -489,36 +577,36 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 "_effort": ones,
                 "_clearance": ones,
             },
-            "termination": _TERMINATIONS[code],
-            "diverged": code == DIVERGED,
-            "action_clipped": clipped,
-            "saturated": np.abs(tau) >= _SAT,
-            "self_motion": rec[:, sl["SELF_MOTION"]],
+            "termination": termination,
+            "diverged": diverged,
+            "action_clipped": np.zeros(n, dtype=bool) if clipped is None else clipped,
+            "saturated": rec[:, _S_SAT].astype(bool),  # (0.0 / 1.0; 2x faster than != 0)
+            "self_motion": rec[:, _S_SELF_MOTION],
             "mismatch": {
-                "mass": self._mismatch[:, 0].copy(),
-                "friction": self._mismatch[:, 1].copy(),
-                "payload": self._mismatch[:, 2].copy(),
+                "mass": ep[:, 0],
+                "friction": ep[:, 1],
+                "payload": ep[:, 2],
                 "_mass": ones,
                 "_friction": ones,
                 "_payload": ones,
             },
-            "payload": self._payload.copy(),
-            "obstacle_centre": self._obstacle_now("CENTRE", self._centre),
-            "obstacle_velocity": self._obstacle_now("VELOCITY", None),
-            "obstacle_radius": self._radius.copy(),
+            "payload": ep[:, _EP_PAYLOAD],
+            "obstacle_centre": centre,
+            "obstacle_velocity": velocity,
+            "obstacle_radius": ep[:, _EP_RADIUS],
             "mujoco_warnings": self._mujoco_warnings(rec),
-            "inner_max_abs_tau": rec[:, sl["EX_TAU"]],
-            "inner_max_abs_task_error": ex_err[:, :m],
+            "inner_max_abs_tau": rec[:, _S_EX_TAU],
+            "inner_max_abs_task_error": rec[:, _R_EX_ERR : _R_EX_ERR + m],
             "inner_min_D2": ex_d[:, 0],
             "inner_min_D3": ex_d[:, 1],
             "inner_min_clearance": ex_d[:, 2],
-            "inner_abs_dtau_sum": rec[:, sl["EX_DTAU"]],
+            "inner_abs_dtau_sum": rec[:, _S_EX_DTAU],
             "inner_steps": rec[:, _R_N_DONE].astype(np.int64),
         }
         keys = self._mask_keys
         if keys is None:  # the "_key" masks of gymnasium's vector info, one per key
             keys = self._mask_keys = tuple(f"_{k}" for k in info)
-        for key in keys:
+        for key in keys:  # (faster than dict.fromkeys + update)
             info[key] = ones
         return info
 
@@ -539,13 +627,6 @@ class BatchedPuma560AvoidEnv(VectorEnv):
                 out[name][i] = c
                 out["_" + name][i] = True
         return out
-
-    def _obstacle_now(self, name: str, static: Arr | None) -> Arr:
-        """(N, 3) obstacle centre (m) or velocity (m/s) now: the kernel's per-env values with
-        a moving obstacle, else the episode's centre (``static``) or zeros."""
-        if self.moving_obstacle:
-            return ENV_LAYOUT.view(self._kernel.envp, name).copy()
-        return np.zeros((self.num_envs, 3)) if static is None else static.copy()
 
     def close_extras(self, **kwargs: Any) -> None:
         pass  # no renderer, no simulator resources

@@ -22,6 +22,7 @@ from puma_gym.envs.measure import (
     DIVERGENCE_PENALTY,
     MAX_ANGLE_ERROR,
     MAX_POSITION_ERROR,
+    SATURATION,
 )
 from puma_gym.envs.observation import TASK_INDEX, observation_divisor
 from puma_gym.fast.batch import BatchConfig
@@ -157,6 +158,7 @@ def kernel_config(cfg: EnvConfig, stack: Any = None) -> BatchConfig:
         obs_divisor=observation_divisor(cfg.task, cfg.trajectory.duration, cfg.moving_obstacle),
         reward_weights=(float(w["tracking"]), float(w["effort"]), float(w["clearance"])),
         torque_limits=np.asarray(TORQUE_LIMITS, dtype=np.float64),
+        saturation=SATURATION,
         capsule_radii=(float(LINK_CAPSULE_RADIUS[2]), float(LINK_CAPSULE_RADIUS[3])),
         q0=np.array(cfg.q0, dtype=np.float64),
         pos_error_scale=obs_mod.POS_ERROR_SCALE,

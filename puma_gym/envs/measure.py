@@ -43,6 +43,7 @@ __all__ = [
     "MAX_POSITION_ERROR",
     "MAX_ANGLE_ERROR",
     "DIVERGENCE_PENALTY",
+    "SATURATION",
 ]
 
 CLEARANCE_MARGIN = 0.10
@@ -234,7 +235,7 @@ def update_extrema(
     ex["inner_steps"] += 1
 
 
-_SATURATION = TORQUE_LIMITS - 1e-12
+SATURATION = TORQUE_LIMITS - 1e-12
 """|tau| at or beyond this (N m) is reported as saturated (the limit, less rounding)."""
 
 
@@ -300,7 +301,7 @@ def step_info(
         "termination": termination,
         "diverged": termination == "diverged",
         "action_clipped": clipped,
-        "saturated": np.abs(tau) >= _SATURATION,
+        "saturated": np.abs(tau) >= SATURATION,
         "self_motion": self_motion,
         "mismatch": dict(scenario.mismatch),
         "payload": _f(scenario.payload),

@@ -80,8 +80,8 @@ from puma_gym.fast.layout import Layout
 from puma_gym.fast.measure import MEASURE_LAYOUT, MEASURE_WS, measure_core_w
 
 __all__ = [
-    "CFG_LAYOUT", "ENV_LAYOUT", "ICFG_LAYOUT", "REC_LAYOUT", "batch_observe", "batch_plant_step",
-    "batch_step", "batch_step_serial", "rk4",
+    "CFG_LAYOUT", "ENV_LAYOUT", "ICFG_LAYOUT", "REC_LAYOUT", "action_status", "batch_observe",
+    "batch_plant_step", "batch_step", "batch_step_serial", "rk4",
 ]
 
 MODE_TORQUE = 0
@@ -110,6 +110,7 @@ CFG_LAYOUT = Layout("Cfg", [
     ("TL", 6),  # torque limits (N m)
     ("CAPSULE", 2),  # capsule radii of links 2, 3 (m)
     ("ANG_RATE_OBS", 1),  # the observed Euler-angle error rates' saturation (scaled units)
+    ("SAT", 6),  # |tau| at or beyond this is reported as saturated (N m; envs.measure)
 ])
 ENV_LAYOUT = Layout("Env", [
     ("CENTRE", 3), ("RADIUS", 1),  # this episode's obstacle (m)
@@ -128,7 +129,16 @@ REC_LAYOUT = Layout("Rec", [
     ("CLEAR", 2), ("CLEARANCE", 1), ("POS_ERR", 1),
     ("STATUS", 1),  # 0, or ERR_STACK / ERR_RATE + a kernel status
     ("MJ_WARN", 1),  # MuJoCo plant: the sum of mjData's warning counters since reset
+    # what the env's step reports besides (computed here so that the env's Python does
+    # not: each numpy call on a 64-row array costs ~1 us, as long as a tenth of the step)
+    ("T", 1),  # the clock after the step, k dt (s)
+    ("TRUNC", 1),  # 1.0: truncated (not terminated and k dt >= T_END)
+    ("SAT", 6),  # 1.0 per joint whose |TAU| >= the SAT limit
 ])
+SUMMARY_STATUS = 1
+"""Bit of :func:`batch_step`'s result: some env's STATUS is not 0 (a compiled piece failed)."""
+SUMMARY_DONE = 2
+"""Bit of :func:`batch_step`'s result: some env terminated or truncated."""
 IC = ICFG_LAYOUT.at
 C = CFG_LAYOUT.at
 E = ENV_LAYOUT.at
@@ -487,7 +497,23 @@ def _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_
         r[R.EX_D + 2] = r[R.CLEARANCE]
     if skip[i]:  # reset this step: the reset's cost
         r[R.COST] = 1.0 if r[R.CLEARANCE] < cfg[C.COST_MARGIN] else 0.0
+    r[R.T] = kk[i] * dt
+    r[R.TRUNC] = 1.0 if code == 0 and kk[i] * dt >= t_end else 0.0
+    for j in range(6):
+        r[R.SAT + j] = 1.0 if abs(r[R.TAU + j]) >= cfg[C.SAT + j] else 0.0
     _observe_env(icfg, cfg, div, x, kk[i], envp[i], r, obs[i])
+
+
+@njit(cache=True)
+def _summary(rec):
+    """:data:`SUMMARY_STATUS` | :data:`SUMMARY_DONE` bits of a step's records (N, R.SIZE)."""
+    out = 0
+    for i in range(rec.shape[0]):
+        if rec[i, R.STATUS] != 0.0:
+            out |= SUMMARY_STATUS
+        if rec[i, R.CODE] != 0.0 or rec[i, R.TRUNC] != 0.0:
+            out |= SUMMARY_DONE
+    return out
 
 
 @njit(cache=True, parallel=True)
@@ -495,11 +521,12 @@ def batch_step(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_pr
                envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs, scr):
     """One env step of every env (``skip[i]``: env i was reset for this step and only
     reports its observation); see the module docstring for the buffers (``scr`` (N,
-    ENV_WS): each env step's scratch)."""
+    ENV_WS): each env step's scratch). Returns the :func:`_summary` bits of ``rec``."""
     for i in prange(state.shape[0]):
         _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
                   z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs,
                   scr[i])
+    return _summary(rec)
 
 
 @njit(cache=True)
@@ -512,6 +539,27 @@ def batch_step_serial(icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk,
         _env_step(i, icfg, cfg, div, xd_tab, xdd_tab, actions, skip, state, kk, tau_prev,
                   z_prev, envp, mj, mjf, ii, ff, rs, buf, sst, tb, tc, tse, theta, rec, obs,
                   scr[i])
+    return _summary(rec)
+
+
+ACTIONS_IN_RANGE, ACTIONS_BEYOND, ACTIONS_NOT_FINITE = 0, 1, 2
+"""Results of :func:`action_status`."""
+
+
+@njit(cache=True)
+def action_status(actions):
+    """Whether the (N, 6) actions are all in [-1, 1] (:data:`ACTIONS_IN_RANGE`), some finite
+    ones beyond it (:data:`ACTIONS_BEYOND`) or some not finite (:data:`ACTIONS_NOT_FINITE`):
+    the env's validation in one pass (numpy's min, max and isfinite take ~1.5 us each)."""
+    out = ACTIONS_IN_RANGE
+    for i in range(actions.shape[0]):
+        for j in range(actions.shape[1]):
+            v = actions[i, j]
+            if not -1.0 <= v <= 1.0:  # also True for NaN
+                if not math.isfinite(v):
+                    return ACTIONS_NOT_FINITE
+                out = ACTIONS_BEYOND
+    return out
 
 
 PARALLEL_MIN_ENVS = 16

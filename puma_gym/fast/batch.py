@@ -62,6 +62,7 @@ class BatchConfig:
     obs_divisor: Arr
     reward_weights: tuple[float, float, float]
     torque_limits: Arr
+    saturation: Arr  # (6,) N m: |tau| at or beyond this is reported saturated (rec SAT)
     capsule_radii: tuple[float, float]
     q0: Arr
     pos_error_scale: float
@@ -143,6 +144,7 @@ class BatchKernel:
         fc[c.DIV_PENALTY] = cfg.divergence_penalty
         fc[c.DIV_BOUND] = cfg.divergence_bound
         CFG_LAYOUT.view(fc, "TL")[:] = cfg.torque_limits
+        CFG_LAYOUT.view(fc, "SAT")[:] = cfg.saturation
         CFG_LAYOUT.view(fc, "CAPSULE")[:] = cfg.capsule_radii
         fc[c.ANG_RATE_OBS] = cfg.angle_rate_bound
         self.icfg, self.cfg = ic, fc
@@ -346,35 +348,42 @@ class BatchKernel:
         )
         self._check()
 
-    def step(self, actions: Arr, skip: NDArray[np.bool_] | None = None) -> None:
+    def step(self, actions: Arr, skip: NDArray[np.bool_] | None = None) -> int:
         """One env step of every env: ``actions`` (N, 6) C-contiguous float64 in [-1, 1]
         (the env validates and clips); ``skip`` (N,) bool: the envs reset for this step
         (they ignore their action and report their reset state). Results in :attr:`rec`
-        (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`."""
-        self._run(self._step_args(actions, self._no_skip if skip is None else skip))
-        self._check()
+        (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`; returns
+        the summary bits (``_batch.SUMMARY_DONE``: some env terminated or truncated)."""
+        summary = self._run(self._step_args(actions, self._no_skip if skip is None else skip))
+        if summary & _batch.SUMMARY_STATUS:
+            self._check()
+        return summary
 
-    def stepper(self, actions: Arr, checked: bool = True) -> Callable[[], None]:
-        """A no-argument :meth:`step` with ``actions`` (N, 6) C-contiguous float64, an array
-        the caller keeps and refills (no env skipped): the buffers are bound once and the
-        compiled function's entry point for their types is looked up once (no per-call
-        type matching of the 25 arguments), so a call costs the compiled step and a status
-        test (the single env's hot path). ``checked=False``: no status test; the caller
-        reads ``STATUS`` of :attr:`rec` and calls :meth:`check` when it is not zero."""
+    def bind(self, actions: Arr, skip: NDArray[np.bool_] | None = None) -> Callable[[], int]:
+        """A no-argument :meth:`step` on ``actions`` (N, 6) C-contiguous float64 and ``skip``
+        (N,) bool (default: none), arrays the caller keeps and refills: the buffers are
+        bound once and the compiled function's entry point for their types is looked up
+        once (the dispatcher's per-call type matching of the 26 arguments costs ~1 us).
+        The call returns the summary bits and does not raise: the caller calls
+        :meth:`check` when ``_batch.SUMMARY_STATUS`` is set."""
         if actions.shape != (self.n, 6) or actions.dtype != np.float64:
             raise ValueError(f"actions must be a ({self.n}, 6) float64 array")
-        args = self._step_args(actions, self._no_skip)
-        fn = self._step_fn
-        if self._plants and fn is _batch.batch_step:  # (parallel MuJoCo: warnings silenced)
-            return lambda: self.step(actions)
-        call = entry_point(fn, args)
+        args = self._step_args(actions, self._no_skip if skip is None else skip)
+        if self._plants and self._step_fn is _batch.batch_step:  # (warnings silenced)
+            return lambda: self._run(args)
+        call = entry_point(self._step_fn, args)
+        return lambda: call(*args)
+
+    def stepper(self, actions: Arr, checked: bool = True) -> Callable[[], None]:
+        """:meth:`bind` without a skip mask (the single env's hot path), returning nothing.
+        ``checked=False``: no status test; the caller reads ``STATUS`` of :attr:`rec` and
+        calls :meth:`check` when it is not zero."""
+        call = self.bind(actions)
         if not checked:
-            return lambda: call(*args)
-        status = self.rec[:, REC_LAYOUT.at.STATUS]
+            return call  # type: ignore[return-value]  # (its summary is ignored)
 
         def step() -> None:
-            call(*args)
-            if status.any():
+            if call() & _batch.SUMMARY_STATUS:
                 self._check()
 
         return step
@@ -390,14 +399,14 @@ class BatchKernel:
             self._theta, self.rec, self.obs, self.scr,
         )
 
-    def _run(self, args: tuple[Any, ...]) -> None:
-        """The compiled step on ``args``; a parallel MuJoCo step with MuJoCo's warning text
-        silenced (:func:`~puma_gym.fast._mujoco.quiet_mujoco_warnings` says why)."""
+    def _run(self, args: tuple[Any, ...]) -> int:
+        """The compiled step on ``args`` (its summary bits); a parallel MuJoCo step with
+        MuJoCo's warning text silenced (:func:`~puma_gym.fast._mujoco.quiet_mujoco_warnings`
+        says why)."""
         if self._plants and self._step_fn is _batch.batch_step:
             with quiet_mujoco_warnings():
-                self._step_fn(*args)
-        else:
-            self._step_fn(*args)
+                return int(self._step_fn(*args))
+        return int(self._step_fn(*args))
 
     def check(self) -> None:
         """Raise :class:`BatchKernelError` if the last step or observation reported a

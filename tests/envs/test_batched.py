@@ -345,6 +345,49 @@ def test_reset_seeds_options_and_mask() -> None:
         env.step(np.full((n, 6), np.nan))
 
 
+def test_bad_actions_leave_the_envs_as_they_were() -> None:
+    """A rejected action (NaN in one env, a wrong dtype) is refused before any env moves or
+    an pending autoreset runs: the next valid steps equal SyncVectorEnv's, which never saw
+    the bad ones; integer actions are real actions (as the single env's)."""
+    n = 3
+    ref = reference(n, **RANDOMISED)
+    env = BatchedPuma560AvoidEnv(n, **RANDOMISED)
+    assert_same(env.reset(seed=4), ref.reset(seed=4))
+    bad = np.zeros((n, 6))
+    bad[1, 2] = np.nan
+    rng = np.random.default_rng(0)
+    ran_autoreset = False
+    for t in range(300):
+        if ran_autoreset:
+            break
+        actions = rng.uniform(-0.2, 0.2, (n, 6))
+        actions[2] = 1.0  # env 2 leaves its path at full torque (episodes end: autoresets)
+        with pytest.raises(ValueError, match=r"finite \(envs \[1\]\)"):
+            env.step(bad)
+        with pytest.raises(ValueError, match="real numbers"):
+            env.step(np.zeros((n, 6), dtype=bool))
+        out_r = ref.step(actions)
+        assert_step(env.step(actions), out_r, t)
+        ran_autoreset |= bool(np.any(out_r[4]["inner_steps"] == 0))
+    assert ran_autoreset  # a bad action arrived while an autoreset was pending
+    ints = np.ones((n, 6), dtype=np.int32)
+    assert_step(env.step(ints), ref.step(ints.astype(np.float64)), t + 1)
+
+
+def test_pickled_env_steps_as_the_original() -> None:
+    """The bound compiled calls are not pickled but re-made: a copy taken mid-episode steps
+    as the original."""
+    import pickle
+
+    env = BatchedPuma560AvoidEnv(3, **RANDOMISED)
+    env.reset(seed=2)
+    env.step(np.full((3, 6), 0.2))
+    clone = pickle.loads(pickle.dumps(env))
+    for k in range(3):
+        a = np.full((3, 6), 0.1 * k)
+        assert_same(clone.step(a), env.step(a), f"step {k}")
+
+
 def test_unsupported_configurations_raise() -> None:
     with pytest.raises(NotImplementedError):
         BatchedPuma560AvoidEnv(2, plant="mujoco", render_mode="rgb_array")

@@ -99,3 +99,28 @@ def test_stack_layouts_match_the_pieces_they_pack():
     assert fl.widths["AP"] == ap.ap.size
     assert _stack.OUT_LAYOUT.size == _stack.OUT
     assert _stack.OUT_LAYOUT.widths["X_D"] + 2 * 5 + 3 * 6 == _ref.O_QDD + 6 - _ref.O_XD
+
+
+def test_action_status_agrees_with_numpy():
+    """The env's one-pass action check against numpy's: in [-1, 1] (the bounds and -0.0
+    included), finite beyond it, not finite (NaN, +-inf, wherever it sits)."""
+    rng = np.random.default_rng(1)
+    cases = [np.zeros((4, 6)), np.full((4, 6), -0.0), np.full((4, 6), 1.0), -np.ones((4, 6))]
+    for _ in range(200):
+        a = rng.uniform(-1.0, 1.0, (rng.integers(1, 70), 6))
+        r = rng.random()
+        if r < 0.3:
+            a.flat[rng.integers(a.size)] = rng.choice([1.0 + 1e-15, -1.0 - 1e-15, 5.0, -1e300])
+        elif r < 0.6:
+            a.flat[rng.integers(a.size)] = rng.choice([np.nan, np.inf, -np.inf])
+            if rng.random() < 0.5:
+                a.flat[rng.integers(a.size)] = 2.0  # beyond, before or after the NaN
+        cases.append(a)
+    for a in cases:
+        if not np.isfinite(a).all():
+            want = _batch.ACTIONS_NOT_FINITE
+        elif (np.abs(a) > 1.0).any():
+            want = _batch.ACTIONS_BEYOND
+        else:
+            want = _batch.ACTIONS_IN_RANGE
+        assert _batch.action_status(a) == want, a
