@@ -210,17 +210,25 @@ def geometric_jacobian(fr, jac):
 @njit(cache=True)
 def euler_fr(fr, phi):
     """kinematics._euler_unchecked of the tool rotation fr[7] into phi (3,)."""
+    phi[0], phi[1], phi[2] = euler_angles(fr)
+
+
+@njit(cache=True)
+def euler_angles(fr):
+    """kinematics._euler_unchecked of the tool rotation fr[7]: (alpha, beta, gamma) (rad,
+    ZYZ). The one compiled copy of the formula (returned in registers: no scratch)."""
     sb = math.hypot(fr[7, 2, 0], fr[7, 2, 1])
-    phi[1] = math.atan2(sb, fr[7, 2, 2])
+    beta = math.atan2(sb, fr[7, 2, 2])
     if sb > 1e-12:
-        phi[0] = math.atan2(fr[7, 1, 2], fr[7, 0, 2])
-        phi[2] = math.atan2(fr[7, 2, 1], -fr[7, 2, 0])
+        alpha = math.atan2(fr[7, 1, 2], fr[7, 0, 2])
+        gamma = math.atan2(fr[7, 2, 1], -fr[7, 2, 0])
     elif fr[7, 2, 2] > 0.0:
-        phi[0] = 0.0
-        phi[2] = math.atan2(fr[7, 1, 0], fr[7, 0, 0])
+        alpha = 0.0
+        gamma = math.atan2(fr[7, 1, 0], fr[7, 0, 0])
     else:
-        phi[0] = 0.0
-        phi[2] = math.atan2(fr[7, 0, 1], fr[7, 1, 1])
+        alpha = 0.0
+        gamma = math.atan2(fr[7, 0, 1], fr[7, 1, 1])
+    return alpha, beta, gamma
 
 
 @njit(cache=True)
@@ -252,29 +260,21 @@ def _sel(task, k):
 
 @njit(cache=True)
 def task_coordinates(fr, task, x):
-    """kinematics.task_coordinates_from_frames into x (m,)."""
+    """kinematics.task_coordinates_from_frames into x (m,); returns the tool's Euler angles
+    (alpha, beta) (rad; 0, 0 for the position task), which :func:`task_jacobian_at_w`
+    takes, so that a caller needing both computes the angles once."""
     for k in range(3):
         x[k] = fr[7, k, 3]
     if task == 2:
-        return
-    sb = math.hypot(fr[7, 2, 0], fr[7, 2, 1])
-    beta = math.atan2(sb, fr[7, 2, 2])
-    if sb > 1e-12:
-        alpha = math.atan2(fr[7, 1, 2], fr[7, 0, 2])
-        gamma = math.atan2(fr[7, 2, 1], -fr[7, 2, 0])
-    elif fr[7, 2, 2] > 0.0:
-        alpha = 0.0
-        gamma = math.atan2(fr[7, 1, 0], fr[7, 0, 0])
-    else:
-        alpha = 0.0
-        gamma = math.atan2(fr[7, 0, 1], fr[7, 1, 1])
+        return 0.0, 0.0
+    alpha, beta, gamma = euler_angles(fr)
     if task == 0:
         x[3] = alpha
         x[4] = beta
     else:
         x[3] = beta
         x[4] = gamma
-
+    return alpha, beta
 
 
 TASK_JAC_WS = 48
@@ -290,6 +290,16 @@ def task_jacobian(fr, task, J):
 @njit(cache=True)
 def task_jacobian_w(fr, task, J, ws):
     """:func:`task_jacobian` with its temporaries in ``ws`` (>= TASK_JAC_WS floats)."""
+    alpha = beta = 0.0
+    if task != 2:
+        alpha, beta, _ = euler_angles(fr)
+    return task_jacobian_at_w(fr, task, alpha, beta, J, ws)
+
+
+@njit(cache=True)
+def task_jacobian_at_w(fr, task, alpha, beta, J, ws):
+    """:func:`task_jacobian_w` given the tool's Euler angles alpha, beta (rad) of ``fr``
+    (:func:`task_coordinates` returns them; unused by the position task)."""
     jg = ws[0:36].reshape((6, 6))
     geometric_jacobian(fr, jg)
     for k in range(3):
@@ -297,10 +307,8 @@ def task_jacobian_w(fr, task, J, ws):
             J[k, j] = jg[k, j]
     if task == 2:
         return OK
-    phi = ws[36:39]
-    euler_fr(fr, phi)
     e = ws[39:48].reshape((3, 3))
-    st = einv_into(phi[0], phi[1], e)
+    st = einv_into(alpha, beta, e)
     if st != OK:
         return st
     for k in range(2):

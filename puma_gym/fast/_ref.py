@@ -37,6 +37,7 @@ from puma_gym.fast._kin import (
     pinv_apply_w,
     task_coordinates,
     task_error,
+    task_jacobian_at_w,
     task_jacobian_w,
     task_pose,
     task_state_w,
@@ -293,7 +294,9 @@ def ref_core_w(t, h, ri, rf, rs, tb, tc, tse, fl, buf, scratch):
         if task == 0:
             euler_fr(fr, phi)
             free_prev = phi[2]
-        st = task_jacobian_w(fr, task, J, sub)
+            st = task_jacobian_at_w(fr, task, phi[0], phi[1], J, sub)
+        else:
+            st = task_jacobian_w(fr, task, J, sub)
         if st != OK:
             return st
         st = jjt_chol(J, m, L)
@@ -329,13 +332,13 @@ def ref_core_w(t, h, ri, rf, rs, tb, tc, tse, fl, buf, scratch):
             for j in range(6):
                 q[j] = rs[RS.Q + j]
         fk(q, l6, fr)
-        st = task_jacobian_w(fr, task, J, sub)
+        alpha, beta = task_coordinates(fr, task, X)  # (its angles serve the Jacobian)
+        st = task_jacobian_at_w(fr, task, alpha, beta, J, sub)
         if st != OK:
             return st
         st = jjt_chol(J, m, L)
         if st != OK:
             return st
-        task_coordinates(fr, task, X)
         task_error(x_d, X, m, e)
         for k in range(m):
             r[k] = xd_dot[k] + rf[2 + k] * e[k]

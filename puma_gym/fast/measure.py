@@ -28,7 +28,7 @@ from puma_gym.fast._kin import (
     fk,
     task_coordinates,
     task_error,
-    task_jacobian_w,
+    task_jacobian_at_w,
 )
 from puma_gym.fast.layout import Layout
 from puma_gym.fast.reference import _trajectory_arrays
@@ -64,7 +64,7 @@ def measure_core_w(q, qd, xd, xd_dot, task, m, l6, c, rate, out, ws):
     fr = ws[0:128].reshape((8, 4, 4))
     fk(q, l6, fr)
     x = ws[128 : 128 + m]
-    task_coordinates(fr, task, x)
+    alpha, beta = task_coordinates(fr, task, x)  # (the rate's Jacobian reuses the angles)
     for k in range(m):
         out[M.X + k] = x[k]
         out[M.X_D + k] = xd[k]
@@ -75,7 +75,7 @@ def measure_core_w(q, qd, xd, xd_dot, task, m, l6, c, rate, out, ws):
         out[M.E + k] = e[k]
     if rate:
         J = ws[138 : 138 + 6 * m].reshape((m, 6))
-        st = task_jacobian_w(fr, task, J, ws[192:])
+        st = task_jacobian_at_w(fr, task, alpha, beta, J, ws[192:])
         if st != OK:
             return st
         for k in range(m):
