@@ -161,7 +161,8 @@ class BatchedPuma560AvoidEnv(VectorEnv):
             terminal observation and info). ``DISABLED`` is not supported.
         full_info: build the full info dict (the single env's keys as arrays, with masks).
             ``False`` returns only ``final_obs`` / ``final_info`` (SAME_STEP) and saves
-            about a third of the step time at N = 64.
+            about a sixth of the step time at N = 64 (``make bench``: the rows ``batched
+            env N=64`` and ``... full_info=False``).
         **kwargs: the keyword arguments of ``Puma560AvoidEnv`` (validated by
             :class:`~puma_gym.envs.config.EnvConfig`, as the single env's), or
             ``config=EnvConfig(...)``; ``plant`` defaults to (and must be) ``"analytic"``.

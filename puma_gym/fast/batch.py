@@ -14,7 +14,8 @@ Usage (what an env does)::
     kern.set_scenario(i, centre, radius, payload, mass_scale, friction_scale, plant_payload)
     kern.reset_envs(idx)                              # q0 at rest, clock 0
     kern.observe(mask)                                # measurement + observation rows
-    kern.step(actions)                                # actions (N, 6) in [-1, 1]
+    kern.step(actions)                                # actions (N, 6) in [-1, 1]; summary bits
+    call = kern.bind(actions_buffer)                  # the same, bound: call() per step
     kern.rec, kern.obs                                # per-env record (REC_LAYOUT), obs
     kern.field("TAU")                                 # (N, 6) view of one record field
 """
