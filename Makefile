@@ -54,7 +54,7 @@ lint: $(STAMP)
 	$(PY) -m ruff check .
 
 typecheck: $(STAMP)
-	$(PY) -m mypy puma_gym baselines
+	$(PY) -m mypy puma_gym baselines leaderboard agents
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .mypy_cache .ruff_cache

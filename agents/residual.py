@@ -260,6 +260,7 @@ def make_env(
     and a truncation is a time limit, bootstrapped by SB3, not a terminal state).
     """
     import puma_gym  # noqa: F401 - registers the env ids
+    from puma_gym.envs.puma560_avoid import puma_env
 
     preset = _preset(task)
     kw = agent_env_kwargs(task, **dict(env_overrides or {}))
@@ -271,7 +272,7 @@ def make_env(
     if training_reward:
         env = ResidualReward(env, reward)
     if episode_s is not None:
-        u = env.unwrapped
+        u = puma_env(env)
         steps = int(round(float(episode_s) / (u.control_dt * u.action_repeat)))
         if steps < 1:
             raise ValueError(f"episode_s must cover at least one env step, got {episode_s!r}")
@@ -376,7 +377,7 @@ def make_vec_env(
 
         def __init__(self, venv: Any) -> None:
             super().__init__(venv)
-            self._obs: np.ndarray | None = None
+            self._obs: Any = None  # the VecEnv's observation batch (VecEnvObs)
 
         def reset(self) -> Any:
             self._obs = self.venv.reset()

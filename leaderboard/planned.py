@@ -136,7 +136,7 @@ def load_plans(path: str | Path | None = None) -> dict[str, PlanEntry]:
             raw_traj = rec.get("trajectory")
             traj = None if raw_traj is None else trajectory_from_dict(raw_traj)
             entry = PlanEntry(
-                name, task, centre, float(rec["obstacle_radius"]),  # type: ignore[arg-type]
+                name, task, centre, float(rec["obstacle_radius"]),
                 float(rec["tool_length"]), coef, dict(rec), traj,
             )
         except (KeyError, TypeError, ValueError) as exc:

@@ -161,7 +161,7 @@ def _basis(t: NDArray[np.float64], duration: float) -> NDArray[np.float64]:
 
 @lru_cache(maxsize=4)
 def _basis_cached(n: int, duration: float) -> NDArray[np.float64]:
-    b = _basis(STEP_DT * np.arange(n), duration)
+    b = _basis(np.arange(n, dtype=np.float64) * STEP_DT, duration)
     b.setflags(write=False)
     return b
 
@@ -351,13 +351,14 @@ def verify_plan(env_kwargs: dict[str, Any], policy: Any, seed: int = 0) -> Verif
     import gymnasium as gym
 
     import puma_gym  # noqa: F401  (registers the env ids)
+    from puma_gym.envs.puma560_avoid import puma_env
 
     env = gym.make("Puma560Avoid-v0", **env_kwargs)
     try:
         obs, info = env.reset(seed=seed)
         if hasattr(policy, "reset"):
             policy.reset(seed=seed)
-        task = env.unwrapped.task
+        task = puma_env(env).task
         n_pos = 3
         min_c, max_p, max_a, max_tau = math.inf, 0.0, 0.0, 0.0
         clipped = False

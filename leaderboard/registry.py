@@ -364,7 +364,7 @@ def self_motion_references(learned: list[AgentSpec] | None = None) -> list[Agent
     agents' interface kwargs (:func:`self_motion_interface`)."""
     interface, src = self_motion_interface(list(learned or []))
     where = f"position task, learned agents' interface ({src})"
-    common = {
+    common: dict[str, Any] = {
         "controller": BEST_BASE_CONTROLLER,
         "action_mode": "self_motion",
         "task": "position",

@@ -24,7 +24,7 @@ import time
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pandas as pd
 
@@ -100,12 +100,13 @@ def run_reading_cell(
 
     import baselines
     from leaderboard.evaluate import QUICK_DURATION_S
+    from puma_gym.envs.puma560_avoid import puma_env
     from puma_gym.rollout import run_episode
     from puma_gym.task.trajectory import DelayedTrajectory
 
     env = gym.make(cell.env_id, max_episode_steps=OWN_HORIZON, **cell.make_kwargs(), reading=reading)
     try:
-        base = env.unwrapped
+        base = puma_env(env)
         policy = baselines.make(
             cell.agent.controller,
             cell.agent.avoidance,
@@ -412,8 +413,8 @@ def history_figures(
     folder = out
     folder.mkdir(parents=True, exist_ok=True)
     for c in _HISTORY_CONTROLLERS:
-        runs = [(a, traces.get(f"{c}/{a}")) for a in AVOIDANCE_METHODS]
-        runs = [(a, tr) for a, tr in runs if tr is not None]
+        found = [(a, traces.get(f"{c}/{a}")) for a in AVOIDANCE_METHODS]
+        runs = [(a, tr) for a, tr in found if tr is not None]
         if not runs:
             continue
         fig, axes = plt.subplots(len(runs), 4, figsize=(12, 2.1 * len(runs)), squeeze=False)
@@ -599,7 +600,9 @@ def main_reading(args: argparse.Namespace, argv: list[str] | None) -> int:
             provenance={"command": "python -m leaderboard.thesis " + " ".join(argv or sys.argv[1:])},
         )
         base = run_cells(cells, cfg).rows
-        base_rows = {str(r["agent"]): r for r in base}
+        # (the same row dicts as base's: final_t_s below is added to both; a float among
+        # the rows' strings, hence Any)
+        base_rows: dict[str, dict[str, Any]] = {str(r["agent"]): cast(dict[str, Any], r) for r in base}
         base_traces = {a: pd.read_csv(args.out / plant / r["traces"]) for a, r in base_rows.items()
                        if r.get("status") == "ok" and r.get("traces")}
         for a, tr in base_traces.items():

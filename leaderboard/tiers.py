@@ -1297,7 +1297,8 @@ def generate(
             while got < counts[tier] and tries < 20 * counts[tier]:
                 tries += 1
                 centre = _offset_candidate(rng, cfg["obstacle_offset_m"])
-                payload = mism = None
+                payload: float | None = None
+                mism: float | None = None
                 if tier == "mismatch":
                     payload = float(round(rng.uniform(*cfg["payload_N"])))
                     mism = round(float(rng.uniform(*cfg["mismatch"])), 2)
@@ -1309,7 +1310,7 @@ def generate(
                 got += 1
                 desc = f"{task} task, obstacle {list(centre)} m"
                 if tier == "mismatch":
-                    desc += f", payload {payload:.0f} N, mismatch +-{100 * mism:.0f}%"
+                    desc += f", payload {payload:.0f} N, mismatch +-{100 * (mism or 0.0):.0f}%"
                 scen.append(TierScenario(
                     name=f"{tier}-{task}-{got:02d}", tier=tier, task=task,
                     obstacle_centre=centre, payload=payload, mismatch=mism or 0.0,  # type: ignore[arg-type]

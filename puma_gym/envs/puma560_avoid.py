@@ -76,6 +76,7 @@ from puma_gym.task.obstacle import MovingObstacle, Obstacle
 __all__ = [
     "Puma560AvoidEnv",
     "make_env",
+    "puma_env",
     "EnvConfig",
     "UnknownKeywordError",
     "ACTION_MODES",
@@ -966,6 +967,15 @@ if Puma560AvoidEnv.__doc__:  # (None under python -OO) the table generated from 
         Puma560AvoidEnv.__doc__ = Puma560AvoidEnv.__doc__.replace(
             _key, textwrap.indent(_table, "    ").lstrip()
         )
+
+
+def puma_env(env: gym.Env[Any, Any]) -> Puma560AvoidEnv:
+    """The :class:`Puma560AvoidEnv` under ``env``'s wrappers (``env.unwrapped``, typed);
+    TypeError naming what it is otherwise."""
+    base = env.unwrapped
+    if not isinstance(base, Puma560AvoidEnv):
+        raise TypeError(f"expected a Puma560Avoid env (gym.make of a puma_gym id), got {type(base).__name__}")
+    return base
 
 
 def make_env(**kwargs: Any) -> Puma560AvoidEnv:

@@ -15,6 +15,7 @@ from puma_gym.envs.puma560_avoid import (
     DEFAULT_REWARD_WEIGHTS,
     Puma560AvoidEnv,
     decode_observation,
+    puma_env,
 )
 from puma_gym.robot.params import TORQUE_LIMITS
 from tests.envs._helpers import SHORT, make, rollout
@@ -255,3 +256,12 @@ def test_self_motion_moves_the_joints_not_the_task() -> None:
     assert np.max(np.abs(info["q"] - ref["q"])) > 0.005  # the arm moved in the null space
     assert np.linalg.norm(info["task_error"]) < 1e-3  # the tool stayed within 1 mm
     assert np.linalg.norm(info["self_motion"]) > 0.1
+
+
+def test_puma_env_finds_the_env_under_wrappers_and_names_anything_else():
+    env = gym.wrappers.TimeLimit(make(), max_episode_steps=5)
+    assert puma_env(env) is env.unwrapped
+    assert isinstance(puma_env(env), Puma560AvoidEnv)
+    other = gym.make("CartPole-v1")
+    with pytest.raises(TypeError, match="expected a Puma560Avoid env.*CartPoleEnv"):
+        puma_env(other)
