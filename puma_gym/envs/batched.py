@@ -238,16 +238,12 @@ class BatchedPuma560AvoidEnv(VectorEnv):
 
         # ---- the compiled N-env step and its buffers (puma_gym.fast.batch)
         self._rngs: list[np.random.Generator | None] = [None] * n
-        # each env's scenario, as the info dict reports it: views of one buffer, which
-        # _info copies once per step
+        # each env's scenario, as the info dict reports it: one buffer, which _info copies
+        # once per step (_mismatch, _payload, _centre, _radius: views of it)
         self._episode = np.zeros((n, 8))
-        self._mismatch = self._episode[:, _EP_MISMATCH]  # mass, friction, payload
         self._mismatch[:] = 1.0
-        self._payload = self._episode[:, _EP_PAYLOAD]
         self._payload[:] = cfg.payload
-        self._centre = self._episode[:, _EP_CENTRE]
         self._centre[:] = cfg.obstacle_centre
-        self._radius = self._episode[:, _EP_RADIUS]
         self._radius[:] = float(cfg.obstacle_radius)
         self._autoreset = np.zeros(n, dtype=bool)
         self._any_autoreset = False  # self._autoreset.any(), kept (a numpy any() is ~1 us)
@@ -273,6 +269,29 @@ class BatchedPuma560AvoidEnv(VectorEnv):
         self._mask_keys: tuple[str, ...] | None = None
 
     # ------------------------------------------------------------------ properties
+    # The scenario's columns of self._episode, as properties rather than attributes: a view
+    # kept as an attribute would be pickled (and deep-copied) as an array of its own, and
+    # a copied env would then write its next scenarios where _info does not read them.
+    @property
+    def _mismatch(self) -> Arr:
+        """(N, 3) mismatch factors: mass, friction, payload."""
+        return self._episode[:, _EP_MISMATCH]
+
+    @property
+    def _payload(self) -> Arr:
+        """(N,) nominal payload (N)."""
+        return self._episode[:, _EP_PAYLOAD]
+
+    @property
+    def _centre(self) -> Arr:
+        """(N, 3) obstacle centre of the episode (m)."""
+        return self._episode[:, _EP_CENTRE]
+
+    @property
+    def _radius(self) -> Arr:
+        """(N,) obstacle radius (m)."""
+        return self._episode[:, _EP_RADIUS]
+
     @property
     def unwrapped(self) -> BatchedPuma560AvoidEnv:
         return self

@@ -374,18 +374,24 @@ def test_bad_actions_leave_the_envs_as_they_were() -> None:
     assert_step(env.step(ints), ref.step(ints.astype(np.float64)), t + 1)
 
 
-def test_pickled_env_steps_as_the_original() -> None:
-    """The bound compiled calls are not pickled but re-made: a copy taken mid-episode steps
-    as the original."""
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_copied_env_steps_and_resets_as_the_original(how: str) -> None:
+    """The bound compiled calls are not copied but re-made, and the scenario buffer the info
+    reads is the one the copy's resets write: a copy taken mid-episode steps, and resets
+    to new scenarios, as the original (a review found the copy's info keeping the old
+    scenario's payload, mismatch and obstacle)."""
+    import copy
     import pickle
 
     env = BatchedPuma560AvoidEnv(3, **RANDOMISED)
     env.reset(seed=2)
     env.step(np.full((3, 6), 0.2))
-    clone = pickle.loads(pickle.dumps(env))
+    clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
     for k in range(3):
         a = np.full((3, 6), 0.1 * k)
         assert_same(clone.step(a), env.step(a), f"step {k}")
+    assert_same(clone.reset(seed=11), env.reset(seed=11), "reset")
+    assert_same(clone.step(np.zeros((3, 6))), env.step(np.zeros((3, 6))), "after reset")
 
 
 def test_unsupported_configurations_raise() -> None:
