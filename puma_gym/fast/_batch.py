@@ -67,6 +67,8 @@ from numba import njit, prange
 # GNU OpenMP starts after this import: torch loads its own libgomp at `import torch` (which
 # numba then shares), so a process that imports torch first, as agents.train does, keeps
 # OpenMP's defaults (active spin) unless the variables are set in its environment.
+# Session 13: the batched env's own Python between two steps is now ~14 us with the full info
+# dict (it was 28-45 us), inside the spin window; bench_results "Session 13".
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 os.environ.setdefault("GOMP_SPINCOUNT", "1000")
 
