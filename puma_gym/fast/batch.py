@@ -14,8 +14,8 @@ Usage (what an env does)::
     kern.set_scenario(i, centre, radius, payload, mass_scale, friction_scale, plant_payload)
     kern.reset_envs(idx)                              # q0 at rest, clock 0
     kern.observe(mask)                                # measurement + observation rows
-    kern.step(actions)                                # actions (N, 6) in [-1, 1]; summary bits
-    call = kern.bind(actions_buffer)                  # the same, bound: call() per step
+    step = kern.bind(actions)                         # actions (N, 6) in [-1, 1], refilled
+    summary = step()                                  # one env step of all N; summary bits
     kern.rec, kern.obs                                # per-env record (REC_LAYOUT), obs
     kern.field("TAU")                                 # (N, 6) view of one record field
 """
@@ -349,24 +349,17 @@ class BatchKernel:
         )
         self._check()
 
-    def step(self, actions: Arr, skip: NDArray[np.bool_] | None = None) -> int:
-        """One env step of every env: ``actions`` (N, 6) C-contiguous float64 in [-1, 1]
-        (the env validates and clips); ``skip`` (N,) bool: the envs reset for this step
-        (they ignore their action and report their reset state). Results in :attr:`rec`
-        (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`; returns
-        the summary bits (``_batch.SUMMARY_DONE``: some env terminated or truncated)."""
-        summary = self._run(self._step_args(actions, self._no_skip if skip is None else skip))
-        if summary & _batch.SUMMARY_STATUS:
-            self._check()
-        return summary
-
     def bind(self, actions: Arr, skip: NDArray[np.bool_] | None = None) -> Callable[[], int]:
-        """A no-argument :meth:`step` on ``actions`` (N, 6) C-contiguous float64 and ``skip``
-        (N,) bool (default: none), arrays the caller keeps and refills: the buffers are
-        bound once and the compiled function's entry point for their types is looked up
-        once (the dispatcher's per-call type matching of the 26 arguments costs ~1 us).
-        The call returns the summary bits and does not raise: the caller calls
-        :meth:`check` when ``_batch.SUMMARY_STATUS`` is set."""
+        """The env step of every env as a no-argument call, on ``actions`` (N, 6)
+        C-contiguous float64 in [-1, 1] (the env validates and clips) and ``skip`` (N,) bool
+        (default: none; the envs reset for this step, which ignore their action and report
+        their reset state), arrays the caller keeps and refills. The buffers are bound once
+        and the compiled function's entry point for their types is looked up once (the
+        dispatcher's per-call type matching of the 26 arguments costs ~1 us). Results in
+        :attr:`rec` (:data:`REC_LAYOUT` rows, overwritten by the next call) and :attr:`obs`;
+        the call returns the summary bits (``_batch.SUMMARY_DONE``: some env terminated or
+        truncated) and does not raise: the caller calls :meth:`check` when
+        ``_batch.SUMMARY_STATUS`` is set."""
         if actions.shape != (self.n, 6) or actions.dtype != np.float64:
             raise ValueError(f"actions must be a ({self.n}, 6) float64 array")
         args = self._step_args(actions, self._no_skip if skip is None else skip)
